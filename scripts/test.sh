@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# d2e tests: the default ctest suite (everything not labelled slow), then the
+# MCAP reader fuzzer for a bounded time. Exits non-zero on any failure.
+#   scripts/test.sh            default suite + 60 s fuzzing
+#   FUZZ_SECONDS=0 scripts/test.sh   skip fuzzing
+#   scripts/test.sh -L slow    pass extra arguments to ctest (e.g. the slow tests)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+jobs="${JOBS:-$(nproc)}"
+if [ "$#" -gt 0 ]; then
+  ctest --test-dir build --output-on-failure -j "$jobs" "$@"
+else
+  ctest --test-dir build --output-on-failure -j "$jobs" -LE slow
+fi
+fuzz_seconds="${FUZZ_SECONDS:-60}"
+if [ "$fuzz_seconds" -gt 0 ] && [ "$#" -eq 0 ]; then
+  scripts/fuzz.sh "$fuzz_seconds"
+fi

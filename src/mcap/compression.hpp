@@ -1,0 +1,43 @@
+// Chunk compression: zstd (libzstd) and lz4 frames (liblz4), reusing contexts.
+#pragma once
+
+#include "mcap/records.hpp"
+
+#include <memory>
+
+namespace mcap {
+
+class Compressor {
+ public:
+  Compressor(Compression c, int level);  // level: zstd level, or lz4 acceleration hint (0 = default)
+  ~Compressor();
+  Compressor(Compressor&&) noexcept;
+  Compressor& operator=(Compressor&&) noexcept;
+  // Replaces `out` with the compressed form of `in`.
+  void compress(ByteView in, ByteBuffer& out);
+  Compression kind() const { return kind_; }
+
+ private:
+  struct Impl;
+  Compression kind_;
+  int level_;
+  std::unique_ptr<Impl> impl_;
+};
+
+class Decompressor {
+ public:
+  Decompressor();
+  ~Decompressor();
+  Decompressor(Decompressor&&) noexcept;
+  Decompressor& operator=(Decompressor&&) noexcept;
+  // Decompresses `in` (compression named as in a Chunk record) into exactly
+  // `uncompressed_size` bytes of `out`. Throws mcap::Error (offset relative to
+  // `in`) on unknown compression, corrupt data or a size mismatch.
+  void decompress(std::string_view compression, ByteView in, uint64_t uncompressed_size, ByteBuffer& out);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mcap

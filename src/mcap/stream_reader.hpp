@@ -1,0 +1,77 @@
+// Streaming reader: every record of an MCAP file in file order. Chunks are
+// decompressed (and their CRC checked) and the records inside are yielded in
+// place of the chunk, so a caller sees Header, Schema, Channel, Message, ...,
+// DataEnd, summary records, Footer.
+//
+// Recovery mode (StreamOptions::recover): instead of throwing at the first
+// damaged or missing byte (a killed writer's file), the reader stops there,
+// having yielded every complete record before it, and damage() says where the
+// damage starts and what was wrong.
+#pragma once
+
+#include "mcap/compression.hpp"
+#include "mcap/records.hpp"
+#include "mcap/source.hpp"
+
+#include <optional>
+
+namespace mcap {
+
+struct StreamOptions {
+  bool expand_chunks = true;  // false: yield Chunk records themselves
+  bool verify_crcs = true;    // chunk CRCs (data section CRC: see verify_data_crc)
+  bool recover = false;
+  size_t read_block = 1 << 20;  // file read granularity
+};
+
+struct RecordRef {
+  uint8_t opcode = 0;
+  ByteView body;              // valid until the next call of next()
+  uint64_t offset = 0;        // file offset of the record; for records inside a chunk, of the chunk
+  bool in_chunk = false;
+  uint64_t offset_in_chunk = 0;  // offset within the decompressed chunk (in_chunk only)
+  Opcode op() const { return static_cast<Opcode>(opcode); }
+};
+
+struct Damage {
+  uint64_t offset = 0;   // file offset where the damage starts (no complete record from here on)
+  std::string reason;
+};
+
+class StreamReader {
+ public:
+  explicit StreamReader(Source& source, StreamOptions options = {});
+  // Next record; false at the end (after the Footer and closing magic, or where
+  // recovery stopped). Throws mcap::Error naming file and offset, unless recover.
+  bool next(RecordRef& record);
+
+  const std::optional<Damage>& damage() const { return damage_; }
+  // Offset just past the last complete top-level record yielded.
+  uint64_t good_end() const { return good_end_; }
+  bool reached_footer() const { return footer_seen_; }
+  // CRC of all bytes from the start of the file to the DataEnd record (valid once DataEnd was read).
+  uint32_t computed_data_crc() const { return data_crc_; }
+
+ private:
+  bool next_top(RecordRef& record);
+  bool fail(uint64_t offset, const std::string& reason);
+  void fill(uint64_t offset, size_t n);  // makes [offset, offset+n) available in window_
+
+  Source& src_;
+  StreamOptions opt_;
+  uint64_t pos_ = 0, good_end_ = 0, file_size_ = 0;
+  bool started_ = false, done_ = false, footer_seen_ = false, data_end_seen_ = false;
+  std::optional<Damage> damage_;
+  ByteBuffer window_;
+  uint64_t window_offset_ = 0;
+  // current chunk being expanded
+  ByteBuffer chunk_data_;
+  size_t chunk_pos_ = 0;
+  uint64_t chunk_offset_ = 0;
+  bool in_chunk_ = false;
+  Decompressor decompressor_;
+  uint32_t data_crc_ = 0;
+  uint64_t crc_pos_ = 0;
+};
+
+}  // namespace mcap
