@@ -7,6 +7,11 @@
 
 namespace mcap {
 
+// The largest uncompressed size a chunk of `compressed` bytes can plausibly have
+// (zstd reaches about 32000:1 on runs of one byte value, lz4 about 255:1).
+// Readers reject larger claims before allocating.
+uint64_t max_plausible_uncompressed(std::string_view compression, uint64_t compressed);
+
 class Compressor {
  public:
   Compressor(Compression c, int level);  // level: zstd level, or lz4 acceleration hint (0 = default)

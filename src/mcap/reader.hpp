@@ -10,6 +10,7 @@
 // computed statistics); reading then works the same way.
 #pragma once
 
+#include "mcap/errors.hpp"
 #include "mcap/records.hpp"
 #include "mcap/source.hpp"
 #include "mcap/stream_reader.hpp"
@@ -34,6 +35,7 @@ struct ReadOptions {
 struct ReaderOptions {
   bool verify_crcs = false;  // check chunk CRCs while reading messages
   bool recover = false;      // index a damaged file up to its damage instead of failing
+  uint64_t max_chunk_size = uint64_t{4} << 30;  // largest uncompressed chunk accepted
 };
 
 struct MessageView {

@@ -14,6 +14,7 @@
 #include "mcap/source.hpp"
 
 #include <optional>
+#include <vector>
 
 namespace mcap {
 
@@ -22,6 +23,9 @@ struct StreamOptions {
   bool verify_crcs = true;    // chunk CRCs (data section CRC: see verify_data_crc)
   bool recover = false;
   size_t read_block = 1 << 20;  // file read granularity
+  // Largest uncompressed chunk accepted (also bounded by a maximum compression
+  // ratio), so that a hostile header cannot make the reader allocate without limit.
+  uint64_t max_chunk_size = uint64_t{4} << 30;
 };
 
 struct RecordRef {
@@ -30,6 +34,7 @@ struct RecordRef {
   uint64_t offset = 0;        // file offset of the record; for records inside a chunk, of the chunk
   bool in_chunk = false;
   uint64_t offset_in_chunk = 0;  // offset within the decompressed chunk (in_chunk only)
+  uint64_t chunk_length = 0;     // whole length of the enclosing Chunk record (in_chunk only)
   Opcode op() const { return static_cast<Opcode>(opcode); }
 };
 
@@ -45,7 +50,12 @@ class StreamReader {
   // recovery stopped). Throws mcap::Error naming file and offset, unless recover.
   bool next(RecordRef& record);
 
+  // First damage found (recover mode); damages() lists all of them. In recover
+  // mode a record whose framing is intact but whose content is bad (a chunk that
+  // does not decompress or fails its CRC) is skipped and reading goes on; a
+  // record that runs past the end of the file stops it.
   const std::optional<Damage>& damage() const { return damage_; }
+  const std::vector<Damage>& damages() const { return damages_; }
   // Offset just past the last complete top-level record yielded.
   uint64_t good_end() const { return good_end_; }
   bool reached_footer() const { return footer_seen_; }
@@ -54,7 +64,9 @@ class StreamReader {
 
  private:
   bool next_top(RecordRef& record);
-  bool fail(uint64_t offset, const std::string& reason);
+  bool fail(uint64_t offset, const std::string& reason);  // stops reading (recover) or throws
+  void note_damage(uint64_t offset, const std::string& reason);
+  bool expand_chunk(uint64_t offset, ByteView body);  // false: chunk skipped (recover)
   void fill(uint64_t offset, size_t n);  // makes [offset, offset+n) available in window_
 
   Source& src_;
@@ -62,12 +74,13 @@ class StreamReader {
   uint64_t pos_ = 0, good_end_ = 0, file_size_ = 0;
   bool started_ = false, done_ = false, footer_seen_ = false, data_end_seen_ = false;
   std::optional<Damage> damage_;
+  std::vector<Damage> damages_;
   ByteBuffer window_;
   uint64_t window_offset_ = 0;
   // current chunk being expanded
   ByteBuffer chunk_data_;
   size_t chunk_pos_ = 0;
-  uint64_t chunk_offset_ = 0;
+  uint64_t chunk_offset_ = 0, chunk_length_ = 0;
   bool in_chunk_ = false;
   Decompressor decompressor_;
   uint32_t data_crc_ = 0;

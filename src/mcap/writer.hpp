@@ -52,6 +52,11 @@ struct WriterOptions {
   // Flush policy: close the open chunk once its first record is this old (0: never by time).
   uint64_t flush_interval_ms = 0;
   SyncPolicy sync = SyncPolicy::None;
+
+  // For conformance testing only: bytes appended after the known fields of
+  // top-level records (readers must skip such extra bytes). As in the
+  // conformance suite, Message, Chunk, DataEnd and Footer records are not padded.
+  ByteBuffer record_padding;
 };
 
 // Where written bytes go.
