@@ -332,6 +332,18 @@ void Reader::scan() {
     ci.chunk_length = b.length;
     ci.message_start_time = b.start_time;
     ci.message_end_time = b.end_time;
+    // The chunk header's sizes and compression (a small read; the chunk was decodable).
+    uint8_t prefix[9 + 8 * 3 + 4 + 4 + 64];
+    size_t n = static_cast<size_t>(std::min<uint64_t>(sizeof prefix, b.length));
+    source_->read(b.offset, n, prefix);
+    try {
+      ChunkHeader h = decode_chunk_header(ByteView(prefix + 9, n - 9), b.length - 9);
+      ci.compression = b.compression = h.compression;
+      ci.compressed_size = h.records_size;
+      ci.uncompressed_size = b.uncompressed_size = h.uncompressed_size;
+    } catch (const Error&) {
+      // compression names longer than the prefix: leave the sizes unknown
+    }
     chunk_indexes_.push_back(ci);
   }
 }
