@@ -15,7 +15,7 @@ static owl::Command cat{
         bool json = false, reverse = false, recover = false;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->file, "MCAP file")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", a->file, "MCAP file")->required();
       app.add_option("--topics", a->topics, "only these topics (repeatable)");
       app.add_option("--start", a->start, "first log_time in ns (inclusive)");
       app.add_option("--end", a->end, "last log_time in ns (exclusive)");

@@ -9,7 +9,7 @@ static owl::Command doctor{
     "mcap", "doctor", "Check structure, every CRC, and that indexes and statistics agree with the data",
     [](CLI::App& app) {
       auto files = std::make_shared<std::vector<std::string>>();
-      app.add_option("FILE", *files, "MCAP files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", *files, "MCAP files")->required();
       return owl::Run([files] {
         int rc = 0;
         for (auto& f : *files) {

@@ -12,7 +12,7 @@ static owl::Command info{
     [](CLI::App& app) {
       auto files = std::make_shared<std::vector<std::string>>();
       auto recover = std::make_shared<bool>(false);
-      app.add_option("FILE", *files, "MCAP files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", *files, "MCAP files")->required();
       app.add_flag("--recover", *recover, "describe a damaged or truncated file up to its damage");
       return owl::Run([files, recover] {
         int rc = 0;

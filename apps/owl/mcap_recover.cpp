@@ -13,7 +13,7 @@ static owl::Command recover{
         uint64_t chunk_size = 1 << 20;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("IN", a->in, "damaged MCAP file")->required()->check(CLI::ExistingFile);
+      app.add_option("IN", a->in, "damaged MCAP file")->required();
       app.add_option("OUT", a->out, "where to write the repaired file")->required();
       app.add_option("--compression", a->compression, "chunk compression of the output: zstd, lz4 or none")
           ->capture_default_str();
