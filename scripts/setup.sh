@@ -26,7 +26,9 @@ else
 fi
 
 # 2. npm packages for the interoperability tests (@mcap/core, the TypeScript reference)
-if [ ! -d tests/interop/node_modules/@mcap/core ] || [ tests/interop/package.json -nt tests/interop/node_modules ]; then
+if [ ! -f tests/interop/package.json ]; then
+  log "npm packages: none needed"
+elif [ ! -d tests/interop/node_modules/@mcap/core ] || [ tests/interop/package.json -nt tests/interop/node_modules ]; then
   log "installing npm packages in tests/interop"
   (cd tests/interop && npm install --no-audit --no-fund --loglevel=error && touch node_modules)
 else
