@@ -408,10 +408,19 @@ struct MessageCursor::Impl {
   size_t next_block = 0;
   std::vector<std::unique_ptr<Loaded>> heap;  // loaded blocks with messages left
   std::unique_ptr<Loaded> current;           // file order: the block being read
+  std::unique_ptr<Loaded> best;              // log-time orders: the block to read next
   std::unique_ptr<Loaded> retired;           // keeps the last yielded message's bytes alive
+  std::vector<const Channel*> channel_by_id;
+  std::vector<const Schema*> schema_by_channel;
   Decompressor decompressor;
 
   Impl(Reader& r, const ReadOptions& o) : reader(r), opt(o) {
+    channel_by_id.assign(65536, nullptr);
+    schema_by_channel.assign(65536, nullptr);
+    for (auto& [id, ch] : reader.channels_) {
+      channel_by_id[id] = &ch;
+      schema_by_channel[id] = ch.schema_id ? reader.schema(ch.schema_id) : nullptr;
+    }
     if (!opt.topics.empty()) {
       all_channels = false;
       wanted.assign(65536, false);
@@ -539,17 +548,24 @@ struct MessageCursor::Impl {
     return L;
   }
 
+  // The loaded block whose next message comes first, or null.
+  const Loaded* earliest() const {
+    if (!best) return heap.empty() ? nullptr : heap.front().get();
+    if (!heap.empty() && later(*best, *heap.front())) return heap.front().get();
+    return best.get();
+  }
+
   bool fill_view(Loaded& L, MessageView& out) {
     const Entry& e = L.entries[L.next++];
     ByteView body = L.bytes.subspan(e.offset, e.length);
     out.message = decode_message(body);
     out.chunk_offset = reader.blocks_[L.block].offset;
-    out.channel = reader.channel(out.message.channel_id);
+    out.channel = channel_by_id[out.message.channel_id];
     if (!out.channel)
       throw reader.error("message refers to channel id " + std::to_string(out.message.channel_id) +
                              ", which the file never defines",
                          out.chunk_offset);
-    out.schema = out.channel->schema_id ? reader.schema(out.channel->schema_id) : nullptr;
+    out.schema = schema_by_channel[out.message.channel_id];
     return true;
   }
 
@@ -564,24 +580,29 @@ struct MessageCursor::Impl {
         retired.reset();
       }
     }
+    // `best` is the loaded block whose next message comes first; the others wait in
+    // the heap. Keeping the best one outside the heap makes the usual case (blocks
+    // that do not overlap in time) free of heap operations.
     const bool fwd = opt.order == ReadOrder::LogTime;
     while (next_block < order.size()) {
       const auto& b = reader.blocks_[order[next_block]];
-      if (!heap.empty()) {
-        const Loaded& top = *heap.front();
-        uint64_t t = top.entries[top.next].log_time;
+      if (const Loaded* first = earliest()) {
+        uint64_t t = first->entries[first->next].log_time;
         if (fwd ? b.start_time > t : b.end_time < t) break;
       }
       auto L = load(order[next_block++]);
       if (!L->entries.empty()) push(std::move(L));
     }
-    if (heap.empty()) return false;
-    auto L = pop();
-    fill_view(*L, out);
-    if (L->next < L->entries.size())
-      push(std::move(L));
-    else
-      retired = std::move(L);
+    if (!best) {
+      if (heap.empty()) return false;
+      best = pop();
+    } else if (!heap.empty() && later(*best, *heap.front())) {
+      auto next = pop();
+      push(std::move(best));
+      best = std::move(next);
+    }
+    fill_view(*best, out);
+    if (best->next >= best->entries.size()) retired = std::move(best);
     return true;
   }
 };
