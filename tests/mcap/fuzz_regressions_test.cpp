@@ -1,0 +1,76 @@
+// Replays the MCAP reader fuzzer's code path (fuzz/mcap_reader_harness.hpp) in the
+// normal build: every input kept under fuzz/regressions/, and every truncation and
+// a set of byte corruptions of a small valid file. The harness lets only
+// mcap::Error escape from the library; anything else fails the test (an escaping
+// exception) or crashes it.
+#include "mcap_reader_harness.hpp"
+
+#include "mcap/writer.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+mcap::ByteBuffer small_file(mcap::Compression c) {
+  auto sink = std::make_unique<mcap::BufferSink>();
+  auto* out = sink.get();
+  mcap::WriterOptions opt;
+  opt.compression = c;
+  opt.chunk_size = 200;
+  mcap::Writer w(std::move(sink), opt);
+  uint16_t s = w.add_schema("S", "jsonschema", {'{', '}'});
+  uint16_t a = w.add_channel("a", "json", s, {{"k", "v"}});
+  uint16_t b = w.add_channel("b", "raw", 0);
+  std::string text = R"({"event_type":"press","vk":65})";
+  for (int i = 0; i < 12; ++i)
+    w.write(i % 2 ? a : b, 1000 + 10 * (i % 5), mcap::ByteView(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+  mcap::ByteBuffer att = {1, 2, 3};
+  w.write_attachment({5, 6, "att", "application/octet-stream", att, 0});
+  w.write_metadata({"meta", {{"x", "y"}}});
+  w.close();
+  return out->bytes;
+}
+
+}  // namespace
+
+TEST(McapFuzzRegressions, ReplaysEveryKeptInput) {
+  fs::path dir = fs::path(D2E_SOURCE_DIR) / "fuzz" / "regressions";
+  ASSERT_TRUE(fs::is_directory(dir)) << dir;
+  size_t n = 0;
+  for (const auto& f : fs::directory_iterator(dir)) {
+    if (!f.is_regular_file() || f.path().filename() == "README.md") continue;
+    std::ifstream in(f.path(), std::ios::binary);
+    std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    SCOPED_TRACE(f.path().string());
+    EXPECT_NO_THROW(mcap_fuzz::run(bytes.data(), bytes.size()));
+    ++n;
+  }
+  std::cout << "replayed " << n << " inputs from " << dir << "\n";
+}
+
+TEST(McapFuzzRegressions, EveryTruncationAndCorruptionOfAValidFileIsHandled) {
+  for (auto c : {mcap::Compression::Zstd, mcap::Compression::Lz4, mcap::Compression::None}) {
+    mcap::ByteBuffer file = small_file(c);
+    ASSERT_GT(file.size(), 500u);
+    // The intact file reads cleanly through every path.
+    ASSERT_NO_THROW(mcap_fuzz::run(file.data(), file.size()));
+    for (size_t n = 0; n < file.size(); ++n) {
+      SCOPED_TRACE("truncated to " + std::to_string(n));
+      ASSERT_NO_THROW(mcap_fuzz::run(file.data(), n));
+    }
+    for (size_t at = 0; at < file.size(); at += 3) {
+      for (uint8_t v : {uint8_t{0x00}, uint8_t{0xff}, uint8_t{0x7f}}) {
+        mcap::ByteBuffer bad = file;
+        bad[at] = v;
+        SCOPED_TRACE("byte " + std::to_string(at) + " set to " + std::to_string(v));
+        ASSERT_NO_THROW(mcap_fuzz::run(bad.data(), bad.size()));
+      }
+    }
+  }
+}
