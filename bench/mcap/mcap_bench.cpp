@@ -23,6 +23,7 @@
 #include <zstd.h>
 
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -31,8 +32,23 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+// Rates are computed from the thread's CPU time (user + system), which stays
+// meaningful on a machine shared with other jobs; wall time is shown beside it.
+double cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+double wall_now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+struct Stamp {
+  double cpu = cpu_now(), wall = wall_now();
+};
+struct Span {
+  double cpu, wall;
+};
+Span since(const Stamp& t) { return {cpu_now() - t.cpu, wall_now() - t.wall}; }
 
 struct Rng {
   uint64_t s = 0x2545F4914F6CDD1Dull;
@@ -95,15 +111,16 @@ Payloads noisy_frames(size_t frames, size_t size) {
 
 struct Row {
   std::string workload, what;
-  double seconds;
+  double seconds;  // CPU time
+  double wall;
   double bytes;     // payload bytes processed
   double messages;  // 0: not a message operation
   std::string note;
 };
 std::vector<Row> rows;
 
-void add_row(std::string w, std::string what, double s, double bytes, double msgs, std::string note = {}) {
-  rows.push_back({std::move(w), std::move(what), s, bytes, msgs, std::move(note)});
+void add_row(std::string w, std::string what, Span s, double bytes, double msgs, std::string note = {}) {
+  rows.push_back({std::move(w), std::move(what), s.cpu, s.wall, bytes, msgs, std::move(note)});
 }
 
 // Keeps the compiler from dropping the work whose result nobody else uses.
@@ -152,7 +169,7 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     std::vector<uint8_t> dst(1 << 20);
     size_t at = 0;
     uint64_t sink = 0;
-    auto t = Clock::now();
+    Stamp t;
     for (size_t i = 0; i < n; ++i) {
       auto p = pool.at(i % pool.count());
       if (at + p.size() > dst.size()) {
@@ -162,7 +179,7 @@ void throughput(const std::string& name, const std::string& path, const Payloads
       std::memcpy(dst.data() + at, p.data(), p.size());
       at += p.size();
     }
-    double s = seconds_since(t);
+    Span s = since(t);
     g_sink = g_sink + sink + dst[7];
     add_row(name, "baseline: memcpy payloads", s, payload_bytes, double(n));
   }
@@ -170,13 +187,13 @@ void throughput(const std::string& name, const std::string& path, const Payloads
   // d2e write (default options: 1 MiB chunks, zstd level 1, CRCs, indexes)
   uint64_t file_size = 0;
   {
-    auto t = Clock::now();
+    Stamp t;
     mcap::Writer w(path, mcap::WriterOptions{});
     uint16_t s = w.add_schema("bench/Event", "jsonschema", {'{', '}'});
     uint16_t ch = w.add_channel("events", "json", s);
     for (size_t i = 0; i < n; ++i) w.write(ch, 1'700'000'000'000'000'000ull + i * step, pool.at(i % pool.count()), uint32_t(i));
     w.close();
-    double sec = seconds_since(t);
+    Span sec = since(t);
     file_size = std::filesystem::file_size(path);
     char note[96];
     std::snprintf(note, sizeof note, "file %.1f MB", double(file_size) / 1e6);
@@ -186,13 +203,13 @@ void throughput(const std::string& name, const std::string& path, const Payloads
   {
     ZSTD_CCtx* cctx = ZSTD_createCCtx();
     std::vector<uint8_t> out;
-    auto t = Clock::now();
+    Stamp t;
     for (auto& u : cs.uncompressed) {
       out.resize(ZSTD_compressBound(u.size()));
       size_t r = ZSTD_compressCCtx(cctx, out.data(), out.size(), u.data(), u.size(), 1);
       if (ZSTD_isError(r)) std::abort();
     }
-    double s = seconds_since(t);
+    Span s = since(t);
     ZSTD_freeCCtx(cctx);
     char note[96];
     std::snprintf(note, sizeof note, "%zu chunks, %.1f MB records", cs.uncompressed.size(), cs.uncompressed_bytes / 1e6);
@@ -201,19 +218,19 @@ void throughput(const std::string& name, const std::string& path, const Payloads
   {
     ZSTD_DCtx* dctx = ZSTD_createDCtx();
     std::vector<uint8_t> out;
-    auto t = Clock::now();
+    Stamp t;
     for (size_t i = 0; i < cs.compressed.size(); ++i) {
       out.resize(cs.uncompressed[i].size());
       size_t r = ZSTD_decompressDCtx(dctx, out.data(), out.size(), cs.compressed[i].data(), cs.compressed[i].size());
       if (ZSTD_isError(r)) std::abort();
     }
-    double s = seconds_since(t);
+    Span s = since(t);
     ZSTD_freeDCtx(dctx);
     add_row(name, "baseline: ZSTD_decompress chunks", s, payload_bytes, double(n));
   }
   // d2e indexed read, log-time order, touching every payload
   {
-    auto t = Clock::now();
+    Stamp t;
     mcap::Reader r(path);
     auto cursor = r.messages();
     mcap::MessageView v;
@@ -223,14 +240,14 @@ void throughput(const std::string& name, const std::string& path, const Payloads
       ++count;
       sum += v.message.data.size() + v.message.data[0];
     }
-    double s = seconds_since(t);
+    Span s = since(t);
     if (count != n) std::fprintf(stderr, "indexed read got %zu messages, expected %zu\n", count, n);
     add_row(name, "d2e Reader (indexed, log-time)", s, payload_bytes, double(count),
             mb_read(r.source().bytes_read()));
     g_sink = g_sink + sum;
   }
   for (bool crc : {true, false}) {
-    auto t = Clock::now();
+    Stamp t;
     mcap::FileSource src(path);
     mcap::StreamOptions so;
     so.verify_crcs = crc;
@@ -244,7 +261,7 @@ void throughput(const std::string& name, const std::string& path, const Payloads
       ++count;
       sum += m.data.size() + m.data[0];
     }
-    double s = seconds_since(t);
+    Span s = since(t);
     if (count != n) std::fprintf(stderr, "streamed read got %zu messages, expected %zu\n", count, n);
     add_row(name, crc ? "d2e StreamReader (CRC checks on)" : "d2e StreamReader (CRC checks off)", s, payload_bytes,
             double(count));
@@ -260,7 +277,7 @@ void latency(const std::string& path, double scale) {
   Payloads pool = json_events(100'000, t0, step);
   double payload_bytes = 0;
   {
-    auto t = Clock::now();
+    Stamp t;
     mcap::Writer w(path, mcap::WriterOptions{});
     uint16_t s = w.add_schema("bench/Event", "jsonschema", {'{', '}'});
     uint16_t ch = w.add_channel("events", "json", s);
@@ -273,15 +290,15 @@ void latency(const std::string& path, double scale) {
     char note[96];
     std::snprintf(note, sizeof note, "%llu s at 1 kHz, file %.1f MB", static_cast<unsigned long long>(seconds),
                   double(std::filesystem::file_size(path)) / 1e6);
-    add_row("c", "d2e Writer (whole file)", seconds_since(t), payload_bytes, double(n), note);
+    add_row("c", "d2e Writer (whole file)", since(t), payload_bytes, double(n), note);
   }
   const uint64_t start = t0 + (seconds / 2) * 1'000'000'000ull, end = start + 1'000'000'000ull;
   // d2e: open + first message + whole range, through a fresh Reader (page cache warm).
   for (int rep = 0; rep < 3; ++rep) {
-    auto t = Clock::now();
+    Stamp t;
     auto src = std::make_unique<mcap::FileSource>(path);
     mcap::Reader r(std::move(src));
-    double open_s = seconds_since(t);
+    double open_s = since(t).cpu;
     mcap::ReadOptions opt;
     opt.start_time = start;
     opt.end_time = end;
@@ -290,16 +307,16 @@ void latency(const std::string& path, double scale) {
     size_t count = 0;
     double first_s = 0;
     while (cursor.next(v)) {
-      if (count++ == 0) first_s = seconds_since(t);
+      if (count++ == 0) first_s = since(t).cpu;
     }
-    double all_s = seconds_since(t);
+    Span all_s = since(t);
     if (rep < 2) continue;  // the last of three runs is reported
     char note[160];
     std::snprintf(note, sizeof note, "%zu msgs; open %.2f ms, first msg %.2f ms; %.2f MB read of %.1f MB", count,
                   open_s * 1e3, first_s * 1e3, r.source().bytes_read() / 1e6, r.source().size() / 1e6);
     add_row("c", "d2e Reader: 1 s from the middle", all_s, 0, double(count), note);
     // baseline: pread + ZSTD_decompress of just the chunks that overlap the second
-    auto tb = Clock::now();
+    Stamp tb;
     mcap::FileSource raw(path);
     ZSTD_DCtx* dctx = ZSTD_createDCtx();
     size_t chunks = 0;
@@ -314,12 +331,12 @@ void latency(const std::string& path, double scale) {
     }
     ZSTD_freeDCtx(dctx);
     std::snprintf(note, sizeof note, "%zu chunks, %.2f MB read", chunks, raw.bytes_read() / 1e6);
-    add_row("c", "baseline: pread+ZSTD_decompress those chunks", seconds_since(tb), 0, 0, note);
+    add_row("c", "baseline: pread+ZSTD_decompress those chunks", since(tb), 0, 0, note);
   }
 }
 
 void print_table() {
-  std::printf("\n%-3s %-45s %10s %10s %11s  %s\n", "", "operation", "time ms", "MB/s", "msg/s", "notes");
+  std::printf("\n%-3s %-45s %9s %9s %8s %8s  %s\n", "", "operation", "cpu ms", "wall ms", "MB/s", "msg/s", "notes");
   std::string last;
   double base_write = 0, base_read = 0;
   for (auto& r : rows) {
@@ -344,10 +361,12 @@ void print_table() {
     if (r.bytes > 0) std::snprintf(mbs, sizeof mbs, "%.0f", r.bytes / 1e6 / r.seconds);
     double rate = r.messages / r.seconds;
     if (r.messages > 0) std::snprintf(mps, sizeof mps, rate >= 1e6 ? "%.2fM" : "%.0f", rate >= 1e6 ? rate / 1e6 : rate);
-    std::printf("%-3s %-45s %10.1f %10s %11s  %s%s\n", r.workload.c_str(), r.what.c_str(), r.seconds * 1e3, mbs, mps,
+    std::printf("%-3s %-45s %9.1f %9.1f %8s %8s  %s%s\n", r.workload.c_str(), r.what.c_str(), r.seconds * 1e3,
+                r.wall * 1e3, mbs, mps,
                 ratio, note.c_str());
   }
   std::printf("\n(a) targets (fastest public C++ MCAP library on this machine): write 3.5 Mmsg/s, read 8 Mmsg/s.\n");
+  std::printf("Rates and ratios use CPU time (one core); so do the open and first-message latencies in (c).\n");
   std::printf("MB/s counts message payload bytes; reads come from the page cache. Ratios: writers against the\n"
               "ZSTD_compress row, readers against the ZSTD_decompress (or pread+decompress) row of their workload.\n");
 }
