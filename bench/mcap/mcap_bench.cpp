@@ -20,10 +20,15 @@
 #include "mcap/stream_reader.hpp"
 #include "mcap/writer.hpp"
 
+#include <zlib.h>
 #include <zstd.h>
+#ifdef D2E_HAVE_LIBDEFLATE
+#include <libdeflate.h>
+#endif
 
 #include <chrono>
 #include <ctime>
+#include <sys/resource.h>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -42,13 +47,20 @@ double cpu_now() {
 double wall_now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
+long minor_faults() {
+  rusage ru{};
+  getrusage(RUSAGE_THREAD, &ru);
+  return ru.ru_minflt;
+}
 struct Stamp {
   double cpu = cpu_now(), wall = wall_now();
+  long faults = minor_faults();
 };
 struct Span {
   double cpu, wall;
+  long faults = 0;  // minor page faults (fresh memory touched)
 };
-Span since(const Stamp& t) { return {cpu_now() - t.cpu, wall_now() - t.wall}; }
+Span since(const Stamp& t) { return {cpu_now() - t.cpu, wall_now() - t.wall, minor_faults() - t.faults}; }
 
 struct Rng {
   uint64_t s = 0x2545F4914F6CDD1Dull;
@@ -113,6 +125,7 @@ struct Row {
   std::string workload, what;
   double seconds;  // CPU time
   double wall;
+  long faults;
   double bytes;     // payload bytes processed
   double messages;  // 0: not a message operation
   std::string note;
@@ -120,7 +133,8 @@ struct Row {
 std::vector<Row> rows;
 
 void add_row(std::string w, std::string what, Span s, double bytes, double msgs, std::string note = {}) {
-  rows.push_back({std::move(w), std::move(what), s.cpu, s.wall, bytes, msgs, std::move(note)});
+  if (s.faults > 1000) note += (note.empty() ? "" : "; ") + std::to_string(s.faults / 1000) + "k page faults";
+  rows.push_back({std::move(w), std::move(what), s.cpu, s.wall, s.faults, bytes, msgs, std::move(note)});
 }
 
 // Keeps the compiler from dropping the work whose result nobody else uses.
@@ -160,7 +174,8 @@ ChunkSet load_chunks(const std::string& path) {
 }
 
 // Writes, reads back and measures one throughput workload.
-void throughput(const std::string& name, const std::string& path, const Payloads& pool, size_t n, uint64_t step) {
+void throughput(const std::string& name, const std::string& path, const Payloads& pool, size_t n, uint64_t step,
+                bool ablations) {
   double payload_bytes = 0;
   for (size_t i = 0; i < n; ++i) payload_bytes += double(pool.at(i % pool.count()).size());
 
@@ -184,20 +199,41 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     add_row(name, "baseline: memcpy payloads", s, payload_bytes, double(n));
   }
 
-  // d2e write (default options: 1 MiB chunks, zstd level 1, CRCs, indexes)
-  uint64_t file_size = 0;
-  {
+  // d2e write (default options: 1 MiB chunks, zstd level 1, CRCs, indexes), then
+  // the same without CRCs, to show what they cost.
+  auto write_once = [&](const mcap::WriterOptions& opt) {
     Stamp t;
-    mcap::Writer w(path, mcap::WriterOptions{});
+    mcap::Writer w(path, opt);
     uint16_t s = w.add_schema("bench/Event", "jsonschema", {'{', '}'});
     uint16_t ch = w.add_channel("events", "json", s);
     for (size_t i = 0; i < n; ++i) w.write(ch, 1'700'000'000'000'000'000ull + i * step, pool.at(i % pool.count()), uint32_t(i));
     w.close();
-    Span sec = since(t);
-    file_size = std::filesystem::file_size(path);
-    char note[96];
-    std::snprintf(note, sizeof note, "file %.1f MB", double(file_size) / 1e6);
-    add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", sec, payload_bytes, double(n), note);
+    return since(t);
+  };
+  auto note = [&] {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "file %.1f MB", double(std::filesystem::file_size(path)) / 1e6);
+    return std::string(buf);
+  };
+  if (ablations) {
+    // Alternating runs, best of two each, so that neither pays the first-run costs alone.
+    mcap::WriterOptions no_crc;
+    no_crc.chunk_crc = no_crc.data_section_crc = no_crc.summary_crc = no_crc.attachment_crc = false;
+    mcap::WriterOptions no_index = no_crc;
+    no_index.message_indexes = false;
+    Span best_crc{1e9, 1e9, 0}, best_idx{1e9, 1e9, 0}, best{1e9, 1e9, 0};
+    auto keep = [](Span& b, Span s) { if (s.cpu < b.cpu) b = s; };
+    for (int rep = 0; rep < 2; ++rep) {
+      keep(best_idx, write_once(no_index));
+      keep(best_crc, write_once(no_crc));
+      keep(best, write_once(mcap::WriterOptions{}));
+    }
+    add_row(name, "d2e Writer, CRCs+message indexes off (abl.)", best_idx, payload_bytes, double(n));
+    add_row(name, "d2e Writer, CRCs off (ablation)", best_crc, payload_bytes, double(n));
+    add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", best, payload_bytes, double(n), "best of 2; " + note());
+  } else {
+    add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", write_once(mcap::WriterOptions{}), payload_bytes, double(n),
+            note());
   }
   ChunkSet cs = load_chunks(path);
   {
@@ -215,6 +251,28 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     std::snprintf(note, sizeof note, "%zu chunks, %.1f MB records", cs.uncompressed.size(), cs.uncompressed_bytes / 1e6);
     add_row(name, "baseline: ZSTD_compress chunks (lvl 1)", s, payload_bytes, double(n), note);
   }
+  // The two CRCs the writer computes by default: chunk CRC over the uncompressed
+  // records, data-section CRC over the written (compressed) bytes.
+  {
+    Stamp t;
+    uLong a = 0;
+    for (auto& u : cs.uncompressed) a = crc32(a, u.data(), uInt(u.size()));
+    for (auto& c : cs.compressed) a = crc32(a, c.data(), uInt(c.size()));
+    g_sink = g_sink + a;
+    char note[96];
+    std::snprintf(note, sizeof note, "%.1f MB hashed", (cs.uncompressed_bytes + cs.compressed_bytes) / 1e6);
+    add_row(name, "baseline: zlib crc32 of records+compressed", since(t), payload_bytes, double(n), note);
+  }
+#ifdef D2E_HAVE_LIBDEFLATE
+  {
+    Stamp t;
+    uint32_t a = 0;
+    for (auto& u : cs.uncompressed) a = libdeflate_crc32(a, u.data(), u.size());
+    for (auto& c : cs.compressed) a = libdeflate_crc32(a, c.data(), c.size());
+    g_sink = g_sink + a;
+    add_row(name, "baseline: libdeflate crc32 of the same", since(t), payload_bytes, double(n), "(PCLMUL)");
+  }
+#endif
   {
     ZSTD_DCtx* dctx = ZSTD_createDCtx();
     std::vector<uint8_t> out;
@@ -392,14 +450,14 @@ int main(int argc, char** argv) {
       size_t n = std::max<size_t>(1000, size_t(1'000'000 * scale));
       Payloads p = json_events(n, 1'700'000'000'000'000'000ull, 1'000'000);
       std::fprintf(stderr, "(a) %zu JSON messages, mean %.1f bytes\n", n, double(p.bytes.size()) / double(n));
-      throughput("a", pa, p, n, 1'000'000);
+      throughput("a", pa, p, n, 1'000'000, true);
       std::filesystem::remove(pa);
     }
     if (only.empty() || only == "b") {
       size_t n = std::max<size_t>(100, size_t(10'000 * scale));
       Payloads p = noisy_frames(64, 100'000);
       std::fprintf(stderr, "(b) %zu binary messages of 100 KB\n", n);
-      throughput("b", pb, p, n, 33'000'000);
+      throughput("b", pb, p, n, 33'000'000, false);
       std::filesystem::remove(pb);
     }
     if (only.empty() || only == "c") {

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -73,4 +74,32 @@ TEST(McapFuzzRegressions, EveryTruncationAndCorruptionOfAValidFileIsHandled) {
       }
     }
   }
+}
+
+// Found by replaying the fuzz corpus in recover mode: a summary ChunkIndex that
+// points past the end of the file makes Reader(recover = true) throw "ChunkIndex
+// points past the end of the file" from its constructor, although in recover mode
+// a damaged summary should make it fall back to the linear scan (as it does when
+// the summary fails to parse). Disabled until src/mcap/reader.cpp checks the
+// chunk indexes inside the recoverable part of open(); it then passes.
+TEST(McapFuzzRegressions, DISABLED_RecoverModeReaderScansPastABadChunkIndex) {
+  mcap::ByteBuffer file = small_file(mcap::Compression::Zstd);
+  // Point the first ChunkIndex of the summary past the end of the file.
+  mcap::MemorySource src(mcap::ByteView(file), "small");
+  mcap::StreamReader sr(src);
+  mcap::RecordRef r;
+  uint64_t patched = 0;
+  while (sr.next(r))
+    if (r.op() == mcap::Opcode::ChunkIndex && !patched) patched = r.offset + 9 + 16;  // chunk_start_offset
+  ASSERT_NE(patched, 0u);
+  uint64_t bad = file.size() + 1000;
+  std::memcpy(file.data() + patched, &bad, 8);
+
+  mcap::ReaderOptions ro;
+  ro.recover = true;
+  std::unique_ptr<mcap::Reader> reader;
+  ASSERT_NO_THROW(reader = std::make_unique<mcap::Reader>(std::make_unique<mcap::MemorySource>(file, "patched"), ro));
+  size_t n = 0;
+  reader->for_each_message({}, [&](const mcap::MessageView&) { return ++n, true; });
+  EXPECT_EQ(n, 12u);
 }
