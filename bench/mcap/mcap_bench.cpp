@@ -232,8 +232,8 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     add_row(name, "d2e Writer, CRCs off (ablation)", best_crc, payload_bytes, double(n));
     add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", best, payload_bytes, double(n), "best of 2; " + note());
   } else {
-    add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", write_once(mcap::WriterOptions{}), payload_bytes, double(n),
-            note());
+    Span s = write_once(mcap::WriterOptions{});  // before note(): it reads the file's size
+    add_row(name, "d2e Writer (zstd-1, 1 MiB chunks)", s, payload_bytes, double(n), note());
   }
   ChunkSet cs = load_chunks(path);
   {
