@@ -19,7 +19,8 @@ namespace mcap_fuzz {
 // Hostile chunk sizes are rejected instead of allocated.
 inline constexpr uint64_t kMaxChunk = uint64_t{64} << 20;
 
-inline void stream(mcap::ByteView bytes, bool recover, bool expand) {
+// Returns false when the reader threw mcap::Error (which recover mode should never do).
+inline bool stream(mcap::ByteView bytes, bool recover, bool expand) {
   mcap::MemorySource src(bytes, "fuzz");
   mcap::StreamOptions so;
   so.recover = recover;
@@ -54,7 +55,9 @@ inline void stream(mcap::ByteView bytes, bool recover, bool expand) {
       }
     }
   } catch (const mcap::Error&) {
+    return false;
   }
+  return true;
 }
 
 inline void indexed(mcap::ByteView bytes, bool recover) {

@@ -64,6 +64,8 @@ TEST(McapFuzzRegressions, EveryTruncationAndCorruptionOfAValidFileIsHandled) {
     for (size_t n = 0; n < file.size(); ++n) {
       SCOPED_TRACE("truncated to " + std::to_string(n));
       ASSERT_NO_THROW(mcap_fuzz::run(file.data(), n));
+      // Recover mode stops at the damage instead of throwing.
+      ASSERT_TRUE(mcap_fuzz::stream(mcap::ByteView(file.data(), n), true, true));
     }
     for (size_t at = 0; at < file.size(); at += 3) {
       for (uint8_t v : {uint8_t{0x00}, uint8_t{0xff}, uint8_t{0x7f}}) {
@@ -71,6 +73,7 @@ TEST(McapFuzzRegressions, EveryTruncationAndCorruptionOfAValidFileIsHandled) {
         bad[at] = v;
         SCOPED_TRACE("byte " + std::to_string(at) + " set to " + std::to_string(v));
         ASSERT_NO_THROW(mcap_fuzz::run(bad.data(), bad.size()));
+        ASSERT_TRUE(mcap_fuzz::stream(bad, true, true));
       }
     }
   }
