@@ -1,0 +1,114 @@
+#include "media/av_common.hpp"
+
+#include "media/errors.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+namespace d2e::media::detail {
+
+std::string av_error(int err) {
+  char buf[AV_ERROR_MAX_STRING_SIZE] = {};
+  av_strerror(err, buf, sizeof buf);
+  return buf;
+}
+
+FramePtr make_frame() {
+  FramePtr f(av_frame_alloc());
+  if (!f) throw std::bad_alloc();
+  return f;
+}
+
+PacketPtr make_packet() {
+  PacketPtr p(av_packet_alloc());
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+
+int64_t rescale_to_ns(int64_t ts, AVRational tb) { return av_rescale_q(ts, tb, AVRational{1, 1000000000}); }
+
+Input::Input(const std::string& path, int io_buffer) : path_(path) {
+  fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd_ < 0) throw MediaError(path, std::string("cannot open file: ") + std::strerror(errno));
+  struct stat stbuf{};
+  if (fstat(fd_, &stbuf) != 0 || !S_ISREG(stbuf.st_mode)) {
+    ::close(fd_);
+    throw MediaError(path, "not a regular file");
+  }
+  size_ = stbuf.st_size;
+  auto* buf = static_cast<uint8_t*>(av_malloc(io_buffer));
+  io_ = avio_alloc_context(buf, io_buffer, 0, this, &Input::read_cb, nullptr, &Input::seek_cb);
+  if (!io_) {
+    av_free(buf);
+    ::close(fd_);
+    throw std::bad_alloc();
+  }
+  fmt_ = avformat_alloc_context();
+  fmt_->pb = io_;
+  fmt_->flags |= AVFMT_FLAG_CUSTOM_IO;
+  int err = avformat_open_input(&fmt_, path.c_str(), nullptr, nullptr);
+  if (err < 0) {
+    fmt_ = nullptr;  // freed by avformat_open_input on failure
+    av_freep(&io_->buffer);
+    avio_context_free(&io_);
+    ::close(fd_);
+    throw MediaError(path, "not a readable media file: " + av_error(err));
+  }
+}
+
+Input::~Input() {
+  avformat_close_input(&fmt_);
+  if (io_) {
+    av_freep(&io_->buffer);
+    avio_context_free(&io_);
+  }
+  if (fd_ >= 0) ::close(fd_);
+}
+
+int Input::read_cb(void* opaque, uint8_t* buf, int size) {
+  auto* self = static_cast<Input*>(opaque);
+  ssize_t n;
+  do {
+    n = ::pread(self->fd_, buf, size, self->pos_);
+  } while (n < 0 && errno == EINTR);
+  if (n < 0) return AVERROR(errno);
+  if (n == 0) return AVERROR_EOF;
+  self->pos_ += n;
+  self->bytes_read_ += static_cast<uint64_t>(n);
+  return static_cast<int>(n);
+}
+
+int64_t Input::seek_cb(void* opaque, int64_t offset, int whence) {
+  auto* self = static_cast<Input*>(opaque);
+  switch (whence & ~AVSEEK_FORCE) {
+    case AVSEEK_SIZE: return self->size_;
+    case SEEK_SET: self->pos_ = offset; break;
+    case SEEK_CUR: self->pos_ += offset; break;
+    case SEEK_END: self->pos_ = self->size_ + offset; break;
+    default: return AVERROR(EINVAL);
+  }
+  return self->pos_;
+}
+
+CodecPtr open_decoder(const std::string& path, AVStream* st, int threads) {
+  const AVCodec* codec = avcodec_find_decoder(st->codecpar->codec_id);
+  if (!codec)
+    throw MediaError(path, std::string("unsupported codec '") + avcodec_get_name(st->codecpar->codec_id) +
+                               "': no decoder in this FFmpeg build");
+  CodecPtr ctx(avcodec_alloc_context3(codec));
+  if (!ctx) throw std::bad_alloc();
+  int err = avcodec_parameters_to_context(ctx.get(), st->codecpar);
+  if (err < 0) throw MediaError(path, "bad codec parameters: " + av_error(err));
+  ctx->pkt_timebase = st->time_base;
+  ctx->thread_count = threads;
+  if (threads != 1) ctx->thread_type = FF_THREAD_FRAME | FF_THREAD_SLICE;
+  err = avcodec_open2(ctx.get(), codec, nullptr);
+  if (err < 0) throw MediaError(path, std::string("cannot open ") + codec->name + " decoder: " + av_error(err));
+  return ctx;
+}
+
+}  // namespace d2e::media::detail

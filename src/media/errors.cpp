@@ -1,0 +1,29 @@
+#include "media/errors.hpp"
+
+#include <cinttypes>
+#include <cstdio>
+
+namespace d2e::media {
+
+std::string format_ns(int64_t ns) {
+  char buf[48];
+  const char* sign = ns < 0 ? "-" : "";
+  uint64_t a = ns < 0 ? static_cast<uint64_t>(-(ns + 1)) + 1 : static_cast<uint64_t>(ns);
+  std::snprintf(buf, sizeof buf, "%s%" PRIu64 ".%09" PRIu64 " s", sign, static_cast<uint64_t>(a / 1000000000u),
+                static_cast<uint64_t>(a % 1000000000u));
+  return buf;
+}
+
+static std::string compose(const std::string& path, const std::string& what, const std::optional<int64_t>& pts) {
+  std::string s;
+  s.reserve(path.size() + what.size() + 64);
+  s.append("'").append(path).append("'");
+  if (pts) s.append(" at pts_ns ").append(std::to_string(*pts)).append(" (").append(format_ns(*pts)).append(")");
+  s.append(": ").append(what);
+  return s;
+}
+
+MediaError::MediaError(std::string path, std::string what, std::optional<int64_t> pts_ns)
+    : std::runtime_error(compose(path, what, pts_ns)), path_(std::move(path)), reason_(std::move(what)), pts_ns_(pts_ns) {}
+
+}  // namespace d2e::media

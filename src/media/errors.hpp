@@ -1,0 +1,27 @@
+// Errors raised by d2e_media. Every message names the file and, where a frame
+// was asked for, the requested time, plus what went wrong.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+namespace d2e::media {
+
+class MediaError : public std::runtime_error {
+ public:
+  MediaError(std::string path, std::string what, std::optional<int64_t> pts_ns = std::nullopt);
+  const std::string& path() const { return path_; }
+  const std::optional<int64_t>& pts_ns() const { return pts_ns_; }
+  const std::string& reason() const { return reason_; }
+
+ private:
+  std::string path_, reason_;
+  std::optional<int64_t> pts_ns_;
+};
+
+// "1.234567890 s" for a nanosecond timestamp.
+std::string format_ns(int64_t ns);
+
+}  // namespace d2e::media

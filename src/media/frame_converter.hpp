@@ -1,0 +1,20 @@
+// Internal: converts decoded AVFrames to packed RGB24/BGRA Images with libswscale.
+#pragma once
+
+#include "media/av_common.hpp"
+#include "media/image.hpp"
+
+namespace d2e::media::detail {
+
+class FrameConverter {
+ public:
+  // Throws std::runtime_error if the frame cannot be converted.
+  Image convert(const AVFrame* frame, const FrameFormat& format, int64_t pts_ns);
+
+ private:
+  std::unique_ptr<SwsContext, SwsFree> sws_;
+  int src_w_ = 0, src_h_ = 0, src_fmt_ = -1, dst_w_ = 0, dst_h_ = 0, dst_fmt_ = -1;
+  int colorspace_ = -1, range_ = -1;
+};
+
+}  // namespace d2e::media::detail

@@ -1,0 +1,337 @@
+#include "media/video_reader.hpp"
+
+#include "media/av_common.hpp"
+#include "media/frame_converter.hpp"
+
+extern "C" {
+#include <libavutil/mathematics.h>
+}
+
+#include <algorithm>
+#include <climits>
+#include <numeric>
+
+namespace d2e::media {
+
+using namespace detail;
+
+namespace {
+
+struct Query {
+  int64_t ticks;   // request time in stream time-base ticks (rounded to nearest)
+  int64_t pts_ns;  // as asked
+  size_t index;    // position in the request list
+};
+
+}  // namespace
+
+struct VideoReader::Impl {
+  ReaderOptions opts;
+  std::unique_ptr<Input> input;
+  AVStream* st = nullptr;
+  int si = -1;
+  CodecPtr dec;
+  VideoInfo info;
+  int64_t begin_ticks = 0, end_ticks = INT64_MAX;
+  FrameConverter conv;
+  FramePtr frame = make_frame();
+  PacketPtr pkt = make_packet();
+  bool draining = false, eof = false;
+  std::string read_error;  // set when the demuxer failed with something other than EOF
+  uint64_t frames_decoded = 0, seeks = 0;
+
+  int64_t ns_to_ticks(int64_t ns) const {
+    return av_rescale_q_rnd(ns, AVRational{1, 1000000000}, st->time_base,
+                            static_cast<AVRounding>(AV_ROUND_NEAR_INF | AV_ROUND_PASS_MINMAX));
+  }
+  int64_t ticks_to_ns(int64_t t) const {
+    if (t == INT64_MAX) return INT64_MAX;
+    return av_rescale_q(t, st->time_base, AVRational{1, 1000000000});
+  }
+
+  void open(const std::string& path) {
+    input = std::make_unique<Input>(path, opts.io_buffer);
+    AVFormatContext* fmt = input->fmt();
+    si = av_find_best_stream(fmt, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
+    bool need_info = si < 0;
+    if (!need_info) {
+      AVCodecParameters* par = fmt->streams[si]->codecpar;
+      need_info = par->codec_id == AV_CODEC_ID_NONE || par->width <= 0 || par->height <= 0;
+    }
+    if (need_info) {
+      int err = avformat_find_stream_info(fmt, nullptr);
+      if (err < 0) throw MediaError(path, "cannot read stream information: " + av_error(err));
+      si = av_find_best_stream(fmt, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
+    }
+    if (si < 0) throw MediaError(path, "no video stream in file");
+    st = fmt->streams[si];
+    for (unsigned i = 0; i < fmt->nb_streams; ++i)
+      if (static_cast<int>(i) != si) fmt->streams[i]->discard = AVDISCARD_ALL;
+    dec = open_decoder(path, st, opts.threads);
+
+    info.path = path;
+    info.container = fmt->iformat ? fmt->iformat->name : "";
+    info.codec = avcodec_get_name(st->codecpar->codec_id);
+    info.width = st->codecpar->width;
+    info.height = st->codecpar->height;
+    info.time_base_num = st->time_base.num;
+    info.time_base_den = st->time_base.den;
+    AVRational r = st->avg_frame_rate.num > 0 ? st->avg_frame_rate : st->r_frame_rate;
+    info.nominal_fps = r.num > 0 && r.den > 0 ? av_q2d(r) : 0.0;
+    info.file_size = input->file_size();
+
+    // begin = pts of the first decoded frame (as MediaRef does).
+    seek_ticks(INT64_MIN);
+    if (!next_frame())
+      throw MediaError(path, read_error.empty() ? "no decodable video frame in file"
+                                                : "no decodable video frame in file (" + read_error + ")");
+    begin_ticks = frame_pts();
+    int64_t start = st->start_time != AV_NOPTS_VALUE ? st->start_time : begin_ticks;
+    int64_t dur = AV_NOPTS_VALUE;
+    if (st->duration != AV_NOPTS_VALUE && st->duration > 0) dur = st->duration;
+    else if (fmt->duration != AV_NOPTS_VALUE && fmt->duration > 0)
+      dur = av_rescale_q(fmt->duration, AVRational{1, AV_TIME_BASE}, st->time_base);
+    end_ticks = dur == AV_NOPTS_VALUE ? INT64_MAX : start + dur;
+    info.begin_ns = ticks_to_ns(begin_ticks);
+    if (dur == AV_NOPTS_VALUE) info.end_ns = INT64_MAX;
+    else if (st->duration != AV_NOPTS_VALUE && st->duration > 0) info.end_ns = ticks_to_ns(end_ticks);
+    else info.end_ns = ticks_to_ns(start) + fmt->duration * 1000;  // container duration is in microseconds
+    // The decoder's size (e.g. 1026x1018 for a 1025x1017 capture padded by the encoder) is what
+    // every decoded frame has, so report that rather than the container's display size.
+    info.width = frame->width;
+    info.height = frame->height;
+    av_frame_unref(frame.get());
+    seek_ticks(INT64_MIN);
+  }
+
+  static int64_t pts_of(const AVFrame* f) {
+    return f->best_effort_timestamp != AV_NOPTS_VALUE ? f->best_effort_timestamp : f->pts;
+  }
+  int64_t frame_pts() const { return pts_of(frame.get()); }
+
+  // Seek to the keyframe at or before target (INT64_MIN: the start of the file).
+  void seek_ticks(int64_t target) {
+    int err;
+    if (target == INT64_MIN || target <= begin_ticks) {
+      err = avformat_seek_file(input->fmt(), si, INT64_MIN, INT64_MIN, INT64_MIN, 0);
+      if (err < 0) err = av_seek_frame(input->fmt(), si, INT64_MIN, AVSEEK_FLAG_BACKWARD);
+      if (err < 0) err = avio_seek(input->fmt()->pb, 0, SEEK_SET) < 0 ? -1 : 0;
+    } else {
+      err = av_seek_frame(input->fmt(), si, target, AVSEEK_FLAG_BACKWARD);
+      if (err < 0) err = avformat_seek_file(input->fmt(), si, INT64_MIN, target, target, 0);
+    }
+    ++seeks;
+    avcodec_flush_buffers(dec.get());
+    draining = false;
+    eof = false;
+    read_error.clear();
+    if (err < 0) read_error = "seek failed: " + av_error(err);
+  }
+
+  // Decodes the next video frame into `frame`; false at end of stream (or on a read error,
+  // then read_error says what happened).
+  bool next_frame() {
+    for (;;) {
+      int err = avcodec_receive_frame(dec.get(), frame.get());
+      if (err == 0) {
+        if (frame_pts() == AV_NOPTS_VALUE) { av_frame_unref(frame.get()); continue; }
+        ++frames_decoded;
+        return true;
+      }
+      if (err == AVERROR_EOF) { eof = true; return false; }
+      if (err != AVERROR(EAGAIN)) continue;  // a broken frame: skip it
+      if (draining) { eof = true; return false; }
+      err = av_read_frame(input->fmt(), pkt.get());
+      if (err < 0) {
+        if (err != AVERROR_EOF && !(input->fmt()->pb && avio_feof(input->fmt()->pb)))
+          read_error = "read error at byte offset " + std::to_string(avio_tell(input->fmt()->pb)) + ": " +
+                       av_error(err);
+        draining = true;
+        avcodec_send_packet(dec.get(), nullptr);
+        continue;
+      }
+      if (pkt->stream_index == si) avcodec_send_packet(dec.get(), pkt.get());  // bad data: skipped
+      av_packet_unref(pkt.get());
+    }
+  }
+
+  // Keyframe at or before ticks according to the demuxer's index, or INT64_MIN if unknown.
+  int64_t index_keyframe_before(int64_t ticks) const {
+    int i = av_index_search_timestamp(st, ticks, AVSEEK_FLAG_BACKWARD);
+    if (i < 0) return INT64_MIN;
+    const AVIndexEntry* e = avformat_index_get_entry(st, i);
+    return e ? e->timestamp : INT64_MIN;
+  }
+
+  void decode_group(std::span<const Query> group, const FrameFormat& fmt, const PlaybackOptions& pb,
+                    std::vector<FrameResult>& out) {
+    size_t k = 0;
+    int64_t target = group[0].ticks;
+    int64_t backoff = std::max<int64_t>(1, av_rescale_q(1, AVRational{1, 1}, st->time_base));
+    int64_t step = backoff;
+    bool from_start = target <= begin_ticks;
+    seek_ticks(from_start ? INT64_MIN : target);
+    FramePtr prev = make_frame();
+    bool have_prev = false;
+    std::optional<Image> prev_img;
+    auto assign = [&](const Query& q) {
+      if (!prev_img) {
+        try {
+          prev_img = conv.convert(prev.get(), fmt, ticks_to_ns(pts_of(prev.get())));
+        } catch (const std::exception& e) {
+          out[q.index].reason = e.what();
+          out[q.index].error = MediaError(info.path, e.what(), q.pts_ns).what();
+          return;
+        }
+      }
+      out[q.index].image = *prev_img;
+    };
+    auto fail = [&](const Query& q, const std::string& why) {
+      out[q.index].reason = why;
+      out[q.index].error = MediaError(info.path, why, q.pts_ns).what();
+    };
+    while (k < group.size()) {
+      if (!next_frame()) {
+        int64_t last = have_prev ? pts_of(prev.get()) : INT64_MIN;
+        for (; k < group.size(); ++k) {
+          const Query& q = group[k];
+          if (!have_prev) {
+            fail(q, read_error.empty() ? "no frame decoded at or before this time" : read_error);
+          } else if (!read_error.empty()) {
+            fail(q, read_error + " (last frame decoded at " + format_ns(ticks_to_ns(last)) + ")");
+          } else if (end_ticks != INT64_MAX && q.ticks - last > backoff && end_ticks - last > backoff) {
+            // The header promises frames up to end, but the data stops long before: truncated.
+            fail(q, "file ends at " + format_ns(ticks_to_ns(last)) + " but its header says " +
+                        format_ns(ticks_to_ns(end_ticks)) + " (truncated?)");
+          } else {
+            assign(q);
+          }
+        }
+        break;
+      }
+      int64_t p = frame_pts();
+      if (!have_prev && group[k].ticks < p) {
+        // The seek landed after the wanted time (sparse or misplaced keyframes): back off.
+        if (from_start) {
+          for (; k < group.size() && group[k].ticks < p; ++k)
+            fail(group[k], "first decodable frame is at " + format_ns(ticks_to_ns(p)));
+          if (k == group.size()) break;
+        } else {
+          target -= step;
+          step *= 2;
+          from_start = target <= begin_ticks;
+          seek_ticks(from_start ? INT64_MIN : target);
+          continue;
+        }
+      }
+      while (k < group.size() && group[k].ticks < p) assign(group[k++]);
+      av_frame_unref(prev.get());
+      av_frame_move_ref(prev.get(), frame.get());
+      have_prev = true;
+      prev_img.reset();
+      if (pb.adaptive_seek && k < group.size()) {
+        // A keyframe between here and the next wanted time: jump to it.
+        int64_t kf = index_keyframe_before(group[k].ticks);
+        if (kf != INT64_MIN && kf > p && kf <= group[k].ticks) {
+          seek_ticks(kf);
+          have_prev = false;
+          from_start = false;
+          target = kf;
+          step = backoff;
+        }
+      }
+    }
+  }
+
+  std::vector<FrameResult> run(std::span<const int64_t> pts_ns, const FrameFormat& fmt, const PlaybackOptions& pb) {
+    std::vector<FrameResult> out(pts_ns.size());
+    std::vector<Query> qs;
+    qs.reserve(pts_ns.size());
+    for (size_t i = 0; i < pts_ns.size(); ++i) {
+      std::string bad = check(pts_ns[i]);
+      if (!bad.empty()) {
+        out[i].reason = bad;
+        out[i].error = MediaError(info.path, bad, pts_ns[i]).what();
+      } else qs.push_back({ns_to_ticks(pts_ns[i]), pts_ns[i], i});
+    }
+    std::stable_sort(qs.begin(), qs.end(), [](const Query& a, const Query& b) { return a.ticks < b.ticks; });
+    int64_t gap = av_rescale_q(static_cast<int64_t>(pb.gap_threshold_s * 1e6), AVRational{1, 1000000}, st->time_base);
+    size_t start = 0;
+    for (size_t i = 1; i <= qs.size(); ++i) {
+      if (i == qs.size() || qs[i].ticks - qs[i - 1].ticks > gap) {
+        decode_group(std::span<const Query>(qs).subspan(start, i - start), fmt, pb, out);
+        start = i;
+      }
+    }
+    return out;
+  }
+
+  std::string check(int64_t pts_ns) const {
+    int64_t t = ns_to_ticks(pts_ns);
+    if (t < begin_ticks || pts_ns >= info.end_ns) {
+      std::string range = "[" + format_ns(info.begin_ns) + ", " +
+                          (info.end_ns == INT64_MAX ? std::string("end of file") : format_ns(info.end_ns)) + ")";
+      return "time outside the video: valid frame times are " + range;
+    }
+    return {};
+  }
+};
+
+VideoReader::VideoReader(const std::string& path, ReaderOptions options) : impl_(std::make_unique<Impl>()) {
+  impl_->opts = options;
+  impl_->open(path);
+}
+
+VideoReader::~VideoReader() = default;
+
+const VideoInfo& VideoReader::info() const { return impl_->info; }
+
+std::string VideoReader::check_range(int64_t pts_ns) const { return impl_->check(pts_ns); }
+
+Image VideoReader::frame_at(int64_t pts_ns, const FrameFormat& format) {
+  int64_t one[1] = {pts_ns};
+  auto r = impl_->run(one, format, {});
+  if (!r[0].ok()) throw MediaError(impl_->info.path, r[0].reason, pts_ns);
+  return std::move(*r[0].image);
+}
+
+std::vector<FrameResult> VideoReader::try_frames_at(std::span<const int64_t> pts_ns, const FrameFormat& format,
+                                                    const PlaybackOptions& playback) {
+  return impl_->run(pts_ns, format, playback);
+}
+
+std::vector<Image> VideoReader::frames_at(std::span<const int64_t> pts_ns, const FrameFormat& format,
+                                          const PlaybackOptions& playback) {
+  auto r = impl_->run(pts_ns, format, playback);
+  std::vector<Image> out;
+  out.reserve(r.size());
+  for (size_t i = 0; i < r.size(); ++i) {
+    if (!r[i].ok()) throw MediaError(impl_->info.path, r[i].reason, pts_ns[i]);
+    out.push_back(std::move(*r[i].image));
+  }
+  return out;
+}
+
+int64_t VideoReader::decode_all(const FrameFormat& format, const std::function<void(const Image&)>& on_frame) {
+  impl_->seek_ticks(INT64_MIN);
+  int64_t n = 0;
+  while (impl_->next_frame()) {
+    Image img = impl_->conv.convert(impl_->frame.get(), format, impl_->ticks_to_ns(impl_->frame_pts()));
+    av_frame_unref(impl_->frame.get());
+    on_frame(img);
+    ++n;
+  }
+  if (!impl_->read_error.empty()) throw MediaError(impl_->info.path, impl_->read_error);
+  return n;
+}
+
+DecodeStats VideoReader::stats() const {
+  return {impl_->input->bytes_read(), impl_->frames_decoded, impl_->seeks};
+}
+
+Image decode_frame(const std::string& path, int64_t pts_ns, const FrameFormat& format) {
+  VideoReader r(path);
+  return r.frame_at(pts_ns, format);
+}
+
+}  // namespace d2e::media
