@@ -1,6 +1,7 @@
 // owl video probe FILE [--json] [--frames]
 #include "command.hpp"
 
+#include "media/errors.hpp"
 #include "media/probe.hpp"
 
 #include <cstdio>
@@ -17,6 +18,7 @@ static owl::Command probe{"video", "probe", "Show container, codec, frame rate (
     app.add_flag("--json", *json, "print JSON instead of text");
     app.add_flag("--frames", *frames, "with --json: include every frame (pts, type, size)");
     return owl::Run([path, json, frames] {
+      d2e::media::quiet_ffmpeg_logs();
       auto p = d2e::media::probe_video(*path);
       std::string out = *json ? d2e::media::to_json(p, *frames) + "\n" : d2e::media::to_text(p);
       std::fputs(out.c_str(), stdout);

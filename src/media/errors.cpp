@@ -27,3 +27,11 @@ MediaError::MediaError(std::string path, std::string what, std::optional<int64_t
     : std::runtime_error(compose(path, what, pts_ns)), path_(std::move(path)), reason_(std::move(what)), pts_ns_(pts_ns) {}
 
 }  // namespace d2e::media
+
+extern "C" {
+#include <libavutil/log.h>
+}
+
+namespace d2e::media {
+void quiet_ffmpeg_logs() { av_log_set_level(AV_LOG_ERROR); }
+}  // namespace d2e::media

@@ -25,3 +25,8 @@ class MediaError : public std::runtime_error {
 std::string format_ns(int64_t ns);
 
 }  // namespace d2e::media
+
+namespace d2e::media {
+// Only let FFmpeg print errors (not its info/warning chatter) on stderr.
+void quiet_ffmpeg_logs();
+}  // namespace d2e::media
