@@ -1,0 +1,149 @@
+// Batch decoding: results in request order, pixels identical to decoding one by one,
+// each stretch decoded once, LRU reuse of open files.
+#include "media/batch_decoder.hpp"
+#include "media/probe.hpp"
+#include "test_videos.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+
+using namespace d2e::media;
+
+namespace {
+
+std::vector<FrameRequest> mixed_requests(const std::string& pattern, std::mt19937& rng) {
+  const std::string rec = media_test::kShared + "0.4.2.mkv";
+  std::vector<FrameRequest> reqs;
+  // A contiguous window of the pattern (30 s at 20 fps), starting mid-GOP.
+  for (int i = 0; i < 40; ++i) reqs.push_back({pattern, (95 + i) * 50'000'000LL});
+  // Sparse single frames with long gaps (each needs its own seek) and times between frames.
+  std::uniform_int_distribution<int64_t> any(0, 29'999'999'999LL);
+  for (int i = 0; i < 25; ++i) reqs.push_back({pattern, any(rng)});
+  // Duplicates.
+  reqs.push_back({pattern, 100 * 50'000'000LL});
+  reqs.push_back({pattern, 100 * 50'000'000LL});
+  // A second file: the real VFR recording, including rounding cases and the trailing frame.
+  for (int64_t t : {20'000'000LL, 33'333'333LL, 1'000'000'000LL, 2'359'600'000LL, 2'400'000'000LL, 7'780'000'000LL,
+                    5'000'000'000LL, 33'333'333LL})
+    reqs.push_back({rec, t});
+  std::shuffle(reqs.begin(), reqs.end(), rng);
+  return reqs;
+}
+
+void expect_same_as_one_by_one(const std::vector<FrameRequest>& reqs, const std::vector<FrameResult>& got,
+                               const FrameFormat& fmt) {
+  ASSERT_EQ(got.size(), reqs.size());
+  for (size_t i = 0; i < reqs.size(); ++i) {
+    ASSERT_TRUE(got[i].ok()) << got[i].error;
+    VideoReader alone(reqs[i].uri);  // a fresh reader: nothing shared with the batch
+    Image want = alone.frame_at(reqs[i].pts_ns, fmt);
+    EXPECT_EQ(got[i].image->pts_ns, want.pts_ns) << "request " << i;
+    EXPECT_EQ(got[i].image->width, want.width);
+    EXPECT_EQ(got[i].image->height, want.height);
+    EXPECT_TRUE(got[i].image->data == want.data) << "pixels differ for request " << i << " (" << reqs[i].uri << " @ "
+                                                 << reqs[i].pts_ns << ")";
+  }
+}
+
+}  // namespace
+
+TEST(MediaBatch, PixelsEqualOneByOneRgbNative) {
+  std::mt19937 rng(7);
+  auto reqs = mixed_requests(media_test::pattern_training(30), rng);
+  BatchDecoder dec;
+  auto got = dec.decode(reqs);
+  expect_same_as_one_by_one(reqs, got, {});
+  // Frame choice: the window requests get exactly their frames.
+  for (size_t i = 0; i < reqs.size(); ++i) {
+    if (reqs[i].pts_ns % 50'000'000 == 0 && reqs[i].uri.find("pattern") != std::string::npos) {
+      EXPECT_EQ(got[i].image->pts_ns, reqs[i].pts_ns);
+    }
+  }
+}
+
+TEST(MediaBatch, PixelsEqualOneByOneBgraResized) {
+  std::mt19937 rng(11);
+  auto reqs = mixed_requests(media_test::pattern_training(30), rng);
+  for (FrameFormat fmt : {FrameFormat{PixelFormat::BGRA, 224, 224}, FrameFormat{PixelFormat::RGB24, 448, 448}}) {
+    BatchOptions o;
+    o.format = fmt;
+    BatchDecoder dec(o);
+    auto got = dec.decode(reqs);
+    expect_same_as_one_by_one(reqs, got, fmt);
+    EXPECT_EQ(got[0].image->data.size(), size_t(fmt.width) * fmt.height * bytes_per_pixel(fmt.pixel_format));
+  }
+}
+
+TEST(MediaBatch, DecodesEachStretchOnceAndSeeksOverGaps) {
+  std::string v = media_test::pattern_training(30);
+  // 64 contiguous frames starting at frame 100 (GOPs start at 90, 120, 150, 180).
+  std::vector<FrameRequest> window;
+  for (int i = 0; i < 64; ++i) window.push_back({v, (100 + i) * 50'000'000LL});
+  std::reverse(window.begin(), window.end());
+  BatchDecoder dec;
+  dec.reader(v);  // open first, so only the batch's own decoding is counted
+  auto before = dec.stats();
+  auto got = dec.decode(window);
+  auto after = dec.stats();
+  for (size_t i = 0; i < window.size(); ++i) ASSERT_EQ(got[i].image->pts_ns, window[i].pts_ns);
+  uint64_t decoded = after.frames_decoded - before.frames_decoded;
+  EXPECT_GE(decoded, 74u);        // from the keyframe at 90 to frame 163
+  EXPECT_LE(decoded, 74u + 2u);   // ... and not more (at most a frame or two of read-ahead)
+
+  // Two frames 20 s apart in one batch: two stretches, the gap is not decoded.
+  std::vector<FrameRequest> sparse = {{v, 1'000'000'000LL}, {v, 21'000'000'000LL}};
+  before = dec.stats();
+  got = dec.decode(sparse);
+  after = dec.stats();
+  EXPECT_EQ(got[1].image->pts_ns, 21'000'000'000LL);
+  EXPECT_LE(after.frames_decoded - before.frames_decoded, 2u * 31u);
+
+  // Adaptive: inside one stretch (gaps < 2 s) a keyframe between wanted frames is seeked to.
+  std::vector<FrameRequest> hops;
+  for (int k = 0; k < 10; ++k) hops.push_back({v, (k * 30 + 29) * 50'000'000LL});  // the frame before each keyframe
+  hops.push_back({v, 0});
+  before = dec.stats();
+  got = dec.decode(hops);
+  after = dec.stats();
+  for (size_t i = 0; i < hops.size(); ++i) EXPECT_EQ(got[i].image->pts_ns, hops[i].pts_ns);
+  // Every wanted frame is the last of its GOP, so the whole range is needed, but only once:
+  EXPECT_LE(after.frames_decoded - before.frames_decoded, 302u);
+  std::vector<FrameRequest> starts;
+  for (int k = 0; k < 10; ++k) starts.push_back({v, (k * 30 + 1) * 50'000'000LL});  // just after each keyframe
+  before = dec.stats();
+  got = dec.decode(starts);
+  after = dec.stats();
+  for (size_t i = 0; i < starts.size(); ++i) EXPECT_EQ(got[i].image->pts_ns, starts[i].pts_ns);
+  EXPECT_LE(after.frames_decoded - before.frames_decoded, 10u * 3u);  // 2 per GOP (+ read-ahead), not 300
+  EXPECT_GT(after.seeks - before.seeks, 9u);
+}
+
+TEST(MediaBatch, LruCacheReusesAndEvicts) {
+  std::string a = media_test::pattern_training(30), b = media_test::kShared + "0.4.2.mkv",
+              c = media_test::kShared + "0.5.1.mkv";
+  BatchOptions o;
+  o.cache_size = 2;
+  BatchDecoder dec(o);
+  dec.decode(std::vector<FrameRequest>{{a, 0}, {b, 20'000'000}});
+  dec.decode(std::vector<FrameRequest>{{a, 50'000'000}, {b, 33'000'000}});
+  EXPECT_EQ(dec.stats().opens, 2u);
+  EXPECT_EQ(dec.stats().cache_hits, 2u);
+  dec.decode(std::vector<FrameRequest>{{c, 0}});  // evicts a (least recently used)
+  dec.decode(std::vector<FrameRequest>{{b, 0 + 20'000'000}});
+  EXPECT_EQ(dec.stats().opens, 3u);
+  auto r = dec.decode(std::vector<FrameRequest>{{a, 100'000'000}});
+  EXPECT_EQ(dec.stats().opens, 4u);
+  ASSERT_TRUE(r[0].ok());
+  EXPECT_EQ(r[0].image->pts_ns, 100'000'000);
+  EXPECT_GT(dec.stats().bytes_read, 0u);
+}
+
+TEST(MediaBatch, EmptyBatchAndFileUris) {
+  BatchDecoder dec;
+  EXPECT_TRUE(dec.decode(std::vector<FrameRequest>{}).empty());
+  auto r = dec.decode(std::vector<FrameRequest>{{"file://" + media_test::kShared + "0.5.1.mkv", 20'000'000}});
+  ASSERT_TRUE(r[0].ok()) << r[0].error;
+  EXPECT_EQ(r[0].image->pts_ns, 20'000'000);
+}
