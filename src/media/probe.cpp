@@ -144,6 +144,36 @@ VideoProbe probe_video(const std::string& path, int threads) {
   return p;
 }
 
+std::vector<PacketInfo> list_video_packets(const std::string& path) {
+  Input in(path);
+  AVFormatContext* fmt = in.fmt();
+  int si = av_find_best_stream(fmt, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
+  if (si < 0) {
+    int err = avformat_find_stream_info(fmt, nullptr);
+    if (err < 0) throw MediaError(path, "cannot read stream information: " + av_error(err));
+    si = av_find_best_stream(fmt, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
+  }
+  if (si < 0) throw MediaError(path, "no video stream in file");
+  AVStream* st = fmt->streams[si];
+  for (unsigned i = 0; i < fmt->nb_streams; ++i)
+    if (static_cast<int>(i) != si) fmt->streams[i]->discard = AVDISCARD_ALL;
+  std::vector<PacketInfo> out;
+  PacketPtr pkt = make_packet();
+  for (;;) {
+    int err = av_read_frame(fmt, pkt.get());
+    if (err == AVERROR_EOF) break;
+    if (err < 0)
+      throw MediaError(path, "read error at byte offset " + std::to_string(avio_tell(fmt->pb)) + ": " + av_error(err));
+    if (pkt->stream_index == si) {
+      int64_t ts = pkt->pts != AV_NOPTS_VALUE ? pkt->pts : pkt->dts;
+      out.push_back({ts == AV_NOPTS_VALUE ? INT64_MIN : rescale_to_ns(ts, st->time_base), pkt->size,
+                     (pkt->flags & AV_PKT_FLAG_KEY) != 0});
+    }
+    av_packet_unref(pkt.get());
+  }
+  return out;
+}
+
 static nlohmann::json stats_json(const IntervalStats& s) {
   return {{"count", s.count}, {"min", s.min}, {"max", s.max}, {"mean", s.mean}, {"median", s.median}};
 }

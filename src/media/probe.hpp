@@ -49,6 +49,15 @@ struct VideoProbe {
 // Throws MediaError when the file cannot be read or has no video stream.
 VideoProbe probe_video(const std::string& path, int threads = 0);
 
+// Demuxes (does not decode) the first video stream: one entry per packet, in file order, with
+// the container's keyframe flag. Fast; used to size what a decoder has to read.
+struct PacketInfo {
+  int64_t pts_ns = 0;
+  int64_t size = 0;
+  bool key = false;
+};
+std::vector<PacketInfo> list_video_packets(const std::string& path);
+
 std::string to_json(const VideoProbe& p, bool include_frames = false);
 std::string to_text(const VideoProbe& p);
 

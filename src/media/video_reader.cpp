@@ -173,18 +173,21 @@ struct VideoReader::Impl {
     seek_ticks(from_start ? INT64_MIN : target);
     FramePtr prev = make_frame();
     bool have_prev = false;
-    std::optional<Image> prev_img;
-    auto assign = [&](const Query& q) {
-      if (!prev_img) {
-        try {
-          prev_img = conv.convert(prev.get(), fmt, ticks_to_ns(pts_of(prev.get())));
-        } catch (const std::exception& e) {
-          out[q.index].reason = e.what();
-          out[q.index].error = MediaError(info.path, e.what(), q.pts_ns).what();
-          return;
+    // Gives `prev` to queries [from, to): converted once, copied for duplicates, moved into the last.
+    auto assign_run = [&](size_t from, size_t to) {
+      if (from == to) return;
+      std::optional<Image> img;
+      try {
+        img = conv.convert(prev.get(), fmt, ticks_to_ns(pts_of(prev.get())));
+      } catch (const std::exception& e) {
+        for (size_t i = from; i < to; ++i) {
+          out[group[i].index].reason = e.what();
+          out[group[i].index].error = MediaError(info.path, e.what(), group[i].pts_ns).what();
         }
+        return;
       }
-      out[q.index].image = *prev_img;
+      for (size_t i = from; i + 1 < to; ++i) out[group[i].index].image = *img;
+      out[group[to - 1].index].image = std::move(img);
     };
     auto fail = [&](const Query& q, const std::string& why) {
       out[q.index].reason = why;
@@ -193,6 +196,7 @@ struct VideoReader::Impl {
     while (k < group.size()) {
       if (!next_frame()) {
         int64_t last = have_prev ? pts_of(prev.get()) : INT64_MIN;
+        size_t run_from = k, run_to = k;
         for (; k < group.size(); ++k) {
           const Query& q = group[k];
           if (!have_prev) {
@@ -204,9 +208,11 @@ struct VideoReader::Impl {
             fail(q, "file ends at " + format_ns(ticks_to_ns(last)) + " but its header says " +
                         format_ns(ticks_to_ns(end_ticks)) + " (truncated?)");
           } else {
-            assign(q);
+            if (run_to != k) run_from = k;  // sorted: the valid ones form one run at the front
+            run_to = k + 1;
           }
         }
+        assign_run(run_from, run_to);
         break;
       }
       int64_t p = frame_pts();
@@ -224,11 +230,12 @@ struct VideoReader::Impl {
           continue;
         }
       }
-      while (k < group.size() && group[k].ticks < p) assign(group[k++]);
+      size_t run_from = k;
+      while (k < group.size() && group[k].ticks < p) ++k;
+      assign_run(run_from, k);
       av_frame_unref(prev.get());
       av_frame_move_ref(prev.get(), frame.get());
       have_prev = true;
-      prev_img.reset();
       if (pb.adaptive_seek && k < group.size()) {
         // A keyframe between here and the next wanted time: jump to it.
         int64_t kf = index_keyframe_before(group[k].ticks);
@@ -269,9 +276,10 @@ struct VideoReader::Impl {
   std::string check(int64_t pts_ns) const {
     int64_t t = ns_to_ticks(pts_ns);
     if (t < begin_ticks || pts_ns >= info.end_ns) {
-      std::string range = "[" + format_ns(info.begin_ns) + ", " +
-                          (info.end_ns == INT64_MAX ? std::string("end of file") : format_ns(info.end_ns)) + ")";
-      return "time outside the video: valid frame times are " + range;
+      std::string msg = "time outside the video: valid frame times are [";
+      msg.append(format_ns(info.begin_ns)).append(", ");
+      msg.append(info.end_ns == INT64_MAX ? std::string("end of file") : format_ns(info.end_ns)).append(")");
+      return msg;
     }
     return {};
   }

@@ -1,0 +1,121 @@
+#!/usr/bin/env bash
+# Records real gameplay for the decoding benchmark (bench/media/decode_bench): Freedoom played
+# by chocolate-doom under Xvfb, driven by random xdotool key presses, grabbed with ffmpeg's
+# x11grab at 640x360, 20 Hz. Each episode is written three times:
+#   DIR/raw/ep_NNN.mkv        lossless (x264 -qp 0), the source of the two below
+#   DIR/default/ep_NNN.mkv    "default x264": ffmpeg's libx264 defaults (CRF 23, preset medium,
+#                             keyint 250, 3 B-frames, scene-cut keyframes)
+#   DIR/optimized/ep_NNN.mkv  "optimized x264": owl video transcode defaults (CRF 23, preset
+#                             medium, keyframe every 30 frames, no B-frames, no scene cuts)
+# Episodes already present are kept, so an interrupted run can be resumed.
+#
+#   scripts/make_decode_bench_videos.sh                 # 8 episodes x 60 s (a few minutes)
+#   scripts/make_decode_bench_videos.sh --paper         # the paper's size: 64 episodes x 5 min
+#   scripts/make_decode_bench_videos.sh -n 4 -s 30 -j 2 -o /tmp/videos
+# Needs: Xvfb, xdotool, chocolate-doom, freedoom, ffmpeg, and owl (OWL=path, default build/apps/owl/owl).
+# Uses X displays :90 .. :90+j-1.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+episodes=8 seconds=60 jobs=4 out=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    -n) episodes="$2"; shift 2 ;;
+    -s) seconds="$2"; shift 2 ;;
+    -j) jobs="$2"; shift 2 ;;
+    -o) out="$2"; shift 2 ;;
+    --paper) episodes=64; seconds=300; paper=1; shift ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    *) echo "unknown option $1" >&2; exit 2 ;;
+  esac
+done
+[ -n "$out" ] || out="$root/build/bench-videos${paper:+-paper}"
+[ "$jobs" -ge 1 ] && [ "$jobs" -le 10 ] || { echo "-j must be 1..10 (displays :90..:99)" >&2; exit 2; }
+owl="${OWL:-$root/build/apps/owl/owl}"
+doom=/usr/games/chocolate-doom
+wad=/usr/share/games/doom/freedoom1.wad
+for tool in Xvfb xdotool ffmpeg "$doom" "$owl"; do
+  command -v "$tool" >/dev/null || { echo "missing: $tool" >&2; exit 1; }
+done
+[ -f "$wad" ] || { echo "missing: $wad (Debian package freedoom)" >&2; exit 1; }
+mkdir -p "$out/raw" "$out/default" "$out/optimized" "$out/log"
+work="$(mktemp -d)"
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+# drive DISPLAY SECONDS SEED: random play (walk, turn, strafe, shoot, use) for SECONDS.
+drive() {
+  local display="$1" dur="$2"
+  RANDOM="$3"
+  local end=$((SECONDS + dur)) w
+  w="$(DISPLAY=$display xdotool search --sync --class chocolate-doom | head -1)"
+  DISPLAY=$display xdotool windowfocus "$w" key equal equal equal || true
+  while [ "$SECONDS" -lt "$end" ]; do
+    local r=$((RANDOM % 12)) t
+    t="0.$((RANDOM % 9 + 1))"
+    case $r in
+      0|1|2|3) DISPLAY=$display xdotool keydown Up sleep "$t" sleep "$t" keyup Up ;;
+      4) DISPLAY=$display xdotool keydown Up keydown Left sleep "$t" keyup Left keyup Up ;;
+      5) DISPLAY=$display xdotool keydown Up keydown Right sleep "$t" keyup Right keyup Up ;;
+      6) DISPLAY=$display xdotool keydown Left sleep "$t" keyup Left ;;
+      7) DISPLAY=$display xdotool keydown Right sleep "$t" keyup Right ;;
+      8) DISPLAY=$display xdotool keydown Control_L sleep 0.3 keyup Control_L ;;
+      9) DISPLAY=$display xdotool key space ;;
+      10) DISPLAY=$display xdotool keydown Alt_L keydown Left sleep "$t" keyup Left keyup Alt_L ;;
+      11) DISPLAY=$display xdotool keydown Down sleep "$t" keyup Down ;;
+    esac
+  done
+}
+
+# episode N SLOT: record one episode on display :9SLOT, then encode it twice.
+episode() {
+  local n="$1" slot="$2" name display
+  name="$(printf 'ep_%03d' "$n")"
+  display=":$((90 + slot))"
+  local raw="$out/raw/$name.mkv" log="$out/log/$name.log"
+  if [ ! -s "$raw" ]; then
+    local home="$work/home_$slot" xpid dpid
+    mkdir -p "$home"
+    Xvfb "$display" -screen 0 640x360x24 -nolisten tcp >>"$log" 2>&1 & xpid=$!
+    sleep 1
+    # A different map for each episode (E1M1..E4M9), skill 2.
+    local ep=$(( (n / 9) % 4 + 1 )) map=$(( n % 9 + 1 ))
+    HOME="$home" DISPLAY="$display" SDL_AUDIODRIVER=dummy "$doom" -iwad "$wad" -window -geometry 640x360 \
+      -nosound -nomusic -skill 2 -warp "$ep" "$map" >>"$log" 2>&1 & dpid=$!
+    sleep 2
+    drive "$display" $((seconds + 3)) $((n * 7919 + 1)) >>"$log" 2>&1 & local drv=$!
+    sleep 1
+    ffmpeg -nostdin -v error -y -f x11grab -framerate 20 -video_size 640x360 -draw_mouse 0 -i "$display" \
+      -t "$seconds" -r 20 -c:v libx264 -preset ultrafast -qp 0 "$raw.tmp.mkv" >>"$log" 2>&1
+    mv "$raw.tmp.mkv" "$raw"
+    kill "$drv" "$dpid" 2>/dev/null || true
+    wait "$drv" "$dpid" 2>/dev/null || true
+    kill "$xpid" 2>/dev/null || true
+    wait "$xpid" 2>/dev/null || true
+  fi
+  local def="$out/default/$name.mkv" opt="$out/optimized/$name.mkv"
+  if [ ! -s "$def" ]; then
+    ffmpeg -nostdin -v error -y -i "$raw" -an -c:v libx264 -pix_fmt yuv420p "$def.tmp.mkv" >>"$log" 2>&1
+    mv "$def.tmp.mkv" "$def"
+  fi
+  if [ ! -s "$opt" ]; then
+    "$owl" video transcode -q "$raw" "$opt.tmp.mkv" >>"$log" 2>&1
+    mv "$opt.tmp.mkv" "$opt"
+  fi
+  echo "$name done"
+}
+
+echo "recording $episodes episodes of ${seconds}s into $out ($jobs at a time)"
+n=0
+while [ "$n" -lt "$episodes" ]; do
+  slot_pids=()
+  for ((slot = 0; slot < jobs && n < episodes; slot++, n++)); do
+    episode "$n" "$slot" & slot_pids+=("$!")
+  done
+  pids=("${slot_pids[@]}")
+  for p in "${slot_pids[@]}"; do wait "$p"; done
+done
+du -sh "$out/default" "$out/optimized"
