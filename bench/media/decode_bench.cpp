@@ -55,6 +55,8 @@ struct Args {
   bool pin = true;
   int size = 0;            // output square size (0 = native)
   double slice = 1.0;      // seconds per configuration per round
+  int io_buffer = 8192;    // AVIOContext buffer, bytes per read
+  int only = 0;            // run only this configuration (1..3), for profiling
 };
 
 void usage() {
@@ -65,7 +67,9 @@ void usage() {
       "  --window   frames per sample (default 14: a 4096-token InternVL3 sequence at 20 Hz, owa-data.md 3.7)\n"
       "  --size     resize output to PXxPX (default: native 640x360)\n"
       "  --paper    the paper's size: videos in build/bench-videos-paper (64 episodes x 5 min)\n"
-      "  --no-pin   do not pin the process to one CPU core");
+      "  --no-pin   do not pin the process to one CPU core\n"
+      "  --io-buffer BYTES  read size of the counting AVIOContext (default 8192)\n"
+      "  --only N   run only configuration N (1..3) and the ceiling, e.g. for profiling");
 }
 
 struct Config {
@@ -100,6 +104,8 @@ int main(int argc, char** argv) {
     else if (s == "--seed") a.seed = static_cast<unsigned>(std::stoul(next()));
     else if (s == "--paper") paper = true;
     else if (s == "--no-pin") a.pin = false;
+    else if (s == "--only") a.only = std::stoi(next());
+    else if (s == "--io-buffer") a.io_buffer = std::stoi(next());
     else if (s == "-h" || s == "--help") { usage(); return 0; }
     else { usage(); return 2; }
   }
@@ -162,12 +168,14 @@ int main(int argc, char** argv) {
               eps[0].name.c_str());
   std::printf("  optimized x264: %s, keyframe interval mean %.1f frames, B-frames %lld\n", opt_probe.codec.c_str(),
               opt_probe.keyframe_interval_frames.mean, static_cast<long long>(opt_probe.b_frames));
-  std::printf("  window %d frames per sample, output %s, %.0f s per configuration, one core%s\n\n", a.window,
+  std::printf("  window %d frames per sample, output %s, %.0f s per configuration, %d-byte reads, one core%s\n\n",
+              a.window,
               a.size > 0 ? (std::to_string(a.size) + "x" + std::to_string(a.size) + " RGB24").c_str() : "native RGB24",
-              a.seconds, a.pin ? " (pinned)" : "");
+              a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
 
   BatchOptions bo;
   bo.threads = 1;
+  bo.io_buffer = a.io_buffer;
   bo.format = {PixelFormat::RGB24, a.size, a.size};
   std::vector<std::unique_ptr<Config>> cfgs;
   cfgs.push_back(std::make_unique<Config>("default x264 + per-frame", false, false, bo, a.seed));
@@ -202,7 +210,23 @@ int main(int argc, char** argv) {
     for (size_t i = s.start; i < s.start + a.window; ++i) c.requested_bytes += ep.size[i];
   };
 
-  // Interleaved rounds.
+  // Sequential ceiling: whole optimized files, start to end, one file per round.
+  uint64_t seq_frames = 0, seq_bytes = 0;
+  double seq_secs = 0;
+  size_t seq_file = 0;
+  auto run_sequential = [&] {
+    auto t0 = Clock::now();
+    VideoReader r(eps[seq_file++ % eps.size()].optimized_path, {1, bo.io_buffer});
+    seq_frames += r.decode_all(bo.format, [](const Image&) {});
+    seq_bytes += r.stats().bytes_read;
+    seq_secs += std::chrono::duration<double>(Clock::now() - t0).count();
+  };
+
+  if (a.only > 0) {
+    for (size_t i = 0; i < cfgs.size(); ++i)
+      if (int(i) + 1 != a.only) cfgs[i]->secs = a.seconds;
+  }
+  // Interleaved rounds, so that load from other processes hits every configuration alike.
   int round = 0;
   for (;;) {
     bool any = false;
@@ -213,25 +237,19 @@ int main(int argc, char** argv) {
       do run_sample(*c, draw(c->rng));
       while (c->secs < until);
     }
+    if (seq_secs < a.seconds) {
+      run_sequential();
+      any = true;
+    }
     if (!any) break;
     if (++round % 10 == 0) {
       std::fprintf(stderr, "\r  round %d:", round);
       for (auto& c : cfgs) std::fprintf(stderr, " %.0f/%.0fs", c->secs, a.seconds);
+      std::fprintf(stderr, " %.0f/%.0fs", seq_secs, a.seconds);
       std::fflush(stderr);
     }
   }
   std::fputc('\n', stderr);
-
-  // Sequential ceiling: whole optimized files, start to end.
-  uint64_t seq_frames = 0, seq_bytes = 0;
-  double seq_secs = 0;
-  for (size_t i = 0; seq_secs < a.seconds && i < 4 * eps.size(); ++i) {
-    auto t0 = Clock::now();
-    VideoReader r(eps[i % eps.size()].optimized_path, {1, bo.io_buffer});
-    seq_frames += r.decode_all(bo.format, [](const Image&) {});
-    seq_bytes += r.stats().bytes_read;
-    seq_secs += std::chrono::duration<double>(Clock::now() - t0).count();
-  }
 
   const double paper_ips[3] = {11.68, NAN, 119.16};
   const double paper_kb[3] = {63.46, NAN, 18.73};

@@ -38,7 +38,9 @@ struct VideoReader::Impl {
   PacketPtr pkt = make_packet();
   bool draining = false, eof = false;
   std::string read_error;  // set when the demuxer failed with something other than EOF
-  uint64_t frames_decoded = 0, seeks = 0;
+  uint64_t frames_decoded = 0, seeks = 0, frames_since_seek = 0;
+  int64_t stop_after = INT64_MAX;  // ticks; see next_frame
+  bool stopped_early = false;
 
   int64_t ns_to_ticks(int64_t ns) const {
     return av_rescale_q_rnd(ns, AVRational{1, 1000000000}, st->time_base,
@@ -124,6 +126,8 @@ struct VideoReader::Impl {
     avcodec_flush_buffers(dec.get());
     draining = false;
     eof = false;
+    stopped_early = false;
+    frames_since_seek = 0;
     read_error.clear();
     if (err < 0) read_error = "seek failed: " + av_error(err);
   }
@@ -131,15 +135,24 @@ struct VideoReader::Impl {
   // Decodes the next video frame into `frame`; false at end of stream (or on a read error,
   // then read_error says what happened).
   bool next_frame() {
+    int decoder_errors = 0;
     for (;;) {
       int err = avcodec_receive_frame(dec.get(), frame.get());
       if (err == 0) {
         if (frame_pts() == AV_NOPTS_VALUE) { av_frame_unref(frame.get()); continue; }
         ++frames_decoded;
+        ++frames_since_seek;
         return true;
       }
       if (err == AVERROR_EOF) { eof = true; return false; }
-      if (err != AVERROR(EAGAIN)) continue;  // a broken frame: skip it
+      if (err != AVERROR(EAGAIN)) {  // a broken frame: skip it, unless the decoder is stuck
+        if (++decoder_errors > 1000) {
+          read_error = "decoder keeps failing: " + av_error(err);
+          eof = true;
+          return false;
+        }
+        continue;
+      }
       if (draining) { eof = true; return false; }
       err = av_read_frame(input->fmt(), pkt.get());
       if (err < 0) {
@@ -150,7 +163,19 @@ struct VideoReader::Impl {
         avcodec_send_packet(dec.get(), nullptr);
         continue;
       }
-      if (pkt->stream_index == si) avcodec_send_packet(dec.get(), pkt.get());  // bad data: skipped
+      if (pkt->stream_index == si) {
+        // Without frame reordering, a packet later than every wanted time ends the stretch:
+        // drain the decoder instead of reading and decoding one more frame.
+        if (stop_after != INT64_MAX && frames_since_seek > 0 && pkt->pts != AV_NOPTS_VALUE &&
+            pkt->pts > stop_after && st->codecpar->video_delay == 0 && dec->has_b_frames == 0) {
+          stopped_early = true;
+          draining = true;
+          av_packet_unref(pkt.get());
+          avcodec_send_packet(dec.get(), nullptr);
+          continue;
+        }
+        avcodec_send_packet(dec.get(), pkt.get());  // bad data: skipped by the decoder
+      }
       av_packet_unref(pkt.get());
     }
   }
@@ -169,6 +194,9 @@ struct VideoReader::Impl {
     int64_t target = group[0].ticks;
     int64_t backoff = std::max<int64_t>(1, av_rescale_q(1, AVRational{1, 1}, st->time_base));
     int64_t step = backoff;
+    // Seeking costs about as much as decoding a few frames: only jump over more than that.
+    int64_t min_skip = av_rescale_q(info.nominal_fps > 0 ? static_cast<int64_t>(4e6 / info.nominal_fps) : 100000,
+                                    AVRational{1, 1000000}, st->time_base);
     bool from_start = target <= begin_ticks;
     seek_ticks(from_start ? INT64_MIN : target);
     FramePtr prev = make_frame();
@@ -203,7 +231,8 @@ struct VideoReader::Impl {
             fail(q, read_error.empty() ? "no frame decoded at or before this time" : read_error);
           } else if (!read_error.empty()) {
             fail(q, read_error + " (last frame decoded at " + format_ns(ticks_to_ns(last)) + ")");
-          } else if (end_ticks != INT64_MAX && q.ticks - last > backoff && end_ticks - last > backoff) {
+          } else if (!stopped_early && end_ticks != INT64_MAX && q.ticks - last > backoff &&
+                     end_ticks - last > backoff) {
             // The header promises frames up to end, but the data stops long before: truncated.
             fail(q, "file ends at " + format_ns(ticks_to_ns(last)) + " but its header says " +
                         format_ns(ticks_to_ns(end_ticks)) + " (truncated?)");
@@ -239,7 +268,7 @@ struct VideoReader::Impl {
       if (pb.adaptive_seek && k < group.size()) {
         // A keyframe between here and the next wanted time: jump to it.
         int64_t kf = index_keyframe_before(group[k].ticks);
-        if (kf != INT64_MIN && kf > p && kf <= group[k].ticks) {
+        if (kf != INT64_MIN && kf > p + min_skip && kf <= group[k].ticks) {
           seek_ticks(kf);
           have_prev = false;
           from_start = false;
@@ -262,10 +291,15 @@ struct VideoReader::Impl {
       } else qs.push_back({ns_to_ticks(pts_ns[i]), pts_ns[i], i});
     }
     std::stable_sort(qs.begin(), qs.end(), [](const Query& a, const Query& b) { return a.ticks < b.ticks; });
+    struct ResetStop {
+      int64_t& v;
+      ~ResetStop() { v = INT64_MAX; }
+    } reset{stop_after};
     int64_t gap = av_rescale_q(static_cast<int64_t>(pb.gap_threshold_s * 1e6), AVRational{1, 1000000}, st->time_base);
     size_t start = 0;
     for (size_t i = 1; i <= qs.size(); ++i) {
       if (i == qs.size() || qs[i].ticks - qs[i - 1].ticks > gap) {
+        stop_after = qs[i - 1].ticks;
         decode_group(std::span<const Query>(qs).subspan(start, i - start), fmt, pb, out);
         start = i;
       }
