@@ -1,0 +1,81 @@
+// The owl video commands, run as programs.
+#include "test_videos.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cstdio>
+#include <sys/wait.h>
+
+namespace {
+
+const std::string kOwl = D2E_BINARY_DIR "/apps/owl/owl";
+
+struct Result {
+  int rc;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  std::string cmd = kOwl + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return {-1, ""};
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+}  // namespace
+
+TEST(MediaCli, ProbeJson) {
+  auto r = run("video probe --json " + media_test::kShared + "0.4.2.mkv");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["frame_count"], 34);
+  EXPECT_EQ(j["frame_types"]["I"], 2);
+  EXPECT_EQ(j["width"], 906);
+  EXPECT_FALSE(j["constant_frame_rate"].get<bool>());
+}
+
+TEST(MediaCli, TranscodeThenProbe) {
+  std::string out = media_test::dir() + "/cli_out.mkv";
+  auto r = run("video transcode -q --preset ultrafast --keyint 25 -W 160 -H -1 " +
+               media_test::pattern_default_x264(4) + " " + out);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("80 frames out"), std::string::npos) << r.out;
+  r = run("video probe --json " + out);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["keyframe_interval_frames"]["min"], 25.0);
+  EXPECT_EQ(j["keyframe_interval_frames"]["max"], 25.0);
+  EXPECT_EQ(j["frame_types"]["B"], 0);
+  EXPECT_EQ(j["width"], 160);
+  EXPECT_EQ(j["height"], 90);
+}
+
+TEST(MediaCli, VfrToCfr) {
+  std::string out = media_test::dir() + "/cli_cfr.mkv";
+  auto r = run("video vfr-to-cfr -q --fps 30 " + media_test::kShared + "0.5.1.mkv -o " + out);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("Successfully converted"), std::string::npos) << r.out;
+  r = run("video vfr-to-cfr " + out + " --dry-run");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("already using CFR"), std::string::npos) << r.out;
+}
+
+TEST(MediaCli, ErrorsAndUsage) {
+  auto r = run("video probe " + media_test::dir() + "/nope.mkv");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("nope.mkv"), std::string::npos) << r.out;
+  r = run("video transcode x.mkv x.mkv");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  r = run("video transcode --crf 99 a.mkv b.mkv");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  r = run("video probe --help");
+  EXPECT_EQ(r.rc, 0);
+  EXPECT_NE(r.out.find("--json"), std::string::npos);
+}
