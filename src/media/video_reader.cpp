@@ -103,7 +103,7 @@ struct VideoReader::Impl {
     info.width = frame->width;
     info.height = frame->height;
     av_frame_unref(frame.get());
-    seek_ticks(INT64_MIN);
+    // No seek back here: every decode starts with its own seek.
   }
 
   static int64_t pts_of(const AVFrame* f) {
@@ -201,6 +201,7 @@ struct VideoReader::Impl {
     seek_ticks(from_start ? INT64_MIN : target);
     FramePtr prev = make_frame();
     bool have_prev = false;
+    int64_t jumped_to = INT64_MIN;  // keyframe of the last adaptive seek (never jump there twice)
     // Gives `prev` to queries [from, to): converted once, copied for duplicates, moved into the last.
     auto assign_run = [&](size_t from, size_t to) {
       if (from == to) return;
@@ -268,7 +269,8 @@ struct VideoReader::Impl {
       if (pb.adaptive_seek && k < group.size()) {
         // A keyframe between here and the next wanted time: jump to it.
         int64_t kf = index_keyframe_before(group[k].ticks);
-        if (kf != INT64_MIN && kf > p + min_skip && kf <= group[k].ticks) {
+        if (kf != INT64_MIN && kf > p + min_skip && kf <= group[k].ticks && kf != jumped_to) {
+          jumped_to = kf;
           seek_ticks(kf);
           have_prev = false;
           from_start = false;
