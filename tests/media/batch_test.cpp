@@ -147,3 +147,18 @@ TEST(MediaBatch, EmptyBatchAndFileUris) {
   ASSERT_TRUE(r[0].ok()) << r[0].error;
   EXPECT_EQ(r[0].image->pts_ns, 20'000'000);
 }
+
+TEST(MediaBatch, DecoderThreadsGiveTheSamePixels) {
+  std::mt19937 rng(5);
+  auto reqs = mixed_requests(media_test::pattern_training(30), rng);
+  BatchOptions o;
+  o.threads = 3;
+  BatchDecoder threaded(o);
+  BatchDecoder single;
+  auto a = threaded.decode(reqs), b = single.decode(reqs);
+  for (size_t i = 0; i < reqs.size(); ++i) {
+    ASSERT_TRUE(a[i].ok()) << a[i].error;
+    EXPECT_EQ(a[i].image->pts_ns, b[i].image->pts_ns);
+    EXPECT_TRUE(a[i].image->data == b[i].image->data) << i;
+  }
+}
