@@ -2,9 +2,12 @@
 // VFR, 1/1000 time base, a trailing unreferenced frame (owamcap.md §1.7, §3.4).
 #include "media/probe.hpp"
 #include "media/video_reader.hpp"
+#include "test_videos.hpp"
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <map>
 
 using namespace d2e::media;
@@ -104,4 +107,39 @@ TEST(MediaLookup, PixelsLookLikeTheScreen) {
   Image bgra = decode_frame(kDir + "0.5.1.mkv", 0, {PixelFormat::BGRA, 224, 224});
   ASSERT_EQ(bgra.data.size(), 224u * 224u * 4u);
   for (size_t i = 3; i < bgra.data.size(); i += 4) ASSERT_EQ(bgra.data[i], 255);
+}
+
+// Cross-check against the ffmpeg program as an independent decoder: frame n, RGB24, native size.
+static std::vector<uint8_t> ffmpeg_frame(const std::string& path, int n) {
+  std::string cmd = "ffmpeg -nostdin -v error -i '" + path + "' -vf 'select=eq(n\\," + std::to_string(n) +
+                    ")' -vsync 0 -frames:v 1 -pix_fmt rgb24 -f rawvideo -";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::vector<uint8_t> out;
+  if (!p) return out;
+  uint8_t buf[65536];
+  size_t k;
+  while ((k = fread(buf, 1, sizeof buf, p)) > 0) out.insert(out.end(), buf, buf + k);
+  pclose(p);
+  return out;
+}
+
+TEST(MediaLookup, PixelsMatchTheFfmpegProgram) {
+  struct Case { std::string path; int n; int64_t pts; };
+  for (const Case& c : {Case{kDir + "0.4.2.mkv", 31, 2'380 * ms}, Case{kDir + "0.5.1.mkv", 5, 420 * ms},
+                        Case{media_test::pattern_training(30), 100, 5'000 * ms}}) {
+    SCOPED_TRACE(c.path);
+    std::vector<uint8_t> want = ffmpeg_frame(c.path, c.n);
+    Image got = decode_frame(c.path, c.pts);
+    ASSERT_EQ(got.data.size(), want.size());
+    size_t big = 0;
+    double sum = 0;
+    for (size_t i = 0; i < want.size(); ++i) {
+      int d = std::abs(int(got.data[i]) - int(want[i]));
+      sum += d;
+      big += d > 3;
+    }
+    // Same frame, same colour conversion up to rounding in libswscale's paths.
+    EXPECT_LT(sum / want.size(), 1.0);
+    EXPECT_LT(double(big) / want.size(), 0.01);
+  }
 }
