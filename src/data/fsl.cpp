@@ -1,0 +1,329 @@
+#include "data/fsl.hpp"
+
+#include "data/fsl_dataset.hpp"
+#include "data/npy.hpp"
+#include "util/progress.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <thread>
+
+namespace data {
+
+using nlohmann::json;
+
+void EpisodeStats::operator+=(const EpisodeStats& o) {
+  for (int k = 0; k < kEventKinds; ++k) events[k] += o.events[k];
+  for (int k = 0; k < kEncodeProblems; ++k) skipped_bad[k] += o.skipped_bad[k];
+  skipped_too_long += o.skipped_too_long;
+  clamped_events += o.clamped_events;
+  clamped_values += o.clamped_values;
+  sequences += o.sequences;
+  dropped_imageless += o.dropped_imageless;
+  tokens += o.tokens;
+}
+
+namespace {
+
+inline int64_t shifted(const Event& e, int64_t tau) {
+  if (!e.is_action()) return e.timestamp_ns;
+  return e.timestamp_ns > std::numeric_limits<int64_t>::max() - tau ? std::numeric_limits<int64_t>::max()
+                                                                     : e.timestamp_ns + tau;
+}
+
+// Appends `cur` (event indices in original order) to `out` in NEP-tau order: sorted by
+// (timestamp + tau for actions, original position).
+void nep_order(const std::vector<Event>& ev, const std::vector<uint32_t>& cur, int64_t tau, std::vector<uint32_t>& out,
+               std::vector<uint32_t>& screens, std::vector<uint32_t>& actions) {
+  if (tau == 0) {
+    // Sorting by (timestamp, position) keeps the (timestamp-sorted) original order.
+    bool sorted = true;
+    for (size_t i = 1; i < cur.size() && sorted; ++i) sorted = ev[cur[i - 1]].timestamp_ns <= ev[cur[i]].timestamp_ns;
+    if (sorted) {
+      out.insert(out.end(), cur.begin(), cur.end());
+      return;
+    }
+  }
+  screens.clear();
+  actions.clear();
+  for (uint32_t i : cur) (ev[i].is_action() ? actions : screens).push_back(i);
+  auto key_sorted = [&](const std::vector<uint32_t>& v) {
+    for (size_t i = 1; i < v.size(); ++i)
+      if (shifted(ev[v[i - 1]], tau) > shifted(ev[v[i]], tau)) return false;
+    return true;
+  };
+  if (key_sorted(screens) && key_sorted(actions)) {
+    size_t s = 0, a = 0;
+    while (s < screens.size() && a < actions.size()) {
+      int64_t ks = shifted(ev[screens[s]], tau), ka = shifted(ev[actions[a]], tau);
+      if (ka < ks || (ka == ks && actions[a] < screens[s]))
+        out.push_back(actions[a++]);
+      else
+        out.push_back(screens[s++]);
+    }
+    out.insert(out.end(), screens.begin() + static_cast<std::ptrdiff_t>(s), screens.end());
+    out.insert(out.end(), actions.begin() + static_cast<std::ptrdiff_t>(a), actions.end());
+    return;
+  }
+  size_t base = out.size();
+  out.insert(out.end(), cur.begin(), cur.end());
+  std::sort(out.begin() + static_cast<std::ptrdiff_t>(base), out.end(), [&](uint32_t x, uint32_t y) {
+    int64_t kx = shifted(ev[x], tau), ky = shifted(ev[y], tau);
+    return kx != ky ? kx < ky : x < y;
+  });
+}
+
+}  // namespace
+
+FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& encoder, const FslConfig& config) {
+  if (config.seq_len <= 0) throw Error(fmt::format("sequence length must be positive, got {}", config.seq_len));
+  if (config.tau_ns < 0) throw Error(fmt::format("tau must be >= 0, got {} ns", config.tau_ns));
+  if (episodes.size() > std::numeric_limits<uint32_t>::max()) throw Error("too many episodes");
+  FslPlan plan;
+  plan.seq_len = config.seq_len;
+  plan.episodes.resize(episodes.size());
+  plan.first_sequence.resize(episodes.size());
+  const auto L = static_cast<uint32_t>(config.seq_len);
+  std::vector<uint32_t> cur, screens, actions;
+  for (size_t ei = 0; ei < episodes.size(); ++ei) {
+    const auto& ep = episodes[ei];
+    if (ep.events.size() > std::numeric_limits<uint32_t>::max()) throw Error(ep.path + ": too many events");
+    auto& st = plan.episodes[ei];
+    plan.first_sequence[ei] = static_cast<uint32_t>(plan.sequences.size());
+    uint32_t cur_tokens = 0;
+    auto flush = [&] {
+      if (cur.empty()) return;
+      uint32_t frames = 0;
+      for (uint32_t i : cur) frames += ep.events[i].kind == EventKind::Screen;
+      if (frames == 0 && config.drop_imageless) {
+        ++st.dropped_imageless;
+      } else {
+        PackedSequence s;
+        s.episode = static_cast<uint32_t>(ei);
+        s.first = static_cast<uint32_t>(plan.order.size());
+        s.count = static_cast<uint32_t>(cur.size());
+        s.num_tokens = cur_tokens;
+        s.num_frames = frames;
+        nep_order(ep.events, cur, config.tau_ns, plan.order, screens, actions);
+        for (uint32_t i : cur) {
+          const Event& e = ep.events[i];
+          ++st.events[static_cast<int>(e.kind)];
+          if (e.kind == EventKind::MouseRaw) {
+            int c = (e.dx < -kMaxMouseDelta || e.dx > kMaxMouseDelta) + (e.dy < -kMaxMouseDelta || e.dy > kMaxMouseDelta);
+            st.clamped_values += c;
+            st.clamped_events += c != 0;
+          }
+        }
+        st.tokens += cur_tokens;
+        ++st.sequences;
+        plan.sequences.push_back(s);
+      }
+      cur.clear();
+      cur_tokens = 0;
+    };
+    for (size_t i = 0; i < ep.events.size(); ++i) {
+      const Event& e = ep.events[i];
+      if (auto p = FactorizedEncoder::check(e); p != EncodeProblem::None) [[unlikely]] {
+        if (config.on_bad == BadEventPolicy::Error)
+          throw InvalidInputError(fmt::format("episode {}: event {} (t={} ns): {}: {} (use --on-bad skip to skip and count)",
+                                              ep.path, i, e.timestamp_ns, describe(p), to_string(e)));
+        ++st.skipped_bad[static_cast<int>(p)];
+        continue;
+      }
+      uint32_t n = encoder.token_count(e);
+      if (n > L) [[unlikely]] {
+        ++st.skipped_too_long;
+        continue;
+      }
+      if (cur_tokens + n > L) flush();
+      cur.push_back(static_cast<uint32_t>(i));
+      cur_tokens += n;
+    }
+    flush();
+    plan.total += st;
+  }
+  return plan;
+}
+
+namespace {
+
+void fill_rows(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids, int32_t* tokens,
+               uint8_t* mask, size_t begin, size_t end, unsigned threads) {
+  const size_t L = static_cast<size_t>(plan.seq_len);
+  const int32_t pad = ids.vocabulary().pad_id();
+  auto work = [&](size_t b, size_t e) {
+    for (size_t r = b; r < e; ++r) {
+      const PackedSequence& s = plan.sequences[r];
+      const auto& ev = episodes[s.episode].events;
+      int32_t* row = tokens + r * L;
+      int32_t* p = row;
+      for (uint32_t i : plan.events_of(s)) p = ids.encode(ev[i], p);
+      size_t n = static_cast<size_t>(p - row);
+      std::fill(p, row + L, pad);
+      std::memset(mask + r * L, 1, n);
+      std::memset(mask + r * L + n, 0, L - n);
+    }
+  };
+  size_t rows = end - begin;
+  threads = std::max(1u, std::min<unsigned>(threads, static_cast<unsigned>(std::max<size_t>(rows, 1))));
+  if (threads == 1) {
+    work(begin, end);
+    return;
+  }
+  std::vector<std::thread> pool;
+  std::vector<std::exception_ptr> errors(threads);
+  for (unsigned t = 0; t < threads; ++t) {
+    size_t b = begin + rows * t / threads, e = begin + rows * (t + 1) / threads;
+    pool.emplace_back([&, t, b, e] {
+      try {
+        work(b, e);
+      } catch (...) {
+        errors[t] = std::current_exception();
+      }
+    });
+  }
+  for (auto& th : pool) th.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+json kinds_json(const std::array<uint64_t, kEventKinds>& a) {
+  json j = json::object();
+  for (int k = 0; k < kEventKinds; ++k) j[std::string(topic_name(static_cast<EventKind>(k)))] = a[k];
+  return j;
+}
+
+json problems_json(const std::array<uint64_t, kEncodeProblems>& a) {
+  static const char* names[kEncodeProblems] = {"none", "vk_out_of_range", "button_flags_out_of_range",
+                                               "scroll_out_of_range"};
+  json j = json::object();
+  for (int k = 1; k < kEncodeProblems; ++k) j[names[k]] = a[k];
+  return j;
+}
+
+json stats_json(const EpisodeStats& s) {
+  return {{"events", kinds_json(s.events)},
+          {"skipped_bad", problems_json(s.skipped_bad)},
+          {"skipped_too_long", s.skipped_too_long},
+          {"clamped_values", s.clamped_values},
+          {"clamped_events", s.clamped_events},
+          {"sequences", s.sequences},
+          {"dropped_imageless", s.dropped_imageless},
+          {"tokens", s.tokens}};
+}
+
+void write_text_file(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(tmp + ": cannot create");
+    out << text;
+    out.flush();
+    if (!out) throw Error(tmp + ": write failed");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace
+
+void fill_fsl(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids, int32_t* tokens,
+              uint8_t* mask, unsigned threads) {
+  fill_rows(episodes, plan, ids, tokens, mask, 0, plan.sequences.size(), threads);
+}
+
+std::vector<Frame> sequence_frames(const std::vector<Episode>& episodes, const FslPlan& plan, const PackedSequence& s) {
+  std::vector<Frame> frames;
+  frames.reserve(s.num_frames);
+  const auto& ep = episodes[s.episode];
+  for (uint32_t i : plan.events_of(s)) {
+    const Event& e = ep.events[i];
+    if (e.kind == EventKind::Screen) frames.push_back({ep.uris.at(e.uri_index), e.pts_ns});
+  }
+  return frames;
+}
+
+FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const FactorizedEncoder& encoder,
+                                 const Vocabulary& vocab, const FslConfig& config, const std::string& out_dir,
+                                 const std::string& source_description, d2e::Progress* progress) {
+  namespace fs = std::filesystem;
+  fs::create_directories(out_dir);
+  fs::remove(fs::path(out_dir) / "meta.json");  // an existing dataset becomes incomplete until we finish
+  FactorizedIds ids(encoder, vocab);
+  FslPlan plan = plan_fsl(episodes, encoder, config);
+  const auto N = static_cast<int64_t>(plan.sequences.size());
+  const int64_t L = config.seq_len;
+  npy::Writer tok(out_dir + "/tokens.npy", "<i4", {N, L}, 4);
+  npy::Writer msk(out_dir + "/attention_mask.npy", "|u1", {N, L}, 1);
+  if (progress) progress->set_total(static_cast<uint64_t>(N));
+  const size_t block = 2048;
+  for (size_t b = 0; b < plan.sequences.size(); b += block) {
+    size_t e = std::min(plan.sequences.size(), b + block);
+    fill_rows(episodes, plan, ids, static_cast<int32_t*>(tok.data()), static_cast<uint8_t*>(msk.data()), b, e,
+              config.threads);
+    if (progress) progress->update(e);
+  }
+  tok.commit();
+  msk.commit();
+
+  std::string seq_lines;
+  for (size_t r = 0; r < plan.sequences.size(); ++r) {
+    const auto& s = plan.sequences[r];
+    std::array<uint64_t, kEventKinds> kinds{};
+    for (uint32_t i : plan.events_of(s)) ++kinds[static_cast<int>(episodes[s.episode].events[i].kind)];
+    json frames = json::array();
+    for (auto& f : sequence_frames(episodes, plan, s)) frames.push_back({{"uri", f.uri}, {"pts_ns", f.pts_ns}});
+    json line = {{"index", r},          {"episode", s.episode}, {"num_tokens", s.num_tokens},
+                 {"num_events", s.count}, {"events", kinds_json(kinds)}, {"frames", std::move(frames)}};
+    seq_lines += line.dump();
+    seq_lines += '\n';
+  }
+  write_text_file(out_dir + "/sequences.jsonl", seq_lines);
+
+  std::string ep_lines;
+  for (size_t ei = 0; ei < episodes.size(); ++ei) {
+    json line = stats_json(plan.episodes[ei]);
+    line["index"] = ei;
+    line["path"] = episodes[ei].path;
+    line["first_sequence"] = plan.first_sequence[ei];
+    line["num_sequences"] = plan.episodes[ei].sequences;
+    ep_lines += line.dump();
+    ep_lines += '\n';
+  }
+  write_text_file(out_dir + "/episodes.jsonl", ep_lines);
+  write_text_file(out_dir + "/vocab.json", vocab.to_json().dump(1) + "\n");
+
+  const auto& img = encoder.image();
+  json meta = {{"format", kFslFormat},
+               {"stage", "fsl"},
+               {"num_sequences", N},
+               {"seq_len", L},
+               {"pad_token_id", vocab.pad_id()},
+               {"tokens", "tokens.npy"},
+               {"attention_mask", "attention_mask.npy"},
+               {"source", source_description},
+               {"config",
+                {{"encoder", "factorized"},
+                 {"tau_ns", config.tau_ns},
+                 {"action_topics", {"keyboard", "mouse/raw"}},
+                 {"drop_imageless", config.drop_imageless},
+                 {"on_bad", config.on_bad == BadEventPolicy::Error ? "error" : "skip"},
+                 {"image",
+                  {{"prefix", img.prefix},
+                   {"token", img.token},
+                   {"length", img.length},
+                   {"suffix", img.suffix},
+                   {"placeholder", img.placeholder}}}}},
+               {"stats", stats_json(plan.total)}};
+  meta["stats"]["episodes"] = episodes.size();
+  write_text_file(out_dir + "/meta.json", meta.dump(2) + "\n");
+  return {plan.total, static_cast<uint64_t>(N)};
+}
+
+}  // namespace data

@@ -1,0 +1,69 @@
+// Minimal NumPy .npy (format 1.0) files: C-order arrays written through a writable memory
+// map and read back through a read-only one, so neither side copies the data.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace data::npy {
+
+// The header bytes ("\x93NUMPY", version 1.0, dict, padded so the data starts 64-aligned).
+std::string make_header(const std::string& descr, const std::vector<int64_t>& shape);
+
+// A new .npy file of the given dtype ("<i4", "|u1", ...) and shape, mapped for writing.
+// Written under path + ".tmp"; commit() flushes, unmaps and renames it to path.
+class Writer {
+ public:
+  Writer(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, size_t item_size);
+  ~Writer();
+  Writer(const Writer&) = delete;
+  Writer& operator=(const Writer&) = delete;
+  void* data() { return data_; }
+  void commit();
+
+ private:
+  std::string path_, tmp_;
+  int fd_ = -1;
+  void* map_ = nullptr;
+  size_t map_size_ = 0;
+  void* data_ = nullptr;
+};
+
+// A .npy file mapped read-only.
+class Array {
+ public:
+  Array() = default;
+  explicit Array(const std::string& path);
+  ~Array();
+  Array(Array&& o) noexcept;
+  Array& operator=(Array&& o) noexcept;
+  Array(const Array&) = delete;
+  Array& operator=(const Array&) = delete;
+
+  const std::string& descr() const { return descr_; }
+  const std::vector<int64_t>& shape() const { return shape_; }
+  const void* data() const { return data_; }
+  size_t data_size() const { return data_size_; }
+  size_t count() const { return count_; }
+  // Typed view; throws data::Error if the dtype is not `descr`.
+  template <class T>
+  std::span<const T> as(const char* descr) const {
+    check(descr, sizeof(T));
+    return {static_cast<const T*>(data_), count_};
+  }
+
+ private:
+  void check(const char* descr, size_t item) const;
+  std::string path_, descr_;
+  std::vector<int64_t> shape_;
+  void* map_ = nullptr;
+  size_t map_size_ = 0;
+  const void* data_ = nullptr;
+  size_t data_size_ = 0;
+  size_t count_ = 0;  // elements, from the shape
+};
+
+}  // namespace data::npy
