@@ -1,0 +1,90 @@
+// owl data fsl: events -> tokens -> NEP-tau ordered, fixed-length packed sequences on disk.
+#include "command.hpp"
+#include "data/fsl.hpp"
+#include "data/fsl_dataset.hpp"
+#include "data_options.hpp"
+#include "util/progress.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <thread>
+
+static owl::Command fsl_cmd{
+    "data", "fsl",
+    "Tokenize events and pack them into fixed-length sequences (NEP-tau), written as numpy arrays + JSONL",
+    [](CLI::App& app) {
+      struct Opts {
+        std::string input, output;
+        int seq_len = 8192;
+        double tau_ms = 100.0;
+        bool drop_imageless = false;
+        std::string on_bad = "error";
+        unsigned threads = 0;
+        owl::VocabOptions vocab;
+      };
+      auto o = std::make_shared<Opts>();
+      app.add_option("INPUT", o->input,
+                     "event input: a JSONL file of events, or a directory holding events.jsonl "
+                     "(interim format, see README 'owl data')")
+          ->required();
+      app.add_option("-o,--output", o->output, "output dataset directory")->required();
+      app.add_option("--seq-len", o->seq_len, "tokens per sequence")->check(CLI::Range(1, 1 << 24))->capture_default_str();
+      app.add_option("--tau", o->tau_ms, "NEP-tau shift of action events in ms (0 = no reordering)")
+          ->check(CLI::Range(0.0, 1e7))
+          ->capture_default_str();
+      app.add_flag("--drop-imageless", o->drop_imageless,
+                   "drop sequences without any screen frame (the reference keeps them, see docs/data-quirks.md)");
+      app.add_option("--on-bad", o->on_bad, "events that cannot be encoded (vk > 255, flags > 0xFFF, scroll beyond +-9): "
+                                            "error, or skip and count")
+          ->check(CLI::IsMember({"error", "skip"}))
+          ->capture_default_str();
+      app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
+      o->vocab.add(app);
+      return owl::Run([o] {
+        namespace fs = std::filesystem;
+        std::string in = o->input;
+        if (fs::is_directory(in)) in = (fs::path(in) / "events.jsonl").string();
+        auto episodes = data::read_events_jsonl(in);
+        auto enc = o->vocab.encoder();
+        auto vocab = o->vocab.vocabulary(enc);
+        data::FslConfig cfg;
+        cfg.seq_len = o->seq_len;
+        cfg.tau_ns = std::llround(o->tau_ms * 1e6);
+        cfg.drop_imageless = o->drop_imageless;
+        cfg.on_bad = o->on_bad == "skip" ? data::BadEventPolicy::Skip : data::BadEventPolicy::Error;
+        cfg.threads = o->threads ? o->threads : std::max(1u, std::thread::hardware_concurrency());
+        d2e::Progress progress("packing", 0, "sequences");
+        auto res = data::write_fsl_dataset(episodes, enc, vocab, cfg, o->output, in, &progress);
+        progress.finish();
+        // Per-episode summary, then totals.
+        data::FslDataset ds(o->output);
+        size_t shown = 0;
+        for (const auto& e : ds.episodes()) {
+          if (shown++ == 20) {
+            fmt::print("  ... {} more episodes (see {}/episodes.jsonl)\n", ds.episodes().size() - 20, o->output);
+            break;
+          }
+          const auto& ev = e["events"];
+          uint64_t bad = 0;
+          for (auto& [k, v] : e["skipped_bad"].items()) bad += v.get<uint64_t>();
+          fmt::print("  {}: {} sequences, {} keyboard / {} mouse/raw / {} screen events, {} clamped, {} skipped\n",
+                     e["path"].get<std::string>(), e["num_sequences"].get<uint64_t>(), ev["keyboard"].get<uint64_t>(),
+                     ev["mouse/raw"].get<uint64_t>(), ev["screen"].get<uint64_t>(), e["clamped_values"].get<uint64_t>(),
+                     bad + e["skipped_too_long"].get<uint64_t>());
+        }
+        const auto& t = res.total;
+        uint64_t slots = res.sequences * static_cast<uint64_t>(cfg.seq_len);
+        uint64_t bad = 0;
+        for (auto b : t.skipped_bad) bad += b;
+        fmt::print("{}: {} episodes, {} sequences x {} tokens, {} events ({} keyboard, {} mouse/raw, {} screen), "
+                   "padding {:.1f}%, tau {} ms\n",
+                   o->output, episodes.size(), res.sequences, cfg.seq_len, t.events[0] + t.events[1] + t.events[2],
+                   t.events[0], t.events[1], t.events[2], slots ? 100.0 * (slots - t.tokens) / slots : 0.0, o->tau_ms);
+        fmt::print("  clamped deltas: {} (in {} mouse events); skipped: {} unencodable, {} longer than --seq-len; "
+                   "dropped image-less sequences: {}\n",
+                   t.clamped_values, t.clamped_events, bad, t.skipped_too_long, t.dropped_imageless);
+        return 0;
+      });
+    }};

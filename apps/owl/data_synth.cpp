@@ -1,0 +1,33 @@
+// owl data synth: writes synthetic events in the interim JSONL input format (for trying the
+// pipeline and for benchmarks without recordings).
+#include "command.hpp"
+#include "data/synthetic.hpp"
+
+#include <fmt/format.h>
+
+#include <fstream>
+
+static owl::Command synth_cmd{
+    "data", "synth", "Write synthetic desktop events (20 Hz screen + mouse, clicks, wheel, keys) as JSONL",
+    [](CLI::App& app) {
+      struct Opts {
+        size_t events = 10000, per_episode = 6000;
+        uint64_t seed = 1;
+        std::string output;
+      };
+      auto o = std::make_shared<Opts>();
+      app.add_option("-o,--output", o->output, "output .jsonl file")->required();
+      app.add_option("-n,--events", o->events, "number of events")->capture_default_str();
+      app.add_option("--per-episode", o->per_episode, "events per episode")->check(CLI::Range(size_t{1}, size_t{1} << 40))->capture_default_str();
+      app.add_option("--seed", o->seed, "random seed")->capture_default_str();
+      return owl::Run([o] {
+        auto eps = data::synthetic_episodes(o->events, o->per_episode, o->seed);
+        std::ofstream f(o->output);
+        if (!f) throw std::runtime_error(o->output + ": cannot create");
+        data::write_events_jsonl(eps, f);
+        f.flush();
+        if (!f) throw std::runtime_error(o->output + ": write failed");
+        fmt::print("{}: {} events in {} episodes\n", o->output, o->events, eps.size());
+        return 0;
+      });
+    }};

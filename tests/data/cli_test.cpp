@@ -1,0 +1,113 @@
+// The `owl data` commands end to end: synth -> fsl -> inspect, determinism across thread
+// counts, and the exit codes and messages for bad input and bad usage.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <sys/wait.h>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kOwl = std::string(D2E_BINARY_DIR) + "/apps/owl/owl";
+
+struct Result {
+  int rc;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  std::string cmd = kOwl + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return {-1, "popen failed"};
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+std::string dir(const std::string& name) {
+  fs::path p = fs::path(D2E_BINARY_DIR) / "test-output" / name;
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p.string();
+}
+
+}  // namespace
+
+TEST(OwlData, SynthFslInspectIsDeterministicAcrossThreads) {
+  std::string d = dir("owl_data_cli");
+  auto r = run("data synth -n 30000 --per-episode 8000 -o " + d + "/events.jsonl");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run("data fsl " + d + " -o " + d + "/a --seq-len 4096 --tau 100 -j 1");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("4 episodes"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("30000 events"), std::string::npos) << r.out;
+  r = run("data fsl " + d + "/events.jsonl -o " + d + "/b --seq-len 4096 --tau 100 -j 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  for (const char* f : {"tokens.npy", "attention_mask.npy", "sequences.jsonl", "episodes.jsonl", "vocab.json"})
+    EXPECT_EQ(slurp(fs::path(d) / "a" / f), slurp(fs::path(d) / "b" / f)) << f;
+  r = run("data inspect " + d + "/a -n 1 --chars 200 --decode");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  for (const char* want : {"tokens/sequence: mean", "padding ratio", "events: ", "frames/sequence", "clamped mouse deltas",
+                           "--- sequence 0", "<EVENT_START><SCREEN>", "<IMG_CONTEXT>x256", "screen t="})
+    EXPECT_NE(r.out.find(want), std::string::npos) << want << "\n" << r.out;
+  EXPECT_EQ(r.out.find("WARNING"), std::string::npos) << r.out;
+  // tau 0 and a small image budget give a different, still valid dataset.
+  r = run("data fsl " + d + " -o " + d + "/c --seq-len 512 --tau 0 --image-tokens 64 -j 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run("data inspect " + d + "/c -n 0");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("x 512 tokens"), std::string::npos) << r.out;
+  r = run("data vocab");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("\"<VK_255>\""), std::string::npos);
+}
+
+TEST(OwlData, BadInputAndUsage) {
+  std::string d = dir("owl_data_cli_bad");
+  {
+    std::ofstream f(d + "/bad.jsonl");
+    f << "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":1,\"vk\":65,\"event_type\":\"press\"}\n"
+         "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":2,\"vk\":400,\"event_type\":\"press\"}\n";
+  }
+  auto r = run("data fsl " + d + "/bad.jsonl -o " + d + "/out");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("vk outside 0..255"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d + "/out/meta.json"));
+  r = run("data fsl " + d + "/bad.jsonl -o " + d + "/out --on-bad skip");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("1 unencodable"), std::string::npos) << r.out;
+  {
+    std::ofstream f(d + "/broken.jsonl");
+    f << "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":1,\"vk\":65,\"event_type\":\"press\"}\n{oops\n";
+  }
+  r = run("data fsl " + d + "/broken.jsonl -o " + d + "/out2");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("broken.jsonl:2"), std::string::npos) << r.out;
+  r = run("data fsl " + d + "/missing.jsonl -o " + d + "/out3");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  r = run("data inspect " + d);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("meta.json"), std::string::npos) << r.out;
+  r = run("data fsl " + d + "/bad.jsonl -o " + d + "/out --seq-len 0");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  r = run("data fsl " + d + "/bad.jsonl -o " + d + "/out --tau -5");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  r = run("data fsl --help");
+  EXPECT_EQ(r.rc, 0);
+  EXPECT_NE(r.out.find("--seq-len"), std::string::npos);
+}
