@@ -15,6 +15,10 @@
 #include <limits>
 #include <thread>
 
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
+
 namespace data {
 
 using nlohmann::json;
@@ -38,47 +42,72 @@ inline int64_t shifted(const Event& e, int64_t tau) {
                                                                      : e.timestamp_ns + tau;
 }
 
-// Appends `cur` (event indices in original order) to `out` in NEP-tau order: sorted by
-// (timestamp + tau for actions, original position).
-void nep_order(const std::vector<Event>& ev, const std::vector<uint32_t>& cur, int64_t tau, std::vector<uint32_t>& out,
-               std::vector<uint32_t>& screens, std::vector<uint32_t>& actions) {
-  if (tau == 0) {
-    // Sorting by (timestamp, position) keeps the (timestamp-sorted) original order.
-    bool sorted = true;
-    for (size_t i = 1; i < cur.size() && sorted; ++i) sorted = ev[cur[i - 1]].timestamp_ns <= ev[cur[i]].timestamp_ns;
-    if (sorted) {
-      out.insert(out.end(), cur.begin(), cur.end());
+// The events of the sequence being built, split into screens and actions with their NEP-tau
+// sort keys (timestamp, + tau for actions). Emitting merges the two lists, which gives
+// sorted((key, original index)) when each list is key-sorted (the normal case: input sorted by
+// time); otherwise it falls back to a full sort on (key, index).
+struct SequenceBuilder {
+  struct Item {
+    int64_t key;
+    uint32_t index;
+  };
+  std::vector<Item> screens, actions, scratch;
+  bool keys_sorted = true;
+  uint32_t tokens = 0;
+  std::array<uint64_t, kEventKinds> kinds{};
+  uint64_t clamped_values = 0, clamped_events = 0;
+
+  void add(const Event& e, uint32_t index, uint32_t n, int64_t tau) {
+    auto& list = e.is_action() ? actions : screens;
+    int64_t key = shifted(e, tau);
+    if (!list.empty() && list.back().key > key) keys_sorted = false;
+    list.push_back({key, index});
+    tokens += n;
+    ++kinds[static_cast<int>(e.kind)];
+    if (e.kind == EventKind::MouseRaw) {
+      int c = (e.dx < -kMaxMouseDelta || e.dx > kMaxMouseDelta) + (e.dy < -kMaxMouseDelta || e.dy > kMaxMouseDelta);
+      if (c) [[unlikely]] {
+        clamped_values += c;
+        ++clamped_events;
+      }
+    }
+  }
+  bool empty() const { return screens.empty() && actions.empty(); }
+  size_t size() const { return screens.size() + actions.size(); }
+  void clear() {
+    screens.clear();
+    actions.clear();
+    keys_sorted = true;
+    tokens = 0;
+    kinds = {};
+    clamped_values = clamped_events = 0;
+  }
+  void emit(std::vector<uint32_t>& out) {
+    if (keys_sorted) {
+      size_t s = 0, a = 0;
+      const size_t ns = screens.size(), na = actions.size();
+      while (s < ns && a < na) {
+        const Item& x = screens[s];
+        const Item& y = actions[a];
+        if (y.key < x.key || (y.key == x.key && y.index < x.index)) {
+          out.push_back(y.index);
+          ++a;
+        } else {
+          out.push_back(x.index);
+          ++s;
+        }
+      }
+      for (; s < ns; ++s) out.push_back(screens[s].index);
+      for (; a < na; ++a) out.push_back(actions[a].index);
       return;
     }
+    scratch.assign(screens.begin(), screens.end());
+    scratch.insert(scratch.end(), actions.begin(), actions.end());
+    std::sort(scratch.begin(), scratch.end(),
+              [](const Item& x, const Item& y) { return x.key != y.key ? x.key < y.key : x.index < y.index; });
+    for (const Item& it : scratch) out.push_back(it.index);
   }
-  screens.clear();
-  actions.clear();
-  for (uint32_t i : cur) (ev[i].is_action() ? actions : screens).push_back(i);
-  auto key_sorted = [&](const std::vector<uint32_t>& v) {
-    for (size_t i = 1; i < v.size(); ++i)
-      if (shifted(ev[v[i - 1]], tau) > shifted(ev[v[i]], tau)) return false;
-    return true;
-  };
-  if (key_sorted(screens) && key_sorted(actions)) {
-    size_t s = 0, a = 0;
-    while (s < screens.size() && a < actions.size()) {
-      int64_t ks = shifted(ev[screens[s]], tau), ka = shifted(ev[actions[a]], tau);
-      if (ka < ks || (ka == ks && actions[a] < screens[s]))
-        out.push_back(actions[a++]);
-      else
-        out.push_back(screens[s++]);
-    }
-    out.insert(out.end(), screens.begin() + static_cast<std::ptrdiff_t>(s), screens.end());
-    out.insert(out.end(), actions.begin() + static_cast<std::ptrdiff_t>(a), actions.end());
-    return;
-  }
-  size_t base = out.size();
-  out.insert(out.end(), cur.begin(), cur.end());
-  std::sort(out.begin() + static_cast<std::ptrdiff_t>(base), out.end(), [&](uint32_t x, uint32_t y) {
-    int64_t kx = shifted(ev[x], tau), ky = shifted(ev[y], tau);
-    return kx != ky ? kx < ky : x < y;
-  });
-}
+};
 
 }  // namespace
 
@@ -90,18 +119,20 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
   plan.seq_len = config.seq_len;
   plan.episodes.resize(episodes.size());
   plan.first_sequence.resize(episodes.size());
+  size_t total_events = 0;
+  for (const auto& ep : episodes) total_events += ep.events.size();
+  plan.order.reserve(total_events);
   const auto L = static_cast<uint32_t>(config.seq_len);
-  std::vector<uint32_t> cur, screens, actions;
+  const int64_t tau = config.tau_ns;
+  SequenceBuilder cur;
   for (size_t ei = 0; ei < episodes.size(); ++ei) {
     const auto& ep = episodes[ei];
     if (ep.events.size() > std::numeric_limits<uint32_t>::max()) throw Error(ep.path + ": too many events");
     auto& st = plan.episodes[ei];
     plan.first_sequence[ei] = static_cast<uint32_t>(plan.sequences.size());
-    uint32_t cur_tokens = 0;
     auto flush = [&] {
       if (cur.empty()) return;
-      uint32_t frames = 0;
-      for (uint32_t i : cur) frames += ep.events[i].kind == EventKind::Screen;
+      auto frames = static_cast<uint32_t>(cur.screens.size());
       if (frames == 0 && config.drop_imageless) {
         ++st.dropped_imageless;
       } else {
@@ -109,27 +140,22 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
         s.episode = static_cast<uint32_t>(ei);
         s.first = static_cast<uint32_t>(plan.order.size());
         s.count = static_cast<uint32_t>(cur.size());
-        s.num_tokens = cur_tokens;
+        s.num_tokens = cur.tokens;
         s.num_frames = frames;
-        nep_order(ep.events, cur, config.tau_ns, plan.order, screens, actions);
-        for (uint32_t i : cur) {
-          const Event& e = ep.events[i];
-          ++st.events[static_cast<int>(e.kind)];
-          if (e.kind == EventKind::MouseRaw) {
-            int c = (e.dx < -kMaxMouseDelta || e.dx > kMaxMouseDelta) + (e.dy < -kMaxMouseDelta || e.dy > kMaxMouseDelta);
-            st.clamped_values += c;
-            st.clamped_events += c != 0;
-          }
-        }
-        st.tokens += cur_tokens;
+        cur.emit(plan.order);
+        for (int k = 0; k < kEventKinds; ++k) st.events[k] += cur.kinds[k];
+        st.clamped_values += cur.clamped_values;
+        st.clamped_events += cur.clamped_events;
+        st.tokens += cur.tokens;
         ++st.sequences;
         plan.sequences.push_back(s);
       }
       cur.clear();
-      cur_tokens = 0;
     };
-    for (size_t i = 0; i < ep.events.size(); ++i) {
-      const Event& e = ep.events[i];
+    const Event* events = ep.events.data();
+    const size_t n_events = ep.events.size();
+    for (size_t i = 0; i < n_events; ++i) {
+      const Event& e = events[i];
       if (auto p = FactorizedEncoder::check(e); p != EncodeProblem::None) [[unlikely]] {
         if (config.on_bad == BadEventPolicy::Error)
           throw InvalidInputError(fmt::format("episode {}: event {} (t={} ns): {}: {} (use --on-bad skip to skip and count)",
@@ -142,9 +168,8 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
         ++st.skipped_too_long;
         continue;
       }
-      if (cur_tokens + n > L) flush();
-      cur.push_back(static_cast<uint32_t>(i));
-      cur_tokens += n;
+      if (cur.tokens + n > L) flush();
+      cur.add(e, static_cast<uint32_t>(i), n, tau);
     }
     flush();
     plan.total += st;
@@ -154,22 +179,62 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
 
 namespace {
 
+// Rows are far larger than the caches, so they are written with non-temporal (streaming)
+// stores: each row is encoded into a small cache-resident staging buffer and then streamed to
+// its place, which avoids reading every destination cache line before writing it.
+void stream_copy(void* dst, const void* src, size_t bytes) {
+#ifdef __SSE2__
+  auto* d = static_cast<char*>(dst);
+  const auto* s = static_cast<const char*>(src);
+  size_t head = (16 - reinterpret_cast<uintptr_t>(d) % 16) % 16;
+  if (head > bytes) head = bytes;
+  std::memcpy(d, s, head);
+  d += head, s += head, bytes -= head;
+  size_t blocks = bytes / 16;
+  for (size_t i = 0; i < blocks; ++i)
+    _mm_stream_si128(reinterpret_cast<__m128i*>(d + 16 * i), _mm_loadu_si128(reinterpret_cast<const __m128i*>(s + 16 * i)));
+  std::memcpy(d + 16 * blocks, s + 16 * blocks, bytes - 16 * blocks);
+#else
+  std::memcpy(dst, src, bytes);
+#endif
+}
+
+void stream_fill(uint8_t* d, uint8_t value, size_t bytes) {
+#ifdef __SSE2__
+  size_t head = (16 - reinterpret_cast<uintptr_t>(d) % 16) % 16;
+  if (head > bytes) head = bytes;
+  std::memset(d, value, head);
+  d += head, bytes -= head;
+  const __m128i v = _mm_set1_epi8(static_cast<char>(value));
+  size_t blocks = bytes / 16;
+  for (size_t i = 0; i < blocks; ++i) _mm_stream_si128(reinterpret_cast<__m128i*>(d + 16 * i), v);
+  std::memset(d + 16 * blocks, value, bytes - 16 * blocks);
+#else
+  std::memset(d, value, bytes);
+#endif
+}
+
 void fill_rows(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids, int32_t* tokens,
                uint8_t* mask, size_t begin, size_t end, unsigned threads) {
   const size_t L = static_cast<size_t>(plan.seq_len);
   const int32_t pad = ids.vocabulary().pad_id();
   auto work = [&](size_t b, size_t e) {
+    std::vector<int32_t> staging(L);
     for (size_t r = b; r < e; ++r) {
       const PackedSequence& s = plan.sequences[r];
       const auto& ev = episodes[s.episode].events;
-      int32_t* row = tokens + r * L;
+      int32_t* row = staging.data();
       int32_t* p = row;
       for (uint32_t i : plan.events_of(s)) p = ids.encode(ev[i], p);
       size_t n = static_cast<size_t>(p - row);
       std::fill(p, row + L, pad);
-      std::memset(mask + r * L, 1, n);
-      std::memset(mask + r * L + n, 0, L - n);
+      stream_copy(tokens + r * L, row, L * sizeof(int32_t));
+      stream_fill(mask + r * L, 1, n);
+      stream_fill(mask + r * L + n, 0, L - n);
     }
+#ifdef __SSE2__
+    _mm_sfence();
+#endif
   };
   size_t rows = end - begin;
   threads = std::max(1u, std::min<unsigned>(threads, static_cast<unsigned>(std::max<size_t>(rows, 1))));
