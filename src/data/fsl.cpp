@@ -337,19 +337,26 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
   tok.commit();
   msk.commit();
 
-  std::string seq_lines;
-  for (size_t r = 0; r < plan.sequences.size(); ++r) {
-    const auto& s = plan.sequences[r];
-    std::array<uint64_t, kEventKinds> kinds{};
-    for (uint32_t i : plan.events_of(s)) ++kinds[static_cast<int>(episodes[s.episode].events[i].kind)];
-    json frames = json::array();
-    for (auto& f : sequence_frames(episodes, plan, s)) frames.push_back({{"uri", f.uri}, {"pts_ns", f.pts_ns}});
-    json line = {{"index", r},          {"episode", s.episode}, {"num_tokens", s.num_tokens},
-                 {"num_events", s.count}, {"events", kinds_json(kinds)}, {"frames", std::move(frames)}};
-    seq_lines += line.dump();
-    seq_lines += '\n';
+  {
+    // Streamed: the index can be large (one line per sequence, one object per frame).
+    std::string path = out_dir + "/sequences.jsonl", tmp = path + ".tmp";
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(tmp + ": cannot create");
+    for (size_t r = 0; r < plan.sequences.size(); ++r) {
+      const auto& s = plan.sequences[r];
+      std::array<uint64_t, kEventKinds> kinds{};
+      for (uint32_t i : plan.events_of(s)) ++kinds[static_cast<int>(episodes[s.episode].events[i].kind)];
+      json frames = json::array();
+      for (auto& f : sequence_frames(episodes, plan, s)) frames.push_back({{"uri", f.uri}, {"pts_ns", f.pts_ns}});
+      json line = {{"index", r},          {"episode", s.episode}, {"num_tokens", s.num_tokens},
+                   {"num_events", s.count}, {"events", kinds_json(kinds)}, {"frames", std::move(frames)}};
+      out << line.dump() << '\n';
+    }
+    out.flush();
+    if (!out) throw Error(tmp + ": write failed");
+    out.close();
+    std::filesystem::rename(tmp, path);
   }
-  write_text_file(out_dir + "/sequences.jsonl", seq_lines);
 
   std::string ep_lines;
   for (size_t ei = 0; ei < episodes.size(); ++ei) {

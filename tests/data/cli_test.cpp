@@ -75,6 +75,27 @@ TEST(OwlData, SynthFslInspectIsDeterministicAcrossThreads) {
   r = run("data vocab");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("\"<VK_255>\""), std::string::npos);
+  // Ids on top of a host tokenizer: the dataset uses them and records the host's pad id.
+  {
+    std::ofstream f(d + "/tokenizer.json");
+    f << R"({"model":{"vocab":{"hello":0,"<|endoftext|>":1,"world":2}},"added_tokens":[{"id":3,"content":"<img>"},{"id":4,"content":"</img>"},{"id":5,"content":"<IMG_CONTEXT>"}]})";
+  }
+  r = run("data vocab --host-tokenizer " + d + "/tokenizer.json -o " + d + "/vocab.json");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("291 added after host size 6"), std::string::npos) << r.out;
+  r = run("data fsl " + d + " -o " + d + "/h --seq-len 2048 --host-tokenizer " + d + "/tokenizer.json");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run("data inspect " + d + "/h -n 1 --chars 80");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("pad id 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("<EVENT_START><SCREEN>"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("WARNING"), std::string::npos) << r.out;
+  r = run("data fsl " + d + " -o " + d + "/s --seq-len 2048 --image-preset smolvlm");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run("data inspect " + d + "/s -n 1 --chars 200");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("<fake_token_around_image><global-img><image>x64<fake_token_around_image>"), std::string::npos)
+      << r.out;
 }
 
 TEST(OwlData, BadInputAndUsage) {
