@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <unordered_map>
 
 using namespace data;
@@ -24,13 +25,28 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
+}
+
+// Best wall-clock time and best CPU time of this thread over `reps` runs. On a shared machine
+// the CPU time leaves out the time the thread waited for a core; memory-bandwidth contention
+// from other processes still shows in both.
+struct Timing {
+  double wall = 1e30, cpu = 1e30;
+};
+
 template <class F>
-double best_of(int reps, F&& f) {
-  double best = 1e30;
+Timing best_of(int reps, F&& f) {
+  Timing best;
   for (int i = 0; i < reps; ++i) {
+    double c0 = thread_cpu_seconds();
     auto t0 = Clock::now();
     f();
-    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
+    best.wall = std::min(best.wall, std::chrono::duration<double>(Clock::now() - t0).count());
+    best.cpu = std::min(best.cpu, thread_cpu_seconds() - c0);
   }
   return best;
 }
@@ -113,19 +129,19 @@ int main(int argc, char** argv) {
   std::vector<uint8_t> mask(rows * static_cast<size_t>(L), 1);
   std::vector<int32_t> src(tokens.size(), 7);
 
-  double t_plan = best_of(reps, [&] { plan = plan_fsl(eps, enc, cfg); });
-  double t_fill = best_of(reps, [&] { fill_fsl(eps, plan, ids, tokens.data(), mask.data(), 1); });
-  double t_total = best_of(reps, [&] {
+  Timing t_plan = best_of(reps, [&] { plan = plan_fsl(eps, enc, cfg); });
+  Timing t_fill = best_of(reps, [&] { fill_fsl(eps, plan, ids, tokens.data(), mask.data(), 1); });
+  Timing t_total = best_of(reps, [&] {
     FslPlan p = plan_fsl(eps, enc, cfg);
     fill_fsl(eps, p, ids, tokens.data(), mask.data(), 1);
   });
   cfg.threads = 2;
-  double t_total2 = best_of(reps, [&] {
+  Timing t_total2 = best_of(reps, [&] {
     FslPlan p = plan_fsl(eps, enc, cfg);
     fill_fsl(eps, p, ids, tokens.data(), mask.data(), 2);
   });
   volatile int64_t sink = 0;
-  double t_memcpy = best_of(reps, [&] {
+  Timing t_memcpy = best_of(reps, [&] {
     int64_t s = 0;
     for (auto& ep : eps)
       for (auto& e : ep.events) s += e.timestamp_ns;
@@ -138,25 +154,31 @@ int main(int argc, char** argv) {
   std::unordered_map<std::string, int32_t> lookup;
   for (const auto& t : vocab.sorted_tokens()) lookup[t] = vocab.id(t);
   NaiveOut naive;
-  double t_naive = best_of(std::min(reps, 2), [&] { naive_pipeline(eps, enc, lookup, vocab.pad_id(), L, cfg.tau_ns, naive); });
+  Timing t_naive = best_of(std::min(reps, 2), [&] { naive_pipeline(eps, enc, lookup, vocab.pad_id(), L, cfg.tau_ns, naive); });
   bool same = naive.rows == rows && naive.tokens == tokens && naive.mask == mask;
 
   double ev = static_cast<double>(n_events);
   fmt::print("data_tokenize_pack_bench: {} events ({} keyboard, {} mouse/raw, {} screen) in {} episodes -> {} sequences x {} "
              "tokens ({:.1f} tokens/event, tau 100 ms, 256 image tokens), best of {}\n",
              n_events, kinds[0], kinds[1], kinds[2], eps.size(), rows, L, static_cast<double>(plan.total.tokens) / ev, reps);
-  fmt::print("{:<34} {:>10} {:>14} {:>12} {:>10}\n", "pipeline", "time ms", "events/s", "vs naive", "vs memcpy");
-  auto row = [&](const char* name, double t) {
-    fmt::print("{:<34} {:>10.1f} {:>14.3e} {:>11.1f}x {:>9.2f}x\n", name, t * 1e3, ev / t, t_naive / t, t_memcpy / t);
+  fmt::print("{:<34} {:>9} {:>12} {:>9} {:>10} | {:>9} {:>12} {:>9}\n", "pipeline", "wall ms", "events/s", "vs naive",
+             "vs memcpy", "cpu ms", "events/s", "vs naive");
+  auto row = [&](const char* name, const Timing& t, bool cpu_valid = true) {
+    fmt::print("{:<34} {:>9.1f} {:>12.3e} {:>8.1f}x {:>9.2f}x | ", name, t.wall * 1e3, ev / t.wall, t_naive.wall / t.wall,
+               t_memcpy.wall / t.wall);
+    if (cpu_valid)
+      fmt::print("{:>9.1f} {:>12.3e} {:>8.1f}x\n", t.cpu * 1e3, ev / t.cpu, t_naive.cpu / t.cpu);
+    else
+      fmt::print("{:>9} {:>12} {:>9}\n", "-", "-", "-");
   };
   row("naive (text + hash lookup)", t_naive);
   row("memcpy bound (same bytes)", t_memcpy);
   row("d2e plan (pack + NEP-tau)", t_plan);
   row("d2e fill (encode ids into rows)", t_fill);
   row("d2e total, 1 thread", t_total);
-  row("d2e total, 2 threads", t_total2);
+  row("d2e total, 2 threads", t_total2, false);
   fmt::print("naive output identical to d2e: {}\n", same ? "yes" : "NO");
-  fmt::print("target >= 5M events/s on one core: {} ({:.2f}M events/s)\n", ev / t_total >= 5e6 ? "met" : "NOT met",
-             ev / t_total / 1e6);
+  fmt::print("target >= 5M events/s on one core: {:.2f}M events/s by wall clock, {:.2f}M by CPU time: {}\n",
+             ev / t_total.wall / 1e6, ev / t_total.cpu / 1e6, ev / t_total.wall >= 5e6 ? "met" : (ev / t_total.cpu >= 5e6 ? "met by CPU time only" : "NOT met"));
   return same ? 0 : 1;
 }

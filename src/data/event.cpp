@@ -9,6 +9,7 @@
 #include <fstream>
 #include <map>
 #include <ostream>
+#include <unordered_map>
 
 namespace data {
 
@@ -101,6 +102,7 @@ T get_int(const json& j, const char* name, const char* alias, bool required, T d
 
 std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name) {
   std::map<std::string, Episode> by_path;
+  std::map<std::string, std::unordered_map<std::string, uint32_t>> uri_ids;  // per episode: uri -> index
   std::string line;
   size_t lineno = 0;
   while (std::getline(in, line)) {
@@ -148,7 +150,10 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
         const json* uri = field(*src, "uri");
         if (!uri || !uri->is_string()) throw InvalidInputError(where + ": screen event needs a string \"uri\"");
         e.pts_ns = get_int<int64_t>(*src, "pts_ns", nullptr, true, 0, where);
-        e.uri_index = episode.intern_uri(uri->get<std::string>());
+        auto& ids = uri_ids[ep->get<std::string>()];
+        auto [it, added] = ids.emplace(uri->get<std::string>(), static_cast<uint32_t>(episode.uris.size()));
+        if (added) episode.uris.push_back(it->first);
+        e.uri_index = it->second;
         break;
       }
     }

@@ -346,3 +346,44 @@ TEST(HierarchicalEncoder, PropertyRoundTrip) {
     ASSERT_EQ(h.decode_text(h.encode_text(e)), e);
   }
 }
+
+TEST(FactorizedIds, GarbageNeverCrashesOnlyThrowsDataErrors) {
+  Vocabulary v = enc().make_vocabulary();
+  FactorizedIds ids(enc(), v);
+  std::mt19937_64 rng(2024);
+  // Valid sequences with random corruption: replaced, dropped or inserted ids.
+  std::vector<int32_t> base;
+  for (int i = 0; i < 50; ++i) {
+    auto t = ids.encode(random_event(rng, false));
+    base.insert(base.end(), t.begin(), t.end());
+  }
+  size_t decoded = 0, errors = 0;
+  for (int trial = 0; trial < 1000; ++trial) {
+    std::vector<int32_t> s = base;
+    int edits = 1 + static_cast<int>(rng() % 4);
+    for (int k = 0; k < edits && !s.empty(); ++k) {
+      size_t pos = rng() % s.size();
+      int32_t id = static_cast<int32_t>(rng() % 300) - 2;  // mostly ours, some unknown
+      switch (rng() % 3) {
+        case 0: s[pos] = id; break;
+        case 1: s.erase(s.begin() + static_cast<std::ptrdiff_t>(pos)); break;
+        default: s.insert(s.begin() + static_cast<std::ptrdiff_t>(pos), id); break;
+      }
+    }
+    try {
+      ids.decode_sequence(s);
+      ++decoded;
+    } catch (const Error&) {
+      ++errors;
+    }
+    auto lenient = ids.decode_sequence(s, {.skip_invalid = true});
+    ASSERT_LE(lenient.events.size(), 50u + 4u);
+    // Text decoding of the same garbage as a single event.
+    std::string text = ids.to_text(s, false);
+    try {
+      enc().decode_text(text.substr(0, rng() % (text.size() + 1)));
+    } catch (const Error&) {
+    }
+  }
+  EXPECT_GT(errors, 0u);
+}
