@@ -43,7 +43,7 @@ struct Event {
   int32_t dx = 0, dy = 0;
   uint32_t button_flags = 0;
   int32_t button_data = 0;
-  // screen: the frame is media_uri (an index into the episode's uri table) at pts_ns
+  // screen: the frame at pts_ns in the video Episode::uris[uri_index]
   uint32_t uri_index = 0;
   int64_t pts_ns = 0;
 
