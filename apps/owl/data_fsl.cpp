@@ -46,7 +46,12 @@ static owl::Command fsl_cmd{
         namespace fs = std::filesystem;
         std::string in = o->input;
         if (fs::is_directory(in)) in = (fs::path(in) / "events.jsonl").string();
-        auto episodes = data::read_events_jsonl(in);
+        std::vector<data::Episode> episodes;
+        {
+          d2e::Progress reading("reading events", 0, "bytes");
+          episodes = data::read_events_jsonl(in, &reading);
+          reading.finish();
+        }
         auto enc = o->vocab.encoder();
         auto vocab = o->vocab.vocabulary(enc);
         data::FslConfig cfg;

@@ -1,11 +1,13 @@
 #include "data/event.hpp"
 
 #include "data/errors.hpp"
+#include "util/progress.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <ostream>
@@ -100,13 +102,16 @@ T get_int(const json& j, const char* name, const char* alias, bool required, T d
 
 }  // namespace
 
-std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name) {
+std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name, d2e::Progress* progress) {
   std::map<std::string, Episode> by_path;
   std::map<std::string, std::unordered_map<std::string, uint32_t>> uri_ids;  // per episode: uri -> index
   std::string line;
   size_t lineno = 0;
+  uint64_t bytes = 0;
   while (std::getline(in, line)) {
     ++lineno;
+    bytes += line.size() + 1;
+    if (progress && (lineno & 0xFFF) == 0) progress->update(bytes);
     auto first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos || line[first] == '#') continue;
     std::string where = fmt::format("{}:{}", name, lineno);
@@ -160,6 +165,7 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
     episode.events.push_back(e);
   }
   if (in.bad()) throw InvalidInputError(name + ": read error");
+  if (progress) progress->update(bytes);
   std::vector<Episode> out;
   out.reserve(by_path.size());
   for (auto& [path, ep] : by_path) {
@@ -172,10 +178,15 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
   return out;
 }
 
-std::vector<Episode> read_events_jsonl(const std::string& path) {
+std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* progress) {
   std::ifstream in(path);
   if (!in) throw InvalidInputError(path + ": cannot open for reading");
-  return parse_events_jsonl(in, path);
+  if (progress) {
+    std::error_code ec;
+    auto size = std::filesystem::file_size(path, ec);
+    if (!ec) progress->set_total(size);
+  }
+  return parse_events_jsonl(in, path, progress);
 }
 
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out) {

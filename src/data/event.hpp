@@ -21,6 +21,10 @@
 #include <string_view>
 #include <vector>
 
+namespace d2e {
+class Progress;
+}
+
 namespace data {
 
 enum class EventKind : uint8_t { Keyboard = 0, MouseRaw = 1, Screen = 2 };
@@ -91,8 +95,9 @@ struct Episode {
 // Reads the interim JSONL event format above. Episodes come back sorted by path, and the
 // events of each episode stable-sorted by timestamp, so the result does not depend on how
 // the lines were interleaved. Errors name the file and line number.
-std::vector<Episode> read_events_jsonl(const std::string& path);
-std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name);
+// `progress`, if given, advances by the bytes read.
+std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* progress = nullptr);
+std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name, d2e::Progress* progress = nullptr);
 // Writes episodes back in the same format (one line per event, episode after episode).
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out);
 

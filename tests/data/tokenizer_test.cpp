@@ -318,7 +318,6 @@ TEST(HierarchicalEncoder, WorkedExampleAndCounts) {
   std::string s = h.encode_text(e);
   EXPECT_EQ(s, "<EVENT_START><MOUSE><12><3><4><1><0><19><12><9><3><7><4><4><0><1><1><9><EVENT_END>");
   EXPECT_EQ(h.decode_text(s), HierarchicalEncoder::canonical_event(e));
-  std::vector<std::string_view> dummy;
   auto count = [](const std::string& t) { return std::count(t.begin(), t.end(), '<'); };
   EXPECT_EQ(count(s), 19);
   EXPECT_EQ(count(h.encode_text(Event::mouse(0, 1, 1))), 17);
