@@ -18,8 +18,9 @@ class Compressor {
   ~Compressor();
   Compressor(Compressor&&) noexcept;
   Compressor& operator=(Compressor&&) noexcept;
-  // Replaces `out` with the compressed form of `in`.
-  void compress(ByteView in, ByteBuffer& out);
+  // The compressed form of `in`, in a buffer owned by the compressor (valid until
+  // the next call). The buffer is kept at its largest size and never zero-filled.
+  ByteView compress(ByteView in);
   Compression kind() const { return kind_; }
 
  private:
@@ -27,6 +28,8 @@ class Compressor {
   Compression kind_;
   int level_;
   std::unique_ptr<Impl> impl_;
+  std::unique_ptr<uint8_t[]> buf_;
+  size_t capacity_ = 0;
 };
 
 class Decompressor {

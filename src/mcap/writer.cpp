@@ -77,7 +77,6 @@ struct Writer::Impl {
   Clock::time_point chunk_opened;
   bool pending_since_set = false;
   Compressor compressor;
-  ByteBuffer compressed;
 
   // registry
   std::vector<Schema> schemas;  // insertion order
@@ -157,13 +156,7 @@ struct Writer::Impl {
     c.uncompressed_size = chunk.size();
     c.uncompressed_crc = opt.chunk_crc ? crc32(chunk.data(), chunk.size()) : 0;
     c.compression = std::string(compression_name(opt.compression));
-    ByteView records;
-    if (opt.compression == Compression::None) {
-      records = chunk;
-    } else {
-      compressor.compress(chunk, compressed);
-      records = compressed;
-    }
+    ByteView records = compressor.compress(chunk);
     c.records = records;
     uint64_t chunk_offset = position();
     uint64_t chunk_length = emit(c);
