@@ -24,6 +24,15 @@ if ((${#missing[@]})); then
 else
   log "Debian packages: all ${#pkgs[@]} present"
 fi
+# Node.js and npm (for the interoperability tests): use the machine's if it has them
+# (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  log "installing Debian's nodejs and npm"
+  sudo_cmd=""
+  [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
+  $sudo_cmd apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q --no-install-recommends nodejs npm
+fi
 
 # 2. npm packages for the interoperability tests (@mcap/core, the TypeScript reference)
 if [ ! -f tests/interop/package.json ]; then
