@@ -1,0 +1,290 @@
+#include "capture/input_listener.hpp"
+
+#include <X11/XKBlib.h>
+#include <X11/extensions/XInput2.h>
+#include <X11/keysym.h>
+#include <poll.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "capture/keymap.hpp"
+
+namespace d2e::capture {
+
+InputListener::InputListener(EventQueue& queue, InputOptions options)
+    : queue_(queue), opt_(std::move(options)), dpy_(open_display(opt_.display)) {
+  Display* d = dpy_.get();
+  int ev = 0, err = 0;
+  if (!XQueryExtension(d, "XInputExtension", &xi_opcode_, &ev, &err))
+    throw CaptureError("X server has no XInput extension (needed for raw keyboard/mouse events)");
+  int major = 2, minor = 1;
+  if (XIQueryVersion(d, &major, &minor) != Success || major < 2 || (major == 2 && minor < 1))
+    throw CaptureError("X server's XInput is " + std::to_string(major) + "." +
+                       std::to_string(minor) + ", raw events need 2.1 or newer");
+  numlock_mask_ = XkbKeysymToModifiers(d, XK_Num_Lock);
+  active_window_atom_ = XInternAtom(d, "_NET_ACTIVE_WINDOW", False);
+  repeat_ = query_keyboard_repeat(d);
+}
+
+InputListener::~InputListener() { stop(); }
+
+void InputListener::start() {
+  if (running_) return;
+  Display* d = dpy_.get();
+  Window root = DefaultRootWindow(d);
+  unsigned char bits[XIMaskLen(XI_LASTEVENT)] = {};
+  if (opt_.keyboard) {
+    XISetMask(bits, XI_RawKeyPress);
+    XISetMask(bits, XI_RawKeyRelease);
+  }
+  if (opt_.mouse) {
+    XISetMask(bits, XI_RawMotion);
+    XISetMask(bits, XI_RawButtonPress);
+    XISetMask(bits, XI_RawButtonRelease);
+  }
+  XIEventMask mask{XIAllMasterDevices, static_cast<int>(sizeof bits), bits};
+  XISelectEvents(d, root, &mask, 1);
+  if (opt_.window) XSelectInput(d, root, PropertyChangeMask);
+  XSync(d, False);
+  if (pipe(stop_pipe_) != 0) throw CaptureError("pipe() failed");
+  running_ = true;
+  thread_ = std::thread([this] { run(); });
+}
+
+void InputListener::stop() {
+  if (!running_.exchange(false)) return;
+  char c = 1;
+  (void)!write(stop_pipe_[1], &c, 1);
+  if (thread_.joinable()) thread_.join();
+  close(stop_pipe_[0]);
+  close(stop_pipe_[1]);
+  stop_pipe_[0] = stop_pipe_[1] = -1;
+}
+
+void InputListener::push(EventBody b) {
+  queue_.push(std::move(b));
+  events_.fetch_add(1, std::memory_order_relaxed);
+}
+
+bool InputListener::numlock_on() {
+  if (numlock_mask_ == 0) return false;
+  XkbStateRec st{};
+  if (XkbGetState(dpy_.get(), XkbUseCoreKbd, &st) != Success) return false;
+  return (st.locked_mods & numlock_mask_) != 0;
+}
+
+int InputListener::vk_of(unsigned keycode) {
+  const KeySym ks = XkbKeycodeToKeysym(dpy_.get(), static_cast<KeyCode>(keycode), 0, 0);
+  const bool numpad = keycode >= 79 && keycode <= 91;
+  return vk_for_key(keycode, static_cast<uint32_t>(ks), numpad && numlock_on());
+}
+
+void InputListener::poll_pointer(bool force) {
+  if (!opt_.mouse) return;
+  Window root_ret = 0, child = 0;
+  int rx = 0, ry = 0, wx = 0, wy = 0;
+  unsigned mask = 0;
+  if (!XQueryPointer(dpy_.get(), DefaultRootWindow(dpy_.get()), &root_ret, &child, &rx, &ry, &wx,
+                     &wy, &mask))
+    return;
+  if (force || rx != last_x_ || ry != last_y_) {
+    if (last_x_ != -1 || force) push(MouseEvent{MouseEvent::Type::Move, rx, ry, {}, false, 0, 0});
+    last_x_ = rx;
+    last_y_ = ry;
+  }
+}
+
+void InputListener::emit_window(bool only_if_changed) {
+  WindowInfo w = query_active_window(dpy_.get());
+  if (only_if_changed && have_window_ && w == last_window_) return;
+  last_window_ = w;
+  have_window_ = true;
+  push(std::move(w));
+}
+
+void InputListener::emit_states() {
+  Display* d = dpy_.get();
+  Window root_ret = 0, child = 0;
+  int rx = -1, ry = -1, wx = 0, wy = 0;
+  unsigned mask = 0;
+  const bool have_pointer =
+      XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask);
+  if (opt_.keyboard) {
+    char keys[32] = {};
+    XQueryKeymap(d, keys);
+    std::vector<int> vks;
+    bool numlock = numlock_on();
+    for (unsigned kc = 8; kc < 256; ++kc) {
+      if (!(keys[kc / 8] & (1 << (kc % 8)))) continue;
+      const KeySym ks = XkbKeycodeToKeysym(d, static_cast<KeyCode>(kc), 0, 0);
+      const bool numpad = kc >= 79 && kc <= 91;
+      int vk = vk_for_key(kc, static_cast<uint32_t>(ks), numpad && numlock);
+      if (vk < 0 || vk > 255) continue;
+      vks.push_back(vk);
+      if (vk == 0xA0 || vk == 0xA1) vks.push_back(0x10);  // VK_SHIFT
+      if (vk == 0xA2 || vk == 0xA3) vks.push_back(0x11);  // VK_CONTROL
+      if (vk == 0xA4 || vk == 0xA5) vks.push_back(0x12);  // VK_MENU
+    }
+    if (have_pointer) {
+      if (mask & Button1Mask) vks.push_back(0x01);
+      if (mask & Button3Mask) vks.push_back(0x02);
+      if (mask & Button2Mask) vks.push_back(0x04);
+    }
+    if (x1_down_) vks.push_back(0x05);
+    if (x2_down_) vks.push_back(0x06);
+    std::sort(vks.begin(), vks.end());
+    vks.erase(std::unique(vks.begin(), vks.end()), vks.end());
+    push(KeyboardState{std::move(vks)});
+  }
+  if (opt_.mouse) {
+    MouseState ms;
+    if (have_pointer) {
+      ms.x = rx;
+      ms.y = ry;
+      if (mask & Button1Mask) ms.buttons.push_back("left");
+      if (mask & Button2Mask) ms.buttons.push_back("middle");
+      if (mask & Button3Mask) ms.buttons.push_back("right");
+    }
+    if (x1_down_) ms.buttons.push_back("x1");
+    if (x2_down_) ms.buttons.push_back("x2");
+    push(std::move(ms));
+  }
+}
+
+void InputListener::handle_raw(int evtype, const void* data) {
+  const auto* re = static_cast<const XIRawEvent*>(data);
+  switch (evtype) {
+    case XI_RawKeyPress:
+    case XI_RawKeyRelease: {
+      const unsigned kc = static_cast<unsigned>(re->detail);
+      push(KeyboardEvent{evtype == XI_RawKeyPress, vk_of(kc), kc});
+      break;
+    }
+    case XI_RawMotion: {
+      double v[2] = {0, 0};
+      bool have[2] = {false, false};
+      int idx = 0;
+      for (int i = 0; i < re->valuators.mask_len * 8; ++i) {
+        if (!XIMaskIsSet(re->valuators.mask, i)) continue;
+        if (i < 2) {
+          v[i] = re->raw_values[idx];
+          have[i] = true;
+        }
+        ++idx;
+      }
+      if (!have[0] && !have[1]) break;  // scroll-valuator-only motion: wheel comes from buttons
+      Remainder* r = nullptr;
+      for (auto& slot : rem_)
+        if (slot.device == re->sourceid) r = &slot;
+      if (!r)
+        for (auto& slot : rem_)
+          if (slot.device == -1) {
+            slot.device = re->sourceid;
+            r = &slot;
+            break;
+          }
+      if (!r) r = &rem_[0];
+      r->x += v[0];
+      r->y += v[1];
+      const double ix = std::trunc(r->x), iy = std::trunc(r->y);
+      r->x -= ix;
+      r->y -= iy;
+      if (ix == 0 && iy == 0) break;
+      RawMouseEvent e;
+      e.last_x = static_cast<int>(ix);
+      e.last_y = static_cast<int>(iy);
+      e.device_handle = re->sourceid;
+      e.timestamp = realtime_ns();
+      push(e);
+      poll_pointer(false);
+      break;
+    }
+    case XI_RawButtonPress:
+    case XI_RawButtonRelease: {
+      const bool press = evtype == XI_RawButtonPress;
+      const int b = re->detail;
+      RawMouseEvent e;
+      e.device_handle = re->sourceid;
+      e.timestamp = realtime_ns();
+      std::string name;
+      int sdx = 0, sdy = 0;
+      switch (b) {
+        case 1: e.button_flags = press ? kRiLeftDown : kRiLeftUp; name = "left"; break;
+        case 2: e.button_flags = press ? kRiMiddleDown : kRiMiddleUp; name = "middle"; break;
+        case 3: e.button_flags = press ? kRiRightDown : kRiRightUp; name = "right"; break;
+        case 4: sdy = 1; break;
+        case 5: sdy = -1; break;
+        case 6: sdx = -1; break;
+        case 7: sdx = 1; break;
+        case 8: e.button_flags = press ? kRiButton4Down : kRiButton4Up; name = "x1"; x1_down_ = press; break;
+        case 9: e.button_flags = press ? kRiButton5Down : kRiButton5Up; name = "x2"; x2_down_ = press; break;
+        default: name = "unknown"; break;
+      }
+      const bool wheel = b >= 4 && b <= 7;
+      if (wheel) {
+        if (!press) break;  // a wheel notch is one event, like WM_INPUT
+        e.button_flags = (b <= 5) ? kRiWheel : kRiHWheel;
+        const int delta = (sdy != 0 ? sdy : sdx) * kWheelDelta;
+        e.button_data = static_cast<uint16_t>(static_cast<int16_t>(delta));
+      }
+      if (e.button_flags != 0) push(e);
+      poll_pointer(false);
+      if (wheel)
+        push(MouseEvent{MouseEvent::Type::Scroll, last_x_, last_y_, {}, false, sdx, sdy});
+      else
+        push(MouseEvent{MouseEvent::Type::Click, last_x_, last_y_, name, press, 0, 0});
+      break;
+    }
+    default:
+      break;
+  }
+}
+
+void InputListener::run() {
+  Display* d = dpy_.get();
+  const int64_t poll_ns = opt_.pointer_poll_hz > 0 ? 1'000'000'000 / opt_.pointer_poll_hz : 0;
+  const int64_t state_ns = int64_t{opt_.state_interval_ms} * 1'000'000;
+  poll_pointer(true);
+  if (opt_.window) emit_window(false);
+  emit_states();
+  int64_t next_poll = monotonic_ns() + poll_ns, next_state = monotonic_ns() + state_ns;
+  pollfd fds[2] = {{ConnectionNumber(d), POLLIN, 0}, {stop_pipe_[0], POLLIN, 0}};
+  while (true) {
+    while (XPending(d) > 0) {
+      XEvent ev;
+      XNextEvent(d, &ev);
+      if (ev.type == GenericEvent && ev.xcookie.extension == xi_opcode_ &&
+          XGetEventData(d, &ev.xcookie)) {
+        handle_raw(ev.xcookie.evtype, ev.xcookie.data);
+        XFreeEventData(d, &ev.xcookie);
+      } else if (ev.type == PropertyNotify && opt_.window &&
+                 ev.xproperty.atom == active_window_atom_) {
+        emit_window(true);
+      }
+    }
+    const int64_t now = monotonic_ns();
+    if (poll_ns > 0 && now >= next_poll) {
+      poll_pointer(false);
+      next_poll = now + poll_ns;
+    }
+    if (now >= next_state) {
+      if (opt_.window) emit_window(false);
+      emit_states();
+      next_state += state_ns;
+      if (next_state < now) next_state = now + state_ns;
+    }
+    int64_t wait_ns = next_state - monotonic_ns();
+    if (poll_ns > 0) wait_ns = std::min(wait_ns, next_poll - monotonic_ns());
+    const int timeout_ms = static_cast<int>(std::max<int64_t>(0, (wait_ns + 999'999) / 1'000'000));
+    XFlush(d);
+    if (XPending(d) > 0) continue;
+    const int r = poll(fds, 2, timeout_ms);
+    if (r > 0 && (fds[1].revents & POLLIN)) break;
+    if (r > 0 && (fds[0].revents & (POLLHUP | POLLERR))) break;  // server went away
+  }
+}
+
+}  // namespace d2e::capture
