@@ -11,12 +11,14 @@
 #include <cstring>
 
 #include "capture/keymap.hpp"
+#include "capture/x11.hpp"
 
 namespace d2e::capture {
 
 InputListener::InputListener(EventQueue& queue, InputOptions options)
-    : queue_(queue), opt_(std::move(options)), dpy_(open_display(opt_.display)) {
-  Display* d = dpy_.get();
+    : queue_(queue), opt_(std::move(options)), dpy_(open_display(opt_.display).release()) {
+  Display* d = dpy_;
+  try {
   int ev = 0, err = 0;
   if (!XQueryExtension(d, "XInputExtension", &xi_opcode_, &ev, &err))
     throw CaptureError("X server has no XInput extension (needed for raw keyboard/mouse events)");
@@ -27,13 +29,20 @@ InputListener::InputListener(EventQueue& queue, InputOptions options)
   numlock_mask_ = XkbKeysymToModifiers(d, XK_Num_Lock);
   active_window_atom_ = XInternAtom(d, "_NET_ACTIVE_WINDOW", False);
   repeat_ = query_keyboard_repeat(d);
+  } catch (...) {
+    XCloseDisplay(d);
+    throw;
+  }
 }
 
-InputListener::~InputListener() { stop(); }
+InputListener::~InputListener() {
+  stop();
+  if (dpy_) XCloseDisplay(dpy_);
+}
 
 void InputListener::start() {
   if (running_) return;
-  Display* d = dpy_.get();
+  Display* d = dpy_;
   Window root = DefaultRootWindow(d);
   unsigned char bits[XIMaskLen(XI_LASTEVENT)] = {};
   if (opt_.keyboard) {
@@ -72,12 +81,12 @@ void InputListener::push(EventBody b) {
 bool InputListener::numlock_on() {
   if (numlock_mask_ == 0) return false;
   XkbStateRec st{};
-  if (XkbGetState(dpy_.get(), XkbUseCoreKbd, &st) != Success) return false;
+  if (XkbGetState(dpy_, XkbUseCoreKbd, &st) != Success) return false;
   return (st.locked_mods & numlock_mask_) != 0;
 }
 
 int InputListener::vk_of(unsigned keycode) {
-  const KeySym ks = XkbKeycodeToKeysym(dpy_.get(), static_cast<KeyCode>(keycode), 0, 0);
+  const KeySym ks = XkbKeycodeToKeysym(dpy_, static_cast<KeyCode>(keycode), 0, 0);
   const bool numpad = keycode >= 79 && keycode <= 91;
   return vk_for_key(keycode, static_cast<uint32_t>(ks), numpad && numlock_on());
 }
@@ -87,7 +96,7 @@ void InputListener::poll_pointer(bool force) {
   Window root_ret = 0, child = 0;
   int rx = 0, ry = 0, wx = 0, wy = 0;
   unsigned mask = 0;
-  if (!XQueryPointer(dpy_.get(), DefaultRootWindow(dpy_.get()), &root_ret, &child, &rx, &ry, &wx,
+  if (!XQueryPointer(dpy_, DefaultRootWindow(dpy_), &root_ret, &child, &rx, &ry, &wx,
                      &wy, &mask))
     return;
   if (force || rx != last_x_ || ry != last_y_) {
@@ -98,7 +107,7 @@ void InputListener::poll_pointer(bool force) {
 }
 
 void InputListener::emit_window(bool only_if_changed) {
-  WindowInfo w = query_active_window(dpy_.get());
+  WindowInfo w = query_active_window(dpy_);
   if (only_if_changed && have_window_ && w == last_window_) return;
   last_window_ = w;
   have_window_ = true;
@@ -106,7 +115,7 @@ void InputListener::emit_window(bool only_if_changed) {
 }
 
 void InputListener::emit_states() {
-  Display* d = dpy_.get();
+  Display* d = dpy_;
   Window root_ret = 0, child = 0;
   int rx = -1, ry = -1, wx = 0, wy = 0;
   unsigned mask = 0;
@@ -159,8 +168,13 @@ void InputListener::handle_raw(int evtype, const void* data) {
   switch (evtype) {
     case XI_RawKeyPress:
     case XI_RawKeyRelease: {
-      const unsigned kc = static_cast<unsigned>(re->detail);
-      push(KeyboardEvent{evtype == XI_RawKeyPress, vk_of(kc), kc});
+      const unsigned kc = static_cast<unsigned>(re->detail) & 0xff;
+      const bool press = evtype == XI_RawKeyPress;
+      // A release reports the VK of its press (NumLock may have changed in between), so that
+      // consumers never see a key stuck down.
+      int vk = press || press_vk_[kc] == 0 ? vk_of(kc) : press_vk_[kc];
+      press_vk_[kc] = press ? vk : 0;
+      push(KeyboardEvent{press, vk, kc});
       break;
     }
     case XI_RawMotion: {
@@ -244,7 +258,7 @@ void InputListener::handle_raw(int evtype, const void* data) {
 }
 
 void InputListener::run() {
-  Display* d = dpy_.get();
+  Display* d = dpy_;
   const int64_t poll_ns = opt_.pointer_poll_hz > 0 ? 1'000'000'000 / opt_.pointer_poll_hz : 0;
   const int64_t state_ns = int64_t{opt_.state_interval_ms} * 1'000'000;
   poll_pointer(true);

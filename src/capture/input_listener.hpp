@@ -17,7 +17,9 @@
 #include <thread>
 
 #include "capture/events.hpp"
-#include "capture/x11.hpp"
+#include "capture/types.hpp"
+
+struct _XDisplay;
 
 namespace d2e::capture {
 
@@ -54,7 +56,7 @@ class InputListener {
 
   EventQueue& queue_;
   InputOptions opt_;
-  DisplayPtr dpy_;
+  _XDisplay* dpy_ = nullptr;  // this listener's own connection
   int xi_opcode_ = 0;
   unsigned long numlock_mask_ = 0;
   unsigned long active_window_atom_ = 0;
@@ -67,6 +69,7 @@ class InputListener {
   // listener-thread state
   int last_x_ = -1, last_y_ = -1;
   bool x1_down_ = false, x2_down_ = false;
+  int press_vk_[256] = {};
   WindowInfo last_window_;
   bool have_window_ = false;
   struct Remainder {

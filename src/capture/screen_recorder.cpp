@@ -1,5 +1,7 @@
 #include "capture/screen_recorder.hpp"
 
+#include "capture/x11.hpp"
+
 #include <X11/Xutil.h>
 #include <X11/extensions/XShm.h>
 #include <X11/extensions/Xfixes.h>

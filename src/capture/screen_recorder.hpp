@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "capture/events.hpp"
-#include "capture/x11.hpp"
+#include "capture/types.hpp"
 
 namespace d2e::capture {
 

@@ -1,0 +1,92 @@
+// Test helper: a private Xvfb on a free display in :70..:79, killed when the helper goes out of
+// scope and, through PR_SET_PDEATHSIG, also when the test process dies.
+#pragma once
+
+#include <X11/Xlib.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+namespace d2e::testing {
+
+class Xvfb {
+ public:
+  explicit Xvfb(int width = 640, int height = 480) {
+    for (int n = 70; n <= 79 && pid_ <= 0; ++n) {
+      const std::string lock = "/tmp/.X" + std::to_string(n) + "-lock";
+      struct stat st {};
+      if (stat(lock.c_str(), &st) == 0) continue;
+      start(n, width, height);
+    }
+    if (pid_ <= 0) throw std::runtime_error("could not start Xvfb on any display :70..:79");
+  }
+  ~Xvfb() { stop(); }
+  Xvfb(const Xvfb&) = delete;
+  Xvfb& operator=(const Xvfb&) = delete;
+
+  const std::string& display() const { return name_; }
+
+  // Runs a shell command with DISPLAY set to this server; returns its exit status.
+  int run(const std::string& cmd) const {
+    const std::string full = "DISPLAY=" + name_ + " " + cmd;
+    const int r = std::system(full.c_str());
+    return WIFEXITED(r) ? WEXITSTATUS(r) : -1;
+  }
+
+  void stop() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGTERM);
+    for (int i = 0; i < 50; ++i) {
+      if (waitpid(pid_, nullptr, WNOHANG) == pid_) {
+        pid_ = -1;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+  }
+
+ private:
+  void start(int n, int w, int h) {
+    const std::string disp = ":" + std::to_string(n);
+    const std::string screen = std::to_string(w) + "x" + std::to_string(h) + "x24";
+    pid_t pid = fork();
+    if (pid < 0) return;
+    if (pid == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      const char* argv[] = {"Xvfb", disp.c_str(), "-screen", "0", screen.c_str(), "-nolisten", "tcp",
+                            "-noreset", nullptr};
+      freopen("/dev/null", "w", stderr);
+      execvp("Xvfb", const_cast<char* const*>(argv));
+      _exit(127);
+    }
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (waitpid(pid, nullptr, WNOHANG) == pid) return;  // display taken or failed: try the next
+      if (Display* d = XOpenDisplay(disp.c_str())) {
+        XCloseDisplay(d);
+        pid_ = pid;
+        name_ = disp;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    kill(pid, SIGKILL);
+    waitpid(pid, nullptr, 0);
+  }
+
+  pid_t pid_ = -1;
+  std::string name_;
+};
+
+}  // namespace d2e::testing
