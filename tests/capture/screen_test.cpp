@@ -1,0 +1,198 @@
+// Real Xvfb + XShm + libx264 + Matroska: a short capture decodes, and every ScreenFrame's pts_ns
+// is exactly a video packet timestamp of the file.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <thread>
+
+#include "capture/screen_recorder.hpp"
+#include "capture/x11.hpp"
+#include "mkv_probe.hpp"
+#include "xvfb.hpp"
+
+using namespace d2e::capture;
+using d2e::testing::probe_mkv;
+using d2e::testing::Xvfb;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string tmp_path(const std::string& name) {
+  auto dir = fs::temp_directory_path() / ("d2e_capture_test_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  return (dir / name).string();
+}
+
+std::vector<ScreenFrame> frames_of(EventQueue& q) {
+  std::vector<ScreenFrame> out;
+  for (auto& e : q.drain())
+    if (auto* f = std::get_if<ScreenFrame>(&e.body)) out.push_back(*f);
+  return out;
+}
+
+// A mapped window with a solid background colour (no window manager: it stays where it is put).
+struct ColourWindow {
+  Display* d;
+  Window w;
+  ColourWindow(const std::string& display, int x, int y, int w_, int h, unsigned long rgb, const char* title) {
+    d = XOpenDisplay(display.c_str());
+    w = XCreateSimpleWindow(d, DefaultRootWindow(d), x, y, static_cast<unsigned>(w_), static_cast<unsigned>(h), 0, 0, rgb);
+    XStoreName(d, w, title);
+    XMapWindow(d, w);
+    XSync(d, False);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ~ColourWindow() { XCloseDisplay(d); }
+};
+
+class ScreenTest : public ::testing::Test {
+ protected:
+  void TearDown() override { fs::remove_all(fs::path(tmp_path("x")).parent_path()); }
+};
+
+}  // namespace
+
+TEST_F(ScreenTest, ShortCaptureDecodesAndPtsMatchContainer) {
+  Xvfb x(320, 240);
+  ColourWindow win(x.display(), 40, 30, 100, 80, 0xff0000, "capture-me");
+  EventQueue q;
+  VideoOptions o;
+  o.display = x.display();
+  o.path = tmp_path("screen.mkv");
+  o.uri = "screen.mkv";
+  o.fps = 30;
+  o.encoder = "libx264";
+  const int64_t t_before = realtime_ns();
+  {
+    ScreenRecorder rec(q, o);
+    EXPECT_EQ(rec.encoder_name(), "libx264");
+    EXPECT_EQ(rec.width(), 320);
+    EXPECT_EQ(rec.height(), 240);
+    rec.start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    rec.stop();
+    auto s = rec.stats();
+    EXPECT_TRUE(rec.error().empty()) << rec.error();
+    EXPECT_EQ(s.frames_grabbed, s.frames_encoded + s.dropped_queue);
+    EXPECT_GT(s.bytes_written, 1000u);
+  }
+  auto frames = frames_of(q);
+  ASSERT_GE(frames.size(), 20u);  // 45 at 30 fps without drops; leave room for a loaded machine
+  auto p = probe_mkv(o.path);
+  ASSERT_TRUE(p.opened) << p.error;
+  EXPECT_EQ(p.codec, "h264");
+  EXPECT_EQ(p.width, 320);
+  EXPECT_EQ(p.height, 240);
+  EXPECT_EQ(p.decoded_frames, static_cast<int>(p.video_pts_ns.size()));
+  std::vector<int64_t> want;
+  for (auto& f : frames) {
+    want.push_back(f.pts_ns);
+    EXPECT_EQ(f.uri, "screen.mkv");
+    EXPECT_EQ(f.width, 320);
+    EXPECT_EQ(f.source_width, 320);
+    EXPECT_GE(f.utc_ns, t_before);
+  }
+  EXPECT_EQ(p.video_pts_ns, want) << "every pts_ns must be a container timestamp, in order";
+  EXPECT_EQ(want.front(), 0);
+  for (size_t i = 1; i < want.size(); ++i) {
+    EXPECT_GT(want[i], want[i - 1]);
+    EXPECT_EQ(want[i] % 1'000'000, 0) << "Matroska ticks are 1 ms";
+    // utc and pts advance together (same grab instant), within a few ms of jitter
+    const int64_t d_utc = frames[i].utc_ns - frames[0].utc_ns, d_pts = want[i];
+    EXPECT_NEAR(static_cast<double>(d_utc), static_cast<double>(d_pts), 3e6) << i;
+  }
+  // UTC subtitle track: a cue at a frame pts whose text is that frame's utc_ns
+  ASSERT_GE(p.subtitles.size(), 1u);
+  const auto& [cue_pts, text] = p.subtitles.front();
+  auto it = std::find(want.begin(), want.end(), cue_pts);
+  ASSERT_NE(it, want.end());
+  EXPECT_EQ(text, std::to_string(frames[static_cast<size_t>(it - want.begin())].utc_ns));
+}
+
+TEST_F(ScreenTest, WindowByNameAndRegionCaptureTheRightPixels) {
+  Xvfb x(320, 240);
+  ColourWindow win(x.display(), 40, 30, 101, 80, 0xff0000, "capture-me please");
+  for (int mode = 0; mode < 2; ++mode) {
+    EventQueue q;
+    VideoOptions o;
+    o.display = x.display();
+    o.path = tmp_path("part" + std::to_string(mode) + ".mkv");
+    o.fps = 20;
+    o.encoder = "libx264";
+    o.show_cursor = false;
+    if (mode == 0) {
+      o.target.kind = CaptureTarget::Kind::Window;
+      o.target.window_name = "capture-me";
+    } else {
+      o.target.kind = CaptureTarget::Kind::Region;
+      o.target.region = parse_geometry("60x40+60+50");
+    }
+    {
+      ScreenRecorder rec(q, o);
+      rec.start();
+      std::this_thread::sleep_for(std::chrono::milliseconds(400));
+      rec.stop();
+    }
+    auto frames = frames_of(q);
+    ASSERT_FALSE(frames.empty());
+    auto p = probe_mkv(o.path);
+    ASSERT_TRUE(p.opened) << p.error;
+    if (mode == 0) {
+      EXPECT_EQ(frames[0].source_width, 101);
+      EXPECT_EQ(frames[0].width, 100) << "odd sizes are cropped to even for 4:2:0";
+      EXPECT_EQ(p.width, 100);
+      EXPECT_EQ(p.height, 80);
+    } else {
+      EXPECT_EQ(p.width, 60);
+      EXPECT_EQ(p.height, 40);
+    }
+    // pure red in BT.709 limited range: Y ~ 63, Cb ~ 102, Cr ~ 240
+    EXPECT_NEAR(p.centre_y, 63, 8) << mode;
+    EXPECT_NEAR(p.centre_u, 102, 8) << mode;
+    EXPECT_NEAR(p.centre_v, 240, 8) << mode;
+  }
+}
+
+TEST(ScreenErrors, BadTargetsAreClearErrors) {
+  Xvfb x(160, 120);
+  EventQueue q;
+  VideoOptions o;
+  o.display = x.display();
+  o.path = tmp_path("bad.mkv");
+  o.encoder = "libx264";
+  auto expect_error = [&](const VideoOptions& opt, const std::string& part) {
+    try {
+      ScreenRecorder r(q, opt);
+      ADD_FAILURE() << "expected an error containing '" << part << "'";
+    } catch (const CaptureError& e) {
+      EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+    }
+  };
+  auto o1 = o;
+  o1.target.kind = CaptureTarget::Kind::Region;
+  o1.target.region = Rect{100, 100, 100, 100};
+  expect_error(o1, "outside");
+  auto o2 = o;
+  o2.target.kind = CaptureTarget::Kind::Window;
+  o2.target.window_name = "no such window";
+  expect_error(o2, "no such window");
+  auto o3 = o;
+  o3.target.kind = CaptureTarget::Kind::Monitor;
+  o3.target.monitor = 5;
+  expect_error(o3, "monitor 5");
+  auto o4 = o;
+  o4.encoder = "nonexistent_enc";
+  expect_error(o4, "nonexistent_enc");
+  auto o5 = o;
+  o5.path = "/nonexistent-dir/x.mkv";
+  expect_error(o5, "/nonexistent-dir/x.mkv");
+  EXPECT_THROW(parse_geometry("12x"), CaptureError);
+  EXPECT_THROW(parse_geometry("0x10+1+1"), CaptureError);
+  EXPECT_EQ(parse_geometry("64x48+3+4"), (Rect{3, 4, 64, 48}));
+  EXPECT_EQ(parse_geometry("64x48"), (Rect{0, 0, 64, 48}));
+  fs::remove_all(fs::path(tmp_path("x")).parent_path());
+}
