@@ -7,6 +7,7 @@
 #include <X11/extensions/Xfixes.h>
 #include <sys/ipc.h>
 #include <sys/shm.h>
+#include <dlfcn.h>
 #include <time.h>
 
 #include <algorithm>
@@ -40,8 +41,23 @@ struct QueuedFrame {
 
 }  // namespace
 
+namespace {
+// NVENC needs the NVIDIA driver's libcuda; checking for it first keeps "auto" quiet on machines
+// without one (FFmpeg would log "Cannot load libcuda.so.1" for each try).
+bool have_library(const char* name) {
+  void* h = dlopen(name, RTLD_LAZY | RTLD_LOCAL);
+  if (h) dlclose(h);
+  return h != nullptr;
+}
+bool have_nvidia_driver() { return have_library("libcuda.so.1") && have_library("libnvidia-encode.so.1"); }
+}  // namespace
+
 std::vector<std::string> auto_encoder_candidates() {
-  return {"hevc_nvenc", "h264_nvenc", "libx264", "libx265"};
+  std::vector<std::string> out;
+  if (have_nvidia_driver()) out = {"hevc_nvenc", "h264_nvenc"};
+  out.push_back("libx264");
+  out.push_back("libx265");
+  return out;
 }
 
 struct ScreenRecorder::Impl {

@@ -1,0 +1,158 @@
+#include "capture/recording.hpp"
+
+#ifdef D2E_HAVE_PULSE
+#include <pulse/error.h>
+#include <pulse/simple.h>
+#endif
+
+#include <chrono>
+
+#include "capture/x11.hpp"
+
+namespace d2e::capture {
+
+bool audio_server_available(std::string* why) {
+#ifdef D2E_HAVE_PULSE
+  pa_sample_spec spec{PA_SAMPLE_S16LE, 48000, 2};
+  int err = 0;
+  pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, "@DEFAULT_MONITOR@", "probe", &spec,
+                               nullptr, nullptr, &err);
+  if (!s) {
+    if (why) *why = pa_strerror(err);
+    return false;
+  }
+  pa_simple_free(s);
+  return true;
+#else
+  if (why) *why = "built without libpulse";
+  return false;
+#endif
+}
+
+Recording::Recording(RecordingOptions options, std::unique_ptr<EventSink> sink)
+    : opt_(std::move(options)), sink_(std::move(sink)) {
+  opt_.input_options.display = opt_.display;
+  input_ = std::make_unique<InputListener>(queue_, opt_.input_options);
+  if (opt_.video) {
+    opt_.video_options.display = opt_.display;
+    video_ = std::make_unique<ScreenRecorder>(queue_, opt_.video_options);
+  }
+  if (opt_.audio) {
+    std::string why;
+    if (audio_server_available(&why))
+      note("audio server found, but muxing audio into the .mkv is not implemented yet: recording without audio");
+    else
+      note("no audio server (" + why + "): recording without audio");
+  }
+  const auto rt = input_->repeat_timing();
+  // ocap's record (Windows SPI values) and the X server's own numbers.
+  queue_.push_metadata("keyboard_repeat_timing", {{"keyboard_delay", std::to_string(rt.keyboard_delay)},
+                                                  {"keyboard_speed", std::to_string(rt.keyboard_speed)}});
+  queue_.push_metadata("x11_keyboard_repeat", {{"delay_ms", std::to_string(rt.delay_ms)},
+                                               {"interval_ms", std::to_string(rt.interval_ms)},
+                                               {"auto_repeat", rt.enabled ? "on" : "off"},
+                                               {"recorded_events", "transitions only (no repeat presses)"}});
+}
+
+Recording::~Recording() { stop(); }
+
+void Recording::note(std::string s) {
+  std::lock_guard lk(mu_);
+  notes_.push_back(std::move(s));
+}
+
+std::vector<std::string> Recording::take_notes() {
+  std::lock_guard lk(mu_);
+  auto n = std::move(notes_);
+  notes_.clear();
+  return n;
+}
+
+void Recording::start() {
+  if (running_.exchange(true)) return;
+  start_mono_ = monotonic_ns();
+  writer_ = std::thread([this] { writer_loop(); });
+  input_->start();
+  if (video_) video_->start();
+}
+
+void Recording::writer_loop() {
+  auto last_flush = std::chrono::steady_clock::now();
+  auto write_pending = [&] {
+    for (auto& [name, values] : queue_.drain_metadata()) sink_->write_metadata(name, values);
+    for (auto& e : queue_.drain(100)) {
+      sink_->write(e);
+      ++written_;
+    }
+  };
+  try {
+    while (!writer_stop_) {
+      write_pending();
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_flush >= std::chrono::milliseconds(opt_.flush_interval_ms)) {
+        sink_->flush();
+        last_flush = now;
+      }
+    }
+    write_pending();
+    sink_->flush();
+  } catch (const std::exception& e) {
+    std::lock_guard lk(mu_);
+    if (error_.empty()) error_ = e.what();
+  }
+}
+
+void Recording::stop() {
+  if (!running_.exchange(false)) return;
+  input_->stop();
+  if (video_) {
+    video_->stop();
+    const auto s = video_->stats();
+    queue_.push_metadata(
+        "video_stats",
+        {{"path", opt_.video_options.path},
+         {"encoder", video_->encoder_name()},
+         {"width", std::to_string(video_->width())},
+         {"height", std::to_string(video_->height())},
+         {"source_width", std::to_string(video_->source_width())},
+         {"source_height", std::to_string(video_->source_height())},
+         {"target_fps", std::to_string(opt_.video_options.fps)},
+         {"frames_grabbed", std::to_string(s.frames_grabbed)},
+         {"frames_encoded", std::to_string(s.frames_encoded)},
+         {"dropped_frames", std::to_string(s.dropped())},
+         {"dropped_late", std::to_string(s.dropped_late)},
+         {"dropped_queue", std::to_string(s.dropped_queue)},
+         {"video_start_utc_ns", std::to_string(video_->start_utc_ns())},
+         {"error", video_->error()}});
+  }
+  stop_mono_ = monotonic_ns();
+  writer_stop_ = true;
+  if (writer_.joinable()) writer_.join();
+}
+
+RecordingStatus Recording::status() const {
+  RecordingStatus st;
+  const int64_t end = stop_mono_ != 0 ? stop_mono_.load() : monotonic_ns();
+  if (start_mono_ != 0) st.elapsed_s = static_cast<double>(end - start_mono_) / 1e9;
+  st.events = written_;
+  st.bytes = sink_->bytes_written();
+  if (video_) {
+    const auto v = video_->stats();
+    st.frames = v.frames_encoded;
+    st.dropped = v.dropped();
+    st.bytes += v.bytes_written;
+    if (v.elapsed_s > 0) st.fps = static_cast<double>(v.frames_grabbed - v.dropped_queue) / v.elapsed_s;
+    if (video_->failed()) {
+      st.failed = true;
+      st.error = video_->error();
+    }
+  }
+  std::lock_guard lk(mu_);
+  if (!error_.empty()) {
+    st.failed = true;
+    st.error = error_;
+  }
+  return st;
+}
+
+}  // namespace d2e::capture
