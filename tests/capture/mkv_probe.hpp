@@ -6,6 +6,7 @@ extern "C" {
 #include <libavformat/avformat.h>
 }
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -22,6 +23,8 @@ struct ProbedVideo {
   std::vector<std::pair<int64_t, std::string>> subtitles;  // (pts ns, text)
   std::vector<uint8_t> first_frame_rgb;  // luma+chroma-free check: Y/U/V at the centre of frame 0
   int centre_y = -1, centre_u = -1, centre_v = -1;
+  int first_frame_max_y = -1;  // brightest luma sample of frame 0
+  std::vector<std::pair<int64_t, int>> frame_centre_y;  // (frame pts ns, luma at the centre), every frame
 };
 
 inline ProbedVideo probe_mkv(const std::string& path) {
@@ -58,8 +61,14 @@ inline ProbedVideo probe_mkv(const std::string& path) {
         out.centre_y = fr->data[0][cy * fr->linesize[0] + cx];
         out.centre_u = fr->data[1][(cy / 2) * fr->linesize[1] + cx / 2];
         out.centre_v = fr->data[2][(cy / 2) * fr->linesize[2] + cx / 2];
+        for (int y = 0; y < fr->height; ++y)
+          for (int x = 0; x < fr->width; ++x)
+            out.first_frame_max_y = std::max<int>(out.first_frame_max_y, fr->data[0][y * fr->linesize[0] + x]);
       }
       ++out.decoded_frames;
+      out.frame_centre_y.emplace_back(
+          av_rescale_q(fr->best_effort_timestamp, fmt->streams[vi]->time_base, AVRational{1, 1'000'000'000}),
+          fr->data[0][(fr->height / 2) * fr->linesize[0] + fr->width / 2]);
     }
   };
   while (av_read_frame(fmt, pkt) >= 0) {

@@ -5,10 +5,13 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <map>
 #include <chrono>
 #include <filesystem>
 #include <thread>
 
+#include "capture/input_listener.hpp"
 #include "capture/screen_recorder.hpp"
 #include "capture/x11.hpp"
 #include "mkv_probe.hpp"
@@ -195,4 +198,119 @@ TEST(ScreenErrors, BadTargetsAreClearErrors) {
   EXPECT_EQ(parse_geometry("64x48+3+4"), (Rect{3, 4, 64, 48}));
   EXPECT_EQ(parse_geometry("64x48"), (Rect{0, 0, 64, 48}));
   fs::remove_all(fs::path(tmp_path("x")).parent_path());
+}
+
+TEST(ScreenAlignment, KeyPressShowsUpWithinTwoFrameIntervals) {
+  // A test window that turns white on a key press; the first white frame must be grabbed within
+  // two frame intervals after the key event's log_time (both CLOCK_REALTIME).
+  Xvfb x(320, 240);
+  Display* d = XOpenDisplay(x.display().c_str());
+  ASSERT_NE(d, nullptr);
+  Window w = XCreateSimpleWindow(d, DefaultRootWindow(d), 0, 0, 320, 240, 0, 0, 0x000000);
+  XSelectInput(d, w, KeyPressMask);
+  XMapWindow(d, w);
+  XSync(d, False);
+  XSetInputFocus(d, w, RevertToParent, CurrentTime);
+  XSync(d, False);
+  std::atomic<bool> stop{false};
+  std::thread painter([&] {
+    while (!stop) {
+      while (XPending(d)) {
+        XEvent ev;
+        XNextEvent(d, &ev);
+        if (ev.type == KeyPress) {
+          XSetWindowBackground(d, w, 0xffffff);
+          XClearWindow(d, w);
+          XFlush(d);
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+  });
+  EventQueue q;
+  InputOptions io;
+  io.display = x.display();
+  InputListener input(q, io);
+  VideoOptions o;
+  o.display = x.display();
+  o.path = tmp_path("align.mkv");
+  o.fps = 30;
+  o.encoder = "libx264";
+  o.show_cursor = false;
+  ScreenRecorder rec(q, o);
+  input.start();
+  rec.start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  x.run("xdotool key a");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  rec.stop();
+  input.stop();
+  stop = true;
+  painter.join();
+  XCloseDisplay(d);
+
+  int64_t key_time = 0;
+  std::map<int64_t, int64_t> utc_of_pts;
+  for (auto& e : q.drain()) {
+    if (auto* k = std::get_if<KeyboardEvent>(&e.body); k && k->press && key_time == 0) key_time = e.log_time_ns;
+    if (auto* f = std::get_if<ScreenFrame>(&e.body)) utc_of_pts[f->pts_ns] = f->utc_ns;
+  }
+  ASSERT_NE(key_time, 0);
+  auto p = probe_mkv(o.path);
+  ASSERT_TRUE(p.opened);
+  int64_t first_white_utc = 0, last_dark_utc = 0;
+  for (auto& [pts, y] : p.frame_centre_y) {
+    ASSERT_TRUE(utc_of_pts.count(pts)) << pts;
+    if (y > 128) {
+      first_white_utc = utc_of_pts[pts];
+      break;
+    }
+    last_dark_utc = utc_of_pts[pts];
+  }
+  ASSERT_NE(first_white_utc, 0) << "the key press never showed up in the video";
+  ASSERT_NE(last_dark_utc, 0);
+  const double interval_ms = 1000.0 / o.fps;
+  const double after_ms = static_cast<double>(first_white_utc - key_time) / 1e6;
+  RecordProperty("key_to_frame_ms", std::to_string(after_ms));
+  std::printf("key press -> first frame showing it: %.2f ms (frame interval %.1f ms)\n", after_ms, interval_ms);
+  EXPECT_GT(after_ms, 0.0);
+  EXPECT_LE(after_ms, 2 * interval_ms);
+  EXPECT_LT(last_dark_utc, first_white_utc);
+}
+
+TEST(ScreenTargets, MonitorAndCursor) {
+  Xvfb x(320, 240);
+  {
+    auto d = open_display(x.display());
+    auto mons = list_monitors(d.get());
+    ASSERT_EQ(mons.size(), 1u);
+    EXPECT_EQ(mons[0], (Rect{0, 0, 320, 240}));
+  }
+  ColourWindow win(x.display(), 0, 0, 320, 240, 0x000000, "black");
+  ASSERT_EQ(x.run("xdotool mousemove 160 120"), 0);
+  int max_y[2] = {-1, -1};
+  for (int cursor = 0; cursor < 2; ++cursor) {
+    EventQueue q;
+    VideoOptions o;
+    o.display = x.display();
+    o.path = tmp_path("mon" + std::to_string(cursor) + ".mkv");
+    o.fps = 20;
+    o.encoder = "libx264";
+    o.show_cursor = cursor == 1;
+    o.target.kind = CaptureTarget::Kind::Monitor;
+    o.target.monitor = 0;
+    {
+      ScreenRecorder rec(q, o);
+      EXPECT_EQ(rec.width(), 320);
+      EXPECT_EQ(rec.height(), 240);
+      rec.start();
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      rec.stop();
+    }
+    auto p = probe_mkv(o.path);
+    ASSERT_TRUE(p.opened);
+    max_y[cursor] = p.first_frame_max_y;
+  }
+  EXPECT_LT(max_y[0], 40) << "black screen without cursor";
+  EXPECT_GT(max_y[1], 150) << "the cursor (XFixes) is drawn in";
 }
