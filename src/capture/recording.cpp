@@ -141,7 +141,7 @@ RecordingStatus Recording::status() const {
     st.frames = v.frames_encoded;
     st.dropped = v.dropped();
     st.bytes += v.bytes_written;
-    if (v.elapsed_s > 0) st.fps = static_cast<double>(v.frames_grabbed - v.dropped_queue) / v.elapsed_s;
+    if (v.elapsed_s > 0) st.fps = static_cast<double>(v.frames_grabbed) / v.elapsed_s;
     if (video_->failed()) {
       st.failed = true;
       st.error = video_->error();

@@ -34,9 +34,18 @@ std::string av_err(int e) {
 
 constexpr AVRational kNs{1, 1'000'000'000};
 
+// One grabbed screen image waiting for conversion and encoding.
 struct QueuedFrame {
-  AVFrame* frame = nullptr;
+  int slot = -1;
+  int64_t pts = 0;  // video stream time base
   int64_t utc_ns = 0;
+};
+
+// A grab buffer: an XShm image (shared with the server) or, without MIT-SHM, an XGetImage result.
+struct GrabSlot {
+  XImage* image = nullptr;
+  XShmSegmentInfo shm{};
+  bool shm_attached = false;
 };
 
 }  // namespace
@@ -72,8 +81,8 @@ struct ScreenRecorder::Impl {
 
   // XShm
   bool use_shm = false;
-  XShmSegmentInfo shm{};
-  XImage* image = nullptr;
+  std::vector<GrabSlot> slots;  // ring of grab buffers, one per queued frame
+  std::vector<int> free_slots;  // guarded by mu
   bool have_xfixes = false;
 
   // FFmpeg
@@ -168,25 +177,40 @@ struct ScreenRecorder::Impl {
       throw CaptureError("unsupported X visual (need 24/32-bit TrueColor with 8-bit RGB), depth " +
                          std::to_string(depth));
     use_shm = XShmQueryExtension(d);
-    if (use_shm) {
-      image = XShmCreateImage(d, vis, static_cast<unsigned>(depth), ZPixmap, nullptr, &shm,
-                              static_cast<unsigned>(area.width), static_cast<unsigned>(area.height));
-      if (image) {
-        shm.shmid = shmget(IPC_PRIVATE, static_cast<size_t>(image->bytes_per_line) * image->height,
-                           IPC_CREAT | 0600);
-        if (shm.shmid >= 0) {
-          shm.shmaddr = image->data = static_cast<char*>(shmat(shm.shmid, nullptr, 0));
-          shm.readOnly = False;
-          if (shm.shmaddr == reinterpret_cast<char*>(-1) || !XShmAttach(d, &shm)) use_shm = false;
-          XSync(d, False);
-          shmctl(shm.shmid, IPC_RMID, nullptr);  // freed when both sides detach, even on a crash
-        } else {
-          use_shm = false;
-        }
-      } else {
+    const int n = std::max(2, opt.queue_frames);
+    slots.resize(static_cast<size_t>(n));
+    for (int i = 0; i < n && use_shm; ++i) {
+      GrabSlot& g = slots[static_cast<size_t>(i)];
+      g.image = XShmCreateImage(d, vis, static_cast<unsigned>(depth), ZPixmap, nullptr, &g.shm,
+                                static_cast<unsigned>(area.width), static_cast<unsigned>(area.height));
+      if (!g.image) {
         use_shm = false;
+        break;
       }
+      g.shm.shmid = shmget(IPC_PRIVATE, static_cast<size_t>(g.image->bytes_per_line) * g.image->height,
+                           IPC_CREAT | 0600);
+      if (g.shm.shmid < 0) {
+        use_shm = false;
+        break;
+      }
+      void* addr = shmat(g.shm.shmid, nullptr, 0);
+      shmctl(g.shm.shmid, IPC_RMID, nullptr);  // freed when both sides detach, even on a crash
+      if (addr == reinterpret_cast<void*>(-1)) {
+        use_shm = false;
+        break;
+      }
+      g.shm.shmaddr = g.image->data = static_cast<char*>(addr);
+      g.shm.readOnly = False;
+      if (!XShmAttach(d, &g.shm)) {
+        use_shm = false;
+        break;
+      }
+      g.shm_attached = true;
     }
+    XSync(d, False);
+    if (!use_shm) free_grab_slots();  // fall back to XGetImage for all slots
+    slots.resize(static_cast<size_t>(n));
+    for (int i = n; i-- > 0;) free_slots.push_back(i);
     int ev = 0, er = 0;
     have_xfixes = XFixesQueryExtension(d, &ev, &er);
   }
@@ -298,18 +322,32 @@ struct ScreenRecorder::Impl {
     return p;
   }
 
-  bool grab_image(int x, int y) {
+  bool grab_image(GrabSlot& g, int x, int y) {
     Display* d = dpy.get();
-    if (use_shm) return XShmGetImage(d, root, image, x, y, AllPlanes);
+    if (use_shm) return XShmGetImage(d, root, g.image, x, y, AllPlanes);
     XImage* img = XGetImage(d, root, x, y, static_cast<unsigned>(area.width),
                             static_cast<unsigned>(area.height), AllPlanes, ZPixmap);
     if (!img) return false;
-    if (image) XDestroyImage(image);
-    image = img;
+    if (g.image) XDestroyImage(g.image);
+    g.image = img;
     return true;
   }
 
-  void draw_cursor(int ox, int oy) {
+  void free_grab_slots() {
+    for (auto& g : slots) {
+      if (!g.image) continue;
+      if (g.shm_attached) XShmDetach(dpy.get(), &g.shm);
+      if (g.shm.shmaddr && g.shm.shmaddr != reinterpret_cast<char*>(-1)) {
+        g.image->data = nullptr;  // not malloc'ed: XDestroyImage must not free it
+        shmdt(g.shm.shmaddr);
+      }
+      XDestroyImage(g.image);
+      g = GrabSlot{};
+    }
+    if (dpy) XSync(dpy.get(), False);
+  }
+
+  void draw_cursor(XImage* image, int ox, int oy) {
     XFixesCursorImage* ci = XFixesGetCursorImage(dpy.get());
     if (!ci) return;
     const int cx = ci->x - ci->xhot - ox, cy = ci->y - ci->yhot - oy;
@@ -359,48 +397,41 @@ struct ScreenRecorder::Impl {
           y = area.y;
         }
       }
+      int slot_index = -1;
+      {
+        std::lock_guard lk(mu);
+        if (!free_slots.empty()) {
+          slot_index = free_slots.back();
+          free_slots.pop_back();
+        }
+      }
+      if (slot_index < 0) {  // encoder behind: every grab buffer is still queued
+        if (t0_mono != 0) ++qdrop;
+        continue;
+      }
+      GrabSlot& g = slots[static_cast<size_t>(slot_index)];
       const int64_t mono = monotonic_ns();
       const int64_t utc = realtime_ns();
-      if (!grab_image(x, y)) {
+      if (!grab_image(g, x, y)) {
         set_error("screen grab failed (XShmGetImage/XGetImage) at " + std::to_string(x) + "," + std::to_string(y));
         break;
       }
-      if (opt.show_cursor && have_xfixes) draw_cursor(x, y);
+      if (opt.show_cursor && have_xfixes) draw_cursor(g.image, x, y);
       if (t0_mono == 0) {
         t0_mono = mono;
         t0_utc = utc;
       }
       last_mono = mono;
       ++grabbed;
+      const int64_t pts = pts_for(mono);
       {
         std::lock_guard lk(mu);
-        if (static_cast<int>(q.size()) >= opt.queue_frames) {
-          ++qdrop;
-          continue;
-        }
-      }
-      AVFrame* f = av_frame_alloc();
-      f->format = pix_fmt;
-      f->width = area.width;
-      f->height = area.height;
-      if (av_frame_get_buffer(f, 0) < 0) {
-        av_frame_free(&f);
-        set_error("out of memory for a video frame");
-        break;
-      }
-      const uint8_t* src[1] = {reinterpret_cast<const uint8_t*>(image->data)};
-      const int src_stride[1] = {image->bytes_per_line};
-      sws_scale(sws, src, src_stride, 0, area.height, f->data, f->linesize);
-      f->pts = pts_for(mono);
-      const int64_t pts_ns = av_rescale_q(f->pts, vst->time_base, kNs);
-      {
-        std::lock_guard lk(mu);
-        q.push_back({f, utc});
+        q.push_back({slot_index, pts, utc});
       }
       cv.notify_one();
       ScreenFrame sf;
       sf.utc_ns = utc;
-      sf.pts_ns = pts_ns;
+      sf.pts_ns = av_rescale_q(pts, vst->time_base, kNs);
       sf.source_width = src_w;
       sf.source_height = src_h;
       sf.width = area.width;
@@ -466,6 +497,25 @@ struct ScreenRecorder::Impl {
     }
   }
 
+  // BGRX grab buffer -> encoder frame (BT.709, limited range).
+  AVFrame* convert(const QueuedFrame& qf) {
+    AVFrame* f = av_frame_alloc();
+    if (!f) return nullptr;
+    f->format = pix_fmt;
+    f->width = area.width;
+    f->height = area.height;
+    if (av_frame_get_buffer(f, 0) < 0) {
+      av_frame_free(&f);
+      return nullptr;
+    }
+    const XImage* img = slots[static_cast<size_t>(qf.slot)].image;
+    const uint8_t* src[1] = {reinterpret_cast<const uint8_t*>(img->data)};
+    const int src_stride[1] = {img->bytes_per_line};
+    sws_scale(sws, src, src_stride, 0, area.height, f->data, f->linesize);
+    f->pts = qf.pts;
+    return f;
+  }
+
   void encode_loop() {
     AVPacket* pkt = av_packet_alloc();
     bool ok = true;
@@ -478,9 +528,19 @@ struct ScreenRecorder::Impl {
         qf = q.front();
         q.pop_front();
       }
+      AVFrame* frame = ok ? convert(qf) : nullptr;
+      {
+        std::lock_guard lk(mu);
+        free_slots.push_back(qf.slot);
+      }
+      if (ok && !frame) {
+        set_error("out of memory for a video frame");
+        ok = false;
+        stopping = true;
+      }
       if (ok) {
-        pts_utc.emplace_back(qf.frame->pts, qf.utc_ns);
-        int r = avcodec_send_frame(enc, qf.frame);
+        pts_utc.emplace_back(qf.pts, qf.utc_ns);
+        int r = avcodec_send_frame(enc, frame);
         if (r < 0) {
           set_error("encoder " + encoder_name + " rejected a frame: " + av_err(r));
           ok = false;
@@ -489,7 +549,7 @@ struct ScreenRecorder::Impl {
         }
         if (!ok) stopping = true;  // stop grabbing; keep what was written
       }
-      av_frame_free(&qf.frame);
+      av_frame_free(&frame);
     }
     if (ok && avcodec_send_frame(enc, nullptr) >= 0) drain_encoder(pkt);
     av_packet_free(&pkt);
@@ -511,18 +571,7 @@ struct ScreenRecorder::Impl {
       avformat_free_context(fmt);
       fmt = nullptr;
     }
-    if (image) {
-      if (use_shm) {
-        XShmDetach(dpy.get(), &shm);
-        image->data = nullptr;
-        XDestroyImage(image);
-        shmdt(shm.shmaddr);
-      } else {
-        XDestroyImage(image);
-      }
-      image = nullptr;
-    }
-    for (auto& f : q) av_frame_free(&f.frame);
+    free_grab_slots();
     q.clear();
   }
 };

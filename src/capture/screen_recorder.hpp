@@ -48,7 +48,7 @@ struct VideoOptions {
   std::string preset;            // empty = a default that keeps up on a small CPU
   int crf = 23;                  // software encoders
   int gop = 30;                  // frames between keyframes (ocap: 30)
-  int queue_frames = 8;          // frames buffered between grabber and encoder
+  int queue_frames = 6;          // grab buffers (XShm images) between grabber and encoder
   bool utc_subtitles = true;
 };
 
@@ -56,7 +56,7 @@ struct VideoStats {
   uint64_t frames_grabbed = 0;
   uint64_t frames_encoded = 0;   // packets written
   uint64_t dropped_late = 0;     // frame slots missed by the grabber
-  uint64_t dropped_queue = 0;    // frames grabbed but not queued (encoder behind)
+  uint64_t dropped_queue = 0;    // frame slots skipped because every grab buffer was queued (encoder behind)
   uint64_t bytes_written = 0;
   double elapsed_s = 0;
   uint64_t dropped() const { return dropped_late + dropped_queue; }

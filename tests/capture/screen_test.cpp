@@ -80,7 +80,7 @@ TEST_F(ScreenTest, ShortCaptureDecodesAndPtsMatchContainer) {
     rec.stop();
     auto s = rec.stats();
     EXPECT_TRUE(rec.error().empty()) << rec.error();
-    EXPECT_EQ(s.frames_grabbed, s.frames_encoded + s.dropped_queue);
+    EXPECT_EQ(s.frames_grabbed, s.frames_encoded);
     EXPECT_GT(s.bytes_written, 1000u);
   }
   auto frames = frames_of(q);
