@@ -150,9 +150,9 @@ int main(int argc, char** argv) {
     Recording rec(ro, std::make_unique<JsonlSink>(events.string()));
     for (auto& n : rec.take_notes()) fmt::print(stderr, "ocap: {}\n", n);
     if (rec.video())
-      fmt::print(stderr, "ocap: recording {}x{} at {} fps with {} -> {}, events -> {} (interim)\n",
-                 rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(), mkv.string(),
-                 events.string());
+      fmt::print(stderr, "ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {} (interim)\n",
+                 rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(),
+                 rec.video()->has_audio() ? " + Opus audio" : "", mkv.string(), events.string());
     else
       fmt::print(stderr, "ocap: recording input events only -> {} (interim)\n", events.string());
     rec.start();

@@ -1,33 +1,10 @@
 #include "capture/recording.hpp"
 
-#ifdef D2E_HAVE_PULSE
-#include <pulse/error.h>
-#include <pulse/simple.h>
-#endif
-
 #include <chrono>
 
 #include "capture/x11.hpp"
 
 namespace d2e::capture {
-
-bool audio_server_available(std::string* why) {
-#ifdef D2E_HAVE_PULSE
-  pa_sample_spec spec{PA_SAMPLE_S16LE, 48000, 2};
-  int err = 0;
-  pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, "@DEFAULT_MONITOR@", "probe", &spec,
-                               nullptr, nullptr, &err);
-  if (!s) {
-    if (why) *why = pa_strerror(err);
-    return false;
-  }
-  pa_simple_free(s);
-  return true;
-#else
-  if (why) *why = "built without libpulse";
-  return false;
-#endif
-}
 
 Recording::Recording(RecordingOptions options, std::unique_ptr<EventSink> sink)
     : opt_(std::move(options)), sink_(std::move(sink)) {
@@ -35,14 +12,11 @@ Recording::Recording(RecordingOptions options, std::unique_ptr<EventSink> sink)
   input_ = std::make_unique<InputListener>(queue_, opt_.input_options);
   if (opt_.video) {
     opt_.video_options.display = opt_.display;
+    opt_.video_options.audio = opt_.audio;
     video_ = std::make_unique<ScreenRecorder>(queue_, opt_.video_options);
-  }
-  if (opt_.audio) {
-    std::string why;
-    if (audio_server_available(&why))
-      note("audio server found, but muxing audio into the .mkv is not implemented yet: recording without audio");
-    else
-      note("no audio server (" + why + "): recording without audio");
+    if (!video_->audio_note().empty()) note(video_->audio_note());
+  } else if (opt_.audio) {
+    note("--no-video: audio is stored in the video file, so no audio either");
   }
   const auto rt = input_->repeat_timing();
   // ocap's record (Windows SPI values) and the X server's own numbers.
@@ -123,6 +97,8 @@ void Recording::stop() {
          {"dropped_late", std::to_string(s.dropped_late)},
          {"dropped_queue", std::to_string(s.dropped_queue)},
          {"video_start_utc_ns", std::to_string(video_->start_utc_ns())},
+         {"audio", video_->has_audio() ? "opus 48000 Hz stereo, " + std::to_string(s.audio_packets) + " packets"
+                                       : (video_->audio_note().empty() ? "off" : video_->audio_note())},
          {"error", video_->error()}});
   }
   stop_mono_ = monotonic_ns();

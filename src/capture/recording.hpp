@@ -1,4 +1,4 @@
-// One recording session: input listener + screen recorder (+ audio probe) feeding one EventQueue,
+// One recording session: input listener + screen recorder (video, audio) feeding one EventQueue,
 // drained by a writer thread into an EventSink, which is flushed at least once a second.
 // Stop order: inputs, video (encoder drained, trailer written), then the queue is drained and
 // the end metadata written, so nothing read before stop() is lost.
@@ -65,8 +65,5 @@ class Recording {
   std::vector<std::string> notes_;
   std::string error_;
 };
-
-// Whether an audio server (PulseAudio / PipeWire-pulse) answers; on failure `why` says why.
-bool audio_server_available(std::string* why);
 
 }  // namespace d2e::capture

@@ -14,6 +14,11 @@
 #include <cmath>
 #include <cstring>
 
+#ifdef D2E_HAVE_PULSE
+#include <pulse/error.h>
+#include <pulse/simple.h>
+#endif
+
 extern "C" {
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
@@ -94,6 +99,16 @@ struct ScreenRecorder::Impl {
   AVPixelFormat pix_fmt = AV_PIX_FMT_YUV420P;
   AVRational enc_tb{1, 1000};
   std::string encoder_name;
+  std::mutex mux_mu;  // video, subtitle and audio packets share the muxer
+
+  // audio
+  AVCodecContext* aenc = nullptr;
+  AVStream* ast = nullptr;
+  void* pa = nullptr;  // pa_simple*
+  std::thread audio_thread;
+  std::string audio_note;
+  std::atomic<uint64_t> apackets{0};
+  static constexpr int kRate = 48000, kChannels = 2, kChunk = 960;  // 20 ms Opus frames
 
   // threads
   std::thread grab_thread, enc_thread;
@@ -294,6 +309,7 @@ struct ScreenRecorder::Impl {
       sst->time_base = AVRational{1, 1000};
       av_dict_set(&sst->metadata, "title", "UTC time (ns since epoch)", 0);
     }
+    if (opt.audio) open_audio();
     av_dict_set(&fmt->metadata, "encoder_application", "d2e ocap", 0);
     if ((r = avio_open(&fmt->pb, opt.path.c_str(), AVIO_FLAG_WRITE)) < 0)
       throw CaptureError("cannot open " + opt.path + " for writing: " + av_err(r));
@@ -310,6 +326,117 @@ struct ScreenRecorder::Impl {
     if (!sws) throw CaptureError("cannot create colour converter");
     const int* bt709 = sws_getCoefficients(SWS_CS_ITU709);
     sws_setColorspaceDetails(sws, bt709, 1, bt709, 0, 0, 1 << 16, 1 << 16);
+  }
+
+  void open_audio() {
+#ifdef D2E_HAVE_PULSE
+    const AVCodec* codec = avcodec_find_encoder_by_name("libopus");
+    if (!codec) {
+      audio_note = "no Opus encoder in this FFmpeg: recording without audio";
+      return;
+    }
+    pa_sample_spec spec{PA_SAMPLE_S16LE, kRate, kChannels};
+    pa_buffer_attr attr{};
+    attr.maxlength = static_cast<uint32_t>(-1);
+    attr.fragsize = kChunk * kChannels * 2;
+    int err = 0;
+    pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, opt.audio_device.c_str(), "desktop audio",
+                                 &spec, nullptr, &attr, &err);
+    if (!s) {
+      audio_note = std::string("no audio server (") + pa_strerror(err) + "): recording without audio";
+      return;
+    }
+    AVCodecContext* c = avcodec_alloc_context3(codec);
+    c->sample_rate = kRate;
+    av_channel_layout_default(&c->ch_layout, kChannels);
+    c->sample_fmt = AV_SAMPLE_FMT_S16;
+    c->bit_rate = opt.audio_bitrate;
+    c->time_base = AVRational{1, kRate};
+    c->frame_size = kChunk;
+    if (fmt->oformat->flags & AVFMT_GLOBALHEADER) c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+    AVDictionary* o = nullptr;
+    av_dict_set(&o, "frame_duration", "20", 0);
+    const int r = avcodec_open2(c, codec, &o);
+    av_dict_free(&o);
+    if (r < 0) {
+      avcodec_free_context(&c);
+      pa_simple_free(s);
+      audio_note = "cannot open the Opus encoder (" + av_err(r) + "): recording without audio";
+      return;
+    }
+    aenc = c;
+    pa = s;
+    ast = avformat_new_stream(fmt, nullptr);
+    avcodec_parameters_from_context(ast->codecpar, aenc);
+    ast->time_base = aenc->time_base;
+#else
+    audio_note = "built without libpulse: recording without audio";
+#endif
+  }
+
+  void audio_loop() {
+#ifdef D2E_HAVE_PULSE
+    auto* s = static_cast<pa_simple*>(pa);
+    std::vector<int16_t> buf(kChunk * kChannels);
+    AVPacket* pkt = av_packet_alloc();
+    int64_t next_pts = -1;  // samples on the video timeline
+    auto drain = [&]() -> bool {
+      while (avcodec_receive_packet(aenc, pkt) >= 0) {
+        av_packet_rescale_ts(pkt, aenc->time_base, ast->time_base);
+        pkt->stream_index = ast->index;
+        int r;
+        {
+          std::lock_guard lk(mux_mu);
+          r = av_write_frame(fmt, pkt);
+        }
+        av_packet_unref(pkt);
+        if (r < 0) {
+          set_error("writing audio to " + opt.path + " failed: " + av_err(r));
+          return false;
+        }
+        ++apackets;
+      }
+      return true;
+    };
+    bool ok = true;
+    while (!stopping && !failed && ok) {
+      int err = 0;
+      if (pa_simple_read(s, buf.data(), buf.size() * sizeof(int16_t), &err) < 0) {
+        set_error(std::string("audio capture failed: ") + pa_strerror(err));
+        break;
+      }
+      const int64_t now = monotonic_ns();
+      if (t0_mono == 0) continue;  // the timeline starts with the first video frame
+      if (next_pts < 0) {
+        // this chunk's first sample was captured ~chunk + server latency before now
+        const int64_t lat_us = static_cast<int64_t>(pa_simple_get_latency(s, &err));
+        const int64_t start_ns = now - t0_mono - int64_t{kChunk} * 1'000'000'000 / kRate - lat_us * 1000;
+        next_pts = std::max<int64_t>(0, av_rescale(start_ns, kRate, 1'000'000'000));
+      }
+      AVFrame* f = av_frame_alloc();
+      f->format = AV_SAMPLE_FMT_S16;
+      f->sample_rate = kRate;
+      av_channel_layout_copy(&f->ch_layout, &aenc->ch_layout);
+      f->nb_samples = kChunk;
+      if (av_frame_get_buffer(f, 0) < 0) {
+        av_frame_free(&f);
+        set_error("out of memory for an audio frame");
+        break;
+      }
+      memcpy(f->data[0], buf.data(), buf.size() * sizeof(int16_t));
+      f->pts = next_pts;
+      next_pts += kChunk;
+      const int r = avcodec_send_frame(aenc, f);
+      av_frame_free(&f);
+      if (r < 0) {
+        set_error("audio encoder rejected a frame: " + av_err(r));
+        break;
+      }
+      ok = drain();
+    }
+    if (ok && avcodec_send_frame(aenc, nullptr) >= 0) drain();
+    av_packet_free(&pkt);
+#endif
   }
 
   // pts (in the video stream's time base) for a grab at mono_ns; strictly increasing.
@@ -453,7 +580,11 @@ struct ScreenRecorder::Impl {
     int64_t utc = 0;
     while (!pts_utc.empty() && pts_utc.front().first < pts) pts_utc.pop_front();
     if (!pts_utc.empty() && pts_utc.front().first == pts) utc = pts_utc.front().second;
-    int r = av_write_frame(fmt, pkt);
+    int r;
+    {
+      std::lock_guard lk(mux_mu);
+      r = av_write_frame(fmt, pkt);
+    }
     if (r < 0) {
       set_error("writing video to " + opt.path + " failed: " + av_err(r));
       return false;
@@ -471,7 +602,10 @@ struct ScreenRecorder::Impl {
         sp->pts = sp->dts = av_rescale_q(pts, vst->time_base, sst->time_base);
         sp->duration = av_rescale_q(1000, AVRational{1, 1000}, sst->time_base);
         sp->flags |= AV_PKT_FLAG_KEY;
-        r = av_write_frame(fmt, sp);
+        {
+          std::lock_guard lk(mux_mu);
+          r = av_write_frame(fmt, sp);
+        }
         av_packet_free(&sp);
         if (r < 0) {
           set_error("writing subtitles to " + opt.path + " failed: " + av_err(r));
@@ -479,7 +613,10 @@ struct ScreenRecorder::Impl {
         }
       }
     }
-    if (fmt->pb) bytes = static_cast<uint64_t>(std::max<int64_t>(0, avio_tell(fmt->pb)));
+    {
+      std::lock_guard lk(mux_mu);
+      if (fmt->pb) bytes = static_cast<uint64_t>(std::max<int64_t>(0, avio_tell(fmt->pb)));
+    }
     return true;
   }
 
@@ -553,19 +690,29 @@ struct ScreenRecorder::Impl {
     }
     if (ok && avcodec_send_frame(enc, nullptr) >= 0) drain_encoder(pkt);
     av_packet_free(&pkt);
+  }
+
+  // After all threads are done: cues, duration, close.
+  void finish_file() {
+    if (finished) return;
+    finished = true;
     int r = av_write_trailer(fmt);
     if (r < 0) set_error("finishing " + opt.path + " failed: " + av_err(r));
     if (fmt->pb) {
       bytes = static_cast<uint64_t>(std::max<int64_t>(0, avio_tell(fmt->pb)));
       avio_closep(&fmt->pb);
     }
-    finished = true;
   }
 
   void release() {
     if (sws) sws_freeContext(sws);
     sws = nullptr;
     if (enc) avcodec_free_context(&enc);
+    if (aenc) avcodec_free_context(&aenc);
+#ifdef D2E_HAVE_PULSE
+    if (pa) pa_simple_free(static_cast<pa_simple*>(pa));
+    pa = nullptr;
+#endif
     if (fmt) {
       if (fmt->pb) avio_closep(&fmt->pb);
       avformat_free_context(fmt);
@@ -594,6 +741,7 @@ void ScreenRecorder::start() {
   if (m.running.exchange(true)) return;
   m.enc_thread = std::thread([&m] { m.encode_loop(); });
   m.grab_thread = std::thread([&m] { m.grab_loop(); });
+  if (m.aenc) m.audio_thread = std::thread([&m] { m.audio_loop(); });
 }
 
 void ScreenRecorder::stop() {
@@ -601,7 +749,9 @@ void ScreenRecorder::stop() {
   if (!m.running.exchange(false)) return;
   m.stopping = true;
   if (m.grab_thread.joinable()) m.grab_thread.join();
+  if (m.audio_thread.joinable()) m.audio_thread.join();
   if (m.enc_thread.joinable()) m.enc_thread.join();
+  m.finish_file();
 }
 
 VideoStats ScreenRecorder::stats() const {
@@ -612,11 +762,14 @@ VideoStats ScreenRecorder::stats() const {
   s.dropped_late = m.late;
   s.dropped_queue = m.qdrop;
   s.bytes_written = m.bytes;
+  s.audio_packets = m.apackets;
   if (m.t0_mono != 0) s.elapsed_s = static_cast<double>(m.last_mono - m.t0_mono) / 1e9;
   return s;
 }
 
 std::string ScreenRecorder::encoder_name() const { return impl_->encoder_name; }
+bool ScreenRecorder::has_audio() const { return impl_->aenc != nullptr; }
+std::string ScreenRecorder::audio_note() const { return impl_->audio_note; }
 int ScreenRecorder::width() const { return impl_->area.width; }
 int ScreenRecorder::height() const { return impl_->area.height; }
 int ScreenRecorder::source_width() const { return impl_->src_w; }

@@ -50,6 +50,12 @@ struct VideoOptions {
   int gop = 30;                  // frames between keyframes (ocap: 30)
   int queue_frames = 6;          // grab buffers (XShm images) between grabber and encoder
   bool utc_subtitles = true;
+  // Audio from a PulseAudio/PipeWire source (default: the default sink's monitor, i.e. what the
+  // desktop plays), encoded with Opus into the same .mkv on the video's timeline. Without an
+  // audio server the recording goes on without audio; audio_note() says why.
+  bool audio = false;
+  std::string audio_device = "@DEFAULT_MONITOR@";
+  int audio_bitrate = 96000;
 };
 
 struct VideoStats {
@@ -58,6 +64,7 @@ struct VideoStats {
   uint64_t dropped_late = 0;     // frame slots missed by the grabber
   uint64_t dropped_queue = 0;    // frame slots skipped because every grab buffer was queued (encoder behind)
   uint64_t bytes_written = 0;
+  uint64_t audio_packets = 0;
   double elapsed_s = 0;
   uint64_t dropped() const { return dropped_late + dropped_queue; }
 };
@@ -80,6 +87,8 @@ class ScreenRecorder {
 
   VideoStats stats() const;
   std::string encoder_name() const;
+  bool has_audio() const;
+  std::string audio_note() const;  // why there is no audio (empty when audio is recorded or not asked for)
   int width() const;             // encoded size
   int height() const;
   int source_width() const;      // captured area before even-size cropping

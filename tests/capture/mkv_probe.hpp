@@ -21,6 +21,9 @@ struct ProbedVideo {
   int width = 0, height = 0;
   std::string codec;
   std::vector<std::pair<int64_t, std::string>> subtitles;  // (pts ns, text)
+  std::string audio_codec;
+  int audio_packets = 0, audio_sample_rate = 0;
+  int64_t audio_first_pts_ns = -1;
   std::vector<uint8_t> first_frame_rgb;  // luma+chroma-free check: Y/U/V at the centre of frame 0
   int centre_y = -1, centre_u = -1, centre_v = -1;
   int first_frame_max_y = -1;  // brightest luma sample of frame 0
@@ -77,6 +80,10 @@ inline ProbedVideo probe_mkv(const std::string& path) {
     if (pkt->stream_index == vi) {
       out.video_pts_ns.push_back(ns);
       if (avcodec_send_packet(dec, pkt) >= 0) take_frames();
+    } else if (st->codecpar->codec_type == AVMEDIA_TYPE_AUDIO) {
+      out.audio_codec = avcodec_get_name(st->codecpar->codec_id);
+      out.audio_sample_rate = st->codecpar->sample_rate;
+      if (out.audio_packets++ == 0) out.audio_first_pts_ns = ns;
     } else if (st->codecpar->codec_type == AVMEDIA_TYPE_SUBTITLE) {
       out.subtitles.emplace_back(ns, std::string(reinterpret_cast<char*>(pkt->data), static_cast<size_t>(pkt->size)));
     }

@@ -190,6 +190,7 @@ TEST_F(OcapTest, Kill9LeavesPlayableVideoAndParsableEvents) {
 
 TEST_F(OcapTest, UsageAndSetupErrors) {
   Xvfb x(64, 64);
+  setenv("PULSE_SERVER", "unix:/nonexistent/d2e-no-pulse", 1);  // no audio server, even on a desktop
   const std::string log = (dir_ / "log.txt").string();
   auto p = spawn({kOcap, (dir_ / "a").string(), "--display", x.display(), "--region", "10x10", "--monitor", "0"}, log);
   EXPECT_EQ(p.wait_exit(10), 2) << slurp(log);

@@ -2,6 +2,9 @@
 // is exactly a video packet timestamp of the file.
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -313,4 +316,104 @@ TEST(ScreenTargets, MonitorAndCursor) {
   }
   EXPECT_LT(max_y[0], 40) << "black screen without cursor";
   EXPECT_GT(max_y[1], 150) << "the cursor (XFixes) is drawn in";
+}
+
+namespace {
+// A private PulseAudio server with a 440 Hz sine source for the audio test (a null sink's monitor
+// would do too, but delivers its first data only after 1-2 s).
+struct PulseServer {
+  pid_t pid = -1;
+  std::string dir, socket;
+  PulseServer() {
+    dir = tmp_path("pulse");
+    fs::create_directories(dir);
+    socket = dir + "/native";
+    pid = fork();
+    if (pid == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      setenv("HOME", dir.c_str(), 1);
+      setenv("XDG_RUNTIME_DIR", dir.c_str(), 1);
+      setenv("PULSE_RUNTIME_PATH", dir.c_str(), 1);
+      freopen("/dev/null", "w", stderr);
+      const std::string sock = "--load=module-native-protocol-unix socket=" + socket + " auth-anonymous=1";
+      execlp("pulseaudio", "pulseaudio", "-n", "--daemonize=no", "--exit-idle-time=-1", "--use-pid-file=no",
+             sock.c_str(), "--load=module-sine-source source_name=d2e_sine frequency=440",
+             static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    for (int i = 0; i < 100 && !fs::exists(socket); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    // the socket appears before every module is loaded; wait until the source answers
+    const std::string check = "PULSE_SERVER=unix:" + socket + " pactl list short sources 2>/dev/null | grep -q d2e_sine";
+    for (int i = 0; i < 50 && std::system(check.c_str()) != 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  bool ok() const { return pid > 0 && fs::exists(socket); }
+  ~PulseServer() {
+    if (pid > 0) {
+      kill(pid, SIGTERM);
+      waitpid(pid, nullptr, 0);
+    }
+  }
+};
+}  // namespace
+
+TEST(ScreenAudio, PulseSourceIsRecordedAsOpusOnTheVideoTimeline) {
+  if (std::system("command -v pulseaudio >/dev/null 2>&1") != 0) GTEST_SKIP() << "pulseaudio not installed";
+  Xvfb x(160, 120);
+  PulseServer pulse;
+  ASSERT_TRUE(pulse.ok());
+  const std::string server = "unix:" + pulse.socket;
+  setenv("PULSE_SERVER", server.c_str(), 1);
+  EventQueue q;
+  VideoOptions o;
+  o.display = x.display();
+  o.path = tmp_path("audio.mkv");
+  o.fps = 20;
+  o.encoder = "libx264";
+  o.audio = true;
+  o.audio_device = "d2e_sine";
+  {
+    ScreenRecorder rec(q, o);
+    EXPECT_TRUE(rec.has_audio()) << rec.audio_note();
+    rec.start();
+    // module-sine-source sometimes hands out its first data in 2 s bursts: record long enough
+    std::this_thread::sleep_for(std::chrono::milliseconds(3000));
+    rec.stop();
+    EXPECT_TRUE(rec.error().empty()) << rec.error();
+  }
+  unsetenv("PULSE_SERVER");
+  auto p = probe_mkv(o.path);
+  ASSERT_TRUE(p.opened);
+  EXPECT_EQ(p.audio_codec, "opus");
+  EXPECT_EQ(p.audio_sample_rate, 48000);
+  EXPECT_GE(p.audio_packets, 40) << "20 ms packets over 3 s";
+  std::printf("audio: %d packets, first at %.1f ms\n", p.audio_packets, static_cast<double>(p.audio_first_pts_ns) / 1e6);
+  EXPECT_GT(p.audio_first_pts_ns, -20'000'000) << "Opus pre-skip (6.5 ms) is the only negative part";
+  EXPECT_LT(p.audio_first_pts_ns, 200'000'000) << "audio starts with the video";
+  EXPECT_GE(p.decoded_frames, 10);
+}
+
+TEST(ScreenAudio, NoAudioServerMeansVideoOnlyAndANote) {
+  Xvfb x(160, 120);
+  setenv("PULSE_SERVER", "unix:/nonexistent/d2e-no-pulse", 1);
+  EventQueue q;
+  VideoOptions o;
+  o.display = x.display();
+  o.path = tmp_path("noaudio.mkv");
+  o.fps = 20;
+  o.encoder = "libx264";
+  o.audio = true;
+  {
+    ScreenRecorder rec(q, o);
+    EXPECT_FALSE(rec.has_audio());
+    EXPECT_NE(rec.audio_note().find("recording without audio"), std::string::npos) << rec.audio_note();
+    rec.start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    rec.stop();
+  }
+  unsetenv("PULSE_SERVER");
+  auto p = probe_mkv(o.path);
+  ASSERT_TRUE(p.opened);
+  EXPECT_EQ(p.audio_packets, 0);
+  EXPECT_GT(p.decoded_frames, 0);
 }
