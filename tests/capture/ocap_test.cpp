@@ -4,6 +4,7 @@
 
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -57,11 +58,16 @@ struct Proc {
   }
 };
 
-Proc spawn(const std::vector<std::string>& args, const std::string& log) {
+Proc spawn(const std::vector<std::string>& args, const std::string& log, long file_size_limit = 0) {
   Proc p;
   p.pid = fork();
   if (p.pid == 0) {
     prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (file_size_limit > 0) {  // stands in for a full disk: writes past the limit fail with EFBIG
+      struct rlimit rl {static_cast<rlim_t>(file_size_limit), static_cast<rlim_t>(file_size_limit)};
+      setrlimit(RLIMIT_FSIZE, &rl);
+      signal(SIGXFSZ, SIG_IGN);
+    }
     freopen(log.c_str(), "w", stderr);
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
@@ -208,4 +214,22 @@ TEST_F(OcapTest, UsageAndSetupErrors) {
   p = spawn({kOcap, (dir_ / "b").string(), "--display", x.display(), "--stop-after", "0.2"}, log);
   EXPECT_EQ(p.wait_exit(10), 1);
   EXPECT_NE(slurp(log).find("already exists"), std::string::npos) << slurp(log);
+}
+
+TEST_F(OcapTest, FullDiskStopsCleanlyWithWhatWasWrittenValid) {
+  Xvfb x(320, 240);
+  const std::string log = (dir_ / "log.txt").string();
+  auto p = spawn({kOcap, (dir_ / "full").string(), "--display", x.display(), "--fps", "30", "--encoder",
+                  "libx264", "--no-audio", "-q", "--stop-after", "15"},
+                 log, 48 * 1024);
+  ASSERT_EQ(p.wait_exit(30), 1) << slurp(log);
+  const std::string out = slurp(log);
+  EXPECT_NE(out.find("recording stopped early"), std::string::npos) << out;
+  auto v = probe_mkv((dir_ / "full.mkv").string());
+  ASSERT_TRUE(v.opened) << v.error;
+  EXPECT_GT(v.decoded_frames, 0);
+  EXPECT_EQ(v.decoded_frames, static_cast<int>(v.video_pts_ns.size()));
+  auto ev = read_events((dir_ / "full.events.jsonl").string());
+  EXPECT_LE(ev.bad_lines, 1);
+  EXPECT_FALSE(ev.events.empty());
 }

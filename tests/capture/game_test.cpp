@@ -1,0 +1,84 @@
+// slow: a 20 s ocap recording of a real game (Freedoom demo in chocolate-doom) under Xvfb;
+// every screen message's (uri, pts_ns) resolves to a decodable frame of the .mkv.
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "mkv_probe.hpp"
+#include "xvfb.hpp"
+
+using d2e::testing::probe_mkv;
+using d2e::testing::Xvfb;
+namespace fs = std::filesystem;
+
+namespace {
+pid_t spawn(std::vector<std::string> args, const std::string& display, const std::string& cwd) {
+  pid_t pid = fork();
+  if (pid == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    setenv("DISPLAY", display.c_str(), 1);
+    setenv("SDL_AUDIODRIVER", "dummy", 1);
+    setenv("HOME", cwd.c_str(), 1);
+    if (chdir(cwd.c_str()) != 0) _exit(126);
+    freopen("/dev/null", "w", stdout);
+    freopen((cwd + "/" + fs::path(args[0]).filename().string() + ".log").c_str(), "w", stderr);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+}  // namespace
+
+TEST(GameRecording, TwentySecondsOfFreedoomEveryScreenMessageResolves) {
+  const std::string doom = "/usr/games/chocolate-doom", wad = "/usr/share/games/doom/freedoom1.wad";
+  if (!fs::exists(doom) || !fs::exists(wad)) GTEST_SKIP() << "needs chocolate-doom and freedoom";
+  Xvfb x(640, 480);
+  const fs::path dir = fs::temp_directory_path() / ("d2e_game_test_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  pid_t game = spawn({doom, "-iwad", wad, "-nosound", "-nomusic", "-window", "-geometry", "640x480", "-playdemo", "demo1"},
+                     x.display(), dir.string());
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  pid_t rec = spawn({D2E_BINARY_DIR "/apps/ocap/ocap", (dir / "game").string(), "--fps", "30", "--encoder", "libx264",
+                     "--no-audio", "-q", "--stop-after", "20"},
+                    x.display(), dir.string());
+  int st = 0;
+  waitpid(rec, &st, 0);
+  kill(game, SIGTERM);
+  waitpid(game, nullptr, 0);
+  ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0);
+
+  std::ifstream f(dir / "game.events.jsonl");
+  std::string line;
+  std::vector<int64_t> pts;
+  while (std::getline(f, line)) {
+    auto j = nlohmann::json::parse(line);
+    if (j.value("topic", "") == "screen") {
+      EXPECT_EQ(j["message"]["media_ref"]["uri"], "game.mkv");
+      pts.push_back(j["message"]["media_ref"]["pts_ns"].get<int64_t>());
+    }
+  }
+  ASSERT_GE(pts.size(), 300u) << "20 s at 30 fps";
+  auto v = probe_mkv((dir / "game.mkv").string());
+  ASSERT_TRUE(v.opened) << v.error;
+  std::set<int64_t> decoded;
+  for (auto& [p, y] : v.frame_centre_y) decoded.insert(p);
+  for (int64_t p : pts) EXPECT_TRUE(decoded.count(p)) << "pts_ns " << p << " has no decodable frame";
+  EXPECT_EQ(decoded.size(), pts.size());
+  std::set<int> lumas;
+  for (auto& [p, y] : v.frame_centre_y) lumas.insert(y);
+  EXPECT_GT(lumas.size(), 5u) << "the game is moving";
+  fs::remove_all(dir);
+}
