@@ -115,52 +115,62 @@ void InputListener::emit_window(bool only_if_changed) {
 }
 
 void InputListener::emit_states() {
+  emit_keyboard_state();
+  emit_mouse_state();
+}
+
+void InputListener::emit_keyboard_state() {
+  if (!opt_.keyboard) return;
   Display* d = dpy_;
   Window root_ret = 0, child = 0;
   int rx = -1, ry = -1, wx = 0, wy = 0;
   unsigned mask = 0;
   const bool have_pointer =
       XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask);
-  if (opt_.keyboard) {
-    char keys[32] = {};
-    XQueryKeymap(d, keys);
-    std::vector<int> vks;
-    bool numlock = numlock_on();
-    for (unsigned kc = 8; kc < 256; ++kc) {
-      if (!(keys[kc / 8] & (1 << (kc % 8)))) continue;
-      const KeySym ks = XkbKeycodeToKeysym(d, static_cast<KeyCode>(kc), 0, 0);
-      const bool numpad = kc >= 79 && kc <= 91;
-      int vk = vk_for_key(kc, static_cast<uint32_t>(ks), numpad && numlock);
-      if (vk < 0 || vk > 255) continue;
-      vks.push_back(vk);
-      if (vk == 0xA0 || vk == 0xA1) vks.push_back(0x10);  // VK_SHIFT
-      if (vk == 0xA2 || vk == 0xA3) vks.push_back(0x11);  // VK_CONTROL
-      if (vk == 0xA4 || vk == 0xA5) vks.push_back(0x12);  // VK_MENU
-    }
-    if (have_pointer) {
-      if (mask & Button1Mask) vks.push_back(0x01);
-      if (mask & Button3Mask) vks.push_back(0x02);
-      if (mask & Button2Mask) vks.push_back(0x04);
-    }
-    if (x1_down_) vks.push_back(0x05);
-    if (x2_down_) vks.push_back(0x06);
-    std::sort(vks.begin(), vks.end());
-    vks.erase(std::unique(vks.begin(), vks.end()), vks.end());
-    push(KeyboardState{std::move(vks)});
+  char keys[32] = {};
+  XQueryKeymap(d, keys);
+  std::vector<int> vks;
+  const bool numlock = numlock_on();
+  for (unsigned kc = 8; kc < 256; ++kc) {
+    if (!(keys[kc / 8] & (1 << (kc % 8)))) continue;
+    const KeySym ks = XkbKeycodeToKeysym(d, static_cast<KeyCode>(kc), 0, 0);
+    const bool numpad = kc >= 79 && kc <= 91;
+    const int vk = press_vk_[kc] != 0 ? press_vk_[kc] : vk_for_key(kc, static_cast<uint32_t>(ks), numpad && numlock);
+    if (vk < 0 || vk > 255) continue;
+    vks.push_back(vk);
+    if (vk == 0xA0 || vk == 0xA1) vks.push_back(0x10);  // VK_SHIFT
+    if (vk == 0xA2 || vk == 0xA3) vks.push_back(0x11);  // VK_CONTROL
+    if (vk == 0xA4 || vk == 0xA5) vks.push_back(0x12);  // VK_MENU
   }
-  if (opt_.mouse) {
-    MouseState ms;
-    if (have_pointer) {
-      ms.x = rx;
-      ms.y = ry;
-      if (mask & Button1Mask) ms.buttons.push_back("left");
-      if (mask & Button2Mask) ms.buttons.push_back("middle");
-      if (mask & Button3Mask) ms.buttons.push_back("right");
-    }
-    if (x1_down_) ms.buttons.push_back("x1");
-    if (x2_down_) ms.buttons.push_back("x2");
-    push(std::move(ms));
+  if (have_pointer) {
+    if (mask & Button1Mask) vks.push_back(0x01);
+    if (mask & Button3Mask) vks.push_back(0x02);
+    if (mask & Button2Mask) vks.push_back(0x04);
   }
+  if (x1_down_) vks.push_back(0x05);
+  if (x2_down_) vks.push_back(0x06);
+  std::sort(vks.begin(), vks.end());
+  vks.erase(std::unique(vks.begin(), vks.end()), vks.end());
+  push(KeyboardState{std::move(vks)});
+}
+
+void InputListener::emit_mouse_state() {
+  if (!opt_.mouse) return;
+  Display* d = dpy_;
+  Window root_ret = 0, child = 0;
+  int rx = -1, ry = -1, wx = 0, wy = 0;
+  unsigned mask = 0;
+  MouseState ms;
+  if (XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask)) {
+    ms.x = rx;
+    ms.y = ry;
+    if (mask & Button1Mask) ms.buttons.push_back("left");
+    if (mask & Button2Mask) ms.buttons.push_back("middle");
+    if (mask & Button3Mask) ms.buttons.push_back("right");
+  }
+  if (x1_down_) ms.buttons.push_back("x1");
+  if (x2_down_) ms.buttons.push_back("x2");
+  push(std::move(ms));
 }
 
 void InputListener::handle_raw(int evtype, const void* data) {
@@ -175,6 +185,7 @@ void InputListener::handle_raw(int evtype, const void* data) {
       int vk = press || press_vk_[kc] == 0 ? vk_of(kc) : press_vk_[kc];
       press_vk_[kc] = press ? vk : 0;
       push(KeyboardEvent{press, vk, kc});
+      emit_keyboard_state();  // the state changed
       break;
     }
     case XI_RawMotion: {
@@ -246,10 +257,13 @@ void InputListener::handle_raw(int evtype, const void* data) {
       }
       if (e.button_flags != 0) push(e);
       poll_pointer(false);
-      if (wheel)
+      if (wheel) {
         push(MouseEvent{MouseEvent::Type::Scroll, last_x_, last_y_, {}, false, sdx, sdy});
-      else
+      } else {
         push(MouseEvent{MouseEvent::Type::Click, last_x_, last_y_, name, press, 0, 0});
+        emit_mouse_state();  // the button set changed
+        emit_keyboard_state();
+      }
       break;
     }
     default:

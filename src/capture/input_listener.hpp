@@ -5,8 +5,9 @@
 //    flags (wheel: button_data +-120) and MouseEvent click/scroll at the pointer position.
 //  - Absolute pointer position (XQueryPointer after raw motion and polled at pointer_poll_hz, so
 //    warps are seen too) -> MouseEvent move when it changed.
-//  - Active window (EWMH) on _NET_ACTIVE_WINDOW changes and every state interval; keyboard and
-//    mouse state every state interval.
+//  - Active window (EWMH) on _NET_ACTIVE_WINDOW changes and every state interval; keyboard
+//    state (XQueryKeymap + pointer buttons, GetAsyncKeyState-like) and mouse state every state
+//    interval and after each key/button transition.
 // Auto-repeat: X raw events carry no repeats, so only real press/release transitions are
 // recorded; the server's repeat timing is available through repeat_timing() for the metadata.
 #pragma once
@@ -49,6 +50,8 @@ class InputListener {
   void handle_raw(int evtype, const void* raw_event);
   void poll_pointer(bool force);
   void emit_states();
+  void emit_keyboard_state();
+  void emit_mouse_state();
   void emit_window(bool only_if_changed);
   bool numlock_on();
   int vk_of(unsigned keycode);

@@ -163,7 +163,7 @@ TEST_F(InputTest, HeldKeyGivesOnePressAndShowsInKeyboardState) {
   EXPECT_FALSE(kb[0].press);
   EXPECT_EQ(kb[0].vk, 'D');
 
-  ev = run_and_collect("keydown Shift_L", 1200);
+  ev = run_and_collect("keydown Shift_L", 100);  // state also on change, not only once a second
   states = only<KeyboardState>(ev);
   ASSERT_FALSE(states.empty());
   EXPECT_TRUE(has(states.back().buttons, 0xA0));
@@ -226,6 +226,11 @@ TEST_F(InputTest, ButtonsGiveRawFlagsAndClicks) {
     EXPECT_FALSE(clicks[1].pressed);
     EXPECT_EQ(clicks[0].x, 200);
     EXPECT_EQ(clicks[0].y, 150);
+    auto ms = only<MouseState>(ev);
+    ASSERT_GE(ms.size(), 2u) << "mouse/state on each button change";
+    ASSERT_EQ(ms[0].buttons.size(), 1u) << b.name;
+    EXPECT_EQ(ms[0].buttons[0], b.name);
+    EXPECT_TRUE(ms[1].buttons.empty());
   }
 }
 
