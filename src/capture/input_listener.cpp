@@ -115,40 +115,52 @@ void InputListener::emit_window(bool only_if_changed) {
 }
 
 void InputListener::emit_states() {
+  // Re-sync the tracked state with the server once per interval (self-healing if a release
+  // was missed), then report it.
+  Display* d = dpy_;
+  char keys[32] = {};
+  XQueryKeymap(d, keys);
+  for (unsigned kc = 8; kc < 256; ++kc) key_down_[kc] = (keys[kc / 8] & (1 << (kc % 8))) != 0;
+  Window root_ret = 0, child = 0;
+  int rx = -1, ry = -1, wx = 0, wy = 0;
+  unsigned mask = 0;
+  if (XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask)) {
+    button_down_[1] = mask & Button1Mask;
+    button_down_[2] = mask & Button2Mask;
+    button_down_[3] = mask & Button3Mask;
+  }
   emit_keyboard_state();
   emit_mouse_state();
 }
 
+// From the tracked state (updated by every raw event), not from a server query: a query made
+// after reading a press can already see the release that followed it.
 void InputListener::emit_keyboard_state() {
   if (!opt_.keyboard) return;
-  Display* d = dpy_;
-  Window root_ret = 0, child = 0;
-  int rx = -1, ry = -1, wx = 0, wy = 0;
-  unsigned mask = 0;
-  const bool have_pointer =
-      XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask);
-  char keys[32] = {};
-  XQueryKeymap(d, keys);
   std::vector<int> vks;
-  const bool numlock = numlock_on();
+  bool numlock_known = false, numlock = false;
   for (unsigned kc = 8; kc < 256; ++kc) {
-    if (!(keys[kc / 8] & (1 << (kc % 8)))) continue;
-    const KeySym ks = XkbKeycodeToKeysym(d, static_cast<KeyCode>(kc), 0, 0);
-    const bool numpad = kc >= 79 && kc <= 91;
-    const int vk = press_vk_[kc] != 0 ? press_vk_[kc] : vk_for_key(kc, static_cast<uint32_t>(ks), numpad && numlock);
+    if (!key_down_[kc]) continue;
+    int vk = press_vk_[kc];
+    if (vk == 0) {
+      if (!numlock_known) {
+        numlock = numlock_on();
+        numlock_known = true;
+      }
+      const KeySym ks = XkbKeycodeToKeysym(dpy_, static_cast<KeyCode>(kc), 0, 0);
+      vk = vk_for_key(kc, static_cast<uint32_t>(ks), kc >= 79 && kc <= 91 && numlock);
+    }
     if (vk < 0 || vk > 255) continue;
     vks.push_back(vk);
     if (vk == 0xA0 || vk == 0xA1) vks.push_back(0x10);  // VK_SHIFT
     if (vk == 0xA2 || vk == 0xA3) vks.push_back(0x11);  // VK_CONTROL
     if (vk == 0xA4 || vk == 0xA5) vks.push_back(0x12);  // VK_MENU
   }
-  if (have_pointer) {
-    if (mask & Button1Mask) vks.push_back(0x01);
-    if (mask & Button3Mask) vks.push_back(0x02);
-    if (mask & Button2Mask) vks.push_back(0x04);
-  }
-  if (x1_down_) vks.push_back(0x05);
-  if (x2_down_) vks.push_back(0x06);
+  if (button_down_[1]) vks.push_back(0x01);
+  if (button_down_[3]) vks.push_back(0x02);
+  if (button_down_[2]) vks.push_back(0x04);
+  if (button_down_[8]) vks.push_back(0x05);
+  if (button_down_[9]) vks.push_back(0x06);
   std::sort(vks.begin(), vks.end());
   vks.erase(std::unique(vks.begin(), vks.end()), vks.end());
   push(KeyboardState{std::move(vks)});
@@ -156,20 +168,14 @@ void InputListener::emit_keyboard_state() {
 
 void InputListener::emit_mouse_state() {
   if (!opt_.mouse) return;
-  Display* d = dpy_;
-  Window root_ret = 0, child = 0;
-  int rx = -1, ry = -1, wx = 0, wy = 0;
-  unsigned mask = 0;
   MouseState ms;
-  if (XQueryPointer(d, DefaultRootWindow(d), &root_ret, &child, &rx, &ry, &wx, &wy, &mask)) {
-    ms.x = rx;
-    ms.y = ry;
-    if (mask & Button1Mask) ms.buttons.push_back("left");
-    if (mask & Button2Mask) ms.buttons.push_back("middle");
-    if (mask & Button3Mask) ms.buttons.push_back("right");
-  }
-  if (x1_down_) ms.buttons.push_back("x1");
-  if (x2_down_) ms.buttons.push_back("x2");
+  ms.x = last_x_;
+  ms.y = last_y_;
+  if (button_down_[1]) ms.buttons.push_back("left");
+  if (button_down_[2]) ms.buttons.push_back("middle");
+  if (button_down_[3]) ms.buttons.push_back("right");
+  if (button_down_[8]) ms.buttons.push_back("x1");
+  if (button_down_[9]) ms.buttons.push_back("x2");
   push(std::move(ms));
 }
 
@@ -184,6 +190,7 @@ void InputListener::handle_raw(int evtype, const void* data) {
       // consumers never see a key stuck down.
       int vk = press || press_vk_[kc] == 0 ? vk_of(kc) : press_vk_[kc];
       press_vk_[kc] = press ? vk : 0;
+      key_down_[kc] = press;
       push(KeyboardEvent{press, vk, kc});
       emit_keyboard_state();  // the state changed
       break;
@@ -244,11 +251,12 @@ void InputListener::handle_raw(int evtype, const void* data) {
         case 5: sdy = -1; break;
         case 6: sdx = -1; break;
         case 7: sdx = 1; break;
-        case 8: e.button_flags = press ? kRiButton4Down : kRiButton4Up; name = "x1"; x1_down_ = press; break;
-        case 9: e.button_flags = press ? kRiButton5Down : kRiButton5Up; name = "x2"; x2_down_ = press; break;
+        case 8: e.button_flags = press ? kRiButton4Down : kRiButton4Up; name = "x1"; break;
+        case 9: e.button_flags = press ? kRiButton5Down : kRiButton5Up; name = "x2"; break;
         default: name = "unknown"; break;
       }
       const bool wheel = b >= 4 && b <= 7;
+      if (!wheel && b >= 1 && b <= 9) button_down_[b] = press;
       if (wheel) {
         if (!press) break;  // a wheel notch is one event, like WM_INPUT
         e.button_flags = (b <= 5) ? kRiWheel : kRiHWheel;

@@ -71,8 +71,9 @@ class InputListener {
 
   // listener-thread state
   int last_x_ = -1, last_y_ = -1;
-  bool x1_down_ = false, x2_down_ = false;
-  int press_vk_[256] = {};
+  int press_vk_[256] = {};      // VK reported at each held key's press
+  bool key_down_[256] = {};     // tracked from raw key events, re-synced every state interval
+  bool button_down_[10] = {};   // X buttons 1..9, same
   WindowInfo last_window_;
   bool have_window_ = false;
   struct Remainder {
