@@ -89,6 +89,8 @@ int main(int argc, char** argv) {
   }
   av_log_set_level(AV_LOG_ERROR);
 
+  std::vector<fs::path> created;  // removed again if setup fails before recording starts
+  bool started = false;
   try {
     fs::path base(name);
     base.replace_extension();
@@ -147,8 +149,13 @@ int main(int argc, char** argv) {
     }
 
     fmt::print(stderr, "ocap: privacy note: everything on the screen and every key press is recorded.\n");
+    created = {mkv, events};
     Recording rec(ro, std::make_unique<JsonlSink>(events.string()));
     for (auto& n : rec.take_notes()) fmt::print(stderr, "ocap: {}\n", n);
+    if (rec.video() && !window_name.empty())
+      fmt::print(stderr,
+                 "ocap: note: the video shows only the window (its area follows the window); mouse and window "
+                 "events stay in screen coordinates\n");
     if (rec.video())
       fmt::print(stderr, "ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {} (interim)\n",
                  rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(),
@@ -156,6 +163,7 @@ int main(int argc, char** argv) {
     else
       fmt::print(stderr, "ocap: recording input events only -> {} (interim)\n", events.string());
     rec.start();
+    started = true;
 
     const bool tty = isatty(STDERR_FILENO);
     auto next_status = std::chrono::steady_clock::now() + std::chrono::seconds(1);
@@ -188,6 +196,10 @@ int main(int argc, char** argv) {
     return 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "ocap: {}\n", e.what());
+    if (!started) {
+      std::error_code ec;
+      for (const auto& p : created) fs::remove(p, ec);
+    }
     return 1;
   }
 }

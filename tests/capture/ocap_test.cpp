@@ -203,6 +203,8 @@ TEST_F(OcapTest, UsageAndSetupErrors) {
   p = spawn({kOcap, (dir_ / "a").string(), "--display", x.display(), "--region", "100x100+0+0", "--no-audio"}, log);
   EXPECT_EQ(p.wait_exit(10), 1);
   EXPECT_NE(slurp(log).find("outside"), std::string::npos) << slurp(log);
+  EXPECT_FALSE(fs::exists(dir_ / "a.events.jsonl")) << "a failed setup leaves no files behind";
+  EXPECT_FALSE(fs::exists(dir_ / "a.mkv"));
   p = spawn({kOcap, (dir_ / "b").string(), "--display", x.display(), "--stop-after", "0.5", "--fps", "10", "--encoder", "libx264"}, log);
   EXPECT_EQ(p.wait_exit(20), 0) << slurp(log);
   const std::string out = slurp(log);
