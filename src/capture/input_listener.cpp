@@ -29,6 +29,7 @@ InputListener::InputListener(EventQueue& queue, InputOptions options)
   numlock_mask_ = XkbKeysymToModifiers(d, XK_Num_Lock);
   active_window_atom_ = XInternAtom(d, "_NET_ACTIVE_WINDOW", False);
   repeat_ = query_keyboard_repeat(d);
+  pointer_ = query_pointer_control(d);
   } catch (...) {
     XCloseDisplay(d);
     throw;

@@ -43,6 +43,7 @@ class InputListener {
   void stop();   // idempotent
 
   KeyboardRepeatTiming repeat_timing() const { return repeat_; }
+  PointerControl pointer_control() const { return pointer_; }
   uint64_t events() const { return events_.load(); }
 
  private:
@@ -64,6 +65,7 @@ class InputListener {
   unsigned long numlock_mask_ = 0;
   unsigned long active_window_atom_ = 0;
   KeyboardRepeatTiming repeat_{};
+  PointerControl pointer_{};
   std::thread thread_;
   int stop_pipe_[2] = {-1, -1};
   std::atomic<bool> running_{false};

@@ -26,6 +26,10 @@ Recording::Recording(RecordingOptions options, std::unique_ptr<EventSink> sink)
                                                {"interval_ms", std::to_string(rt.interval_ms)},
                                                {"auto_repeat", rt.enabled ? "on" : "off"},
                                                {"recorded_events", "transitions only (no repeat presses)"}});
+  const auto pc = input_->pointer_control();
+  queue_.push_metadata("x11_pointer_control", {{"accel_numerator", std::to_string(pc.accel_numerator)},
+                                               {"accel_denominator", std::to_string(pc.accel_denominator)},
+                                               {"threshold", std::to_string(pc.threshold)}});
 }
 
 Recording::~Recording() { stop(); }

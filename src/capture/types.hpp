@@ -27,4 +27,10 @@ struct KeyboardRepeatTiming {
   int keyboard_speed = 0;  // rate = 2.5 + keyboard_speed * 27.5 / 31 per second
 };
 
+// Core pointer acceleration (XGetPointerControl): motion beyond `threshold` pixels per event is
+// multiplied by accel_numerator / accel_denominator. Raw events (mouse/raw) are before this.
+struct PointerControl {
+  int accel_numerator = 1, accel_denominator = 1, threshold = 0;
+};
+
 }  // namespace d2e::capture

@@ -65,6 +65,12 @@ KeyboardRepeatTiming query_keyboard_repeat(Display* dpy) {
   return t;
 }
 
+PointerControl query_pointer_control(Display* dpy) {
+  PointerControl p;
+  XGetPointerControl(dpy, &p.accel_numerator, &p.accel_denominator, &p.threshold);
+  return p;
+}
+
 namespace {
 
 std::optional<std::vector<unsigned long>> get_cardinal_property(Display* dpy, Window w,

@@ -25,6 +25,7 @@ using DisplayPtr = std::unique_ptr<Display, DisplayCloser>;
 DisplayPtr open_display(const std::string& name);
 
 KeyboardRepeatTiming query_keyboard_repeat(Display* dpy);
+PointerControl query_pointer_control(Display* dpy);
 
 // Active window through EWMH _NET_ACTIVE_WINDOW: title (_NET_WM_NAME, else WM_NAME), outer rect in
 // root coordinates (frame extents included when the WM publishes _NET_FRAME_EXTENTS), window id.

@@ -315,7 +315,7 @@ TEST_F(InputTest, StatesAndWindowArePolledEverySecond) {
   for (size_t i = 1; i < ev.size(); ++i) EXPECT_LE(ev[i - 1].log_time_ns, ev[i].log_time_ns);
 }
 
-TEST(InputRepeat, RepeatTimingComesFromTheServer) {
+TEST(InputRepeat, RepeatTimingAndPointerControlComeFromTheServer) {
   Xvfb x(64, 64);
   auto d = open_display(x.display());
   auto t = query_keyboard_repeat(d.get());
@@ -323,6 +323,10 @@ TEST(InputRepeat, RepeatTimingComesFromTheServer) {
   EXPECT_EQ(t.interval_ms, 40u);
   EXPECT_EQ(t.keyboard_delay, 2);
   EXPECT_EQ(t.keyboard_speed, 25);
+  auto pc = query_pointer_control(d.get());
+  EXPECT_EQ(pc.accel_numerator, 2);  // X server defaults
+  EXPECT_EQ(pc.accel_denominator, 1);
+  EXPECT_EQ(pc.threshold, 4);
   ASSERT_TRUE(XkbSetAutoRepeatRate(d.get(), XkbUseCoreKbd, 250, 33));
   XSync(d.get(), False);
   t = query_keyboard_repeat(d.get());

@@ -138,6 +138,9 @@ TEST_F(OcapTest, SigtermStopsCleanlyAndEventsMatchVideo) {
   EXPECT_EQ(ev.bad_lines, 0);
   ASSERT_TRUE(ev.metadata.count("keyboard_repeat_timing"));
   ASSERT_TRUE(ev.metadata.count("video_stats"));
+  ASSERT_TRUE(ev.metadata.count("x11_pointer_control"));
+  EXPECT_EQ(ev.metadata["keyboard_repeat_timing"]["keyboard_delay"], "2");  // Xvfb: 660 ms
+  EXPECT_EQ(ev.metadata["keyboard_repeat_timing"]["keyboard_speed"], "25");  // Xvfb: 25/s
   EXPECT_EQ(ev.metadata["video_stats"]["dropped_frames"], "0");
   std::vector<int64_t> pts;
   std::set<std::string> topics;
