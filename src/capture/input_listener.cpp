@@ -31,14 +31,14 @@ InputListener::InputListener(EventQueue& queue, InputOptions options)
   repeat_ = query_keyboard_repeat(d);
   pointer_ = query_pointer_control(d);
   } catch (...) {
-    XCloseDisplay(d);
+    DisplayCloser{}(d);
     throw;
   }
 }
 
 InputListener::~InputListener() {
   stop();
-  if (dpy_) XCloseDisplay(dpy_);
+  if (dpy_) DisplayCloser{}(dpy_);
 }
 
 void InputListener::start() {
@@ -290,6 +290,10 @@ void InputListener::run() {
   int64_t next_poll = monotonic_ns() + poll_ns, next_state = monotonic_ns() + state_ns;
   pollfd fds[2] = {{ConnectionNumber(d), POLLIN, 0}, {stop_pipe_[0], POLLIN, 0}};
   while (true) {
+    if (d2e::capture::display_lost(d)) {
+      lost_ = true;
+      break;
+    }
     while (XPending(d) > 0) {
       XEvent ev;
       XNextEvent(d, &ev);

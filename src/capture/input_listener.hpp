@@ -45,6 +45,8 @@ class InputListener {
   KeyboardRepeatTiming repeat_timing() const { return repeat_; }
   PointerControl pointer_control() const { return pointer_; }
   uint64_t events() const { return events_.load(); }
+  // The X server went away (the listener stopped by itself).
+  bool display_lost() const { return lost_.load(); }
 
  private:
   void run();
@@ -70,6 +72,7 @@ class InputListener {
   int stop_pipe_[2] = {-1, -1};
   std::atomic<bool> running_{false};
   std::atomic<uint64_t> events_{0};
+  std::atomic<bool> lost_{false};
 
   // listener-thread state
   int last_x_ = -1, last_y_ = -1;

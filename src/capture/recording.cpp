@@ -127,6 +127,10 @@ RecordingStatus Recording::status() const {
       st.error = video_->error();
     }
   }
+  if (input_->display_lost() && !st.failed) {
+    st.failed = true;
+    st.error = "lost the connection to the X display (server gone)";
+  }
   std::lock_guard lk(mu_);
   if (!error_.empty()) {
     st.failed = true;

@@ -461,9 +461,10 @@ struct ScreenRecorder::Impl {
   }
 
   void free_grab_slots() {
+    const bool lost = dpy && display_lost(dpy.get());
     for (auto& g : slots) {
       if (!g.image) continue;
-      if (g.shm_attached) XShmDetach(dpy.get(), &g.shm);
+      if (g.shm_attached && !lost) XShmDetach(dpy.get(), &g.shm);
       if (g.shm.shmaddr && g.shm.shmaddr != reinterpret_cast<char*>(-1)) {
         g.image->data = nullptr;  // not malloc'ed: XDestroyImage must not free it
         shmdt(g.shm.shmaddr);
@@ -471,7 +472,7 @@ struct ScreenRecorder::Impl {
       XDestroyImage(g.image);
       g = GrabSlot{};
     }
-    if (dpy) XSync(dpy.get(), False);
+    if (dpy && !lost) XSync(dpy.get(), False);
   }
 
   void draw_cursor(XImage* image, int ox, int oy) {
@@ -539,8 +540,12 @@ struct ScreenRecorder::Impl {
       GrabSlot& g = slots[static_cast<size_t>(slot_index)];
       const int64_t mono = monotonic_ns();
       const int64_t utc = realtime_ns();
-      if (!grab_image(g, x, y)) {
-        set_error("screen grab failed (XShmGetImage/XGetImage) at " + std::to_string(x) + "," + std::to_string(y));
+      if (!grab_image(g, x, y) || display_lost(d)) {
+        set_error(display_lost(d) ? "lost the connection to the X display (server gone)"
+                                  : "screen grab failed (XShmGetImage/XGetImage) at " + std::to_string(x) + "," +
+                                        std::to_string(y));
+        std::lock_guard lk(mu);
+        free_slots.push_back(slot_index);
         break;
       }
       if (opt.show_cursor && have_xfixes) draw_cursor(g.image, x, y);

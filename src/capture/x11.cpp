@@ -5,10 +5,14 @@
 #include <X11/Xutil.h>
 #include <X11/extensions/Xrandr.h>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <mutex>
 #include <regex>
+#include <set>
 
 namespace d2e::capture {
 
@@ -29,13 +33,37 @@ Rect parse_geometry(const std::string& text) {
   return r;
 }
 
-void DisplayCloser::operator()(Display* d) const {
-  if (d) XCloseDisplay(d);
-}
-
 namespace {
 int ignore_x_error(Display*, XErrorEvent*) { return 0; }
+int quiet_io_error(Display*) { return 0; }
+
+std::mutex g_lost_mu;
+std::set<Display*> g_lost;
+
+void on_io_error_exit(Display* d, void*) {
+  std::lock_guard lk(g_lost_mu);
+  g_lost.insert(d);  // returning (instead of exiting) leaves the connection dead but the process alive
+}
 }  // namespace
+
+void DisplayCloser::operator()(Display* d) const {
+  if (!d) return;
+  {
+    std::lock_guard lk(g_lost_mu);
+    if (g_lost.erase(d) != 0) {
+      // XCloseDisplay on a dead connection can block inside Xlib; the structure is leaked on
+      // purpose (once per lost server), only the socket is closed.
+      close(ConnectionNumber(d));
+      return;
+    }
+  }
+  XCloseDisplay(d);
+}
+
+bool display_lost(Display* dpy) {
+  std::lock_guard lk(g_lost_mu);
+  return g_lost.count(dpy) != 0;
+}
 
 DisplayPtr open_display(const std::string& name) {
   Display* d = XOpenDisplay(name.empty() ? nullptr : name.c_str());
@@ -45,6 +73,8 @@ DisplayPtr open_display(const std::string& name) {
                        (name.empty() ? std::string(env ? env : "(DISPLAY unset)") : name) + "'");
   }
   XSetErrorHandler(ignore_x_error);
+  XSetIOErrorHandler(quiet_io_error);
+  XSetIOErrorExitHandler(d, on_io_error_exit, nullptr);
   return DisplayPtr(d);
 }
 

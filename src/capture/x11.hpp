@@ -21,8 +21,12 @@ struct DisplayCloser {
 using DisplayPtr = std::unique_ptr<Display, DisplayCloser>;
 
 // Opens a connection (name empty = $DISPLAY) and installs a process-wide X error handler that
-// records errors instead of exiting (windows can vanish between two requests).
+// records errors instead of exiting (windows can vanish between two requests), and an I/O error
+// exit handler that marks the connection lost instead of exiting the process (X server gone).
 DisplayPtr open_display(const std::string& name);
+// Whether the connection hit a fatal I/O error (the X server went away). Every call on such a
+// connection fails from then on; callers stop using it.
+bool display_lost(Display* dpy);
 
 KeyboardRepeatTiming query_keyboard_repeat(Display* dpy);
 PointerControl query_pointer_control(Display* dpy);

@@ -238,3 +238,21 @@ TEST_F(OcapTest, FullDiskStopsCleanlyWithWhatWasWrittenValid) {
   EXPECT_LE(ev.bad_lines, 1);
   EXPECT_FALSE(ev.events.empty());
 }
+
+TEST_F(OcapTest, XServerGoingAwayStopsCleanly) {
+  auto x = std::make_unique<Xvfb>(320, 240);
+  const std::string log = (dir_ / "log.txt").string();
+  auto p = spawn({kOcap, (dir_ / "gone").string(), "--display", x->display(), "--fps", "20", "--encoder", "libx264",
+                  "--no-audio", "-q"},
+                 log);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  x->stop();
+  ASSERT_EQ(p.wait_exit(20), 1) << slurp(log);
+  EXPECT_NE(slurp(log).find("lost the connection to the X display"), std::string::npos) << slurp(log);
+  auto v = probe_mkv((dir_ / "gone.mkv").string());
+  ASSERT_TRUE(v.opened) << v.error;
+  EXPECT_GE(v.decoded_frames, 10);
+  auto ev = read_events((dir_ / "gone.events.jsonl").string());
+  EXPECT_EQ(ev.bad_lines, 0);
+  EXPECT_TRUE(ev.metadata.count("video_stats")) << "the end metadata was written";
+}
