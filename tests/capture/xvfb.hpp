@@ -9,7 +9,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
@@ -21,9 +23,7 @@ class Xvfb {
  public:
   explicit Xvfb(int width = 640, int height = 480) {
     for (int n = 70; n <= 79 && pid_ <= 0; ++n) {
-      const std::string lock = "/tmp/.X" + std::to_string(n) + "-lock";
-      struct stat st {};
-      if (stat(lock.c_str(), &st) == 0) continue;
+      if (in_use(n)) continue;
       start(n, width, height);
     }
     if (pid_ <= 0) throw std::runtime_error("could not start Xvfb on any display :70..:79");
@@ -83,6 +83,16 @@ class Xvfb {
     }
     kill(pid, SIGKILL);
     waitpid(pid, nullptr, 0);
+  }
+
+  // A display is taken when its lock file names a live process (Xvfb clears stale locks itself).
+  static bool in_use(int n) {
+    std::FILE* f = std::fopen(("/tmp/.X" + std::to_string(n) + "-lock").c_str(), "r");
+    if (!f) return false;
+    long pid = 0;
+    const bool read = std::fscanf(f, "%ld", &pid) == 1;
+    std::fclose(f);
+    return !read || pid <= 0 || kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH;
   }
 
   pid_t pid_ = -1;
