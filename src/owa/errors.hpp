@@ -1,0 +1,41 @@
+// The exception types of the owa library. Messages say what was wrong, where
+// (file, channel, log time, offset) and what was expected.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+namespace owa {
+
+// Any error of the owa library.
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A payload that is not valid JSON or does not fit its message type.
+// offset(): byte offset inside the JSON payload where parsing stopped (npos if not applicable).
+class DecodeError : public Error {
+ public:
+  static constexpr size_t npos = static_cast<size_t>(-1);
+  DecodeError(const std::string& what, size_t offset = npos) : Error(what), offset_(offset) {}
+  size_t offset() const { return offset_; }
+
+ private:
+  size_t offset_;
+};
+
+// A message whose values break the rules of its type (event_type, vk range, ...).
+class ValidationError : public Error {
+ public:
+  using Error::Error;
+};
+
+// Something the build does not support yet (e.g. video frames before the media decoder exists).
+class NotSupportedError : public Error {
+ public:
+  using Error::Error;
+};
+
+}  // namespace owa
