@@ -16,7 +16,10 @@ namespace fs = std::filesystem;
 std::string temp_path_for(const std::string& target) {
   fs::path t(target);
   fs::path dir = t.parent_path();
-  std::string tmpl = (dir / ("." + t.filename().string() + ".tmp-XXXXXX")).string();
+  std::string name(".");
+  name += t.filename().string();
+  name += ".tmp-XXXXXX";
+  std::string tmpl = (dir / name).string();
   std::vector<char> buf(tmpl.begin(), tmpl.end());
   buf.push_back('\0');
   int fd = mkstemp(buf.data());

@@ -15,7 +15,9 @@ namespace {
 const Version kCurrentFormat = Version::parse("0.5.6");  // no payload changes after 0.5.6
 
 bool has_key(std::string_view json, std::string_view key) {
-  std::string k = "\"" + std::string(key) + "\"";
+  std::string k(1, '"');
+  k += key;
+  k += '"';
   return json.find(k) != std::string_view::npos;
 }
 

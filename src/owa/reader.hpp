@@ -41,6 +41,17 @@ struct ReadFilter {
   uint64_t end_time = std::numeric_limits<uint64_t>::max();  // exclusive
   bool reverse = false;
   bool file_order = false;
+
+  static ReadFilter only(std::vector<std::string> topics) {
+    ReadFilter f;
+    f.topics = std::move(topics);
+    return f;
+  }
+  static ReadFilter excluding(std::vector<std::string> topics) {
+    ReadFilter f;
+    f.exclude = std::move(topics);
+    return f;
+  }
 };
 
 class Reader;

@@ -87,7 +87,7 @@ void migrate_and_check(const std::string& stem, uint64_t expected_messages) {
   Reader old(path + ".backup");
   EXPECT_EQ(r.topic_names(), old.topic_names());
   // The screen payloads are now in the current form.
-  r.for_each({{"screen"}}, [&](const McapMessage& m) {
+  r.for_each(ReadFilter::only({"screen"}), [&](const McapMessage& m) {
     EXPECT_NE(m.json.find("\"media_ref\":{\"uri\":\"" + stem + ".mkv\",\"pts_ns\":"), std::string::npos) << m.json;
     EXPECT_EQ(m.json.find("original_shape"), std::string::npos);
     return true;

@@ -103,7 +103,7 @@ TEST(OwaReaderWriter, WritesReferenceLayoutAndReadsBack) {
     return true;
   });
   EXPECT_EQ(n, 403u);
-  Reader::Cursor c = r.messages({{"window"}});
+  Reader::Cursor c = r.messages(ReadFilter::only({"window"}));
   McapMessage m;
   ASSERT_TRUE(c.next(m));
   EXPECT_EQ(m.json, R"({"title":"*test.txt - 메모장","rect":[360,307,1278,891],"hWnd":1052976})");
@@ -111,7 +111,7 @@ TEST(OwaReaderWriter, WritesReferenceLayoutAndReadsBack) {
   EXPECT_THROW(m.as<KeyboardEvent>(), DecodeError);
   EXPECT_FALSE(c.next(m));
 
-  auto raw = r.messages({{"mouse/raw"}});
+  auto raw = r.messages(ReadFilter::only({"mouse/raw"}));
   int wheel = 0;
   while (raw.next(m)) wheel += m.as<RawMouseEvent>().vertical_wheel();
   EXPECT_EQ(wheel, -120);
@@ -130,11 +130,11 @@ TEST(OwaReaderWriter, TopicAndTimeFilters) {
     });
     return n;
   };
-  EXPECT_EQ(count({{"screen"}}), 100u);
-  EXPECT_EQ(count({{"screen", "keyboard"}}), 200u);
-  EXPECT_EQ(count({{}, {"screen", "mouse", "mouse/raw"}}), 103u);
-  EXPECT_EQ(count({{"screen"}, {"screen"}}), 0u);
-  EXPECT_EQ(count({{"nope"}}), 0u);
+  EXPECT_EQ(count(ReadFilter::only({"screen"})), 100u);
+  EXPECT_EQ(count(ReadFilter::only({"screen", "keyboard"})), 200u);
+  EXPECT_EQ(count(ReadFilter::excluding({"screen", "mouse", "mouse/raw"})), 103u);
+  EXPECT_EQ(count(ReadFilter{{"screen"}, {"screen"}, 0, UINT64_MAX, false, false}), 0u);
+  EXPECT_EQ(count(ReadFilter::only({"nope"})), 0u);
   // [start, end): start inclusive, end exclusive
   ReadFilter f;
   f.topics = {"screen"};
@@ -305,7 +305,9 @@ TEST(OwaReaderWriter, RealRecording042) {
       EXPECT_EQ(s.media_ref->uri, "0.4.2.mkv");
       EXPECT_EQ(*s.media_ref->pts_ns, 20000000);
     }
-    if (m.topic == "window" && n == 0) EXPECT_EQ(std::get<WindowInfo>(*d).title, "test.txt - 메모장");
+    if (m.topic == "window" && n == 0) {
+      EXPECT_EQ(std::get<WindowInfo>(*d).title, "test.txt - 메모장");
+    }
     ++n;
     return true;
   });
@@ -318,7 +320,7 @@ TEST(OwaReaderWriter, RealRecording051) {
   EXPECT_EQ(r.message_count(), 267u);
   EXPECT_EQ(r.duration(), 1768131734213743400ULL - 1768131731033103300ULL);
   uint64_t n = 0, screens = 0;
-  r.for_each({{"screen"}}, [&](const McapMessage& m) {
+  r.for_each(ReadFilter::only({"screen"}), [&](const McapMessage& m) {
     auto s = m.as<ScreenCaptured>();
     EXPECT_EQ(s.media_ref->uri, "0.5.1.mkv");
     EXPECT_EQ(to_json(s), m.json);  // current form: re-encoding is byte-identical
