@@ -2,6 +2,7 @@
 #include "command.hpp"
 
 #include "mcap_tools/info.hpp"
+#include "owa/summary.hpp"
 
 #include <cstdio>
 
@@ -12,15 +13,37 @@ static owl::Command info{
     [](CLI::App& app) {
       auto files = std::make_shared<std::vector<std::string>>();
       auto recover = std::make_shared<bool>(false);
+      auto each = std::make_shared<bool>(false);
       app.add_option("FILE", *files, "MCAP files")->required()->check(CLI::ExistingFile);
       app.add_flag("--recover", *recover, "describe a damaged or truncated file up to its damage");
-      return owl::Run([files, recover] {
+      app.add_flag("--each", *each, "with several files: full info per file instead of the summary table");
+      return owl::Run([files, recover, each] {
         int rc = 0;
+        if (files->size() > 1 && !*each) {  // OWA summary table
+          std::vector<owa::OwaSummary> sums;
+          std::vector<std::string> errors;
+          for (const auto& f : *files) {
+            try {
+              sums.push_back(owa::summarize(f, *recover));
+            } catch (const std::exception& e) {
+              errors.push_back("Error processing " + f + ": " + e.what());
+            }
+          }
+          if (sums.empty()) {
+            for (const auto& e : errors) std::fprintf(stderr, "  %s\n", e.c_str());
+            std::fprintf(stderr, "No valid MCAP files could be processed.\n");
+            return 1;
+          }
+          std::fputs(owa::format_owa_table(sums, errors).c_str(), stdout);
+          return errors.empty() ? 0 : 1;
+        }
         for (size_t i = 0; i < files->size(); ++i) {
           try {
             auto fi = mcap_tools::inspect_file((*files)[i], *recover);
             if (i) std::fputs("\n", stdout);
             std::fputs(mcap_tools::format_info(fi).c_str(), stdout);
+            if (fi.header.profile == "owa")  // OWA-aware part: rates, types, referenced videos
+              std::fputs(owa::format_owa_details(owa::summarize((*files)[i], *recover)).c_str(), stdout);
           } catch (const std::exception& e) {
             std::fprintf(stderr, "owl: error: %s\n", e.what());
             rc = 1;

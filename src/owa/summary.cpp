@@ -210,7 +210,7 @@ std::string format_owa_table(const std::vector<OwaSummary>& files, const std::ve
   } else {
     out += "Per-file breakdown:\n";
   }
-  std::snprintf(buf, sizeof buf, "%-25s %-10s %-12s %-12s %-12s %-5s %-4s\n", "File", "Messages", "Duration", "MCAP Size",
+  std::snprintf(buf, sizeof buf, "%-25s %-10s %-12s %-12s %-12s %-5s %s\n", "File", "Messages", "Duration", "MCAP Size",
                 "Total Size", "MKV", "Ch");
   out += buf;
   out += std::string(25, '-') + " " + std::string(10, '-') + " " + std::string(12, '-') + " " + std::string(12, '-') +
@@ -225,9 +225,9 @@ std::string format_owa_table(const std::vector<OwaSummary>& files, const std::ve
       mkv += v.size;
       has |= v.exists;
     }
-    std::snprintf(buf, sizeof buf, "%-25s %-10s %-12s %-12s %-12s %-5s %-4zu\n", name.c_str(),
+    std::snprintf(buf, sizeof buf, "%-25s %-10s %-12s %-12s %-12s %s %zu\n", name.c_str(),
                   thousands(f.messages).c_str(), format_duration_short(static_cast<double>(f.duration()) / 1e9).c_str(),
-                  format_size(f.mcap_size).c_str(), format_size(f.mcap_size + mkv).c_str(), has ? "\xE2\x9C\x93" : "-",
+                  format_size(f.mcap_size).c_str(), format_size(f.mcap_size + mkv).c_str(), has ? "\xE2\x9C\x93    " : "-    ",
                   f.topics.size());
     out += buf;
   }

@@ -83,20 +83,22 @@ SanitizeResult sanitize(const std::string& path, const SanitizeOptions& options)
   SanitizeResult res;
   std::string wanted = options.keep_window;
   if (options.auto_detect) {
+    // Most frequent non-empty title; ties go to the title seen first.
     std::map<std::string, uint64_t> freq;
+    std::vector<std::string> order;
     Reader r(path);
     r.for_each({}, [&](const McapMessage& m) {
       if (is_window(m)) {
         auto w = m.as<WindowInfo>();
-        if (!w.title.empty()) ++freq[w.title];
+        if (!w.title.empty() && freq[w.title]++ == 0) order.push_back(w.title);
       }
       return true;
     });
     if (freq.empty()) throw Error(path + ": no window messages with a title; cannot auto-detect the window");
     uint64_t best = 0;
-    for (const auto& [t, n] : freq)
-      if (n > best) {
-        best = n;
+    for (const auto& t : order)
+      if (freq[t] > best) {
+        best = freq[t];
         wanted = t;
       }
   }
