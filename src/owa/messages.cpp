@@ -4,7 +4,10 @@
 #include "owa/schemas.hpp"
 
 #include <algorithm>
+#include <climits>
+#include <cstdint>
 #include <cstdio>
+#include <cstring>
 
 namespace owa {
 
@@ -510,10 +513,115 @@ MediaRef parse_media_ref(Cursor& c) {
   }
   return r;
 }
+
+// Fast path for the canonical encoding (what the reference and d2e write: no
+// whitespace, keys in declaration order, plain integers). Any deviation returns
+// false and the general parser handles the payload, so errors and lax forms
+// behave exactly the same either way.
+class Canonical {
+ public:
+  explicit Canonical(std::string_view s) : p_(s.data()), e_(s.data() + s.size()) {}
+  template <size_t N>
+  bool lit(const char (&s)[N]) {
+    constexpr size_t n = N - 1;
+    if (static_cast<size_t>(e_ - p_) < n || std::memcmp(p_, s, n) != 0) return false;
+    p_ += n;
+    return true;
+  }
+  bool peek(char c) const { return p_ < e_ && *p_ == c; }
+  bool int64(int64_t& out) {
+    const char* q = p_;
+    bool neg = q < e_ && *q == '-';
+    q += neg;
+    const char* d = q;
+    uint64_t v = 0;
+    while (q < e_ && static_cast<unsigned>(*q - '0') < 10 && q - d < 19) v = v * 10 + static_cast<unsigned>(*q++ - '0');
+    size_t nd = static_cast<size_t>(q - d);
+    if (nd == 0 || (nd > 1 && *d == '0')) return false;
+    if (q < e_ && (static_cast<unsigned>(*q - '0') < 10 || *q == '.' || *q == 'e' || *q == 'E')) return false;
+    if (nd == 19 && v > static_cast<uint64_t>(INT64_MAX) + (neg ? 1 : 0)) return false;
+    if (nd == 19 && v < 1000000000000000000ULL) return false;  // wrapped
+    out = neg ? static_cast<int64_t>(0 - v) : static_cast<int64_t>(v);
+    p_ = q;
+    return true;
+  }
+  bool done() const { return p_ == e_; }
+
+ private:
+  const char* p_;
+  const char* e_;
+};
+
+bool fast_keyboard_event(std::string_view s, KeyboardEvent& m) {
+  Canonical c(s);
+  if (c.lit(R"({"event_type":"press","vk":)")) m.event_type = KeyEventType::Press;
+  else if (c.lit(R"({"event_type":"release","vk":)")) m.event_type = KeyEventType::Release;
+  else return false;
+  if (!c.int64(m.vk)) return false;
+  if (c.lit(R"(,"timestamp":)")) {
+    int64_t t;
+    if (!c.int64(t)) return false;
+    m.timestamp = t;
+  }
+  return c.lit("}") && c.done() && m.vk >= -1 && m.vk <= 255;
+}
+
+bool fast_mouse_event(std::string_view s, MouseEvent& m) {
+  Canonical c(s);
+  if (c.lit(R"({"event_type":"move","x":)")) m.event_type = MouseEventType::Move;
+  else if (c.lit(R"({"event_type":"click","x":)")) m.event_type = MouseEventType::Click;
+  else if (c.lit(R"({"event_type":"scroll","x":)")) m.event_type = MouseEventType::Scroll;
+  else return false;
+  if (!c.int64(m.x) || !c.lit(R"(,"y":)") || !c.int64(m.y)) return false;
+  if (c.lit(R"(,"button":")")) {
+    if (c.lit(R"(left")")) m.button = MouseButton::Left;
+    else if (c.lit(R"(right")")) m.button = MouseButton::Right;
+    else if (c.lit(R"(middle")")) m.button = MouseButton::Middle;
+    else if (c.lit(R"(unknown")")) m.button = MouseButton::Unknown;
+    else if (c.lit(R"(x1")")) m.button = MouseButton::X1;
+    else if (c.lit(R"(x2")")) m.button = MouseButton::X2;
+    else return false;
+  }
+  if (c.lit(R"(,"pressed":true)")) m.pressed = true;
+  else if (c.lit(R"(,"pressed":false)")) m.pressed = false;
+  int64_t v;
+  if (c.lit(R"(,"dx":)")) {
+    if (!c.int64(v)) return false;
+    m.dx = v;
+  }
+  if (c.lit(R"(,"dy":)")) {
+    if (!c.int64(v)) return false;
+    m.dy = v;
+  }
+  if (c.lit(R"(,"timestamp":)")) {
+    if (!c.int64(v)) return false;
+    m.timestamp = v;
+  }
+  return c.lit("}") && c.done();
+}
+
+bool fast_raw_mouse_event(std::string_view s, RawMouseEvent& m) {
+  Canonical c(s);
+  if (!c.lit(R"({"last_x":)") || !c.int64(m.last_x) || !c.lit(R"(,"last_y":)") || !c.int64(m.last_y) ||
+      !c.lit(R"(,"us_flags":)") || !c.int64(m.us_flags) || !c.lit(R"(,"button_flags":)") || !c.int64(m.button_flags) ||
+      !c.lit(R"(,"button_data":)") || !c.int64(m.button_data))
+    return false;
+  int64_t v;
+  if (c.lit(R"(,"device_handle":)")) {
+    if (!c.int64(v)) return false;
+    m.device_handle = v;
+  }
+  if (c.lit(R"(,"timestamp":)")) {
+    if (!c.int64(v)) return false;
+    m.timestamp = v;
+  }
+  return c.lit("}") && c.done() && m.button_flags >= 0 && m.button_flags <= raw_mouse::kMaxButtonFlags;
+}
 }  // namespace
 
 template <>
 KeyboardEvent from_json<KeyboardEvent>(std::string_view text) {
+  if (KeyboardEvent fast; fast_keyboard_event(text, fast)) return fast;
   Cursor c(text);
   KeyboardEvent m;
   bool has_type = false, has_vk = false;
@@ -573,6 +681,7 @@ KeyboardState from_json<KeyboardState>(std::string_view text) {
 
 template <>
 MouseEvent from_json<MouseEvent>(std::string_view text) {
+  if (MouseEvent fast; fast_mouse_event(text, fast)) return fast;
   Cursor c(text);
   MouseEvent m;
   bool has_type = false, has_x = false, has_y = false;
@@ -663,6 +772,7 @@ MouseState from_json<MouseState>(std::string_view text) {
 
 template <>
 RawMouseEvent from_json<RawMouseEvent>(std::string_view text) {
+  if (RawMouseEvent fast; fast_raw_mouse_event(text, fast)) return fast;
   Cursor c(text);
   RawMouseEvent m;
   bool has_x = false, has_y = false, has_button_data = false;
