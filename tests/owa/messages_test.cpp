@@ -270,3 +270,30 @@ TEST(OwaJson, PrettyPrintKeepsOrderAndUtf8) {
   std::string deep(100, '[');
   EXPECT_THROW(json::validate(deep), DecodeError);
 }
+
+// The canonical-form fast path and the general parser must agree, and every
+// deviation from the canonical form must still decode (or fail) the same way.
+TEST(OwaMessages, FastPathAgreesWithGeneralParser) {
+  // canonical forms (fast path)
+  EXPECT_EQ(from_json<KeyboardEvent>(R"({"event_type":"press","vk":-1})").vk, -1);
+  EXPECT_EQ(*from_json<KeyboardEvent>(R"({"event_type":"release","vk":9,"timestamp":9223372036854775807})").timestamp,
+            INT64_MAX);
+  EXPECT_EQ(*from_json<MouseEvent>(R"({"event_type":"move","x":-9223372036854775808,"y":0,"timestamp":1})").timestamp, 1);
+  EXPECT_EQ(from_json<MouseEvent>(R"({"event_type":"move","x":-9223372036854775808,"y":0})").x, INT64_MIN);
+  EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":9223372036854775808,"y":0})"), DecodeError);
+  EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":01,"y":0})"), DecodeError);
+  EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":1,"y":0}x)"), DecodeError);
+  EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":1,"y":0)"), DecodeError);
+  EXPECT_THROW(from_json<KeyboardEvent>(R"({"event_type":"press","vk":256})"), ValidationError);
+  EXPECT_THROW(from_json<RawMouseEvent>(R"({"last_x":0,"last_y":0,"us_flags":0,"button_flags":4096,"button_data":0})"),
+               DecodeError);
+  // non-canonical forms (general parser) give the same values
+  EXPECT_EQ(from_json<MouseEvent>(R"({"event_type":"move","x":1e2,"y":0})").x, 100);
+  EXPECT_EQ(from_json<MouseEvent>(R"({"y":0,"x":5,"event_type":"move"})"),
+            from_json<MouseEvent>(R"({"event_type":"move","x":5,"y":0})"));
+  EXPECT_EQ(from_json<MouseEvent>(R"({"event_type":"click","x":1,"y":2,"button":"left","pressed":true,"dx":null})"),
+            from_json<MouseEvent>(R"({"event_type":"click","x":1,"y":2,"button":"left","pressed":true})"));
+  EXPECT_EQ(from_json<RawMouseEvent>(R"({ "last_x":1,"last_y":2,"us_flags":0,"button_flags":1,"button_data":0})"),
+            from_json<RawMouseEvent>(R"({"last_x":1,"last_y":2,"us_flags":0,"button_flags":1,"button_data":0})"));
+  EXPECT_EQ(from_json<KeyboardEvent>(R"({"event_type":"press","vk":-0})").vk, 0);
+}
