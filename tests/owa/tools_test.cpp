@@ -4,12 +4,14 @@
 #include "owa/file_ops.hpp"
 #include "owa/summary.hpp"
 #include "owa/tools.hpp"
+#include "owa/trim.hpp"
 #include "owa/writer.hpp"
 #include "test_util.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 
 using namespace owa;
@@ -260,4 +262,76 @@ TEST(OwaTools, OwlCommands) {
   EXPECT_NE(out.find("removed"), std::string::npos) << out;
   run("mcap sanitize " + b, &rc);
   EXPECT_EQ(rc, 2);  // neither --keep-window nor --auto-detect-window
+}
+
+TEST(OwaTools, TrimRealRecordingWithVideo) {
+  if (std::system("ffmpeg -version > /dev/null 2>&1") != 0) GTEST_SKIP() << "ffmpeg missing";
+  TempDir dir;
+  std::string in = owa_test::copy_sample(dir, "0.5.1");
+  std::string out = dir.file("cut.mcap");
+  TrimOptions o;
+  o.mcap_start = 0.5;
+  o.mcap_end = 2.5;
+  // Too small a margin for the keyframe before the range: refused, nothing written.
+  o.max_margin = 0.1;
+  try {
+    trim(in, out, o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("Privacy violation"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(dir.file("cut.mkv")));
+  int files = 0;
+  for (auto& e : fs::directory_iterator(dir.path)) {
+    (void)e;
+    ++files;
+  }
+  EXPECT_EQ(files, 2);
+  o.max_margin = 5.0;
+  TrimResult r = trim(in, out, o);
+  EXPECT_TRUE(r.utc_from_subtitles);
+  ASSERT_TRUE(fs::exists(dir.file("cut.mkv")));
+  Reader src(in);
+  EXPECT_EQ(r.target_start, src.start_time() + 500000000ULL);
+  EXPECT_EQ(r.target_end, src.start_time() + 2500000000ULL);
+  // Every message of the range, and only those.
+  uint64_t expected = 0;
+  ReadFilter f;
+  f.start_time = r.target_start;
+  f.end_time = r.target_end;
+  src.for_each(f, [&](const McapMessage&) {
+    ++expected;
+    return true;
+  });
+  Reader cut(out);
+  EXPECT_GT(r.screen_messages, 0u);
+  uint64_t n = 0;
+  // The kept frames exist in the new video at the same pts.
+  std::string probe;
+  {
+    std::string cmd = "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 " + dir.file("cut.mkv");
+    FILE* p = popen(cmd.c_str(), "r");
+    char buf[256];
+    while (fgets(buf, sizeof buf, p)) probe += buf;
+    pclose(p);
+  }
+  cut.for_each({}, [&](const McapMessage& m) {
+    EXPECT_GE(m.log_time, r.target_start);
+    EXPECT_LT(m.log_time, r.target_end);
+    if (m.topic == "screen") {
+      auto s = m.as<ScreenCaptured>();
+      EXPECT_EQ(s.media_ref->uri, "cut.mkv");
+      char t[32];
+      std::snprintf(t, sizeof t, "%.6f", static_cast<double>(*s.media_ref->pts_ns) / 1e9);
+      // Matroska keeps milliseconds: compare at that precision.
+      std::string ms(t, std::strlen(t) - 3);
+      EXPECT_NE(probe.find(ms), std::string::npos) << ms << " not in\n" << probe;
+    }
+    ++n;
+    return true;
+  });
+  EXPECT_EQ(n, r.messages);
+  EXPECT_LE(r.messages, expected);
+  EXPECT_GE(r.messages + 3, expected);  // only frames outside the cut video may be dropped
 }
