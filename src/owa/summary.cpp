@@ -31,7 +31,7 @@ OwaSummary summarize(const std::string& path, bool recover) {
   s.end_time = r.end_time();
   double dur = static_cast<double>(s.duration()) / 1e9;
   for (const auto& t : r.topics()) {
-    TopicSummary ts{t.topic, t.type, t.count, dur > 0 ? static_cast<double>(t.count) / dur : 0.0};
+    TopicSummary ts{t.topic, t.type, t.count, dur >= 0.001 ? static_cast<double>(t.count) / dur : 0.0};
     s.topics.push_back(ts);
   }
   for (const auto& n : r.schema_names()) {

@@ -26,6 +26,16 @@ struct WriterOptions {
   uint64_t flush_interval_ms = 0;  // close the open chunk once it is this old (0: only by size)
   mcap::SyncPolicy sync = mcap::SyncPolicy::None;
   std::string library{kLibraryString};
+
+  // For live recording: also close a chunk once its first message is 1 s old and
+  // hand it to the kernel, so a killed recorder loses at most about a second
+  // (the reference loses the whole open chunk). Tools that rewrite files keep the
+  // size-only default, which makes their output deterministic.
+  static WriterOptions recording() {
+    WriterOptions o;
+    o.flush_interval_ms = 1000;
+    return o;
+  }
 };
 
 class Writer {
