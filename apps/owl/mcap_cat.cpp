@@ -19,7 +19,7 @@ static owl::Command cat{
         bool json = false, reverse = false, recover = false, no_pretty = false;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->file, "MCAP file")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", a->file, "MCAP file")->required();
       app.add_option("--topics", a->topics, "only these topics (repeatable)");
       app.add_option("--exclude", a->exclude, "leave out these topics (repeatable)");
       app.add_option("--from", a->from_s, "start, in seconds after the first message (inclusive)")->check(CLI::NonNegativeNumber);

@@ -14,7 +14,7 @@ static owl::Command info{
       auto files = std::make_shared<std::vector<std::string>>();
       auto recover = std::make_shared<bool>(false);
       auto each = std::make_shared<bool>(false);
-      app.add_option("FILE", *files, "MCAP files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", *files, "MCAP files")->required();
       app.add_flag("--recover", *recover, "describe a damaged or truncated file up to its damage");
       app.add_flag("--each", *each, "with several files: full info per file instead of the summary table");
       return owl::Run([files, recover, each] {
