@@ -4,6 +4,7 @@
 #include "mcap_tools/info.hpp"
 #include "owa/summary.hpp"
 
+#include <algorithm>
 #include <cstdio>
 
 static owl::Group mcap_group{"mcap", "Inspect, check, repair and print MCAP / OWAMcap files"};
@@ -13,13 +14,14 @@ static owl::Command info{
     [](CLI::App& app) {
       auto files = std::make_shared<std::vector<std::string>>();
       auto recover = std::make_shared<bool>(false);
-      auto each = std::make_shared<bool>(false);
+      auto table_only = std::make_shared<bool>(false);
       app.add_option("FILE", *files, "MCAP files")->required();
       app.add_flag("--recover", *recover, "describe a damaged or truncated file up to its damage");
-      app.add_flag("--each", *each, "with several files: full info per file instead of the summary table");
-      return owl::Run([files, recover, each] {
+      app.add_flag("--table", *table_only, "several files: only the OWA summary table, not each file's info");
+      return owl::Run([files, recover, table_only] {
         int rc = 0;
-        if (files->size() > 1 && !*each) {  // OWA summary table
+        // Several files: an OWA summary table (after each file's info unless --table).
+        auto table = [&] {
           std::vector<owa::OwaSummary> sums;
           std::vector<std::string> errors;
           for (const auto& f : *files) {
@@ -30,13 +32,13 @@ static owl::Command info{
             }
           }
           if (sums.empty()) {
-            for (const auto& e : errors) std::fprintf(stderr, "  %s\n", e.c_str());
             std::fprintf(stderr, "No valid MCAP files could be processed.\n");
             return 1;
           }
           std::fputs(owa::format_owa_table(sums, errors).c_str(), stdout);
           return errors.empty() ? 0 : 1;
-        }
+        };
+        if (files->size() > 1 && *table_only) return table();
         for (size_t i = 0; i < files->size(); ++i) {
           try {
             auto fi = mcap_tools::inspect_file((*files)[i], *recover);
@@ -48,6 +50,10 @@ static owl::Command info{
             std::fprintf(stderr, "owl: error: %s\n", e.what());
             rc = 1;
           }
+        }
+        if (files->size() > 1) {
+          std::fputs("\n", stdout);
+          rc = std::max(rc, table());
         }
         return rc;
       });

@@ -245,6 +245,11 @@ TEST(OwaTools, OwlCommands) {
   out = run("mcap info " + a + " " + b, &rc);
   EXPECT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("Total messages:     886"), std::string::npos) << out;
+  EXPECT_NE(out.find("profile:     owa"), std::string::npos) << out;
+  out = run("mcap info --table " + a + " " + b + " /no/such.mcap", &rc);
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_EQ(out.find("profile:     owa"), std::string::npos) << out;
+  EXPECT_NE(out.find("Error processing /no/such.mcap"), std::string::npos) << out;
   out = run("mcap cat " + b + " -n 1 --topics screen", &rc);
   EXPECT_EQ(rc, 0);
   EXPECT_NE(out.find("] [screen]\n{\n  \"utc_ns\": 1768131731227929100,"), std::string::npos) << out;
