@@ -568,9 +568,10 @@ bool fast_keyboard_event(std::string_view s, KeyboardEvent& m) {
 
 bool fast_mouse_event(std::string_view s, MouseEvent& m) {
   Canonical c(s);
-  if (c.lit(R"({"event_type":"move","x":)")) m.event_type = MouseEventType::Move;
-  else if (c.lit(R"({"event_type":"click","x":)")) m.event_type = MouseEventType::Click;
-  else if (c.lit(R"({"event_type":"scroll","x":)")) m.event_type = MouseEventType::Scroll;
+  char kind = s.size() > 15 ? s[15] : '\0';  // the first letter of the event type
+  if (kind == 'm' && c.lit(R"({"event_type":"move","x":)")) m.event_type = MouseEventType::Move;
+  else if (kind == 'c' && c.lit(R"({"event_type":"click","x":)")) m.event_type = MouseEventType::Click;
+  else if (kind == 's' && c.lit(R"({"event_type":"scroll","x":)")) m.event_type = MouseEventType::Scroll;
   else return false;
   if (!c.int64(m.x) || !c.lit(R"(,"y":)") || !c.int64(m.y)) return false;
   if (c.lit(R"(,"button":")")) {

@@ -99,6 +99,7 @@ Reader::Reader(const std::string& path, ReaderOptions options)
       const mcap::Schema* s = mcap_->schema(ch.schema_id);
       if (s && s->encoding == "jsonschema") t = find_type(s->name);
     }
+    if (channel_types_.size() <= id) channel_types_.resize(size_t{id} + 1, nullptr);
     channel_types_[id] = t;
   }
 }
@@ -173,8 +174,8 @@ bool Reader::Cursor::next(McapMessage& out) {
   out.log_time = v.message.log_time;
   out.publish_time = v.message.publish_time;
   out.schema_name = v.schema ? std::string_view(v.schema->name) : std::string_view();
-  auto it = reader_->channel_types_.find(v.message.channel_id);
-  out.type = it == reader_->channel_types_.end() ? nullptr : it->second;
+  uint16_t id = v.message.channel_id;
+  out.type = id < reader_->channel_types_.size() ? reader_->channel_types_[id] : nullptr;
   out.json = std::string_view(reinterpret_cast<const char*>(v.message.data.data()), v.message.data.size());
   out.channel_id = v.message.channel_id;
   out.offset = v.chunk_offset;

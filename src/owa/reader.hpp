@@ -151,7 +151,7 @@ class Reader {
   std::unique_ptr<mcap::Reader> mcap_;
   Version file_version_;
   std::string mcap_version_ = "unknown";
-  std::map<uint16_t, const TypeInfo*> channel_types_;
+  std::vector<const TypeInfo*> channel_types_;  // by channel id
   mutable std::set<std::string, std::less<>> warned_;
   friend class Cursor;
 };

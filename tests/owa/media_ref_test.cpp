@@ -1,6 +1,7 @@
 // MediaRef: URI classification, path resolution against the .mcap folder,
 // data: URIs with real PNG/JPEG (libpng/libjpeg), image files, the video hook.
 #include "owa/media_ref.hpp"
+#include "owa/screen.hpp"
 
 #include <gtest/gtest.h>
 
@@ -164,4 +165,21 @@ TEST(MediaRef, VideoFramesUseTheHook) {
   EXPECT_EQ(im.width, 2);
   set_video_frame_decoder(nullptr);
   EXPECT_THROW(load_image(MediaRef{"https://example.com/a.png", {}}), NotSupportedError);
+}
+
+TEST(MediaRef, ScreenCapturedEmbedAndLoad) {
+  Image im = test_image(6, 4);
+  ScreenCaptured s = embed_image(im, ImageFormat::Png, 85, 123);
+  EXPECT_EQ(*s.shape, (Shape{6, 4}));
+  std::string json = to_json(s);
+  EXPECT_EQ(json.rfind(R"({"utc_ns":123,"source_shape":[6,4],"shape":[6,4],"media_ref":{"uri":"data:image/png;base64,)", 0), 0u);
+  ScreenCaptured back = from_json<ScreenCaptured>(json);
+  back.shape.reset();
+  back.source_shape.reset();
+  Image px = load_frame(back);
+  EXPECT_EQ(px.pixels, im.pixels);
+  EXPECT_EQ(*back.shape, (Shape{6, 4}));
+  EXPECT_EQ(*back.source_shape, (Shape{6, 4}));
+  ScreenCaptured none;
+  EXPECT_THROW(load_frame(none), ValidationError);
 }
