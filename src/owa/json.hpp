@@ -13,7 +13,7 @@
 
 namespace owa::json {
 
-// Appends s as a JSON string literal (with quotes).
+// Appends s as a JSON string literal (with quotes). Invalid UTF-8 bytes become U+FFFD.
 void append_string(std::string& out, std::string_view s);
 void append_int(std::string& out, int64_t v);
 inline void append_bool(std::string& out, bool v) { out += v ? "true" : "false"; }

@@ -182,6 +182,11 @@ TEST(OwaMessages, WindowInfoUtf8AndEscapes) {
   EXPECT_THROW(from_json<WindowInfo>(R"({"title":"x","rect":[0,0,1,2,3],"hWnd":1})"), DecodeError);
   EXPECT_THROW(from_json<WindowInfo>(R"({"title":"\ud83d","rect":[0,0,1,2],"hWnd":1})"), DecodeError);
   EXPECT_THROW(from_json<WindowInfo>("{\"title\":\"a\x01\",\"rect\":[0,0,1,2],\"hWnd\":1}"), DecodeError);
+  // Invalid UTF-8 (e.g. from a broken window title) is written as U+FFFD, never as invalid JSON text.
+  WindowInfo bad{"a\xff\xc3(b\xe2\x82", {0, 0, 1, 1}, 1};
+  EXPECT_THROW(from_json<WindowInfo>("{\"title\":\"a\xff\",\"rect\":[0,0,1,2],\"hWnd\":1}"), DecodeError);
+  EXPECT_THROW(from_json<WindowInfo>("{\"title\":\"\\n\xc3\",\"rect\":[0,0,1,2],\"hWnd\":1}"), DecodeError);
+  EXPECT_EQ(to_json(bad), "{\"title\":\"a\xEF\xBF\xBD\xEF\xBF\xBD(b\xEF\xBF\xBD\xEF\xBF\xBD\",\"rect\":[0,0,1,1],\"hWnd\":1}");
 }
 
 TEST(OwaMessages, PointerBallisticsConfig) {
