@@ -32,29 +32,33 @@ Compressor::~Compressor() = default;
 Compressor::Compressor(Compressor&&) noexcept = default;
 Compressor& Compressor::operator=(Compressor&&) noexcept = default;
 
-void Compressor::compress(ByteView in, ByteBuffer& out) {
+ByteView Compressor::compress(ByteView in) {
+  auto reserve = [this](size_t n) {
+    if (n > capacity_) {
+      buf_.reset(new uint8_t[n]);  // uninitialised: the compressor writes what it uses
+      capacity_ = n;
+    }
+  };
   switch (kind_) {
     case Compression::None:
-      out.assign(in.begin(), in.end());
-      return;
+      return in;
     case Compression::Zstd: {
-      out.resize(ZSTD_compressBound(in.size()));
-      size_t n = ZSTD_compressCCtx(impl_->zstd, out.data(), out.size(), in.data(), in.size(), level_);
+      reserve(ZSTD_compressBound(in.size()));
+      size_t n = ZSTD_compressCCtx(impl_->zstd, buf_.get(), capacity_, in.data(), in.size(), level_);
       if (ZSTD_isError(n)) throw Error(std::string("zstd compression failed: ") + ZSTD_getErrorName(n));
-      out.resize(n);
-      return;
+      return ByteView(buf_.get(), n);
     }
     case Compression::Lz4: {
       LZ4F_preferences_t prefs{};
       prefs.frameInfo.contentSize = in.size();
       prefs.compressionLevel = level_;
-      out.resize(LZ4F_compressFrameBound(in.size(), &prefs));
-      size_t n = LZ4F_compressFrame(out.data(), out.size(), in.data(), in.size(), &prefs);
+      reserve(LZ4F_compressFrameBound(in.size(), &prefs));
+      size_t n = LZ4F_compressFrame(buf_.get(), capacity_, in.data(), in.size(), &prefs);
       if (LZ4F_isError(n)) throw Error(std::string("lz4 compression failed: ") + LZ4F_getErrorName(n));
-      out.resize(n);
-      return;
+      return ByteView(buf_.get(), n);
     }
   }
+  return in;
 }
 
 // -------------------------------------------------------------- decompressor

@@ -115,10 +115,16 @@ void Reader::open() {
   std::sort(sorted.begin(), sorted.end(),
             [](const ChunkIndex& a, const ChunkIndex& b) { return a.chunk_start_offset < b.chunk_start_offset; });
   for (auto& ci : sorted) {
-    if (ci.chunk_start_offset > size || ci.chunk_length > size - ci.chunk_start_offset)
+    if (ci.chunk_start_offset > size || ci.chunk_length > size - ci.chunk_start_offset) {
+      if (options_.recover) {  // a damaged summary: index the data section itself
+        has_summary_ = false;
+        scan();
+        return;
+      }
       throw error("ChunkIndex points past the end of the file (chunk at " + std::to_string(ci.chunk_start_offset) +
                       ", length " + std::to_string(ci.chunk_length) + ")",
                   ci.chunk_start_offset);
+    }
     Block b;
     b.offset = ci.chunk_start_offset;
     b.length = ci.chunk_length;
