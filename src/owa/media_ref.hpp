@@ -8,8 +8,9 @@
 //
 // load_image() returns the pixels of any MediaRef as RGBA8. Still images (PNG,
 // JPEG; embedded or in files) are decoded with libpng/libjpeg. Video frames go
-// through a decoder hook (set_video_frame_decoder) that the media library
-// installs; until one is installed, loading a video frame throws
+// through a decoder hook (set_video_frame_decoder); a program that links
+// d2e_media installs d2e_media's frame lookup with install_media_video_decoder()
+// from owa/media_video.hpp. Without a decoder, loading a video frame throws
 // NotSupportedError. Remote URIs are not fetched (NotSupportedError).
 #pragma once
 
