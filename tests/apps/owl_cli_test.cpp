@@ -2,6 +2,8 @@
 // 2 bad usage), errors on stderr naming the file, and the commands' output.
 #include "../mcap/test_files.hpp"
 
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -21,13 +23,10 @@ Run owl(const std::string& args) {
   mcap_test::TempDir d;
   std::string errf = d.file("stderr");
   std::string cmd = std::string(D2E_BINARY_DIR) + "/apps/owl/owl " + args + " 2>" + errf;
+  auto res = d2e_test::run_program(cmd);
   Run r;
-  FILE* p = popen(cmd.c_str(), "r");
-  std::array<char, 65536> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  int st = pclose(p);
-  r.rc = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  r.rc = res.rc;
+  r.out = std::move(res.out);
   auto e = mcap_test::read_bytes(errf);
   r.err.assign(e.begin(), e.end());
   return r;

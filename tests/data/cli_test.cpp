@@ -1,5 +1,7 @@
 // The `owl data` commands end to end: synth -> fsl -> inspect, determinism across thread
 // counts, and the exit codes and messages for bad input and bad usage.
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 
 #include <array>
@@ -13,24 +15,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kOwl = std::string(D2E_BINARY_DIR) + "/apps/owl/owl";
-
-struct Result {
-  int rc;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  std::string cmd = kOwl + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return {-1, "popen failed"};
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+using Result = d2e_test::ProgramResult;
+Result run(const std::string& args) { return d2e_test::run_owl(args); }
 
 std::string slurp(const fs::path& p) {
   std::ifstream f(p, std::ios::binary);

@@ -1,6 +1,8 @@
 // The owl video commands, run as programs.
 #include "test_videos.hpp"
 
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -10,24 +12,8 @@
 
 namespace {
 
-const std::string kOwl = D2E_BINARY_DIR "/apps/owl/owl";
-
-struct Result {
-  int rc;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  std::string cmd = kOwl + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return {-1, ""};
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+using Result = d2e_test::ProgramResult;
+Result run(const std::string& args) { return d2e_test::run_owl(args); }
 
 }  // namespace
 

@@ -4,6 +4,8 @@
 #include "media/video_reader.hpp"
 #include "test_videos.hpp"
 
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -113,14 +115,8 @@ TEST(MediaLookup, PixelsLookLikeTheScreen) {
 static std::vector<uint8_t> ffmpeg_frame(const std::string& path, int n) {
   std::string cmd = "ffmpeg -nostdin -v error -i '" + path + "' -vf 'select=eq(n\\," + std::to_string(n) +
                     ")' -vsync 0 -frames:v 1 -pix_fmt rgb24 -f rawvideo -";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::vector<uint8_t> out;
-  if (!p) return out;
-  uint8_t buf[65536];
-  size_t k;
-  while ((k = fread(buf, 1, sizeof buf, p)) > 0) out.insert(out.end(), buf, buf + k);
-  pclose(p);
-  return out;
+  auto r = d2e_test::run_program(cmd);
+  return std::vector<uint8_t>(r.out.begin(), r.out.end());
 }
 
 TEST(MediaLookup, PixelsMatchTheFfmpegProgram) {

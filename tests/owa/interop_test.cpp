@@ -6,6 +6,8 @@
 #include "owa/writer.hpp"
 #include "test_util.hpp"
 
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -23,14 +25,9 @@ std::string node_modules() {
 
 std::string run_check(const std::string& file, int* rc) {
   std::string cmd = "node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + node_modules() + " " + file + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  int st = pclose(p);
-  *rc = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return out;
+  auto r = d2e_test::run_program(cmd);
+  *rc = r.rc;
+  return r.out;
 }
 
 bool available() {

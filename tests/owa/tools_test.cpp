@@ -8,6 +8,8 @@
 #include "owa/writer.hpp"
 #include "test_util.hpp"
 
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -48,15 +50,9 @@ uint64_t count(const std::string& path) {
 }
 
 std::string run(const std::string& args, int* rc) {
-  std::string cmd = std::string(D2E_BINARY_DIR) + "/apps/owl/owl " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  int st = pclose(p);
-  *rc = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return out;
+  auto r = d2e_test::run_owl(args);
+  *rc = r.rc;
+  return r.out;
 }
 }  // namespace
 
