@@ -1,6 +1,7 @@
 #include "mcap_tools/cat.hpp"
 
 #include "mcap_tools/info.hpp"
+#include "util/json_text.hpp"
 
 #include <simdjson.h>
 
@@ -31,28 +32,6 @@ void append_base64(std::string& out, mcap::ByteView d) {
     *p++ = i + 1 < n ? T[(v >> 6) & 63] : '=';
     *p++ = '=';
   }
-}
-
-void append_json_string(std::string& out, std::string_view s) {
-  out += '"';
-  for (unsigned char c : s) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (c < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", c);
-          out += buf;
-        } else {
-          out += static_cast<char>(c);
-        }
-    }
-  }
-  out += '"';
 }
 
 static void append_uint(std::string& out, uint64_t v) {
@@ -104,7 +83,7 @@ bool MessageFormatter::append_json_payload(const mcap::MessageView& m, std::stri
 
 void MessageFormatter::json_line(const mcap::MessageView& m, std::string& out) {
   out += "{\"topic\":";
-  append_json_string(out, m.channel->topic);
+  d2e::append_json_string(out, m.channel->topic);
   out += ",\"log_time\":";
   append_uint(out, m.message.log_time);
   out += ",\"publish_time\":";
@@ -112,7 +91,7 @@ void MessageFormatter::json_line(const mcap::MessageView& m, std::string& out) {
   out += ",\"sequence\":";
   append_uint(out, m.message.sequence);
   out += ",\"schema\":";
-  append_json_string(out, m.schema ? std::string_view(m.schema->name) : std::string_view());
+  d2e::append_json_string(out, m.schema ? std::string_view(m.schema->name) : std::string_view());
   out += ",\"data\":";
   bool done = false;
   if (m.channel->message_encoding == "json") done = append_json_payload(m, out);

@@ -46,7 +46,5 @@ class MessageFormatter {
 uint64_t cat(mcap::Reader& reader, const CatOptions& options, std::FILE* out);
 
 void append_base64(std::string& out, mcap::ByteView data);
-// Appends s as a JSON string literal (quotes, escapes; UTF-8 kept as is).
-void append_json_string(std::string& out, std::string_view s);
 
 }  // namespace mcap_tools

@@ -6,6 +6,7 @@
 #pragma once
 
 #include "owa/errors.hpp"
+#include "util/json_text.hpp"
 
 #include <cstdint>
 #include <string>
@@ -14,7 +15,7 @@
 namespace owa::json {
 
 // Appends s as a JSON string literal (with quotes). Invalid UTF-8 bytes become U+FFFD.
-void append_string(std::string& out, std::string_view s);
+inline void append_string(std::string& out, std::string_view s) { d2e::append_json_string(out, s); }
 void append_int(std::string& out, int64_t v);
 inline void append_bool(std::string& out, bool v) { out += v ? "true" : "false"; }
 // Appends `"key":` (key must not need escaping).
