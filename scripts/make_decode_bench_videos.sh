@@ -8,15 +8,34 @@
 #   DIR/optimized/ep_NNN.mkv  "optimized x264": owl video transcode defaults (CRF 23, preset
 #                             medium, keyframe every 30 frames, no B-frames, no scene cuts)
 # Episodes already present are kept, so an interrupted run can be resumed.
+# --sweep also writes DIR/sweep/SETTING/ep_NNN.mkv for each training-encoding setting in SWEEP below
+# (keyframe interval, tune fastdecode, CABAC, deblocking, reference frames), for decode_bench --sweep.
 #
 #   scripts/make_decode_bench_videos.sh                 # 8 episodes x 60 s (a few minutes)
 #   scripts/make_decode_bench_videos.sh --paper         # the paper's size: 64 episodes x 5 min
 #   scripts/make_decode_bench_videos.sh -n 4 -s 30 -j 2 -o /tmp/videos
+#   scripts/make_decode_bench_videos.sh --sweep         # + the encoding sweep (re-encodes the raw episodes)
+#   scripts/make_decode_bench_videos.sh --sweep-episodes 3 --sweep-only "k10 k7"   # a smaller sweep
 # Needs: Xvfb, xdotool, chocolate-doom, freedoom, ffmpeg, and owl (OWL=path, default build/apps/owl/owl).
 # Uses X displays :90 .. :90+j-1.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-episodes=8 seconds=60 jobs=4 out=""
+episodes=8 seconds=60 jobs=4 out="" sweep=0 sweep_episodes=0 sweep_only=""
+# "optimized x264": the owl video transcode arguments of DIR/optimized (see the README's Video section).
+OPTIMIZED_ARGS="-k 30"
+# The sweep: NAME=owl video transcode arguments (CRF 23, preset medium, no B-frames, no scene cuts in all).
+SWEEP=(
+  "k30=-k 30"
+  "k15=-k 15"
+  "k10=-k 10"
+  "k7=-k 7"
+  "k5=-k 5"
+  "k10-nocabac=-k 10 --params cabac=0"
+  "k10-nodeblock=-k 10 --params no-deblock=1"
+  "k10-ref1=-k 10 --params ref=1"
+  "k10-fastdecode=-k 10 --tune fastdecode"
+  "k7-fastdecode=-k 7 --tune fastdecode"
+)
 while [ $# -gt 0 ]; do
   case "$1" in
     -n) episodes="$2"; shift 2 ;;
@@ -24,7 +43,10 @@ while [ $# -gt 0 ]; do
     -j) jobs="$2"; shift 2 ;;
     -o) out="$2"; shift 2 ;;
     --paper) episodes=64; seconds=300; paper=1; shift ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    --sweep) sweep=1; shift ;;
+    --sweep-episodes) sweep=1; sweep_episodes="$2"; shift 2 ;;  # only the first N episodes
+    --sweep-only) sweep=1; sweep_only="$2"; shift 2 ;;           # only these settings, e.g. "k10 k7"
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -102,7 +124,8 @@ episode() {
     mv "$def.tmp.mkv" "$def"
   fi
   if [ ! -s "$opt" ]; then
-    "$owl" video transcode -q "$raw" "$opt.tmp.mkv" >>"$log" 2>&1
+    # shellcheck disable=SC2086
+    "$owl" video transcode -q $OPTIMIZED_ARGS "$raw" "$opt.tmp.mkv" >>"$log" 2>&1
     mv "$opt.tmp.mkv" "$opt"
   fi
   echo "$name done"
@@ -119,3 +142,28 @@ while [ "$n" -lt "$episodes" ]; do
   for p in "${slot_pids[@]}"; do wait "$p"; done
 done
 du -sh "$out/default" "$out/optimized"
+
+if [ "$sweep" = 1 ]; then
+  # One job per (setting, episode), $jobs at a time.
+  for entry in "${SWEEP[@]}"; do
+    name="${entry%%=*}" args="${entry#*=}"
+    if [ -n "$sweep_only" ] && [[ " $sweep_only " != *" $name "* ]]; then continue; fi
+    mkdir -p "$out/sweep/$name"
+    i=0
+    for raw in "$out"/raw/ep_*.mkv; do
+      case "$raw" in *.tmp.mkv) continue ;; esac
+      i=$((i + 1))
+      [ "$sweep_episodes" -gt 0 ] && [ "$i" -gt "$sweep_episodes" ] && break
+      dst="$out/sweep/$name/$(basename "$raw")"
+      # The setting of DIR/optimized is not encoded twice.
+      if [ "$args" = "$OPTIMIZED_ARGS" ] && [ -s "$out/optimized/$(basename "$raw")" ] && [ ! -s "$dst" ]; then
+        ln -f "$out/optimized/$(basename "$raw")" "$dst"
+      fi
+      [ -s "$dst" ] || printf '%s\t%s\t%s\n' "$args" "$raw" "$dst"
+    done
+  done | OWL="$owl" xargs -r -d '\n' -P "$jobs" -n 1 bash -c '
+    IFS=$(printf "\t") read -r args raw dst <<<"$1"
+    # shellcheck disable=SC2086
+    "$OWL" video transcode -q $args "$raw" "$dst.tmp.mkv" >/dev/null && mv "$dst.tmp.mkv" "$dst" && echo "$dst"' _
+  du -sh "$out"/sweep/*
+fi

@@ -23,6 +23,9 @@ static owl::Command transcode{"video", "transcode",
     app.add_option("-k,--keyint", a->o.keyint, "frames between keyframes")->capture_default_str()->check(CLI::Range(1, 100000));
     app.add_option("--crf", a->o.crf, "constant rate factor 0..51")->capture_default_str()->check(CLI::Range(0, 51));
     app.add_option("--preset", a->o.preset, "x264/x265 preset")->capture_default_str();
+    app.add_option("--tune", a->o.tune, "x264/x265 tune, e.g. fastdecode (no CABAC, no deblocking: faster decoding)");
+    app.add_option("--params", a->o.codec_params,
+                   "extra x264-params/x265-params key=value:..., e.g. ref=1:no-deblock=1 (after the fixed keyint settings)");
     app.add_option("-f,--fps", a->o.fps, "output constant frame rate (default: keep input timestamps)")
         ->check(CLI::PositiveNumber);
     app.add_option("-W,--width", a->o.width, "output width (-1: keep aspect ratio from --height)");

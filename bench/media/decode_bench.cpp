@@ -13,6 +13,12 @@
 //
 //   scripts/make_decode_bench_videos.sh && build/bench/media/decode_bench
 //   scripts/make_decode_bench_videos.sh --paper && build/bench/media/decode_bench --paper
+//
+// --sweep: the trade-off of the training encoding for this workload. For every setting in
+// DIR/sweep/NAME/ (scripts/make_decode_bench_videos.sh --sweep: keyframe interval, tune fastdecode,
+// CABAC, deblocking, reference frames) it measures the batch decoder and the sequential ceiling of
+// that setting's own files, plus per-frame decoding and the ceiling of the default x264 files; all
+// interleaved in one run, every configuration on the same sample sequence.
 #include "media/batch_decoder.hpp"
 #include "media/errors.hpp"
 #include "media/probe.hpp"
@@ -57,6 +63,7 @@ struct Args {
   double slice = 1.0;      // seconds per configuration per round
   int io_buffer = 8192;    // AVIOContext buffer, bytes per read
   int only = 0;            // run only this configuration (1..3), for profiling
+  bool sweep = false;      // the encoding sweep (DIR/sweep/*)
 };
 
 void usage() {
@@ -69,7 +76,9 @@ void usage() {
       "  --paper    the paper's size: videos in build/bench-videos-paper (64 episodes x 5 min)\n"
       "  --no-pin   do not pin the process to one CPU core\n"
       "  --io-buffer BYTES  read size of the counting AVIOContext (default 8192)\n"
-      "  --only N   run only configuration N (1..3) and the ceiling, e.g. for profiling");
+      "  --only N   run only configuration N (1..3) and the ceiling, e.g. for profiling\n"
+      "  --sweep    batch decoder and ceiling for every encoding setting in DIR/sweep/* (from\n"
+      "             scripts/make_decode_bench_videos.sh --sweep), default --seconds 15 per configuration");
 }
 
 struct Config {
@@ -84,6 +93,201 @@ struct Config {
   Config(std::string n, bool opt, bool b, BatchOptions o, unsigned seed)
       : name(std::move(n)), optimized(opt), batch(b), dec(o), rng(seed) {}
 };
+
+
+// ---- --sweep ------------------------------------------------------------------------------
+
+// One encoding of all episodes with its frame tables.
+struct FileSet {
+  std::string name, dir;
+  std::vector<std::string> paths;                 // per episode
+  std::vector<std::vector<int64_t>> pts, size;    // per episode, per frame (presentation order)
+  std::vector<std::vector<size_t>> key_before;
+  uint64_t frames = 0, bytes = 0;
+  double keyint = 0;
+};
+
+FileSet load_set(const std::string& name, const std::string& dir, const std::vector<std::string>& episodes) {
+  FileSet f;
+  f.name = name;
+  f.dir = dir;
+  uint64_t keys = 0;
+  for (auto& e : episodes) {
+    f.paths.push_back(dir + "/" + e);
+    auto pk = list_video_packets(f.paths.back());
+    std::sort(pk.begin(), pk.end(), [](const PacketInfo& x, const PacketInfo& y) { return x.pts_ns < y.pts_ns; });
+    std::vector<int64_t> pts, size;
+    std::vector<size_t> kb;
+    size_t last_key = 0;
+    for (size_t i = 0; i < pk.size(); ++i) {
+      if (pk[i].key) { last_key = i; ++keys; }
+      pts.push_back(pk[i].pts_ns);
+      size.push_back(pk[i].size);
+      kb.push_back(last_key);
+      f.bytes += static_cast<uint64_t>(pk[i].size);
+    }
+    f.frames += pk.size();
+    f.pts.push_back(std::move(pts));
+    f.size.push_back(std::move(size));
+    f.key_before.push_back(std::move(kb));
+  }
+  f.keyint = keys ? double(f.frames) / keys : 0;
+  return f;
+}
+
+// A configuration of the sweep: batch or per-frame decoding of samples, or sequential decoding.
+struct SweepTask {
+  std::string label;
+  size_t set = 0;
+  enum Kind { PerFrame, Batch, Sequential } kind = Batch;
+  std::unique_ptr<BatchDecoder> dec;
+  std::mt19937_64 rng;
+  double secs = 0;
+  uint64_t images = 0, samples = 0, errors = 0, requested_bytes = 0, needed_bytes = 0;
+  uint64_t seq_bytes = 0, seq_decoded = 0;
+  size_t next_file = 0;
+};
+
+int run_sweep(const Args& a) {
+  std::vector<std::string> names;
+  std::vector<std::pair<std::string, std::string>> dirs = {{"default x264", a.dir + "/default"}};
+  if (!fs::is_directory(a.dir + "/sweep")) {
+    std::fprintf(stderr, "no %s/sweep: run scripts/make_decode_bench_videos.sh --sweep first\n", a.dir.c_str());
+    return 1;
+  }
+  std::vector<std::string> settings;
+  for (auto& e : fs::directory_iterator(a.dir + "/sweep"))
+    if (e.is_directory()) settings.push_back(e.path().filename().string());
+  // Natural order: k30 k15 k10 k7 k5 k10-... (by keyframe interval, descending, then name).
+  auto key_of = [](const std::string& n) {
+    int k = n.size() > 1 && n[0] == 'k' ? std::atoi(n.c_str() + 1) : 0;
+    return std::make_pair(n.find('-') != std::string::npos, -k);
+  };
+  std::sort(settings.begin(), settings.end(), [&](const std::string& x, const std::string& y) {
+    auto kx = key_of(x), ky = key_of(y);
+    return kx != ky ? kx < ky : x < y;
+  });
+  for (auto& s : settings) dirs.push_back({s, a.dir + "/sweep/" + s});
+  // Episodes present in every set.
+  for (auto& e : fs::directory_iterator(a.dir + "/default")) {
+    std::string n = e.path().filename().string();
+    if (e.path().extension() != ".mkv" || n.find(".tmp.") != std::string::npos) continue;
+    bool all = true;
+    for (auto& d : dirs) all = all && fs::exists(d.second + "/" + n);
+    if (all) names.push_back(n);
+  }
+  std::sort(names.begin(), names.end());
+  if (names.empty() || settings.empty()) {
+    std::fprintf(stderr, "no episodes present in default/ and every sweep/* of %s\n", a.dir.c_str());
+    return 1;
+  }
+  std::vector<FileSet> sets;
+  for (auto& d : dirs) sets.push_back(load_set(d.first, d.second, names));
+  // Same frames in every set (same raw source): samples may start anywhere all sets have a window.
+  std::vector<size_t> frames(names.size(), SIZE_MAX);
+  for (auto& s : sets)
+    for (size_t e = 0; e < names.size(); ++e) frames[e] = std::min(frames[e], s.pts[e].size());
+  for (size_t e = 0; e < names.size(); ++e)
+    if (frames[e] < size_t(a.window)) {
+      std::fprintf(stderr, "%s has fewer frames than the window\n", names[e].c_str());
+      return 1;
+    }
+  std::printf("decode_bench --sweep: %zu episodes in %s, %llu frames, window %d frames, %s, %.0f s per "
+              "configuration, %d-byte reads, one core%s, one decoder thread\n\n",
+              names.size(), a.dir.c_str(), static_cast<unsigned long long>(sets[0].frames), a.window,
+              a.size > 0 ? (std::to_string(a.size) + "x" + std::to_string(a.size) + " RGB24").c_str() : "native RGB24",
+              a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
+
+  BatchOptions bo;
+  bo.threads = 1;
+  bo.io_buffer = a.io_buffer;
+  bo.format = {PixelFormat::RGB24, a.size, a.size};
+  std::vector<std::unique_ptr<SweepTask>> tasks;
+  auto add = [&](size_t set, SweepTask::Kind kind, std::string label) {
+    auto t = std::make_unique<SweepTask>();
+    t->set = set;
+    t->kind = kind;
+    t->label = std::move(label);
+    t->rng.seed(a.seed);
+    if (kind != SweepTask::Sequential) t->dec = std::make_unique<BatchDecoder>(bo);
+    tasks.push_back(std::move(t));
+  };
+  add(0, SweepTask::PerFrame, "default x264 + per-frame");
+  add(0, SweepTask::Sequential, "default x264 sequential");
+  for (size_t i = 1; i < sets.size(); ++i) {
+    add(i, SweepTask::Batch, sets[i].name + " batch");
+    add(i, SweepTask::Sequential, sets[i].name + " sequential");
+  }
+
+  auto step = [&](SweepTask& t) {
+    const FileSet& fs_ = sets[t.set];
+    if (t.kind == SweepTask::Sequential) {
+      auto t0 = Clock::now();
+      VideoReader r(fs_.paths[t.next_file++ % fs_.paths.size()], {1, bo.io_buffer});
+      t.images += r.decode_all(bo.format, [](const Image&) {});
+      t.seq_bytes += r.stats().bytes_read;
+      t.seq_decoded += r.stats().frames_decoded;
+      t.secs += std::chrono::duration<double>(Clock::now() - t0).count();
+      return;
+    }
+    size_t e = std::uniform_int_distribution<size_t>(0, names.size() - 1)(t.rng);
+    size_t start = std::uniform_int_distribution<size_t>(0, frames[e] - a.window)(t.rng);
+    std::vector<FrameRequest> reqs;
+    for (int i = 0; i < a.window; ++i) reqs.push_back({fs_.paths[e], fs_.pts[e][start + i]});
+    auto t0 = Clock::now();
+    if (t.kind == SweepTask::Batch) {
+      for (auto& x : t.dec->decode(reqs)) t.errors += !x.ok();
+    } else {
+      for (auto& q : reqs) t.errors += !t.dec->decode(std::span<const FrameRequest>(&q, 1))[0].ok();
+    }
+    t.secs += std::chrono::duration<double>(Clock::now() - t0).count();
+    t.images += reqs.size();
+    ++t.samples;
+    for (size_t i = fs_.key_before[e][start]; i < start + a.window; ++i) t.needed_bytes += fs_.size[e][i];
+    for (size_t i = start; i < start + a.window; ++i) t.requested_bytes += fs_.size[e][i];
+  };
+  int round = 0;
+  for (;;) {
+    bool any = false;
+    for (auto& t : tasks) {
+      if (t->secs >= a.seconds) continue;
+      any = true;
+      double until = std::min(a.seconds, t->secs + a.slice);
+      do step(*t);
+      while (t->secs < until);
+    }
+    if (!any) break;
+    double done = 0;
+    for (auto& t : tasks) done += std::min(t->secs, a.seconds);
+    std::fprintf(stderr, "\r  round %d: %.0f%%", ++round, 100 * done / (a.seconds * tasks.size()));
+    std::fflush(stderr);
+  }
+  std::fputc('\n', stderr);
+
+  auto ips = [](const SweepTask& t) { return t.images / t.secs; };
+  const SweepTask& per_frame = *tasks[0];
+  const SweepTask& def_seq = *tasks[1];
+  std::printf("default x264 (keyframe interval mean %.1f, %.2f KB/frame): per-frame %.1f images/s, %.2f KB read/image; "
+              "sequential %.1f images/s\n\n",
+              sets[0].keyint, sets[0].bytes / 1024.0 / sets[0].frames, ips(per_frame),
+              per_frame.dec->stats().bytes_read / 1024.0 / per_frame.images, ips(def_seq));
+  std::printf("| setting | KB/frame | batch images/s | vs per-frame default | ceiling images/s | batch %% of ceiling | "
+              "ceiling vs default ceiling | frames decoded/image | KB read/image | requested KB/image | read/requested |"
+              " read/least needed |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (size_t i = 2; i + 1 < tasks.size(); i += 2) {
+    const SweepTask& b = *tasks[i];
+    const SweepTask& q = *tasks[i + 1];
+    const FileSet& f = sets[b.set];
+    auto st = b.dec->stats();
+    double kb = st.bytes_read / 1024.0 / b.images, req = b.requested_bytes / 1024.0 / b.images;
+    std::printf("| %s | %.2f | %.1f | %.1fx | %.1f | %.0f%% | %.2fx | %.2f | %.2f | %.2f | %.2fx | %.2fx |%s\n",
+                f.name.c_str(), f.bytes / 1024.0 / f.frames, ips(b), ips(b) / ips(per_frame), ips(q),
+                100 * ips(b) / ips(q), ips(q) / ips(def_seq), double(st.frames_decoded) / b.images, kb, req, kb / req,
+                st.bytes_read / double(b.needed_bytes), b.errors ? " (requests failed)" : "");
+  }
+  return 0;
+}
 
 }  // namespace
 
@@ -106,11 +310,13 @@ int main(int argc, char** argv) {
     else if (s == "--no-pin") a.pin = false;
     else if (s == "--only") a.only = std::stoi(next());
     else if (s == "--io-buffer") a.io_buffer = std::stoi(next());
+    else if (s == "--sweep") a.sweep = true;
     else if (s == "-h" || s == "--help") { usage(); return 0; }
     else { usage(); return 2; }
   }
   if (a.dir.empty()) a.dir = root + (paper ? "/build/bench-videos-paper" : "/build/bench-videos");
   if (paper && !seconds_set) a.seconds = 120;
+  if (a.sweep && !seconds_set) a.seconds = 15;
   if (a.window < 1) { std::fputs("--window must be >= 1\n", stderr); return 2; }
   quiet_ffmpeg_logs();
 
@@ -121,6 +327,8 @@ int main(int argc, char** argv) {
     CPU_SET(cpu < 0 ? 0 : cpu, &set);
     if (sched_setaffinity(0, sizeof set, &set) != 0) std::perror("sched_setaffinity");
   }
+
+  if (a.sweep) return run_sweep(a);
 
   // Episodes and their frame tables.
   std::vector<Episode> eps;

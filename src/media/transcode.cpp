@@ -82,7 +82,12 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
   std::string params = "keyint=" + std::to_string(o.keyint) + ":min-keyint=" + std::to_string(o.keyint) +
                        ":scenecut=0:bframes=0";
   if (x265) params += ":open-gop=0:log-level=error";
+  if (!o.codec_params.empty()) params += ":" + o.codec_params;
   av_opt_set(enc->priv_data, "preset", o.preset.c_str(), 0);
+  if (!o.tune.empty()) {
+    err = av_opt_set(enc->priv_data, "tune", o.tune.c_str(), 0);
+    if (err < 0) throw MediaError(output, "cannot set " + o.codec + " tune '" + o.tune + "': " + av_error(err));
+  }
   av_opt_set_double(enc->priv_data, "crf", o.crf, 0);
   err = av_opt_set(enc->priv_data, x265 ? "x265-params" : "x264-params", params.c_str(), 0);
   if (err < 0 && (x265 || o.codec == "libx264"))

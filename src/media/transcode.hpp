@@ -21,6 +21,10 @@ struct TranscodeOptions {
   int keyint = 30;                // frames between keyframes (fixed)
   int crf = 23;                   // 0..51
   std::string preset = "medium";  // x264/x265 preset
+  std::string tune;               // x264/x265 tune, e.g. "fastdecode" (no CABAC, no deblocking); "" = none
+  std::string codec_params;       // extra x264-params / x265-params "key=value:key=value", e.g. "ref=1:no-deblock=1";
+                                  // appended after the fixed keyint/bframes/scenecut settings (libx264 only
+                                  // warns about unknown keys: check the output, e.g. its x264 SEI)
   double fps = 0;                 // 0 = keep input timestamps (VFR stays VFR)
   int width = 0, height = 0;      // 0 = keep; -1 = derive from the other keeping aspect ratio
   bool keep_audio = false;        // copy audio streams unchanged

@@ -142,3 +142,47 @@ TEST(MediaTranscode, BadArgumentsAndInputs) {
   EXPECT_THROW(transcode(media_test::pattern_default_x264(4), out, o), MediaError);
   EXPECT_THROW(transcode(media_test::pattern_default_x264(4), media_test::dir() + "/t_bad.unknownext", fast()), MediaError);
 }
+
+// x264 writes its settings as text ("x264 - core ... options: cabac=0 ref=1 ...") into an SEI of
+// the first frame: the encoder settings the file really has.
+static std::string x264_settings(const std::string& path) {
+  AVFormatContext* fmt = nullptr;
+  if (avformat_open_input(&fmt, path.c_str(), nullptr, nullptr) < 0) return {};
+  std::string text;
+  AVPacket* pkt = av_packet_alloc();
+  while (av_read_frame(fmt, pkt) >= 0) {
+    std::string data(reinterpret_cast<const char*>(pkt->data), static_cast<size_t>(pkt->size));
+    av_packet_unref(pkt);
+    auto at = data.find("options: ");
+    if (at != std::string::npos) {
+      text = data.substr(at, data.find('\0', at) - at);
+      break;
+    }
+  }
+  av_packet_free(&pkt);
+  avformat_close_input(&fmt);
+  return text;
+}
+
+TEST(MediaTranscode, TuneAndCodecParamsReachTheEncoder) {
+  std::string in = media_test::pattern_default_x264(3);
+  std::string plain = media_test::dir() + "/t_plain.mkv", out = media_test::dir() + "/t_fastdecode.mkv";
+  auto o = fast();
+  o.keyint = 10;
+  transcode(in, plain, o);
+  std::string s0 = x264_settings(plain);
+  ASSERT_NE(s0.find("cabac=1"), std::string::npos) << s0;
+  EXPECT_NE(s0.find("deblock=1"), std::string::npos) << s0;
+  o.tune = "fastdecode";
+  o.codec_params = "ref=1";
+  transcode(in, out, o);
+  std::string s = x264_settings(out);
+  EXPECT_NE(s.find("cabac=0"), std::string::npos) << s;
+  EXPECT_NE(s.find("deblock=0"), std::string::npos) << s;
+  EXPECT_NE(s.find(" ref=1 "), std::string::npos) << s;
+  EXPECT_NE(s.find("keyint=10 "), std::string::npos) << s;
+  EXPECT_NE(s.find("bframes=0"), std::string::npos) << s;
+  expect_training_layout(probe_video(out), 10);
+  o.tune = "no-such-tune";
+  EXPECT_THROW(transcode(in, out, o), MediaError);
+}
