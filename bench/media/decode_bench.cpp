@@ -203,21 +203,26 @@ int run_sweep(const Args& a) {
   bo.io_buffer = a.io_buffer;
   bo.format = {PixelFormat::RGB24, a.size, a.size};
   std::vector<std::unique_ptr<SweepTask>> tasks;
-  auto add = [&](size_t set, SweepTask::Kind kind, std::string label) {
+  auto add = [&](size_t set, SweepTask::Kind kind, std::string label, BatchOptions o) {
     auto t = std::make_unique<SweepTask>();
     t->set = set;
     t->kind = kind;
     t->label = std::move(label);
     t->rng.seed(a.seed);
-    if (kind != SweepTask::Sequential) t->dec = std::make_unique<BatchDecoder>(bo);
+    if (kind != SweepTask::Sequential) t->dec = std::make_unique<BatchDecoder>(o);
     tasks.push_back(std::move(t));
   };
-  add(0, SweepTask::PerFrame, "default x264 + per-frame");
-  add(0, SweepTask::Sequential, "default x264 sequential");
+  add(0, SweepTask::PerFrame, "default x264 + per-frame", bo);
+  add(0, SweepTask::Sequential, "default x264 sequential", bo);
   for (size_t i = 1; i < sets.size(); ++i) {
-    add(i, SweepTask::Batch, sets[i].name + " batch");
-    add(i, SweepTask::Sequential, sets[i].name + " sequential");
+    add(i, SweepTask::Batch, sets[i].name, bo);
+    add(i, SweepTask::Sequential, sets[i].name + " sequential", bo);
   }
+  // The decoder-side change, on the first setting: reading the packet after each window to see
+  // that it is later (the batch decoder before stop_at_exact_time).
+  BatchOptions old = bo;
+  old.stop_at_exact_time = false;
+  add(1, SweepTask::Batch, sets[1].name + ", reading the packet after the window", old);
 
   auto step = [&](SweepTask& t) {
     const FileSet& fs_ = sets[t.set];
@@ -275,14 +280,18 @@ int run_sweep(const Args& a) {
               "ceiling vs default ceiling | frames decoded/image | KB read/image | requested KB/image | read/requested |"
               " read/least needed |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-  for (size_t i = 2; i + 1 < tasks.size(); i += 2) {
-    const SweepTask& b = *tasks[i];
-    const SweepTask& q = *tasks[i + 1];
+  for (auto& tp : tasks) {
+    if (tp->kind != SweepTask::Batch) continue;
+    const SweepTask& b = *tp;
+    const SweepTask* seq = nullptr;
+    for (auto& x : tasks)
+      if (x->kind == SweepTask::Sequential && x->set == b.set) seq = x.get();
+    const SweepTask& q = *seq;
     const FileSet& f = sets[b.set];
     auto st = b.dec->stats();
     double kb = st.bytes_read / 1024.0 / b.images, req = b.requested_bytes / 1024.0 / b.images;
     std::printf("| %s | %.2f | %.1f | %.1fx | %.1f | %.0f%% | %.2fx | %.2f | %.2f | %.2f | %.2fx | %.2fx |%s\n",
-                f.name.c_str(), f.bytes / 1024.0 / f.frames, ips(b), ips(b) / ips(per_frame), ips(q),
+                b.label.c_str(), f.bytes / 1024.0 / f.frames, ips(b), ips(b) / ips(per_frame), ips(q),
                 100 * ips(b) / ips(q), ips(q) / ips(def_seq), double(st.frames_decoded) / b.images, kb, req, kb / req,
                 st.bytes_read / double(b.needed_bytes), b.errors ? " (requests failed)" : "");
   }

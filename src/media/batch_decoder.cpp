@@ -51,7 +51,7 @@ std::vector<FrameResult> BatchDecoder::decode(std::span<const FrameRequest> requ
     if (fresh) groups.push_back({requests[i].uri, {}});
     groups[it->second].second.push_back(i);
   }
-  PlaybackOptions pb{opts_.gap_threshold_s, opts_.adaptive_seek};
+  PlaybackOptions pb{opts_.gap_threshold_s, opts_.adaptive_seek, opts_.stop_at_exact_time};
   for (auto& [uri, idx] : groups) {
     std::vector<int64_t> times;
     times.reserve(idx.size());

@@ -37,6 +37,7 @@ struct BatchOptions {
   FrameFormat format;            // RGB24 or BGRA; width/height 0 = native size
   double gap_threshold_s = 2.0;
   bool adaptive_seek = true;
+  bool stop_at_exact_time = true;  // see PlaybackOptions
   int threads = 1;               // decoder threads per file (0 = libavcodec's choice)
   size_t cache_size = 10;        // open files kept
   int io_buffer = 32768;

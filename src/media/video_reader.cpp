@@ -266,6 +266,13 @@ struct VideoReader::Impl {
       av_frame_unref(prev.get());
       av_frame_move_ref(prev.get(), frame.get());
       have_prev = true;
+      // A frame exactly at the last wanted time ends the stretch: without frame reordering no
+      // later frame can come before it, so the packet after it is neither read nor decoded.
+      if (pb.stop_at_exact_time && k < group.size() && group.back().ticks == p &&
+          st->codecpar->video_delay == 0 && dec->has_b_frames == 0) {
+        assign_run(k, group.size());
+        break;
+      }
       if (pb.adaptive_seek && k < group.size()) {
         // A keyframe between here and the next wanted time: jump to it.
         int64_t kf = index_keyframe_before(group[k].ticks);

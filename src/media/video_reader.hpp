@@ -54,6 +54,10 @@ struct ReaderOptions {
 struct PlaybackOptions {
   double gap_threshold_s = 2.0;  // split sorted requests where consecutive times differ by more
   bool adaptive_seek = true;     // seek over keyframes instead of decoding through
+  // End a stretch at a frame whose pts equals its last wanted time (when frames are not
+  // reordered) instead of reading the next packet to see that it is later. Frames sharing one
+  // pts (invalid in Matroska/MP4) then resolve to the first of them at a stretch's end.
+  bool stop_at_exact_time = true;
 };
 
 // One request's outcome: an image, or an error message (MediaError text).

@@ -162,3 +162,32 @@ TEST(MediaBatch, DecoderThreadsGiveTheSamePixels) {
     EXPECT_TRUE(a[i].image->data == b[i].image->data) << i;
   }
 }
+
+TEST(MediaBatch, WindowEndingAtAFrameStopsThereWithTheSamePixels) {
+  std::string v = media_test::pattern_training(30);
+  // FSL-like windows of 14 frames at exact frame times, one batch each.
+  BatchOptions stop, read_on;
+  read_on.stop_at_exact_time = false;
+  stop.io_buffer = read_on.io_buffer = 1024;  // small reads, so that one packet more shows in the byte count
+  BatchDecoder a(stop), b(read_on);
+  a.reader(v);
+  b.reader(v);
+  auto a0 = a.stats(), b0 = b.stats();
+  for (int start : {0, 17, 95, 286}) {
+    std::vector<FrameRequest> w;
+    for (int i = 0; i < 14; ++i) w.push_back({v, (start + i) * 50'000'000LL});
+    auto ga = a.decode(w), gb = b.decode(w);
+    for (size_t i = 0; i < w.size(); ++i) {
+      ASSERT_TRUE(ga[i].ok() && gb[i].ok()) << ga[i].error << gb[i].error;
+      EXPECT_EQ(ga[i].image->pts_ns, w[i].pts_ns);
+      EXPECT_TRUE(ga[i].image->data == gb[i].image->data) << start << " " << i;
+    }
+  }
+  auto a1 = a.stats(), b1 = b.stats();
+  // From each window's keyframe (0, 0, 90, 270) to its last frame, and not one frame more.
+  EXPECT_EQ(a1.frames_decoded - a0.frames_decoded, 14u + 31u + 19u + 30u);
+  EXPECT_LT(a1.bytes_read - a0.bytes_read, b1.bytes_read - b0.bytes_read);
+  // A time between frames still needs the next frame to know which is on screen.
+  std::vector<FrameRequest> between = {{v, 100 * 50'000'000LL + 10'000'000LL}};
+  EXPECT_EQ(a.decode(between)[0].image->pts_ns, 100 * 50'000'000LL);
+}
