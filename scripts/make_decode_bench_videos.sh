@@ -5,8 +5,9 @@
 #   DIR/raw/ep_NNN.mkv        lossless (x264 -qp 0), the source of the two below
 #   DIR/default/ep_NNN.mkv    "default x264": ffmpeg's libx264 defaults (CRF 23, preset medium,
 #                             keyint 250, 3 B-frames, scene-cut keyframes)
-#   DIR/optimized/ep_NNN.mkv  "optimized x264": owl video transcode defaults (CRF 23, preset
-#                             medium, keyframe every 30 frames, no B-frames, no scene cuts)
+#   DIR/optimized/ep_NNN.mkv  "optimized x264": owl video transcode $OPTIMIZED_ARGS (CRF 23, preset
+#                             medium, keyframe every 7 frames, tune fastdecode, no B-frames, no scene
+#                             cuts): the fastest setting of the sweep (README, Video section)
 # Episodes already present are kept, so an interrupted run can be resumed.
 # --sweep also writes DIR/sweep/SETTING/ep_NNN.mkv for each training-encoding setting in SWEEP below
 # (keyframe interval, tune fastdecode, CABAC, deblocking, reference frames), for decode_bench --sweep.
@@ -22,7 +23,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 episodes=8 seconds=60 jobs=4 out="" sweep=0 sweep_episodes=0 sweep_only=""
 # "optimized x264": the owl video transcode arguments of DIR/optimized (see the README's Video section).
-OPTIMIZED_ARGS="-k 30"
+OPTIMIZED_ARGS="-k 7 --tune fastdecode"
 # The sweep: NAME=owl video transcode arguments (CRF 23, preset medium, no B-frames, no scene cuts in all).
 SWEEP=(
   "k30=-k 30"
@@ -30,11 +31,15 @@ SWEEP=(
   "k10=-k 10"
   "k7=-k 7"
   "k5=-k 5"
+  "k3=-k 3"
+  "k1=-k 1"
   "k10-nocabac=-k 10 --params cabac=0"
   "k10-nodeblock=-k 10 --params no-deblock=1"
   "k10-ref1=-k 10 --params ref=1"
   "k10-fastdecode=-k 10 --tune fastdecode"
   "k7-fastdecode=-k 7 --tune fastdecode"
+  "k5-fastdecode=-k 5 --tune fastdecode"
+  "k3-fastdecode=-k 3 --tune fastdecode"
 )
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -46,7 +51,7 @@ while [ $# -gt 0 ]; do
     --sweep) sweep=1; shift ;;
     --sweep-episodes) sweep=1; sweep_episodes="$2"; shift 2 ;;  # only the first N episodes
     --sweep-only) sweep=1; sweep_only="$2"; shift 2 ;;           # only these settings, e.g. "k10 k7"
-    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
 done
