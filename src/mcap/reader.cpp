@@ -416,6 +416,7 @@ struct MessageCursor::Impl {
   std::unique_ptr<Loaded> current;           // file order: the block being read
   std::unique_ptr<Loaded> best;              // log-time orders: the block to read next
   std::unique_ptr<Loaded> retired;           // keeps the last yielded message's bytes alive
+  std::vector<std::unique_ptr<Loaded>> spare;  // finished blocks whose buffers are reused (no page faults)
   std::vector<const Channel*> channel_by_id;
   std::vector<const Schema*> schema_by_channel;
   Decompressor decompressor;
@@ -453,7 +454,15 @@ struct MessageCursor::Impl {
 
   std::unique_ptr<Loaded> load(size_t bi) {
     const auto& b = reader.blocks_[bi];
-    auto L = std::make_unique<Loaded>();
+    std::unique_ptr<Loaded> L;
+    if (!spare.empty()) {
+      L = std::move(spare.back());
+      spare.pop_back();
+      L->entries.clear();
+      L->next = 0;
+    } else {
+      L = std::make_unique<Loaded>();
+    }
     L->block = bi;
     Source& src = *reader.source_;
     L->raw.resize(b.length);
@@ -554,6 +563,10 @@ struct MessageCursor::Impl {
     return L;
   }
 
+  void recycle(std::unique_ptr<Loaded> L) {
+    if (L && spare.size() < 4) spare.push_back(std::move(L));
+  }
+
   // The loaded block whose next message comes first, or null.
   const Loaded* earliest() const {
     if (!best) return heap.empty() ? nullptr : heap.front().get();
@@ -576,14 +589,13 @@ struct MessageCursor::Impl {
   }
 
   bool next(MessageView& out) {
-    retired.reset();
+    recycle(std::move(retired));
     if (opt.order == ReadOrder::File) {
       while (true) {
         if (current && current->next < current->entries.size()) return fill_view(*current, out);
         if (next_block >= order.size()) return false;
-        retired = std::move(current);
+        recycle(std::move(current));
         current = load(order[next_block++]);
-        retired.reset();
       }
     }
     // `best` is the loaded block whose next message comes first; the others wait in
@@ -597,7 +609,10 @@ struct MessageCursor::Impl {
         if (fwd ? b.start_time > t : b.end_time < t) break;
       }
       auto L = load(order[next_block++]);
-      if (!L->entries.empty()) push(std::move(L));
+      if (!L->entries.empty())
+        push(std::move(L));
+      else
+        recycle(std::move(L));
     }
     if (!best) {
       if (heap.empty()) return false;
