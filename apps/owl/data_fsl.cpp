@@ -1,6 +1,7 @@
 // owl data fsl: events -> tokens -> NEP-tau ordered, fixed-length packed sequences on disk.
 #include "command.hpp"
 #include "data/fsl.hpp"
+#include "data/event_dataset.hpp"
 #include "data/fsl_dataset.hpp"
 #include "data_options.hpp"
 #include "util/progress.hpp"
@@ -21,13 +22,14 @@ static owl::Command fsl_cmd{
         double tau_ms = 100.0;
         bool drop_imageless = false;
         std::string on_bad = "error";
+        std::string split = "train";
         unsigned threads = 0;
         owl::VocabOptions vocab;
       };
       auto o = std::make_shared<Opts>();
       app.add_option("INPUT", o->input,
-                     "event input: a JSONL file of events, or a directory holding events.jsonl "
-                     "(interim format, see README 'owl data')")
+                     "event input: an event dataset from `owl data events` (its --split is read), a JSONL file of "
+                     "events, or a directory holding events.jsonl")
           ->required();
       app.add_option("-o,--output", o->output, "output dataset directory")->required();
       app.add_option("--seq-len", o->seq_len, "tokens per sequence")->check(CLI::Range(1, 1 << 24))->capture_default_str();
@@ -40,12 +42,20 @@ static owl::Command fsl_cmd{
                                             "error, or skip and count")
           ->check(CLI::IsMember({"error", "skip"}))
           ->capture_default_str();
+      app.add_option("--split", o->split, "event dataset: which split to pack")
+          ->check(CLI::IsMember({"train", "test"}))
+          ->capture_default_str();
       app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
       o->vocab.add(app);
       return owl::Run([o] {
         namespace fs = std::filesystem;
-        std::string in = o->input;
-        if (fs::is_directory(in)) in = (fs::path(in) / "events.jsonl").string();
+        std::string in = o->input, media_root;
+        if (data::is_event_dataset(in)) {
+          media_root = data::event_dataset_media_root(in);
+          in = data::event_dataset_split_file(in, o->split);
+        } else if (fs::is_directory(in)) {
+          in = (fs::path(in) / "events.jsonl").string();
+        }
         std::vector<data::Episode> episodes;
         {
           d2e::Progress reading("reading events", 0, "bytes");
@@ -58,6 +68,7 @@ static owl::Command fsl_cmd{
         cfg.seq_len = o->seq_len;
         cfg.tau_ns = std::llround(o->tau_ms * 1e6);
         cfg.drop_imageless = o->drop_imageless;
+        cfg.media_root = media_root;
         cfg.on_bad = o->on_bad == "skip" ? data::BadEventPolicy::Skip : data::BadEventPolicy::Error;
         cfg.threads = o->threads ? o->threads : std::max(1u, std::thread::hardware_concurrency());
         d2e::Progress progress("packing", 0, "sequences");

@@ -380,6 +380,7 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
                {"tokens", "tokens.npy"},
                {"attention_mask", "attention_mask.npy"},
                {"source", source_description},
+               {"media_root", config.media_root},
                {"config",
                 {{"encoder", "factorized"},
                  {"tau_ns", config.tau_ns},

@@ -39,6 +39,7 @@ struct FslConfig {
   bool drop_imageless = false;    // drop sequences without any screen event (see docs/data-quirks.md)
   BadEventPolicy on_bad = BadEventPolicy::Error;
   unsigned threads = 1;
+  std::string media_root;         // written to meta.json: the folder episode paths are relative to (frame loader)
 };
 
 struct EpisodeStats {

@@ -1,0 +1,156 @@
+// owl data events: OWAMcap recordings -> event dataset (Stage 1); owl data merge: join shards.
+#include "command.hpp"
+#include "data/event_dataset.hpp"
+#include "util/progress.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <thread>
+
+namespace {
+
+void print_episode(const std::string& line) {
+  auto j = nlohmann::json::parse(line);
+  const auto& ev = j["events"];
+  const auto& bad = j["bad"];
+  uint64_t nbad = bad["unsupported"].get<uint64_t>() + bad["out_of_range"].get<uint64_t>() + bad["missing_media"].get<uint64_t>();
+  if (j.contains("error")) {
+    fmt::print("  {} [{}]: SKIPPED: {}\n", j["path"].get<std::string>(), j["split"].get<std::string>(),
+               j["error"].get<std::string>());
+    return;
+  }
+  fmt::print("  {} [{}]: {} interval(s), {:.1f} s kept; events {} keyboard / {} mouse/raw / {} screen; bad {} "
+             "(unsupported {}, out of range {}, missing media {})\n",
+             j["path"].get<std::string>(), j["split"].get<std::string>(), j["intervals"].size(),
+             j["kept_ns"].get<int64_t>() / 1e9, ev["keyboard"].get<uint64_t>(), ev["mouse/raw"].get<uint64_t>(),
+             ev["screen"].get<uint64_t>(), nbad, bad["unsupported"].get<uint64_t>(), bad["out_of_range"].get<uint64_t>(),
+             bad["missing_media"].get<uint64_t>());
+  for (const auto& ex : j["bad_examples"]) fmt::print("      skipped: {}\n", ex.get<std::string>());
+}
+
+void print_total(const std::string& out, const data::EventDatasetSummary& s) {
+  const auto& t = s.total;
+  fmt::print("{}: {} episodes ({} train, {} test, {} skipped files), {:.1f} s kept, {} events ({} keyboard, {} mouse/raw, "
+             "{} screen), bad input skipped: {} (unsupported {}, out of range {}, missing media {})\n",
+             out, s.episodes, s.train, s.test, s.failed, t.kept_ns / 1e9, t.events[0] + t.events[1] + t.events[2],
+             t.events[0], t.events[1], t.events[2], t.bad_total(), t.bad[0], t.bad[1], t.bad[2]);
+  if (!t.ignored_topics.empty()) {
+    std::string ig;
+    for (auto& [k, v] : t.ignored_topics) ig += fmt::format("{}{} ({})", ig.empty() ? "" : ", ", k, v);
+    fmt::print("  topics not kept: {}\n", ig);
+  }
+}
+
+}  // namespace
+
+static owl::Command events_cmd{
+    "data", "events", "Convert OWAMcap recordings into an event dataset (Stage 1: intervals, resampling, train/test split)",
+    [](CLI::App& app) {
+      struct Opts {
+        std::vector<std::string> inputs;
+        std::string output, intervals = "inactivity", on_bad = "error", shard;
+        std::vector<std::string> topics = {"screen", "keyboard", "mouse/raw"}, given;
+        bool from_abs = false, no_check_media = false;
+        double screen_gap = 1.0, input_gap = 5.0, screen_hz = 20, mouse_hz = 20, test_fraction = 0.0;
+        uint64_t seed = 42;
+        unsigned threads = 0;
+      };
+      auto o = std::make_shared<Opts>();
+      app.add_option("INPUT", o->inputs, ".mcap files or directories (searched recursively)")->required();
+      app.add_option("-o,--output", o->output, "output directory")->required();
+      app.add_option("--topics", o->topics, "topics kept (screen, keyboard, mouse/raw)")->capture_default_str();
+      app.add_flag("--mouse-from-absolute", o->from_abs,
+                   "derive mouse/raw (relative movement, buttons, wheel) from the absolute `mouse` topic, for recordings "
+                   "without mouse/raw");
+      app.add_option("--intervals", o->intervals,
+                     "inactivity: split at screen gaps > --screen-gap or input gaps > --input-gap; all: whole file; "
+                     "given: the --interval list")
+          ->check(CLI::IsMember({"inactivity", "all", "given"}))
+          ->capture_default_str();
+      app.add_option("--screen-gap", o->screen_gap, "inactivity: screen gap (s) that ends an interval")->capture_default_str();
+      app.add_option("--input-gap", o->input_gap, "inactivity: keyboard/mouse gap (s) that ends an interval")->capture_default_str();
+      app.add_option("--interval", o->given, "given: START:END in seconds after the file's first message (repeatable)");
+      app.add_option("--screen-hz", o->screen_hz, "screen rate after dropping (0 = keep all)")->capture_default_str();
+      app.add_option("--mouse-hz", o->mouse_hz, "mouse movement rate after summing (0 = keep all)")->capture_default_str();
+      app.add_option("--test-fraction", o->test_fraction, "fraction of episodes in the test split (by path hash and seed)")
+          ->check(CLI::Range(0.0, 1.0))
+          ->capture_default_str();
+      app.add_option("--seed", o->seed, "split seed")->capture_default_str();
+      app.add_option("--on-bad", o->on_bad,
+                     "bad input (unsupported messages, out-of-range values, missing/unreadable media, unreadable files): "
+                     "error (stop with file, topic, time) or skip (skip and count per episode)")
+          ->check(CLI::IsMember({"error", "skip"}))
+          ->capture_default_str();
+      app.add_flag("--no-check-media", o->no_check_media, "do not open the videos to check that frames exist");
+      app.add_option("--shard", o->shard, "I/N: convert only the recordings with index % N == I (join with owl data merge)");
+      app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
+      return owl::Run([o] {
+        data::EventDatasetConfig cfg;
+        auto& s = cfg.stage1;
+        s.topics = o->topics;
+        for (const auto& t : s.topics)
+          if (std::find(data::stage1_supported_topics().begin(), data::stage1_supported_topics().end(), t) ==
+              data::stage1_supported_topics().end())
+            throw owl::UsageError("--topics: '" + t + "' is not supported (supported: screen, keyboard, mouse/raw)");
+        s.mouse_from_absolute = o->from_abs;
+        s.intervals = o->intervals == "all" ? data::IntervalMode::All
+                      : o->intervals == "given" ? data::IntervalMode::Given
+                                                : data::IntervalMode::Inactivity;
+        if (s.intervals == data::IntervalMode::Given && o->given.empty())
+          throw owl::UsageError("--intervals given needs at least one --interval START:END");
+        for (const auto& g : o->given) {
+          auto c = g.find(':');
+          try {
+            if (c == std::string::npos) throw std::invalid_argument("no ':'");
+            double a = std::stod(g.substr(0, c)), b = std::stod(g.substr(c + 1));
+            if (!(a >= 0 && b > a)) throw std::invalid_argument("need 0 <= START < END");
+            s.given.push_back({a, b});
+          } catch (const std::exception& e) {
+            throw owl::UsageError("--interval '" + g + "': expected START:END seconds (" + e.what() + ")");
+          }
+        }
+        s.screen_gap_s = o->screen_gap, s.input_gap_s = o->input_gap;
+        s.screen_hz = o->screen_hz, s.mouse_hz = o->mouse_hz;
+        s.on_bad = o->on_bad == "skip" ? data::BadEventPolicy::Skip : data::BadEventPolicy::Error;
+        s.check_media = !o->no_check_media;
+        cfg.test_fraction = o->test_fraction, cfg.seed = o->seed;
+        cfg.threads = o->threads ? o->threads : std::max(1u, std::thread::hardware_concurrency());
+        if (!o->shard.empty()) {
+          unsigned i = 0, n = 0;
+          char slash = 0;
+          if (std::sscanf(o->shard.c_str(), "%u%c%u", &i, &slash, &n) != 3 || slash != '/' || n == 0 || i >= n)
+            throw owl::UsageError("--shard '" + o->shard + "': expected I/N with 0 <= I < N");
+          cfg.shard_index = i, cfg.shard_count = n;
+        }
+        d2e::Progress progress("converting", 0, "recordings");
+        std::vector<std::string> lines;
+        auto sum = data::build_event_dataset(o->inputs, o->output, cfg, &progress,
+                                             [&](const std::string& l) { lines.push_back(l); });
+        progress.finish();
+        size_t shown = 0;
+        for (const auto& l : lines) {
+          if (shown++ == 20) {
+            fmt::print("  ... {} more episodes (see {}/episodes.jsonl)\n", lines.size() - 20, o->output);
+            break;
+          }
+          print_episode(l);
+        }
+        print_total(o->output, sum);
+        return 0;
+      });
+    }};
+
+static owl::Command merge_cmd{"data", "merge", "Join the shards of `owl data events --shard I/N` into one event dataset",
+                              [](CLI::App& app) {
+                                auto dirs = std::make_shared<std::vector<std::string>>();
+                                auto out = std::make_shared<std::string>();
+                                app.add_option("SHARD", *dirs, "shard directories")->required();
+                                app.add_option("-o,--output", *out, "output directory")->required();
+                                return owl::Run([dirs, out] {
+                                  auto sum = data::merge_event_datasets(*dirs, *out);
+                                  print_total(*out, sum);
+                                  return 0;
+                                });
+                              }};
