@@ -4,7 +4,8 @@
 // OWAMcap messages (desktop/KeyboardEvent, desktop/RawMouseEvent, desktop/ScreenCaptured)
 // into these structs. Timestamps are int64 nanoseconds (the MCAP log_time of the message).
 //
-// Interim input format (until `owl data events` reads OWAMcap): JSON Lines, one event per
+// JSONL event format (written by `owl data events` into DIR/<split>/events.jsonl, see
+// data/event_dataset.hpp; also accepted directly by `owl data fsl`): JSON Lines, one event per
 // line, grouped into episodes by the "episode" field (any string; usually the path of the
 // recording relative to a root directory):
 //   {"episode":"a.mcap","topic":"keyboard","timestamp_ns":1700000000000000000,"vk":65,"event_type":"press"}
