@@ -173,10 +173,19 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
   std::vector<char> done(recs.size(), 0);
   std::mutex mu;
   std::condition_variable cv;
-  std::atomic<size_t> next{0};
-  std::atomic<bool> stop{false};
+  size_t next = 0;
+  bool stop = false;
+  size_t written = 0;  // guarded by mu: results are held for at most `window` files ahead of the writer
+  const size_t window = 2 * std::max(1u, config.threads) + 2;
   auto worker = [&] {
-    for (size_t i; !stop && (i = next++) < recs.size();) {
+    for (;;) {
+      size_t i;
+      {
+        std::unique_lock lk(mu);
+        cv.wait(lk, [&] { return stop || next >= recs.size() || next < written + window; });
+        if (stop || next >= recs.size()) return;
+        i = next++;
+      }
       Converted c;
       try {
         c.result = convert_recording(recs[i].path, recs[i].episode, config.stage1);
@@ -194,7 +203,21 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
   for (unsigned t = 0; t < nthreads; ++t) pool.emplace_back(worker);
 
   EventDatasetSummary sum;
-  std::string episodes_text, train_text, test_text;
+  fs::create_directories(out_dir + "/train");
+  fs::create_directories(out_dir + "/test");
+  fs::remove(out_dir + "/meta.json");
+  std::ofstream ep_out(out_dir + "/episodes.jsonl", std::ios::binary | std::ios::trunc),
+      train_out(out_dir + "/train/events.jsonl", std::ios::binary | std::ios::trunc),
+      test_out(out_dir + "/test/events.jsonl", std::ios::binary | std::ios::trunc);
+  if (!ep_out || !train_out || !test_out) {
+    {
+      std::lock_guard lk(mu);
+      stop = true;
+    }
+    cv.notify_all();
+    for (auto& t : pool) t.join();
+    throw Error(out_dir + ": cannot create the dataset files");
+  }
   std::string first_error;
   for (size_t i = 0; i < recs.size(); ++i) {
     Converted c;
@@ -202,17 +225,17 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
       std::unique_lock lk(mu);
       cv.wait(lk, [&] { return done[i] != 0; });
       c = std::move(results[i]);
+      written = i + 1;
     }
+    cv.notify_all();
     bool test = is_test_episode(recs[i].episode, config.seed, config.test_fraction);
     json line = {{"path", recs[i].episode}, {"split", test ? "test" : "train"}};
     if (!c.result) {
       if (config.stage1.on_bad == BadEventPolicy::Error) {
         first_error = c.error;
-        stop = true;
         break;
       }
       line["error"] = c.error;
-      Stage1Stats empty;
       c.result = Stage1Result{};
       sum.failed++;
     }
@@ -227,19 +250,22 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     line["bad"] = bad_json(s.bad);
     line["bad_examples"] = s.bad_examples;
     std::string l = line.dump();
-    episodes_text += l + "\n";
-    std::ostringstream ev;
-    write_events_jsonl({c.result->episode}, ev);
-    (test ? test_text : train_text) += ev.str();
+    ep_out << l << "\n";
+    write_events_jsonl({c.result->episode}, test ? test_out : train_out);
     (test ? sum.test : sum.train)++;
     sum.episodes++;
     add_stats(sum.total, s);
     if (on_episode) on_episode(l);
     if (progress) progress->advance();
   }
-  stop = true;
+  {
+    std::lock_guard lk(mu);
+    stop = true;
+  }
+  cv.notify_all();
   for (auto& t : pool) t.join();
   if (!first_error.empty()) throw InvalidInputError(first_error);
+  if (!ep_out.flush() || !train_out.flush() || !test_out.flush()) throw Error(out_dir + ": cannot write the dataset files");
 
   json meta = {{"format", kEventFormat},
                {"stage", "event"},
@@ -248,7 +274,7 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
                {"splits", {{"train", sum.train}, {"test", sum.test}}},
                {"config", config_json(config)},
                {"shard", config.shard_count > 1 ? json{{"index", config.shard_index}, {"count", config.shard_count}} : json()}};
-  write_dataset(out_dir, episodes_text, train_text, test_text, meta);
+  write_file(out_dir + "/meta.json", meta.dump(2) + "\n");
   return sum;
 }
 

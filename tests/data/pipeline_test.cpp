@@ -86,6 +86,17 @@ TEST_F(Pipeline, EventsAreIndependentOfThreadsAndShardsMergeToTheWhole) {
   auto dup = run("data merge " + (dir / "s0").string() + " " + (dir / "s0").string() + " -o " + (dir / "bad").string());
   EXPECT_EQ(dup.rc, 1) << dup.out;
   EXPECT_NE(dup.out.find("more than one shard"), std::string::npos) << dup.out;
+  // An unreadable recording: error by default, recorded and skipped with --on-bad skip.
+  fs::create_directories(dir / "broken");
+  std::ofstream(dir / "broken/bad.mcap") << "not an mcap file";
+  auto err = run("data events " + (dir / "broken").string() + " -o " + (dir / "bx").string());
+  EXPECT_EQ(err.rc, 1) << err.out;
+  EXPECT_NE(err.out.find("bad.mcap"), std::string::npos) << err.out;
+  EXPECT_FALSE(fs::exists(dir / "bx/meta.json"));
+  auto skip = run("data events " + (dir / "broken").string() + " --on-bad skip -o " + (dir / "bs").string());
+  EXPECT_EQ(skip.rc, 0) << skip.out;
+  EXPECT_NE(skip.out.find("SKIPPED"), std::string::npos) << skip.out;
+  EXPECT_NE(slurp(dir / "bs/episodes.jsonl").find("\"error\""), std::string::npos);
   // Bad usage.
   EXPECT_EQ(run("data events " + kSamples + " --topics window -o " + (dir / "x").string()).rc, 2);
   EXPECT_EQ(run("data events " + kSamples + " --shard 2/2 -o " + (dir / "x").string()).rc, 2);
