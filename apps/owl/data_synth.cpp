@@ -1,4 +1,4 @@
-// owl data synth: writes synthetic events in the interim JSONL input format (for trying the
+// owl data synth: writes synthetic events in the JSONL event format (for trying the
 // pipeline and for benchmarks without recordings).
 #include "command.hpp"
 #include "data/synthetic.hpp"

@@ -93,7 +93,7 @@ struct Episode {
   uint32_t intern_uri(std::string_view uri);  // index of uri in `uris`, adding it if new
 };
 
-// Reads the interim JSONL event format above. Episodes come back sorted by path, and the
+// Reads the JSONL event format above. Episodes come back sorted by path, and the
 // events of each episode stable-sorted by timestamp, so the result does not depend on how
 // the lines were interleaved. Errors name the file and line number.
 // `progress`, if given, advances by the bytes read.
