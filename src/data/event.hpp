@@ -4,7 +4,8 @@
 // OWAMcap messages (desktop/KeyboardEvent, desktop/RawMouseEvent, desktop/ScreenCaptured)
 // into these structs. Timestamps are int64 nanoseconds (the MCAP log_time of the message).
 //
-// Interim input format (until `owl data events` reads OWAMcap): JSON Lines, one event per
+// JSONL event format (written by `owl data events` into DIR/<split>/events.jsonl, see
+// data/event_dataset.hpp; also accepted directly by `owl data fsl`): JSON Lines, one event per
 // line, grouped into episodes by the "episode" field (any string; usually the path of the
 // recording relative to a root directory):
 //   {"episode":"a.mcap","topic":"keyboard","timestamp_ns":1700000000000000000,"vk":65,"event_type":"press"}
@@ -92,7 +93,7 @@ struct Episode {
   uint32_t intern_uri(std::string_view uri);  // index of uri in `uris`, adding it if new
 };
 
-// Reads the interim JSONL event format above. Episodes come back sorted by path, and the
+// Reads the JSONL event format above. Episodes come back sorted by path, and the
 // events of each episode stable-sorted by timestamp, so the result does not depend on how
 // the lines were interleaved. Errors name the file and line number.
 // `progress`, if given, advances by the bytes read.
