@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <thread>
 
-#include "capture/jsonl_sink.hpp"
+#include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
 
 extern "C" {
@@ -48,16 +48,15 @@ int main(int argc, char** argv) {
   CLI::App app{
       "ocap: record screen (XShm -> H.264/H.265 in Matroska), keyboard, mouse (XInput2 raw + absolute) "
       "and the active window of an X11 display.\n"
-      "Writes NAME.mkv and, for now, NAME.events.jsonl.\n"
-      "INTERIM: NAME.events.jsonl (one OWA message per line: topic, log_time, message) stands in for\n"
-      "NAME.mcap until the OWAMcap writer is connected; the message payloads are already the OWA JSON."};
+      "Writes NAME.mcap (OWAMcap: topics keyboard, mouse, mouse/raw, keyboard/state, mouse/state, window,\n"
+      "screen) and NAME.mkv (video, audio, UTC subtitle track); screen messages reference frames of NAME.mkv."};
   std::string name;
   double fps = 60.0;
   std::string window_name, region, encoder = "auto", display, preset;
   int monitor = -1, crf = 23;
   bool no_audio = false, no_video = false, show_cursor = true, overwrite = false, quiet = false;
   double start_after = 0, stop_after = 0;
-  app.add_option("NAME", name, "output name: writes NAME.mkv and NAME.events.jsonl (an extension of NAME is replaced)")
+  app.add_option("NAME", name, "output name: writes NAME.mcap and NAME.mkv (an extension of NAME is replaced)")
       ->required();
   app.add_option("--fps", fps, "target frame rate")->capture_default_str()->check(CLI::Range(0.1, 240.0));
   app.add_option("--window-name", window_name, "record only the window whose title contains this text");
@@ -79,7 +78,9 @@ int main(int argc, char** argv) {
   app.add_flag("-q,--quiet", quiet, "no status line");
   app.footer(
       "Status line: elapsed, achieved fps, dropped frames, events, bytes written. Ctrl-C or SIGTERM stops\n"
-      "cleanly (video finalised, events flushed). Files stay readable after a crash or kill -9.");
+      "cleanly (video finalised, .mcap closed). The .mcap hands its data to the kernel at least once a\n"
+      "second and the .mkv closes a cluster every second, so kill -9 or a crash loses at most about a\n"
+      "second: the .mkv stays playable and `owl mcap recover NAME.mcap` restores the .mcap's summary.");
   CLI11_PARSE(app, argc, argv);
 
   int targets = (!window_name.empty()) + (monitor >= 0) + (!region.empty());
@@ -97,8 +98,8 @@ int main(int argc, char** argv) {
     if (base.filename().empty()) throw CaptureError("NAME '" + name + "' has no file name");
     if (base.has_parent_path()) fs::create_directories(base.parent_path());
     const fs::path mkv = fs::path(base).concat(".mkv");
-    const fs::path events = fs::path(base).concat(".events.jsonl");
-    for (const auto& p : {mkv, events}) {
+    const fs::path mcap_path = fs::path(base).concat(".mcap");
+    for (const auto& p : {mkv, mcap_path}) {
       if (fs::exists(p) && !overwrite)
         throw CaptureError(p.string() + " already exists (use --overwrite to replace it)");
     }
@@ -109,7 +110,7 @@ int main(int argc, char** argv) {
     ro.audio = !no_audio;
     auto& vo = ro.video_options;
     vo.path = mkv.string();
-    vo.uri = mkv.filename().string();  // relative to the events/mcap file's folder
+    vo.uri = mkv.filename().string();  // relative to the .mcap's folder (both are written side by side)
     vo.fps = fps;
     vo.show_cursor = show_cursor;
     vo.encoder = encoder;
@@ -149,19 +150,19 @@ int main(int argc, char** argv) {
     }
 
     fmt::print(stderr, "ocap: privacy note: everything on the screen and every key press is recorded.\n");
-    created = {mkv, events};
-    Recording rec(ro, std::make_unique<JsonlSink>(events.string()));
+    created = {mkv, mcap_path};
+    Recording rec(ro, std::make_unique<OwaMcapSink>(mcap_path.string()));
     for (auto& n : rec.take_notes()) fmt::print(stderr, "ocap: {}\n", n);
     if (rec.video() && !window_name.empty())
       fmt::print(stderr,
                  "ocap: note: the video shows only the window (its area follows the window); mouse and window "
                  "events stay in screen coordinates\n");
     if (rec.video())
-      fmt::print(stderr, "ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {} (interim)\n",
+      fmt::print(stderr, "ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {}\n",
                  rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(),
-                 rec.video()->has_audio() ? " + Opus audio" : "", mkv.string(), events.string());
+                 rec.video()->has_audio() ? " + Opus audio" : "", mkv.string(), mcap_path.string());
     else
-      fmt::print(stderr, "ocap: recording input events only -> {} (interim)\n", events.string());
+      fmt::print(stderr, "ocap: recording input events only -> {}\n", mcap_path.string());
     rec.start();
     started = true;
 
@@ -191,6 +192,8 @@ int main(int argc, char** argv) {
                st.dropped, st.events, human_bytes(st.bytes));
     if (st.failed) {
       fmt::print(stderr, "ocap: recording stopped early: {}\n", st.error);
+      fmt::print(stderr, "ocap: what was written so far is kept; if {} lacks its summary, run: owl mcap recover {}\n",
+                 mcap_path.string(), mcap_path.string());
       return 1;
     }
     return 0;

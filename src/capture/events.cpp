@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <nlohmann/json.hpp>
 
 namespace d2e::capture {
 
@@ -28,90 +27,6 @@ const char* topic_of(const EventBody& body) {
                         [](const ScreenFrame&) { return "screen"; },
                     },
                     body);
-}
-
-const char* schema_of(const EventBody& body) {
-  return std::visit(Overload{
-                        [](const KeyboardEvent&) { return "desktop/KeyboardEvent"; },
-                        [](const RawMouseEvent&) { return "desktop/RawMouseEvent"; },
-                        [](const MouseEvent&) { return "desktop/MouseEvent"; },
-                        [](const KeyboardState&) { return "desktop/KeyboardState"; },
-                        [](const MouseState&) { return "desktop/MouseState"; },
-                        [](const WindowInfo&) { return "desktop/WindowInfo"; },
-                        [](const ScreenFrame&) { return "desktop/ScreenCaptured"; },
-                    },
-                    body);
-}
-
-std::string to_owa_json(const EventBody& body) {
-  using J = nlohmann::ordered_json;
-  J j = std::visit(
-      Overload{
-          [](const KeyboardEvent& e) {
-            J o;
-            o["event_type"] = e.press ? "press" : "release";
-            o["vk"] = e.vk;
-            return o;
-          },
-          [](const RawMouseEvent& e) {
-            J o;
-            o["last_x"] = e.last_x;
-            o["last_y"] = e.last_y;
-            o["us_flags"] = 0;
-            o["button_flags"] = e.button_flags;
-            o["button_data"] = e.button_data;
-            if (e.device_handle >= 0) o["device_handle"] = e.device_handle;
-            if (e.timestamp != 0) o["timestamp"] = e.timestamp;
-            return o;
-          },
-          [](const MouseEvent& e) {
-            J o;
-            switch (e.type) {
-              case MouseEvent::Type::Move: o["event_type"] = "move"; break;
-              case MouseEvent::Type::Click: o["event_type"] = "click"; break;
-              case MouseEvent::Type::Scroll: o["event_type"] = "scroll"; break;
-            }
-            o["x"] = e.x;
-            o["y"] = e.y;
-            if (e.type == MouseEvent::Type::Click) {
-              o["button"] = e.button;
-              o["pressed"] = e.pressed;
-            } else if (e.type == MouseEvent::Type::Scroll) {
-              o["dx"] = e.dx;
-              o["dy"] = e.dy;
-            }
-            return o;
-          },
-          [](const KeyboardState& e) {
-            J o;
-            o["buttons"] = e.buttons;
-            return o;
-          },
-          [](const MouseState& e) {
-            J o;
-            o["x"] = e.x;
-            o["y"] = e.y;
-            o["buttons"] = e.buttons;
-            return o;
-          },
-          [](const WindowInfo& e) {
-            J o;
-            o["title"] = e.title;
-            o["rect"] = e.rect;
-            o["hWnd"] = e.hwnd;
-            return o;
-          },
-          [](const ScreenFrame& e) {
-            J o;
-            o["utc_ns"] = e.utc_ns;
-            o["source_shape"] = {e.source_width, e.source_height};
-            o["shape"] = {e.width, e.height};
-            o["media_ref"] = J{{"uri", e.uri}, {"pts_ns", e.pts_ns}};
-            return o;
-          },
-      },
-      body);
-  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 int64_t realtime_ns() {

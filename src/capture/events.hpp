@@ -1,6 +1,6 @@
 // Plain event structs produced by the capture side. They mirror the OWA desktop messages
-// (owamcap.md section 2) field by field, so that the OWAMcap writer can turn each one into its
-// message later; until then to_owa_json() gives the exact OWA JSON payload.
+// (owamcap.md section 2) field by field; capture/owamcap_sink.hpp's to_owa_message() turns each
+// into its owa message type, whose JSON encoding is the owa library's.
 #pragma once
 
 #include <array>
@@ -87,10 +87,6 @@ struct Event {
 
 // OWA topic name of an event ("keyboard", "mouse/raw", "screen", ...).
 const char* topic_of(const EventBody& body);
-// OWA schema name ("desktop/KeyboardEvent", ...).
-const char* schema_of(const EventBody& body);
-// The OWA JSON payload (compact, declaration order, absent fields omitted).
-std::string to_owa_json(const EventBody& body);
 
 int64_t realtime_ns();   // CLOCK_REALTIME
 int64_t monotonic_ns();  // CLOCK_MONOTONIC
@@ -116,15 +112,17 @@ class EventQueue {
   uint64_t pushed_ = 0;
 };
 
-// Where recorded events go (the OWAMcap writer later; JsonlSink until then). Called from one
-// thread only (the recording's writer thread).
+// Where recorded events go (OwaMcapSink). write/poll/flush/close are called from one thread only
+// (the recording's writer thread); bytes_written() from any thread.
 class EventSink {
  public:
   virtual ~EventSink() = default;
   virtual void write(const Event& event) = 0;
   virtual void write_metadata(const std::string& name,
                               const std::map<std::string, std::string>& values) = 0;
+  virtual void poll() {}   // called at least every 100 ms: flush by age
   virtual void flush() = 0;
+  virtual void close() {}  // after the last write: complete the file
   virtual uint64_t bytes_written() const = 0;
 };
 

@@ -1,8 +1,7 @@
 #include "capture/recording.hpp"
 
-#include <chrono>
-
 #include "capture/x11.hpp"
+#include "owa/messages.hpp"
 
 namespace d2e::capture {
 
@@ -19,14 +18,24 @@ Recording::Recording(RecordingOptions options, std::unique_ptr<EventSink> sink)
     note("--no-video: audio is stored in the video file, so no audio either");
   }
   const auto rt = input_->repeat_timing();
-  // ocap's record (Windows SPI values) and the X server's own numbers.
-  queue_.push_metadata("keyboard_repeat_timing", {{"keyboard_delay", std::to_string(rt.keyboard_delay)},
-                                                  {"keyboard_speed", std::to_string(rt.keyboard_speed)}});
+  // The reference's records (Windows SPI values derived from the X server's settings) ...
+  owa::KeyboardRepeatTiming krt;
+  krt.keyboard_delay = rt.keyboard_delay;
+  krt.keyboard_speed = rt.keyboard_speed;
+  queue_.push_metadata(std::string(owa::KeyboardRepeatTiming::kMetadataName), krt.to_metadata());
+  const auto pc = input_->pointer_control();
+  // X acceleration (factor numerator/denominator past `threshold` pixels) in Windows terms:
+  // MouseSpeed 1 ("enhance pointer precision") when the factor is above 1, MouseThreshold1 = the
+  // X threshold; sensitivity and curves stay at the Windows defaults.
+  owa::PointerBallisticsConfig pbc;
+  pbc.mouse_speed = (pc.accel_denominator > 0 && pc.accel_numerator > pc.accel_denominator) ? 1 : 0;
+  if (pc.threshold > 0) pbc.mouse_threshold1 = pc.threshold;
+  queue_.push_metadata(std::string(owa::PointerBallisticsConfig::kMetadataName), pbc.to_metadata());
+  // ... and the X server's own numbers.
   queue_.push_metadata("x11_keyboard_repeat", {{"delay_ms", std::to_string(rt.delay_ms)},
                                                {"interval_ms", std::to_string(rt.interval_ms)},
                                                {"auto_repeat", rt.enabled ? "on" : "off"},
                                                {"recorded_events", "transitions only (no repeat presses)"}});
-  const auto pc = input_->pointer_control();
   queue_.push_metadata("x11_pointer_control", {{"accel_numerator", std::to_string(pc.accel_numerator)},
                                                {"accel_denominator", std::to_string(pc.accel_denominator)},
                                                {"threshold", std::to_string(pc.threshold)}});
@@ -55,7 +64,6 @@ void Recording::start() {
 }
 
 void Recording::writer_loop() {
-  auto last_flush = std::chrono::steady_clock::now();
   auto write_pending = [&] {
     for (auto& [name, values] : queue_.drain_metadata()) sink_->write_metadata(name, values);
     for (auto& e : queue_.drain(100)) {
@@ -66,17 +74,14 @@ void Recording::writer_loop() {
   try {
     while (!writer_stop_) {
       write_pending();
-      const auto now = std::chrono::steady_clock::now();
-      if (now - last_flush >= std::chrono::milliseconds(opt_.flush_interval_ms)) {
-        sink_->flush();
-        last_flush = now;
-      }
+      sink_->poll();
     }
     write_pending();
     sink_->flush();
+    sink_->close();
   } catch (const std::exception& e) {
     std::lock_guard lk(mu_);
-    if (error_.empty()) error_ = e.what();
+    if (error_.empty()) error_ = std::string("writing events: ") + e.what();
   }
 }
 

@@ -1,5 +1,6 @@
 // One recording session: input listener + screen recorder (video, audio) feeding one EventQueue,
-// drained by a writer thread into an EventSink, which is flushed at least once a second.
+// drained by a writer thread into an EventSink (polled every 100 ms, so an OwaMcapSink hands its
+// data to the kernel at least once a second) and closed at the end.
 // Stop order: inputs, video (encoder drained, trailer written), then the queue is drained and
 // the end metadata written, so nothing read before stop() is lost.
 #pragma once
@@ -23,7 +24,6 @@ struct RecordingOptions {
   bool audio = true;
   VideoOptions video_options;  // path/uri/target/fps/cursor/encoder; display is filled in
   InputOptions input_options;
-  int flush_interval_ms = 1000;
 };
 
 struct RecordingStatus {

@@ -1,12 +1,18 @@
-// OWA JSON payloads of the capture events (byte-exact forms from owamcap.md section 2) and the
-// ordering guarantee of EventQueue.
+// The capture events as owa messages (to_owa_message + the owa library's encoder give the
+// byte-exact forms of owamcap.md section 2) and the ordering guarantee of EventQueue.
 #include "capture/events.hpp"
 
 #include <gtest/gtest.h>
 
 #include <thread>
 
+#include "capture/owamcap_sink.hpp"
+
 using namespace d2e::capture;
+
+namespace {
+std::string to_owa_json(const EventBody& body) { return owa::to_json(to_owa_message(body)); }
+}  // namespace
 
 TEST(Events, OwaJsonPayloads) {
   EXPECT_EQ(to_owa_json(KeyboardEvent{true, 84, 28}), R"({"event_type":"press","vk":84})");
@@ -50,8 +56,12 @@ TEST(Events, TopicsAndSchemas) {
   EXPECT_STREQ(topic_of(MouseState{}), "mouse/state");
   EXPECT_STREQ(topic_of(WindowInfo{}), "window");
   EXPECT_STREQ(topic_of(ScreenFrame{}), "screen");
-  EXPECT_STREQ(schema_of(ScreenFrame{}), "desktop/ScreenCaptured");
-  EXPECT_STREQ(schema_of(RawMouseEvent{}), "desktop/RawMouseEvent");
+  // each topic carries the type ocap records on it in the reference
+  for (const EventBody& b : std::vector<EventBody>{KeyboardEvent{}, RawMouseEvent{}, MouseEvent{}, KeyboardState{},
+                                                   MouseState{}, WindowInfo{}, ScreenFrame{}})
+    EXPECT_EQ(owa::type_info(owa::type_of(to_owa_message(b))).topic, topic_of(b));
+  auto click = std::get<owa::MouseEvent>(to_owa_message(MouseEvent{MouseEvent::Type::Click, 1, 2, "x2", true, 0, 0}));
+  EXPECT_EQ(click.button, owa::MouseButton::X2);
 }
 
 TEST(Events, QueueLogTimesAreOrderedAcrossThreads) {

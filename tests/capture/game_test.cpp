@@ -1,5 +1,6 @@
-// slow: a 20 s ocap recording of a real game (Freedoom demo in chocolate-doom) under Xvfb;
-// every screen message's (uri, pts_ns) resolves to a decodable frame of the .mkv.
+// slow: a 20 s ocap recording of a real game (Freedoom demo in chocolate-doom) under Xvfb; the
+// .mcap opens with `owl mcap info`, and every screen message's MediaRef resolves (owa MediaRef +
+// d2e_media) to a decodable frame of the .mkv.
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -10,11 +11,13 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
 #include <set>
 #include <thread>
 
 #include "mkv_probe.hpp"
+#include "owa/media_video.hpp"
+#include "owa/screen.hpp"
+#include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
 using d2e::testing::probe_mkv;
@@ -60,15 +63,26 @@ TEST(GameRecording, TwentySecondsOfFreedoomEveryScreenMessageResolves) {
   waitpid(game, nullptr, 0);
   ASSERT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0);
 
-  std::ifstream f(dir / "game.events.jsonl");
-  std::string line;
+  const std::string mcap = (dir / "game.mcap").string();
+  FILE* info = popen((D2E_BINARY_DIR "/apps/owl/owl mcap info " + mcap + " 2>&1").c_str(), "r");
+  ASSERT_NE(info, nullptr);
+  std::string info_out;
+  char buf[4096];
+  for (size_t n; (n = fread(buf, 1, sizeof buf, info)) > 0;) info_out.append(buf, n);
+  EXPECT_EQ(pclose(info), 0) << info_out;
+  EXPECT_NE(info_out.find("desktop/ScreenCaptured"), std::string::npos) << info_out;
+
+  const auto f = d2e::testing::read_owamcap(mcap);
+  EXPECT_TRUE(f.has_summary);
+  EXPECT_TRUE(f.metadata.at("video_stats").count("dropped_frames")) << "drops are counted";
+  owa::install_media_video_decoder();
   std::vector<int64_t> pts;
-  while (std::getline(f, line)) {
-    auto j = nlohmann::json::parse(line);
-    if (j.value("topic", "") == "screen") {
-      EXPECT_EQ(j["message"]["media_ref"]["uri"], "game.mkv");
-      pts.push_back(j["message"]["media_ref"]["pts_ns"].get<int64_t>());
-    }
+  for (auto sc : f.all<owa::ScreenCaptured>("screen")) {
+    EXPECT_EQ(sc.media_ref->uri, "game.mkv");
+    pts.push_back(*sc.media_ref->pts_ns);
+    owa::Image img = owa::load_frame(sc, mcap);
+    EXPECT_EQ(img.width, 640);
+    EXPECT_EQ(img.height, 480);
   }
   ASSERT_GE(pts.size(), 300u) << "20 s at 30 fps";
   auto v = probe_mkv((dir / "game.mkv").string());

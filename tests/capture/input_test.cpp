@@ -1,10 +1,17 @@
-// Real Xvfb + xdotool: keys and mouse produce the right capture events.
+// Real Xvfb + xdotool: keys and mouse produce the right capture events, and every batch of
+// events also goes through an OWAMcap file (OwaMcapSink) and back (owa reader), where each message
+// must equal to_owa_message() of its event, so the checks below hold for the OWAMcap messages too.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <thread>
 
+// owa/mcap headers before the X11 ones (Xlib defines None, which mcap uses as a name)
+#include "owamcap_read.hpp"
+#include "capture/owamcap_sink.hpp"
 #include "capture/input_listener.hpp"
 #include "capture/x11.hpp"
 #include "xvfb.hpp"
@@ -50,7 +57,28 @@ class InputTest : public ::testing::Test {
   std::vector<Event> run_and_collect(const std::string& xdotool_args, int settle_ms = 250) {
     EXPECT_EQ(x_->run("xdotool " + xdotool_args), 0) << xdotool_args;
     sleep_ms(settle_ms);
-    return q_.drain();
+    auto ev = q_.drain();
+    check_owamcap_round_trip(ev);
+    return ev;
+  }
+  static void check_owamcap_round_trip(const std::vector<Event>& ev) {
+    const std::string path = (std::filesystem::temp_directory_path() /
+                              ("d2e_input_test_" + std::to_string(getpid()) + ".mcap"))
+                                 .string();
+    {
+      OwaMcapSink sink(path);
+      for (const auto& e : ev) sink.write(e);
+      sink.close();
+    }
+    const auto f = d2e::testing::read_owamcap(path);
+    std::filesystem::remove(path);
+    EXPECT_EQ(f.profile, "owa");
+    ASSERT_EQ(f.messages.size(), ev.size());
+    for (size_t i = 0; i < ev.size(); ++i) {
+      EXPECT_EQ(f.messages[i].topic, topic_of(ev[i].body)) << i;
+      EXPECT_EQ(f.messages[i].log_time, static_cast<uint64_t>(ev[i].log_time_ns)) << i;
+      EXPECT_TRUE(f.messages[i].message == to_owa_message(ev[i].body)) << i << " on " << f.messages[i].topic;
+    }
   }
   EventQueue q_;
   std::unique_ptr<Xvfb> x_;

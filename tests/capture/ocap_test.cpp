@@ -1,5 +1,7 @@
-// The ocap program end to end under Xvfb: clean stop on SIGTERM, playable .mkv after kill -9,
-// and the interim events file agreeing with the video.
+// The ocap program end to end under Xvfb: NAME.mcap (read back with the owa reader) agrees with
+// NAME.mkv and with what xdotool did; clean stop on SIGTERM; kill -9 loses at most about a second
+// (`owl mcap recover` restores the file, the .mkv stays decodable); full disk and a vanishing X
+// server stop cleanly.
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -11,20 +13,24 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
 #include <set>
 #include <thread>
 
 #include "mkv_probe.hpp"
+#include "owa/media_video.hpp"
+#include "owa/screen.hpp"
+#include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
 using d2e::testing::probe_mkv;
+using d2e::testing::read_owamcap;
 using d2e::testing::Xvfb;
 namespace fs = std::filesystem;
 
 namespace {
 
 const std::string kOcap = D2E_BINARY_DIR "/apps/ocap/ocap";
+const std::string kOwl = D2E_BINARY_DIR "/apps/owl/owl";
 
 struct Proc {
   pid_t pid = -1;
@@ -78,30 +84,25 @@ Proc spawn(const std::vector<std::string>& args, const std::string& log, long fi
   return p;
 }
 
-struct Lines {
-  std::vector<nlohmann::json> events;
-  std::map<std::string, nlohmann::json> metadata;
-  int bad_lines = 0;
-  bool last_line_incomplete = false;
+struct Run {
+  int rc = -1;
+  std::string out;
 };
+Run run(const std::string& cmd) {
+  Run r;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int st = pclose(p);
+  r.rc = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
 
-Lines read_events(const std::string& path) {
-  Lines out;
-  std::ifstream f(path);
-  std::string line;
-  while (std::getline(f, line)) {
-    try {
-      auto j = nlohmann::json::parse(line);
-      if (j.contains("metadata"))
-        out.metadata[j["metadata"]] = j["values"];
-      else
-        out.events.push_back(j);
-    } catch (...) {
-      ++out.bad_lines;
-      out.last_line_incomplete = f.peek() == EOF;
-    }
-  }
-  return out;
+int64_t now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
 }
 
 std::string slurp(const std::string& p) {
@@ -121,80 +122,168 @@ class OcapTest : public ::testing::Test {
 
 }  // namespace
 
-TEST_F(OcapTest, SigtermStopsCleanlyAndEventsMatchVideo) {
+TEST_F(OcapTest, SigtermStopsCleanlyAndMcapMatchesInputAndVideo) {
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
   auto p = spawn({kOcap, (dir_ / "rec.mcap").string(), "--display", x.display(), "--fps", "20", "--encoder",
                   "libx264", "--no-audio"},
                  log);
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
-  x.run("xdotool mousemove_relative -- 7 -3 click 1 key b");
+  // one key of each group, relative motion, each button, each wheel direction
+  ASSERT_EQ(x.run("xdotool mousemove 100 80"), 0);
+  ASSERT_EQ(x.run("xdotool key --delay 20 b 7 F5 Left comma Home KP_Add Shift_R space"), 0);
+  ASSERT_EQ(x.run("xdotool mousemove_relative -- 7 -3"), 0);
+  ASSERT_EQ(x.run("xdotool click 1 click 3 click 2 click 4 click 5 click 6 click 7"), 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(600));
   kill(p.pid, SIGTERM);
   ASSERT_EQ(p.wait_exit(20), 0) << slurp(log);
   EXPECT_NE(slurp(log).find("stopping (SIGTERM)"), std::string::npos) << slurp(log);
 
-  auto ev = read_events((dir_ / "rec.events.jsonl").string());
-  EXPECT_EQ(ev.bad_lines, 0);
-  ASSERT_TRUE(ev.metadata.count("keyboard_repeat_timing"));
-  ASSERT_TRUE(ev.metadata.count("video_stats"));
-  ASSERT_TRUE(ev.metadata.count("x11_pointer_control"));
-  EXPECT_EQ(ev.metadata["keyboard_repeat_timing"]["keyboard_delay"], "2");  // Xvfb: 660 ms
-  EXPECT_EQ(ev.metadata["keyboard_repeat_timing"]["keyboard_speed"], "25");  // Xvfb: 25/s
-  EXPECT_EQ(ev.metadata["video_stats"]["dropped_frames"], "0");
-  std::vector<int64_t> pts;
+  const std::string mcap = (dir_ / "rec.mcap").string();
+  const auto f = read_owamcap(mcap);
+  EXPECT_EQ(f.profile, "owa");
+  EXPECT_TRUE(f.has_summary) << "closed cleanly";
+  for (const char* m : {"keyboard_repeat_timing", "pointer_ballistics_config", "video_stats", "x11_pointer_control"})
+    EXPECT_TRUE(f.metadata.count(m)) << m;
+  auto md = f.metadata;
+  EXPECT_EQ(md["keyboard_repeat_timing"]["keyboard_delay"], "2");   // Xvfb: 660 ms
+  EXPECT_EQ(md["keyboard_repeat_timing"]["keyboard_speed"], "25");  // Xvfb: 25/s
+  EXPECT_EQ(md["video_stats"]["dropped_frames"], "0");
+  EXPECT_EQ(md["pointer_ballistics_config"]["MouseSpeed"], "1");  // Xvfb: acceleration 2/1
+  EXPECT_EQ(owa::PointerBallisticsConfig::from_metadata(md["pointer_ballistics_config"]).mouse_threshold1,
+            std::stoi(md["x11_pointer_control"]["threshold"]));
+
   std::set<std::string> topics;
-  int64_t last_log = 0;
-  bool saw_b = false, saw_raw = false, saw_click = false;
-  for (auto& e : ev.events) {
-    topics.insert(e["topic"].get<std::string>());
-    EXPECT_GE(e["log_time"].get<int64_t>(), last_log);
-    last_log = e["log_time"].get<int64_t>();
-    const auto& m = e["message"];
-    if (e["topic"] == "screen") {
-      pts.push_back(m["media_ref"]["pts_ns"].get<int64_t>());
-      EXPECT_EQ(m["media_ref"]["uri"], "rec.mkv");
-    }
-    if (e["topic"] == "keyboard" && m["vk"] == 'B') saw_b = true;
-    if (e["topic"] == "mouse/raw" && m["last_x"] == 7 && m["last_y"] == -3) saw_raw = true;
-    if (e["topic"] == "mouse/raw" && m["button_flags"] == 1) saw_click = true;
+  uint64_t last_log = 0;
+  for (const auto& m : f.messages) {
+    topics.insert(m.topic);
+    EXPECT_GE(m.log_time, last_log) << "log times in order";
+    last_log = m.log_time;
   }
-  EXPECT_TRUE(saw_b && saw_raw && saw_click);
   for (const char* t : {"screen", "keyboard", "mouse", "mouse/raw", "keyboard/state", "mouse/state", "window"})
     EXPECT_TRUE(topics.count(t)) << t;
+
+  // keyboard: the press/release VKs of each key group, in order
+  std::vector<int64_t> pressed;
+  for (const auto& k : f.all<owa::KeyboardEvent>("keyboard"))
+    if (k.event_type == owa::KeyEventType::Press) pressed.push_back(k.vk);
+  const std::vector<int64_t> want_vks = {'B', '7', 0x74, 0x25, 0xBC, 0x24, 0x6B, 0xA1, 0x20};
+  std::vector<int64_t> got;  // xdotool's own modifier presses around Shift_R are real events: skip
+  for (auto vk : pressed)
+    if (vk != 0xA0 && vk != 0xA2 && vk != 0xA4) got.push_back(vk);
+  EXPECT_EQ(got, want_vks);
+
+  // mouse/raw: the relative motion, the button flags, the wheel in units of 120
+  std::vector<int64_t> flags, data;
+  bool saw_delta = false;
+  for (const auto& r : f.all<owa::RawMouseEvent>("mouse/raw")) {
+    EXPECT_TRUE(r.is_relative());
+    if (r.dx() == 7 && r.dy() == -3) saw_delta = true;
+    if (r.button_flags != 0) {
+      flags.push_back(r.button_flags);
+      data.push_back(r.button_data);
+    }
+  }
+  EXPECT_TRUE(saw_delta);
+  using namespace owa::raw_mouse;
+  EXPECT_EQ(flags, (std::vector<int64_t>{kLeftDown, kLeftUp, kRightDown, kRightUp, kMiddleDown, kMiddleUp, kWheel,
+                                         kWheel, kHWheel, kHWheel}));
+  EXPECT_EQ(data, (std::vector<int64_t>{0, 0, 0, 0, 0, 0, 120, 65416, 65416, 120}));
+  // mouse: clicks with button names, scrolls with notches
+  std::vector<std::string> clicks;
+  std::vector<std::pair<int64_t, int64_t>> scrolls;
+  for (const auto& m : f.all<owa::MouseEvent>("mouse")) {
+    if (m.event_type == owa::MouseEventType::Click)
+      clicks.push_back(std::string(owa::to_string(*m.button)) + (*m.pressed ? "+" : "-"));
+    if (m.event_type == owa::MouseEventType::Scroll) {
+      scrolls.emplace_back(*m.dx, *m.dy);
+      EXPECT_EQ(m.x, 107);
+      EXPECT_EQ(m.y, 77);
+    }
+  }
+  EXPECT_EQ(clicks, (std::vector<std::string>{"left+", "left-", "right+", "right-", "middle+", "middle-"}));
+  EXPECT_EQ(scrolls, (std::vector<std::pair<int64_t, int64_t>>{{0, 1}, {0, -1}, {-1, 0}, {1, 0}}));
+
+  // screen: pts_ns is the container timestamp of a frame, and each MediaRef resolves to it
+  std::vector<int64_t> pts;
+  owa::install_media_video_decoder();
+  for (auto sc : f.all<owa::ScreenCaptured>("screen")) {
+    ASSERT_TRUE(sc.media_ref && sc.media_ref->pts_ns);
+    EXPECT_EQ(sc.media_ref->uri, "rec.mkv");
+    EXPECT_TRUE(sc.source_shape == (owa::Shape{320, 240}));
+    EXPECT_TRUE(sc.shape == (owa::Shape{320, 240}));
+    EXPECT_GT(*sc.utc_ns, 0);
+    pts.push_back(*sc.media_ref->pts_ns);
+    owa::Image img = owa::load_frame(sc, mcap);
+    EXPECT_EQ(img.width, 320);
+    EXPECT_EQ(img.height, 240);
+  }
   auto v = probe_mkv((dir_ / "rec.mkv").string());
   ASSERT_TRUE(v.opened) << v.error;
   EXPECT_EQ(v.video_pts_ns, pts);
   EXPECT_EQ(v.decoded_frames, static_cast<int>(pts.size()));
   EXPECT_GE(pts.size(), 20u);
   EXPECT_FALSE(v.subtitles.empty());
+
+  // the OWA-aware tools open it
+  auto info = run(kOwl + " mcap info " + mcap);
+  EXPECT_EQ(info.rc, 0) << info.out;
+  for (const char* t : {"owa", "desktop/ScreenCaptured", "mouse/raw", "keyboard/state"})
+    EXPECT_NE(info.out.find(t), std::string::npos) << t << "\n" << info.out;
+  auto doctor = run(kOwl + " mcap doctor " + mcap);
+  EXPECT_EQ(doctor.rc, 0) << doctor.out;
 }
 
-TEST_F(OcapTest, Kill9LeavesPlayableVideoAndParsableEvents) {
+TEST_F(OcapTest, Kill9LosesAtMostASecondAndRecovers) {
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
   auto p = spawn({kOcap, (dir_ / "crash").string(), "--display", x.display(), "--fps", "20", "--encoder",
                   "libx264", "--no-audio", "-q"},
                  log);
-  std::this_thread::sleep_for(std::chrono::milliseconds(3300));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  // a letter every ~100 ms, with the time xdotool had delivered it
+  std::vector<std::pair<int64_t, int64_t>> sent;  // (time, vk)
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(2600);
+  for (int i = 0; std::chrono::steady_clock::now() < until; ++i) {
+    const char c = static_cast<char>('a' + i % 26);
+    ASSERT_EQ(x.run(std::string("xdotool key ") + c), 0);
+    sent.emplace_back(now_ns(), 'A' + i % 26);
+    std::this_thread::sleep_for(std::chrono::milliseconds(60));
+  }
+  const int64_t kill_ns = now_ns();
   kill(p.pid, SIGKILL);
   p.wait_exit(5);
+
   auto v = probe_mkv((dir_ / "crash.mkv").string());
   ASSERT_TRUE(v.opened) << v.error << "\n" << slurp(log);
-  // clusters close every second: at most ~1 s of the 3 s is lost
+  // clusters close every second: at most ~1 s of the ~3.8 s is lost
   ASSERT_FALSE(v.video_pts_ns.empty());
-  EXPECT_GE(v.video_pts_ns.back(), 1'500'000'000) << v.video_pts_ns.size() << " packets";
+  EXPECT_GE(v.video_pts_ns.back(), 2'000'000'000) << v.video_pts_ns.size() << " packets";
   EXPECT_EQ(v.decoded_frames, static_cast<int>(v.video_pts_ns.size()));
-  auto ev = read_events((dir_ / "crash.events.jsonl").string());
-  EXPECT_LE(ev.bad_lines, 1);
-  if (ev.bad_lines == 1) {
-    EXPECT_TRUE(ev.last_line_incomplete);
-  }
-  // events flushed at least once a second: screen messages cover the video that survived
-  int64_t max_pts = 0;
-  for (auto& e : ev.events)
-    if (e["topic"] == "screen") max_pts = std::max<int64_t>(max_pts, e["message"]["media_ref"]["pts_ns"]);
-  EXPECT_GE(max_pts, 1'500'000'000);
+
+  const std::string fixed = (dir_ / "fixed.mcap").string();
+  auto rec = run(kOwl + " mcap recover " + (dir_ / "crash.mcap").string() + " " + fixed);
+  ASSERT_EQ(rec.rc, 0) << rec.out;
+  auto doctor = run(kOwl + " mcap doctor " + fixed);
+  EXPECT_EQ(doctor.rc, 0) << doctor.out;
+  const auto f = read_owamcap(fixed);
+  EXPECT_TRUE(f.has_summary);
+  EXPECT_TRUE(f.metadata.count("keyboard_repeat_timing"));
+  // every key delivered more than ~1 s before the kill is there, in order
+  std::vector<int64_t> presses;
+  for (const auto& k : f.all<owa::KeyboardEvent>("keyboard"))
+    if (k.event_type == owa::KeyEventType::Press) presses.push_back(k.vk);
+  size_t must = 0;
+  for (const auto& [t, vk] : sent)
+    if (t < kill_ns - 1'100'000'000) ++must;
+  ASSERT_GE(must, 10u);
+  ASSERT_GE(presses.size(), must) << "lost more than ~1 s before the kill";
+  for (size_t i = 0; i < presses.size() && i < sent.size(); ++i) EXPECT_EQ(presses[i], sent[i].second) << i;
+  // screen messages up to ~1 s before the kill are there too
+  uint64_t last_screen = 0;
+  for (const auto& m : f.messages)
+    if (m.topic == "screen") last_screen = std::max(last_screen, m.log_time);
+  EXPECT_GE(static_cast<int64_t>(last_screen), kill_ns - 1'100'000'000);
 }
 
 TEST_F(OcapTest, UsageAndSetupErrors) {
@@ -206,7 +295,7 @@ TEST_F(OcapTest, UsageAndSetupErrors) {
   p = spawn({kOcap, (dir_ / "a").string(), "--display", x.display(), "--region", "100x100+0+0", "--no-audio"}, log);
   EXPECT_EQ(p.wait_exit(10), 1);
   EXPECT_NE(slurp(log).find("outside"), std::string::npos) << slurp(log);
-  EXPECT_FALSE(fs::exists(dir_ / "a.events.jsonl")) << "a failed setup leaves no files behind";
+  EXPECT_FALSE(fs::exists(dir_ / "a.mcap")) << "a failed setup leaves no files behind";
   EXPECT_FALSE(fs::exists(dir_ / "a.mkv"));
   p = spawn({kOcap, (dir_ / "b").string(), "--display", x.display(), "--stop-after", "0.5", "--fps", "10", "--encoder", "libx264"}, log);
   EXPECT_EQ(p.wait_exit(20), 0) << slurp(log);
@@ -222,21 +311,36 @@ TEST_F(OcapTest, UsageAndSetupErrors) {
 }
 
 TEST_F(OcapTest, FullDiskStopsCleanlyWithWhatWasWrittenValid) {
+  // A 16 KiB file size limit, and after 1.5 s a flood of mouse motion: the .mcap reaches the
+  // limit, long before the .mkv of a still screen does.
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
   auto p = spawn({kOcap, (dir_ / "full").string(), "--display", x.display(), "--fps", "30", "--encoder",
                   "libx264", "--no-audio", "-q", "--stop-after", "15"},
-                 log, 48 * 1024);
+                 log, 16 * 1024);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the first chunk is on disk
+  x.run("sh -c 'for i in $(seq 1500); do echo \"mousemove_relative -- 5 1\"; echo \"mousemove_relative -- -5 -1\"; "
+        "done | xdotool - >/dev/null 2>&1' &");
   ASSERT_EQ(p.wait_exit(30), 1) << slurp(log);
   const std::string out = slurp(log);
-  EXPECT_NE(out.find("recording stopped early"), std::string::npos) << out;
+  EXPECT_NE(out.find("recording stopped early: writing events"), std::string::npos) << out;
+  EXPECT_NE(out.find("owl mcap recover"), std::string::npos) << out;
+  // the video is finalised and decodable
   auto v = probe_mkv((dir_ / "full.mkv").string());
   ASSERT_TRUE(v.opened) << v.error;
   EXPECT_GT(v.decoded_frames, 0);
   EXPECT_EQ(v.decoded_frames, static_cast<int>(v.video_pts_ns.size()));
-  auto ev = read_events((dir_ / "full.events.jsonl").string());
-  EXPECT_LE(ev.bad_lines, 1);
-  EXPECT_FALSE(ev.events.empty());
+  // every chunk that reached the disk is valid: recover keeps them all
+  const std::string fixed = (dir_ / "fixed.mcap").string();
+  auto rec = run(kOwl + " mcap recover " + (dir_ / "full.mcap").string() + " " + fixed);
+  ASSERT_EQ(rec.rc, 0) << rec.out;
+  EXPECT_EQ(run(kOwl + " mcap doctor " + fixed).rc, 0);
+  const auto f = read_owamcap(fixed);
+  const auto screens = f.all<owa::ScreenCaptured>("screen");
+  ASSERT_GE(screens.size(), 15u) << "at least the first half second";
+  std::set<int64_t> video(v.video_pts_ns.begin(), v.video_pts_ns.end());
+  for (const auto& sc : screens) EXPECT_TRUE(video.count(*sc.media_ref->pts_ns)) << *sc.media_ref->pts_ns;
+  EXPECT_TRUE(f.metadata.count("keyboard_repeat_timing"));
 }
 
 TEST_F(OcapTest, XServerGoingAwayStopsCleanly) {
@@ -252,7 +356,7 @@ TEST_F(OcapTest, XServerGoingAwayStopsCleanly) {
   auto v = probe_mkv((dir_ / "gone.mkv").string());
   ASSERT_TRUE(v.opened) << v.error;
   EXPECT_GE(v.decoded_frames, 10);
-  auto ev = read_events((dir_ / "gone.events.jsonl").string());
-  EXPECT_EQ(ev.bad_lines, 0);
-  EXPECT_TRUE(ev.metadata.count("video_stats")) << "the end metadata was written";
+  const auto f = read_owamcap((dir_ / "gone.mcap").string());
+  EXPECT_TRUE(f.has_summary);
+  EXPECT_TRUE(f.metadata.count("video_stats")) << "the end metadata was written";
 }

@@ -1,4 +1,4 @@
-// Test helper: a private Xvfb on a free display in :70..:79, killed when the helper goes out of
+// Test helper: a private Xvfb on a free display in :80..:89, killed when the helper goes out of
 // scope and, through PR_SET_PDEATHSIG, also when the test process dies.
 #pragma once
 
@@ -22,11 +22,11 @@ namespace d2e::testing {
 class Xvfb {
  public:
   explicit Xvfb(int width = 640, int height = 480) {
-    for (int n = 70; n <= 79 && pid_ <= 0; ++n) {
+    for (int n = 80; n <= 89 && pid_ <= 0; ++n) {
       if (in_use(n)) continue;
       start(n, width, height);
     }
-    if (pid_ <= 0) throw std::runtime_error("could not start Xvfb on any display :70..:79");
+    if (pid_ <= 0) throw std::runtime_error("could not start Xvfb on any display :80..:89");
   }
   ~Xvfb() { stop(); }
   Xvfb(const Xvfb&) = delete;
