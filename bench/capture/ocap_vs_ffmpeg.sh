@@ -2,7 +2,7 @@
 # Benchmark: ocap vs `ffmpeg -f x11grab` recording a moving game (Freedoom demo in chocolate-doom)
 # on Xvfb, same encoder settings (libx264 superfast, tune zerolatency, crf 23, GOP 30, no B-frames,
 # yuv420p, cursor drawn). Prints achieved fps, dropped frames and CPU (user+sys of the recorder,
-# plus the X server's CPU) for each size/rate, and the ocap/ffmpeg CPU ratio measured in the same run.
+# plus the X server's CPU; ocap writes NAME.mcap + NAME.mkv) for each size/rate, and the ocap/ffmpeg CPU ratio measured in the same run.
 #
 # usage: bench/capture/ocap_vs_ffmpeg.sh [OCAP_BINARY] [SECONDS] [CONFIGS...]
 #   defaults: build/apps/ocap/ocap, 8 s, 1280x720@30 1280x720@60 1920x1080@30 1920x1080@60
@@ -28,8 +28,8 @@ trap cleanup EXIT
 ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; }  # utime+stime in clock ticks
 HZ=$(getconf CLK_TCK)
 DISP=
-for n in $(seq 70 79); do [ -e /tmp/.X$n-lock ] || { DISP=:$n; break; }; done
-[ -n "$DISP" ] || { echo "no free display in :70..:79" >&2; exit 1; }
+for n in $(seq 80 89); do [ -e /tmp/.X$n-lock ] || { DISP=:$n; break; }; done
+[ -n "$DISP" ] || { echo "no free display in :80..:89" >&2; exit 1; }
 
 start_scene() {  # $1 = WxH
   Xvfb "$DISP" -screen 0 "${1}x24" -nolisten tcp -noreset 2>/dev/null & XPID=$!
@@ -48,8 +48,10 @@ measure() {
   if [ "$tool" = ocap ]; then
     t=$( { time "$OCAP" "$TMP/o" --display "$DISP" --fps "$fps" --encoder libx264 --preset superfast --crf 23 \
              --no-audio -q -y --stop-after "$SECS" 2>"$TMP/ocap.log" ; } 2>&1 )
-    frames=$(grep -o '"frames_encoded":"[0-9]*"' "$TMP/o.events.jsonl" | grep -o '[0-9]*')
-    drops=$(grep -o '"dropped_frames":"[0-9]*"' "$TMP/o.events.jsonl" | grep -o '[0-9]*')
+    # the final line "ocap: 00:00:08 | N frames, D dropped | ..." (the same counts as the .mcap's
+    # video_stats metadata)
+    frames=$(sed -n 's/.* | \([0-9]*\) frames, \([0-9]*\) dropped | .*/\1/p' "$TMP/ocap.log" | tail -1)
+    drops=$(sed -n 's/.* | \([0-9]*\) frames, \([0-9]*\) dropped | .*/\2/p' "$TMP/ocap.log" | tail -1)
   else
     t=$( { time ffmpeg -nostdin -v error -f x11grab -draw_mouse 1 -framerate "$fps" -video_size "$size" -i "$DISP" \
              -t "$SECS" -c:v libx264 -preset superfast -tune zerolatency -crf 23 -g 30 -bf 0 -pix_fmt yuv420p -fps_mode passthrough \
