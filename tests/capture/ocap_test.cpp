@@ -286,6 +286,29 @@ TEST_F(OcapTest, Kill9LosesAtMostASecondAndRecovers) {
   EXPECT_GE(static_cast<int64_t>(last_screen), kill_ns - 1'100'000'000);
 }
 
+TEST_F(OcapTest, CtrlCClosesTheMcapWithEverythingInIt) {
+  Xvfb x(160, 120);
+  const std::string log = (dir_ / "log.txt").string();
+  auto p = spawn({kOcap, (dir_ / "int").string(), "--display", x.display(), "--fps", "10", "--encoder", "libx264",
+                  "--no-audio", "-q"},
+                 log);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  ASSERT_EQ(x.run("xdotool key --delay 10 x y z"), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  kill(p.pid, SIGINT);  // right after the keys: they must still be written
+  ASSERT_EQ(p.wait_exit(20), 0) << slurp(log);
+  EXPECT_NE(slurp(log).find("stopping (Ctrl-C)"), std::string::npos) << slurp(log);
+  const auto f = read_owamcap((dir_ / "int.mcap").string());
+  EXPECT_TRUE(f.has_summary);
+  std::vector<int64_t> vks;
+  for (const auto& k : f.all<owa::KeyboardEvent>("keyboard")) vks.push_back(k.vk);
+  EXPECT_EQ(vks, (std::vector<int64_t>{'X', 'X', 'Y', 'Y', 'Z', 'Z'}));
+  EXPECT_TRUE(f.metadata.count("video_stats"));
+  auto v = probe_mkv((dir_ / "int.mkv").string());
+  ASSERT_TRUE(v.opened) << v.error;
+  EXPECT_EQ(v.video_pts_ns.size(), f.all<owa::ScreenCaptured>("screen").size());
+}
+
 TEST_F(OcapTest, UsageAndSetupErrors) {
   Xvfb x(64, 64);
   setenv("PULSE_SERVER", "unix:/nonexistent/d2e-no-pulse", 1);  // no audio server, even on a desktop
