@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
       "Status line: elapsed, achieved fps, dropped frames, events, bytes written. Ctrl-C or SIGTERM stops\n"
       "cleanly (video finalised, .mcap closed). The .mcap hands its data to the kernel at least once a\n"
       "second and the .mkv closes a cluster every second, so kill -9 or a crash loses at most about a\n"
-      "second: the .mkv stays playable and `owl mcap recover NAME.mcap` restores the .mcap's summary.");
+      "second: the .mkv stays playable and `owl mcap recover NAME.mcap OUT.mcap` restores the .mcap.");
   CLI11_PARSE(app, argc, argv);
 
   int targets = (!window_name.empty()) + (monitor >= 0) + (!region.empty());
@@ -192,8 +192,10 @@ int main(int argc, char** argv) {
                st.dropped, st.events, human_bytes(st.bytes));
     if (st.failed) {
       fmt::print(stderr, "ocap: recording stopped early: {}\n", st.error);
-      fmt::print(stderr, "ocap: what was written so far is kept; if {} lacks its summary, run: owl mcap recover {}\n",
-                 mcap_path.string(), mcap_path.string());
+      fmt::print(stderr,
+                 "ocap: what was written so far is kept; if {} lacks its summary, restore it with: "
+                 "owl mcap recover {} {}\n",
+                 mcap_path.string(), mcap_path.string(), fs::path(base).concat(".recovered.mcap").string());
       return 1;
     }
     return 0;
