@@ -1,4 +1,5 @@
 #include "capture/events.hpp"
+#include "capture/overload.hpp"
 
 #include <time.h>
 
@@ -6,15 +7,6 @@
 #include <chrono>
 
 namespace d2e::capture {
-
-namespace {
-template <class... Ts>
-struct Overload : Ts... {
-  using Ts::operator()...;
-};
-template <class... Ts>
-Overload(Ts...) -> Overload<Ts...>;
-}  // namespace
 
 const char* topic_of(const EventBody& body) {
   return std::visit(Overload{

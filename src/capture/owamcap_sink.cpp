@@ -1,4 +1,5 @@
 #include "capture/owamcap_sink.hpp"
+#include "capture/overload.hpp"
 
 #include <filesystem>
 
@@ -8,12 +9,6 @@
 namespace d2e::capture {
 
 namespace {
-template <class... Ts>
-struct Overload : Ts... {
-  using Ts::operator()...;
-};
-template <class... Ts>
-Overload(Ts...) -> Overload<Ts...>;
 
 owa::MouseButton button_of(const std::string& name) {
   return owa::parse_mouse_button(name).value_or(owa::MouseButton::Unknown);

@@ -63,14 +63,7 @@ void Writer::write_json(std::string_view topic, std::string_view type_name, uint
   auto it = channels_.find(topic);
   if (it != channels_.end() && it->second.type == type_name) ch = it->second.id;
   else ch = ensure_channel(topic, type_name);
-  mcap::Message m;
-  m.channel_id = ch;
-  m.sequence = 0;
-  m.log_time = log_time;
-  m.publish_time = publish_time;
-  m.data = mcap::ByteView(reinterpret_cast<const uint8_t*>(json.data()), json.size());
-  mcap_->write(m);
-  ++count_;
+  write_to_channel(ch, log_time, publish_time, json);
 }
 
 uint16_t Writer::ensure_channel_raw(std::string_view topic, std::string_view message_encoding, std::string_view schema_name,

@@ -341,10 +341,10 @@ struct PulseServer {
              static_cast<char*>(nullptr));
       _exit(127);
     }
-    for (int i = 0; i < 100 && !fs::exists(socket); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    for (int i = 0; i < 300 && !fs::exists(socket); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     // the socket appears before every module is loaded; wait until the source answers
     const std::string check = "PULSE_SERVER=unix:" + socket + " pactl list short sources 2>/dev/null | grep -q d2e_sine";
-    for (int i = 0; i < 50 && std::system(check.c_str()) != 0; ++i)
+    for (int i = 0; i < 200 && std::system(check.c_str()) != 0; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   bool ok() const { return pid > 0 && fs::exists(socket); }
