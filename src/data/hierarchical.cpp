@@ -67,8 +67,7 @@ std::vector<std::string> HierarchicalEncoder::event_tokens() {
 
 std::vector<std::string> HierarchicalEncoder::vocabulary_tokens() const {
   auto t = event_tokens();
-  for (const auto* s : {&image_.prefix, &image_.token, &image_.suffix})
-    if (!s->empty()) t.push_back(*s);
+  image_.append_tokens(t);
   return t;
 }
 

@@ -34,6 +34,12 @@ struct ImageTokenConfig {
             "<fake_image_placeholder>"};
   }
   bool operator==(const ImageTokenConfig&) const = default;
+
+  // Appends the non-empty image tokens (prefix, token, suffix) to a vocabulary list.
+  void append_tokens(std::vector<std::string>& tokens) const {
+    for (const auto* s : {&prefix, &token, &suffix})
+      if (!s->empty()) tokens.push_back(*s);
+  }
 };
 
 // The vocabulary of an existing (host) tokenizer, as far as id assignment needs it.

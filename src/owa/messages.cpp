@@ -155,18 +155,17 @@ std::vector<RawButtonAction> raw_button_actions(int64_t f) {
   return out;
 }
 
-std::string button_flags_string(int64_t f) {
-  static const char* names[] = {"LEFT_DOWN",     "LEFT_UP",     "RIGHT_DOWN",    "RIGHT_UP",
-                                "MIDDLE_DOWN",   "MIDDLE_UP",   "BUTTON_4_DOWN", "BUTTON_4_UP",
-                                "BUTTON_5_DOWN", "BUTTON_5_UP", "WHEEL",         "HWHEEL"};
-  if (f == 0) return "NOP";
+namespace {
+// "A|B|0x100": the names of the set low bits, then any higher bits in hex; `none` when f == 0.
+std::string flag_names(int64_t f, const char* const* names, int count, const char* none) {
+  if (f == 0) return none;
   std::string s;
-  for (int i = 0; i < 12; ++i)
+  for (int i = 0; i < count; ++i)
     if (f & (int64_t{1} << i)) {
       if (!s.empty()) s += '|';
       s += names[i];
     }
-  int64_t rest = f & ~int64_t{0xFFF};
+  int64_t rest = f & ~((int64_t{1} << count) - 1);
   if (rest) {
     char buf[32];
     std::snprintf(buf, sizeof buf, "0x%llx", static_cast<unsigned long long>(rest));
@@ -175,25 +174,19 @@ std::string button_flags_string(int64_t f) {
   }
   return s;
 }
+}  // namespace
+
+std::string button_flags_string(int64_t f) {
+  static const char* names[] = {"LEFT_DOWN",     "LEFT_UP",     "RIGHT_DOWN",    "RIGHT_UP",
+                                "MIDDLE_DOWN",   "MIDDLE_UP",   "BUTTON_4_DOWN", "BUTTON_4_UP",
+                                "BUTTON_5_DOWN", "BUTTON_5_UP", "WHEEL",         "HWHEEL"};
+  return flag_names(f, names, 12, "NOP");
+}
 
 std::string us_flags_string(int64_t f) {
   static const char* names[] = {"MOUSE_MOVE_ABSOLUTE", "MOUSE_VIRTUAL_DESKTOP", "MOUSE_ATTRIBUTES_CHANGED",
                                 "MOUSE_MOVE_NOCOALESCE"};
-  if (f == 0) return "MOUSE_MOVE_RELATIVE";
-  std::string s;
-  for (int i = 0; i < 4; ++i)
-    if (f & (int64_t{1} << i)) {
-      if (!s.empty()) s += '|';
-      s += names[i];
-    }
-  int64_t rest = f & ~int64_t{0xF};
-  if (rest) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "0x%llx", static_cast<unsigned long long>(rest));
-    if (!s.empty()) s += '|';
-    s += buf;
-  }
-  return s;
+  return flag_names(f, names, 4, "MOUSE_MOVE_RELATIVE");
 }
 
 // ---------------------------------------------------------------------------
