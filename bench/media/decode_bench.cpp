@@ -68,6 +68,19 @@ struct Args {
   bool sweep = false;      // the encoding sweep (DIR/sweep/*)
 };
 
+// Output frames as the run asks for them: one decoder thread, the chosen read size and pixel size.
+static BatchOptions batch_options(const Args& a) {
+  BatchOptions bo;
+  bo.threads = 1;
+  bo.io_buffer = a.io_buffer;
+  bo.format = {PixelFormat::RGB24, a.size, a.size};
+  return bo;
+}
+
+static std::string output_label(const Args& a) {
+  return a.size > 0 ? std::to_string(a.size) + "x" + std::to_string(a.size) + " RGB24" : "native RGB24";
+}
+
 void usage() {
   std::puts(
       "decode_bench [--dir DIR] [--seconds S] [--window FRAMES] [--size PX] [--seed N] [--paper] [--no-pin]\n"
@@ -197,13 +210,10 @@ int run_sweep(const Args& a) {
   std::printf("decode_bench --sweep: %zu episodes in %s, %llu frames, window %d frames, %s, %.0f s per "
               "configuration, %d-byte reads, one core%s, one decoder thread\n\n",
               names.size(), a.dir.c_str(), static_cast<unsigned long long>(sets[0].frames), a.window,
-              a.size > 0 ? (std::to_string(a.size) + "x" + std::to_string(a.size) + " RGB24").c_str() : "native RGB24",
+              output_label(a).c_str(),
               a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
 
-  BatchOptions bo;
-  bo.threads = 1;
-  bo.io_buffer = a.io_buffer;
-  bo.format = {PixelFormat::RGB24, a.size, a.size};
+  BatchOptions bo = batch_options(a);
   std::vector<std::unique_ptr<SweepTask>> tasks;
   auto add = [&](size_t set, SweepTask::Kind kind, std::string label, BatchOptions o) {
     auto t = std::make_unique<SweepTask>();
@@ -389,13 +399,10 @@ int main(int argc, char** argv) {
               opt_probe.keyframe_interval_frames.mean, static_cast<long long>(opt_probe.b_frames));
   std::printf("  window %d frames per sample, output %s, %.0f s per configuration, %d-byte reads, one core%s\n\n",
               a.window,
-              a.size > 0 ? (std::to_string(a.size) + "x" + std::to_string(a.size) + " RGB24").c_str() : "native RGB24",
+              output_label(a).c_str(),
               a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
 
-  BatchOptions bo;
-  bo.threads = 1;
-  bo.io_buffer = a.io_buffer;
-  bo.format = {PixelFormat::RGB24, a.size, a.size};
+  BatchOptions bo = batch_options(a);
   std::vector<std::unique_ptr<Config>> cfgs;
   cfgs.push_back(std::make_unique<Config>("default x264 + per-frame", false, false, bo, a.seed));
   cfgs.push_back(std::make_unique<Config>("optimized x264 + per-frame", true, false, bo, a.seed));
