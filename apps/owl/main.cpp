@@ -1,5 +1,6 @@
 // owl: the d2e toolkit's command-line entry point (`owl mcap ...`, `owl video ...`, ...).
 #include "command.hpp"
+#include "read_flags.hpp"
 
 #include <cstdio>
 #include <map>
@@ -42,6 +43,7 @@ int main(int argc, char** argv) {
       parent = it->second;
     }
     CLI::App* sub = parent->add_subcommand(spec.name, spec.description);
+    owl::add_read_flags(*sub, spec.group, spec.name);
     auto run = std::make_shared<owl::Run>();
     *run = spec.setup(*sub);
     sub->callback([run, &selected] { selected = *run; });

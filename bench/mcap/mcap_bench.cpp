@@ -286,23 +286,40 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     ZSTD_freeDCtx(dctx);
     add_row(name, "baseline: ZSTD_decompress chunks", s, payload_bytes, double(n));
   }
-  // d2e indexed read, log-time order, touching every payload
+  // d2e indexed read, log-time order, touching every payload: CRC checks on (the default)
+  // and off, best of 3 interleaved, and their ratio.
   {
-    Stamp t;
-    mcap::Reader r(path);
-    auto cursor = r.messages();
-    mcap::MessageView v;
-    size_t count = 0;
-    uint64_t sum = 0;
-    while (cursor.next(v)) {
-      ++count;
-      sum += v.message.data.size() + v.message.data[0];
+    auto read_once = [&](bool crc, uint64_t& bytes_read) {
+      Stamp t;
+      mcap::ReaderOptions ro;
+      ro.verify_crcs = crc;
+      mcap::Reader r(path, ro);
+      auto cursor = r.messages();
+      mcap::MessageView v;
+      size_t count = 0;
+      uint64_t sum = 0;
+      while (cursor.next(v)) {
+        ++count;
+        sum += v.message.data.size() + v.message.data[0];
+      }
+      Span s = since(t);
+      if (count != n) std::fprintf(stderr, "indexed read got %zu messages, expected %zu\n", count, n);
+      bytes_read = r.source().bytes_read();
+      g_sink = g_sink + sum;
+      return s;
+    };
+    Span on{1e9, 1e9, 0}, off{1e9, 1e9, 0};
+    uint64_t bytes_read = 0;
+    for (int rep = 0; rep < 3; ++rep) {
+      Span a = read_once(true, bytes_read), b = read_once(false, bytes_read);
+      if (a.cpu < on.cpu) on = a;
+      if (b.cpu < off.cpu) off = b;
     }
-    Span s = since(t);
-    if (count != n) std::fprintf(stderr, "indexed read got %zu messages, expected %zu\n", count, n);
-    add_row(name, "d2e Reader (indexed, log-time)", s, payload_bytes, double(count),
-            mb_read(r.source().bytes_read()));
-    g_sink = g_sink + sum;
+    char ratio[64];
+    std::snprintf(ratio, sizeof ratio, "CRC on/off time %.3fx", on.cpu / off.cpu);
+    add_row(name, "d2e Reader (indexed, log-time, CRC on)", on, payload_bytes, double(n),
+            mb_read(bytes_read) + "; " + ratio);
+    add_row(name, "d2e Reader (indexed, log-time, CRC off)", off, payload_bytes, double(n), mb_read(bytes_read));
   }
   for (bool crc : {true, false}) {
     Stamp t;

@@ -6,6 +6,7 @@
 #include "mcap/errors.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <queue>
 
@@ -15,6 +16,37 @@ namespace {
 constexpr uint64_t kFooterRecordSize = 1 + 8 + 20;
 constexpr uint64_t kRegionLimit = 1 << 20;  // top-level message runs are read in pieces of about this size
 }  // namespace
+
+SummaryCrcCheck check_summary_crc(Source& source) {
+  SummaryCrcCheck c;
+  const uint64_t size = source.size();
+  if (size < 8 + kFooterRecordSize + 8) return c;
+  uint8_t tail[kFooterRecordSize + 8];
+  const uint64_t footer_at = size - sizeof tail;
+  source.read(footer_at, sizeof tail, tail);
+  uint64_t flen;
+  std::memcpy(&flen, tail + 1, 8);
+  if (tail[0] != static_cast<uint8_t>(Opcode::Footer) || flen != 20 || std::memcmp(tail + kFooterRecordSize, kMagic, 8) != 0)
+    return c;
+  Footer f = decode_footer(ByteView(tail + 9, 20));
+  if (f.summary_start == 0 || f.summary_crc == 0 || f.summary_start < 8 || f.summary_start > footer_at) return c;
+  c.checked = true;
+  c.summary_start = f.summary_start;
+  c.expected = f.summary_crc;
+  // From the summary's first byte through the Footer's summary_offset_start field.
+  uint64_t n = footer_at - f.summary_start + 1 + 8 + 8 + 8;
+  ByteBuffer buf(static_cast<size_t>(std::min<uint64_t>(n, 1 << 20)));
+  uint32_t crc = 0;
+  for (uint64_t done = 0; done < n;) {
+    size_t k = static_cast<size_t>(std::min<uint64_t>(buf.size(), n - done));
+    source.read(f.summary_start + done, k, buf.data());
+    crc = crc32_update(crc, buf.data(), k);
+    done += k;
+  }
+  c.found = crc;
+  c.ok = crc == f.summary_crc;
+  return c;
+}
 
 Reader::Reader(const std::string& path, ReaderOptions options) : Reader(open_file(path), options) {}
 
@@ -26,6 +58,11 @@ Reader::Reader(std::unique_ptr<Source> source, ReaderOptions options)
 Reader::~Reader() = default;
 
 Error Reader::error(const std::string& what, uint64_t offset) const { return Error(what, source_->name(), offset); }
+
+void Reader::note_damage(const Damage& d) {
+  if (!damage_) damage_ = d;
+  damages_.push_back(d);
+}
 
 const Schema* Reader::schema(uint16_t id) const {
   auto it = schemas_.find(id);
@@ -45,7 +82,7 @@ void Reader::open() {
   if (std::memcmp(head, kMagic, 8) != 0) throw error("not an MCAP file: magic bytes missing", 0);
   if (size < 17) {
     if (!options_.recover) throw error("file ends inside the Header record (truncated)", 8);
-    damage_ = Damage{8, "file ends inside the Header record"};
+    note_damage(Damage{8, "file ends inside the Header record"});
     return;
   }
   if (head[8] != static_cast<uint8_t>(Opcode::Header))
@@ -54,7 +91,7 @@ void Reader::open() {
   std::memcpy(&hlen, head + 9, 8);
   if (hlen > size - 17) {
     if (!options_.recover) throw error("Header record runs past the end of the file", 8);
-    damage_ = Damage{8, "Header record runs past the end of the file"};
+    note_damage(Damage{8, "Header record runs past the end of the file"});
     return;
   }
   {
@@ -148,10 +185,14 @@ bool Reader::read_summary() {
   source_->read(start, summary.size(), summary.data());
   if (options_.verify_crcs && footer_->summary_crc != 0) {
     uint32_t crc = crc32(summary.data(), summary.size());
-    if (crc != footer_->summary_crc)
-      throw error("summary CRC mismatch: computed " + std::to_string(crc) + ", Footer says " +
-                      std::to_string(footer_->summary_crc),
-                  start);
+    if (crc != footer_->summary_crc) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "summary CRC mismatch: expected 0x%08x (Footer), found 0x%08x: the summary is damaged (rebuild "
+                    "it with `owl mcap recover`, or read without checks with --no-crc-check)",
+                    footer_->summary_crc, crc);
+      throw error(buf, start);
+    }
   }
   size_t p = 0, end = footer_at - start;
   while (p < end) {
@@ -207,6 +248,7 @@ void Reader::scan() {
   so.verify_crcs = options_.verify_crcs;
   so.recover = options_.recover;
   so.max_chunk_size = options_.max_chunk_size;
+  so.max_chunk_ratio = options_.max_chunk_ratio;
   StreamReader sr(*source_, so);
   RecordRef r;
   Block* region = nullptr;  // open run of top-level messages
@@ -320,12 +362,12 @@ void Reader::scan() {
     } catch (const Error& e) {
       uint64_t at = r.in_chunk ? r.offset : r.offset + 9 + (e.offset() == Error::kNoOffset ? 0 : e.offset());
       if (!options_.recover) throw error(e.reason(), at);
-      damage_ = Damage{r.offset, e.reason()};
+      note_damage(Damage{r.offset, e.reason()});
       break;
     }
   }
   close_chunk_block();
-  if (sr.damage() && !damage_) damage_ = sr.damage();
+  for (const auto& d : sr.damages()) note_damage(d);
   for (auto& b : blocks_)
     if (b.start_time == ~uint64_t{0}) b.start_time = b.end_time = 0;
   st.channel_message_counts = std::move(counts);
@@ -468,6 +510,7 @@ struct MessageCursor::Impl {
     L->raw.resize(b.length);
     src.read(b.offset, b.length, L->raw.data());
     if (b.is_chunk) {
+      try {
       if (b.length < 9 || L->raw[0] != static_cast<uint8_t>(Opcode::Chunk))
         throw reader.error("chunk index does not point at a Chunk record", b.offset);
       uint64_t len;
@@ -480,8 +523,17 @@ struct MessageCursor::Impl {
       } catch (const Error& e) {
         throw reader.error(e.reason(), b.offset + 9 + e.offset());
       }
-      if (h.uncompressed_size > reader.options_.max_chunk_size ||
-          h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
+      const uint64_t limit =
+          chunk_size_limit(reader.options_.max_chunk_size, reader.options_.max_chunk_ratio, src.size());
+      if (h.uncompressed_size > limit)
+        throw reader.error("Chunk declares " + std::to_string(h.uncompressed_size) +
+                               " decompressed bytes, more than the " + std::to_string(limit) + " accepted for a " +
+                               std::to_string(src.size()) +
+                               "-byte file (a decompression bomb or a damaged header; raise the bound with "
+                               "--max-chunk-size / --max-chunk-ratio or D2E_MCAP_MAX_CHUNK_SIZE / "
+                               "D2E_MCAP_MAX_CHUNK_RATIO)",
+                           b.offset);
+      if (h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
         throw reader.error("Chunk claims an implausible uncompressed size " + std::to_string(h.uncompressed_size),
                            b.offset);
       ByteView comp = body.subspan(h.records_offset, h.records_size);
@@ -499,8 +551,16 @@ struct MessageCursor::Impl {
       }
       if (reader.options_.verify_crcs && h.uncompressed_crc != 0) {
         uint32_t crc = crc32(L->bytes.data(), L->bytes.size());
-        if (crc != h.uncompressed_crc) throw reader.error("Chunk CRC mismatch", b.offset);
+        if (crc != h.uncompressed_crc) throw reader.error(chunk_crc_mismatch(h.uncompressed_crc, crc), b.offset);
       }
+    } catch (const Error& e) {
+      // Recover mode: a chunk whose framing is intact but whose content is damaged is
+      // skipped and reported; reading goes on with the next one.
+      if (!reader.options_.recover) throw;
+      reader.note_damage(Damage{b.offset, e.reason()});
+      L->bytes = {};
+      return L;
+    }
     } else {
       L->bytes = L->raw;
     }

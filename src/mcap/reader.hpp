@@ -33,9 +33,14 @@ struct ReadOptions {
 };
 
 struct ReaderOptions {
-  bool verify_crcs = false;  // check chunk CRCs while reading messages
-  bool recover = false;      // index a damaged file up to its damage instead of failing
-  uint64_t max_chunk_size = uint64_t{4} << 30;  // largest uncompressed chunk accepted
+  // Check chunk CRCs while reading messages, and the summary CRC when the file is opened
+  // (a mismatch is an error naming file, offset, expected and found CRC; in recover mode a
+  // damaged chunk is skipped and listed in damages()). On by default; off only when asked.
+  bool verify_crcs = read_defaults().verify_crcs;
+  bool recover = false;  // index a damaged file up to its damage instead of failing
+  // Largest decompressed chunk accepted: chunk_size_limit(max_chunk_size, max_chunk_ratio, file size).
+  uint64_t max_chunk_size = read_defaults().max_chunk_size;
+  uint64_t max_chunk_ratio = read_defaults().max_chunk_ratio;
 };
 
 struct MessageView {
@@ -44,6 +49,16 @@ struct MessageView {
   Message message;                 // data valid until the next call of next()
   uint64_t chunk_offset = 0;       // file offset of the chunk (or record) holding it
 };
+
+// The summary CRC of a file, checked without parsing the summary (for tools that
+// rewrite a file from its summary: a damaged summary must not pass into a new file).
+struct SummaryCrcCheck {
+  bool checked = false;  // false: no Footer, no summary, or the Footer records no CRC (0)
+  bool ok = true;
+  uint64_t summary_start = 0;
+  uint32_t expected = 0, found = 0;  // Footer's CRC, CRC of the bytes
+};
+SummaryCrcCheck check_summary_crc(Source& source);
 
 class Reader;
 
@@ -74,6 +89,9 @@ class Reader {
   bool has_summary() const { return has_summary_; }
   bool scanned() const { return scanned_; }  // true when indexed by a linear scan
   const std::optional<Damage>& damage() const { return damage_; }  // recover mode only
+  // Recover mode: every damage found, including chunks skipped while reading messages
+  // (CRC mismatch, undecodable data); grows as messages are read.
+  const std::vector<Damage>& damages() const { return damages_; }
 
   const std::map<uint16_t, Schema>& schemas() const { return schemas_; }
   const std::map<uint16_t, Channel>& channels() const { return channels_; }
@@ -122,6 +140,8 @@ class Reader {
   std::optional<Footer> footer_;
   bool has_summary_ = false, scanned_ = false;
   std::optional<Damage> damage_;
+  std::vector<Damage> damages_;
+  void note_damage(const Damage& d);
   std::map<uint16_t, Schema> schemas_;
   std::map<uint16_t, Channel> channels_;
   std::optional<Statistics> statistics_;

@@ -5,9 +5,51 @@
 #include "mcap/errors.hpp"
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <string>
 
 namespace mcap {
+
+namespace {
+uint64_t env_u64(const char* name, uint64_t fallback) {
+  const char* v = std::getenv(name);
+  if (!v || !*v) return fallback;
+  char* end = nullptr;
+  unsigned long long n = std::strtoull(v, &end, 10);
+  if (*end != 0 || v[0] == '-') return fallback;  // ignored: not a number
+  return n;
+}
+ReadDefaults from_environment() {
+  ReadDefaults d;
+  const char* crc = std::getenv("D2E_MCAP_NO_CRC_CHECK");
+  if (crc && *crc && std::string(crc) != "0") d.verify_crcs = false;
+  d.max_chunk_size = env_u64("D2E_MCAP_MAX_CHUNK_SIZE", d.max_chunk_size);
+  d.max_chunk_ratio = env_u64("D2E_MCAP_MAX_CHUNK_RATIO", d.max_chunk_ratio);
+  return d;
+}
+}  // namespace
+
+std::string chunk_crc_mismatch(uint32_t expected, uint32_t found) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf,
+                "chunk CRC mismatch: expected 0x%08x (chunk header), found 0x%08x (decompressed records): the chunk "
+                "is damaged",
+                expected, found);
+  return buf;
+}
+
+ReadDefaults& read_defaults() {
+  static ReadDefaults d = from_environment();
+  return d;
+}
+
+uint64_t chunk_size_limit(uint64_t max_chunk_size, uint64_t max_chunk_ratio, uint64_t file_size) {
+  if (max_chunk_ratio == 0) return max_chunk_size;
+  uint64_t rel = file_size > UINT64_MAX / max_chunk_ratio ? UINT64_MAX : file_size * max_chunk_ratio;
+  return std::min(max_chunk_size, std::max(kChunkSizeFloor, rel));
+}
 
 StreamReader::StreamReader(Source& source, StreamOptions options) : src_(source), opt_(options) {
   file_size_ = src_.size();
@@ -93,7 +135,13 @@ bool StreamReader::expand_chunk(uint64_t offset, ByteView body) {
   } catch (const Error& e) {
     return bad(e.reason());
   }
-  if (h.uncompressed_size > opt_.max_chunk_size || h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
+  const uint64_t limit = chunk_size_limit(opt_.max_chunk_size, opt_.max_chunk_ratio, file_size_);
+  if (h.uncompressed_size > limit)
+    return bad("Chunk declares " + std::to_string(h.uncompressed_size) + " decompressed bytes, more than the " +
+               std::to_string(limit) + " accepted for a " + std::to_string(file_size_) +
+               "-byte file (a decompression bomb or a damaged header; raise the bound with --max-chunk-size / "
+               "--max-chunk-ratio or D2E_MCAP_MAX_CHUNK_SIZE / D2E_MCAP_MAX_CHUNK_RATIO)");
+  if (h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
     return bad("Chunk claims " + std::to_string(h.uncompressed_size) + " uncompressed bytes from " +
                std::to_string(h.records_size) + " compressed bytes, more than this reader accepts");
   try {
@@ -105,8 +153,7 @@ bool StreamReader::expand_chunk(uint64_t offset, ByteView body) {
   if (opt_.verify_crcs && h.uncompressed_crc != 0) {
     uint32_t crc = crc32(chunk_data_.data(), chunk_data_.size());
     if (crc != h.uncompressed_crc)
-      return bad("Chunk CRC mismatch: records have CRC " + std::to_string(crc) + ", chunk header says " +
-                 std::to_string(h.uncompressed_crc));
+      return bad(chunk_crc_mismatch(h.uncompressed_crc, crc));
   }
   chunk_pos_ = 0;
   chunk_offset_ = offset;

@@ -18,14 +18,36 @@
 
 namespace mcap {
 
+// Defaults of every reader's safety checks (StreamOptions, ReaderOptions and the
+// readers built on them take their initial values from here). Initialised from the
+// environment: D2E_MCAP_NO_CRC_CHECK=1, D2E_MCAP_MAX_CHUNK_SIZE=BYTES,
+// D2E_MCAP_MAX_CHUNK_RATIO=N; programs may change them (owl's --no-crc-check,
+// --max-chunk-size, --max-chunk-ratio) before they open any file.
+struct ReadDefaults {
+  bool verify_crcs = true;                       // chunk CRCs and the summary CRC
+  uint64_t max_chunk_size = uint64_t{1} << 30;   // absolute bound on a chunk's decompressed size
+  uint64_t max_chunk_ratio = 64;                 // bound relative to the file size (0: none)
+};
+ReadDefaults& read_defaults();
+
+// The largest decompressed size accepted for one chunk of a file of `file_size`
+// bytes: max(64 MiB, ratio x file_size), never above max_chunk_size. A small file
+// therefore cannot make a reader allocate much more than it holds.
+inline constexpr uint64_t kChunkSizeFloor = uint64_t{64} << 20;
+uint64_t chunk_size_limit(uint64_t max_chunk_size, uint64_t max_chunk_ratio, uint64_t file_size);
+
+// "chunk CRC mismatch: expected 0x..., found 0x..." (the reason of a damaged chunk's error).
+std::string chunk_crc_mismatch(uint32_t expected, uint32_t found);
+
 struct StreamOptions {
   bool expand_chunks = true;  // false: yield Chunk records themselves
-  bool verify_crcs = true;    // chunk CRCs (data section CRC: see verify_data_crc)
+  bool verify_crcs = read_defaults().verify_crcs;  // chunk CRCs (data section CRC: see computed_data_crc)
   bool recover = false;
   size_t read_block = 1 << 20;  // file read granularity
-  // Largest uncompressed chunk accepted (also bounded by a maximum compression
-  // ratio), so that a hostile header cannot make the reader allocate without limit.
-  uint64_t max_chunk_size = uint64_t{4} << 30;
+  // Largest uncompressed chunk accepted (see chunk_size_limit; also bounded by a maximum
+  // compression ratio), so that a hostile header cannot make the reader allocate without limit.
+  uint64_t max_chunk_size = read_defaults().max_chunk_size;
+  uint64_t max_chunk_ratio = read_defaults().max_chunk_ratio;
 };
 
 struct RecordRef {

@@ -29,7 +29,7 @@ namespace owa {
 struct ReaderOptions {
   bool allow_non_owa = false;  // read files whose profile is not "owa"
   bool recover = false;        // read a damaged file up to its damage
-  bool verify_crcs = false;
+  bool verify_crcs = mcap::read_defaults().verify_crcs;  // chunk and summary CRCs (see mcap::ReaderOptions)
   // Where the one-per-type warnings for unknown types go (default: stderr).
   std::function<void(const std::string&)> warn;
 };

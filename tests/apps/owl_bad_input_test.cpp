@@ -1,0 +1,261 @@
+// Regression tests for issue 14 (reliability, part 1): damaged chunks and summaries,
+// decompression bombs, unwritable outputs and odd names in `owl data events`, directory
+// symlinks, shard sets, and `messages validate` over several files. Real recordings from
+// the shared test data, copied to temporary folders and damaged there.
+#include "../mcap/test_files.hpp"
+
+#include "mcap/codec.hpp"
+#include "mcap/compression.hpp"
+#include "mcap/crc32.hpp"
+#include "mcap/reader.hpp"
+#include "run_program.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Run {
+  int rc;
+  std::string out, err;
+  std::string all() const { return out + err; }
+};
+
+Run owl(const std::string& args) {
+  mcap_test::TempDir d;
+  std::string errf = d.file("stderr");
+  auto res = d2e_test::run_program(d2e_test::owl_program() + " " + args + " 2>" + errf);
+  Run r{res.rc, std::move(res.out), {}};
+  auto e = mcap_test::read_bytes(errf);
+  r.err.assign(e.begin(), e.end());
+  return r;
+}
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+const fs::path kReal = fs::path(D2E_SHARED_DIR) / "testdata" / "owamcap";
+
+// Copies a real recording and its video into `dir` as NAME.mcap / NAME.mkv (the screen
+// messages reference the video by its original name, so that is copied too).
+fs::path copy_recording(const fs::path& dir, const std::string& version, const std::string& name) {
+  fs::create_directories(dir);
+  fs::copy_file(kReal / (version + ".mcap"), dir / (name + ".mcap"), fs::copy_options::overwrite_existing);
+  fs::copy_file(kReal / (version + ".mkv"), dir / (version + ".mkv"), fs::copy_options::overwrite_existing);
+  fs::permissions(dir / (name + ".mcap"), fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::add);
+  return dir / (name + ".mcap");
+}
+
+// Finds a one-byte change inside the compressed records of a chunk that still decompresses
+// to the declared size but to other bytes: the silent corruption only a CRC can see.
+struct Flip {
+  uint64_t chunk_offset = 0, byte = 0;
+  uint8_t value = 0;
+};
+std::optional<Flip> find_silent_flip(const std::string& path) {
+  auto bytes = mcap_test::read_bytes(path);
+  mcap::Reader r(path);
+  mcap::Decompressor dec;
+  for (const auto& ci : r.chunk_indexes()) {
+    mcap::ByteView body(bytes.data() + ci.chunk_start_offset + 9, ci.chunk_length - 9);
+    auto h = mcap::decode_chunk_header(body, body.size());
+    if (h.compression.empty()) continue;
+    mcap::ByteBuffer orig;
+    dec.decompress(h.compression, body.subspan(h.records_offset, h.records_size), h.uncompressed_size, orig);
+    // Literals sit after the frame and block headers: try the middle of the data first.
+    for (uint64_t k = h.records_size / 2; k < h.records_size; ++k) {
+      mcap::ByteBuffer changed(body.begin() + h.records_offset, body.begin() + h.records_offset + h.records_size);
+      changed[k] ^= 0x01;
+      mcap::ByteBuffer out;
+      try {
+        dec.decompress(h.compression, changed, h.uncompressed_size, out);
+      } catch (const mcap::Error&) {
+        continue;
+      }
+      if (out != orig && mcap::crc32(out.data(), out.size()) != h.uncompressed_crc)
+        return Flip{ci.chunk_start_offset, ci.chunk_start_offset + 9 + h.records_offset + k,
+                    static_cast<uint8_t>(changed[k])};
+    }
+  }
+  return std::nullopt;
+}
+
+void poke(const fs::path& path, uint64_t at, uint8_t value) {
+  auto b = mcap_test::read_bytes(path.string());
+  ASSERT_LT(at, b.size());
+  b[at] = value;
+  mcap_test::write_bytes(path.string(), b);
+}
+
+// Offset of the last occurrence of `needle` at or after `from`.
+uint64_t find_last(const mcap::ByteBuffer& b, const std::string& needle, uint64_t from) {
+  for (uint64_t i = b.size() - needle.size(); i + 1 > from; --i)
+    if (std::memcmp(b.data() + i, needle.data(), needle.size()) == 0) return i;
+  return ~uint64_t{0};
+}
+
+uint64_t summary_start(const std::string& path) {
+  mcap::Reader r(path);
+  return r.footer() ? r.footer()->summary_start : 0;
+}
+
+// ---------------------------------------------------------------- 4: chunk CRCs
+
+TEST(ChunkCrc, ADamagedChunkIsAnErrorEverywhereByDefault) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path(), "0.5.1", "rec");
+  auto flip = find_silent_flip(f.string());
+  ASSERT_TRUE(flip) << "no silent one-byte change found in " << f;
+  poke(f, flip->byte, flip->value);
+  const std::string where = "at byte " + std::to_string(flip->chunk_offset);
+
+  // The library: the indexed reader checks by default and names file, chunk and both CRCs.
+  try {
+    mcap::Reader r(f.string());
+    r.for_each_message({}, [](const mcap::MessageView&) { return true; });
+    ADD_FAILURE() << "damaged chunk read without an error";
+  } catch (const mcap::Error& e) {
+    EXPECT_EQ(e.offset(), flip->chunk_offset);
+    EXPECT_EQ(e.file(), f.string());
+    EXPECT_NE(std::string(e.what()).find("chunk CRC mismatch: expected 0x"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("found 0x"), std::string::npos) << e.what();
+  }
+  // The explicit opt-out reads the bytes as they are.
+  mcap::ReaderOptions no_crc;
+  no_crc.verify_crcs = false;
+  mcap::Reader r(f.string(), no_crc);
+  EXPECT_NO_THROW(r.for_each_message({}, [](const mcap::MessageView&) { return true; }));
+
+  for (const std::string& cmd : std::vector<std::string>{"mcap cat --json", "mcap cat", "messages validate",
+                                                         "data events --no-check-media -o " + q(d.path() / "ev")}) {
+    auto res = owl(cmd + " " + q(f));
+    EXPECT_EQ(res.rc, 1) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find("chunk CRC mismatch"), std::string::npos) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find(f.string()), std::string::npos) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find(where), std::string::npos) << cmd << "\n" << res.all();
+  }
+  // Opt-out flag: no CRC error.
+  auto res = owl("mcap cat --json --no-crc-check " + q(f));
+  EXPECT_EQ(res.all().find("CRC mismatch"), std::string::npos) << res.all();
+  // Recover mode: the chunk is skipped and reported, the rest is printed.
+  res = owl("mcap cat --json --recover " + q(f));
+  EXPECT_EQ(res.rc, 0) << res.all();
+  EXPECT_NE(res.err.find("chunk CRC mismatch"), std::string::npos) << res.err;
+  EXPECT_NE(res.err.find(where), std::string::npos) << res.err;
+}
+
+// ------------------------------------------------------------ 6: decompression bomb
+
+// A zstd frame of `size` zero bytes made of RLE blocks (4 bytes per 128 KiB).
+mcap::ByteBuffer zstd_zeros(uint64_t size) {
+  mcap::ByteBuffer f = {0x28, 0xB5, 0x2F, 0xFD, 0xE0};  // magic; single segment, 8-byte content size
+  for (int i = 0; i < 8; ++i) f.push_back(static_cast<uint8_t>(size >> (8 * i)));
+  const uint64_t block = 128 * 1024;
+  for (uint64_t done = 0; done < size; done += block) {
+    uint32_t n = static_cast<uint32_t>(std::min(block, size - done));
+    uint32_t h = (done + n >= size ? 1u : 0u) | (1u << 1) | (n << 3);  // last?, RLE, size
+    f.push_back(h & 0xFF), f.push_back((h >> 8) & 0xFF), f.push_back((h >> 16) & 0xFF);
+    f.push_back(0);
+  }
+  return f;
+}
+
+// An OWAMcap file whose `chunks` zstd chunks each declare (and really hold) 1 GiB of zeros.
+// with_summary: chunk indexes in a summary (the indexed path); without: found by a scan.
+void write_bomb(const std::string& path, int chunks, bool with_summary) {
+  using namespace mcap;
+  ByteBuffer out(kMagic, kMagic + 8);
+  append_record(out, Header{"owa", "mcap-owa-support 0.5.6; mcap 1.2.0"});
+  Schema s{1, "desktop/KeyboardEvent", "jsonschema", {}};
+  Channel c{1, 1, "keyboard", "json", {}};
+  append_record(out, s);
+  append_record(out, c);
+  auto frame = zstd_zeros(uint64_t{1} << 30);
+  std::vector<ChunkIndex> idx;
+  for (int i = 0; i < chunks; ++i) {
+    Chunk ch;
+    ch.message_start_time = 1000 + i, ch.message_end_time = 2000 + i;
+    ch.uncompressed_size = uint64_t{1} << 30;
+    ch.compression = "zstd";
+    ch.records = frame;
+    ChunkIndex ci;
+    ci.message_start_time = ch.message_start_time, ci.message_end_time = ch.message_end_time;
+    ci.chunk_start_offset = out.size();
+    append_record(out, ch);
+    ci.chunk_length = out.size() - ci.chunk_start_offset;
+    ci.compression = "zstd", ci.compressed_size = frame.size(), ci.uncompressed_size = ch.uncompressed_size;
+    ci.message_index_offsets[1] = 0;
+    idx.push_back(ci);
+  }
+  append_record(out, DataEnd{});
+  Footer footer;
+  if (with_summary) {
+    footer.summary_start = out.size();
+    append_record(out, s);
+    append_record(out, c);
+    Statistics st;
+    st.message_count = 8, st.schema_count = 1, st.channel_count = 1, st.chunk_count = chunks;
+    st.message_start_time = 1000, st.message_end_time = 2000 + chunks;
+    st.channel_message_counts[1] = 8;
+    append_record(out, st);
+    for (auto& ci : idx) append_record(out, ci);
+  }
+  append_record(out, footer);
+  out.insert(out.end(), kMagic, kMagic + 8);
+  mcap_test::write_bytes(path, out);
+}
+
+long children_max_rss_kib() {
+  rusage u{};
+  getrusage(RUSAGE_CHILDREN, &u);
+  return u.ru_maxrss;
+}
+
+TEST(DecompressionBomb, SmallFileCannotMakeReadersAllocateGigabytes) {
+  mcap_test::TempDir d;
+  const std::string bomb = d.file("bomb.mcap"), scanned = d.file("bomb-nosummary.mcap");
+  write_bomb(bomb, 8, true);
+  write_bomb(scanned, 8, false);
+  EXPECT_LT(fs::file_size(bomb), 300u * 1024);  // about 270 KB, declaring 8 GiB
+  for (const std::string& f : {bomb, scanned}) {
+    for (const std::string& cmd : std::vector<std::string>{"mcap cat --json", "mcap cat", "messages validate",
+                                                           "data events --no-check-media -o " + q(d.path() / "ev"),
+                                                           "mcap recover"}) {
+      std::string args = cmd + " " + q(f) + (cmd == "mcap recover" ? " " + q(d.path() / "out.mcap") : "");
+      auto t0 = std::chrono::steady_clock::now();
+      auto res = owl(args);
+      double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      EXPECT_LT(s, 10.0) << args;
+      EXPECT_NE(res.all().find("decompression bomb"), std::string::npos) << args << "\n" << res.all();
+      EXPECT_NE(res.all().find("1073741824 decompressed bytes"), std::string::npos) << args << "\n" << res.all();
+      if (cmd != "mcap recover") EXPECT_EQ(res.rc, 1) << args << "\n" << res.all();
+      EXPECT_FALSE(fs::exists(d.path() / "out.mcap.tmp"));
+    }
+  }
+  // None of the runs above held more than a small fraction of one declared chunk.
+  EXPECT_LT(children_max_rss_kib(), 400 * 1024) << "a child process used more than 400 MiB";
+
+  // The bounds are options: an absolute bound below a real recording's chunks refuses it...
+  auto f = copy_recording(d.path(), "0.5.1", "rec");
+  auto res = owl("mcap cat --json --max-chunk-size 1000 " + q(f));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("accepted for a"), std::string::npos) << res.err;
+  auto env = d2e_test::run_program("D2E_MCAP_MAX_CHUNK_SIZE=1000 " + d2e_test::owl_program() + " mcap cat --json " +
+                                   q(f) + " 2>&1");
+  EXPECT_EQ(env.rc, 1) << env.out;
+  // ...and the defaults read it.
+  EXPECT_EQ(owl("mcap cat --json " + q(f)).rc, 0);
+  // The relative bound: 64 x file size, at least 64 MiB, at most 1 GiB.
+  EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 64, 270000), mcap::kChunkSizeFloor);
+  EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 64, 4u << 20), uint64_t{256} << 20);
+  EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 64, uint64_t{1} << 40), uint64_t{1} << 30);
+  EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 0, 10), uint64_t{1} << 30);
+}
+}  // namespace
