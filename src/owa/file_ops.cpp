@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -59,8 +60,21 @@ std::string replace_file(const std::string& original, const std::string& replace
   return backup;
 }
 
+void require_intact_summary(const std::string& path, const std::string& operation) {
+  auto src = mcap::open_file(path);
+  mcap::SummaryCrcCheck c = mcap::check_summary_crc(*src);
+  if (c.ok) return;
+  char crcs[96];
+  std::snprintf(crcs, sizeof crcs, "expected 0x%08x (Footer), found 0x%08x", c.expected, c.found);
+  throw Error(path + ": at byte " + std::to_string(c.summary_start) + ": summary CRC mismatch (" + crcs +
+              "): refusing to " + operation +
+              " from a damaged summary (nothing was changed); rebuild the summary from the data section first with "
+              "`owl mcap recover " + path + " OUT`");
+}
+
 RewriteStats rewrite_mcap(const std::string& in, const std::string& out, const MessageEditor& edit, bool copy_metadata,
                           bool progress, ReaderOptions reader_options) {
+  require_intact_summary(in, "rewrite it");
   Reader r(in, reader_options);
   Writer w(out);
   RewriteStats st;
@@ -118,8 +132,8 @@ struct Item {
 
 void verify_rewrite(const std::string& a_path, const std::string& b_path, const ExpectedJson& expected,
                     const std::function<bool(const McapMessage&)>& keep, bool check_metadata) {
-  Reader a(a_path, ReaderOptions{true, false, false, {}});
-  Reader b(b_path, ReaderOptions{true, false, false, {}});
+  Reader a(a_path, ReaderOptions{true, false, true, {}});
+  Reader b(b_path, ReaderOptions{true, false, true, {}});
   auto ca = a.messages();
   auto cb = b.messages();
   McapMessage ma, mb;

@@ -34,6 +34,12 @@ class TempFile {
 std::string replace_file(const std::string& original, const std::string& replacement, bool keep_backup);
 std::string backup_path_for(const std::string& original);
 
+// Throws Error when the file's summary CRC does not match (the Footer records one and the
+// summary bytes differ): rewriting from a damaged summary would pass wrong channels or
+// schemas into a new file whose own CRCs are right. `operation` names the refused rewrite.
+// Every tool that rewrites a file calls this before reading it.
+void require_intact_summary(const std::string& path, const std::string& operation);
+
 struct RewriteStats {
   uint64_t read = 0, written = 0, changed = 0, dropped = 0, metadata = 0;
 };

@@ -145,6 +145,7 @@ MigrateResult write_migrated(const std::string& in, const std::string& out, bool
 
 MigrateResult migrate_file(const std::string& path, const MigrateOptions& options) {
   if (!fs::exists(path)) throw Error(path + ": file not found");
+  require_intact_summary(path, "migrate it");
   MigrationCheck check = check_migration(path);
   MigrateResult res;
   res.path = path;

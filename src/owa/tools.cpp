@@ -43,6 +43,7 @@ std::string safe_rewrite(const std::string& path, const RewriteCommon& options, 
 // ---------------------------------------------------------------------------
 
 RenameUriResult rename_uri(const std::string& path, const std::string& uri, const RewriteCommon& options) {
+  require_intact_summary(path, "rewrite it");
   RenameUriResult res;
   auto transform = [&](const McapMessage& m, std::string& out) -> bool {
     ScreenCaptured s = m.as<ScreenCaptured>();
@@ -80,6 +81,7 @@ RenameUriResult rename_uri(const std::string& path, const std::string& uri, cons
 SanitizeResult sanitize(const std::string& path, const SanitizeOptions& options) {
   if (options.auto_detect == !options.keep_window.empty())
     throw Error("sanitize: give exactly one of a window title to keep or auto-detection");
+  require_intact_summary(path, "rewrite it");
   SanitizeResult res;
   std::string wanted = options.keep_window;
   if (options.auto_detect) {

@@ -121,6 +121,7 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
   if (run({"ffmpeg", "-version"}, nullptr) != 0 || run({"ffprobe", "-version"}, nullptr) != 0)
     throw Error("trim needs ffmpeg and ffprobe on PATH");
 
+  require_intact_summary(in, "trim it");
   TrimResult res;
   res.output_mcap = out_mcap;
   Reader r(in);

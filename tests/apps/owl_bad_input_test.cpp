@@ -151,6 +151,37 @@ TEST(ChunkCrc, ADamagedChunkIsAnErrorEverywhereByDefault) {
   EXPECT_NE(res.err.find(where), std::string::npos) << res.err;
 }
 
+// ---------------------------------------------------------- 5: summary CRC on rewrites
+
+TEST(SummaryCrc, RewritesRefuseADamagedSummary) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path(), "0.5.1", "rec");
+  auto bytes = mcap_test::read_bytes(f.string());
+  uint64_t at = find_last(bytes, std::string("\x04\0\0\0json", 8), summary_start(f.string()));
+  ASSERT_NE(at, ~uint64_t{0}) << "no channel encoding in the summary";
+  poke(f, at + 4 + 1, 'U');  // "json" -> "jUon"
+  auto damaged = mcap_test::read_bytes(f.string());
+
+  for (const std::string cmd : {"mcap migrate --force", "mcap rename-uri --uri other.mkv"}) {
+    auto res = owl(cmd + " " + q(f));
+    EXPECT_EQ(res.rc, 1) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find("summary CRC mismatch"), std::string::npos) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find("refusing to"), std::string::npos) << cmd << "\n" << res.all();
+    EXPECT_NE(res.all().find("owl mcap recover"), std::string::npos) << cmd << "\n" << res.all();
+    EXPECT_EQ(mcap_test::read_bytes(f.string()), damaged) << cmd << " changed the file";
+    EXPECT_FALSE(fs::exists(f.string() + ".backup")) << cmd;
+  }
+  // Readers stop too (the summary is checked by default), naming the summary's offset.
+  auto res = owl("mcap cat --json " + q(f));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("summary CRC mismatch"), std::string::npos) << res.err;
+  // The way out the message names: recover rebuilds the summary from the data section.
+  res = owl("mcap recover " + q(f) + " " + q(d.path() / "fixed.mcap"));
+  EXPECT_EQ(res.rc, 0) << res.all();
+  res = owl("mcap rename-uri --uri other.mkv --no-backup " + q(d.path() / "fixed.mcap"));
+  EXPECT_EQ(res.rc, 0) << res.all();
+}
+
 // ------------------------------------------------------------ 6: decompression bomb
 
 // A zstd frame of `size` zero bytes made of RLE blocks (4 bytes per 128 KiB).
