@@ -53,7 +53,7 @@ static owl::Command events_cmd{
         std::vector<std::string> inputs;
         std::string output, intervals = "inactivity", on_bad = "error", shard;
         std::vector<std::string> topics = {"screen", "keyboard", "mouse/raw"}, given;
-        bool from_abs = false, no_check_media = false;
+        bool from_abs = false, no_check_media = false, follow_symlinks = false;
         double screen_gap = 1.0, input_gap = 5.0, screen_hz = 20, mouse_hz = 20, test_fraction = 0.0;
         uint64_t seed = 42;
         unsigned threads = 0;
@@ -70,11 +70,19 @@ static owl::Command events_cmd{
                      "given: the --interval list")
           ->check(CLI::IsMember({"inactivity", "all", "given"}))
           ->capture_default_str();
-      app.add_option("--screen-gap", o->screen_gap, "inactivity: screen gap (s) that ends an interval")->capture_default_str();
-      app.add_option("--input-gap", o->input_gap, "inactivity: keyboard/mouse gap (s) that ends an interval")->capture_default_str();
+      app.add_option("--screen-gap", o->screen_gap, "inactivity: screen gap (s) that ends an interval")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
+      app.add_option("--input-gap", o->input_gap, "inactivity: keyboard/mouse gap (s) that ends an interval")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
       app.add_option("--interval", o->given, "given: START:END in seconds after the file's first message (repeatable)");
-      app.add_option("--screen-hz", o->screen_hz, "screen rate after dropping (0 = keep all)")->capture_default_str();
-      app.add_option("--mouse-hz", o->mouse_hz, "mouse movement rate after summing (0 = keep all)")->capture_default_str();
+      app.add_option("--screen-hz", o->screen_hz, "screen rate after dropping (0 = keep all)")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
+      app.add_option("--mouse-hz", o->mouse_hz, "mouse movement rate after summing (0 = keep all)")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
       app.add_option("--test-fraction", o->test_fraction, "fraction of episodes in the test split (by path hash and seed)")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
@@ -85,6 +93,8 @@ static owl::Command events_cmd{
           ->check(CLI::IsMember({"error", "skip"}))
           ->capture_default_str();
       app.add_flag("--no-check-media", o->no_check_media, "do not open the videos to check that frames exist");
+      app.add_flag("--follow-symlinks", o->follow_symlinks,
+                   "search directories reached through symbolic links too (each directory once: loops are skipped)");
       app.add_option("--shard", o->shard, "I/N: convert only the recordings with index % N == I (join with owl data merge)");
       app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
       return owl::Run([o] {
@@ -117,6 +127,7 @@ static owl::Command events_cmd{
         s.on_bad = o->on_bad == "skip" ? data::BadEventPolicy::Skip : data::BadEventPolicy::Error;
         s.check_media = !o->no_check_media;
         cfg.test_fraction = o->test_fraction, cfg.seed = o->seed;
+        cfg.follow_symlinks = o->follow_symlinks;
         cfg.threads = o->threads ? o->threads : std::max(1u, std::thread::hardware_concurrency());
         if (!o->shard.empty()) {
           unsigned i = 0, n = 0;
@@ -130,6 +141,7 @@ static owl::Command events_cmd{
         auto sum = data::build_event_dataset(o->inputs, o->output, cfg, &progress,
                                              [&](const std::string& l) { lines.push_back(l); });
         progress.finish();
+        for (const auto& sk : sum.skipped) std::fprintf(stderr, "owl: skipped %s\n", sk.c_str());
         size_t shown = 0;
         for (const auto& l : lines) {
           if (shown++ == 20) {
@@ -147,10 +159,13 @@ static owl::Command merge_cmd{"data", "merge", "Join the shards of `owl data eve
                               [](CLI::App& app) {
                                 auto dirs = std::make_shared<std::vector<std::string>>();
                                 auto out = std::make_shared<std::string>();
+                                auto partial = std::make_shared<bool>(false);
                                 app.add_option("SHARD", *dirs, "shard directories")->required();
                                 app.add_option("-o,--output", *out, "output directory")->required();
-                                return owl::Run([dirs, out] {
-                                  auto sum = data::merge_event_datasets(*dirs, *out);
+                                app.add_flag("--allow-partial", *partial,
+                                             "merge shards that are not one complete set (recorded in meta.json)");
+                                return owl::Run([dirs, out, partial] {
+                                  auto sum = data::merge_event_datasets(*dirs, *out, *partial);
                                   print_total(*out, sum);
                                   return 0;
                                 });

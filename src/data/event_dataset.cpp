@@ -1,6 +1,7 @@
 #include "data/event_dataset.hpp"
 
 #include "data/errors.hpp"
+#include "mcap/codec.hpp"
 #include "util/progress.hpp"
 
 #include <fmt/format.h>
@@ -8,9 +9,12 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <condition_variable>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -113,22 +117,53 @@ void write_dataset(const std::string& out_dir, const std::string& episodes_text,
 
 }  // namespace
 
-std::vector<Recording> find_recordings(const std::vector<std::string>& inputs, std::string& root) {
+std::vector<Recording> find_recordings(const std::vector<std::string>& inputs, std::string& root,
+                                       std::vector<std::string>* skipped, bool follow_symlinks) {
   std::set<std::string> files;
+  auto skip = [&](const fs::path& p, const std::string& why) {
+    if (skipped) skipped->push_back(mcap::printable(p.string()) + ": " + why);
+  };
+  auto add_file = [&](const fs::path& p) {
+    std::string f = fs::weakly_canonical(p).generic_string();
+    if (!mcap::is_valid_utf8(f))
+      throw InvalidInputError(mcap::printable(p.string()) +
+                              ": file name is not valid UTF-8 (episode paths are stored as JSON text); rename it");
+    files.insert(std::move(f));
+  };
   for (const auto& in : inputs) {
     std::error_code ec;
     if (fs::is_directory(in, ec)) {
-      for (auto it = fs::recursive_directory_iterator(in, fs::directory_options::follow_directory_symlink, ec);
-           it != fs::recursive_directory_iterator(); it.increment(ec)) {
-        if (ec) break;
-        if (it->is_regular_file() && it->path().extension() == ".mcap")
-          files.insert(fs::weakly_canonical(it->path()).generic_string());
+      std::set<std::string> visited;  // canonical directories searched (follow_symlinks: loop detection)
+      visited.insert(fs::weakly_canonical(in, ec).generic_string());
+      auto opts = follow_symlinks ? fs::directory_options::follow_directory_symlink : fs::directory_options::none;
+      for (auto it = fs::recursive_directory_iterator(in, opts, ec); !ec && it != fs::recursive_directory_iterator();
+           it.increment(ec)) {
+        std::error_code e2;
+        const fs::path& p = it->path();
+        const bool link = it->is_symlink(e2);
+        if (it->is_directory(e2)) {  // a directory, or a link to one
+          if (link && !follow_symlinks) {
+            skip(p, "symbolic link to a directory, not followed (--follow-symlinks follows them)");
+            continue;
+          }
+          std::string canon = fs::weakly_canonical(p, e2).generic_string();
+          if (!visited.insert(canon).second) {
+            it.disable_recursion_pending();
+            skip(p, "directory already searched (a symbolic link loop or a second link to it), not searched again");
+          }
+          continue;
+        }
+        if (link && !fs::exists(p, e2)) {
+          if (p.extension() == ".mcap") skip(p, "broken symbolic link");
+          continue;
+        }
+        if (it->is_regular_file(e2) && p.extension() == ".mcap") add_file(p);
       }
-      if (ec) throw Error(fmt::format("{}: cannot list ({})", in, ec.message()));
+      if (ec) throw Error(fmt::format("{}: cannot list ({})", mcap::printable(in), ec.message()));
     } else if (fs::is_regular_file(in, ec)) {
-      files.insert(fs::weakly_canonical(in).generic_string());
+      add_file(in);
     } else {
-      throw Error(in + ": no such file or directory");
+      throw Error(mcap::printable(in) + ": no such file or directory");
     }
   }
   if (files.empty()) throw Error("no .mcap recordings found in the inputs");
@@ -163,11 +198,33 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
   if (config.shard_count == 0 || config.shard_index >= config.shard_count)
     throw Error(fmt::format("shard {}/{}: the index must be below the count", config.shard_index, config.shard_count));
   std::string root;
-  auto all = find_recordings(inputs, root);
+  EventDatasetSummary sum;
+  auto all = find_recordings(inputs, root, &sum.skipped, config.follow_symlinks);
   std::vector<Recording> recs;
   for (size_t i = 0; i < all.size(); ++i)
     if (i % config.shard_count == config.shard_index) recs.push_back(all[i]);
   if (progress) progress->set_total(recs.size());
+
+  // The output first: a place that cannot be written is found before any work is done.
+  {
+    std::error_code ec;
+    if (fs::exists(out_dir, ec) && !fs::is_directory(out_dir, ec))
+      throw Error(mcap::printable(out_dir) + ": exists and is not a directory (the output must be a directory)");
+    for (const char* sub : {"/train", "/test"}) {
+      fs::create_directories(out_dir + sub, ec);
+      if (ec)
+        throw Error(fmt::format("{}: cannot create the output directory ({})", mcap::printable(out_dir + sub),
+                                ec.message()));
+    }
+    fs::remove(out_dir + "/meta.json", ec);
+    if (ec) throw Error(fmt::format("{}: cannot remove ({})", mcap::printable(out_dir + "/meta.json"), ec.message()));
+  }
+  std::ofstream ep_out(out_dir + "/episodes.jsonl", std::ios::binary | std::ios::trunc),
+      train_out(out_dir + "/train/events.jsonl", std::ios::binary | std::ios::trunc),
+      test_out(out_dir + "/test/events.jsonl", std::ios::binary | std::ios::trunc);
+  for (auto [f, name] : {std::pair{&ep_out, "/episodes.jsonl"}, {&train_out, "/train/events.jsonl"},
+                         {&test_out, "/test/events.jsonl"}})
+    if (!*f) throw Error(fmt::format("{}: cannot create ({})", mcap::printable(out_dir + name), std::strerror(errno)));
 
   std::vector<Converted> results(recs.size());
   std::vector<char> done(recs.size(), 0);
@@ -191,6 +248,8 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
         c.result = convert_recording(recs[i].path, recs[i].episode, config.stage1);
       } catch (const std::exception& e) {
         c.error = e.what();
+      } catch (...) {
+        c.error = recs[i].path + ": unknown error while converting";
       }
       std::lock_guard lk(mu);
       results[i] = std::move(c);
@@ -198,26 +257,27 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
       cv.notify_all();
     }
   };
-  unsigned nthreads = std::max(1u, std::min<unsigned>(config.threads, static_cast<unsigned>(recs.size())));
+  // Stops and joins the workers however this function is left (an exception while writing
+  // must not meet joinable threads: that would be std::terminate).
   std::vector<std::thread> pool;
+  struct Joiner {
+    std::mutex& mu;
+    std::condition_variable& cv;
+    bool& stop;
+    std::vector<std::thread>& pool;
+    ~Joiner() {
+      {
+        std::lock_guard lk(mu);
+        stop = true;
+      }
+      cv.notify_all();
+      for (auto& t : pool)
+        if (t.joinable()) t.join();
+    }
+  } joiner{mu, cv, stop, pool};
+  unsigned nthreads = std::max(1u, std::min<unsigned>(config.threads, static_cast<unsigned>(recs.size())));
   for (unsigned t = 0; t < nthreads; ++t) pool.emplace_back(worker);
 
-  EventDatasetSummary sum;
-  fs::create_directories(out_dir + "/train");
-  fs::create_directories(out_dir + "/test");
-  fs::remove(out_dir + "/meta.json");
-  std::ofstream ep_out(out_dir + "/episodes.jsonl", std::ios::binary | std::ios::trunc),
-      train_out(out_dir + "/train/events.jsonl", std::ios::binary | std::ios::trunc),
-      test_out(out_dir + "/test/events.jsonl", std::ios::binary | std::ios::trunc);
-  if (!ep_out || !train_out || !test_out) {
-    {
-      std::lock_guard lk(mu);
-      stop = true;
-    }
-    cv.notify_all();
-    for (auto& t : pool) t.join();
-    throw Error(out_dir + ": cannot create the dataset files");
-  }
   std::string first_error;
   for (size_t i = 0; i < recs.size(); ++i) {
     Converted c;
@@ -249,7 +309,9 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     line["events"] = kinds_json(s.events);
     line["bad"] = bad_json(s.bad);
     line["bad_examples"] = s.bad_examples;
-    std::string l = line.dump();
+    // Strings from the recording (examples of bad input) may hold invalid UTF-8: replaced
+    // (paths and topics are valid: checked when found and when read).
+    std::string l = line.dump(-1, ' ', false, json::error_handler_t::replace);
     ep_out << l << "\n";
     write_events_jsonl({c.result->episode}, test ? test_out : train_out);
     (test ? sum.test : sum.train)++;
@@ -258,12 +320,6 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     if (on_episode) on_episode(l);
     if (progress) progress->advance();
   }
-  {
-    std::lock_guard lk(mu);
-    stop = true;
-  }
-  cv.notify_all();
-  for (auto& t : pool) t.join();
   if (!first_error.empty()) throw InvalidInputError(first_error);
   if (!ep_out.flush() || !train_out.flush() || !test_out.flush()) throw Error(out_dir + ": cannot write the dataset files");
 
@@ -278,8 +334,48 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
   return sum;
 }
 
-EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, const std::string& out_dir) {
+EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, const std::string& out_dir,
+                                         bool allow_partial) {
   if (dirs.empty()) throw Error("merge: no shard directories given");
+  // The shard set first: complete (0..N-1 of one N, each once) unless allow_partial.
+  json partial;
+  {
+    std::map<unsigned, std::string> have;  // index -> dir
+    std::set<unsigned> counts;
+    json labels = json::array(), indexes = json::array();
+    for (const auto& dir : dirs) {
+      json sh = read_meta(dir).value("shard", json());
+      unsigned i = sh.is_object() ? sh.at("index").get<unsigned>() : 0;
+      unsigned n = sh.is_object() ? sh.at("count").get<unsigned>() : 1;
+      counts.insert(n);
+      labels.push_back(fmt::format("{}/{}", i, n));
+      indexes.push_back(i);
+      auto [it, fresh] = have.emplace(i, dir);
+      if (!fresh && counts.size() == 1)
+        throw Error(fmt::format("{}: is shard {} of {} like {} (a shard may be given once: its episodes would be in "
+                                "more than one shard)",
+                                dir, i, n, it->second));
+    }
+    std::string problem;
+    if (counts.size() > 1) {
+      problem = "the directories are shards of different sets (";
+      for (size_t k = 0; k < dirs.size(); ++k)
+        problem += fmt::format("{}{} is shard {}", k ? ", " : "", dirs[k], labels[k].get<std::string>());
+      problem += "); merge the shards of one `owl data events --shard I/N` run";
+    } else {
+      unsigned n = *counts.begin();
+      for (unsigned i = 0; i < n; ++i)
+        if (!have.count(i)) {
+          problem += fmt::format("{}shard {} of {} is missing", problem.empty() ? "" : ", ", i, n);
+        }
+      if (!problem.empty()) problem = "incomplete shard set: " + problem;
+    }
+    if (!problem.empty()) {
+      if (!allow_partial) throw Error("merge: " + problem + " (--allow-partial merges them anyway, recorded in meta.json)");
+      partial = counts.size() > 1 ? json{{"shard_count", nullptr}, {"shards", labels}}
+                                  : json{{"shard_count", *counts.begin()}, {"shards", indexes}};
+    }
+  }
   json meta0;
   std::vector<std::pair<std::string, std::string>> episode_lines;  // path, line
   std::vector<Episode> train, test;
@@ -336,6 +432,7 @@ EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, c
   meta["num_episodes"] = sum.episodes;
   meta["splits"] = {{"train", sum.train}, {"test", sum.test}};
   meta["shard"] = nullptr;
+  if (!partial.is_null()) meta["partial"] = partial;
   write_dataset(out_dir, episodes_text, tr.str(), te.str(), meta);
   return sum;
 }

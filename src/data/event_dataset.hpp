@@ -44,6 +44,7 @@ struct EventDatasetConfig {
   uint64_t seed = 42;
   unsigned threads = 1;
   unsigned shard_index = 0, shard_count = 1;
+  bool follow_symlinks = false;  // follow symbolic links to directories (loops are detected and skipped)
 };
 
 struct Recording {
@@ -52,22 +53,35 @@ struct Recording {
 };
 // Inputs: .mcap files and directories (searched recursively for *.mcap). Returns the sorted
 // recordings and sets `root` to the deepest common folder of them all (absolute).
-std::vector<Recording> find_recordings(const std::vector<std::string>& inputs, std::string& root);
+// Symbolic links to directories are not followed unless follow_symlinks (then a directory
+// reached twice, e.g. through a loop, is searched once); each entry left out is described in
+// `skipped`. A recording whose path is not valid UTF-8 is an error naming it.
+std::vector<Recording> find_recordings(const std::vector<std::string>& inputs, std::string& root,
+                                       std::vector<std::string>* skipped = nullptr, bool follow_symlinks = false);
 
 bool is_test_episode(const std::string& episode_path, uint64_t seed, double test_fraction);
 
 struct EventDatasetSummary {
   size_t episodes = 0, train = 0, test = 0, failed = 0;
   Stage1Stats total;
+  std::vector<std::string> skipped;  // directory entries not searched (see find_recordings)
 };
 
 // Builds DIR. on_episode is called in path order (from the calling thread) for each episode.
+// The output directory and files are created (or the error thrown, naming them) before any
+// recording is converted; an error in any thread ends the build with that error (workers
+// are stopped and joined first), never with std::terminate.
 EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, const std::string& out_dir,
                                         const EventDatasetConfig& config, d2e::Progress* progress = nullptr,
                                         const std::function<void(const std::string& line)>& on_episode = {});
 
-// Joins shard directories (same config and root) into one dataset.
-EventDatasetSummary merge_event_datasets(const std::vector<std::string>& shard_dirs, const std::string& out_dir);
+// Joins shard directories (same config and root) into one dataset. The shards must form one
+// complete set (shards 0..N-1 of the same N, each once; an unsharded dataset is shard 0 of 1),
+// else the merge is refused before anything is written, naming what is missing or mixed;
+// allow_partial merges them anyway and records {"partial":{"shard_count":N,"shards":[...]}} in
+// meta.json (shard_count null and shards "I/N" strings for a mixed set).
+EventDatasetSummary merge_event_datasets(const std::vector<std::string>& shard_dirs, const std::string& out_dir,
+                                         bool allow_partial = false);
 
 // For `owl data fsl`: the events file of a split and the media root of an event dataset dir.
 bool is_event_dataset(const std::string& dir);

@@ -6,6 +6,53 @@
 #include <cstring>
 
 namespace mcap {
+
+namespace {
+// Length of the well-formed UTF-8 sequence at s[i], or 0.
+size_t utf8_sequence(std::string_view s, size_t i) {
+  auto at = [&](size_t k) { return static_cast<unsigned char>(s[k]); };
+  unsigned char c = at(i);
+  if (c < 0x80) return 1;
+  size_t n = c >= 0xC2 && c <= 0xDF ? 2 : c >= 0xE0 && c <= 0xEF ? 3 : c >= 0xF0 && c <= 0xF4 ? 4 : 0;
+  if (n == 0 || i + n > s.size()) return 0;
+  for (size_t k = 1; k < n; ++k)
+    if ((at(i + k) & 0xC0) != 0x80) return 0;
+  unsigned char d = at(i + 1);
+  if (c == 0xE0 && d < 0xA0) return 0;  // overlong
+  if (c == 0xED && d > 0x9F) return 0;  // surrogates
+  if (c == 0xF0 && d < 0x90) return 0;  // overlong
+  if (c == 0xF4 && d > 0x8F) return 0;  // above U+10FFFF
+  return n;
+}
+}  // namespace
+
+bool is_valid_utf8(std::string_view s) {
+  for (size_t i = 0; i < s.size();) {
+    size_t n = utf8_sequence(s, i);
+    if (n == 0) return false;
+    i += n;
+  }
+  return true;
+}
+
+std::string printable(std::string_view s) {
+  std::string out;
+  static const char* hex = "0123456789ABCDEF";
+  for (size_t i = 0; i < s.size();) {
+    size_t n = utf8_sequence(s, i);
+    if (n == 0) {
+      unsigned char c = static_cast<unsigned char>(s[i++]);
+      out += "\\x";
+      out += hex[c >> 4];
+      out += hex[c & 15];
+    } else {
+      out.append(s.substr(i, n));
+      i += n;
+    }
+  }
+  return out;
+}
+
 namespace {
 
 // Bounds-checked little-endian reader over a record body.
@@ -23,6 +70,16 @@ class Cursor {
     need(n, field);
     std::string s(reinterpret_cast<const char*>(b_.data() + p_), n);
     p_ += n;
+    return s;
+  }
+  // A string that must be UTF-8 (names, topics, encodings).
+  std::string text(const char* field) {
+    size_t at = p_;
+    std::string s = str(field);
+    if (!is_valid_utf8(s)) {
+      p_ = at;
+      fail(std::string(field) + " is not valid UTF-8: '" + printable(s) + "'");
+    }
     return s;
   }
   ByteView bytes32(const char* field) { return view(u32(), field); }
@@ -143,8 +200,8 @@ Schema decode_schema(ByteView body) {
   Cursor c(body, "Schema");
   Schema r;
   r.id = c.u16();
-  r.name = c.str("name");
-  r.encoding = c.str("encoding");
+  r.name = c.text("name");
+  r.encoding = c.text("encoding");
   ByteView d = c.bytes32("data");
   r.data.assign(d.begin(), d.end());
   return r;
@@ -155,8 +212,8 @@ Channel decode_channel(ByteView body) {
   Channel r;
   r.id = c.u16();
   r.schema_id = c.u16();
-  r.topic = c.str("topic");
-  r.message_encoding = c.str("message_encoding");
+  r.topic = c.text("topic");
+  r.message_encoding = c.text("message_encoding");
   r.metadata = string_map(c, "metadata");
   return r;
 }

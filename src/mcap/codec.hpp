@@ -41,6 +41,13 @@ struct ChunkHeader {
 };
 ChunkHeader decode_chunk_header(ByteView prefix, uint64_t body_length);
 
+// True when `s` is well-formed UTF-8 (no overlong forms, surrogates or code points above
+// U+10FFFF). Schema names and encodings and channel topics and encodings must be: the
+// decoders above reject records whose names are not, naming the offset.
+bool is_valid_utf8(std::string_view s);
+// `s` with every byte that is not part of well-formed UTF-8 written as \xHH (for messages).
+std::string printable(std::string_view s);
+
 void append_record(ByteBuffer& out, const Header& r);
 void append_record(ByteBuffer& out, const Footer& r);
 void append_record(ByteBuffer& out, const Schema& r);

@@ -289,4 +289,103 @@ TEST(DecompressionBomb, SmallFileCannotMakeReadersAllocateGigabytes) {
   EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 64, uint64_t{1} << 40), uint64_t{1} << 30);
   EXPECT_EQ(mcap::chunk_size_limit(uint64_t{1} << 30, 0, 10), uint64_t{1} << 30);
 }
+
+// ------------------------------------------------------------ 1: owl data events
+
+TEST(DataEvents, OutputThatCannotBeCreatedIsAnErrorNotAnAbort) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path() / "in", "0.5.1", "rec");
+  { std::ofstream(d.file("afile")) << "x"; }
+  for (const std::string out : {d.file("afile"), d.file("afile") + "/sub", std::string("/proc/d2e-no-such-place/x")}) {
+    auto res = owl("data events --no-check-media -j 2 " + q(f) + " -o " + q(out));
+    EXPECT_EQ(res.rc, 1) << out << "\n" << res.all();
+    EXPECT_EQ(res.all().find("terminate"), std::string::npos) << res.all();
+    EXPECT_NE(res.err.find(out), std::string::npos) << res.err;
+  }
+}
+
+TEST(DataEvents, NonUtf8FileNameIsAnErrorNamingIt) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path() / "in", "0.5.1", "rec");
+  fs::rename(f, d.path() / "in" / "r\xFF\xFE.mcap");
+  auto res = owl("data events --no-check-media -j 2 " + q(d.path() / "in") + " -o " + q(d.path() / "ev"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_EQ(res.all().find("terminate"), std::string::npos) << res.all();
+  EXPECT_NE(res.err.find("r\\xFF\\xFE.mcap: file name is not valid UTF-8"), std::string::npos) << res.err;
+}
+
+TEST(DataEvents, NonUtf8TopicInTheSummaryIsAnErrorWithFileAndOffset) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path() / "in", "0.5.1", "rec");
+  auto bytes = mcap_test::read_bytes(f.string());
+  uint64_t at = find_last(bytes, std::string("\x08\0\0\0keyboard", 12), summary_start(f.string()));
+  ASSERT_NE(at, ~uint64_t{0});
+  poke(f, at + 4, 0xEB);  // 'k' -> 0xEB: a broken UTF-8 sequence (one bit flip: 0x6B ^ 0x80)
+  // By default the summary CRC catches it.
+  auto res = owl("data events --no-check-media -j 2 " + q(f) + " -o " + q(d.path() / "ev"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("summary CRC mismatch"), std::string::npos) << res.err;
+  // Without CRC checks the name itself is refused, with the offset of the bad string.
+  res = owl("data events --no-crc-check --no-check-media -j 2 " + q(f) + " -o " + q(d.path() / "ev"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_EQ(res.all().find("terminate"), std::string::npos) << res.all();
+  EXPECT_NE(res.err.find(f.string() + ": at byte " + std::to_string(at)), std::string::npos) << res.err;
+  EXPECT_NE(res.err.find("topic is not valid UTF-8"), std::string::npos) << res.err;
+}
+
+// ---------------------------------------------------------- 13: directory symlinks
+
+TEST(DataEvents, DirectorySymlinksAreNotFollowedAndLoopsDoNotAbort) {
+  mcap_test::TempDir d;
+  copy_recording(d.path() / "in", "0.5.1", "a");
+  copy_recording(d.path() / "elsewhere", "0.4.2", "b");
+  fs::create_directory_symlink("..", d.path() / "in" / "loop");
+  fs::create_directory_symlink(d.path() / "elsewhere", d.path() / "in" / "other");
+  auto res = owl("data events --no-check-media " + q(d.path() / "in") + " -o " + q(d.path() / "ev"));
+  ASSERT_EQ(res.rc, 0) << res.all();
+  EXPECT_NE(res.out.find("1 episodes"), std::string::npos) << res.out;
+  EXPECT_NE(res.err.find("in/loop: symbolic link to a directory, not followed"), std::string::npos) << res.err;
+  EXPECT_NE(res.err.find("in/other: symbolic link to a directory, not followed"), std::string::npos) << res.err;
+  // Followed on request, each directory once: the loop is reported, not searched forever.
+  res = owl("data events --no-check-media --follow-symlinks " + q(d.path() / "in") + " -o " + q(d.path() / "ev2"));
+  ASSERT_EQ(res.rc, 0) << res.all();
+  EXPECT_NE(res.out.find("2 episodes"), std::string::npos) << res.out;
+  EXPECT_NE(res.err.find("already searched"), std::string::npos) << res.err;
+}
+
+// ------------------------------------------------------------- 11: data merge
+
+TEST(DataMerge, RefusesIncompleteOrMixedShardSets) {
+  mcap_test::TempDir d;
+  copy_recording(d.path() / "in", "0.5.1", "a");
+  copy_recording(d.path() / "in", "0.4.2", "b");
+  copy_recording(d.path() / "in", "0.5.1", "c");
+  auto shard = [&](const std::string& s) {
+    std::string out = d.file("s" + s.substr(0, 1) + "of" + s.substr(2));
+    auto res = owl("data events --no-check-media --shard " + s + " " + q(d.path() / "in") + " -o " + q(out));
+    EXPECT_EQ(res.rc, 0) << res.all();
+    return q(out);
+  };
+  std::string s0of2 = shard("0/2"), s1of2 = shard("1/2"), s1of3 = shard("1/3");
+  auto res = owl("data merge " + s0of2 + " -o " + q(d.path() / "m1"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("shard 1 of 2 is missing"), std::string::npos) << res.err;
+  EXPECT_FALSE(fs::exists(d.path() / "m1" / "meta.json"));
+  res = owl("data merge " + s0of2 + " " + s1of3 + " -o " + q(d.path() / "m2"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("is shard 1/3"), std::string::npos) << res.err;
+  EXPECT_FALSE(fs::exists(d.path() / "m2" / "meta.json"));
+  // A complete set merges; a partial one only when asked, and meta.json says so.
+  res = owl("data merge " + s1of2 + " " + s0of2 + " -o " + q(d.path() / "m3"));
+  EXPECT_EQ(res.rc, 0) << res.all();
+  auto meta = nlohmann::json::parse(std::ifstream(d.path() / "m3" / "meta.json"));
+  EXPECT_FALSE(meta.contains("partial")) << meta.dump();
+  EXPECT_EQ(meta["num_episodes"], 3);
+  res = owl("data merge --allow-partial " + s0of2 + " -o " + q(d.path() / "m4"));
+  EXPECT_EQ(res.rc, 0) << res.all();
+  meta = nlohmann::json::parse(std::ifstream(d.path() / "m4" / "meta.json"));
+  ASSERT_TRUE(meta.contains("partial")) << meta.dump();
+  EXPECT_EQ(meta["partial"]["shard_count"], 2);
+  EXPECT_EQ(meta["partial"]["shards"], nlohmann::json::array({0}));
+}
 }  // namespace
