@@ -35,9 +35,19 @@ static owl::Command validate{
           std::printf("%zu message types: %zu valid, %d invalid\n", res.size(), res.size() - bad, bad);
           return bad ? 1 : 0;
         }
-        int rc = 0;
+        // Every file is checked, whatever happened to the ones before it.
+        int failed = 0;
         for (const auto& f : a->files) {
-          auto v = owa::validate_file(f, a->max_errors, a->allow_non_owa);
+          owa::FileValidation v;
+          try {
+            v = owa::validate_file(f, a->max_errors, a->allow_non_owa);
+          } catch (const std::exception& e) {
+            std::fflush(stdout);
+            std::fprintf(stderr, "owl: error: %s\n", e.what());
+            std::printf("%s: FAILED (%s)\n", f.c_str(), e.what());
+            ++failed;
+            continue;
+          }
           std::printf("%s: %llu messages, %llu valid, %llu invalid, %llu of unknown types\n", f.c_str(),
                       static_cast<unsigned long long>(v.messages), static_cast<unsigned long long>(v.valid),
                       static_cast<unsigned long long>(v.invalid), static_cast<unsigned long long>(v.unknown_type));
@@ -45,8 +55,11 @@ static owl::Command validate{
           for (const auto& [topic, n] : v.invalid_per_topic)
             std::printf("  %s: %llu invalid\n", topic.c_str(), static_cast<unsigned long long>(n));
           for (const auto& e : v.errors) std::printf("  error: %s\n", e.c_str());
-          if (v.invalid) rc = 1;
+          if (v.invalid) ++failed;
         }
+        if (a->files.size() > 1)
+          std::printf("%zu files: %zu ok, %d failed\n", a->files.size(), a->files.size() - failed, failed);
+        int rc = failed ? 1 : 0;
         return rc;
       });
     }};

@@ -388,4 +388,25 @@ TEST(DataMerge, RefusesIncompleteOrMixedShardSets) {
   EXPECT_EQ(meta["partial"]["shard_count"], 2);
   EXPECT_EQ(meta["partial"]["shards"], nlohmann::json::array({0}));
 }
+
+// -------------------------------------------------- 10: messages validate A BAD B
+
+TEST(MessagesValidate, ChecksEveryFileAndFailsIfAnyFailed) {
+  mcap_test::TempDir d;
+  auto a = copy_recording(d.path(), "0.5.1", "a");
+  auto b = copy_recording(d.path(), "0.4.2", "b");
+  auto bad = copy_recording(d.path(), "0.5.1", "bad");
+  auto flip = find_silent_flip(bad.string());
+  ASSERT_TRUE(flip);
+  poke(bad, flip->byte, flip->value);
+  auto res = owl("messages validate " + q(a) + " " + q(bad) + " " + q(b));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.out.find(a.string() + ": "), std::string::npos) << res.out;
+  EXPECT_NE(res.all().find(bad.string()), std::string::npos) << res.all();
+  EXPECT_NE(res.out.find(b.string() + ": "), std::string::npos) << res.out;  // checked after BAD
+  EXPECT_NE(res.out.find("3 files: 2 ok, 1 failed"), std::string::npos) << res.out;
+  res = owl("messages validate " + q(a) + " " + q(b));
+  EXPECT_EQ(res.rc, 0) << res.all();
+}
+
 }  // namespace
