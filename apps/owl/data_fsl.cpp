@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <thread>
 
@@ -54,7 +55,17 @@ static owl::Command fsl_cmd{
           media_root = data::event_dataset_media_root(in);
           in = data::event_dataset_split_file(in, o->split);
         } else if (fs::is_directory(in)) {
+          std::string dir = in;
           in = (fs::path(in) / "events.jsonl").string();
+          if (!fs::exists(in)) {
+            std::error_code ec;
+            throw std::runtime_error(
+                fs::exists(fs::path(dir) / "meta.json", ec)
+                    ? dir + "/meta.json: not the meta.json of an event dataset (format " + data::kEventFormat +
+                          " expected), and the directory holds no events.jsonl"
+                    : dir + ": not an event dataset (no meta.json: an `owl data events` output that is incomplete, or "
+                            "another directory) and no events.jsonl");
+          }
         }
         std::vector<data::Episode> episodes;
         {
@@ -101,6 +112,12 @@ static owl::Command fsl_cmd{
         fmt::print("  clamped deltas: {} (in {} mouse events); skipped: {} unencodable, {} longer than --seq-len; "
                    "dropped image-less sequences: {}\n",
                    t.clamped_values, t.clamped_events, bad, t.skipped_too_long, t.dropped_imageless);
+        if (t.skipped_too_long > 0)
+          std::fprintf(stderr,
+                       "owl: warning: %llu events were dropped because they do not fit in one sequence of --seq-len %d "
+                       "tokens (%llu events kept); raise --seq-len\n",
+                       static_cast<unsigned long long>(t.skipped_too_long), cfg.seq_len,
+                       static_cast<unsigned long long>(t.events[0] + t.events[1] + t.events[2]));
         return 0;
       });
     }};

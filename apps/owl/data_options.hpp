@@ -25,7 +25,8 @@ struct VocabOptions {
     app.add_option("--host-tokenizer", host_tokenizer,
                    "Hugging Face tokenizer.json to extend: event tokens get ids after its vocabulary, as the reference does "
                    "(default: a standalone vocabulary with <pad> = 0)");
-    app.add_option("--pad-id", pad_id, "padding token id (default: the host's pad token, 0 standalone)");
+    app.add_option("--pad-id", pad_id, "padding token id (default: the host's pad token, 0 standalone)")
+        ->check(CLI::NonNegativeNumber);
   }
   data::FactorizedEncoder encoder() const {
     data::ImageTokenConfig img = preset == "smolvlm" ? data::ImageTokenConfig::smolvlm() : data::ImageTokenConfig::internvl3();

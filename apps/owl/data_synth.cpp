@@ -5,6 +5,8 @@
 
 #include <fmt/format.h>
 
+#include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 static owl::Command synth_cmd{
@@ -17,7 +19,7 @@ static owl::Command synth_cmd{
       };
       auto o = std::make_shared<Opts>();
       app.add_option("-o,--output", o->output, "output .jsonl file")->required();
-      app.add_option("-n,--events", o->events, "number of events")->capture_default_str();
+      app.add_option("-n,--events", o->events, "number of events")->check(CLI::PositiveNumber)->capture_default_str();
       app.add_option("--per-episode", o->per_episode, "events per episode")->check(CLI::Range(size_t{1}, size_t{1} << 40))->capture_default_str();
       app.add_option("--seed", o->seed, "random seed")->capture_default_str();
       return owl::Run([o] {
@@ -26,7 +28,11 @@ static owl::Command synth_cmd{
         if (!f) throw std::runtime_error(o->output + ": cannot create");
         data::write_events_jsonl(eps, f);
         f.flush();
-        if (!f) throw std::runtime_error(o->output + ": write failed");
+        if (!f) {
+          f.close();
+          if (std::filesystem::is_regular_file(o->output)) std::remove(o->output.c_str());  // no empty or partial output left behind
+          throw std::runtime_error(o->output + ": write failed (no space left?); nothing was written");
+        }
         fmt::print("{}: {} events in {} episodes\n", o->output, o->events, eps.size());
         return 0;
       });

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -28,7 +29,12 @@ static owl::Command vocab_cmd{
           std::ofstream f(*out);
           if (!f) throw std::runtime_error(*out + ": cannot create");
           f << text;
-          if (!f) throw std::runtime_error(*out + ": write failed");
+          f.flush();
+          if (!f) {
+            f.close();
+            if (std::filesystem::is_regular_file(*out)) std::remove(out->c_str());  // no empty or partial output left behind
+            throw std::runtime_error(*out + ": write failed (no space left?); nothing was written");
+          }
           std::fprintf(stderr, "%s: %zu tokens (%zu added after host size %lld), pad id %d\n", out->c_str(),
                        vocab.sorted_tokens().size(), vocab.added_count(), static_cast<long long>(vocab.host_size()),
                        vocab.pad_id());

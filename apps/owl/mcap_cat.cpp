@@ -27,7 +27,7 @@ static owl::Command cat{
       app.add_flag("--no-pretty", a->no_pretty, "OWA files: one line per message instead of indented JSON blocks");
       app.add_option("--start", a->start, "first log_time in ns (inclusive)");
       app.add_option("--end", a->end, "last log_time in ns (exclusive)");
-      app.add_option("-n,--limit", a->limit, "print at most N messages");
+      app.add_option("-n,--limit", a->limit, "print at most N messages (N >= 1)")->check(CLI::PositiveNumber);
       app.add_flag("--json", a->json,
                    "one JSON object per line: {\"topic\",\"log_time\",\"publish_time\",\"sequence\",\"schema\",\"data\"}");
       app.add_flag("--reverse", a->reverse, "newest first");

@@ -47,7 +47,13 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
   meta_ = read_json(dir + "/meta.json");
   if (!meta_.is_object() || meta_.value("format", "") != kFslFormat)
     throw Error(fmt::format("{}/meta.json: format is not {}", dir, kFslFormat));
-  vocab_ = Vocabulary::from_json(read_json(dir + "/vocab.json"));
+  try {
+    vocab_ = Vocabulary::from_json(read_json(dir + "/vocab.json"));
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    if (what.rfind(dir, 0) == 0) throw;  // already names the file
+    throw Error(fmt::format("{}/vocab.json: not a valid vocabulary ({})", dir, what));
+  }
   int64_t n = 0;
   try {
     seq_len_ = meta_.at("seq_len").get<int32_t>();

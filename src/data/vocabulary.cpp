@@ -90,6 +90,12 @@ Vocabulary::Vocabulary(std::vector<std::string> tokens, const HostTokenizer& hos
   }
   size_after_ = next;
   index();
+  // Padding must not be an event token: padded positions would decode as events.
+  for (size_t i = 0; i < sorted_.size(); ++i)
+    if (ids_[i] == pad_id_ && sorted_[i] != "<pad>")
+      throw Error(fmt::format("vocabulary: pad id {} is the id of event token {} (event tokens have ids {}..{}); "
+                              "choose another --pad-id",
+                              pad_id_, sorted_[i], host_size_, size_after_ - 1));
 }
 
 void Vocabulary::index() {

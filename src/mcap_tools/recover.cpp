@@ -28,7 +28,13 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
     throw mcap::Error("nothing recoverable: " + (d ? d->reason : std::string("no Header record")), in,
                       d ? d->offset : 0);
   }
-  mcap::Header h = mcap::decode_header(r.body);
+  mcap::Header h;
+  try {
+    h = mcap::decode_header(r.body);
+  } catch (const mcap::Error& e) {
+    throw mcap::Error("nothing recoverable: the Header record is damaged (" + e.reason() + ")", in,
+                      r.offset + 9 + (e.offset() == mcap::Error::kNoOffset ? 0 : e.offset()));
+  }
   options.profile = h.profile;
   options.library = h.library;
   std::string tmp = out + ".tmp";
@@ -104,7 +110,12 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
     std::remove(tmp.c_str());
     throw;
   }
-  fs::rename(tmp, out);
+  std::error_code ec;
+  fs::rename(tmp, out, ec);
+  if (ec) {
+    std::remove(tmp.c_str());  // no leftover next to an output that could not be written
+    throw std::runtime_error("recover: cannot write " + out + " (" + ec.message() + ")");
+  }
   return rep;
 }
 

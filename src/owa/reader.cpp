@@ -1,6 +1,7 @@
 #include "owa/reader.hpp"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <ctime>
 #include <regex>
@@ -93,6 +94,9 @@ Reader::Reader(const std::string& path, ReaderOptions options)
     file_version_.text = m[1].str();
     mcap_version_ = m[2].str();
   }
+  if (const auto& st = mcap_->statistics(); st && st->message_count > 0 && st->message_end_time > uint64_t(INT64_MAX))
+    throw Error(path + ": the last message's log_time " + std::to_string(st->message_end_time) +
+                " is above INT64_MAX (OWA times are int64 nanoseconds)");
   for (const auto& [id, ch] : mcap_->channels()) {
     const TypeInfo* t = nullptr;
     if (ch.message_encoding == "json") {
@@ -180,6 +184,11 @@ bool Reader::Cursor::next(McapMessage& out) {
   out.channel_id = v.message.channel_id;
   out.offset = v.chunk_offset;
   out.reader = reader_;
+  // OWA times are int64 nanoseconds (MediaRef pts, event timestamps): larger log times would
+  // turn negative downstream.
+  if (out.log_time > static_cast<uint64_t>(INT64_MAX))
+    throw DecodeError(out.context() + ": log_time " + std::to_string(out.log_time) +
+                      " is above INT64_MAX (OWA times are int64 nanoseconds)");
   return true;
 }
 

@@ -409,4 +409,79 @@ TEST(MessagesValidate, ChecksEveryFileAndFailsIfAnyFailed) {
   EXPECT_EQ(res.rc, 0) << res.all();
 }
 
+// ----------------------------------------------------- smaller fixes of the same round
+
+TEST(SmallFixes, RecoverNamesTheFileAndLeavesNoTmp) {
+  mcap_test::TempDir d;
+  auto f = copy_recording(d.path(), "0.5.1", "rec");
+  // A Header whose library string runs past its record.
+  auto b = mcap_test::read_bytes(f.string());
+  const uint64_t len_at = 8 + 9 + 4 + 3;  // after the "owa" profile: library length
+  b[len_at] = 0xFF, b[len_at + 1] = 0xFF;
+  mcap_test::write_bytes(d.file("badheader.mcap"), b);
+  auto res = owl("mcap recover " + q(d.path() / "badheader.mcap") + " " + q(d.path() / "out.mcap"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find(d.file("badheader.mcap")), std::string::npos) << res.err;
+  // An output that cannot be written (a directory): error, no OUT.tmp left.
+  fs::create_directory(d.path() / "outdir");
+  res = owl("mcap recover " + q(f) + " " + q(d.path() / "outdir"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_FALSE(fs::exists(d.path() / "outdir.tmp"));
+}
+
+TEST(SmallFixes, UncheckedValuesAreUsageErrors) {
+  auto f = (kReal / "0.5.1.mcap").string();
+  EXPECT_EQ(owl("mcap cat -n 0 " + q(f)).rc, 2);
+  EXPECT_EQ(owl("mcap cat -n -1 " + q(f)).rc, 2);
+  mcap_test::TempDir d;
+  EXPECT_EQ(owl("data events --screen-gap -1 " + q(f) + " -o " + q(d.path() / "e")).rc, 2);
+  EXPECT_EQ(owl("data events --screen-hz -5 " + q(f) + " -o " + q(d.path() / "e")).rc, 2);
+  EXPECT_EQ(owl("data vocab --pad-id -7").rc, 2);
+  // A pad id that is an event token's id.
+  auto res = owl("data vocab --pad-id 1 -o " + q(d.path() / "v.json"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("is the id of event token"), std::string::npos) << res.err;
+  EXPECT_FALSE(fs::exists(d.path() / "v.json"));
+}
+
+TEST(SmallFixes, LogTimesAboveInt64MaxAreRejected) {
+  mcap_test::TempDir d;
+  mcap::WriterOptions wo;
+  wo.profile = "owa";
+  wo.library = "mcap-owa-support 0.5.6; mcap 1.2.0";
+  {
+    mcap::Writer w(d.file("late.mcap"), wo);
+    uint16_t s = w.add_schema("desktop/KeyboardEvent", "jsonschema", mcap::ByteBuffer{'{', '}'});
+    uint16_t c = w.add_channel("keyboard", "json", s);
+    std::string p = R"({"event_type":"press","vk":65,"timestamp":1})";
+    w.write(c, uint64_t{1} << 63, mcap::ByteView(reinterpret_cast<const uint8_t*>(p.data()), p.size()));
+    w.close();
+  }
+  auto res = owl("messages validate " + q(d.path() / "late.mcap"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.all().find("above INT64_MAX"), std::string::npos) << res.all();
+  res = owl("data events --no-check-media " + q(d.path() / "late.mcap") + " -o " + q(d.path() / "ev"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("above INT64_MAX"), std::string::npos) << res.err;
+}
+
+TEST(SmallFixes, DatasetErrorsNameTheFile) {
+  mcap_test::TempDir d;
+  fs::create_directory(d.path() / "notadataset");
+  auto res = owl("data fsl " + q(d.path() / "notadataset") + " -o " + q(d.path() / "fsl"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("notadataset: not an event dataset (no meta.json"), std::string::npos) << res.err;
+  // A packed dataset whose vocabulary is damaged: the error names vocab.json.
+  ASSERT_EQ(owl("data synth -n 300 -o " + q(d.path() / "ev.jsonl")).rc, 0);
+  auto r = owl("data fsl " + q(d.path() / "ev.jsonl") + " -o " + q(d.path() / "fsl"));
+  ASSERT_EQ(r.rc, 0) << r.all();
+  // Events that do not fit in --seq-len are counted on stderr, not dropped silently.
+  r = owl("data fsl --seq-len 10 " + q(d.path() / "ev.jsonl") + " -o " + q(d.path() / "fsl10"));
+  EXPECT_NE(r.err.find("were dropped because they do not fit"), std::string::npos) << r.all();
+  { std::ofstream(d.path() / "fsl" / "vocab.json") << "{\"tokens\": 5}"; }
+  res = owl("data inspect " + q(d.path() / "fsl"));
+  EXPECT_EQ(res.rc, 1) << res.all();
+  EXPECT_NE(res.err.find("vocab.json"), std::string::npos) << res.err;
+}
+
 }  // namespace
