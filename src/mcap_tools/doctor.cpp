@@ -82,6 +82,7 @@ class Doctor {
     so.verify_crcs = true;
     so.recover = true;
     mcap::StreamReader sr(src, so);
+    file_size_ = src.size();
     mcap::RecordRef r;
     mcap::Decompressor dec;
     mcap::ByteBuffer chunk_bytes;
@@ -182,6 +183,8 @@ class Doctor {
     if (!in_summary && sr.damages().empty()) problem(sr.good_end(), "no DataEnd record");
   }
 
+  uint64_t file_size_ = 0;
+
   void check_chunk(const mcap::RecordRef& r, ChunkSeen& c, mcap::Decompressor& dec, mcap::ByteBuffer& buf) {
     mcap::ChunkHeader h = mcap::decode_chunk_header(r.body, r.body.size());
     c.start = h.message_start_time;
@@ -191,6 +194,13 @@ class Doctor {
     c.uncompressed = h.uncompressed_size;
     if (h.uncompressed_size > mcap::max_plausible_uncompressed(h.compression, h.records_size))
       return problem(r.offset, "Chunk claims an implausible uncompressed size {}", h.uncompressed_size);
+    const auto& lim = mcap::read_defaults();
+    const uint64_t limit = mcap::chunk_size_limit(lim.max_chunk_size, lim.max_chunk_ratio, file_size_);
+    if (h.uncompressed_size > limit)
+      return problem(r.offset,
+                     "Chunk declares {} decompressed bytes, more than the {} accepted for a {}-byte file (a "
+                     "decompression bomb or a damaged header; not decompressed)",
+                     h.uncompressed_size, limit, file_size_);
     try {
       dec.decompress(h.compression, r.body.subspan(h.records_offset, h.records_size), h.uncompressed_size, buf);
     } catch (const mcap::Error& e) {

@@ -258,7 +258,7 @@ TEST(DecompressionBomb, SmallFileCannotMakeReadersAllocateGigabytes) {
   for (const std::string& f : {bomb, scanned}) {
     for (const std::string& cmd : std::vector<std::string>{"mcap cat --json", "mcap cat", "messages validate",
                                                            "data events --no-check-media -o " + q(d.path() / "ev"),
-                                                           "mcap recover"}) {
+                                                           "mcap recover", "mcap doctor"}) {
       std::string args = cmd + " " + q(f) + (cmd == "mcap recover" ? " " + q(d.path() / "out.mcap") : "");
       auto t0 = std::chrono::steady_clock::now();
       auto res = owl(args);
