@@ -2,6 +2,7 @@
 #include "command.hpp"
 #include "data/event_dataset.hpp"
 #include "util/progress.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -125,6 +126,7 @@ static owl::Command events_cmd{
             throw owl::UsageError("--shard '" + o->shard + "': expected I/N with 0 <= I < N");
           cfg.shard_index = i, cfg.shard_count = n;
         }
+        d2e::ensure_output_distinct(o->output, {o->inputs.begin(), o->inputs.end()}, "output directory");
         d2e::Progress progress("converting", 0, "recordings");
         std::vector<std::string> lines;
         auto sum = data::build_event_dataset(o->inputs, o->output, cfg, &progress,
@@ -150,6 +152,7 @@ static owl::Command merge_cmd{"data", "merge", "Join the shards of `owl data eve
                                 app.add_option("SHARD", *dirs, "shard directories")->required();
                                 app.add_option("-o,--output", *out, "output directory")->required();
                                 return owl::Run([dirs, out] {
+                                  d2e::ensure_output_distinct(*out, {dirs->begin(), dirs->end()}, "output directory");
                                   auto sum = data::merge_event_datasets(*dirs, *out);
                                   print_total(*out, sum);
                                   return 0;

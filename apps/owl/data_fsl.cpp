@@ -5,10 +5,15 @@
 #include "data/fsl_dataset.hpp"
 #include "data_options.hpp"
 #include "util/progress.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <thread>
 
@@ -55,6 +60,24 @@ static owl::Command fsl_cmd{
           in = data::event_dataset_split_file(in, o->split);
         } else if (fs::is_directory(in)) {
           in = (fs::path(in) / "events.jsonl").string();
+        }
+        // The output must not be the input, its dataset, or hold a file of the same name, and it must be
+        // writable: both checked before any work.
+        if (!fs::exists(in)) throw std::runtime_error(in + ": no such file or directory");
+        {
+          std::vector<fs::path> inputs{o->input, in};
+          if (data::is_event_dataset(o->input)) inputs.push_back(fs::path(in).parent_path());
+          d2e::ensure_output_distinct(o->output, inputs, "output directory");
+          for (const char* f : {"tokens.npy", "attention_mask.npy", "sequences.jsonl", "episodes.jsonl", "meta.json"})
+            d2e::ensure_output_distinct(fs::path(o->output) / f, {in}, "output file");
+          std::error_code ec;
+          fs::create_directories(o->output, ec);
+          if (ec) throw std::runtime_error(o->output + ": cannot create the output directory: " + ec.message());
+          std::string probe = (fs::path(o->output) / ".write-test-XXXXXX").string();
+          int fd = ::mkstemp(probe.data());
+          if (fd < 0) throw std::runtime_error(o->output + ": cannot write to the output directory: " + std::strerror(errno));
+          ::close(fd);
+          fs::remove(probe, ec);
         }
         std::vector<data::Episode> episodes;
         {

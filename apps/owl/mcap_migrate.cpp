@@ -3,6 +3,8 @@
 
 #include "owa/migrate.hpp"
 
+#include "util/same_file.hpp"
+
 #include <cstdio>
 #include <filesystem>
 
@@ -23,6 +25,7 @@ static owl::Command migrate{
       return owl::Run([a] {
         std::printf("MCAP Migration Tool\nTarget version: 0.6.6 (current)\nFiles to process: %zu\n", a->files.size());
         if (a->dry_run) std::printf("DRY RUN MODE - No files will be modified\n");
+        d2e::ensure_distinct_inputs({a->files.begin(), a->files.end()});
         int ok = 0, failed = 0, current = 0;
         for (const auto& f : a->files) {
           if (!std::filesystem::exists(f)) {

@@ -3,6 +3,8 @@
 
 #include "owa/tools.hpp"
 
+#include "util/same_file.hpp"
+
 #include <cstdio>
 #include <filesystem>
 

@@ -4,6 +4,8 @@
 
 #include "owa/tools.hpp"
 
+#include "util/same_file.hpp"
+
 #include <cstdio>
 #include <filesystem>
 
@@ -31,6 +33,7 @@ static owl::Command sanitize{
       return owl::Run([a] {
         if (a->window.empty() && !a->auto_detect)
           throw owl::UsageError("give --keep-window NAME or --auto-detect-window");
+        d2e::ensure_distinct_inputs({a->files.begin(), a->files.end()});
         int ok = 0, failed = 0;
         for (const auto& f : a->files) {
           try {

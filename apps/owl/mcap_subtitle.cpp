@@ -1,7 +1,9 @@
 // owl mcap subtitle FILE: SRT or ASS subtitles showing keyboard and mouse activity.
 #include "command.hpp"
 
+#include "owa/summary.hpp"
 #include "owa/tools.hpp"
+#include "util/same_file.hpp"
 
 #include <cstdio>
 #include <filesystem>
@@ -15,7 +17,7 @@ static owl::Command subtitle{
         int width = 1920, height = 1080;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("INPUT", a->input, "OWAMcap file")->required()->check(CLI::ExistingFile);
+      app.add_option("INPUT", a->input, "OWAMcap file")->required();
       app.add_option("-o,--output", a->output, "output file (default: INPUT with .ass or .srt)");
       app.add_option("-f,--format", a->format, "srt or ass (default: from --output's extension, else ass)")
           ->check(CLI::IsMember({"srt", "ass"}));
@@ -31,6 +33,11 @@ static owl::Command subtitle{
         }
         if (fmt.empty()) fmt = "ass";
         std::string out = a->output.empty() ? fs::path(a->input).replace_extension("." + fmt).string() : a->output;
+        // Never over the recording or a video it references (or a temporary file's target).
+        std::vector<fs::path> inputs{a->input, fs::path(a->input).replace_extension(".mkv")};
+        for (const auto& v : owa::summarize(a->input).videos) inputs.push_back(v.resolved_path);
+        d2e::ensure_output_distinct(out, inputs, "output");
+        d2e::ensure_output_distinct(out + ".tmp", inputs, "temporary output");
         owa::SubtitleOptions o;
         o.format = fmt == "srt" ? owa::SubtitleFormat::Srt : owa::SubtitleFormat::Ass;
         o.width = a->width;
@@ -40,9 +47,20 @@ static owl::Command subtitle{
         {
           std::ofstream f(tmp, std::ios::binary);
           f << r.text;
-          if (!f) throw std::runtime_error("cannot write " + tmp);
+          f.close();
+          if (!f) {
+            std::error_code ec;
+            fs::remove(tmp, ec);
+            throw std::runtime_error("cannot write " + tmp);
+          }
         }
-        fs::rename(tmp, out);
+        std::error_code ec;
+        fs::rename(tmp, out, ec);
+        if (ec) {
+          std::error_code ec2;
+          fs::remove(tmp, ec2);
+          throw std::runtime_error("cannot write " + out + ": " + ec.message());
+        }
         std::printf("Subtitle saved: %s (%llu key presses, %llu clicks)\n", out.c_str(),
                     static_cast<unsigned long long>(r.key_presses), static_cast<unsigned long long>(r.clicks));
         if (o.format == owa::SubtitleFormat::Ass)

@@ -16,6 +16,20 @@ static owl::Command transcode{"video", "transcode",
       bool quiet = false;
     };
     auto a = std::make_shared<Args>();
+    const CLI::Validator size_check(
+        [](std::string& s) -> std::string {
+          int v = 0;
+          try {
+            size_t used = 0;
+            v = std::stoi(s, &used);
+            if (used != s.size()) return "'" + s + "' is not a whole number";
+          } catch (const std::exception&) {
+            return "'" + s + "' is not a whole number";
+          }
+          if (v == 0 || v == -1 || (v > 0 && v % 2 == 0 && v <= 16384)) return "";
+          return "'" + s + "': give an even size 2..16384 (4:2:0 video), 0 (keep) or -1 (keep aspect ratio)";
+        },
+        "SIZE");
     app.add_option("INPUT", a->in, "input video")->required();
     app.add_option("OUTPUT", a->out, "output video (container from the extension: .mkv, .mp4)")->required();
     app.add_option("-c,--codec", a->o.codec, "encoder: libx264 or libx265")->capture_default_str()
@@ -28,8 +42,8 @@ static owl::Command transcode{"video", "transcode",
                    "extra x264-params/x265-params key=value:..., e.g. ref=1:no-deblock=1 (after the fixed keyint settings)");
     app.add_option("-f,--fps", a->o.fps, "output constant frame rate (default: keep input timestamps)")
         ->check(CLI::PositiveNumber);
-    app.add_option("-W,--width", a->o.width, "output width (-1: keep aspect ratio from --height)");
-    app.add_option("-H,--height", a->o.height, "output height (-1: keep aspect ratio from --width)");
+    app.add_option("-W,--width", a->o.width, "output width (-1: keep aspect ratio from --height)")->check(size_check);
+    app.add_option("-H,--height", a->o.height, "output height (-1: keep aspect ratio from --width)")->check(size_check);
     app.add_flag("--keep-audio,!--drop-audio", a->o.keep_audio, "copy audio streams (default: drop)");
     app.add_flag("--keep-subtitles,!--drop-subtitles", a->o.keep_subtitles,
                  "copy subtitle streams, e.g. OCAP's UTC track (default: keep)");
@@ -37,7 +51,7 @@ static owl::Command transcode{"video", "transcode",
     app.add_flag("-q,--quiet", a->quiet, "no progress bar");
     return owl::Run([a] {
       d2e::media::quiet_ffmpeg_logs();
-      if (a->in == a->out) throw owl::UsageError("INPUT and OUTPUT must differ (use vfr-to-cfr for in-place conversion)");
+      if (a->o.width == -1 && a->o.height == -1) throw owl::UsageError("--width and --height cannot both be -1");
       a->o.progress = !a->quiet;
       auto r = d2e::media::transcode(a->in, a->out, a->o);
       std::printf("Transcoded %s -> %s: %lld frames in, %lld frames out, %dx%d, %s keyint %d, CRF %d%s\n",

@@ -3,6 +3,7 @@
 #include "mcap/codec.hpp"
 #include "mcap/errors.hpp"
 #include "mcap/reader.hpp"
+#include "util/same_file.hpp"
 
 #include <cstdio>
 #include <filesystem>
@@ -12,8 +13,7 @@ namespace mcap_tools {
 
 RecoverReport recover_file(const std::string& in, const std::string& out, mcap::WriterOptions options) {
   namespace fs = std::filesystem;
-  if (fs::exists(out) && fs::equivalent(in, out))
-    throw std::runtime_error("recover: output " + out + " is the input file; choose another path");
+  d2e::ensure_output_distinct(out, {in}, "recover: output");
   RecoverReport rep;
   auto src = mcap::open_file(in);
   rep.input_bytes = src->size();

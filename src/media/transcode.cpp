@@ -3,6 +3,7 @@
 #include "media/av_common.hpp"
 #include "media/errors.hpp"
 #include "util/progress.hpp"
+#include "util/same_file.hpp"
 
 extern "C" {
 #include <libavutil/opt.h>
@@ -40,6 +41,14 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
   if (o.keyint < 1) throw MediaError(output, "keyframe interval must be at least 1");
   if (o.crf < 0 || o.crf > 51) throw MediaError(output, "CRF must be in 0..51");
   if (o.fps < 0 || !std::isfinite(o.fps)) throw MediaError(output, "fps must be positive");
+  for (auto [v, name] : {std::pair{o.width, "width"}, std::pair{o.height, "height"}}) {
+    if (v < -1) throw MediaError(output, std::string(name) + " " + std::to_string(v) + ": must be positive, 0 (keep) or -1 (keep aspect ratio)");
+    if (v > 0 && (v % 2 != 0 || v > 16384))
+      throw MediaError(output, std::string(name) + " " + std::to_string(v) + ": must be even (4:2:0 video) and at most 16384");
+  }
+  if (o.width < 0 && o.height < 0) throw MediaError(output, "width and height cannot both be -1");
+  d2e::ensure_output_distinct(output, {input}, "output");
+  quiet_ffmpeg_logs();
   Input in(input);
   AVFormatContext* ifmt = in.fmt();
   int err = avformat_find_stream_info(ifmt, nullptr);

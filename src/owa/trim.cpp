@@ -1,5 +1,7 @@
 #include "owa/trim.hpp"
 
+#include "util/same_file.hpp"
+
 #include "owa/file_ops.hpp"
 #include "owa/reader.hpp"
 #include "owa/writer.hpp"
@@ -117,7 +119,7 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
   if (!s || !e) throw Error("trim: both the start and the end of the range are needed");
   if (*s < 0 || *e <= *s) throw Error("trim: the end must be after the start, and the start not negative");
   if (!fs::exists(in)) throw Error(in + ": file not found");
-  if (fs::absolute(in) == fs::absolute(out_mcap)) throw Error("trim: the output must differ from the input");
+  d2e::ensure_output_distinct(out_mcap, {in}, "trim: output");
   if (run({"ffmpeg", "-version"}, nullptr) != 0 || run({"ffprobe", "-version"}, nullptr) != 0)
     throw Error("trim needs ffmpeg and ffprobe on PATH");
 
@@ -169,7 +171,8 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
 
   fs::path out_video_path = fs::path(out_mcap).replace_extension(".mkv");
   res.output_video = out_video_path.string();
-  if (fs::absolute(out_video_path) == fs::absolute(res.input_video)) throw Error("trim: the output video would overwrite the input video");
+  d2e::ensure_output_distinct(out_video_path, {res.input_video, in}, "trim: output video");
+  d2e::ensure_output_distinct(out_mcap, {res.input_video}, "trim: output");
   TempFile tmp_video(temp_path_for(res.output_video));
   Packets cut;
   bool ok = false;

@@ -57,8 +57,8 @@ TEST(MediaCli, ErrorsAndUsage) {
   auto r = run("video probe " + media_test::dir() + "/nope.mkv");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("nope.mkv"), std::string::npos) << r.out;
-  r = run("video transcode x.mkv x.mkv");
-  EXPECT_EQ(r.rc, 2) << r.out;
+  r = run("video transcode x.mkv x.mkv");  // a missing input (an output that is the input is also 1)
+  EXPECT_EQ(r.rc, 1) << r.out;
   r = run("video transcode --crf 99 a.mkv b.mkv");
   EXPECT_EQ(r.rc, 2) << r.out;
   r = run("video probe --help");
