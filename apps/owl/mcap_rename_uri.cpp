@@ -17,12 +17,13 @@ static owl::Command rename_uri{
         bool dry_run = false, no_backup = false;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->files, "OWAMcap files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", a->files, "OWAMcap files")->required();
       app.add_option("--uri", a->uri, "new media uri, e.g. recording.mkv (relative to the .mcap's folder)")->required();
       app.add_flag("--dry-run", a->dry_run, "count, change nothing");
       app.add_flag("--no-backup,--no-backups", a->no_backup, "do not keep <file>.backup");
       return owl::Run([a] {
         if (a->uri.empty()) throw owl::UsageError("--uri must not be empty");
+        d2e::ensure_distinct_inputs({a->files.begin(), a->files.end()});
         int failed = 0;
         for (const auto& f : a->files) {
           try {

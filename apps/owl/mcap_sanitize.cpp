@@ -20,7 +20,7 @@ static owl::Command sanitize{
         double max_ratio = 0.2;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->files, "OWAMcap files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", a->files, "OWAMcap files")->required();
       auto* kw = app.add_option("--keep-window", a->window, "window title to keep (case-insensitive substring by default)");
       auto* ad = app.add_flag("--auto-detect-window", a->auto_detect, "keep the most frequent window title of each file");
       kw->excludes(ad);

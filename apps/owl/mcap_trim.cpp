@@ -13,7 +13,7 @@ static owl::Command trim{
         double vs = -1, ve = -1, ms = -1, me = -1, max_margin = 5.0;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("INPUT", a->input, "OWAMcap file")->required()->check(CLI::ExistingFile);
+      app.add_option("INPUT", a->input, "OWAMcap file")->required();
       app.add_option("OUTPUT", a->output, "output .mcap (the video goes next to it, as OUTPUT.mkv)")->required();
       auto* vs = app.add_option("--video-start", a->vs, "start, seconds of video time")->check(CLI::NonNegativeNumber);
       auto* ve = app.add_option("--video-end", a->ve, "end, seconds of video time")->check(CLI::NonNegativeNumber);

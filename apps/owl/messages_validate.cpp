@@ -16,7 +16,7 @@ static owl::Command validate{
         size_t max_errors = 20;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->files, "OWAMcap files")->check(CLI::ExistingFile);
+      app.add_option("FILE", a->files, "OWAMcap files");
       app.add_flag("-v,--verbose", a->verbose, "list every type / topic checked");
       app.add_option("--max-errors", a->max_errors, "print at most N errors per file");
       app.add_flag("--allow-non-owa", a->allow_non_owa, "read files whose MCAP profile is not 'owa'");
