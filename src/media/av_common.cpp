@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -109,6 +110,35 @@ CodecPtr open_decoder(const std::string& path, AVStream* st, int threads) {
   err = avcodec_open2(ctx.get(), codec, nullptr);
   if (err < 0) throw MediaError(path, std::string("cannot open ") + codec->name + " decoder: " + av_error(err));
   return ctx;
+}
+
+std::optional<int64_t> last_packet_end(AVFormatContext* fmt, int si, int64_t file_size, int64_t frame_ticks,
+                                       int64_t tail_bytes) {
+  PacketPtr pkt = make_packet();
+  frame_ticks = std::max<int64_t>(frame_ticks, 1);
+  auto scan = [&](int64_t from) -> std::optional<int64_t> {
+    int err = from > 0 ? av_seek_frame(fmt, -1, from, AVSEEK_FLAG_BYTE | AVSEEK_FLAG_ANY)
+                       : avformat_seek_file(fmt, si, INT64_MIN, INT64_MIN, INT64_MIN, 0);
+    if (err < 0 && from == 0) err = av_seek_frame(fmt, si, INT64_MIN, AVSEEK_FLAG_BACKWARD);
+    if (err < 0 && from == 0) err = avio_seek(fmt->pb, 0, SEEK_SET) < 0 ? -1 : 0;
+    if (err < 0) return std::nullopt;
+    std::optional<int64_t> end;
+    while (av_read_frame(fmt, pkt.get()) >= 0) {
+      if (pkt->stream_index == si) {
+        const int64_t t = pkt->pts != AV_NOPTS_VALUE ? pkt->pts : pkt->dts;
+        if (t != AV_NOPTS_VALUE) {
+          const int64_t e = t + (pkt->duration > 0 ? pkt->duration : frame_ticks);
+          if (!end || e > *end) end = e;
+        }
+      }
+      av_packet_unref(pkt.get());
+    }
+    return end;
+  };
+  if (tail_bytes > 0 && file_size > tail_bytes) {
+    if (auto e = scan(file_size - tail_bytes)) return e;
+  }
+  return scan(0);
 }
 
 }  // namespace d2e::media::detail

@@ -11,6 +11,7 @@ extern "C" {
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 namespace d2e::media::detail {
@@ -59,5 +60,14 @@ class Input {
 CodecPtr open_decoder(const std::string& path, AVStream* st, int threads);
 
 int64_t rescale_to_ns(int64_t ts, AVRational tb);
+
+// Where the video really ends: the largest pts + duration (stream ticks) of stream `si`'s
+// packets, found by demuxing (no decoding) the last `tail_bytes` of the file, and the whole file
+// when the tail holds no packet of the stream. nullopt when no packet has a pts. Needed because
+// a container's header may claim more than is there (a file cut short keeps its header) or
+// nothing (an unfinished recording). A packet without a duration lasts one frame of
+// `frame_ticks` (>= 1). Leaves the read position anywhere: seek before reading again.
+std::optional<int64_t> last_packet_end(AVFormatContext* fmt, int si, int64_t file_size, int64_t frame_ticks,
+                                       int64_t tail_bytes = int64_t(2) << 20);
 
 }  // namespace d2e::media::detail

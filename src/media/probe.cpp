@@ -55,7 +55,10 @@ VideoProbe probe_video(const std::string& path, int threads) {
   const char* pf = av_get_pix_fmt_name(static_cast<AVPixelFormat>(st->codecpar->format));
   p.pixel_format = pf ? pf : "";
   p.nominal_fps = st->r_frame_rate.den > 0 ? av_q2d(st->r_frame_rate) : 0;
-  p.duration_s = fmt->duration != AV_NOPTS_VALUE ? fmt->duration / double(AV_TIME_BASE) : 0;
+  p.header_duration_s = fmt->duration != AV_NOPTS_VALUE ? fmt->duration / double(AV_TIME_BASE) : 0;
+  const int64_t frame_ticks = std::max<int64_t>(
+      1, p.nominal_fps > 0 ? av_rescale_q(1, av_inv_q(av_d2q(p.nominal_fps, 100000)), st->time_base) : 1);
+  int64_t first_ticks = INT64_MAX, end_ticks = INT64_MIN;
   p.has_b_frames = st->codecpar->video_delay;
   p.file_size = in.file_size();
 
@@ -90,6 +93,11 @@ VideoProbe probe_video(const std::string& path, int threads) {
     }
     if (pkt->stream_index == si) {
       p.video_bytes += pkt->size;
+      const int64_t t = pkt->pts != AV_NOPTS_VALUE ? pkt->pts : pkt->dts;
+      if (t != AV_NOPTS_VALUE) {
+        first_ticks = std::min(first_ticks, t);
+        end_ticks = std::max(end_ticks, t + (pkt->duration > 0 ? pkt->duration : frame_ticks));
+      }
       avcodec_send_packet(dec.get(), pkt.get());
       drain();
     }
@@ -102,6 +110,10 @@ VideoProbe probe_video(const std::string& path, int threads) {
   if (p.pixel_format.empty() && dec->pix_fmt != AV_PIX_FMT_NONE) p.pixel_format = av_get_pix_fmt_name(dec->pix_fmt);
 
   p.frame_count = static_cast<int64_t>(p.frames.size());
+  if (end_ticks != INT64_MIN) {
+    const int64_t start = st->start_time != AV_NOPTS_VALUE ? std::min(st->start_time, first_ticks) : first_ticks;
+    p.duration_s = static_cast<double>(rescale_to_ns(end_ticks - start, st->time_base)) / 1e9;
+  }
   std::vector<double> kf_frames, kf_secs;
   int64_t last_i = -1;
   for (size_t i = 0; i < p.frames.size(); ++i) {
@@ -191,6 +203,7 @@ std::string to_json(const VideoProbe& p, bool include_frames) {
       {"average_fps", p.average_fps},
       {"constant_frame_rate", p.constant_frame_rate},
       {"duration_s", p.duration_s},
+      {"header_duration_s", p.header_duration_s},
       {"frame_count", p.frame_count},
       {"frame_types", {{"I", p.i_frames}, {"P", p.p_frames}, {"B", p.b_frames}, {"other", p.other_frames}}},
       {"has_b_frames", p.has_b_frames},
@@ -206,7 +219,9 @@ std::string to_json(const VideoProbe& p, bool include_frames) {
       arr.push_back({{"pts_ns", f.pts_ns}, {"type", std::string(1, f.type)}, {"key", f.key}, {"size", f.size}});
     j["frames"] = arr;
   }
-  return j.dump(2);
+  // A path (or codec string) that is not UTF-8 must not make the JSON library throw: bytes that are
+  // not valid UTF-8 become U+FFFD.
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 std::string to_text(const VideoProbe& p) {
@@ -221,7 +236,15 @@ std::string to_text(const VideoProbe& p) {
   std::snprintf(b, sizeof b, "Frame rate:  %.2f fps measured, %.2f fps nominal, %s\n", p.average_fps, p.nominal_fps,
                 p.constant_frame_rate ? "constant (CFR)" : "variable (VFR)");
   s += b;
-  std::snprintf(b, sizeof b, "Duration:    %.3f s\nFrames:      %lld (%lld video bytes, %.1f KB/frame)\n", p.duration_s,
+  std::string header_note;
+  if (std::fabs(p.header_duration_s - p.duration_s) > std::max(0.05, p.nominal_fps > 0 ? 2.0 / p.nominal_fps : 0.0)) {
+    char hb[96];
+    std::snprintf(hb, sizeof hb, " (the header says %.3f s%s)", p.header_duration_s,
+                  p.header_duration_s > p.duration_s ? ": the file is cut short" : "");
+    header_note = hb;
+  }
+  std::snprintf(b, sizeof b, "Duration:    %.3f s%s\nFrames:      %lld (%lld video bytes, %.1f KB/frame)\n", p.duration_s,
+                header_note.c_str(),
                 static_cast<long long>(p.frame_count), static_cast<long long>(p.video_bytes),
                 p.frame_count ? p.video_bytes / 1024.0 / p.frame_count : 0.0);
   s += b;

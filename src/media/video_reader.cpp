@@ -98,6 +98,19 @@ struct VideoReader::Impl {
     if (dur == AV_NOPTS_VALUE) info.end_ns = INT64_MAX;
     else if (st->duration != AV_NOPTS_VALUE && st->duration > 0) info.end_ns = ticks_to_ns(end_ticks);
     else info.end_ns = ticks_to_ns(start) + fmt->duration * 1000;  // container duration is in microseconds
+    // The header may claim more than the file holds (cut short) or nothing (unfinished): the
+    // real end is that of the last packet. A header within two frames (at least 50 ms) of it is
+    // kept (it may add the last frame's display time).
+    const int64_t frame_ticks = std::max<int64_t>(
+        1, info.nominal_fps > 0 ? av_rescale_q(1, av_inv_q(av_d2q(info.nominal_fps, 100000)), st->time_base) : 1);
+    if (auto real = last_packet_end(fmt, si, info.file_size, frame_ticks)) {
+      const int64_t tol = std::max(2 * frame_ticks, ns_to_ticks(50'000'000));
+      const bool header_agrees = end_ticks != INT64_MAX && end_ticks <= *real + tol && end_ticks >= *real - tol;
+      if (!header_agrees) {
+        end_ticks = *real;
+        info.end_ns = ticks_to_ns(*real);
+      }
+    }
     // The decoder's size (e.g. 1026x1018 for a 1025x1017 capture padded by the encoder) is what
     // every decoded frame has, so report that rather than the container's display size.
     info.width = frame->width;

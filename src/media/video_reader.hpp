@@ -12,8 +12,10 @@
 // comparison t is rounded to the nearest tick of the stream time base, so a pts_ns written
 // by a recorder finds its own frame even when Matroska stored it rounded to milliseconds
 // (16666666 ns -> 17 ms). t must lie in [begin, end): begin = pts of the first frame,
-// end = stream start + duration (stream duration, else container duration); anything else
-// is a MediaError naming the file, the time and the valid range.
+// end = stream start + duration (stream duration, else container duration) when that agrees
+// with the end of the last packet (within two frames), else the end of the last packet (found
+// by demuxing the file's tail: a file cut short keeps a header that claims too much, an
+// unfinished recording has none); anything else is a MediaError naming the file, the time and the valid range.
 //
 // Several times at once are decoded in one pass per stretch: sorted, split where the gap
 // between consecutive times exceeds gap_threshold_s (a fresh seek per stretch), and inside a
@@ -42,7 +44,7 @@ struct VideoInfo {
   int time_base_num = 1, time_base_den = 1;
   double nominal_fps = 0;  // from the container (avg_frame_rate, else r_frame_rate); 0 if unknown
   int64_t begin_ns = 0;    // pts of the first frame
-  int64_t end_ns = 0;      // stream start + duration; INT64_MAX if the file does not say
+  int64_t end_ns = 0;      // the header's end if it agrees with the last packet's end, else that (see above)
   int64_t file_size = 0;
 };
 

@@ -139,3 +139,37 @@ TEST(MediaLookup, PixelsMatchTheFfmpegProgram) {
     EXPECT_LT(double(big) / want.size(), 0.01);
   }
 }
+
+// A video cut short keeps a header that claims the whole length: the real end is that of the
+// last packet, so times past it are out of range (and probe reports the real duration).
+TEST(MediaLookup, RealEndOfAVideoCutShort) {
+  const std::string src = kDir + "0.5.1.mkv", cut = std::string(D2E_BINARY_DIR) + "/tests/media/cut_half_0.5.1.mkv";
+  {
+    std::FILE* in = std::fopen(src.c_str(), "rb");
+    ASSERT_NE(in, nullptr);
+    std::vector<char> bytes(1 << 20);
+    const size_t n = std::fread(bytes.data(), 1, bytes.size(), in);
+    std::fclose(in);
+    std::FILE* out = std::fopen(cut.c_str(), "wb");
+    ASSERT_NE(out, nullptr);
+    std::fwrite(bytes.data(), 1, n / 2, out);
+    std::fclose(out);
+  }
+  VideoProbe full = probe_video(src), half = probe_video(cut);
+  EXPECT_NEAR(full.duration_s, 7.4567, 2e-3);         // intact: header and packets agree
+  EXPECT_NEAR(half.header_duration_s, 7.4567, 2e-3);  // the header still says the whole length
+  ASSERT_LT(half.frames.size(), full.frames.size());
+  const int64_t last = half.frames.back().pts_ns;
+  EXPECT_LT(half.duration_s, 7.0);
+  EXPECT_NEAR(half.duration_s, (last + 16 * ms) / 1e9, 0.02) << "last frame at " << last;
+
+  VideoReader r(cut);
+  EXPECT_GT(r.info().end_ns, last);
+  EXPECT_LE(r.info().end_ns, last + 20 * ms);
+  EXPECT_EQ(r.frame_at(last).pts_ns, last);
+  EXPECT_THROW(r.frame_at(last + 200 * ms), MediaError);  // past the real end
+  EXPECT_THROW(r.frame_at(7'000 * ms), MediaError);       // inside the header's claim, not in the file
+  // intact files keep the header's end (the last frame is shown until then)
+  VideoReader whole(src);
+  EXPECT_EQ(whole.info().end_ns, 7'456 * ms + 666'000);
+}
