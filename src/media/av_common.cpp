@@ -33,6 +33,7 @@ PacketPtr make_packet() {
 int64_t rescale_to_ns(int64_t ts, AVRational tb) { return av_rescale_q(ts, tb, AVRational{1, 1000000000}); }
 
 Input::Input(const std::string& path, int io_buffer) : path_(path) {
+  quiet_ffmpeg_logs();
   fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd_ < 0) throw MediaError(path, std::string("cannot open file: ") + std::strerror(errno));
   struct stat stbuf{};

@@ -1,7 +1,10 @@
 #include "media/errors.hpp"
 
 #include <cinttypes>
+#include <cstdarg>
 #include <cstdio>
+#include <cstdlib>
+#include <mutex>
 
 namespace d2e::media {
 
@@ -33,5 +36,22 @@ extern "C" {
 }
 
 namespace d2e::media {
-void quiet_ffmpeg_logs() { av_log_set_level(AV_LOG_ERROR); }
+void quiet_ffmpeg_logs() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    // D2E_FFMPEG_LOG=error|warning|info|verbose|debug shows FFmpeg's own lines again (diagnosis).
+    const char* env = std::getenv("D2E_FFMPEG_LOG");
+    const std::string level = env ? env : "";
+    if (level.empty()) {
+      av_log_set_level(AV_LOG_QUIET);
+      av_log_set_callback([](void*, int, const char*, va_list) {});
+      return;
+    }
+    av_log_set_level(level == "debug"     ? AV_LOG_DEBUG
+                     : level == "verbose" ? AV_LOG_VERBOSE
+                     : level == "info"    ? AV_LOG_INFO
+                     : level == "warning" ? AV_LOG_WARNING
+                                          : AV_LOG_ERROR);
+  });
+}
 }  // namespace d2e::media

@@ -27,6 +27,8 @@ std::string format_ns(int64_t ns);
 }  // namespace d2e::media
 
 namespace d2e::media {
-// Only let FFmpeg print errors (not its info/warning chatter) on stderr.
+// FFmpeg prints nothing on stderr (every failure reaches the caller as a MediaError naming the
+// file instead), unless D2E_FFMPEG_LOG=error|warning|info|verbose|debug asks for its lines.
+// Called by every entry point of this library that opens a file (idempotent, thread-safe).
 void quiet_ffmpeg_logs();
 }  // namespace d2e::media
