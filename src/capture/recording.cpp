@@ -108,7 +108,12 @@ void Recording::stop() {
          {"video_start_utc_ns", std::to_string(video_->start_utc_ns())},
          {"audio", video_->has_audio() ? "opus 48000 Hz stereo, " + std::to_string(s.audio_packets) + " packets"
                                        : (video_->audio_note().empty() ? "off" : video_->audio_note())},
-         {"error", video_->error()}});
+         {"error", video_->error()},
+         {"capture_target", opt_.video_options.target.kind == CaptureTarget::Kind::Window
+                                ? "window '" + opt_.video_options.target.window_name + "'"
+                                : "screen area"},
+         // what happened when a followed window went away: "" (it did not), else "stopped: ..."
+         {"target_lost", video_->target_lost() ? "stopped: " + video_->target_lost_note() : ""}});
   }
   stop_mono_ = monotonic_ns();
   writer_stop_ = true;
@@ -130,6 +135,10 @@ RecordingStatus Recording::status() const {
     if (video_->failed()) {
       st.failed = true;
       st.error = video_->error();
+    }
+    if (video_->target_lost()) {
+      st.target_lost = true;
+      st.target_note = video_->target_lost_note();
     }
   }
   if (input_->display_lost() && !st.failed) {

@@ -35,6 +35,9 @@ struct RecordingStatus {
   uint64_t bytes = 0;        // video + events
   bool failed = false;
   std::string error;
+  // --window-name: the window is gone and the video stopped (a clean end, not a failure).
+  bool target_lost = false;
+  std::string target_note;
 };
 
 class Recording {

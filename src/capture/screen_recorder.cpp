@@ -11,6 +11,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <cstring>
 
@@ -126,6 +127,10 @@ struct ScreenRecorder::Impl {
   std::string err;
   std::atomic<bool> failed{false};
   bool finished = false;
+  // Kind::Window: set when the followed window is closed or unmapped; grabbing then stops, so no
+  // frame shows what lies where the window was.
+  std::atomic<bool> target_lost{false};
+  std::string target_lost_note;  // guarded by mu
 
   Impl(EventQueue& qu, VideoOptions o) : queue(qu), opt(std::move(o)) {}
   ~Impl() { release(); }
@@ -518,12 +523,29 @@ struct ScreenRecorder::Impl {
       int x = area.x, y = area.y;
       if (follow && ++frames_since_follow >= 1) {
         frames_since_follow = 0;
-        if (auto wr = window_rect(d, follow)) {
-          area.x = std::clamp(wr->x, 0, std::max(0, root_w - area.width));
-          area.y = std::clamp(wr->y, 0, std::max(0, root_h - area.height));
-          x = area.x;
-          y = area.y;
+        XWindowAttributes wa{};
+        const bool viewable = XGetWindowAttributes(d, follow, &wa) && wa.map_state == IsViewable;
+        auto wr = viewable ? window_rect(d, follow) : std::nullopt;
+        if (!wr) {
+          if (display_lost(d)) {
+            set_error("lost the connection to the X display (server gone)");
+            break;
+          }
+          const double at = t0_mono != 0 ? static_cast<double>(monotonic_ns() - t0_mono) / 1e9 : 0.0;
+          char text[160];
+          std::snprintf(text, sizeof text, "the followed window '%s' %s after %.2f s: recording stopped",
+                        opt.target.window_name.c_str(), viewable ? "was closed" : "was closed or hidden", at);
+          {
+            std::lock_guard lk(mu);
+            target_lost_note = text;
+          }
+          target_lost = true;
+          break;
         }
+        area.x = std::clamp(wr->x, 0, std::max(0, root_w - area.width));
+        area.y = std::clamp(wr->y, 0, std::max(0, root_h - area.height));
+        x = area.x;
+        y = area.y;
       }
       int slot_index = -1;
       {
@@ -785,5 +807,10 @@ std::string ScreenRecorder::error() const {
   return impl_->err;
 }
 bool ScreenRecorder::failed() const { return impl_->failed; }
+bool ScreenRecorder::target_lost() const { return impl_->target_lost; }
+std::string ScreenRecorder::target_lost_note() const {
+  std::lock_guard lk(impl_->mu);
+  return impl_->target_lost_note;
+}
 
 }  // namespace d2e::capture

@@ -98,6 +98,10 @@ class ScreenRecorder {
   // recorder stops by itself; what was written stays valid.
   std::string error() const;
   bool failed() const;
+  // Kind::Window: the followed window was closed or unmapped, so grabbing stopped (no frame shows
+  // other windows); target_lost_note() says when. The recording stays valid.
+  bool target_lost() const;
+  std::string target_lost_note() const;
 
   struct Impl;
 
