@@ -1,14 +1,22 @@
 // ocap: record the X11 screen, keyboard, mouse and active window (Linux counterpart of OWA's ocap).
 #include <fmt/format.h>
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <thread>
+#include <algorithm>
+#include <cstdio>
+#include <optional>
 
 #include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
@@ -29,6 +37,43 @@ void on_signal(int sig) {
     signal(sig, SIG_DFL);
     raise(sig);
   }
+}
+
+const char* signal_name(int sig) {
+  switch (sig) {
+    case SIGINT: return "Ctrl-C";
+    case SIGTERM: return "SIGTERM";
+    case SIGHUP: return "SIGHUP";
+    case SIGQUIT: return "SIGQUIT";
+    default: return "signal";
+  }
+}
+
+// Holds an exclusive lock (flock) on an output file for the whole recording, so that a second
+// ocap on the same NAME refuses instead of replacing the first one's files. Opened without
+// truncating; the writers open the same file (same inode) afterwards.
+int lock_output(const fs::path& p, bool follow_symlinks) {
+  const int fd = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | (follow_symlinks ? 0 : O_NOFOLLOW), 0644);
+  if (fd < 0) {
+    if (errno == ELOOP)
+      throw CaptureError(p.string() + " is a symbolic link; ocap does not write through links (use --follow-symlinks)");
+    throw CaptureError("cannot create " + p.string() + ": " + std::strerror(errno));
+  }
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int e = errno;
+    ::close(fd);
+    if (e == EWOULDBLOCK)
+      throw CaptureError(p.string() + " is being written by another ocap right now; choose another NAME");
+    throw CaptureError("cannot lock " + p.string() + ": " + std::strerror(e));
+  }
+  return fd;  // closed (and unlocked) at exit
+}
+
+// stderr output that never throws (after SIGHUP the terminal is gone: writes fail with EIO).
+template <typename... Args>
+void eprint(fmt::format_string<Args...> f, Args&&... args) {
+  const std::string s = fmt::format(f, std::forward<Args>(args)...);
+  std::fwrite(s.data(), 1, s.size(), stderr);
 }
 
 std::string human_bytes(uint64_t b) {
@@ -55,6 +100,7 @@ int main(int argc, char** argv) {
   std::string window_name, region, encoder = "auto", display, preset;
   int monitor = -1, crf = 23;
   bool no_audio = false, no_video = false, show_cursor = true, overwrite = false, quiet = false;
+  bool follow_symlinks = false;
   double start_after = 0, stop_after = 0;
   app.add_option("NAME", name, "output name: writes NAME.mcap and NAME.mkv (an extension of NAME is replaced)")
       ->required();
@@ -72,20 +118,48 @@ int main(int argc, char** argv) {
   app.add_option("--preset", preset, "encoder preset (default: superfast for libx264, ultrafast for libx265, p1 for NVENC)");
   app.add_option("--crf", crf, "quality for software encoders (lower = better)")->capture_default_str()->check(CLI::Range(0, 51));
   app.add_option("--start-after", start_after, "wait this many seconds before recording")->check(CLI::NonNegativeNumber);
-  app.add_option("--stop-after", stop_after, "stop after this many seconds of recording")->check(CLI::NonNegativeNumber);
+  auto* stop_opt = app.add_option("--stop-after", stop_after, "stop after this many seconds of recording (> 0)")
+                       ->check(CLI::PositiveNumber);
   app.add_option("--display", display, "X display (default: $DISPLAY)");
   app.add_flag("-y,--overwrite", overwrite, "replace existing output files");
+  app.add_flag("--follow-symlinks", follow_symlinks,
+               "write through NAME.mcap / NAME.mkv when they are symbolic links (default: refuse)");
   app.add_flag("-q,--quiet", quiet, "no status line");
   app.footer(
       "Status line: elapsed, achieved fps, dropped frames, events, bytes written. Ctrl-C or SIGTERM stops\n"
       "cleanly (video finalised, .mcap closed). The .mcap hands its data to the kernel at least once a\n"
       "second and the .mkv closes a cluster every second, so kill -9 or a crash loses at most about a\n"
-      "second: the .mkv stays playable and `owl mcap recover NAME.mcap OUT.mcap` restores the .mcap.");
-  CLI11_PARSE(app, argc, argv);
+      "second: the .mkv stays playable and `owl mcap recover NAME.mcap OUT.mcap` restores the .mcap.\n"
+      "SIGHUP (terminal closed) and SIGQUIT stop cleanly like SIGTERM. While recording, NAME.mcap and\n"
+      "NAME.mkv are locked: a second ocap on the same NAME refuses. --window-name stops the video\n"
+      "when the window is closed or hidden.\n"
+      "Exit codes: 0 ok, 1 bad input or failure (setup, display, disk), 2 bad usage.");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;  // --help / --version: 0; every usage error: 2
+  }
+  auto usage = [](const std::string& msg) {
+    eprint("ocap: {}\n", msg);
+    return 2;
+  };
+  if (!std::isfinite(fps)) return usage("--fps: not a number");
+  if (!std::isfinite(start_after)) return usage("--start-after: not a number");
+  if (stop_opt->count() > 0 && !(std::isfinite(stop_after) && stop_after > 0))
+    return usage("--stop-after: give a positive number of seconds");
+  std::optional<Rect> region_rect;
+  if (!region.empty()) {
+    try {
+      region_rect = parse_geometry(region);
+    } catch (const std::exception& e) {
+      return usage(std::string("--region: ") + e.what());
+    }
+  }
 
   int targets = (!window_name.empty()) + (monitor >= 0) + (!region.empty());
   if (targets > 1) {
-    fmt::print(stderr, "ocap: use only one of --window-name, --monitor, --region\n");
+    eprint("ocap: use only one of --window-name, --monitor, --region\n");
     return 2;
   }
   av_log_set_level(AV_LOG_ERROR);
@@ -100,8 +174,21 @@ int main(int argc, char** argv) {
     const fs::path mkv = fs::path(base).concat(".mkv");
     const fs::path mcap_path = fs::path(base).concat(".mcap");
     for (const auto& p : {mkv, mcap_path}) {
-      if (fs::exists(p) && !overwrite)
+      std::error_code ec;
+      const bool link = fs::is_symlink(p, ec);
+      if (link && !follow_symlinks)
+        throw CaptureError(p.string() + " is a symbolic link; ocap does not write through links (use --follow-symlinks)");
+      if ((link || fs::exists(p, ec)) && !overwrite)
         throw CaptureError(p.string() + " already exists (use --overwrite to replace it)");
+    }
+    // Exclusive locks for the whole recording; a second ocap on the same NAME stops here. The
+    // .mkv is locked only when a video is recorded (it is not written otherwise).
+    for (const auto& p : {mkv, mcap_path}) {
+      if (no_video && p == mkv) continue;
+      std::error_code ec;
+      const bool existed = fs::exists(p, ec);
+      lock_output(p, follow_symlinks);
+      if (!existed) created.push_back(p);  // removed again if setup fails
     }
 
     RecordingOptions ro;
@@ -124,45 +211,50 @@ int main(int argc, char** argv) {
       vo.target.monitor = monitor;
     } else if (!region.empty()) {
       vo.target.kind = CaptureTarget::Kind::Region;
-      vo.target.region = parse_geometry(region);
+      vo.target.region = *region_rect;
     }
 
     struct sigaction sa {};
     sa.sa_handler = on_signal;
     sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, nullptr);
-    sigaction(SIGTERM, &sa, nullptr);
+    for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGQUIT}) sigaction(sig, &sa, nullptr);
+    signal(SIGPIPE, SIG_IGN);  // a closed pipe on stderr must not end the recording before its summary
 
     if (start_after > 0) {
-      fmt::print(stderr, "ocap: starting in {:.1f} s\n", start_after);
+      eprint("ocap: starting in {:.1f} s\n", start_after);
       const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(start_after);
       int last_shown = static_cast<int>(std::ceil(start_after));
       while (std::chrono::steady_clock::now() < until && g_signal == 0) {
         const double left = std::chrono::duration<double>(until - std::chrono::steady_clock::now()).count();
         const int s = static_cast<int>(std::ceil(left));
         if (start_after >= 3 && s != last_shown && s > 0) {
-          fmt::print(stderr, "ocap: {} ...\n", s);
+          eprint("ocap: {} ...\n", s);
           last_shown = s;
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
       }
-      if (g_signal != 0) return 0;
+      if (g_signal != 0) {
+        std::error_code ec;
+        for (const auto& p : created) fs::remove(p, ec);
+        return 0;
+      }
     }
 
-    fmt::print(stderr, "ocap: privacy note: everything on the screen and every key press is recorded.\n");
-    created = {mkv, mcap_path};
+    eprint("ocap: privacy note: everything on the screen and every key press is recorded.\n");
+    for (const auto& p : {mkv, mcap_path})  // the writers truncate them now
+      if (std::find(created.begin(), created.end(), p) == created.end()) created.push_back(p);
     Recording rec(ro, std::make_unique<OwaMcapSink>(mcap_path.string()));
-    for (auto& n : rec.take_notes()) fmt::print(stderr, "ocap: {}\n", n);
+    for (auto& n : rec.take_notes()) eprint("ocap: {}\n", n);
     if (rec.video() && !window_name.empty())
-      fmt::print(stderr,
+      eprint(
                  "ocap: note: the video shows only the window (its area follows the window); mouse and window "
                  "events stay in screen coordinates\n");
     if (rec.video())
-      fmt::print(stderr, "ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {}\n",
+      eprint("ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {}\n",
                  rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(),
                  rec.video()->has_audio() ? " + Opus audio" : "", mkv.string(), mcap_path.string());
     else
-      fmt::print(stderr, "ocap: recording input events only -> {}\n", mcap_path.string());
+      eprint("ocap: recording input events only -> {}\n", mcap_path.string());
     rec.start();
     started = true;
 
@@ -172,27 +264,28 @@ int main(int argc, char** argv) {
     while (g_signal == 0) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       st = rec.status();
-      if (st.failed) break;
+      if (st.failed || st.target_lost) break;
       if (stop_after > 0 && st.elapsed_s >= stop_after) break;
       if (!quiet && std::chrono::steady_clock::now() >= next_status) {
         next_status += std::chrono::seconds(tty ? 1 : 5);
         const std::string line = fmt::format("{} | {:5.1f} fps | drops {} | events {} | {}", clock_text(st.elapsed_s),
                                              st.fps, st.dropped, st.events, human_bytes(st.bytes));
         if (tty)
-          fmt::print(stderr, "\r{}   ", line);
+          eprint("\r{}   ", line);
         else
-          fmt::print(stderr, "{}\n", line);
+          eprint("{}\n", line);
       }
     }
-    if (tty && !quiet) fmt::print(stderr, "\n");
-    if (g_signal != 0) fmt::print(stderr, "ocap: stopping ({})\n", g_signal == SIGINT ? "Ctrl-C" : "SIGTERM");
+    if (tty && !quiet) eprint("\n");
+    if (g_signal != 0) eprint("ocap: stopping ({})\n", signal_name(g_signal));
+    if (st.target_lost) eprint("ocap: warning: {}\n", st.target_note);
     rec.stop();
     st = rec.status();
-    fmt::print(stderr, "ocap: {} | {} frames, {} dropped | {} events | {}\n", clock_text(st.elapsed_s), st.frames,
+    eprint("ocap: {} | {} frames, {} dropped | {} events | {}\n", clock_text(st.elapsed_s), st.frames,
                st.dropped, st.events, human_bytes(st.bytes));
     if (st.failed) {
-      fmt::print(stderr, "ocap: recording stopped early: {}\n", st.error);
-      fmt::print(stderr,
+      eprint("ocap: recording stopped early: {}\n", st.error);
+      eprint(
                  "ocap: what was written so far is kept; if {} lacks its summary, restore it with: "
                  "owl mcap recover {} {}\n",
                  mcap_path.string(), mcap_path.string(), fs::path(base).concat(".recovered.mcap").string());
@@ -200,7 +293,7 @@ int main(int argc, char** argv) {
     }
     return 0;
   } catch (const std::exception& e) {
-    fmt::print(stderr, "ocap: {}\n", e.what());
+    eprint("ocap: {}\n", e.what());
     if (!started) {
       std::error_code ec;
       for (const auto& p : created) fs::remove(p, ec);

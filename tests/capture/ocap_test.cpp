@@ -11,10 +11,13 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <set>
 #include <thread>
+
+#include <nlohmann/json.hpp>
 
 #include "mkv_probe.hpp"
 #include "owa/media_video.hpp"
@@ -284,6 +287,23 @@ TEST_F(OcapTest, Kill9LosesAtMostASecondAndRecovers) {
   for (const auto& m : f.messages)
     if (m.topic == "screen") last_screen = std::max(last_screen, m.log_time);
   EXPECT_GE(static_cast<int64_t>(last_screen), kill_ns - 1'100'000'000);
+
+  // The unfinished .mkv has no duration in its header: probe reports the real one (its last
+  // packet), and the screen messages that point past the video's last frame (written after the
+  // last cluster reached the disk) count as out of range in `owl data events`.
+  auto probe = run(kOwl + " video probe --json " + (dir_ / "crash.mkv").string() + " 2>/dev/null");
+  ASSERT_EQ(probe.rc, 0) << probe.out;
+  const auto pj = nlohmann::json::parse(probe.out);
+  EXPECT_NEAR(pj["duration_s"].get<double>(), v.video_pts_ns.back() / 1e9 + 0.05, 0.06) << probe.out;
+  const int64_t end_ns = std::llround(pj["duration_s"].get<double>() * 1e9);  // the video starts at pts 0
+  size_t past_end = 0;
+  for (const auto& sc : f.all<owa::ScreenCaptured>("screen"))
+    if (*sc.media_ref->pts_ns >= end_ns) ++past_end;
+  auto ev = run(kOwl + " data events " + fixed + " -o " + (dir_ / "ev").string() +
+                " --on-bad skip --intervals all -j 1 2>/dev/null");
+  ASSERT_EQ(ev.rc, 0) << ev.out;
+  EXPECT_NE(ev.out.find("out of range " + std::to_string(past_end) + ","), std::string::npos)
+      << past_end << " screen messages past the last frame\n" << ev.out;
 }
 
 TEST_F(OcapTest, CtrlCClosesTheMcapWithEverythingInIt) {
@@ -382,4 +402,150 @@ TEST_F(OcapTest, XServerGoingAwayStopsCleanly) {
   const auto f = read_owamcap((dir_ / "gone.mcap").string());
   EXPECT_TRUE(f.has_summary);
   EXPECT_TRUE(f.metadata.count("video_stats")) << "the end metadata was written";
+}
+
+// One exit-code contract (0 ok, 1 bad input or failure, 2 bad usage): every usage error is 2,
+// CLI11's own codes included (106 no NAME, 109 unknown flag, 105 out of range, 114 repeated).
+TEST_F(OcapTest, EveryUsageErrorExits2) {
+  const std::string n = (dir_ / "u").string(), log = (dir_ / "log.txt").string();
+  const std::vector<std::vector<std::string>> usage = {
+      {},
+      {n, "--no-such-flag"},
+      {n, "--fps", "0"},
+      {n, "--fps", "nan"},
+      {n, "--crf", "99"},
+      {n, "--monitor", "-1"},
+      {n, "--display", ":1", "--display", ":2"},
+      {n, "--region", "abc"},
+      {n, "--stop-after", "0"},
+      {n, "--stop-after", "-1"},
+      {n, "--start-after", "nan"},
+  };
+  for (const auto& args : usage) {
+    std::vector<std::string> full{kOcap};
+    full.insert(full.end(), args.begin(), args.end());
+    std::string shown;
+    for (const auto& a : args) shown += a + " ";
+    auto p = spawn(full, log);
+    EXPECT_EQ(p.wait_exit(10), 2) << shown << "\n" << slurp(log);
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "u.mcap"));
+}
+
+TEST_F(OcapTest, SighupAndSigquitFinishTheRecordingLikeSigterm) {
+  Xvfb x(160, 120);
+  const std::string log = (dir_ / "log.txt").string();
+  for (int sig : {SIGHUP, SIGQUIT}) {
+    const std::string name = sig == SIGHUP ? "hup" : "quit";
+    auto p = spawn({kOcap, (dir_ / name).string(), "--display", x.display(), "--fps", "10", "--encoder", "libx264",
+                    "--no-audio", "-q"},
+                   log);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+    ASSERT_EQ(x.run("xdotool key --delay 10 q"), 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+    kill(p.pid, sig);
+    ASSERT_EQ(p.wait_exit(20), 0) << name << ": " << slurp(log);
+    EXPECT_NE(slurp(log).find(sig == SIGHUP ? "stopping (SIGHUP)" : "stopping (SIGQUIT)"), std::string::npos)
+        << slurp(log);
+    const auto f = read_owamcap((dir_ / (name + ".mcap")).string());
+    EXPECT_TRUE(f.has_summary) << name;
+    EXPECT_TRUE(f.metadata.count("video_stats")) << name;
+    EXPECT_EQ(f.all<owa::KeyboardEvent>("keyboard").size(), 2u) << name;
+    auto v = probe_mkv((dir_ / (name + ".mkv")).string());
+    ASSERT_TRUE(v.opened) << v.error;
+    EXPECT_EQ(v.video_pts_ns.size(), f.all<owa::ScreenCaptured>("screen").size());
+  }
+}
+
+TEST_F(OcapTest, SecondOcapOnTheSameNameRefusesAndSymlinksAreRefused) {
+  Xvfb x(160, 120);
+  const std::string log = (dir_ / "log.txt").string(), log2 = (dir_ / "log2.txt").string();
+  const std::string name = (dir_ / "same").string();
+  auto first = spawn({kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio", "-q",
+                      "-y"},
+                     log);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  auto second = spawn({kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio",
+                       "-q", "-y", "--stop-after", "1"},
+                      log2);
+  EXPECT_EQ(second.wait_exit(20), 1) << slurp(log2);
+  EXPECT_NE(slurp(log2).find("being written by another ocap"), std::string::npos) << slurp(log2);
+  ASSERT_EQ(x.run("xdotool key --delay 10 w"), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  kill(first.pid, SIGTERM);
+  ASSERT_EQ(first.wait_exit(20), 0) << slurp(log);
+  // the first recording is whole: its summary, its key and frames from its first second
+  const auto f = read_owamcap(name + ".mcap");
+  EXPECT_TRUE(f.has_summary);
+  EXPECT_EQ(f.all<owa::KeyboardEvent>("keyboard").size(), 2u);
+  const auto screens = f.all<owa::ScreenCaptured>("screen");
+  ASSERT_GE(screens.size(), 10u);
+  auto v = probe_mkv(name + ".mkv");
+  ASSERT_TRUE(v.opened) << v.error;
+  EXPECT_EQ(v.video_pts_ns.size(), screens.size());
+
+  // NAME.mcap a symlink: refused (even with -y), the target untouched; --follow-symlinks writes through
+  {
+    std::ofstream(dir_ / "target.bin") << "keep me";
+  }
+  fs::create_symlink(dir_ / "target.bin", dir_ / "link.mcap");
+  auto p = spawn({kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y",
+                  "--stop-after", "0.3"},
+                 log2);
+  EXPECT_EQ(p.wait_exit(20), 1) << slurp(log2);
+  EXPECT_NE(slurp(log2).find("symbolic link"), std::string::npos) << slurp(log2);
+  EXPECT_EQ(slurp((dir_ / "target.bin").string()), "keep me");
+  p = spawn({kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y", "--stop-after",
+             "0.3", "--follow-symlinks"},
+            log2);
+  EXPECT_EQ(p.wait_exit(20), 0) << slurp(log2);
+  EXPECT_TRUE(read_owamcap((dir_ / "target.bin").string()).has_summary);
+}
+
+// --window-name: when the followed window goes away, the video stops (no frame of what lies
+// where it was), ocap warns and says so in the metadata; the recording stays valid.
+TEST_F(OcapTest, FollowedWindowClosedStopsTheVideo) {
+  Xvfb x(320, 240);
+  const std::string log = (dir_ / "log.txt").string();
+  pid_t win = fork();
+  if (win == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    setenv("DISPLAY", x.display().c_str(), 1);
+    freopen("/dev/null", "w", stderr);
+    execlp("xmessage", "xmessage", "-title", "follow-me", "-geometry", "120x80+30+20", "hello", nullptr);
+    _exit(127);
+  }
+  bool mapped = false;
+  for (int i = 0; i < 100 && !mapped; ++i) {
+    mapped = x.run("xdotool search --name follow-me >/dev/null 2>&1") == 0;
+    if (!mapped) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (!mapped) {
+    kill(win, SIGKILL);
+    waitpid(win, nullptr, 0);
+    GTEST_SKIP() << "xmessage did not show a window";
+  }
+  auto p = spawn({kOcap, (dir_ / "win").string(), "--display", x.display(), "--fps", "20", "--encoder", "libx264",
+                  "--no-audio", "-q", "--window-name", "follow-me", "--stop-after", "20"},
+                 log);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  kill(win, SIGKILL);  // the window disappears
+  waitpid(win, nullptr, 0);
+  const auto killed = std::chrono::steady_clock::now();
+  ASSERT_EQ(p.wait_exit(20), 0) << slurp(log);
+  EXPECT_LT(std::chrono::steady_clock::now() - killed, std::chrono::seconds(8)) << "stopped by itself, not by --stop-after";
+  const std::string out = slurp(log);
+  EXPECT_NE(out.find("warning: the followed window 'follow-me'"), std::string::npos) << out;
+  EXPECT_NE(out.find("recording stopped"), std::string::npos) << out;
+  const auto f = read_owamcap((dir_ / "win.mcap").string());
+  EXPECT_TRUE(f.has_summary);
+  ASSERT_TRUE(f.metadata.count("video_stats"));
+  auto md = f.metadata.at("video_stats");
+  EXPECT_EQ(md["capture_target"], "window 'follow-me'");
+  EXPECT_EQ(md["target_lost"].rfind("stopped: the followed window 'follow-me'", 0), 0u) << md["target_lost"];
+  auto v = probe_mkv((dir_ / "win.mkv").string());
+  ASSERT_TRUE(v.opened) << v.error;
+  ASSERT_FALSE(v.video_pts_ns.empty());
+  EXPECT_LT(v.video_pts_ns.back(), 3'000'000'000) << "no frames long after the window was gone";
+  EXPECT_EQ(v.video_pts_ns.size(), f.all<owa::ScreenCaptured>("screen").size());
 }
