@@ -4,6 +4,8 @@
 
 #include "owa/tools.hpp"
 
+#include "util/same_file.hpp"
+
 #include <cstdio>
 #include <filesystem>
 
@@ -18,7 +20,7 @@ static owl::Command sanitize{
         double max_ratio = 0.2;
       };
       auto a = std::make_shared<Args>();
-      app.add_option("FILE", a->files, "OWAMcap files")->required()->check(CLI::ExistingFile);
+      app.add_option("FILE", a->files, "OWAMcap files")->required();
       auto* kw = app.add_option("--keep-window", a->window, "window title to keep (case-insensitive substring by default)");
       auto* ad = app.add_flag("--auto-detect-window", a->auto_detect, "keep the most frequent window title of each file");
       kw->excludes(ad);
@@ -31,6 +33,7 @@ static owl::Command sanitize{
       return owl::Run([a] {
         if (a->window.empty() && !a->auto_detect)
           throw owl::UsageError("give --keep-window NAME or --auto-detect-window");
+        d2e::ensure_distinct_inputs({a->files.begin(), a->files.end()});
         int ok = 0, failed = 0;
         for (const auto& f : a->files) {
           try {
