@@ -38,6 +38,11 @@ class InferenceModel {
   // runs among them are bound to `frames` in order. Returns the next-token logits after the last one.
   virtual std::vector<float> append(std::span<const int32_t> tokens,
                                     std::span<const std::shared_ptr<const FrameFeatures>> frames) = 0;
+  // Keeps only the first n tokens of the current context (n <= its length), discarding the rest and
+  // their cache entries: the loop calls it to take back generated tokens that are not kept (a gap that
+  // stopped, or a generated event whose re-encoding differs). The next append continues at the position
+  // after the last kept token.
+  virtual void truncate(size_t n) = 0;
   // Drops the first n tokens of the context (cache entries evicted; positions are NOT renumbered:
   // this is the "fast" mode; exact mode calls prefill instead). May throw if unsupported (the loop
   // then falls back to prefill).
