@@ -1,0 +1,677 @@
+#include "idm/labeler.hpp"
+
+#include "data/errors.hpp"
+#include "data/owa_events.hpp"
+#include "media/video_reader.hpp"
+#include "owa/media_ref.hpp"
+#include "owa/reader.hpp"
+#include "owa/writer.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numeric>
+#include <stdexcept>
+
+namespace fs = std::filesystem;
+
+namespace d2e::idm {
+
+const char* to_string(CacheMode m) {
+  switch (m) {
+    case CacheMode::Exact: return "exact";
+    case CacheMode::Fast: return "fast";
+    case CacheMode::Chunked: return "chunked";
+    case CacheMode::Recompute: return "recompute";
+  }
+  return "?";
+}
+
+CacheMode parse_cache_mode(const std::string& s) {
+  if (s == "exact") return CacheMode::Exact;
+  if (s == "fast") return CacheMode::Fast;
+  if (s == "chunked") return CacheMode::Chunked;
+  if (s == "recompute") return CacheMode::Recompute;
+  throw std::invalid_argument("unknown cache mode '" + s + "' (exact, fast, chunked, recompute)");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Inputs
+
+namespace {
+
+// Frames of (uri, pts) requests, decoded in batches with playback semantics, resized to size x size.
+class BatchedFrames : public FrameSource {
+ public:
+  BatchedFrames(std::vector<std::string> uris, std::vector<ScreenInput> screens, int size)
+      : uris_(std::move(uris)), screens_(std::move(screens)), size_(size) {}
+  std::vector<uint8_t> next_frame(size_t i) override {
+    if (i < base_ || i >= base_ + batch_.size()) load(i);
+    return std::move(batch_[i - base_]);
+  }
+  size_t failed() const override { return failed_; }
+
+ private:
+  std::vector<std::string> uris_;
+  std::vector<ScreenInput> screens_;
+  int size_;
+  std::map<uint32_t, std::unique_ptr<media::VideoReader>> readers_;
+  std::vector<std::vector<uint8_t>> batch_;
+  size_t base_ = 0, failed_ = 0;
+
+  void load(size_t i) {
+    constexpr size_t kBatch = 32;
+    base_ = i;
+    batch_.clear();
+    const uint32_t uri = screens_[i].uri_index;
+    std::vector<int64_t> pts;
+    for (size_t k = i; k < screens_.size() && k < i + kBatch && screens_[k].uri_index == uri; ++k)
+      pts.push_back(screens_[k].pts_ns);
+    const size_t bytes = static_cast<size_t>(size_) * size_ * 3;
+    media::VideoReader* reader = nullptr;
+    std::string open_error;
+    try {
+      auto& r = readers_[uri];
+      if (!r) r = std::make_unique<media::VideoReader>(uris_[uri]);
+      reader = r.get();
+    } catch (const std::exception& e) {
+      open_error = e.what();
+    }
+    if (!reader) {
+      for (size_t k = 0; k < pts.size(); ++k) batch_.emplace_back(bytes, 0);
+      failed_ += pts.size();
+      std::fprintf(stderr, "warning: %s: %zu frames black (%s)\n", uris_[uri].c_str(), pts.size(), open_error.c_str());
+      return;
+    }
+    auto res = reader->try_frames_at(pts, {media::PixelFormat::RGB24, size_, size_});
+    for (auto& r : res) {
+      if (r.ok() && r.image->data.size() == bytes) {
+        batch_.push_back(std::move(r.image->data));
+      } else {
+        if (failed_ < 5) std::fprintf(stderr, "warning: frame black: %s\n", r.error.c_str());
+        ++failed_;
+        batch_.emplace_back(bytes, 0);
+      }
+    }
+  }
+};
+
+int64_t step_ns(double hz) { return static_cast<int64_t>(std::llround(1e9 / hz)); }
+
+bool is_mcap_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  char magic[8] = {};
+  f.read(magic, 8);
+  return f.gcount() == 8 && std::string_view(magic + 1, 4) == "MCAP";
+}
+
+}  // namespace
+
+LabelInput open_video_input(const std::string& path, int image_size, const LabelConfig& cfg) {
+  if (!fs::is_regular_file(path)) throw std::runtime_error(path + ": no such file");
+  LabelInput in;
+  in.path = path;
+  in.uris.push_back(fs::absolute(path).lexically_normal().string());
+  media::VideoInfo info;
+  try {
+    media::VideoReader r(path);
+    info = r.info();
+  } catch (const std::exception& e) {
+    throw std::runtime_error(fmt::format("{}: cannot read as a video: {}", path, e.what()));
+  }
+  if (info.end_ns == INT64_MAX || info.end_ns <= info.begin_ns)
+    throw std::runtime_error(fmt::format("{}: the video has no duration (empty or unseekable stream)", path));
+  double duration = static_cast<double>(info.end_ns - info.begin_ns) / 1e9;
+  if (cfg.max_duration_s > 0) duration = std::min(duration, cfg.max_duration_s);
+  const int64_t n = static_cast<int64_t>(std::floor(duration * cfg.screen_hz));
+  const int64_t step = step_ns(cfg.screen_hz);
+  for (int64_t i = cfg.reference_compat ? 1 : 0; i < n; ++i) {
+    ScreenInput s;
+    s.timestamp_ns = i * step;
+    s.pts_ns = info.begin_ns + i * step;
+    in.screens.push_back(s);
+  }
+  if (in.screens.size() < 2)
+    throw std::runtime_error(fmt::format("{}: too short to label ({:.3f} s: {} frame(s) at {} Hz)", path, duration,
+                                         in.screens.size(), cfg.screen_hz));
+  in.duration_s = static_cast<double>(in.screens.size()) / cfg.screen_hz;
+  in.frames = std::make_unique<BatchedFrames>(in.uris, in.screens, image_size);
+  return in;
+}
+
+LabelInput open_mcap_input(const std::string& path, int image_size, const LabelConfig& cfg) {
+  LabelInput in;
+  in.path = path;
+  std::map<std::string, uint32_t> uri_index;
+  try {
+    owa::Reader r(path);
+    const std::string base = owa::media_base_dir(path);
+    auto cur = r.messages(owa::ReadFilter::only({"screen"}));
+    owa::McapMessage m;
+    const int64_t step = step_ns(cfg.screen_hz);
+    bool have_last = cfg.reference_compat;  // the reference's resampler starts at "last = 0"
+    int64_t last = 0;
+    while (cur.next(m)) {
+      auto sc = m.as<owa::ScreenCaptured>();
+      const int64_t ts = static_cast<int64_t>(m.log_time);
+      if (have_last && ts - last < step) continue;
+      if (!sc.media_ref || !sc.media_ref->pts_ns)
+        throw std::runtime_error(fmt::format("{}: screen at log_time {} is not a video frame (no media_ref.pts_ns)",
+                                             path, m.log_time));
+      auto ref = sc.media_ref->resolved(base);
+      auto local = ref.local_path();
+      if (local.empty())
+        throw std::runtime_error(fmt::format("{}: screen at log_time {}: media uri '{}' is not a local video", path,
+                                             m.log_time, sc.media_ref->uri));
+      auto abs = fs::absolute(local).lexically_normal().string();
+      auto it = uri_index.find(abs);
+      if (it == uri_index.end()) {
+        it = uri_index.emplace(abs, static_cast<uint32_t>(in.uris.size())).first;
+        in.uris.push_back(abs);
+      }
+      in.screens.push_back({ts, *ref.pts_ns, it->second});
+      have_last = true, last = ts;
+      if (cfg.max_duration_s > 0 && static_cast<double>(ts - in.screens.front().timestamp_ns) / 1e9 >= cfg.max_duration_s) {
+        in.screens.pop_back();
+        break;
+      }
+    }
+  } catch (const owa::Error& e) {
+    std::string w = e.what();
+    throw std::runtime_error(w.find(path) == std::string::npos ? path + ": " + w : w);
+  } catch (const mcap::Error& e) {
+    std::string w = e.what();
+    throw std::runtime_error(w.find(path) == std::string::npos ? path + ": " + w : w);
+  }
+  if (in.screens.empty()) throw std::runtime_error(path + ": no 'screen' messages (nothing to label)");
+  if (in.screens.size() < 2) throw std::runtime_error(path + ": only one screen frame (nothing to label)");
+  in.duration_s = static_cast<double>(in.screens.back().timestamp_ns - in.screens.front().timestamp_ns) / 1e9 +
+                  1.0 / cfg.screen_hz;
+  in.frames = std::make_unique<BatchedFrames>(in.uris, in.screens, image_size);
+  return in;
+}
+
+LabelInput open_input(const std::string& path, int image_size, const LabelConfig& cfg) {
+  if (!fs::is_regular_file(path)) throw std::runtime_error(path + ": no such file");
+  if (is_mcap_file(path)) return open_mcap_input(path, image_size, cfg);
+  return open_video_input(path, image_size, cfg);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Prefix
+
+PrefixInput load_prefix(const std::string& mcap_path, InferenceModel& model, const data::FactorizedIds& ids,
+                        size_t tokens) {
+  data::Stage1Config s1;
+  s1.intervals = data::IntervalMode::All;
+  s1.on_bad = data::BadEventPolicy::Skip;
+  auto res = data::convert_recording(mcap_path, mcap_path, s1);
+  auto& ev = res.episode.events;
+  const int64_t tau = model.tau_ns();
+  std::vector<size_t> order(ev.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return ev[a].timestamp_ns + (ev[a].is_action() ? tau : 0) < ev[b].timestamp_ns + (ev[b].is_action() ? tau : 0);
+  });
+  PrefixInput p;
+  size_t used = 0;
+  const std::string base = owa::media_base_dir(mcap_path);
+  std::map<uint32_t, std::unique_ptr<media::VideoReader>> readers;
+  const int size = model.image_size();
+  bool seen_screen = false;
+  for (size_t idx : order) {
+    data::Event e = ev[idx];
+    if (!seen_screen && e.is_action()) continue;  // start at a frame
+    if (data::FactorizedEncoder::check(e) != data::EncodeProblem::None) continue;
+    const size_t n = ids.token_count(e);
+    if (used + n > tokens) break;
+    if (e.kind == data::EventKind::Screen) {
+      seen_screen = true;
+      auto& r = readers[e.uri_index];
+      const auto uri = owa::MediaRef{res.episode.uris[e.uri_index], {}}.resolved(base).local_path();
+      if (!r) r = std::make_unique<media::VideoReader>(uri);
+      auto img = r->frame_at(e.pts_ns, {media::PixelFormat::RGB24, size, size});
+      p.frames.push_back(std::move(img.data));
+    } else if (!model.true_timestamps()) {
+      e.timestamp_ns += tau;  // format 2: the tokens carry a + tau
+    }
+    used += n;
+    p.events.push_back(e);
+  }
+  if (p.frames.empty()) throw std::runtime_error(mcap_path + ": the prefix has no screen frames");
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Consistency checks
+
+ConsistencyReport check_consistency(std::vector<data::Event>& actions, int64_t end_ns) {
+  ConsistencyReport rep;
+  std::vector<data::Event> out;
+  out.reserve(actions.size());
+  std::map<uint32_t, bool> down;  // vk -> held
+  uint32_t buttons = 0;           // held mouse buttons as DOWN bits (LEFT 0x1, RIGHT 0x4, MIDDLE 0x10, X1 0x40, X2 0x100)
+  for (auto e : actions) {
+    if (e.kind == data::EventKind::Keyboard) {
+      if (e.vk == 0 || e.vk >= 255) {
+        ++rep.bad_vk;
+        continue;
+      }
+      if (e.action == data::KeyAction::Press) {
+        down[e.vk] = true;
+      } else {
+        if (!down[e.vk]) {
+          ++rep.release_without_press;
+          continue;
+        }
+        down[e.vk] = false;
+      }
+      out.push_back(e);
+    } else if (e.kind == data::EventKind::MouseRaw) {
+      const bool had_flags = e.button_flags != 0 || e.button_data != 0;
+      const bool wheel_flag = e.button_flags & 0xC00;
+      if ((e.button_data != 0) != wheel_flag) {
+        ++rep.scroll_fixed;
+        if (wheel_flag) e.button_flags &= ~0xC00u;
+        else e.button_data = 0;
+      } else if ((e.button_flags & 0xC00) == 0xC00) {
+        ++rep.scroll_fixed;  // both wheels with one delta: keep the vertical one
+        e.button_flags &= ~0x800u;
+      }
+      for (uint32_t downbit = 0x1; downbit <= 0x100; downbit <<= 2) {
+        const uint32_t upbit = downbit << 1;
+        const bool d = e.button_flags & downbit, u = e.button_flags & upbit;
+        if (d && u) continue;  // a click inside one report
+        if (d) buttons |= downbit;
+        if (u) {
+          if (!(buttons & downbit)) {
+            ++rep.button_up_without_down;
+            e.button_flags &= ~upbit;
+          } else {
+            buttons &= ~downbit;
+          }
+        }
+      }
+      if (e.button_flags == 0 && e.button_data == 0 && e.dx == 0 && e.dy == 0 && had_flags) {
+        ++rep.emptied_dropped;  // nothing left of an event whose only content was removed
+        continue;
+      }
+      out.push_back(e);
+    } else {
+      out.push_back(e);
+    }
+  }
+  for (auto& [vk, held] : down)
+    if (held) {
+      ++rep.keys_never_released;
+      out.push_back(data::Event::keyboard(end_ns, vk, data::KeyAction::Release));
+    }
+  for (uint32_t downbit = 0x1; downbit <= 0x100; downbit <<= 2)
+    if (buttons & downbit) {
+      ++rep.buttons_never_released;
+      out.push_back(data::Event::mouse(end_ns, 0, 0, downbit << 1));
+    }
+  actions = std::move(out);
+  return rep;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The loop
+
+namespace {
+
+data::ImageTokenConfig image_config(const data::Vocabulary& vocab, int k) {
+  auto c = data::ImageTokenConfig::internvl3();
+  c.length = k;
+  int32_t id;
+  if (!vocab.find(c.prefix, id)) c.prefix.clear();
+  if (!vocab.find(c.suffix, id)) c.suffix.clear();
+  if (!vocab.find(c.token, id)) throw std::runtime_error("the model's vocabulary has no " + c.token + " token");
+  return c;
+}
+
+}  // namespace
+
+Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg_(std::move(config)) {
+  std::ifstream f(model.vocab_path());
+  if (!f) throw std::runtime_error(model.vocab_path().string() + ": cannot read the model's vocabulary");
+  data::Vocabulary vocab;
+  try {
+    vocab = data::Vocabulary::from_json(nlohmann::json::parse(f));
+  } catch (const std::exception& e) {
+    throw std::runtime_error(model.vocab_path().string() + ": " + e.what());
+  }
+  if (vocab.size_after_expansion() > model.vocab_size())
+    throw std::runtime_error(fmt::format("model/config mismatch: {} needs {} token ids but the model has {} logits",
+                                         model.vocab_path().string(), vocab.size_after_expansion(), model.vocab_size()));
+  if (model.image_tokens() <= 0 || model.image_size() <= 0)
+    throw std::runtime_error("model/config mismatch: image_tokens and image_size must be positive");
+  data::FactorizedEncoder enc(image_config(vocab, model.image_tokens()));
+  ids_ = std::make_unique<data::FactorizedIds>(enc, vocab);
+  tau_ = cfg_.tau_ns.value_or(model.tau_ns());
+  add_tau_back_ = model.true_timestamps();
+  if (cfg_.reference_compat) cfg_.max_new_tokens = 20;
+  if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
+  rng_.seed(cfg_.decoding.seed);
+}
+
+std::vector<std::shared_ptr<const FrameFeatures>> Labeler::window_frames() const {
+  std::vector<std::shared_ptr<const FrameFeatures>> f;
+  for (auto& e : window_)
+    if (e.frame) f.push_back(e.frame);
+  return f;
+}
+
+std::vector<int32_t> Labeler::window_token_list() const {
+  std::vector<int32_t> t;
+  t.reserve(window_tokens_);
+  for (auto& e : window_) t.insert(t.end(), e.tokens.begin(), e.tokens.end());
+  return t;
+}
+
+int32_t Labeler::pick(const std::vector<float>& logits) {
+  if (logits.empty()) throw std::runtime_error("the model returned no logits");
+  if (cfg_.decoding.temperature <= 0)
+    return static_cast<int32_t>(std::max_element(logits.begin(), logits.end()) - logits.begin());
+  const double t = cfg_.decoding.temperature;
+  const float mx = *std::max_element(logits.begin(), logits.end());
+  std::vector<std::pair<double, int32_t>> p(logits.size());
+  double sum = 0;
+  for (size_t i = 0; i < logits.size(); ++i) {
+    p[i] = {std::exp((static_cast<double>(logits[i]) - mx) / t), static_cast<int32_t>(i)};
+    sum += p[i].first;
+  }
+  std::stable_sort(p.begin(), p.end(), [](auto& a, auto& b) { return a.first > b.first; });
+  size_t keep = p.size();
+  if (cfg_.decoding.top_p < 1.0) {
+    double acc = 0;
+    for (size_t i = 0; i < p.size(); ++i) {
+      acc += p[i].first / sum;
+      if (acc >= cfg_.decoding.top_p) {
+        keep = i + 1;
+        break;
+      }
+    }
+  }
+  double total = 0;
+  for (size_t i = 0; i < keep; ++i) total += p[i].first;
+  double u = std::uniform_real_distribution<double>(0, total)(rng_);
+  for (size_t i = 0; i < keep; ++i) {
+    u -= p[i].first;
+    if (u <= 0) return p[i].second;
+  }
+  return p[keep - 1].second;
+}
+
+LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const LabelHooks& hooks) {
+  LabelOutput out;
+  out.tau_ns = tau_;
+  auto& st = out.stats;
+  stats_ = &st;
+  const auto t0 = std::chrono::steady_clock::now();
+  window_.clear();
+  window_tokens_ = model_len_ = model_positions_ = 0;
+  model_synced_ = false;
+  std::optional<std::vector<float>> logits;  // after the model's context, when it equals the window
+  const bool recompute = cfg_.mode == CacheMode::Recompute;
+  const size_t max_pos = model_.max_positions();
+
+  auto prefill = [&] {
+    auto toks = window_token_list();
+    auto frames = window_frames();
+    logits = model_.prefill(toks, frames);
+    ++st.prefills, st.prefill_tokens += toks.size();
+    model_len_ = model_positions_ = toks.size();
+    model_synced_ = true;
+  };
+  auto model_append = [&](std::span<const int32_t> toks, std::span<const std::shared_ptr<const FrameFeatures>> fr) {
+    logits = model_.append(toks, fr);
+    st.appended_tokens += toks.size();
+    model_len_ += toks.size(), model_positions_ += toks.size();
+  };
+  // Adds an event to the window (the model already holds its first `held` tokens right after the
+  // window), then trims FIFO.
+  auto commit = [&](WindowEvent ev, size_t held) {
+    const size_t total = window_tokens_ + ev.tokens.size();
+    size_t drop_events = 0, drop_tokens = 0;
+    if (total > cfg_.max_context_tokens) {
+      size_t target = cfg_.max_context_tokens;
+      if (cfg_.mode == CacheMode::Chunked) target -= std::min(cfg_.trim_chunk, target);
+      while (total - drop_tokens > target && drop_events < window_.size()) {
+        drop_tokens += window_[drop_events].tokens.size();
+        ++drop_events;
+      }
+    }
+    if (recompute) {
+      model_synced_ = false;
+    } else if (model_synced_) {
+      if (drop_events > 0) {
+        if (cfg_.mode == CacheMode::Fast) {
+          try {
+            model_.evict_front(drop_tokens);
+            ++st.evictions;
+            model_len_ -= drop_tokens;
+          } catch (const std::exception&) {
+            model_synced_ = false;  // not supported: prefill instead
+          }
+        } else {
+          model_synced_ = false;
+        }
+      }
+      if (model_synced_ && max_pos > 0 &&
+          model_positions_ + (ev.tokens.size() - held) + static_cast<size_t>(cfg_.max_new_tokens) + 1 > max_pos)
+        model_synced_ = false;
+      if (model_synced_) {
+        std::span<const int32_t> rest(ev.tokens.data() + held, ev.tokens.size() - held);
+        std::vector<std::shared_ptr<const FrameFeatures>> fr;
+        if (ev.frame && held == 0) fr.push_back(ev.frame);
+        model_append(rest, fr);
+      }
+    }
+    window_.erase(window_.begin(), window_.begin() + static_cast<std::ptrdiff_t>(drop_events));
+    window_tokens_ = total - drop_tokens;
+    window_.push_back(std::move(ev));
+    if (!model_synced_) logits.reset();
+  };
+
+  const int32_t end_id = ids_->end_id(), img_id = ids_->image_token_id();
+  const int32_t screen_id = ids_->vocabulary().id("<SCREEN>");
+
+  // Few-shot prefix: fed as input events, re-timed to end one frame before the first screen.
+  if (prefix && !prefix->events.empty() && !input.screens.empty()) {
+    int64_t last_screen = 0;
+    for (auto& e : prefix->events)
+      if (e.kind == data::EventKind::Screen) last_screen = e.timestamp_ns;
+    const int64_t shift = input.screens.front().timestamp_ns - step_ns(cfg_.screen_hz) - last_screen;
+    size_t f = 0;
+    for (auto e : prefix->events) {
+      e.timestamp_ns = std::max<int64_t>(0, e.timestamp_ns + shift);
+      WindowEvent w;
+      w.tokens = ids_->encode(e);
+      if (e.kind == data::EventKind::Screen) {
+        w.frame = model_.encode_frame(prefix->frames.at(f++).data());
+        ++st.frames_encoded;
+      }
+      commit(std::move(w), 0);
+    }
+  }
+
+  Unwrapper uw;
+  std::vector<data::Event> actions;
+  std::vector<int32_t> gen;
+  for (size_t i = 0; i < input.screens.size(); ++i) {
+    const auto& sc = input.screens[i];
+    auto rgb = input.frames->next_frame(i);
+    auto feat = model_.encode_frame(rgb.data());
+    ++st.frames_encoded;
+    if (i > 0) {
+      ++st.gaps;
+      for (;;) {
+        if (recompute || !model_synced_ || !logits) prefill();
+        gen.clear();
+        bool eos = false, bad_token = false;
+        for (int k = 0; k < cfg_.max_new_tokens; ++k) {
+          const int32_t tok = pick(*logits);
+          gen.push_back(tok);
+          if (tok == end_id || tok == screen_id) {
+            eos = true;
+            break;
+          }
+          if (tok == img_id || tok < 0 || tok >= model_.vocab_size()) {
+            bad_token = true;  // quirk 6: an image token (or an id we cannot feed back) ends the gap
+            break;
+          }
+          if (k + 1 < cfg_.max_new_tokens) model_append(std::span<const int32_t>(&gen.back(), 1), {});
+        }
+        logits.reset();
+        st.generated_tokens += gen.size();
+        if (hooks.trace_tokens) out.gap_tokens.push_back(gen);
+        // the model now holds the window plus the generated tokens that were fed back
+        const size_t fed = gen.size() - 1;  // every token but the last was fed back
+        auto take_back = [&] {
+          if (!recompute && model_synced_ && model_len_ > window_tokens_) {
+            model_.truncate(window_tokens_);
+            model_positions_ -= model_len_ - window_tokens_;
+            model_len_ = window_tokens_;
+          }
+          logits.reset();
+        };
+        data::Event ev;
+        bool ok = eos && !bad_token;
+        if (!eos && !bad_token) ++st.stop_token_limit;
+        if (ok) {
+          try {
+            ev = ids_->decode(gen);
+            if (ev.kind == data::EventKind::Screen) ok = false;
+          } catch (const data::Error&) {
+            ok = false;
+          }
+        }
+        if (!ok) {
+          ++st.stop_decode;
+          take_back();
+          break;
+        }
+        const int64_t d = ev.timestamp_ns + (add_tau_back_ ? tau_ : 0);
+        const int64_t t_hat = uw.peek(d);
+        if (sc.timestamp_ns < t_hat) {
+          ++st.stop_time;
+          take_back();
+          break;
+        }
+        uw.accept(d);
+        data::Event out_ev = ev;
+        out_ev.timestamp_ns = std::max<int64_t>(0, t_hat - tau_);
+        actions.push_back(out_ev);
+        ++st.actions;
+        data::Event ctx_ev = ev;
+        ctx_ev.timestamp_ns = add_tau_back_ ? t_hat - tau_ : t_hat;
+        WindowEvent w;
+        w.tokens = ids_->encode(ctx_ev);
+        size_t held = fed;
+        if (w.tokens != gen) {
+          ++st.reencoded_differs;
+          take_back();
+          held = 0;
+        } else if (held > w.tokens.size()) {
+          held = w.tokens.size();
+        }
+        commit(std::move(w), held);
+      }
+    }
+    uw.input(sc.timestamp_ns);
+    WindowEvent w;
+    w.tokens = ids_->encode(data::Event::screen(sc.timestamp_ns, sc.uri_index, sc.pts_ns));
+    w.frame = std::move(feat);
+    commit(std::move(w), 0);
+    out.screens.push_back(data::Event::screen(sc.timestamp_ns, sc.uri_index, sc.pts_ns));
+    ++st.screens;
+    if (hooks.on_screen) hooks.on_screen(i, input.screens.size());
+  }
+  std::stable_sort(actions.begin(), actions.end(),
+                   [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
+  out.checks = check_consistency(actions, out.screens.empty() ? 0 : out.screens.back().timestamp_ns);
+  out.actions = std::move(actions);
+  st.frames_failed = input.frames->failed();
+  st.media_s = input.duration_s;
+  st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stats_ = nullptr;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output
+
+namespace {
+
+std::string uri_for(const std::string& video, const std::string& out_path) {
+  const fs::path out_dir = fs::absolute(out_path).parent_path().lexically_normal();
+  const fs::path v = fs::path(video).lexically_normal();
+  auto rel = v.lexically_relative(out_dir);
+  if (rel.empty()) return video;
+  int ups = 0;
+  for (auto& part : rel)
+    if (part == "..") ++ups;
+  return ups <= 2 ? rel.string() : video;
+}
+
+}  // namespace
+
+void write_label_mcap(const std::string& out_path, const LabelInput& input, const LabelOutput& out,
+                      const OutputMetadata& meta) {
+  const std::string tmp = out_path + ".tmp";
+  if (auto dir = fs::path(out_path).parent_path(); !dir.empty()) fs::create_directories(dir);
+  std::vector<std::string> uris;
+  for (auto& u : input.uris) uris.push_back(uri_for(u, out_path));
+  struct Item {
+    int64_t ts;
+    const data::Event* e;
+  };
+  std::vector<Item> items;
+  for (auto& e : out.screens) items.push_back({e.timestamp_ns, &e});
+  for (auto& e : out.actions) items.push_back({e.timestamp_ns, &e});
+  std::stable_sort(items.begin(), items.end(), [](auto& a, auto& b) { return a.ts < b.ts; });
+  {
+    owa::Writer w(tmp);
+    w.write_metadata("d2e/idm_label", meta.values);
+    for (auto& it : items) {
+      const auto& e = *it.e;
+      const uint64_t t = static_cast<uint64_t>(std::max<int64_t>(0, e.timestamp_ns));
+      switch (e.kind) {
+        case data::EventKind::Screen: {
+          owa::ScreenCaptured s;
+          s.utc_ns = e.timestamp_ns;
+          s.media_ref = owa::MediaRef{uris.at(e.uri_index), e.pts_ns};
+          w.write("screen", t, s);
+          break;
+        }
+        case data::EventKind::Keyboard: {
+          owa::KeyboardEvent k;
+          k.event_type = e.action == data::KeyAction::Press ? owa::KeyEventType::Press : owa::KeyEventType::Release;
+          k.vk = e.vk;
+          w.write("keyboard", t, k);
+          break;
+        }
+        case data::EventKind::MouseRaw: {
+          owa::RawMouseEvent m;
+          m.last_x = e.dx, m.last_y = e.dy, m.us_flags = 0;
+          m.button_flags = e.button_flags;
+          m.button_data = static_cast<uint16_t>(static_cast<int16_t>(e.button_data));  // USHORT on disk
+          w.write("mouse/raw", t, m);
+          break;
+        }
+      }
+    }
+    w.close();
+  }
+  fs::rename(tmp, out_path);
+}
+
+}  // namespace d2e::idm

@@ -1,0 +1,209 @@
+// Streaming IDM inference (the paper's Algorithm 1 as the reference inference.py runs it, idm.md §3)
+// over any InferenceModel, and the pseudo-label output.
+//
+//   screens (20 Hz grid) --> FIFO window of whole events --> generate per gap --> decode, unwrap,
+//   stop test --> append re-encoded event --> ... --> consistency checks --> OWAMcap
+//
+// Cache modes (how the model's context follows the window; docs/idm-inference.md):
+//   Recompute  prefill the whole window before every generation step (the reference's cost)
+//   Exact      prefill only after a trim changed the window's start (positions restart at 0 as in
+//              the reference); otherwise append; the same tokens as Recompute
+//   Fast       after a trim, evict the dropped tokens from the cache (positions keep growing); a
+//              re-prefill only when the model's max_positions would be passed
+//   Chunked    trims drop whole events down to max_context - trim_chunk tokens, then prefill: fewer
+//              prefills, a window that is sometimes shorter than the reference's
+#pragma once
+
+#include "data/event.hpp"
+#include "data/factorized.hpp"
+#include "idm/inference_model.hpp"
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace d2e::idm {
+
+enum class CacheMode : uint8_t { Exact, Fast, Chunked, Recompute };
+const char* to_string(CacheMode m);
+CacheMode parse_cache_mode(const std::string& s);  // throws std::invalid_argument
+
+struct DecodeSettings {
+  double temperature = 0;  // 0: greedy (argmax, first maximum)
+  double top_p = 1.0;
+  uint64_t seed = 0;
+};
+
+struct LabelConfig {
+  size_t max_context_tokens = 2048;
+  int max_new_tokens = 21;       // >= 21 so that a scroll event (21 tokens) fits
+  bool reference_compat = false; // 20 new tokens and the first frame (t = 0) dropped, as inference.py
+  CacheMode mode = CacheMode::Exact;
+  size_t trim_chunk = 512;       // Chunked mode
+  DecodeSettings decoding;
+  double screen_hz = 20;
+  double max_duration_s = 0;     // 0: whole input
+  std::optional<int64_t> tau_ns; // override of the model's tau (only for experiments)
+  size_t prefix_tokens = 2048;   // few-shot prefix budget
+};
+
+// One screen event of the input: its timestamp (ns, on the output's time axis) and the frame.
+struct ScreenInput {
+  int64_t timestamp_ns = 0;
+  int64_t pts_ns = 0;
+  uint32_t uri_index = 0;  // into LabelInput::uris
+};
+
+// Delivers frames as RGB24 image_size x image_size (resized by the source).
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  // Frame of screens[i]; i increases by one per call. A frame that cannot be decoded comes back black
+  // (and is counted in failed()).
+  virtual std::vector<uint8_t> next_frame(size_t i) = 0;
+  virtual size_t failed() const { return 0; }
+};
+
+struct LabelInput {
+  std::string path;               // the input file (video or .mcap)
+  std::vector<std::string> uris;  // absolute video paths the screens refer to
+  std::vector<ScreenInput> screens;
+  std::unique_ptr<FrameSource> frames;
+  double duration_s = 0;          // media time covered
+};
+
+// Screens on a screen_hz grid from a video file (any container/codec FFmpeg reads): frame i at
+// t = i / screen_hz (t from 0), pts = first frame pts + t, played-at selection; reference_compat
+// drops i = 0. Throws with the file named for an unreadable or empty video.
+LabelInput open_video_input(const std::string& path, int image_size, const LabelConfig& cfg);
+// Screens of an OWAMcap recording's `screen` topic (input topics are ignored), dropped to screen_hz
+// (a frame is kept when >= 1/screen_hz after the previous kept one; the first is kept, or with
+// reference_compat only when >= 1/screen_hz after t = 0). Throws when there is no screen topic.
+LabelInput open_mcap_input(const std::string& path, int image_size, const LabelConfig& cfg);
+// Either of the above by file content (.mcap magic or extension).
+LabelInput open_input(const std::string& path, int image_size, const LabelConfig& cfg);
+
+// A few-shot prefix: ground-truth events (screens with frames, actions) to fill the window with.
+struct PrefixInput {
+  std::vector<data::Event> events;  // NEP-tau order, timestamps in the model's token convention
+  std::vector<std::vector<uint8_t>> frames;  // one per screen event, in order
+};
+// Reads GT.mcap (Stage 1 at 20 Hz, whole file), keeps the first events up to `tokens` tokens (whole
+// events) after NEP-tau ordering, and loads their frames.
+PrefixInput load_prefix(const std::string& mcap_path, InferenceModel& model, const data::FactorizedIds& ids,
+                        size_t tokens);
+
+struct ConsistencyReport {
+  uint64_t release_without_press = 0;  // dropped
+  uint64_t keys_never_released = 0;    // release added at the end
+  uint64_t button_up_without_down = 0; // bit cleared (event dropped when nothing is left)
+  uint64_t buttons_never_released = 0; // release added at the end
+  uint64_t bad_vk = 0;                 // vk 0 or 255: dropped
+  uint64_t scroll_fixed = 0;           // wheel data without a wheel flag or a flag without data: fixed
+  uint64_t emptied_dropped = 0;        // mouse events with nothing left after a fix: dropped
+  uint64_t total() const {
+    return release_without_press + keys_never_released + button_up_without_down + buttons_never_released + bad_vk +
+           scroll_fixed + emptied_dropped;
+  }
+};
+
+// Rules of docs/idm-inference.md "Consistency checks"; events must be sorted by time; end_ns is where
+// missing releases are added.
+ConsistencyReport check_consistency(std::vector<data::Event>& actions, int64_t end_ns);
+
+struct LabelStats {
+  uint64_t screens = 0, actions = 0, gaps = 0;
+  uint64_t stop_decode = 0, stop_time = 0, stop_token_limit = 0, reencoded_differs = 0;
+  uint64_t generated_tokens = 0;
+  uint64_t prefills = 0, prefill_tokens = 0, appended_tokens = 0, evictions = 0;
+  uint64_t frames_encoded = 0, frames_failed = 0;
+  double wall_s = 0, media_s = 0;
+  double realtime_factor() const { return wall_s > 0 ? media_s / wall_s : 0; }
+};
+
+struct LabelOutput {
+  std::vector<data::Event> screens;  // as appended (uri_index/pts_ns from the input)
+  std::vector<data::Event> actions;  // output time (tau subtracted), sorted, after checks
+  std::vector<std::vector<int32_t>> gap_tokens;  // optional trace: raw generated tokens per step
+  ConsistencyReport checks;
+  LabelStats stats;
+  int64_t tau_ns = 0;
+};
+
+// Observes the loop (tests, progress).
+struct LabelHooks {
+  std::function<void(size_t screen_index, size_t screens)> on_screen;
+  bool trace_tokens = false;  // fill LabelOutput::gap_tokens
+};
+
+class Labeler {
+ public:
+  Labeler(InferenceModel& model, LabelConfig config);
+  const data::FactorizedIds& ids() const { return *ids_; }
+  int64_t tau_ns() const { return tau_; }
+
+  // Runs Algorithm 1 over the input's screens. `prefix` (optional) is fed into the window first.
+  LabelOutput run(LabelInput& input, const PrefixInput* prefix = nullptr, const LabelHooks& hooks = {});
+
+ private:
+  struct WindowEvent {
+    std::vector<int32_t> tokens;
+    std::shared_ptr<const FrameFeatures> frame;  // screens only
+  };
+  InferenceModel& model_;
+  LabelConfig cfg_;
+  std::unique_ptr<data::FactorizedIds> ids_;
+  int64_t tau_ = 0;
+  bool add_tau_back_ = false;
+  std::vector<WindowEvent> window_;  // FIFO (front erased on trim)
+  size_t window_tokens_ = 0;
+  size_t model_len_ = 0;             // tokens in the model's context
+  size_t model_positions_ = 0;       // next position (fast mode)
+  bool model_synced_ = false;        // model context == window
+  LabelStats* stats_ = nullptr;
+  std::mt19937_64 rng_;
+
+  void push_event(WindowEvent ev);  // append + trim
+  std::vector<float> sync_for_generation();
+  int32_t pick(const std::vector<float>& logits);
+  std::vector<std::shared_ptr<const FrameFeatures>> window_frames() const;
+  std::vector<int32_t> window_token_list() const;
+};
+
+// Unwrapping state of §3.6 (R = 10 s).
+struct Unwrapper {
+  int64_t bias = 0, last = 0;
+  void input(int64_t ts) {
+    bias = ts - (ts % data::kTimestampRangeNs);
+    last = ts;
+  }
+  // Dry run for a decoded timestamp d (in [0, R)): the absolute time it would get.
+  int64_t peek(int64_t d, int64_t* new_bias = nullptr) const {
+    const int64_t R = data::kTimestampRangeNs;
+    int64_t b = bias;
+    d %= R;
+    if (last % R > d) b += R;
+    if (new_bias) *new_bias = b;
+    return d + b;
+  }
+  void accept(int64_t d) {
+    int64_t b;
+    last = peek(d, &b);
+    bias = b;
+  }
+};
+
+// Writes the pseudo-labels as OWAMcap (atomically: OUT.tmp then rename). Screen uris are written
+// relative to the output's folder when the video lies under it (or beside it), else absolute.
+struct OutputMetadata {
+  std::map<std::string, std::string> values;
+};
+void write_label_mcap(const std::string& out_path, const LabelInput& input, const LabelOutput& out,
+                      const OutputMetadata& meta);
+
+}  // namespace d2e::idm

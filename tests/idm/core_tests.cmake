@@ -1,0 +1,10 @@
+# Tests of d2e_idm_core (no libtorch): evaluation, the inference loop over a scripted model, output.
+if(TARGET d2e_idm_core)
+  d2e_add_test(NAME idm_eval_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/eval_test.cpp LIBS d2e_idm_core LABELS idm)
+  d2e_add_test(NAME idm_labeler_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/labeler_test.cpp
+               LIBS d2e_idm_core d2e_mcap_tools LABELS idm)
+  if(TARGET owl)
+    add_dependencies(idm_eval_test owl)
+    add_dependencies(idm_labeler_test owl)
+  endif()
+endif()

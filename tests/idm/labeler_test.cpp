@@ -1,0 +1,425 @@
+// The Algorithm 1 loop over a scripted token source: stopping and unwrapping (idm.md §3.6, §3.8),
+// tau handling, token limits, decode failures, cache modes (exact == recompute token for token),
+// consistency checks, few-shot prefix, real video input, and the OWAMcap output (owl mcap doctor,
+// @mcap/core).
+#include "idm/labeler.hpp"
+#include "idm/scripted_model.hpp"
+#include "idm_test_util.hpp"
+#include "mcap_tools/doctor.hpp"
+#include "owa/reader.hpp"
+#include "run_program.hpp"
+
+#include <gtest/gtest.h>
+
+using namespace d2e;
+using idm::CacheMode;
+using idm_test::McapBuilder;
+using idm_test::ms;
+using idm_test::TempDir;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Black frames for inputs built by hand.
+struct BlackFrames : idm::FrameSource {
+  int size;
+  explicit BlackFrames(int s) : size(s) {}
+  std::vector<uint8_t> next_frame(size_t) override { return std::vector<uint8_t>(static_cast<size_t>(size) * size * 3, 0); }
+};
+
+idm::LabelInput screens_at(std::vector<int64_t> ts, int size = 32) {
+  idm::LabelInput in;
+  in.path = "manual";
+  in.uris = {"/videos/v.mkv"};
+  for (auto t : ts) in.screens.push_back({t, t, 0});
+  in.frames = std::make_unique<BlackFrames>(size);
+  in.duration_s = static_cast<double>(ts.back() - ts.front()) / 1e9 + 0.05;
+  return in;
+}
+
+struct Fixture {
+  TempDir dir;
+  std::string vocab = idm_test::write_vocab(dir);
+  idm::ScriptedModelConfig cfg(bool true_ts, int k = 4) {
+    idm::ScriptedModelConfig c;
+    c.vocab_path = vocab;
+    c.image_tokens = k;
+    c.true_timestamps = true_ts;
+    return c;
+  }
+};
+
+std::vector<int32_t> enc(const idm::ScriptedModel& m, const data::Event& e) { return m.ids().encode(e); }
+
+}  // namespace
+
+TEST(IdmLoop, WorkedTimelineOfSection3_8) {
+  Fixture f;
+  idm::ScriptedModel model(f.cfg(false));  // format 2: tokens carry a + tau
+  model.script_gap(50 * ms, {enc(model, data::Event::mouse(90 * ms, 4, -2)),
+                             enc(model, data::Event::keyboard(100 * ms, 65, data::KeyAction::Press))});
+  model.script_gap(100 * ms, {enc(model, data::Event::mouse(160 * ms, 1, 1))});
+  auto in = screens_at({50 * ms, 100 * ms, 150 * ms});
+  idm::Labeler lab(model, {});
+  auto out = lab.run(in);
+  ASSERT_EQ(out.actions.size(), 3u);  // mouse, press, and the release the checks add at the end
+  EXPECT_EQ(out.actions[0].kind, data::EventKind::MouseRaw);
+  EXPECT_EQ(out.actions[0].timestamp_ns, 0);  // max(0, 0.090 - 0.100)
+  EXPECT_EQ(out.actions[0].dx, 4);
+  EXPECT_EQ(out.actions[1].kind, data::EventKind::Keyboard);
+  EXPECT_EQ(out.actions[1].timestamp_ns, 0);  // the tie 0.100 was accepted, written at 0.000
+  EXPECT_EQ(out.actions[2].action, data::KeyAction::Release);
+  EXPECT_EQ(out.actions[2].timestamp_ns, 150 * ms);
+  EXPECT_EQ(out.checks.keys_never_released, 1u);
+  EXPECT_EQ(out.stats.stop_decode, 1u);  // gap 1 ended by <SCREEN>
+  EXPECT_EQ(out.stats.stop_time, 1u);    // gap 2: 0.150 < 0.160
+  EXPECT_EQ(out.stats.gaps, 2u);
+  EXPECT_EQ(out.screens.size(), 3u);
+}
+
+TEST(IdmLoop, UnwrapRules) {
+  idm::Unwrapper u;
+  u.input(9'990 * ms);
+  EXPECT_EQ(u.peek(0), 10'000 * ms);  // 9.990 > 0.000: a wrap
+  u.input(1'100 * ms);
+  EXPECT_EQ(u.peek(1'095 * ms), 11'095 * ms);  // backwards: read as +10 s
+  EXPECT_EQ(u.peek(1'100 * ms), 1'100 * ms);   // equal is not backwards
+  u.input(21'100 * ms);
+  EXPECT_EQ(u.peek(1'200 * ms), 21'200 * ms);
+  u.accept(1'200 * ms);
+  EXPECT_EQ(u.last, 21'200 * ms);
+  EXPECT_EQ(u.peek(1'150 * ms), 31'150 * ms);
+}
+
+TEST(IdmLoop, WrapAcrossTenSecondsAndBackwardsStops) {
+  Fixture f;
+  idm::ScriptedModel model(f.cfg(false));
+  // gap after 9.950: d = 0.000 is 10.000 (a wrap, and a tie with the next screen: accepted);
+  // then d = 9.990 goes backwards -> +10 s -> stop
+  model.script_gap(9'950 * ms, {enc(model, data::Event::mouse(10'000 * ms, 1, 0)),
+                                enc(model, data::Event::mouse(9'990 * ms, 2, 0))});
+  auto in = screens_at({9'950 * ms, 10'000 * ms});
+  idm::Labeler lab(model, {});
+  auto out = lab.run(in);
+  ASSERT_EQ(out.actions.size(), 1u);
+  EXPECT_EQ(out.actions[0].timestamp_ns, 9'900 * ms);  // 10.000 - tau
+  EXPECT_EQ(out.stats.stop_time, 1u);
+}
+
+TEST(IdmLoop, TrueTimestampModelsGetTauAddedBack) {
+  Fixture f;
+  for (bool true_ts : {true, false}) {
+    idm::ScriptedModel model(f.cfg(true_ts));
+    // format 3: the action at a = 1.010 comes after the frame at 1.100 (a + tau = 1.110 <= 1.150)
+    model.script_gap(1'100 * ms, {enc(model, data::Event::mouse(1'010 * ms, 7, 0))});
+    auto in = screens_at({1'050 * ms, 1'100 * ms, 1'150 * ms});
+    idm::Labeler lab(model, {});
+    auto out = lab.run(in);
+    if (true_ts) {
+      ASSERT_EQ(out.actions.size(), 1u);
+      EXPECT_EQ(out.actions[0].timestamp_ns, 1'010 * ms);  // tau subtracted again on output
+      // the window holds the event with its true timestamp, as in training
+      auto ctx = model.context();
+      auto ev = enc(model, data::Event::mouse(1'010 * ms, 7, 0));
+      EXPECT_NE(std::search(ctx.begin(), ctx.end(), ev.begin(), ev.end()), ctx.end());
+    } else {
+      EXPECT_TRUE(out.actions.empty());  // 1.010 < last 1.100: a wrap, +10 s, stop
+      EXPECT_EQ(out.stats.stop_time, 1u);
+    }
+  }
+}
+
+TEST(IdmLoop, ScrollNeeds21TokensAndReferenceCompatHas20) {
+  Fixture f;
+  for (bool compat : {false, true}) {
+    idm::ScriptedModel model(f.cfg(false));
+    model.script_gap(50 * ms, {enc(model, data::Event::mouse(60 * ms, 0, 0, 0x400, 240))});
+    model.script_gap(0, {enc(model, data::Event::mouse(10 * ms, 0, 0, 0x400, 240))});
+    auto in = screens_at({0, 50 * ms, 100 * ms});
+    if (compat) in.screens.erase(in.screens.begin());  // what open_*_input does with reference_compat
+    idm::LabelConfig cfg;
+    cfg.reference_compat = compat;
+    idm::Labeler lab(model, cfg);
+    auto out = lab.run(in);
+    if (!compat) {
+      ASSERT_EQ(out.actions.size(), 2u);
+      EXPECT_EQ(out.actions[1].button_data, 240);
+      EXPECT_EQ(out.actions[1].button_flags, 0x400u);
+    } else {
+      EXPECT_TRUE(out.actions.empty());
+      EXPECT_EQ(out.stats.stop_token_limit, 1u);  // cut at 20 tokens: decode failure, end of gap
+    }
+  }
+}
+
+TEST(IdmLoop, DecodeFailuresEndTheGap) {
+  Fixture f;
+  idm::ScriptedModel model(f.cfg(false));
+  const auto& v = model.ids().vocabulary();
+  const int32_t S = v.id("<EVENT_START>"), E = v.id("<EVENT_END>");
+  model.script_gap(0, {enc(model, data::Event::mouse(10 * ms, 1, 0)), {S, v.id("<MOUSE>"), v.id("<VK_3>"), E}});
+  model.script_gap(50 * ms, {{S, v.id("<IMG_CONTEXT>")}});  // an image token: quirk 6, no crash
+  model.script_gap(100 * ms, {{S, v.id("<KEYBOARD>"), v.id("<0>"), v.id("<1>"), v.id("<2>"), v.id("<VK_65>"), E}});
+  auto in = screens_at({0, 50 * ms, 100 * ms, 150 * ms});
+  idm::Labeler lab(model, {});
+  auto out = lab.run(in);
+  ASSERT_EQ(out.actions.size(), 1u);
+  EXPECT_EQ(out.stats.stop_decode, 3u);
+  EXPECT_EQ(out.stats.gaps, 3u);
+}
+
+TEST(IdmLoop, ExactModeEqualsRecomputationTokenForToken) {
+  Fixture f;
+  std::vector<std::vector<int32_t>> traces[3];
+  std::vector<data::Event> actions[3];
+  uint64_t prefills[3];
+  std::vector<int64_t> ts;
+  for (int i = 0; i < 400; ++i) ts.push_back(9'000 * ms + i * 50 * ms);  // crosses the 10 s wrap
+  const CacheMode modes[3] = {CacheMode::Recompute, CacheMode::Exact, CacheMode::Fast};
+  for (int m = 0; m < 3; ++m) {
+    auto c = f.cfg(true, 16);
+    c.hash_policy = true;
+    idm::ScriptedModel model(c);
+    idm::LabelConfig cfg;
+    cfg.mode = modes[m];
+    cfg.max_context_tokens = 256;  // trims all the time
+    idm::Labeler lab(model, cfg);
+    auto in = screens_at(ts);
+    idm::LabelHooks hooks;
+    hooks.trace_tokens = true;
+    auto out = lab.run(in, nullptr, hooks);
+    traces[m] = out.gap_tokens;
+    actions[m] = out.actions;
+    prefills[m] = model.prefills;
+    if (m == 0) {
+      EXPECT_GT(out.stats.actions, 300u);
+      EXPECT_GT(out.stats.stop_time, 10u);
+      EXPECT_GT(out.stats.stop_decode, 100u);
+    }
+  }
+  EXPECT_EQ(traces[1], traces[0]);
+  EXPECT_EQ(actions[1], actions[0]);
+  EXPECT_LT(prefills[1], prefills[0]);
+  // a position-independent model sees the same window contents after evictions, so fast mode too
+  EXPECT_EQ(traces[2], traces[0]);
+  EXPECT_LT(prefills[2], 3u);
+}
+
+TEST(IdmLoop, FastModeKeepsPositionsAndChunkedTrimsFewerTimes) {
+  Fixture f;
+  std::vector<int64_t> ts;
+  for (int i = 0; i < 200; ++i) ts.push_back(i * 50 * ms);
+  auto run = [&](CacheMode mode, bool evict, size_t max_pos, uint64_t* prefills, uint64_t* evictions) {
+    auto c = f.cfg(true, 16);
+    c.hash_policy = true;
+    c.hash_positions = true;
+    c.supports_evict = evict;
+    c.max_positions = max_pos;
+    idm::ScriptedModel model(c);
+    idm::LabelConfig cfg;
+    cfg.mode = mode;
+    cfg.max_context_tokens = 256;
+    cfg.trim_chunk = 100;
+    idm::Labeler lab(model, cfg);
+    auto in = screens_at(ts);
+    auto out = lab.run(in);
+    *prefills = model.prefills, *evictions = model.evictions;
+    return out;
+  };
+  uint64_t p0, e0, p1, e1, p2, e2, p3, e3;
+  auto exact = run(CacheMode::Exact, true, 0, &p0, &e0);
+  auto fast = run(CacheMode::Fast, true, 0, &p1, &e1);
+  auto fallback = run(CacheMode::Fast, false, 0, &p2, &e2);  // no evict_front: prefill instead
+  auto capped = run(CacheMode::Fast, true, 1000, &p3, &e3);  // re-prefill before passing max_positions
+  EXPECT_EQ(p1, 1u);
+  EXPECT_GT(e1, 50u);
+  EXPECT_EQ(fallback.gap_tokens, exact.gap_tokens);
+  EXPECT_EQ(fallback.actions, exact.actions);
+  EXPECT_GT(p3, 3u);
+  uint64_t pc, ec;
+  auto chunked = run(CacheMode::Chunked, true, 0, &pc, &ec);
+  EXPECT_LT(pc, p0 / 2);
+  EXPECT_GT(chunked.stats.actions, 0u);
+}
+
+TEST(IdmLoop, ConsistencyChecks) {
+  using data::Event;
+  using data::KeyAction;
+  std::vector<Event> a = {
+      Event::keyboard(1, 65, KeyAction::Release),  // without press: dropped
+      Event::keyboard(2, 65, KeyAction::Press),
+      Event::keyboard(3, 65, KeyAction::Press),    // repeat: kept
+      Event::keyboard(4, 0, KeyAction::Press),     // vk 0: dropped
+      Event::keyboard(5, 66, KeyAction::Press),    // never released: release added
+      Event::keyboard(6, 65, KeyAction::Release),
+      Event::mouse(7, 0, 0, 0x2),                  // LEFT_UP without DOWN: nothing left, dropped
+      Event::mouse(8, 5, 0, 0x2),                  // LEFT_UP cleared, movement kept
+      Event::mouse(9, 0, 0, 0x4),                  // RIGHT_DOWN never released: RIGHT_UP added
+      Event::mouse(10, 0, 0, 0, 120),              // wheel data without a wheel flag: data cleared -> empty, dropped
+      Event::mouse(11, 0, 0, 0x400, 0),            // wheel flag without data: flag cleared -> empty, dropped
+      Event::mouse(12, 0, 0, 0x400, -240),         // a real scroll: kept
+  };
+  auto rep = idm::check_consistency(a, 100);
+  EXPECT_EQ(rep.release_without_press, 1u);
+  EXPECT_EQ(rep.bad_vk, 1u);
+  EXPECT_EQ(rep.keys_never_released, 1u);
+  EXPECT_EQ(rep.button_up_without_down, 2u);
+  EXPECT_EQ(rep.buttons_never_released, 1u);
+  EXPECT_EQ(rep.scroll_fixed, 2u);
+  EXPECT_EQ(rep.emptied_dropped, 3u);
+  ASSERT_EQ(a.size(), 9u);  // 12 - 5 dropped + 2 releases added
+  EXPECT_EQ(a[4].timestamp_ns, 8);
+  EXPECT_EQ(a[4].button_flags, 0u);
+  EXPECT_EQ(a[4].dx, 5);
+  EXPECT_EQ(a[6], Event::mouse(12, 0, 0, 0x400, -240));
+  EXPECT_EQ(a[7], Event::keyboard(100, 66, KeyAction::Release));
+  EXPECT_EQ(a[8], Event::mouse(100, 0, 0, 0x8));
+}
+
+TEST(IdmLoop, ModelConfigMismatchIsAnError) {
+  Fixture f;
+  auto c = f.cfg(true);
+  idm::ScriptedModel good(c);
+  struct Small : idm::ScriptedModel {
+    using ScriptedModel::ScriptedModel;
+    int vocab_size() const override { return 10; }
+  } small(c);
+  EXPECT_THROW(idm::Labeler(small, {}), std::runtime_error);
+  c.vocab_path = f.dir.file("missing.json");
+  EXPECT_THROW(idm::ScriptedModel{c}, std::runtime_error);
+}
+
+TEST(IdmLabel, RealVideoToOwaMcapThatReadersAccept) {
+  Fixture f;
+  // 3 s of 30 fps video in an mkv: screens on the 20 Hz grid with played-at selection
+  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto c = f.cfg(true);
+  c.hash_policy = true;
+  idm::ScriptedModel model(c);
+  idm::LabelConfig cfg;
+  auto in = idm::open_input(video, model.image_size(), cfg);
+  ASSERT_EQ(in.screens.size(), 60u);
+  EXPECT_EQ(in.screens[1].timestamp_ns, 50 * ms);
+  idm::Labeler lab(model, cfg);
+  auto out = lab.run(in);
+  EXPECT_EQ(out.stats.frames_failed, 0u);
+  EXPECT_EQ(out.stats.frames_encoded, 60u);
+  EXPECT_GT(out.actions.size(), 20u);
+  // the output beside a copy of the video: relative uri
+  fs::copy_file(video, f.dir.file("v.mkv"));
+  auto in2 = idm::open_input(f.dir.file("v.mkv"), model.image_size(), cfg);
+  const std::string path = f.dir.file("out/labels.mcap");
+  idm::OutputMetadata meta;
+  meta.values = {{"model", "scripted"}, {"tau_ns", "100000000"}};
+  idm::write_label_mcap(path, in2, out, meta);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  auto rep = mcap_tools::doctor(path);
+  EXPECT_TRUE(rep.ok());
+  owa::Reader r(path);
+  size_t screens = 0, actions = 0;
+  owa::McapMessage m;
+  auto cur = r.messages();
+  uint64_t last = 0;
+  while (cur.next(m)) {
+    EXPECT_GE(m.log_time, last);
+    last = m.log_time;
+    if (m.topic == "screen") {
+      auto s = m.as<owa::ScreenCaptured>();
+      EXPECT_EQ(s.media_ref->uri, "../v.mkv");
+      ++screens;
+    } else {
+      ++actions;
+      if (m.topic == "mouse/raw") {
+        EXPECT_GE(m.as<owa::RawMouseEvent>().button_data, 0);  // USHORT
+      }
+    }
+  }
+  EXPECT_EQ(screens, 60u);
+  EXPECT_EQ(actions, out.actions.size());
+  auto md = r.metadata();
+  ASSERT_EQ(md.size(), 1u);
+  EXPECT_EQ(md[0].name, "d2e/idm_label");
+  // owl mcap doctor and @mcap/core
+  auto doc = d2e_test::run_owl("mcap doctor " + path);
+  EXPECT_EQ(doc.rc, 0) << doc.out;
+  const std::string nm = std::string(D2E_SOURCE_DIR) + "/tests/interop/node_modules";
+  if (std::system("node --version > /dev/null 2>&1") == 0 && fs::exists(nm + "/@mcap/core")) {
+    auto js = d2e_test::run_program("node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + nm +
+                                    " " + path + " 2>&1");
+    EXPECT_EQ(js.rc, 0) << js.out;
+  } else {
+    std::fprintf(stderr, "note: node/@mcap/core missing: TypeScript check skipped\n");
+  }
+  // and it scores against itself perfectly through owl idm eval
+  auto ev = d2e_test::run_owl("idm eval " + path + " " + path);
+  EXPECT_EQ(ev.rc, 0) << ev.out;
+  EXPECT_NE(ev.out.find("\"key_accuracy\": 1.0"), std::string::npos) << ev.out;
+}
+
+TEST(IdmLabel, ReferenceCompatDropsTheFirstFrameAndBadVideosAreErrors) {
+  Fixture f;
+  auto video = idm_test::test_video("pattern_2s_25fps.webm", 2, 25, "-c:v libvpx-vp9 -deadline realtime -b:v 200k");
+  idm::LabelConfig cfg;
+  cfg.reference_compat = true;
+  auto in = idm::open_input(video, 32, cfg);
+  ASSERT_EQ(in.screens.size(), 39u);
+  EXPECT_EQ(in.screens[0].timestamp_ns, 50 * ms);
+  std::ofstream(f.dir.file("empty.mp4")) << "";
+  std::ofstream(f.dir.file("junk.mp4")) << "not a video";
+  for (auto* name : {"empty.mp4", "junk.mp4", "nothing.mp4"}) {
+    try {
+      idm::open_input(f.dir.file(name), 32, {});
+      ADD_FAILURE() << name;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  }
+  {
+    McapBuilder b(f.dir.file("noscreen.mcap"));
+    b.key(0, true, 65);
+  }
+  try {
+    idm::open_input(f.dir.file("noscreen.mcap"), 32, {});
+    ADD_FAILURE();
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("noscreen.mcap: no 'screen'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(IdmLabel, McapInputAndFewShotPrefix) {
+  Fixture f;
+  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  fs::copy_file(video, f.dir.file("rec.mkv"));
+  const int64_t base = 1'750'000'000'000'000'000;
+  {
+    McapBuilder b(f.dir.file("rec.mcap"));
+    for (int64_t i = 0; i < 90; ++i) {  // 30 Hz capture: dropped to 20 Hz
+      b.screen(base + i * 33'333'333, i * 33'333'333, "rec.mkv");
+      if (i % 10 == 3) b.key(base + i * 33'333'333 + 1000, true, 87);
+      if (i % 10 == 6) b.key(base + i * 33'333'333 + 1000, false, 87);
+    }
+  }
+  auto c = f.cfg(true, 8);
+  c.hash_policy = true;
+  idm::ScriptedModel model(c);
+  model.record_contexts = true;
+  idm::LabelConfig cfg;
+  auto in = idm::open_input(f.dir.file("rec.mcap"), model.image_size(), cfg);
+  EXPECT_EQ(in.screens.size(), 45u);  // of 30 Hz frames, every 2nd is >= 50 ms after the last kept one
+  EXPECT_EQ(in.screens[0].timestamp_ns, base);
+  idm::Labeler lab(model, cfg);
+  auto prefix = idm::load_prefix(f.dir.file("rec.mcap"), model, lab.ids(), 200);
+  ASSERT_FALSE(prefix.events.empty());
+  size_t prefix_tokens = 0;
+  for (auto& e : prefix.events) prefix_tokens += lab.ids().token_count(e);
+  EXPECT_LE(prefix_tokens, 200u);
+  EXPECT_EQ(prefix.events.front().kind, data::EventKind::Screen);
+  auto out = lab.run(in, &prefix);
+  // the first context the model saw starts with the prefix, which never reaches the output
+  ASSERT_FALSE(model.contexts.empty());
+  EXPECT_GE(model.contexts.front().size(), prefix_tokens);
+  // the first generation step sees the prefix and the first screen
+  EXPECT_EQ(model.contexts.front().size(), prefix_tokens + lab.ids().token_count(data::Event::screen(0, 0, 0)));
+  EXPECT_EQ(out.screens.size(), in.screens.size());
+  for (auto& a : out.actions) EXPECT_GE(a.timestamp_ns, base - 200 * ms);
+}
