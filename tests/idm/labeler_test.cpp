@@ -423,3 +423,74 @@ TEST(IdmLabel, McapInputAndFewShotPrefix) {
   EXPECT_EQ(out.screens.size(), in.screens.size());
   for (auto& a : out.actions) EXPECT_GE(a.timestamp_ns, base - 200 * ms);
 }
+
+#include "idm/label_batch.hpp"
+
+TEST(IdmLabelBatch, ShardsSkipCompleteOutputsAndSurviveBadInputs) {
+  Fixture f;
+  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  fs::create_directories(f.dir.path / "in/sub");
+  fs::copy_file(video, f.dir.file("in/a.mkv"));
+  fs::copy_file(video, f.dir.file("in/sub/b.mkv"));
+  std::ofstream(f.dir.file("in/c.mp4")) << "not a video";
+  auto c = f.cfg(true);
+  c.hash_policy = true;
+  idm::ScriptedModel model(c);
+  idm::BatchOptions o;
+  o.inputs = {f.dir.file("in")};
+  o.output = f.dir.file("out");
+  o.progress = false;
+  o.config.max_duration_s = 1.0;
+  size_t labeled = 0, failed = 0;
+  for (unsigned s = 0; s < 2; ++s) {
+    o.shard_index = s, o.shard_count = 2;
+    auto r = idm::label_batch(model, o);
+    labeled += r.labeled, failed += r.failed;
+  }
+  EXPECT_EQ(labeled, 2u);
+  EXPECT_EQ(failed, 1u);
+  EXPECT_TRUE(idm::output_complete(f.dir.file("out/a.mcap")));
+  EXPECT_TRUE(idm::output_complete(f.dir.file("out/sub/b.mcap")));
+  EXPECT_FALSE(fs::exists(f.dir.file("out/c.mcap")));
+  owa::Reader r(f.dir.file("out/sub/b.mcap"));
+  auto md = r.metadata();
+  ASSERT_EQ(md.size(), 1u);
+  EXPECT_EQ(md[0].metadata.at("cache_mode"), "exact");
+  EXPECT_EQ(md[0].metadata.at("tau_ns"), "100000000");
+  EXPECT_EQ(md[0].metadata.at("max_duration_s"), "1");
+  EXPECT_TRUE(md[0].metadata.count("label_config_hash"));
+  // a rerun skips what is complete and retries a damaged output
+  std::ofstream(f.dir.file("out/a.mcap"), std::ios::trunc) << "truncated";
+  o.shard_index = 0, o.shard_count = 1;
+  auto again = idm::label_batch(model, o);
+  EXPECT_EQ(again.skipped, 1u);
+  EXPECT_EQ(again.labeled, 1u);
+  EXPECT_EQ(again.failed, 1u);
+  EXPECT_TRUE(idm::output_complete(f.dir.file("out/a.mcap")));
+}
+
+TEST(IdmLabelBatch, ShardFromEnvironment) {
+  unsigned i = 9, n = 9;
+  ::unsetenv("SLURM_ARRAY_TASK_ID"), ::unsetenv("JOB_COMPLETION_INDEX"), ::unsetenv("SLURM_ARRAY_TASK_MIN");
+  EXPECT_FALSE(idm::shard_from_env(i, n));
+  ::setenv("SLURM_ARRAY_TASK_ID", "3", 1);
+  ::setenv("SLURM_ARRAY_TASK_COUNT", "4", 1);
+  ASSERT_TRUE(idm::shard_from_env(i, n));
+  EXPECT_EQ(i, 3u);
+  EXPECT_EQ(n, 4u);
+  ::setenv("SLURM_ARRAY_TASK_MIN", "1", 1);  // --array=1-4
+  ::setenv("SLURM_ARRAY_TASK_ID", "4", 1);
+  ASSERT_TRUE(idm::shard_from_env(i, n));
+  EXPECT_EQ(i, 3u);
+  ::unsetenv("SLURM_ARRAY_TASK_ID"), ::unsetenv("SLURM_ARRAY_TASK_COUNT"), ::unsetenv("SLURM_ARRAY_TASK_MIN");
+  ::setenv("JOB_COMPLETION_INDEX", "2", 1);
+  EXPECT_THROW(idm::shard_from_env(i, n), std::invalid_argument);  // no count
+  ASSERT_TRUE(idm::shard_from_env(i, n, 5));
+  EXPECT_EQ(i, 2u);
+  EXPECT_EQ(n, 5u);
+  ::unsetenv("JOB_COMPLETION_INDEX");
+  idm::parse_shard("1/3", i, n);
+  EXPECT_EQ(i, 1u);
+  EXPECT_THROW(idm::parse_shard("3/3", i, n), std::invalid_argument);
+  EXPECT_THROW(idm::parse_shard("x", i, n), std::invalid_argument);
+}

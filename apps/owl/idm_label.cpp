@@ -1,0 +1,86 @@
+// owl idm label INPUT... --model RUN_DIR|CHECKPOINT -o OUT: pseudo-label gameplay videos (or the
+// screen topic of OWAMcap recordings) with a trained IDM into OWAMcap files.
+//
+// Needs a real model: open_inference_model() from the libtorch library d2e_idm. apps/owl/CMakeLists.txt
+// defines D2E_HAVE_IDM_TORCH when the target d2e_idm exists; without it this command is not built
+// (the loop itself, d2e_idm_core's label_batch(), takes any InferenceModel&).
+#ifdef D2E_HAVE_IDM_TORCH
+#include "command.hpp"
+
+#include "idm/inference_model.hpp"
+#include "idm/label_batch.hpp"
+
+#include <fmt/format.h>
+
+#include <cstdio>
+
+using namespace d2e;
+
+static owl::Command label_cmd{
+    "idm", "label",
+    "Pseudo-label videos (any container/codec) or OWAMcap screen topics with a trained IDM (Algorithm 1)",
+    [](CLI::App& app) {
+      struct Opts {
+        idm::BatchOptions b;
+        std::string model, device = "cpu", shard, mode = "exact";
+        unsigned shard_count = 0;
+        int threads = 0;
+        bool quiet = false;
+        double tau_ms = -1;
+      };
+      auto o = std::make_shared<Opts>();
+      auto& c = o->b.config;
+      app.add_option("INPUT", o->b.inputs, "videos, .mcap recordings, or directories of them")->required();
+      app.add_option("--model", o->model, "run directory or checkpoint of a trained IDM")->required();
+      app.add_option("-o,--output", o->b.output, "output directory (or OUT.mcap for a single input)")->required();
+      app.add_option("--device", o->device, "cpu or cuda[:N]")->capture_default_str();
+      app.add_option("--threads", o->threads, "CPU threads for the model (0: default)");
+      app.add_option("--window", c.max_context_tokens, "context window in tokens (whole events, FIFO)")
+          ->capture_default_str();
+      app.add_option("--max-new-tokens", c.max_new_tokens, "tokens generated per event at most (>= 21 fits scroll)")
+          ->capture_default_str();
+      app.add_flag("--reference-compat", c.reference_compat,
+                   "reproduce inference.py's limits: 20 new tokens (no scroll) and the first frame dropped");
+      app.add_option("--mode", o->mode,
+                     "KV-cache handling: exact (same tokens as recomputing the window), fast (evict trimmed tokens), "
+                     "chunked (trim --trim-chunk tokens at once), recompute (the reference's cost)")
+          ->check(CLI::IsMember({"exact", "fast", "chunked", "recompute"}))
+          ->capture_default_str();
+      app.add_option("--trim-chunk", c.trim_chunk, "chunked mode: tokens below the window a trim goes down to")
+          ->capture_default_str();
+      app.add_option("--temperature", c.decoding.temperature, "sampling temperature (0: greedy)")->capture_default_str();
+      app.add_option("--top-p", c.decoding.top_p, "nucleus sampling threshold")->capture_default_str();
+      app.add_option("--seed", c.decoding.seed, "sampling seed")->capture_default_str();
+      app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input");
+      app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)");
+      app.add_option("--prefix", o->b.prefix_path, "few-shot: ground-truth .mcap whose first events fill the window");
+      app.add_option("--prefix-tokens", c.prefix_tokens, "few-shot prefix size in tokens")->capture_default_str();
+      app.add_option("--shard", o->shard,
+                     "I/N: label only inputs with index % N == I (default: SLURM_ARRAY_TASK_ID/COUNT or "
+                     "JOB_COMPLETION_INDEX with --shard-count)");
+      app.add_option("--shard-count", o->shard_count, "shard count for JOB_COMPLETION_INDEX (Kubernetes indexed jobs)");
+      app.add_flag("--overwrite", o->b.overwrite, "relabel inputs whose output is already complete");
+      app.add_flag("-q,--quiet", o->quiet, "no progress");
+      return owl::Run([o] {
+        auto& b = o->b;
+        b.config.mode = idm::parse_cache_mode(o->mode);
+        if (o->tau_ms >= 0) b.config.tau_ns = static_cast<int64_t>(o->tau_ms * 1e6);
+        if (!b.config.reference_compat && b.config.max_new_tokens < 21)
+          std::fprintf(stderr, "warning: --max-new-tokens %d < 21: scroll events cannot be produced\n",
+                       b.config.max_new_tokens);
+        try {
+          if (!o->shard.empty()) idm::parse_shard(o->shard, b.shard_index, b.shard_count);
+          else idm::shard_from_env(b.shard_index, b.shard_count, o->shard_count);
+        } catch (const std::invalid_argument& e) {
+          throw owl::UsageError(e.what());
+        }
+        b.progress = !o->quiet;
+        b.model_path = o->model;
+        auto model = idm::open_inference_model(o->model, o->device, o->threads);
+        auto r = idm::label_batch(*model, b);
+        std::fprintf(stderr, "%zu labeled, %zu skipped (complete), %zu failed; %.1f s of video in %.1f s (real-time factor %.2f)\n",
+                     r.labeled, r.skipped, r.failed, r.media_s, r.wall_s, r.wall_s > 0 ? r.media_s / r.wall_s : 0.0);
+        return r.failed ? 1 : 0;
+      });
+    }};
+#endif
