@@ -3,6 +3,7 @@
 #include "data/fsl.hpp"
 #include "data/event_dataset.hpp"
 #include "data/fsl_dataset.hpp"
+#include "data/output_file.hpp"
 #include "data_options.hpp"
 #include "util/progress.hpp"
 
@@ -56,6 +57,9 @@ static owl::Command fsl_cmd{
         } else if (fs::is_directory(in)) {
           in = (fs::path(in) / "events.jsonl").string();
         }
+        // An unwritable output fails now, not after reading and packing.
+        fs::create_directories(o->output);
+        { data::OutputFile probe(o->output + "/.write-test"); }
         std::vector<data::Episode> episodes;
         {
           d2e::Progress reading("reading events", 0, "bytes");
@@ -74,21 +78,18 @@ static owl::Command fsl_cmd{
         d2e::Progress progress("packing", 0, "sequences");
         auto res = data::write_fsl_dataset(episodes, enc, vocab, cfg, o->output, in, &progress);
         progress.finish();
-        // Per-episode summary, then totals.
-        data::FslDataset ds(o->output);
-        size_t shown = 0;
-        for (const auto& e : ds.episodes()) {
-          if (shown++ == 20) {
-            fmt::print("  ... {} more episodes (see {}/episodes.jsonl)\n", ds.episodes().size() - 20, o->output);
+        // Per-episode summary (from the build's own statistics, as written to episodes.jsonl), then totals.
+        for (size_t i = 0; i < res.episodes.size(); ++i) {
+          if (i == 20) {
+            fmt::print("  ... {} more episodes (see {}/episodes.jsonl)\n", res.episodes.size() - 20, o->output);
             break;
           }
-          const auto& ev = e["events"];
+          const auto& st = res.episodes[i];
           uint64_t bad = 0;
-          for (auto& [k, v] : e["skipped_bad"].items()) bad += v.get<uint64_t>();
+          for (int k = 1; k < data::kEncodeProblems; ++k) bad += st.skipped_bad[k];
           fmt::print("  {}: {} sequences, {} keyboard / {} mouse/raw / {} screen events, {} clamped, {} skipped\n",
-                     e["path"].get<std::string>(), e["num_sequences"].get<uint64_t>(), ev["keyboard"].get<uint64_t>(),
-                     ev["mouse/raw"].get<uint64_t>(), ev["screen"].get<uint64_t>(), e["clamped_values"].get<uint64_t>(),
-                     bad + e["skipped_too_long"].get<uint64_t>());
+                     episodes[i].path, st.sequences, st.events[0], st.events[1], st.events[2], st.clamped_values,
+                     bad + st.skipped_too_long);
         }
         const auto& t = res.total;
         uint64_t slots = res.sequences * static_cast<uint64_t>(cfg.seq_len);

@@ -7,11 +7,18 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <ostream>
 #include <unordered_map>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace data {
 
@@ -102,22 +109,277 @@ T get_int(const json& j, const char* name, const char* alias, bool required, T d
 
 }  // namespace
 
-std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name, d2e::Progress* progress) {
-  std::map<std::string, Episode> by_path;
-  std::map<std::string, std::unordered_map<std::string, uint32_t>> uri_ids;  // per episode: uri -> index
-  std::string line;
-  size_t lineno = 0;
-  uint64_t bytes = 0;
-  while (std::getline(in, line)) {
-    ++lineno;
-    bytes += line.size() + 1;
-    if (progress && (lineno & 0xFFF) == 0) progress->update(bytes);
-    auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    std::string where = fmt::format("{}:{}", name, lineno);
+namespace {
+
+// Fast path for the common line shape: a flat object whose values are integers or plain ASCII
+// strings (no escapes), every known key at most once. Returns false for anything else (other
+// value types, escapes, non-ASCII text, duplicates, missing or invalid fields, malformed JSON),
+// and the line then goes through the general parser, which accepts or rejects it with its
+// message; so the fast path changes speed only, never results or errors.
+struct FastFields {
+  enum Key : unsigned {
+    kEpisode, kEpisodePath, kTopic, kTimestampNs, kTimestamp, kVk, kEventType, kDx, kLastX, kDy, kLastY,
+    kButtonFlags, kButtonData, kUri, kPtsNs, kMediaRef, kNumKeys
+  };
+  unsigned seen = 0, is_int = 0;
+  std::string_view str[kNumKeys];
+  int64_t num[kNumKeys];
+};
+
+inline const char* skip_ws(const char* p, const char* end) {
+  while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) ++p;
+  return p;
+}
+
+// A plain string starting after its opening quote; false if it has escapes, control or non-ASCII bytes.
+inline bool plain_string(const char*& p, const char* end, std::string_view& out) {
+  const char* b = p;
+  while (p < end) {
+    auto c = static_cast<unsigned char>(*p);
+    if (c == '"') {
+      out = {b, static_cast<size_t>(p - b)};
+      ++p;
+      return true;
+    }
+    if (c == '\\' || c < 0x20 || c >= 0x80) return false;
+    ++p;
+  }
+  return false;
+}
+
+// A JSON integer (no fraction or exponent) that fits int64.
+inline bool plain_int(const char*& p, const char* end, int64_t& out) {
+  bool neg = false;
+  if (p < end && *p == '-') neg = true, ++p;
+  if (p >= end || *p < '0' || *p > '9') return false;
+  if (*p == '0' && p + 1 < end && p[1] >= '0' && p[1] <= '9') return false;  // leading zero: invalid JSON
+  uint64_t v = 0;
+  const char* b = p;
+  while (p < end && *p >= '0' && *p <= '9') {
+    if (p - b >= 19) return false;  // may not fit; the general parser decides
+    v = v * 10 + static_cast<uint64_t>(*p - '0');
+    ++p;
+  }
+  if (p < end && (*p == '.' || *p == 'e' || *p == 'E')) return false;
+  if (v > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) return false;
+  out = neg ? -static_cast<int64_t>(v) : static_cast<int64_t>(v);
+  return true;
+}
+
+inline int key_index(std::string_view k) {
+  switch (k.size()) {
+    case 2:
+      if (k == "vk") return FastFields::kVk;
+      if (k == "dx") return FastFields::kDx;
+      if (k == "dy") return FastFields::kDy;
+      break;
+    case 3:
+      if (k == "uri") return FastFields::kUri;
+      break;
+    case 5:
+      if (k == "topic") return FastFields::kTopic;
+      break;
+    case 6:
+      if (k == "pts_ns") return FastFields::kPtsNs;
+      if (k == "last_x") return FastFields::kLastX;
+      if (k == "last_y") return FastFields::kLastY;
+      break;
+    case 7:
+      if (k == "episode") return FastFields::kEpisode;
+      break;
+    case 9:
+      if (k == "timestamp") return FastFields::kTimestamp;
+      if (k == "media_ref") return FastFields::kMediaRef;
+      break;
+    case 10:
+      if (k == "event_type") return FastFields::kEventType;
+      break;
+    case 11:
+      if (k == "button_data") return FastFields::kButtonData;
+      break;
+    case 12:
+      if (k == "timestamp_ns") return FastFields::kTimestampNs;
+      if (k == "episode_path") return FastFields::kEpisodePath;
+      if (k == "button_flags") return FastFields::kButtonFlags;
+      break;
+  }
+  return -1;
+}
+
+bool fast_fields(std::string_view line, FastFields& f) {
+  const char* p = line.data();
+  const char* end = p + line.size();
+  p = skip_ws(p, end);
+  if (p >= end || *p != '{') return false;
+  p = skip_ws(p + 1, end);
+  if (p < end && *p == '}') return false;  // empty object: let the general parser report what is missing
+  for (;;) {
+    if (p >= end || *p != '"') return false;
+    ++p;
+    std::string_view key;
+    if (!plain_string(p, end, key)) return false;
+    p = skip_ws(p, end);
+    if (p >= end || *p != ':') return false;
+    p = skip_ws(p + 1, end);
+    if (p >= end) return false;
+    int k = key_index(key);
+    if (k >= 0 && (f.seen >> k & 1u)) return false;  // duplicate key
+    if (*p == '"') {
+      ++p;
+      std::string_view v;
+      if (!plain_string(p, end, v)) return false;
+      if (k >= 0) f.str[k] = v, f.seen |= 1u << k;
+    } else {
+      int64_t v;
+      if (!plain_int(p, end, v)) return false;
+      if (k >= 0) f.num[k] = v, f.seen |= 1u << k, f.is_int |= 1u << k;
+    }
+    p = skip_ws(p, end);
+    if (p >= end) return false;
+    if (*p == ',') {
+      p = skip_ws(p + 1, end);
+      continue;
+    }
+    if (*p != '}') return false;
+    p = skip_ws(p + 1, end);
+    return p == end;
+  }
+}
+
+class JsonlEventParser {
+ public:
+  explicit JsonlEventParser(const std::string& name) : name_(name) {}
+
+  void line(std::string_view l, size_t lineno) {
+    auto first = l.find_first_not_of(" \t\r");
+    if (first == std::string_view::npos || l[first] == '#') return;
+    if (!fast_line(l)) slow_line(l, lineno);
+  }
+
+  std::vector<Episode> finish() {
+    std::vector<Episode> out;
+    out.reserve(by_path_.size());
+    for (auto& [path, ep] : by_path_) {
+      ep.path = path;
+      auto by_ts = [](const Event& a, const Event& b) { return a.timestamp_ns < b.timestamp_ns; };
+      if (!std::is_sorted(ep.events.begin(), ep.events.end(), by_ts))
+        std::stable_sort(ep.events.begin(), ep.events.end(), by_ts);
+      out.push_back(std::move(ep));
+    }
+    return out;
+  }
+
+ private:
+  struct EpisodeState {
+    Episode* episode = nullptr;
+    std::unordered_map<std::string, uint32_t>* uri_ids = nullptr;
+    std::string last_uri;
+    uint32_t last_uri_index = 0;
+    bool has_last_uri = false;
+  };
+
+  EpisodeState& episode(std::string_view path) {
+    if (has_current_ && current_path_ == path) return current_;
+    std::string key(path);
+    current_.episode = &by_path_[key];
+    current_.uri_ids = &uri_ids_[key];
+    current_.has_last_uri = false;
+    current_path_ = std::move(key);
+    has_current_ = true;
+    return current_;
+  }
+
+  uint32_t uri_index(EpisodeState& st, std::string_view uri) {
+    if (st.has_last_uri && st.last_uri == uri) return st.last_uri_index;
+    auto [it, added] = st.uri_ids->emplace(std::string(uri), static_cast<uint32_t>(st.episode->uris.size()));
+    if (added) st.episode->uris.push_back(it->first);
+    st.last_uri = it->first;
+    st.last_uri_index = it->second;
+    st.has_last_uri = true;
+    return it->second;
+  }
+
+  template <class T>
+  static bool fits(int64_t v) {
+    return v >= static_cast<int64_t>(std::numeric_limits<T>::min()) &&
+           (v < 0 || static_cast<uint64_t>(v) <= static_cast<uint64_t>(std::numeric_limits<T>::max()));
+  }
+  // An integer field (or its alias), required or defaulted; false if the general parser must decide.
+  template <class T>
+  static bool int_field(const FastFields& f, unsigned k, int alias, bool required, T& out) {
+    unsigned use = k;
+    if (!(f.seen >> k & 1u)) {
+      if (alias >= 0 && (f.seen >> alias & 1u)) {
+        use = static_cast<unsigned>(alias);
+      } else {
+        if (required) return false;
+        out = 0;
+        return true;
+      }
+    }
+    if (!(f.is_int >> use & 1u) || !fits<T>(f.num[use])) return false;
+    out = static_cast<T>(f.num[use]);
+    return true;
+  }
+  static bool str_field(const FastFields& f, unsigned k, int alias, std::string_view& out) {
+    unsigned use = k;
+    if (!(f.seen >> k & 1u)) {
+      if (alias < 0 || !(f.seen >> alias & 1u)) return false;
+      use = static_cast<unsigned>(alias);
+    }
+    if (f.is_int >> use & 1u) return false;
+    out = f.str[use];
+    return true;
+  }
+
+  bool fast_line(std::string_view l) {
+    FastFields f;
+    if (!fast_fields(l, f)) return false;
+    using F = FastFields;
+    std::string_view ep, topic;
+    if (!str_field(f, F::kEpisode, F::kEpisodePath, ep) || !str_field(f, F::kTopic, -1, topic)) return false;
+    EventKind kind;
+    if (!kind_from_topic(topic, kind)) return false;
+    Event e;
+    e.kind = kind;
+    if (!int_field<int64_t>(f, F::kTimestampNs, F::kTimestamp, true, e.timestamp_ns)) return false;
+    switch (kind) {
+      case EventKind::Keyboard: {
+        std::string_view t;
+        if (!int_field<uint32_t>(f, F::kVk, -1, true, e.vk) || !str_field(f, F::kEventType, -1, t)) return false;
+        if (t == "press")
+          e.action = KeyAction::Press;
+        else if (t == "release")
+          e.action = KeyAction::Release;
+        else
+          return false;
+        break;
+      }
+      case EventKind::MouseRaw:
+        if (!int_field<int32_t>(f, F::kDx, F::kLastX, true, e.dx) || !int_field<int32_t>(f, F::kDy, F::kLastY, true, e.dy) ||
+            !int_field<uint32_t>(f, F::kButtonFlags, -1, false, e.button_flags) ||
+            !int_field<int32_t>(f, F::kButtonData, -1, false, e.button_data))
+          return false;
+        break;
+      case EventKind::Screen: {
+        if (f.seen >> F::kMediaRef & 1u) return false;  // (a string media_ref is ignored; leave it to the general parser)
+        std::string_view uri;
+        if (!str_field(f, F::kUri, -1, uri) || !int_field<int64_t>(f, F::kPtsNs, -1, true, e.pts_ns)) return false;
+        EpisodeState& st = episode(ep);
+        e.uri_index = uri_index(st, uri);
+        st.episode->events.push_back(e);
+        return true;
+      }
+    }
+    episode(ep).episode->events.push_back(e);
+    return true;
+  }
+
+  void slow_line(std::string_view l, size_t lineno) {
+    std::string where = fmt::format("{}:{}", name_, lineno);
     json j;
     try {
-      j = json::parse(line);
+      j = json::parse(l);
     } catch (const json::parse_error& e) {
       throw InvalidInputError(fmt::format("{}: not valid JSON ({})", where, e.what()));
     }
@@ -130,7 +392,7 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
     if (!kind_from_topic(topic->get<std::string>(), kind))
       throw InvalidInputError(fmt::format("{}: unsupported topic {} (expected keyboard, mouse/raw or screen)", where,
                                           topic->dump()));
-    auto& episode = by_path[ep->get<std::string>()];
+    const std::string& ep_path = ep->get_ref<const std::string&>();
     Event e;
     e.kind = kind;
     e.timestamp_ns = get_int<int64_t>(j, "timestamp_ns", "timestamp", true, 0, where);
@@ -155,62 +417,136 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
         const json* uri = field(*src, "uri");
         if (!uri || !uri->is_string()) throw InvalidInputError(where + ": screen event needs a string \"uri\"");
         e.pts_ns = get_int<int64_t>(*src, "pts_ns", nullptr, true, 0, where);
-        auto& ids = uri_ids[ep->get<std::string>()];
-        auto [it, added] = ids.emplace(uri->get<std::string>(), static_cast<uint32_t>(episode.uris.size()));
-        if (added) episode.uris.push_back(it->first);
-        e.uri_index = it->second;
-        break;
+        EpisodeState& st = episode(ep_path);
+        e.uri_index = uri_index(st, uri->get_ref<const std::string&>());
+        st.episode->events.push_back(e);
+        return;
       }
     }
-    episode.events.push_back(e);
+    episode(ep_path).episode->events.push_back(e);
   }
-  if (in.bad()) throw InvalidInputError(name + ": read error");
+
+  const std::string& name_;
+  std::map<std::string, Episode> by_path_;
+  std::map<std::string, std::unordered_map<std::string, uint32_t>> uri_ids_;  // per episode: uri -> index
+  EpisodeState current_;
+  std::string current_path_;
+  bool has_current_ = false;
+};
+
+// Feeds `parser` the lines of what `read` delivers (read(buf, n) returns bytes read, 0 at the
+// end), in blocks of a few MiB.
+template <class Read>
+void parse_lines(JsonlEventParser& parser, Read&& read, d2e::Progress* progress) {
+  constexpr size_t kBlock = 4 << 20;
+  std::vector<char> buf(kBlock);
+  size_t have = 0, lineno = 0;
+  uint64_t bytes = 0;
+  for (;;) {
+    if (have == buf.size()) buf.resize(buf.size() * 2);  // a line longer than the buffer
+    size_t got = read(buf.data() + have, buf.size() - have);
+    bool eof = got == 0;
+    have += got;
+    size_t pos = 0;
+    for (;;) {
+      const char* nl = static_cast<const char*>(std::memchr(buf.data() + pos, '\n', have - pos));
+      if (!nl) break;
+      size_t len = static_cast<size_t>(nl - (buf.data() + pos));
+      parser.line({buf.data() + pos, len}, ++lineno);
+      pos += len + 1;
+      bytes += len + 1;
+      if (progress && (lineno & 0xFFFF) == 0) progress->update(bytes);
+    }
+    if (eof) {
+      if (pos < have) {
+        parser.line({buf.data() + pos, have - pos}, ++lineno);
+        bytes += have - pos;
+      }
+      break;
+    }
+    std::memmove(buf.data(), buf.data() + pos, have - pos);
+    have -= pos;
+  }
   if (progress) progress->update(bytes);
-  std::vector<Episode> out;
-  out.reserve(by_path.size());
-  for (auto& [path, ep] : by_path) {
-    ep.path = path;
-    auto by_ts = [](const Event& a, const Event& b) { return a.timestamp_ns < b.timestamp_ns; };
-    if (!std::is_sorted(ep.events.begin(), ep.events.end(), by_ts))
-      std::stable_sort(ep.events.begin(), ep.events.end(), by_ts);
-    out.push_back(std::move(ep));
-  }
-  return out;
+}
+
+}  // namespace
+
+std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name, d2e::Progress* progress) {
+  JsonlEventParser parser(name);
+  parse_lines(
+      parser,
+      [&](char* p, size_t n) -> size_t {
+        in.read(p, static_cast<std::streamsize>(n));
+        return static_cast<size_t>(in.gcount());
+      },
+      progress);
+  if (in.bad()) throw InvalidInputError(name + ": read error");
+  return parser.finish();
 }
 
 std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* progress) {
-  std::ifstream in(path);
-  if (!in) throw InvalidInputError(path + ": cannot open for reading");
-  if (progress) {
-    std::error_code ec;
-    auto size = std::filesystem::file_size(path, ec);
-    if (!ec) progress->set_total(size);
-  }
-  return parse_events_jsonl(in, path, progress);
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw InvalidInputError(path + ": cannot open for reading");
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) == 0 && S_ISDIR(st.st_mode)) throw InvalidInputError(path + ": cannot open for reading (a directory)");
+  if (progress && S_ISREG(st.st_mode)) progress->set_total(static_cast<uint64_t>(st.st_size));
+#ifdef POSIX_FADV_SEQUENTIAL
+  ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+#endif
+  JsonlEventParser parser(path);
+  parse_lines(
+      parser,
+      [&](char* p, size_t n) -> size_t {
+        for (;;) {
+          ssize_t r = ::read(fd, p, n);
+          if (r >= 0) return static_cast<size_t>(r);
+          if (errno != EINTR) throw InvalidInputError(fmt::format("{}: read error ({})", path, std::strerror(errno)));
+        }
+      },
+      progress);
+  return parser.finish();
 }
 
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out) {
+  // Formatted into one buffer and handed to the stream in large blocks.
+  fmt::memory_buffer buf;
+  buf.reserve(1 << 20);
+  std::vector<std::string> uris;
   for (const auto& ep : episodes) {
     std::string epj = json(ep.path).dump();
+    uris.clear();
+    for (const auto& u : ep.uris) uris.push_back(json(u).dump());
     for (const auto& e : ep.events) {
       switch (e.kind) {
         case EventKind::Keyboard:
-          out << fmt::format("{{\"episode\":{},\"topic\":\"keyboard\",\"timestamp_ns\":{},\"vk\":{},\"event_type\":\"{}\"}}\n",
-                             epj, e.timestamp_ns, e.vk, e.action == KeyAction::Press ? "press" : "release");
+          fmt::format_to(std::back_inserter(buf),
+                         "{{\"episode\":{},\"topic\":\"keyboard\",\"timestamp_ns\":{},\"vk\":{},\"event_type\":\"{}\"}}\n",
+                         epj, e.timestamp_ns, e.vk, e.action == KeyAction::Press ? "press" : "release");
           break;
         case EventKind::MouseRaw:
-          out << fmt::format(
-              "{{\"episode\":{},\"topic\":\"mouse/raw\",\"timestamp_ns\":{},\"dx\":{},\"dy\":{},\"button_flags\":{},"
-              "\"button_data\":{}}}\n",
-              epj, e.timestamp_ns, e.dx, e.dy, e.button_flags, e.button_data);
+          fmt::format_to(std::back_inserter(buf),
+                         "{{\"episode\":{},\"topic\":\"mouse/raw\",\"timestamp_ns\":{},\"dx\":{},\"dy\":{},\"button_flags\":{},"
+                         "\"button_data\":{}}}\n",
+                         epj, e.timestamp_ns, e.dx, e.dy, e.button_flags, e.button_data);
           break;
         case EventKind::Screen:
-          out << fmt::format("{{\"episode\":{},\"topic\":\"screen\",\"timestamp_ns\":{},\"uri\":{},\"pts_ns\":{}}}\n", epj,
-                             e.timestamp_ns, json(ep.uris.at(e.uri_index)).dump(), e.pts_ns);
+          fmt::format_to(std::back_inserter(buf),
+                         "{{\"episode\":{},\"topic\":\"screen\",\"timestamp_ns\":{},\"uri\":{},\"pts_ns\":{}}}\n", epj,
+                         e.timestamp_ns, uris.at(e.uri_index), e.pts_ns);
           break;
+      }
+      if (buf.size() >= (1 << 20)) {
+        out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+        buf.clear();
       }
     }
   }
+  out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
 }
 
 }  // namespace data

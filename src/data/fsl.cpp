@@ -2,12 +2,14 @@
 
 #include "data/fsl_dataset.hpp"
 #include "data/npy.hpp"
+#include "data/output_file.hpp"
 #include "util/progress.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cstring>
 #include <exception>
 #include <filesystem>
@@ -284,18 +286,6 @@ json stats_json(const EpisodeStats& s) {
           {"tokens", s.tokens}};
 }
 
-void write_text_file(const std::string& path, const std::string& text) {
-  std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(tmp + ": cannot create");
-    out << text;
-    out.flush();
-    if (!out) throw Error(tmp + ": write failed");
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 }  // namespace
 
 void fill_fsl(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids, int32_t* tokens,
@@ -314,6 +304,143 @@ std::vector<Frame> sequence_frames(const std::vector<Episode>& episodes, const F
   return frames;
 }
 
+namespace {
+
+// Encodes rows [b, e) of the plan into row-major buffers starting at row b (plain stores: the
+// block is small enough to stay in cache until it is written out).
+void fill_block(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids, int32_t* tokens,
+                uint8_t* mask, size_t b, size_t e) {
+  const size_t L = static_cast<size_t>(plan.seq_len);
+  const int32_t pad = ids.vocabulary().pad_id();
+  for (size_t r = b; r < e; ++r) {
+    const PackedSequence& s = plan.sequences[r];
+    const auto& ev = episodes[s.episode].events;
+    int32_t* row = tokens + (r - b) * L;
+    int32_t* p = row;
+    for (uint32_t i : plan.events_of(s)) p = ids.encode(ev[i], p);
+    size_t n = static_cast<size_t>(p - row);
+    std::fill(p, row + L, pad);
+    uint8_t* m = mask + (r - b) * L;
+    std::memset(m, 1, n);
+    std::memset(m + n, 0, L - n);
+  }
+}
+
+// Fills the arrays block by block, each block written at its place with large writes. With
+// threads > 1 the workers claim blocks in turn and write them themselves (page-cache copies
+// then run in parallel too); the bytes do not depend on the thread count.
+void write_fsl_arrays(const std::vector<Episode>& episodes, const FslPlan& plan, const FactorizedIds& ids,
+                      npy::StreamWriter& tok, npy::StreamWriter& msk, unsigned threads, d2e::Progress* progress) {
+  const size_t N = plan.sequences.size(), L = static_cast<size_t>(plan.seq_len);
+  // About 1 MiB of tokens per block (cache-resident until written), at least one row.
+  const size_t rows_per_block = std::max<size_t>(1, (size_t{1} << 20) / (L * sizeof(int32_t)));
+  const size_t blocks = (N + rows_per_block - 1) / rows_per_block;
+  threads = std::max(1u, std::min<unsigned>(threads, static_cast<unsigned>(std::max<size_t>(blocks, 1))));
+  std::atomic<size_t> next{0}, done_rows{0};
+  std::atomic<bool> failed{false};
+  std::vector<std::exception_ptr> errors(threads);
+  auto worker = [&](unsigned t) {
+    try {
+      std::vector<int32_t> tokens(rows_per_block * L);
+      std::vector<uint8_t> mask(rows_per_block * L);
+      for (;;) {
+        size_t k = next.fetch_add(1);
+        if (k >= blocks || failed.load()) return;
+        size_t b = k * rows_per_block, e = std::min(N, b + rows_per_block);
+        fill_block(episodes, plan, ids, tokens.data(), mask.data(), b, e);
+        tok.write_data_at(b * L * sizeof(int32_t), tokens.data(), (e - b) * L * sizeof(int32_t));
+        msk.write_data_at(b * L, mask.data(), (e - b) * L);
+        size_t d = done_rows.fetch_add(e - b) + (e - b);
+        if (progress && t == 0) progress->update(d);
+      }
+    } catch (...) {
+      errors[t] = std::current_exception();
+      failed = true;
+    }
+  };
+  if (threads == 1) {
+    worker(0);
+  } else {
+    std::vector<std::thread> pool;
+    for (unsigned t = 0; t < threads; ++t) pool.emplace_back(worker, t);
+    for (auto& th : pool) th.join();
+  }
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+  if (progress) progress->update(N);
+}
+
+// A JSON string as nlohmann::json::dump() writes it (plain ASCII as is; anything else through the library).
+std::string json_string(const std::string& s) {
+  for (unsigned char c : s)
+    if (c < 0x20 || c >= 0x80 || c == '"' || c == '\\') return json(s).dump();
+  std::string out;
+  out.reserve(s.size() + 2);
+  out += '"';
+  out += s;
+  out += '"';
+  return out;
+}
+
+// sequences.jsonl: per sequence {"episode","events":{kinds},"frames":[{"pts_ns","uri"}],"index",
+// "num_events","num_tokens"} (the key order of nlohmann::json's dump, which earlier versions used).
+void write_sequence_index(const std::vector<Episode>& episodes, const FslPlan& plan, OutputFile& out) {
+  fmt::memory_buffer buf;
+  buf.reserve(1 << 20);
+  auto put = [&](std::string_view s) { buf.append(s.data(), s.data() + s.size()); };
+  auto num = [&](auto v) {
+    fmt::format_int f(v);
+    buf.append(f.data(), f.data() + f.size());
+  };
+  std::vector<std::string> uris;
+  uint32_t uris_of = UINT32_MAX;
+  for (size_t r = 0; r < plan.sequences.size(); ++r) {
+    const auto& s = plan.sequences[r];
+    const auto& ep = episodes[s.episode];
+    if (uris_of != s.episode) {
+      uris.clear();
+      for (const auto& u : ep.uris) uris.push_back(json_string(u));
+      uris_of = s.episode;
+    }
+    std::array<uint64_t, kEventKinds> kinds{};
+    for (uint32_t i : plan.events_of(s)) ++kinds[static_cast<int>(ep.events[i].kind)];
+    put("{\"episode\":");
+    num(s.episode);
+    put(",\"events\":{\"keyboard\":");
+    num(kinds[0]);
+    put(",\"mouse/raw\":");
+    num(kinds[1]);
+    put(",\"screen\":");
+    num(kinds[2]);
+    put("},\"frames\":[");
+    bool first = true;
+    for (uint32_t i : plan.events_of(s)) {
+      const Event& e = ep.events[i];
+      if (e.kind != EventKind::Screen) continue;
+      put(first ? "{\"pts_ns\":" : ",{\"pts_ns\":");
+      first = false;
+      num(e.pts_ns);
+      put(",\"uri\":");
+      put(uris.at(e.uri_index));
+      put("}");
+    }
+    put("],\"index\":");
+    num(r);
+    put(",\"num_events\":");
+    num(s.count);
+    put(",\"num_tokens\":");
+    num(s.num_tokens);
+    put("}\n");
+    if (buf.size() >= (1 << 20)) {
+      out.write(buf.data(), buf.size());
+      buf.clear();
+    }
+  }
+  out.write(buf.data(), buf.size());
+}
+
+}  // namespace
+
 FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const FactorizedEncoder& encoder,
                                  const Vocabulary& vocab, const FslConfig& config, const std::string& out_dir,
                                  const std::string& source_description, d2e::Progress* progress) {
@@ -324,38 +451,19 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
   FslPlan plan = plan_fsl(episodes, encoder, config);
   const auto N = static_cast<int64_t>(plan.sequences.size());
   const int64_t L = config.seq_len;
-  npy::Writer tok(out_dir + "/tokens.npy", "<i4", {N, L}, 4);
-  npy::Writer msk(out_dir + "/attention_mask.npy", "|u1", {N, L}, 1);
+  // Space for both arrays is reserved before any work: a full disk fails here.
+  npy::StreamWriter tok(out_dir + "/tokens.npy", "<i4", {N, L}, 4);
+  npy::StreamWriter msk(out_dir + "/attention_mask.npy", "|u1", {N, L}, 1);
   if (progress) progress->set_total(static_cast<uint64_t>(N));
-  const size_t block = 2048;
-  for (size_t b = 0; b < plan.sequences.size(); b += block) {
-    size_t e = std::min(plan.sequences.size(), b + block);
-    fill_rows(episodes, plan, ids, static_cast<int32_t*>(tok.data()), static_cast<uint8_t*>(msk.data()), b, e,
-              config.threads);
-    if (progress) progress->update(e);
-  }
+  write_fsl_arrays(episodes, plan, ids, tok, msk, config.threads, progress);
   tok.commit();
   msk.commit();
 
   {
     // Streamed: the index can be large (one line per sequence, one object per frame).
-    std::string path = out_dir + "/sequences.jsonl", tmp = path + ".tmp";
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(tmp + ": cannot create");
-    for (size_t r = 0; r < plan.sequences.size(); ++r) {
-      const auto& s = plan.sequences[r];
-      std::array<uint64_t, kEventKinds> kinds{};
-      for (uint32_t i : plan.events_of(s)) ++kinds[static_cast<int>(episodes[s.episode].events[i].kind)];
-      json frames = json::array();
-      for (auto& f : sequence_frames(episodes, plan, s)) frames.push_back({{"uri", f.uri}, {"pts_ns", f.pts_ns}});
-      json line = {{"index", r},          {"episode", s.episode}, {"num_tokens", s.num_tokens},
-                   {"num_events", s.count}, {"events", kinds_json(kinds)}, {"frames", std::move(frames)}};
-      out << line.dump() << '\n';
-    }
-    out.flush();
-    if (!out) throw Error(tmp + ": write failed");
-    out.close();
-    std::filesystem::rename(tmp, path);
+    OutputFile out(out_dir + "/sequences.jsonl");
+    write_sequence_index(episodes, plan, out);
+    out.commit();
   }
 
   std::string ep_lines;
@@ -368,8 +476,8 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
     ep_lines += line.dump();
     ep_lines += '\n';
   }
-  write_text_file(out_dir + "/episodes.jsonl", ep_lines);
-  write_text_file(out_dir + "/vocab.json", vocab.to_json().dump(1) + "\n");
+  write_file_atomically(out_dir + "/episodes.jsonl", ep_lines);
+  write_file_atomically(out_dir + "/vocab.json", vocab.to_json().dump(1) + "\n");
 
   const auto& img = encoder.image();
   json meta = {{"format", kFslFormat},
@@ -395,8 +503,8 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
                    {"placeholder", img.placeholder}}}}},
                {"stats", stats_json(plan.total)}};
   meta["stats"]["episodes"] = episodes.size();
-  write_text_file(out_dir + "/meta.json", meta.dump(2) + "\n");
-  return {plan.total, static_cast<uint64_t>(N)};
+  write_file_atomically(out_dir + "/meta.json", meta.dump(2) + "\n");
+  return {plan.total, static_cast<uint64_t>(N), std::move(plan.episodes)};
 }
 
 }  // namespace data

@@ -86,6 +86,7 @@ std::vector<Frame> sequence_frames(const std::vector<Episode>& episodes, const F
 struct FslBuildResult {
   EpisodeStats total;
   uint64_t sequences = 0;
+  std::vector<EpisodeStats> episodes;  // per input episode
 };
 FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const FactorizedEncoder& encoder,
                                  const Vocabulary& vocab, const FslConfig& config, const std::string& out_dir,

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -37,21 +38,46 @@ static std::string sys_error(const std::string& what, const std::string& path) {
 }
 
 Writer::Writer(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, size_t item_size)
-    : path_(path), tmp_(path + ".tmp") {
+    : path_(path) {
   std::string header = make_header(descr, shape);
   size_t n = item_size;
   for (auto s : shape) n *= static_cast<size_t>(s);
   map_size_ = header.size() + n;
-  fd_ = ::open(tmp_.c_str(), O_RDWR | O_CREAT | O_TRUNC, 0644);
+  static std::atomic<uint64_t> counter{0};
+  for (int attempt = 0;; ++attempt) {
+    tmp_ = fmt::format("{}.tmp-{}-m{}", path, ::getpid(), counter.fetch_add(1));
+    fd_ = ::open(tmp_.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+    if (fd_ >= 0 || errno != EEXIST || attempt > 1000) break;
+  }
   if (fd_ < 0) throw Error(sys_error("cannot create", tmp_));
-  if (::ftruncate(fd_, static_cast<off_t>(map_size_)) != 0) throw Error(sys_error("cannot size", tmp_));
+  if (int e = ::posix_fallocate(fd_, 0, static_cast<off_t>(map_size_)); e != 0) {
+    ::close(fd_);
+    fd_ = -1;
+    ::unlink(tmp_.c_str());
+    throw Error(fmt::format("{}: cannot reserve {} bytes ({})", path_, map_size_, std::strerror(e)));
+  }
   map_ = ::mmap(nullptr, map_size_, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, 0);
   if (map_ == MAP_FAILED) {
     map_ = nullptr;
-    throw Error(sys_error("cannot map", tmp_));
+    std::string msg = sys_error("cannot map", tmp_);
+    ::close(fd_);
+    fd_ = -1;
+    ::unlink(tmp_.c_str());
+    throw Error(msg);
   }
   std::memcpy(map_, header.data(), header.size());
   data_ = static_cast<char*>(map_) + header.size();
+}
+
+StreamWriter::StreamWriter(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape,
+                           size_t item_size)
+    : file_(path) {
+  std::string header = make_header(descr, shape);
+  uint64_t n = item_size;
+  for (auto s : shape) n *= static_cast<uint64_t>(s);
+  file_.reserve(header.size() + n);
+  file_.write(header);
+  header_ = header.size();
 }
 
 void Writer::commit() {
@@ -61,7 +87,11 @@ void Writer::commit() {
   map_ = nullptr;
   ::close(fd_);
   fd_ = -1;
-  if (std::rename(tmp_.c_str(), path_.c_str()) != 0) throw Error(sys_error("cannot rename to " + path_, tmp_));
+  if (std::rename(tmp_.c_str(), path_.c_str()) != 0) {
+    std::string msg = sys_error("cannot rename to " + path_, tmp_);
+    ::unlink(tmp_.c_str());
+    throw Error(msg);
+  }
 }
 
 Writer::~Writer() {

@@ -2,6 +2,8 @@
 // map and read back through a read-only one, so neither side copies the data.
 #pragma once
 
+#include "data/output_file.hpp"
+
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -14,7 +16,8 @@ namespace data::npy {
 std::string make_header(const std::string& descr, const std::vector<int64_t>& shape);
 
 // A new .npy file of the given dtype ("<i4", "|u1", ...) and shape, mapped for writing.
-// Written under path + ".tmp"; commit() flushes, unmaps and renames it to path.
+// Space is reserved first (a full disk is an error here, not a SIGBUS later); written under a
+// unique temporary name (see OutputFile); commit() flushes, unmaps and renames it to path.
 class Writer {
  public:
   Writer(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, size_t item_size);
@@ -30,6 +33,23 @@ class Writer {
   void* map_ = nullptr;
   size_t map_size_ = 0;
   void* data_ = nullptr;
+};
+
+// A new .npy file written sequentially with large write() calls (no memory map, no page
+// faults on the output): space for header + data is reserved by the constructor; write()
+// appends data bytes; commit() checks the size and renames (see OutputFile).
+class StreamWriter {
+ public:
+  StreamWriter(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, size_t item_size);
+  void write(const void* data, size_t size) { file_.write(data, size); }
+  // Writes data bytes at an offset into the data (thread-safe).
+  void write_data_at(uint64_t offset, const void* data, size_t size) { file_.write_at(header_ + offset, data, size); }
+  void commit() { file_.commit(); }
+  const std::string& path() const { return file_.path(); }
+
+ private:
+  OutputFile file_;
+  uint64_t header_ = 0;
 };
 
 // A .npy file mapped read-only.
