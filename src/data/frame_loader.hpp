@@ -56,7 +56,7 @@ struct FrameBatch {
   std::vector<size_t> sequences;        // dataset rows
   int width = 0, height = 0, channels = 3;
   std::vector<uint32_t> frame_offset;   // per sequence, first frame; size sequences+1
-  std::vector<uint8_t> pixels;          // [frames, height, width, channels]
+  d2e::media::PixelBuffer pixels;       // [frames, height, width, channels] (pooled memory)
   uint64_t missing_frames = 0;
   std::vector<std::string> errors;      // one per missing frame
   size_t num_frames() const { return frame_offset.empty() ? 0 : frame_offset.back(); }

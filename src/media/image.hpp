@@ -1,6 +1,8 @@
 // Decoded video frames as packed 8-bit pixels (RGB24 or BGRA), row-major, no padding.
 #pragma once
 
+#include "media/pixel_buffer.hpp"
+
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -18,7 +20,7 @@ struct Image {
   int height = 0;
   PixelFormat format = PixelFormat::RGB24;
   int64_t pts_ns = 0;          // presentation time of the decoded frame (container PTS in ns)
-  std::vector<uint8_t> data;   // width * height * bytes_per_pixel(format) bytes
+  PixelBuffer data;            // width * height * bytes_per_pixel(format) bytes (pooled memory)
 };
 
 // Output of decoding: pixel format and size (0 = native width/height of the video).

@@ -191,3 +191,23 @@ TEST(MediaBatch, WindowEndingAtAFrameStopsThereWithTheSamePixels) {
   std::vector<FrameRequest> between = {{v, 100 * 50'000'000LL + 10'000'000LL}};
   EXPECT_EQ(a.decode(between)[0].image->pts_ns, 100 * 50'000'000LL);
 }
+
+TEST(MediaBatch, FrameMemoryComesFromThePoolOnceWarm) {
+  // Decoding sample after sample must not allocate fresh frame memory (and so page-fault)
+  // each time: once the first sample's buffers are freed, the next samples reuse them.
+  std::vector<FrameRequest> reqs;
+  const std::string file = media_test::pattern_training(30);
+  for (int i = 0; i < 14; ++i) reqs.push_back({file, (95 + i) * 50'000'000LL});
+  BatchDecoder dec({.format = {PixelFormat::RGB24, 0, 0}});
+  { auto warm = dec.decode(reqs); }
+  auto before = pixel_pool_stats();
+  for (int s = 0; s < 5; ++s) {
+    auto got = dec.decode(reqs);
+    ASSERT_TRUE(got.back().ok()) << got.back().error;
+    // Pixels are not zero-filled garbage: a frame equals its one-by-one decoding.
+    if (s == 0) expect_same_as_one_by_one({reqs.front()}, {std::move(got.front())}, {});
+  }
+  auto after = pixel_pool_stats();
+  EXPECT_GE(after.allocations - before.allocations, 5u * 14u);
+  EXPECT_EQ(after.reused - before.reused, after.allocations - before.allocations);
+}

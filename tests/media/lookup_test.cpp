@@ -82,7 +82,7 @@ TEST(MediaLookup, SeekedFramesEqualSequentiallyDecodedFrames) {
   for (const char* name : {"0.4.2.mkv", "0.5.1.mkv"}) {
     SCOPED_TRACE(name);
     VideoReader r(kDir + name);
-    std::map<int64_t, std::vector<uint8_t>> seq;
+    std::map<int64_t, PixelBuffer> seq;
     int64_t n = r.decode_all({}, [&](const Image& img) {
       EXPECT_EQ(img.data.size(), size_t(img.width) * img.height * 3);
       seq[img.pts_ns] = img.data;
