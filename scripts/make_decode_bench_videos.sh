@@ -9,6 +9,11 @@
 #                             medium, keyframe every 7 frames, tune fastdecode, no B-frames, no scene
 #                             cuts): the fastest setting of the sweep (README, Video section)
 # Episodes already present are kept, so an interrupted run can be resumed.
+# Episodes are recorded one at a time (recording several at once on a small machine makes the
+# grabber repeat frames, and repeated frames are cheap to decode): after each recording the
+# share of frames identical to the one before is measured (ffmpeg framemd5 of the lossless
+# file); above --max-repeated percent (default 5) the episode is recorded again, once, and
+# the script ends with exit 1 if it is still above. Encoding runs -j jobs at a time.
 # --sweep also writes DIR/sweep/SETTING/ep_NNN.mkv for each training-encoding setting in SWEEP below
 # (keyframe interval, tune fastdecode, CABAC, deblocking, reference frames), for decode_bench --sweep.
 #
@@ -21,7 +26,7 @@
 # Uses X displays :90 .. :90+j-1.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-episodes=8 seconds=60 jobs=4 out="" sweep=0 sweep_episodes=0 sweep_only=""
+episodes=8 seconds=60 jobs=2 out="" sweep=0 sweep_episodes=0 sweep_only="" max_repeated=5
 # "optimized x264": the owl video transcode arguments of DIR/optimized (see the README's Video section).
 OPTIMIZED_ARGS="-k 7 --tune fastdecode"
 # The sweep: NAME=owl video transcode arguments (CRF 23, preset medium, no B-frames, no scene cuts in all).
@@ -47,11 +52,12 @@ while [ $# -gt 0 ]; do
     -s) seconds="$2"; shift 2 ;;
     -j) jobs="$2"; shift 2 ;;
     -o) out="$2"; shift 2 ;;
+    --max-repeated) max_repeated="$2"; shift 2 ;;
     --paper) episodes=64; seconds=300; paper=1; shift ;;
     --sweep) sweep=1; shift ;;
     --sweep-episodes) sweep=1; sweep_episodes="$2"; shift 2 ;;  # only the first N episodes
     --sweep-only) sweep=1; sweep_only="$2"; shift 2 ;;           # only these settings, e.g. "k10 k7"
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -97,12 +103,19 @@ drive() {
   done
 }
 
-# episode N SLOT: record one episode on display :9SLOT, then encode it twice.
-episode() {
-  local n="$1" slot="$2" name display
+# repeated_percent FILE: share of frames identical to the previous frame (lossless input).
+repeated_percent() {
+  ffmpeg -nostdin -v error -i "$1" -an -f framemd5 - 2>/dev/null |
+    awk -F, '!/^#/ { h = $NF; n++; if (n > 1 && h == prev) r++; prev = h } END { printf "%.1f", n ? 100 * r / n : 100 }'
+}
+
+# record N: record one episode on display :90 (one at a time).
+record() {
+  local n="$1" name display
   name="$(printf 'ep_%03d' "$n")"
-  display=":$((90 + slot))"
+  display=":90"
   local raw="$out/raw/$name.mkv" log="$out/log/$name.log"
+  local slot=0
   if [ ! -s "$raw" ]; then
     local home="$work/home_$slot" xpid dpid
     mkdir -p "$home"
@@ -123,6 +136,13 @@ episode() {
     kill "$xpid" 2>/dev/null || true
     wait "$xpid" 2>/dev/null || true
   fi
+}
+
+# encode N: the default and optimized encodings of a recorded episode.
+encode() {
+  local n="$1" name
+  name="$(printf 'ep_%03d' "$n")"
+  local raw="$out/raw/$name.mkv" log="$out/log/$name.log"
   local def="$out/default/$name.mkv" opt="$out/optimized/$name.mkv"
   if [ ! -s "$def" ]; then
     ffmpeg -nostdin -v error -y -i "$raw" -an -c:v libx264 -pix_fmt yuv420p "$def.tmp.mkv" >>"$log" 2>&1
@@ -136,16 +156,25 @@ episode() {
   echo "$name done"
 }
 
-echo "recording $episodes episodes of ${seconds}s into $out ($jobs at a time)"
-n=0
-while [ "$n" -lt "$episodes" ]; do
-  slot_pids=()
-  for ((slot = 0; slot < jobs && n < episodes; slot++, n++)); do
-    episode "$n" "$slot" & slot_pids+=("$!")
-  done
-  pids=("${slot_pids[@]}")
-  for p in "${slot_pids[@]}"; do wait "$p"; done
+echo "recording $episodes episodes of ${seconds}s into $out (one at a time; encoding $jobs at a time)"
+bad=0
+for ((n = 0; n < episodes; n++)); do
+  name="$(printf 'ep_%03d' "$n")"
+  record "$n"
+  rep="$(repeated_percent "$out/raw/$name.mkv")"
+  if awk -v r="$rep" -v m="$max_repeated" 'BEGIN { exit !(r > m) }'; then
+    echo "$name: $rep% repeated frames (> $max_repeated%): recording again"
+    rm -f "$out/raw/$name.mkv" "$out/default/$name.mkv" "$out/optimized/$name.mkv"
+    record "$n"
+    rep="$(repeated_percent "$out/raw/$name.mkv")"
+    if awk -v r="$rep" -v m="$max_repeated" 'BEGIN { exit !(r > m) }'; then
+      echo "$name: still $rep% repeated frames" >&2
+      bad=1
+    fi
+  fi
+  echo "$name recorded ($rep% repeated frames)"
 done
+seq 0 $((episodes - 1)) | xargs -P "$jobs" -I{} bash -c "$(declare -f encode); out='$out' owl='$owl' OPTIMIZED_ARGS='$OPTIMIZED_ARGS' encode {}"
 du -sh "$out/default" "$out/optimized"
 
 if [ "$sweep" = 1 ]; then
@@ -172,3 +201,4 @@ if [ "$sweep" = 1 ]; then
     "$OWL" video transcode -q $args "$raw" "$dst.tmp.mkv" >/dev/null && mv "$dst.tmp.mkv" "$dst" && echo "$dst"' _
   du -sh "$out"/sweep/*
 fi
+if [ "$bad" = 1 ]; then echo "some episodes have more than $max_repeated% repeated frames (machine too busy?)" >&2; exit 1; fi

@@ -1,0 +1,156 @@
+#!/usr/bin/env python3
+"""owl_data_bench: `owl data fsl` and `owl data events` as a user runs them.
+
+Each measurement is a fresh process (the owl program of this build, default glibc allocator:
+MALLOC_*/GLIBC_TUNABLES/LD_PRELOAD are removed from its environment) on generated inputs:
+  fsl:    `owl data synth -n N` JSONL (N = 1 M, 10 M events), `owl data fsl IN -o OUT -j J`
+  events: bench/data/data_make_recordings OUT N (OWAMcap files of 100 k events, zstd, 1 MiB
+          chunks; screen messages point to videos that do not exist, hence --no-check-media),
+          `owl data events DIR -o OUT --no-check-media -j J`
+Runs are interleaved (round 1: every configuration, round 2: every configuration, ...) and the
+best of --runs is reported: wall time, events/s (input events / wall), CPU (user+sys) and peak
+resident memory (ru_maxrss from wait4). With --baseline OWL, the same runs are made with that
+program too and the ratio is printed (e.g. the owl of the previous commit). Outputs of every
+configuration are compared byte for byte with the first one's (1 M inputs; --no-compare skips).
+--decode DIR also runs build/bench/media/decode_bench DIR and --loader the FSL frame loader
+bench, each as a fresh process with the same clean environment.
+
+  python3 bench/data/owl_data_bench.py                        # 1 M and 10 M, -j 1 and -j 2, best of 3
+  python3 bench/data/owl_data_bench.py --sizes 1000000 --runs 5 --baseline /path/to/old/owl
+  python3 bench/data/owl_data_bench.py --only fsl --jobs 1,2 --work /tmp/bench
+"""
+import argparse
+import filecmp
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def clean_env():
+    env = {k: v for k, v in os.environ.items()
+           if not (k.startswith("MALLOC_") or k in ("GLIBC_TUNABLES", "LD_PRELOAD"))}
+    return env
+
+
+def run(cmd, quiet=True):
+    """Runs cmd as a fresh process; returns (wall s, user+sys s, peak RSS MiB, rc, output)."""
+    t0 = time.monotonic()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=clean_env())
+    out = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.monotonic() - t0
+    p.stdout.close()
+    p.returncode = os.waitstatus_to_exitcode(status)
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, p.returncode, out.decode(errors="replace")
+
+
+def loadavg():
+    return "%.1f %.1f %.1f" % os.getloadavg()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--owl", help="owl program (default BUILD/apps/owl/owl)")
+    ap.add_argument("--baseline", help="another owl program measured in the same rounds")
+    ap.add_argument("--sizes", default="1000000,10000000", help="input sizes in events")
+    ap.add_argument("--jobs", default="1,2", help="-j values")
+    ap.add_argument("--runs", type=int, default=3, help="rounds (best of)")
+    ap.add_argument("--only", choices=["fsl", "events"], help="one command only")
+    ap.add_argument("--work", default="/tmp/owl_data_bench", help="scratch folder (10 M events: ~8 GB)")
+    ap.add_argument("--no-compare", action="store_true")
+    ap.add_argument("--decode", metavar="DIR", help="also run decode_bench on these videos")
+    ap.add_argument("--decode-args", default="", help="extra decode_bench arguments")
+    ap.add_argument("--loader", action="store_true", help="also run the frame loader bench")
+    a = ap.parse_args()
+    owl = a.owl or os.path.join(a.build, "apps", "owl", "owl")
+    programs = [("owl", owl)] + ([("baseline", a.baseline)] if a.baseline else [])
+    sizes = [int(s) for s in a.sizes.split(",") if s]
+    jobs = [int(j) for j in a.jobs.split(",") if j]
+    os.makedirs(a.work, exist_ok=True)
+    print("machine: %d cores, load average %s at start; owl %s" % (os.cpu_count(), loadavg(), owl))
+
+    commands = [] if a.only == "events" else ["fsl"]
+    if a.only != "fsl":
+        commands.append("events")
+    inputs = {}
+    for n in sizes:
+        if "fsl" in commands:
+            path = os.path.join(a.work, "synth_%d.jsonl" % n)
+            if not os.path.exists(path):
+                print("generating %s" % path, flush=True)
+                subprocess.run([owl, "data", "synth", "-n", str(n), "-o", path + ".tmp"], check=True, stdout=subprocess.DEVNULL)
+                os.rename(path + ".tmp", path)
+            inputs[("fsl", n)] = path
+        if "events" in commands:
+            path = os.path.join(a.work, "rec_%d" % n)
+            if not os.path.exists(path):
+                print("generating %s" % path, flush=True)
+                gen = os.path.join(a.build, "bench", "data", "data_make_recordings")
+                subprocess.run([gen, path + ".tmp", str(n)], check=True, stdout=subprocess.DEVNULL)
+                os.rename(path + ".tmp", path)
+            inputs[("events", n)] = path
+
+    configs = [(c, n, j, name, prog) for c in commands for n in sizes for j in jobs for name, prog in programs]
+    best = {}
+    first_out = {}
+    for r in range(a.runs):
+        for (c, n, j, name, prog) in configs:
+            out = os.path.join(a.work, "out_%s_%d_%s_j%d" % (c, n, name, j))
+            shutil.rmtree(out, ignore_errors=True)
+            if c == "fsl":
+                cmd = [prog, "data", "fsl", inputs[(c, n)], "-o", out, "-j", str(j)]
+            else:
+                cmd = [prog, "data", "events", inputs[(c, n)], "-o", out, "--no-check-media", "-j", str(j)]
+            wall, cpu, rss, rc, text = run(cmd)
+            if rc != 0:
+                sys.exit("%s failed (rc %d):\n%s" % (" ".join(cmd), rc, text[-2000:]))
+            key = (c, n, j, name)
+            if key not in best or wall < best[key][0]:
+                best[key] = (wall, cpu, rss)
+            print("round %d: %-6s %9d events  %-8s -j %d: %7.2f s wall, %6.2f s cpu, %7.1f MiB peak, load %s"
+                  % (r + 1, c, n, name, j, wall, cpu, rss, loadavg()), flush=True)
+            if r == 0 and n <= 1000000 and not a.no_compare:
+                files = ["tokens.npy", "attention_mask.npy", "sequences.jsonl", "episodes.jsonl", "meta.json"] if c == "fsl" \
+                    else ["episodes.jsonl", "train/events.jsonl", "test/events.jsonl"]
+                ref = first_out.setdefault((c, n), out)
+                if ref != out:
+                    for f in files:
+                        if not filecmp.cmp(os.path.join(ref, f), os.path.join(out, f), shallow=False):
+                            sys.exit("output differs: %s vs %s (%s)" % (ref, out, f))
+                    print("        output identical to %s" % os.path.basename(ref))
+                continue  # keep the first output for comparisons
+            shutil.rmtree(out, ignore_errors=True)
+
+    print("\nbest of %d (interleaved), load average %s at the end:" % (a.runs, loadavg()))
+    print("%-7s %10s %-9s %3s %9s %12s %9s %10s %s" % ("command", "events", "program", "-j", "wall s", "events/s", "cpu s",
+                                                       "peak MiB", "ratio"))
+    for (c, n, j, name, prog) in configs:
+        wall, cpu, rss = best[(c, n, j, name)]
+        ratio = ""
+        if a.baseline and name == "owl":
+            ratio = "%.2fx baseline" % (best[(c, n, j, "baseline")][0] / wall)
+        elif j != jobs[0]:
+            ratio = "%.2fx -j %d" % (best[(c, n, jobs[0], name)][0] / wall, jobs[0])
+        print("%-7s %10d %-9s %3d %9.2f %10.2f M %9.2f %10.1f %s" % (c, n, name, j, wall, n / wall / 1e6, cpu, rss, ratio))
+    for key, out in first_out.items():
+        shutil.rmtree(out, ignore_errors=True)
+
+    if a.decode:
+        cmd = [os.path.join(a.build, "bench", "media", "decode_bench"), a.decode] + a.decode_args.split()
+        print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
+        wall, cpu, rss, rc, text = run(cmd)
+        print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
+    if a.loader:
+        cmd = [os.path.join(a.build, "bench", "data", "data_frame_loader_bench")]
+        print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
+        wall, cpu, rss, rc, text = run(cmd)
+        print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
+
+
+if __name__ == "__main__":
+    main()
