@@ -12,8 +12,9 @@ best of --runs is reported: wall time, events/s (input events / wall), CPU (user
 resident memory (ru_maxrss from wait4). With --baseline OWL, the same runs are made with that
 program too and the ratio is printed (e.g. the owl of the previous commit). Outputs of every
 configuration are compared byte for byte with the first one's (1 M inputs; --no-compare skips).
---decode DIR also runs build/bench/media/decode_bench DIR and --loader the FSL frame loader
-bench, each as a fresh process with the same clean environment.
+--decode DIR also runs build/bench/media/decode_bench --dir DIR and --loader DIR the FSL frame
+loader bench (--videos DIR), each as a fresh process with the same clean environment; --sizes ''
+skips the owl runs.
 
   python3 bench/data/owl_data_bench.py                        # 1 M and 10 M, -j 1 and -j 2, best of 3
   python3 bench/data/owl_data_bench.py --sizes 1000000 --runs 5 --baseline /path/to/old/owl
@@ -65,7 +66,8 @@ def main():
     ap.add_argument("--no-compare", action="store_true")
     ap.add_argument("--decode", metavar="DIR", help="also run decode_bench on these videos")
     ap.add_argument("--decode-args", default="", help="extra decode_bench arguments")
-    ap.add_argument("--loader", action="store_true", help="also run the frame loader bench")
+    ap.add_argument("--loader", metavar="DIR", help="also run the frame loader bench on these videos (e.g. VIDEOS/optimized)")
+    ap.add_argument("--loader-args", default="", help="extra data_frame_loader_bench arguments")
     a = ap.parse_args()
     owl = a.owl or os.path.join(a.build, "apps", "owl", "owl")
     programs = [("owl", owl)] + ([("baseline", a.baseline)] if a.baseline else [])
@@ -141,12 +143,12 @@ def main():
         shutil.rmtree(out, ignore_errors=True)
 
     if a.decode:
-        cmd = [os.path.join(a.build, "bench", "media", "decode_bench"), a.decode] + a.decode_args.split()
+        cmd = [os.path.join(a.build, "bench", "media", "decode_bench"), "--dir", a.decode] + a.decode_args.split()
         print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
         wall, cpu, rss, rc, text = run(cmd)
         print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
     if a.loader:
-        cmd = [os.path.join(a.build, "bench", "data", "data_frame_loader_bench")]
+        cmd = [os.path.join(a.build, "bench", "data", "data_frame_loader_bench"), "--videos", a.loader] + a.loader_args.split()
         print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
         wall, cpu, rss, rc, text = run(cmd)
         print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
