@@ -512,41 +512,82 @@ std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* p
   return parser.finish();
 }
 
-void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out) {
-  // Formatted into one buffer and handed to the stream in large blocks.
-  fmt::memory_buffer buf;
-  buf.reserve(1 << 20);
-  std::vector<std::string> uris;
-  for (const auto& ep : episodes) {
+namespace {
+
+// Formats events into one buffer, handed to the stream in large blocks.
+class JsonlEventWriter {
+ public:
+  explicit JsonlEventWriter(std::ostream& out) : out_(out) { buf_.reserve(1 << 20); }
+  ~JsonlEventWriter() { flush(); }
+  void episode(const Episode& ep) {
     std::string epj = json(ep.path).dump();
-    uris.clear();
-    for (const auto& u : ep.uris) uris.push_back(json(u).dump());
+    uris_.clear();
+    for (const auto& u : ep.uris) uris_.push_back(json(u).dump());
+    std::string head = "{\"episode\":" + epj + ",\"topic\":\"";
     for (const auto& e : ep.events) {
+      // Hand-assembled (fmt::format_to per line costs more than the rest of the conversion).
+      put(head);
       switch (e.kind) {
         case EventKind::Keyboard:
-          fmt::format_to(std::back_inserter(buf),
-                         "{{\"episode\":{},\"topic\":\"keyboard\",\"timestamp_ns\":{},\"vk\":{},\"event_type\":\"{}\"}}\n",
-                         epj, e.timestamp_ns, e.vk, e.action == KeyAction::Press ? "press" : "release");
+          put("keyboard\",\"timestamp_ns\":");
+          num(e.timestamp_ns);
+          put(",\"vk\":");
+          num(e.vk);
+          put(e.action == KeyAction::Press ? ",\"event_type\":\"press\"}\n" : ",\"event_type\":\"release\"}\n");
           break;
         case EventKind::MouseRaw:
-          fmt::format_to(std::back_inserter(buf),
-                         "{{\"episode\":{},\"topic\":\"mouse/raw\",\"timestamp_ns\":{},\"dx\":{},\"dy\":{},\"button_flags\":{},"
-                         "\"button_data\":{}}}\n",
-                         epj, e.timestamp_ns, e.dx, e.dy, e.button_flags, e.button_data);
+          put("mouse/raw\",\"timestamp_ns\":");
+          num(e.timestamp_ns);
+          put(",\"dx\":");
+          num(e.dx);
+          put(",\"dy\":");
+          num(e.dy);
+          put(",\"button_flags\":");
+          num(e.button_flags);
+          put(",\"button_data\":");
+          num(e.button_data);
+          put("}\n");
           break;
         case EventKind::Screen:
-          fmt::format_to(std::back_inserter(buf),
-                         "{{\"episode\":{},\"topic\":\"screen\",\"timestamp_ns\":{},\"uri\":{},\"pts_ns\":{}}}\n", epj,
-                         e.timestamp_ns, uris.at(e.uri_index), e.pts_ns);
+          put("screen\",\"timestamp_ns\":");
+          num(e.timestamp_ns);
+          put(",\"uri\":");
+          put(uris_.at(e.uri_index));
+          put(",\"pts_ns\":");
+          num(e.pts_ns);
+          put("}\n");
           break;
       }
-      if (buf.size() >= (1 << 20)) {
-        out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
-        buf.clear();
-      }
+      if (buf_.size() >= (1 << 20)) flush();
     }
   }
-  out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+  void flush() {
+    out_.write(buf_.data(), static_cast<std::streamsize>(buf_.size()));
+    buf_.clear();
+  }
+
+ private:
+  void put(std::string_view s) { buf_.append(s.data(), s.data() + s.size()); }
+  template <class T>
+  void num(T v) {
+    fmt::format_int f(v);
+    buf_.append(f.data(), f.data() + f.size());
+  }
+  std::ostream& out_;
+  fmt::memory_buffer buf_;
+  std::vector<std::string> uris_;
+};
+
+}  // namespace
+
+void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out) {
+  JsonlEventWriter w(out);
+  for (const auto& ep : episodes) w.episode(ep);
+}
+
+void write_episode_jsonl(const Episode& episode, std::ostream& out) {
+  JsonlEventWriter w(out);
+  w.episode(episode);
 }
 
 }  // namespace data

@@ -101,5 +101,6 @@ std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* p
 std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& name, d2e::Progress* progress = nullptr);
 // Writes episodes back in the same format (one line per event, episode after episode).
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out);
+void write_episode_jsonl(const Episode& episode, std::ostream& out);  // one episode, without copying it
 
 }  // namespace data

@@ -251,7 +251,7 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     line["bad_examples"] = s.bad_examples;
     std::string l = line.dump();
     ep_out << l << "\n";
-    write_events_jsonl({c.result->episode}, test ? test_out : train_out);
+    write_episode_jsonl(c.result->episode, test ? test_out : train_out);
     (test ? sum.test : sum.train)++;
     sum.episodes++;
     add_stats(sum.total, s);

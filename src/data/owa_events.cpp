@@ -324,7 +324,16 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
   Converter conv(mcap_path, cfg, res);
   size_t k = 0;
   bool open = false;
+  // Message counts per topic, kept in a small list (a map lookup per message costs more).
+  std::vector<std::pair<std::string, uint64_t>> per_topic;
+  auto count_topic = [&](std::string_view t) {
+    for (auto& [name, n] : per_topic)
+      if (name == t) return void(++n);
+    per_topic.emplace_back(std::string(t), 1);
+  };
   if (!ivs.empty()) {
+    // An upper bound (capped: the count comes from the file); capacity that is not used is never touched.
+    res.episode.events.reserve(std::min<uint64_t>(reader.message_count(), uint64_t{1} << 24));
     auto cur = reader.messages(owa::ReadFilter::only(read_topics));
     for (owa::McapMessage m; cur.next(m);) {
       int64_t ts = static_cast<int64_t>(m.log_time);
@@ -335,13 +344,15 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
       if (k == ivs.size()) break;
       if (ts < ivs[k].first) continue;
       if (!open) conv.begin_interval(), open = true;
-      res.stats.messages[std::string(m.topic)]++;
+      count_topic(m.topic);
       conv.add(m);
     }
     if (open) conv.end_interval();
   }
+  for (auto& [name, n] : per_topic) res.stats.messages[name] += n;
   auto& ev = res.episode.events;
-  std::stable_sort(ev.begin(), ev.end(), [](const Event& a, const Event& b) { return a.timestamp_ns < b.timestamp_ns; });
+  auto by_time = [](const Event& a, const Event& b) { return a.timestamp_ns < b.timestamp_ns; };
+  if (!std::is_sorted(ev.begin(), ev.end(), by_time)) std::stable_sort(ev.begin(), ev.end(), by_time);
   for (const auto& e : ev) res.stats.events[static_cast<int>(e.kind)]++;
   return res;
 }
