@@ -200,12 +200,15 @@ TEST(MediaBatch, FrameMemoryComesFromThePoolOnceWarm) {
   for (int i = 0; i < 14; ++i) reqs.push_back({file, (95 + i) * 50'000'000LL});
   BatchDecoder dec({.format = {PixelFormat::RGB24, 0, 0}});
   { auto warm = dec.decode(reqs); }
+  {
+    auto again = dec.decode(reqs);  // in reused buffers
+    // Pooled pixels are not stale: the frames equal their one-by-one decoding.
+    expect_same_as_one_by_one(reqs, again, {});
+  }
   auto before = pixel_pool_stats();
   for (int s = 0; s < 5; ++s) {
     auto got = dec.decode(reqs);
     ASSERT_TRUE(got.back().ok()) << got.back().error;
-    // Pixels are not zero-filled garbage: a frame equals its one-by-one decoding.
-    if (s == 0) expect_same_as_one_by_one({reqs.front()}, {std::move(got.front())}, {});
   }
   auto after = pixel_pool_stats();
   EXPECT_GE(after.allocations - before.allocations, 5u * 14u);
