@@ -313,7 +313,7 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     // (paths and topics are valid: checked when found and when read).
     std::string l = line.dump(-1, ' ', false, json::error_handler_t::replace);
     ep_out << l << "\n";
-    write_events_jsonl({c.result->episode}, test ? test_out : train_out);
+    write_episode_jsonl(c.result->episode, test ? test_out : train_out);
     (test ? sum.test : sum.train)++;
     sum.episodes++;
     add_stats(sum.total, s);

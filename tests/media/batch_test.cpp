@@ -191,3 +191,26 @@ TEST(MediaBatch, WindowEndingAtAFrameStopsThereWithTheSamePixels) {
   std::vector<FrameRequest> between = {{v, 100 * 50'000'000LL + 10'000'000LL}};
   EXPECT_EQ(a.decode(between)[0].image->pts_ns, 100 * 50'000'000LL);
 }
+
+TEST(MediaBatch, FrameMemoryComesFromThePoolOnceWarm) {
+  // Decoding sample after sample must not allocate fresh frame memory (and so page-fault)
+  // each time: once the first sample's buffers are freed, the next samples reuse them.
+  std::vector<FrameRequest> reqs;
+  const std::string file = media_test::pattern_training(30);
+  for (int i = 0; i < 14; ++i) reqs.push_back({file, (95 + i) * 50'000'000LL});
+  BatchDecoder dec({.format = {PixelFormat::RGB24, 0, 0}});
+  { auto warm = dec.decode(reqs); }
+  {
+    auto again = dec.decode(reqs);  // in reused buffers
+    // Pooled pixels are not stale: the frames equal their one-by-one decoding.
+    expect_same_as_one_by_one(reqs, again, {});
+  }
+  auto before = pixel_pool_stats();
+  for (int s = 0; s < 5; ++s) {
+    auto got = dec.decode(reqs);
+    ASSERT_TRUE(got.back().ok()) << got.back().error;
+  }
+  auto after = pixel_pool_stats();
+  EXPECT_GE(after.allocations - before.allocations, 5u * 14u);
+  EXPECT_EQ(after.reused - before.reused, after.allocations - before.allocations);
+}
