@@ -1,0 +1,5 @@
+if(TARGET d2e_idm)
+  add_executable(idm_train_bench train_bench.cpp)
+  target_link_libraries(idm_train_bench PRIVATE d2e_idm)
+  set_source_files_properties(train_bench.cpp PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter;-Wno-deprecated-declarations")
+endif()

@@ -1,0 +1,85 @@
+// Generalist-IDM architecture configuration (no libtorch here): a ViT encoder whose patch grid is
+// pixel-shuffled and projected to K tokens per frame, and a Qwen2.5-shaped causal decoder.
+// See docs/idm.md for the presets and the JSON form.
+#pragma once
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace d2e::idm {
+
+struct VisionConfig {
+  int image_size = 64;       // square input side (frames are resized to it)
+  int patch_size = 8;
+  int hidden = 128;
+  int layers = 2;
+  int heads = 4;
+  int mlp = 512;
+  int downsample = 2;        // pixel shuffle factor (InternVL: ratio 0.5 -> 2x2 patches per token)
+  double ln_eps = 1e-6;
+  int grid() const { return image_size / patch_size; }
+  int tokens_per_frame() const { return (grid() / downsample) * (grid() / downsample); }
+};
+
+struct LmConfig {
+  int hidden = 256;
+  int layers = 4;
+  int heads = 4;
+  int kv_heads = 2;
+  int ffn = 704;
+  double rms_eps = 1e-6;
+  double rope_theta = 1e6;
+  int max_positions = 32768;
+  bool tie_embeddings = true;  // Qwen2.5-0.5B ties the LM head to the embeddings
+  int head_dim() const { return hidden / heads; }
+};
+
+struct ModelConfig {
+  std::string name = "tiny";
+  VisionConfig vision;
+  LmConfig lm;
+  int vocab_size = 0;        // from the dataset's vocab.json (0 until bound)
+  int32_t pad_id = 0;
+  int32_t image_token_id = -1;  // id of the image-context token (<IMG_CONTEXT>)
+  int image_tokens() const { return vision.tokens_per_frame(); }
+
+  // Throws std::invalid_argument naming the inconsistent field.
+  void validate() const;
+  nlohmann::json to_json() const;
+  static ModelConfig from_json(const nlohmann::json& j);  // missing fields keep the defaults
+  // "tiny", "small", "internvl3-1b"; throws on an unknown name.
+  static ModelConfig preset(const std::string& name);
+  static std::vector<std::string> preset_names();
+  // Parameter count (vision + projector + LM) and forward FLOPs per token/frame, for MFU.
+  int64_t parameter_count() const;
+  double lm_flops_per_token(int context) const;  // forward, 2 * MACs, attention included
+  double vision_flops_per_frame() const;         // forward, vision + projector
+};
+
+// Training hyper-parameters (the run's config.json "train" section).
+struct TrainConfig {
+  int micro_batch = 2;        // sequences per forward/backward on one rank
+  int grad_accum = 1;         // micro-batches per optimizer step on one rank
+  double lr = 1e-3;
+  double min_lr_ratio = 0.1;  // cosine decays to lr * min_lr_ratio
+  double warmup_ratio = 0.03;
+  int warmup_steps = -1;      // overrides warmup_ratio when >= 0
+  double weight_decay = 0.1;
+  double beta1 = 0.9, beta2 = 0.95, eps = 1e-8;
+  double grad_clip = 1.0;     // 0 = off
+  uint64_t seed = 42;
+  nlohmann::json to_json() const;
+  static TrainConfig from_json(const nlohmann::json& j);
+  static TrainConfig preset(const std::string& model_preset);
+};
+
+// Learning rate at optimizer step `step` (0-based) of `total`: linear warmup, then cosine.
+double learning_rate(const TrainConfig& t, int64_t step, int64_t total);
+
+// FNV-1a 64 of a string, as 16 hex digits (vocabulary hashes).
+std::string fnv1a_hex(const std::string& s);
+
+}  // namespace d2e::idm

@@ -1,0 +1,113 @@
+// InferenceModel (src/idm/inference_model.hpp) over the libtorch IDM, with a KV cache.
+#include "idm/inference_model.hpp"
+
+#include "idm/model.hpp"
+
+#include <fmt/format.h>
+
+#include <stdexcept>
+
+namespace d2e::idm {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct TorchFrameFeatures : FrameFeatures {
+  torch::Tensor features;  // [K, D]
+};
+
+class TorchInferenceModel : public InferenceModel {
+ public:
+  TorchInferenceModel(LoadedRun run, const std::string& device)
+      : run_(std::move(run)), cfg_(run_.model->config()), device_(device) {
+    vocab_ = run_.dir / run_.run_config.at("vocab").value("file", std::string("vocab.json"));
+    tau_ = run_.run_config.value("tau_ns", int64_t(0));
+    true_ts_ = run_.run_config.value("true_timestamps", true);
+  }
+  int image_tokens() const override { return cfg_.image_tokens(); }
+  int image_size() const override { return cfg_.vision.image_size; }
+  int vocab_size() const override { return cfg_.vocab_size; }
+  const fs::path& vocab_path() const override { return vocab_; }
+  int64_t tau_ns() const override { return tau_; }
+  bool true_timestamps() const override { return true_ts_; }
+  size_t max_positions() const override { return size_t(cfg_.lm.max_positions); }
+  std::string description() const override {
+    return fmt::format("d2e-idm {} ({})", cfg_.name, run_.weights.string());
+  }
+  std::string config_hash() const override { return fnv1a_hex(run_.run_config.at("model").dump()); }
+
+  std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override {
+    torch::NoGradGuard ng;
+    const int64_t S = cfg_.vision.image_size;
+    auto px = torch::from_blob(const_cast<uint8_t*>(rgb), {1, S, S, 3}, torch::kByte);
+    auto f = std::make_shared<TorchFrameFeatures>();
+    f->features = run_.model->encode_frames(px.to(device_))[0].contiguous();
+    return f;
+  }
+
+  std::vector<float> prefill(std::span<const int32_t> tokens,
+                             std::span<const std::shared_ptr<const FrameFeatures>> frames) override {
+    cache_.clear();
+    return run(tokens, frames);
+  }
+  std::vector<float> append(std::span<const int32_t> tokens,
+                            std::span<const std::shared_ptr<const FrameFeatures>> frames) override {
+    return run(tokens, frames);
+  }
+  void evict_front(size_t n) override {
+    if (n == 0) return;
+    const int64_t len = cache_.length();
+    if (int64_t(n) > len) throw std::invalid_argument(fmt::format("evict_front({}) but the context holds {} tokens", n, len));
+    for (size_t i = 0; i < cache_.k.size(); ++i) {
+      cache_.k[i] = cache_.k[i].narrow(2, int64_t(n), len - int64_t(n)).contiguous();
+      cache_.v[i] = cache_.v[i].narrow(2, int64_t(n), len - int64_t(n)).contiguous();
+    }
+  }
+
+ private:
+  std::vector<float> run(std::span<const int32_t> tokens, std::span<const std::shared_ptr<const FrameFeatures>> frames) {
+    if (tokens.empty()) throw std::invalid_argument("no tokens to run");
+    torch::NoGradGuard ng;
+    auto tok = torch::empty({1, int64_t(tokens.size())}, torch::kLong);
+    auto* tp = tok.data_ptr<int64_t>();
+    for (size_t i = 0; i < tokens.size(); ++i) {
+      if (tokens[i] < 0 || tokens[i] >= cfg_.vocab_size)
+        throw std::invalid_argument(fmt::format("token {} at {} is outside the vocabulary ({} ids)", tokens[i], i,
+                                                cfg_.vocab_size));
+      tp[i] = tokens[i];
+    }
+    torch::Tensor feats;
+    if (!frames.empty()) {
+      std::vector<torch::Tensor> fs;
+      for (const auto& f : frames) {
+        auto* tf = dynamic_cast<const TorchFrameFeatures*>(f.get());
+        if (!tf) throw std::invalid_argument("frame features were not made by this model's encode_frame");
+        fs.push_back(tf->features);
+      }
+      feats = torch::stack(fs);
+    }
+    auto h = run_.model->hidden(tok.to(device_), feats, &cache_);
+    auto lg = run_.model->logits(h.select(1, h.size(1) - 1))[0].to(torch::kCPU, torch::kFloat).contiguous();
+    return {lg.data_ptr<float>(), lg.data_ptr<float>() + lg.numel()};
+  }
+
+  LoadedRun run_;
+  ModelConfig cfg_;
+  torch::Device device_;
+  KvCache cache_;
+  fs::path vocab_;
+  int64_t tau_ = 0;
+  bool true_ts_ = true;
+};
+
+}  // namespace
+
+std::unique_ptr<InferenceModel> open_inference_model(const fs::path& run_or_checkpoint, const std::string& device,
+                                                     int threads) {
+  if (threads > 0) at::set_num_threads(threads);
+  auto run = load_run(run_or_checkpoint, device);
+  return std::make_unique<TorchInferenceModel>(std::move(run), device);
+}
+
+}  // namespace d2e::idm

@@ -1,0 +1,60 @@
+// The interface between the IDM inference loop (d2e_idm_core: Algorithm 1, labeling, no libtorch)
+// and a trained model (d2e_idm: libtorch). Shared verbatim by both libraries.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace d2e::idm {
+
+// Opaque per-frame vision features, computed once per frame and cached by the caller while the frame
+// is in the context window. Concrete type is the model's.
+struct FrameFeatures {
+  virtual ~FrameFeatures() = default;
+};
+
+// A trained causal IDM as inference sees it.
+class InferenceModel {
+ public:
+  virtual ~InferenceModel() = default;
+  virtual int image_tokens() const = 0;  // K placeholder tokens per screen event
+  virtual int image_size() const = 0;    // square input side in pixels (frames are resized by the caller)
+  virtual int vocab_size() const = 0;
+  virtual const std::filesystem::path& vocab_path() const = 0;  // the vocab.json the model was trained with
+  virtual int64_t tau_ns() const = 0;      // NEP-τ the model was trained with
+  virtual bool true_timestamps() const = 0;  // d2e datasets: true (reference "format 3"): the loop adds τ back
+  // RGB24, image_size x image_size, row-major.
+  virtual std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) = 0;
+  // Replaces the whole context by `tokens` (positions restart at 0); each run of K image placeholder
+  // tokens is bound, in order, to frames[i]. Returns the logits (vocab_size floats) for the next token.
+  virtual std::vector<float> prefill(std::span<const int32_t> tokens,
+                                     std::span<const std::shared_ptr<const FrameFeatures>> frames) = 0;
+  // Appends tokens to the current context (using a KV cache where the model has one). Image placeholder
+  // runs among them are bound to `frames` in order. Returns the next-token logits after the last one.
+  virtual std::vector<float> append(std::span<const int32_t> tokens,
+                                    std::span<const std::shared_ptr<const FrameFeatures>> frames) = 0;
+  // Drops the first n tokens of the context (cache entries evicted; positions are NOT renumbered:
+  // this is the "fast" mode; exact mode calls prefill instead). May throw if unsupported (the loop
+  // then falls back to prefill).
+  virtual void evict_front(size_t n) = 0;
+
+  // --- optional, with defaults -------------------------------------------------------------------
+  // Largest position id the model can take (its trained/max context), 0 = unlimited. Fast mode keeps
+  // appending at growing positions after evict_front; before it would pass this, the loop re-prefills.
+  virtual size_t max_positions() const { return 0; }
+  // For the output file's metadata: what the model is (run dir / checkpoint, size name) and a hash of
+  // its config (any stable string; empty if unknown).
+  virtual std::string description() const { return {}; }
+  virtual std::string config_hash() const { return {}; }
+};
+
+// Implemented by the model engineer in d2e_idm (libtorch): opens a run directory or a checkpoint file.
+std::unique_ptr<InferenceModel> open_inference_model(const std::filesystem::path& run_or_checkpoint,
+                                                     const std::string& device = "cpu", int threads = 0);
+
+}  // namespace d2e::idm

@@ -1,0 +1,241 @@
+#include "idm/model.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <stdexcept>
+
+namespace d2e::idm {
+
+namespace F = torch::nn::functional;
+using torch::indexing::Slice;
+
+RMSNormImpl::RMSNormImpl(int64_t dim, double e) : eps(e) { weight = register_parameter("weight", torch::ones({dim})); }
+
+torch::Tensor RMSNormImpl::forward(const torch::Tensor& x) {
+  auto var = x.pow(2).mean(-1, true);
+  return x * torch::rsqrt(var + eps) * weight;
+}
+
+VitBlockImpl::VitBlockImpl(const VisionConfig& c) : heads(c.heads) {
+  auto ln = torch::nn::LayerNormOptions({c.hidden}).eps(c.ln_eps);
+  norm1 = register_module("norm1", torch::nn::LayerNorm(ln));
+  qkv = register_module("qkv", torch::nn::Linear(c.hidden, 3 * c.hidden));
+  proj = register_module("proj", torch::nn::Linear(c.hidden, c.hidden));
+  norm2 = register_module("norm2", torch::nn::LayerNorm(ln));
+  fc1 = register_module("fc1", torch::nn::Linear(c.hidden, c.mlp));
+  fc2 = register_module("fc2", torch::nn::Linear(c.mlp, c.hidden));
+}
+
+torch::Tensor VitBlockImpl::forward(const torch::Tensor& x) {
+  const auto N = x.size(0), T = x.size(1), d = x.size(2), hd = d / heads;
+  auto qkv_ = qkv(norm1(x)).view({N, T, 3, heads, hd}).permute({2, 0, 3, 1, 4});  // [3, N, H, T, hd]
+  auto q = qkv_[0], k = qkv_[1], v = qkv_[2];
+  auto att = torch::softmax(torch::matmul(q, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd))), -1);
+  auto o = torch::matmul(att, v).transpose(1, 2).reshape({N, T, d});
+  auto h = x + proj(o);
+  return h + fc2(F::gelu(fc1(norm2(h))));
+}
+
+VisionImpl::VisionImpl(const VisionConfig& c) : cfg(c) {
+  patch_embed = register_module(
+      "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, c.hidden, c.patch_size).stride(c.patch_size)));
+  pos_embed = register_parameter("pos_embed", torch::zeros({1, int64_t(c.grid()) * c.grid(), c.hidden}));
+  mean = register_buffer("mean", torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1}));
+  stdev = register_buffer("std", torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1}));
+  blocks = register_module("blocks", torch::nn::ModuleList());
+  for (int i = 0; i < c.layers; ++i) blocks->push_back(VitBlock(c));
+}
+
+torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8) {
+  if (pixels_u8.dim() != 4 || pixels_u8.size(1) != cfg.image_size || pixels_u8.size(2) != cfg.image_size ||
+      pixels_u8.size(3) != 3)
+    throw std::invalid_argument(fmt::format("vision: expected frames [F, {0}, {0}, 3] RGB, got {1}", cfg.image_size,
+                                            fmt::join(pixels_u8.sizes().vec(), "x")));
+  auto x = pixels_u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0);
+  x = (x - mean) / stdev;
+  x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;  // [F, P, d]
+  for (auto& b : *blocks) x = b->as<VitBlock>()->forward(x);
+  return x;
+}
+
+ProjectorImpl::ProjectorImpl(const VisionConfig& v, int64_t out) : cfg(v) {
+  const int64_t in = int64_t(v.hidden) * v.downsample * v.downsample;
+  norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({in}).eps(v.ln_eps)));
+  fc1 = register_module("fc1", torch::nn::Linear(in, out));
+  fc2 = register_module("fc2", torch::nn::Linear(out, out));
+}
+
+torch::Tensor ProjectorImpl::forward(const torch::Tensor& x) {
+  const int64_t N = x.size(0), g = cfg.grid(), r = cfg.downsample, d = x.size(2), h = g / r;
+  // pixel shuffle: each r x r block of patches becomes one token of r*r*d channels
+  auto y = x.view({N, h, r, h, r, d}).permute({0, 1, 3, 2, 4, 5}).reshape({N, h * h, r * r * d});
+  return fc2(F::gelu(fc1(norm(y))));
+}
+
+DecoderLayerImpl::DecoderLayerImpl(const LmConfig& c) : cfg(c) {
+  const int64_t D = c.hidden, kv = int64_t(c.kv_heads) * c.head_dim();
+  input_norm = register_module("input_layernorm", RMSNorm(D, c.rms_eps));
+  q_proj = register_module("q_proj", torch::nn::Linear(torch::nn::LinearOptions(D, D).bias(true)));
+  k_proj = register_module("k_proj", torch::nn::Linear(torch::nn::LinearOptions(D, kv).bias(true)));
+  v_proj = register_module("v_proj", torch::nn::Linear(torch::nn::LinearOptions(D, kv).bias(true)));
+  o_proj = register_module("o_proj", torch::nn::Linear(torch::nn::LinearOptions(D, D).bias(false)));
+  post_norm = register_module("post_attention_layernorm", RMSNorm(D, c.rms_eps));
+  gate_proj = register_module("gate_proj", torch::nn::Linear(torch::nn::LinearOptions(D, c.ffn).bias(false)));
+  up_proj = register_module("up_proj", torch::nn::Linear(torch::nn::LinearOptions(D, c.ffn).bias(false)));
+  down_proj = register_module("down_proj", torch::nn::Linear(torch::nn::LinearOptions(c.ffn, D).bias(false)));
+}
+
+namespace {
+torch::Tensor rotate_half(const torch::Tensor& x) {
+  const int64_t h = x.size(-1) / 2;
+  return torch::cat({-x.index({"...", Slice(h, torch::indexing::None)}), x.index({"...", Slice(0, h)})}, -1);
+}
+}  // namespace
+
+torch::Tensor DecoderLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& cos, const torch::Tensor& sin,
+                                        const torch::Tensor& mask, torch::Tensor* past_k, torch::Tensor* past_v) {
+  const int64_t B = x.size(0), T = x.size(1), H = cfg.heads, KV = cfg.kv_heads, hd = cfg.head_dim();
+  auto h = input_norm(x);
+  auto q = q_proj(h).view({B, T, H, hd}).transpose(1, 2);
+  auto k = k_proj(h).view({B, T, KV, hd}).transpose(1, 2);
+  auto v = v_proj(h).view({B, T, KV, hd}).transpose(1, 2);
+  q = q * cos + rotate_half(q) * sin;
+  k = k * cos + rotate_half(k) * sin;
+  if (past_k) {
+    if (past_k->defined()) {
+      k = torch::cat({*past_k, k}, 2);
+      v = torch::cat({*past_v, v}, 2);
+    }
+    *past_k = k;
+    *past_v = v;
+  }
+  if (H != KV) {
+    k = k.repeat_interleave(H / KV, 1);
+    v = v.repeat_interleave(H / KV, 1);
+  }
+  auto scores = torch::matmul(q, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd)));
+  if (mask.defined()) scores = scores + mask;
+  auto att = torch::softmax(scores, -1);
+  auto o = torch::matmul(att, v).transpose(1, 2).reshape({B, T, H * hd});
+  auto r = x + o_proj(o);
+  auto m = post_norm(r);
+  return r + down_proj(F::silu(gate_proj(m)) * up_proj(m));
+}
+
+LanguageModelImpl::LanguageModelImpl(const LmConfig& c, int64_t vocab) : cfg(c) {
+  embed_tokens = register_module("embed_tokens", torch::nn::Embedding(vocab, c.hidden));
+  layers = register_module("layers", torch::nn::ModuleList());
+  for (int i = 0; i < c.layers; ++i) layers->push_back(DecoderLayer(c));
+  norm = register_module("norm", RMSNorm(c.hidden, c.rms_eps));
+  if (!c.tie_embeddings)
+    lm_head = register_module("lm_head", torch::nn::Linear(torch::nn::LinearOptions(c.hidden, vocab).bias(false)));
+  const int64_t hd = c.head_dim();
+  auto idx = torch::arange(0, hd, 2, torch::kDouble) / double(hd);
+  inv_freq = torch::pow(c.rope_theta, -idx).to(torch::kFloat);  // not a parameter: moved to the device per call
+}
+
+IdmModelImpl::IdmModelImpl(const ModelConfig& c) : cfg_(c) {
+  c.validate();
+  if (c.vocab_size <= 0) throw std::invalid_argument("model config: vocab_size is not set (bind a vocabulary)");
+  vision = register_module("vision", Vision(c.vision));
+  projector = register_module("projector", Projector(c.vision, c.lm.hidden));
+  lm = register_module("lm", LanguageModel(c.lm, c.vocab_size));
+  init_weights();
+}
+
+void IdmModelImpl::init_weights() {
+  torch::NoGradGuard ng;
+  for (auto& p : named_parameters()) {
+    const auto& name = p.key();
+    auto& t = p.value();
+    const bool norm_w = name.find("norm") != std::string::npos;
+    if (norm_w && name.ends_with(".weight"))
+      t.fill_(1.0);
+    else if (name.ends_with(".bias"))
+      t.zero_();
+    else
+      t.normal_(0.0, 0.02);
+  }
+}
+
+torch::Tensor IdmModelImpl::encode_frames(const torch::Tensor& pixels_u8) { return projector(vision(pixels_u8)); }
+
+torch::Tensor IdmModelImpl::hidden(const torch::Tensor& tokens, const torch::Tensor& features, KvCache* cache) {
+  const int64_t B = tokens.size(0), T = tokens.size(1), D = cfg_.lm.hidden, K = cfg_.image_tokens();
+  auto dev = lm->embed_tokens->weight.device();
+  auto tok = tokens.to(dev, torch::kLong);
+  auto x = lm->embed_tokens(tok);
+  if (cfg_.image_token_id >= 0) {
+    auto img = tok.eq(cfg_.image_token_id);
+    const int64_t n = img.sum().item<int64_t>();
+    const int64_t have = features.defined() ? features.size(0) * features.size(1) : 0;
+    if (n != have)
+      throw std::invalid_argument(fmt::format("{} image-context tokens in the input but {} frame features ({} x {})", n,
+                                              have, features.defined() ? features.size(0) : 0, K));
+    if (n > 0) x = x.masked_scatter(img.unsqueeze(-1), features.to(x.dtype()).reshape({n, D}));
+  }
+  const int64_t pos0 = cache ? cache->next_position : 0;
+  auto pos = torch::arange(pos0, pos0 + T, torch::TensorOptions().dtype(torch::kFloat).device(dev));
+  auto freqs = torch::outer(pos, lm->inv_freq.to(dev));
+  auto emb = torch::cat({freqs, freqs}, -1);
+  auto cos = emb.cos(), sin = emb.sin();
+  const int64_t past = cache ? cache->length() : 0;
+  torch::Tensor mask;
+  if (T > 1 || past > 0) {
+    // query i (absolute index past + i among the cached keys) sees keys j <= past + i
+    auto qi = torch::arange(past, past + T, torch::TensorOptions().dtype(torch::kLong).device(dev)).unsqueeze(1);
+    auto kj = torch::arange(0, past + T, torch::TensorOptions().dtype(torch::kLong).device(dev)).unsqueeze(0);
+    mask = torch::zeros({T, past + T}, x.options()).masked_fill(kj > qi, -std::numeric_limits<float>::infinity());
+  }
+  if (cache) {
+    if (B != 1) throw std::invalid_argument("KV cache needs batch size 1");
+    cache->k.resize(cfg_.lm.layers);
+    cache->v.resize(cfg_.lm.layers);
+  }
+  int i = 0;
+  for (auto& l : *lm->layers) {
+    x = l->as<DecoderLayer>()->forward(x, cos, sin, mask, cache ? &cache->k[i] : nullptr,
+                                       cache ? &cache->v[i] : nullptr);
+    ++i;
+  }
+  if (cache) cache->next_position = pos0 + T;
+  return lm->norm(x);
+}
+
+torch::Tensor IdmModelImpl::logits(const torch::Tensor& h) {
+  return lm->lm_head ? lm->lm_head(h) : torch::matmul(h, lm->embed_tokens->weight.t());
+}
+
+LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& tokens, const torch::Tensor& mask,
+                         const torch::Tensor& kind, const torch::Tensor& role) {
+  const int64_t B = logits.size(0), L = logits.size(1), V = logits.size(2);
+  auto dev = logits.device();
+  auto lg = logits.index({Slice(), Slice(0, L - 1)}).reshape({B * (L - 1), V});
+  auto tgt = tokens.index({Slice(), Slice(1, L)}).to(dev, torch::kLong).reshape({-1});
+  auto m = mask.to(dev, torch::kFloat).reshape({-1});
+  auto ce = F::cross_entropy(lg.to(torch::kFloat), tgt, F::CrossEntropyFuncOptions().reduction(torch::kNone));
+  LossSums r;
+  r.sum = (ce * m).sum();
+  auto ce_c = (ce.detach() * m).to(torch::kCPU, torch::kDouble).contiguous();
+  auto m_c = m.to(torch::kCPU).contiguous();
+  auto k_c = kind.to(torch::kCPU, torch::kByte).reshape({-1}).contiguous();
+  auto r_c = role.to(torch::kCPU, torch::kByte).reshape({-1}).contiguous();
+  const double* cp = ce_c.data_ptr<double>();
+  const float* mp = m_c.data_ptr<float>();
+  const uint8_t* kp = k_c.data_ptr<uint8_t>();
+  const uint8_t* rp = r_c.data_ptr<uint8_t>();
+  for (int64_t i = 0; i < ce_c.numel(); ++i) {
+    if (mp[i] == 0) continue;
+    r.total += cp[i];
+    r.count += 1;
+    r.kind_sum[kp[i] & 3] += cp[i];
+    r.kind_count[kp[i] & 3] += 1;
+    const int ro = rp[i] < 6 ? rp[i] : 0;
+    r.role_sum[ro] += cp[i];
+    r.role_count[ro] += 1;
+  }
+  return r;
+}
+
+}  // namespace d2e::idm

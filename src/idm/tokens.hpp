@@ -1,0 +1,45 @@
+// Which positions of an FSL sequence carry the next-token loss, and what each target token is
+// (event kind and token role), for the loss and its splits. No libtorch.
+//
+// The loss at position t predicts token t+1 (the "target"). As the reference collator does
+// (idm.md §1.4), a target is masked when it is padding (pad id or attention mask 0) or the
+// image-context token; every other token carries loss, screen-event tokens included.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace data {
+class Vocabulary;
+}
+
+namespace d2e::idm {
+
+enum class TargetKind : uint8_t { Keyboard = 0, Mouse = 1, Screen = 2, Other = 3 };
+enum class TargetRole : uint8_t { Structure = 0, Timestamp = 1, Delta = 2, Key = 3, Button = 4, Scroll = 5 };
+inline constexpr int kTargetKinds = 4, kTargetRoles = 6;
+inline constexpr std::array<const char*, kTargetKinds> kKindNames{"keyboard", "mouse", "screen", "other"};
+inline constexpr std::array<const char*, kTargetRoles> kRoleNames{"structure", "timestamp", "delta",
+                                                                  "key",       "button",    "scroll"};
+
+// The ids of the tokens the classification needs, from a dataset vocabulary.
+struct TokenIds {
+  int32_t pad = 0, image_context = -1, event_start = -1, event_end = -1, keyboard = -1, mouse = -1, screen = -1;
+  int32_t press = -1, release = -1;
+  std::vector<uint8_t> is_vk, is_mb;  // indexed by id
+  static TokenIds from_vocabulary(const data::Vocabulary& v, const std::string& image_token = "<IMG_CONTEXT>");
+};
+
+// Per target position t in [0, L-1): mask (1 = carries loss), kind and role of token t+1.
+struct TargetInfo {
+  std::vector<uint8_t> mask, kind, role;
+};
+void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids,
+                      TargetInfo& out);
+// Number of loss-carrying targets in a sequence.
+uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids);
+
+}  // namespace d2e::idm

@@ -1,0 +1,38 @@
+# d2e_idm: the libtorch Generalist-IDM (model, training, checkpoints, safetensors, inference).
+# Any libtorch works (Debian's CPU libtorch-dev 1.13 by default; point Torch_DIR at a CUDA build
+# of libtorch to enable --device cuda). c10d's ProcessGroupGloo is used for data parallelism.
+find_package(Torch QUIET PATHS /usr/lib/x86_64-linux-gnu/cmake/Torch /usr/share/cmake/Torch)
+if(NOT Torch_FOUND)
+  message(STATUS "d2e_idm: libtorch not found (set Torch_DIR); the IDM model is not built")
+  return()
+endif()
+# Torch's imported targets are local to this directory; d2e_idm's users (owl, tests, bench) need them.
+foreach(t torch torch_cpu torch_cuda c10 c10_cuda torch_library caffe2::mkl caffe2::cudart)
+  if(TARGET ${t})
+    get_target_property(_imp ${t} IMPORTED)
+    if(_imp)
+      set_target_properties(${t} PROPERTIES IMPORTED_GLOBAL TRUE)
+    endif()
+  endif()
+endforeach()
+add_library(d2e_idm
+  ${CMAKE_CURRENT_LIST_DIR}/config.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/tokens.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/safetensors.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/model.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/train.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/inference.cpp)
+target_include_directories(d2e_idm PUBLIC ${CMAKE_SOURCE_DIR}/src)
+target_link_libraries(d2e_idm PUBLIC d2e_data d2e_util nlohmann_json::nlohmann_json fmt::fmt ${TORCH_LIBRARIES})
+if(TARGET d2e_idm_core)
+  target_link_libraries(d2e_idm PUBLIC d2e_idm_core)
+endif()
+# c10d's Gloo process group is declared only under USE_C10D_GLOO (libtorch_cpu exports it).
+if(EXISTS "${TORCH_INSTALL_PREFIX}/include/torch/csrc/distributed/c10d/ProcessGroupGloo.hpp"
+   OR EXISTS "/usr/include/torch/csrc/distributed/c10d/ProcessGroupGloo.hpp")
+  target_compile_definitions(d2e_idm PRIVATE USE_C10D_GLOO D2E_IDM_HAVE_GLOO=1)
+endif()
+# libtorch headers are noisy under the project's warnings.
+set_source_files_properties(
+  ${CMAKE_CURRENT_LIST_DIR}/model.cpp ${CMAKE_CURRENT_LIST_DIR}/train.cpp ${CMAKE_CURRENT_LIST_DIR}/inference.cpp
+  PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter;-Wno-deprecated-declarations;-Wno-error")

@@ -1,0 +1,886 @@
+// owl idm train: data mixing, the training loop, checkpoints, safetensors, c10d data parallelism.
+// libtorch first: a header included by data/ (a macro) breaks c10/util/variant.h otherwise.
+#include "idm/model.hpp"
+
+#include "idm/train.hpp"
+
+#include "data/frame_loader.hpp"
+#include "data/fsl_dataset.hpp"
+#include "idm/safetensors.hpp"
+#include "idm/tokens.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#ifndef D2E_IDM_HAVE_GLOO
+#define D2E_IDM_HAVE_GLOO 0
+#endif
+#if D2E_IDM_HAVE_GLOO
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+#endif
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <chrono>
+#include <csignal>
+#include <cstring>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <thread>
+
+namespace d2e::idm {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+bool have_gloo() { return D2E_IDM_HAVE_GLOO != 0; }
+
+// ------------------------------------------------------------------------------------------------
+// safetensors <-> model
+
+void export_safetensors(IdmModelImpl& model, const fs::path& path, const std::map<std::string, std::string>& meta) {
+  std::vector<torch::Tensor> keep;
+  std::vector<SafeTensorView> views;
+  for (const auto& p : model.named_parameters()) {
+    auto t = p.value().detach().to(torch::kCPU, torch::kFloat).contiguous();
+    keep.push_back(t);
+    views.push_back({p.key(), "F32", t.sizes().vec(), t.data_ptr(), size_t(t.numel()) * 4});
+  }
+  write_safetensors(path, views, meta);
+}
+
+void import_safetensors(IdmModelImpl& model, const fs::path& path) {
+  auto f = SafetensorsFile::read(path);
+  torch::NoGradGuard ng;
+  auto params = model.named_parameters();
+  for (const auto& p : params) {
+    auto it = f.tensors.find(p.key());
+    if (it == f.tensors.end()) throw std::runtime_error(fmt::format("{}: tensor {} is missing", path.string(), p.key()));
+    const auto& e = it->second;
+    if (e.dtype != "F32" || e.shape != p.value().sizes().vec())
+      throw std::runtime_error(fmt::format("{}: tensor {} is {} [{}], the model expects F32 [{}]", path.string(),
+                                           p.key(), e.dtype, fmt::join(e.shape, ","),
+                                           fmt::join(p.value().sizes().vec(), ",")));
+    auto src = torch::from_blob(f.data.data() + e.begin, e.shape, torch::kFloat);
+    p.value().copy_(src);
+  }
+  if (f.tensors.size() != params.size()) {
+    for (const auto& [name, e] : f.tensors)
+      if (!params.contains(name))
+        throw std::runtime_error(fmt::format("{}: unexpected tensor {} (not in this model)", path.string(), name));
+  }
+}
+
+void load_checkpoint_weights(IdmModelImpl& model, const fs::path& path) {
+  torch::serialize::InputArchive ar, m;
+  ar.load_from(path.string());
+  ar.read("model", m);
+  model.load(m);
+}
+
+size_t reexport_safetensors(const fs::path& in, const fs::path& out) {
+  auto run = load_run(in);
+  export_safetensors(*run.model, out, {{"format", "d2e-idm/1"}, {"config", run.run_config.dump()}});
+  return run.model->named_parameters().size();
+}
+
+LoadedRun load_run(const fs::path& p, const std::string& device) {
+  LoadedRun r;
+  if (fs::is_directory(p)) {
+    r.dir = p;
+    r.weights = fs::exists(p / "model.safetensors") ? p / "model.safetensors" : p / "checkpoint.pt";
+  } else {
+    r.weights = p;
+    r.dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
+  }
+  const fs::path cfg = r.dir / "config.json";
+  std::ifstream in(cfg);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open the run's config.json", cfg.string()));
+  try {
+    r.run_config = json::parse(in);
+  } catch (const json::exception& e) {
+    throw std::runtime_error(fmt::format("{}: {}", cfg.string(), e.what()));
+  }
+  if (!fs::exists(r.weights)) throw std::runtime_error(fmt::format("{}: no weights file", r.weights.string()));
+  ModelConfig mc = ModelConfig::from_json(r.run_config.at("model"));
+  r.model = IdmModel(mc);
+  if (r.weights.extension() == ".safetensors")
+    import_safetensors(*r.model, r.weights);
+  else
+    load_checkpoint_weights(*r.model, r.weights);
+  r.model->to(torch::Device(device));
+  r.model->eval();
+  return r;
+}
+
+namespace {
+
+// ------------------------------------------------------------------------------------------------
+// Distributed (torchrun environment)
+
+std::atomic<int> g_interrupted{0};
+void on_sigint(int) { g_interrupted.store(1); }
+
+int env_int(const char* name, int def) {
+  const char* v = std::getenv(name);
+  if (!v || !*v) return def;
+  try {
+    return std::stoi(v);
+  } catch (...) {
+    throw std::invalid_argument(fmt::format("environment variable {}={} is not an integer", name, v));
+  }
+}
+
+struct Dist {
+  int rank = 0, world = 1, local_rank = 0, local_world = 1;
+#if D2E_IDM_HAVE_GLOO
+  c10::intrusive_ptr<c10d::ProcessGroupGloo> pg;
+#endif
+  void init() {
+    rank = env_int("RANK", 0);
+    world = env_int("WORLD_SIZE", 1);
+    local_rank = env_int("LOCAL_RANK", rank);
+    local_world = env_int("LOCAL_WORLD_SIZE", world);
+    if (world < 1 || rank < 0 || rank >= world)
+      throw std::invalid_argument(fmt::format("RANK {} / WORLD_SIZE {} are inconsistent", rank, world));
+    if (world == 1) return;
+#if D2E_IDM_HAVE_GLOO
+    const char* addr = std::getenv("MASTER_ADDR");
+    const int port = env_int("MASTER_PORT", 29500);
+    std::string host = addr && *addr ? addr : "127.0.0.1";
+    c10d::TCPStoreOptions so;
+    so.port = static_cast<uint16_t>(port);
+    so.isServer = rank == 0;
+    so.numWorkers = world;
+    so.timeout = std::chrono::seconds(300);
+    auto store = c10::make_intrusive<c10d::TCPStore>(host, so);
+    auto opts = c10d::ProcessGroupGloo::Options::create(std::chrono::seconds(300));
+    // Gloo binds to the interface that reaches MASTER_ADDR's name resolution of this host; on
+    // loopback jobs (127.0.0.1) use loopback, otherwise the host's own name.
+    const bool loop = host == "127.0.0.1" || host == "localhost";
+    opts->devices.push_back(loop ? c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1")
+                                 : c10d::ProcessGroupGloo::createDefaultDevice());
+    pg = c10::make_intrusive<c10d::ProcessGroupGloo>(store, rank, world, opts);
+#else
+    throw std::runtime_error("WORLD_SIZE > 1 but this libtorch has no c10d ProcessGroupGloo");
+#endif
+  }
+  void allreduce(torch::Tensor& t) {
+#if D2E_IDM_HAVE_GLOO
+    if (world == 1) return;
+    std::vector<torch::Tensor> v{t};
+    pg->allreduce(v)->wait();
+#else
+    (void)t;
+#endif
+  }
+  void broadcast(torch::Tensor& t) {
+#if D2E_IDM_HAVE_GLOO
+    if (world == 1) return;
+    std::vector<torch::Tensor> v{t};
+    pg->broadcast(v)->wait();
+#else
+    (void)t;
+#endif
+  }
+  void barrier() {
+    torch::Tensor t = torch::zeros({1});
+    allreduce(t);
+  }
+};
+
+// ------------------------------------------------------------------------------------------------
+// Datasets and the sample stream
+
+struct Source {
+  std::unique_ptr<data::FslDataset> ds;
+  std::string dir;
+  double weight = 1;
+  int image_tokens = 0;
+  int64_t tau_ns = 0;
+};
+
+Source open_source(const std::string& dir, double weight) {
+  Source s;
+  s.dir = dir;
+  s.weight = weight;
+  s.ds = std::make_unique<data::FslDataset>(dir);
+  const json& m = s.ds->meta();
+  const json& c = m.contains("config") ? m.at("config") : json::object();
+  if (c.value("encoder", std::string("factorized")) != "factorized")
+    throw std::invalid_argument(fmt::format("{}: encoder {} is not supported (factorized only)", dir,
+                                            c.value("encoder", std::string())));
+  s.image_tokens = c.contains("image") ? c.at("image").value("length", 0) : 0;
+  s.tau_ns = c.value("tau_ns", int64_t(0));
+  return s;
+}
+
+struct Sample {
+  uint32_t src = 0;
+  uint32_t row = 0;
+};
+
+// The whole run's sample stream: epoch after epoch, each a seeded shuffle of every dataset's
+// weighted share. Sample i of the stream depends only on (seed, i).
+class Stream {
+ public:
+  Stream(const std::vector<Source>& srcs, uint64_t seed, size_t limit) : srcs_(srcs), seed_(seed), limit_(limit) {
+    epoch_len_ = 0;
+    for (const auto& s : srcs_) epoch_len_ += share(s);
+    if (epoch_len_ == 0) throw std::invalid_argument("the training datasets hold no sequences");
+  }
+  size_t epoch_len() const { return epoch_len_; }
+  Sample at(uint64_t i) {
+    const uint64_t e = i / epoch_len_;
+    if (e != cached_epoch_) build(e);
+    return epoch_[i % epoch_len_];
+  }
+
+ private:
+  size_t rows(const Source& s) const { return limit_ ? std::min(limit_, s.ds->size()) : s.ds->size(); }
+  size_t share(const Source& s) const {
+    if (s.weight <= 0 || rows(s) == 0) return 0;
+    return std::max<size_t>(1, static_cast<size_t>(std::llround(s.weight * double(rows(s)))));
+  }
+  void build(uint64_t e) {
+    epoch_.clear();
+    for (uint32_t d = 0; d < srcs_.size(); ++d) {
+      const size_t n = rows(srcs_[d]), k = share(srcs_[d]);
+      std::vector<uint32_t> perm(n);
+      for (uint32_t r = 0; r < n; ++r) perm[r] = r;
+      for (size_t taken = 0; taken < k;) {  // whole permutations, cut to k
+        std::mt19937_64 g(seed_ * 0x9E3779B97F4A7C15ULL + e * 1000003ULL + d * 7919ULL + taken);
+        std::shuffle(perm.begin(), perm.end(), g);
+        for (size_t j = 0; j < n && taken < k; ++j, ++taken) epoch_.push_back({d, perm[j]});
+      }
+    }
+    std::mt19937_64 g(seed_ * 0xD1B54A32D192ED03ULL + e);
+    std::shuffle(epoch_.begin(), epoch_.end(), g);
+    cached_epoch_ = e;
+  }
+  const std::vector<Source>& srcs_;
+  uint64_t seed_;
+  size_t limit_ = 0;
+  size_t epoch_len_ = 0;
+  uint64_t cached_epoch_ = ~0ULL;
+  std::vector<Sample> epoch_;
+};
+
+// ------------------------------------------------------------------------------------------------
+// Batches
+
+struct HostBatch {
+  torch::Tensor tokens, mask, kind, role, pixels;
+  int64_t real_tokens = 0, frames = 0;
+};
+
+HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std::vector<Sample>& samples,
+                     const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size) {
+  HostBatch b;
+  int64_t L = 0, F = 0;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    L = std::max<int64_t>(L, dss[samples[i].src]->seq_len());
+    F += int64_t(frames[i].num_frames());
+  }
+  const int64_t B = int64_t(samples.size());
+  b.tokens = torch::full({B, L}, int64_t(ids.pad), torch::kLong);
+  b.mask = torch::zeros({B, L - 1}, torch::kByte);
+  b.kind = torch::zeros({B, L - 1}, torch::kByte);
+  b.role = torch::zeros({B, L - 1}, torch::kByte);
+  b.pixels = torch::empty({F, image_size, image_size, 3}, torch::kByte);
+  TargetInfo ti;
+  int64_t f = 0;
+  const size_t fb = size_t(image_size) * image_size * 3;
+  for (int64_t i = 0; i < B; ++i) {
+    const auto& ds = *dss[samples[i].src];
+    auto tok = ds.tokens(samples[i].row);
+    auto am = ds.mask(samples[i].row);
+    int64_t* tp = b.tokens[i].data_ptr<int64_t>();
+    for (size_t t = 0; t < tok.size(); ++t) tp[t] = tok[t];
+    for (auto m : am) b.real_tokens += m != 0;
+    std::vector<int32_t> padded(tok.begin(), tok.end());
+    std::vector<uint8_t> pm(am.begin(), am.end());
+    padded.resize(L, ids.pad);
+    pm.resize(L, 0);
+    classify_targets(padded, pm, ids, ti);
+    std::memcpy(b.mask[i].data_ptr<uint8_t>(), ti.mask.data(), ti.mask.size());
+    std::memcpy(b.kind[i].data_ptr<uint8_t>(), ti.kind.data(), ti.kind.size());
+    std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
+    const auto& fr = frames[i];
+    if (fr.num_frames() && (fr.width != image_size || fr.height != image_size))
+      throw std::runtime_error("frame loader returned the wrong frame size");
+    std::memcpy(b.pixels.data_ptr<uint8_t>() + f * fb, fr.pixels.data(), fr.num_frames() * fb);
+    f += int64_t(fr.num_frames());
+  }
+  b.frames = F;
+  return b;
+}
+
+// Per-dataset frame loaders fed with the rows this rank will read, in order.
+class Feeder {
+ public:
+  Feeder(const std::vector<Source>& srcs, const std::vector<Sample>& order, const TrainOptions& o, int image_size)
+      : srcs_(srcs) {
+    std::vector<std::vector<size_t>> rows(srcs.size());
+    for (const auto& s : order) rows[s.src].push_back(s.row);
+    for (size_t d = 0; d < srcs.size(); ++d) {
+      if (rows[d].empty()) {
+        loaders_.emplace_back(nullptr);
+        continue;
+      }
+      data::FrameLoaderOptions fo;
+      fo.width = fo.height = image_size;
+      fo.batch_size = 1;
+      fo.workers = std::max(1u, o.workers);
+      fo.prefetch = std::max<size_t>(1, o.prefetch);
+      if (!o.media_root.empty()) fo.media_root = o.media_root;
+      loaders_.push_back(std::make_unique<data::FrameLoader>(*srcs[d].ds, fo, rows[d]));
+    }
+  }
+  data::FrameBatch next(const Sample& s) {
+    auto b = loaders_.at(s.src)->next();
+    if (!b) throw std::runtime_error(fmt::format("{}: frame loader ended early", srcs_[s.src].dir));
+    if (b->sequences.size() != 1 || b->sequences[0] != s.row)
+      throw std::runtime_error(fmt::format("{}: frame loader out of order (row {} expected)", srcs_[s.src].dir, s.row));
+    return std::move(*b);
+  }
+
+ private:
+  const std::vector<Source>& srcs_;
+  std::vector<std::unique_ptr<data::FrameLoader>> loaders_;
+};
+
+// ------------------------------------------------------------------------------------------------
+// Metrics, plot, progress
+
+constexpr int kStats = 2 + 2 * kTargetKinds + 2 * kTargetRoles + 3;  // ..., real tokens, frames, stop
+
+void add_loss(std::vector<double>& st, const LossSums& l) {
+  st[0] += l.total;
+  st[1] += l.count;
+  for (int k = 0; k < kTargetKinds; ++k) {
+    st[2 + k] += l.kind_sum[k];
+    st[2 + kTargetKinds + k] += l.kind_count[k];
+  }
+  const int r0 = 2 + 2 * kTargetKinds;
+  for (int r = 0; r < kTargetRoles; ++r) {
+    st[r0 + r] += l.role_sum[r];
+    st[r0 + kTargetRoles + r] += l.role_count[r];
+  }
+}
+
+json splits_json(const std::vector<double>& st) {
+  json by_kind = json::object(), by_role = json::object();
+  auto mean = [](double s, double c) { return c > 0 ? json(s / c) : json(nullptr); };
+  for (int k = 0; k < kTargetKinds; ++k) by_kind[kKindNames[k]] = mean(st[2 + k], st[2 + kTargetKinds + k]);
+  const int r0 = 2 + 2 * kTargetKinds;
+  for (int r = 0; r < kTargetRoles; ++r) by_role[kRoleNames[r]] = mean(st[r0 + r], st[r0 + kTargetRoles + r]);
+  return {{"loss_by_kind", by_kind}, {"loss_by_role", by_role}};
+}
+
+struct Curve {
+  std::vector<std::pair<int64_t, double>> train, val;
+};
+
+void write_plot(const fs::path& path, const Curve& c, const std::string& title) {
+  const double W = 720, H = 420, l = 60, r = 20, t = 30, b = 45;
+  double xmax = 1, ymin = 1e300, ymax = -1e300;
+  for (const auto* s : {&c.train, &c.val})
+    for (auto& [x, y] : *s) {
+      xmax = std::max(xmax, double(x));
+      if (std::isfinite(y)) ymin = std::min(ymin, y), ymax = std::max(ymax, y);
+    }
+  if (ymin > ymax) ymin = 0, ymax = 1;
+  ymin = std::max(0.0, ymin - 0.05 * (ymax - ymin));
+  if (ymax - ymin < 1e-9) ymax = ymin + 1;
+  auto X = [&](double x) { return l + (W - l - r) * x / xmax; };
+  auto Y = [&](double y) { return H - b - (H - t - b) * (y - ymin) / (ymax - ymin); };
+  std::string s = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" "
+      "font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+      "<text x=\"{}\" y=\"18\" font-size=\"14\">{}</text>\n",
+      W, H, l, title);
+  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", l, H - b, W - r);
+  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", l, t, H - b);
+  for (int i = 0; i <= 5; ++i) {
+    double yv = ymin + (ymax - ymin) * i / 5, xv = xmax * i / 5;
+    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.3g}</text>\n", l - 5, Y(yv) + 4, yv);
+    s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#ddd\"/>\n", l, Y(yv), W - r);
+    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.0f}</text>\n", X(xv), H - b + 16, xv);
+  }
+  s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">optimizer step</text>\n", (W + l) / 2, H - 8);
+  auto line = [&](const std::vector<std::pair<int64_t, double>>& pts, const char* color, bool dots) {
+    if (pts.empty()) return;
+    std::string d;
+    for (auto& [x, y] : pts)
+      if (std::isfinite(y)) d += fmt::format("{:.1f},{:.1f} ", X(double(x)), Y(y));
+    s += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n", color, d);
+    if (dots)
+      for (auto& [x, y] : pts)
+        if (std::isfinite(y)) s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3\" fill=\"{}\"/>\n", X(double(x)), Y(y), color);
+  };
+  line(c.train, "#1f77b4", false);
+  line(c.val, "#d62728", true);
+  s += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"#1f77b4\">train loss</text>\n", W - 160, t + 10);
+  s += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"#d62728\">validation loss</text>\n", W - 160, t + 26);
+  s += "</svg>\n";
+  write_text_atomically(path, s);
+}
+
+std::string hms(double s) {
+  if (!std::isfinite(s) || s < 0) return "--:--";
+  int64_t x = std::llround(s);
+  return x >= 3600 ? fmt::format("{}:{:02}:{:02}", x / 3600, x / 60 % 60, x % 60) : fmt::format("{:02}:{:02}", x / 60, x % 60);
+}
+
+// ------------------------------------------------------------------------------------------------
+
+std::vector<torch::Tensor> grads_of(const std::vector<torch::Tensor>& params) {
+  std::vector<torch::Tensor> g;
+  for (const auto& p : params) g.push_back(p.grad());
+  return g;
+}
+
+}  // namespace
+
+int train(const TrainOptions& o) {
+  Dist dist;
+  dist.init();
+  const bool lead = dist.rank == 0;
+  const fs::path run = o.run_dir;
+  if (run.empty()) throw std::invalid_argument("no run directory (-o)");
+  if (o.train_dirs.empty()) throw std::invalid_argument("no training datasets");
+  if (!o.weights.empty() && o.weights.size() != o.train_dirs.size())
+    throw std::invalid_argument(fmt::format("{} weights for {} datasets", o.weights.size(), o.train_dirs.size()));
+
+  // ---- configuration (fresh, or the run's own on --resume)
+  json run_cfg;
+  ModelConfig mc;
+  TrainConfig tc;
+  const fs::path ckpt = run / "checkpoint.pt";
+  if (o.resume) {
+    std::ifstream in(run / "config.json");
+    if (!in) throw std::invalid_argument(fmt::format("--resume: {} has no config.json", run.string()));
+    run_cfg = json::parse(in);
+    mc = ModelConfig::from_json(run_cfg.at("model"));
+    tc = TrainConfig::from_json(run_cfg.at("train"));
+    if (!fs::exists(ckpt)) throw std::invalid_argument(fmt::format("--resume: {} does not exist", ckpt.string()));
+  } else {
+    json file = json::object();
+    if (!o.config_file.empty()) {
+      std::ifstream in(o.config_file);
+      if (!in) throw std::invalid_argument(fmt::format("{}: cannot open", o.config_file));
+      try {
+        file = json::parse(in);
+      } catch (const json::exception& e) {
+        throw std::invalid_argument(fmt::format("{}: {}", o.config_file, e.what()));
+      }
+    }
+    std::string preset = file.value("preset", o.preset);
+    mc = file.contains("model") ? ModelConfig::from_json(file["model"].contains("preset") ? file["model"]
+                                                                                         : [&] {
+                                                                                             json m = file["model"];
+                                                                                             m["preset"] = preset;
+                                                                                             return m;
+                                                                                           }())
+                                : ModelConfig::preset(preset);
+    tc = TrainConfig::preset(preset);
+    if (file.contains("train")) {
+      json t = tc.to_json();
+      t.update(file["train"]);
+      tc = TrainConfig::from_json(t);
+    }
+    if (o.micro_batch > 0) tc.micro_batch = o.micro_batch;
+    if (o.grad_accum > 0) tc.grad_accum = o.grad_accum;
+    if (o.lr > 0) tc.lr = o.lr;
+    if (o.weight_decay >= 0) tc.weight_decay = o.weight_decay;
+    if (o.grad_clip >= 0) tc.grad_clip = o.grad_clip;
+    if (o.warmup_ratio >= 0) tc.warmup_ratio = o.warmup_ratio;
+    if (o.warmup_steps >= -1) tc.warmup_steps = o.warmup_steps;
+    if (o.seed) tc.seed = *o.seed;
+    if (o.global_batch > 0) {
+      const int per = tc.micro_batch * dist.world;
+      if (o.global_batch % per)
+        throw std::invalid_argument(fmt::format("--global-batch {} is not a multiple of micro batch {} x world {}",
+                                                o.global_batch, tc.micro_batch, dist.world));
+      tc.grad_accum = o.global_batch / per;
+    }
+  }
+  if (tc.micro_batch < 1 || tc.grad_accum < 1) throw std::invalid_argument("micro batch and grad accum must be >= 1");
+
+  // ---- datasets: one vocabulary, one K, one tau
+  std::vector<Source> srcs, vals;
+  for (size_t i = 0; i < o.train_dirs.size(); ++i)
+    srcs.push_back(open_source(o.train_dirs[i], o.weights.empty() ? 1.0 : o.weights[i]));
+  for (const auto& d : o.val_dirs) vals.push_back(open_source(d, 1.0));
+  const auto& vocab = srcs[0].ds->vocabulary();
+  const std::string vocab_text = vocab.to_json().dump();
+  const std::string vocab_hash = fnv1a_hex(vocab_text);
+  const json& img = srcs[0].ds->meta().at("config").at("image");
+  const std::string img_token = img.value("token", std::string("<IMG_CONTEXT>"));
+  for (const auto* list : {&srcs, &vals})
+    for (const auto& s : *list) {
+      const std::string h = fnv1a_hex(s.ds->vocabulary().to_json().dump());
+      if (h != vocab_hash)
+        throw std::invalid_argument(fmt::format("{}: vocabulary {} differs from {}'s vocabulary {}", s.dir, h,
+                                                srcs[0].dir, vocab_hash));
+      if (s.tau_ns != srcs[0].tau_ns)
+        throw std::invalid_argument(fmt::format("{}: tau {} ns differs from {}'s tau {} ns", s.dir, s.tau_ns,
+                                                srcs[0].dir, srcs[0].tau_ns));
+      if (s.image_tokens != mc.image_tokens())
+        throw std::invalid_argument(fmt::format(
+            "{}: the dataset has {} image tokens per frame (owl data fsl --image-tokens) but model '{}' produces {} "
+            "(image {} px / patch {} / downsample {})",
+            s.dir, s.image_tokens, mc.name, mc.image_tokens(), mc.vision.image_size, mc.vision.patch_size,
+            mc.vision.downsample));
+    }
+  const TokenIds ids = TokenIds::from_vocabulary(vocab, img_token);
+  int32_t max_id = ids.pad;
+  for (const auto& t : vocab.sorted_tokens()) max_id = std::max(max_id, vocab.id(t));
+  if (o.resume) {
+    if (run_cfg.at("vocab").at("hash").get<std::string>() != vocab_hash)
+      throw std::invalid_argument(fmt::format("--resume: the datasets' vocabulary {} differs from the run's {}",
+                                              vocab_hash, run_cfg["vocab"]["hash"].get<std::string>()));
+  } else {
+    mc.vocab_size = max_id + 1;
+    mc.pad_id = ids.pad;
+    mc.image_token_id = ids.image_context;
+  }
+  if (mc.vocab_size != max_id + 1)
+    throw std::invalid_argument(fmt::format("the datasets' vocabulary has {} ids but the model has {}", max_id + 1,
+                                            mc.vocab_size));
+
+  // ---- schedule
+  const int64_t G = int64_t(tc.micro_batch) * tc.grad_accum * dist.world;
+  const size_t limit = o.resume ? run_cfg.value("limit", size_t(0)) : o.limit;
+  Stream stream(srcs, tc.seed, limit);
+  int64_t total = 0;
+  if (o.resume) {
+    total = run_cfg.at("total_steps").get<int64_t>();
+    if (run_cfg.at("global_batch").get<int64_t>() != G)
+      throw std::invalid_argument(fmt::format("--resume: global batch {} (micro x accum x world) differs from the run's {}",
+                                              G, run_cfg["global_batch"].get<int64_t>()));
+  } else if (o.steps > 0) {
+    total = o.steps;
+  } else {
+    const int epochs = o.epochs > 0 ? o.epochs : 1;
+    total = std::max<int64_t>(1, int64_t(stream.epoch_len()) * epochs / G);
+  }
+
+  // ---- torch setup
+  const int threads = o.threads > 0 ? o.threads
+                                    : std::max(1, int(std::thread::hardware_concurrency()) / std::max(1, dist.local_world));
+  at::set_num_threads(threads);
+  try {
+    at::set_num_interop_threads(1);
+  } catch (...) {
+  }
+  torch::Device device(o.device);
+  torch::manual_seed(tc.seed);
+  IdmModel model(mc);
+  model->to(device);
+  std::vector<torch::Tensor> params = model->parameters(), decay, no_decay;
+  for (const auto& p : model->named_parameters())
+    (p.value().dim() >= 2 && p.key().find("embed") == std::string::npos ? decay : no_decay).push_back(p.value());
+  for (auto& p : params) dist.broadcast(p);  // identical start on every rank (same seed anyway)
+  auto aw = torch::optim::AdamWOptions(tc.lr).betas({tc.beta1, tc.beta2}).eps(tc.eps);
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(decay, std::make_unique<torch::optim::AdamWOptions>(aw.weight_decay(tc.weight_decay)));
+  groups.emplace_back(no_decay, std::make_unique<torch::optim::AdamWOptions>(aw.weight_decay(0.0)));
+  torch::optim::AdamW opt(std::move(groups));
+
+  int64_t step = 0;
+  Curve curve;
+  if (o.resume) {
+    torch::serialize::InputArchive ar, m, op;
+    ar.load_from(ckpt.string());
+    ar.read("model", m);
+    model->load(m);
+    ar.read("optimizer", op);
+    opt.load(op);
+    c10::IValue sv;
+    ar.read("step", sv);
+    step = sv.toInt();
+    torch::Tensor gen;
+    ar.read("torch_rng", gen);
+    at::Generator cpu_gen = at::detail::getDefaultCPUGenerator();
+    cpu_gen.set_state(gen);
+  }
+
+  // ---- run directory (rank 0 writes)
+  if (lead) {
+    fs::create_directories(run);
+    if (!o.resume) {
+      run_cfg = {{"format", "d2e-idm-run/1"},
+                 {"model", mc.to_json()},
+                 {"train", tc.to_json()},
+                 {"parameters", mc.parameter_count()},
+                 {"total_steps", total},
+                 {"limit", limit},
+                 {"global_batch", G},
+                 {"world_size", dist.world},
+                 {"image_size", mc.vision.image_size},
+                 {"image_tokens", mc.image_tokens()},
+                 {"image_token", img_token},
+                 {"tau_ns", srcs[0].tau_ns},
+                 {"true_timestamps", true},
+                 {"timestamp_format", 3},
+                 {"timestamp_note",
+                  "d2e FSL datasets keep each action's true timestamp in its tokens and only reorder by t+tau "
+                  "(the reference's format 3): inference adds tau back to decoded action times"},
+                 {"vocab", {{"file", "vocab.json"}, {"hash", vocab_hash}, {"size", mc.vocab_size}, {"pad_id", ids.pad}}},
+                 {"datasets", json::array()},
+                 {"val_datasets", json::array()}};
+      for (const auto& s : srcs)
+        run_cfg["datasets"].push_back({{"dir", fs::absolute(s.dir).string()}, {"weight", s.weight},
+                                       {"sequences", s.ds->size()}, {"seq_len", s.ds->seq_len()}});
+      for (const auto& s : vals)
+        run_cfg["val_datasets"].push_back({{"dir", fs::absolute(s.dir).string()}, {"sequences", s.ds->size()}});
+      write_text_atomically(run / "config.json", run_cfg.dump(2) + "\n");
+      write_text_atomically(run / "vocab.json", vocab.to_json().dump(2) + "\n");
+      write_text_atomically(run / "metrics.jsonl", "");
+    } else {
+      // keep only the metrics up to the checkpoint, so the curve continues seamlessly
+      std::ifstream in(run / "metrics.jsonl");
+      std::string line, kept;
+      while (std::getline(in, line)) {
+        if (line.empty()) continue;
+        json j = json::parse(line, nullptr, false);
+        if (j.is_discarded() || j.value("step", int64_t(0)) > step) continue;
+        kept += line + "\n";
+        if (j.value("split", std::string()) == "val")
+          curve.val.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
+        else
+          curve.train.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
+      }
+      write_text_atomically(run / "metrics.jsonl", kept);
+    }
+  }
+  std::ofstream metrics;
+  if (lead) metrics.open(run / "metrics.jsonl", std::ios::app);
+
+  auto save_checkpoint = [&](int64_t at_step) {
+    if (!lead) return;
+    replace_file_atomically(ckpt, [&](const fs::path& tmp) {
+      torch::serialize::OutputArchive ar, m, op;
+      model->save(m);
+      opt.save(op);
+      ar.write("model", m);
+      ar.write("optimizer", op);
+      ar.write("step", c10::IValue(at_step));
+      ar.write("torch_rng", at::detail::getDefaultCPUGenerator().get_state());
+      ar.write("config", c10::IValue(run_cfg.dump()));
+      ar.save_to(tmp.string());
+    });
+    if (o.export_safetensors)
+      export_safetensors(*model, run / "model.safetensors",
+                         {{"format", "d2e-idm/1"}, {"config", run_cfg.dump()}, {"step", std::to_string(at_step)}});
+  };
+
+  // ---- this rank's samples from `step` to the end
+  std::vector<Sample> order;
+  order.reserve(size_t((total - step) * tc.grad_accum * tc.micro_batch));
+  for (int64_t s = step; s < total; ++s)
+    for (int a = 0; a < tc.grad_accum; ++a)
+      for (int j = 0; j < tc.micro_batch; ++j)
+        order.push_back(stream.at(uint64_t(s * G + (int64_t(a) * dist.world + dist.rank) * tc.micro_batch + j)));
+  Feeder feeder(srcs, order, o, mc.vision.image_size);
+  std::vector<const data::FslDataset*> train_ds;
+  for (const auto& s : srcs) train_ds.push_back(s.ds.get());
+
+  auto evaluate = [&](int64_t at_step) {
+    if (!lead || vals.empty()) return;
+    torch::NoGradGuard ng;
+    std::vector<double> st(kStats, 0.0);
+    for (const auto& v : vals) {
+      const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
+      std::vector<size_t> rows(n);
+      for (size_t i = 0; i < n; ++i) rows[i] = i;
+      data::FrameLoaderOptions fo;
+      fo.width = fo.height = mc.vision.image_size;
+      fo.batch_size = size_t(tc.micro_batch);
+      fo.workers = std::max(1u, o.workers);
+      if (!o.media_root.empty()) fo.media_root = o.media_root;
+      data::FrameLoader fl(*v.ds, fo, rows);
+      while (auto fb = fl.next()) {
+        std::vector<Sample> ss;
+        std::vector<data::FrameBatch> fbs;
+        for (size_t s = 0; s < fb->sequences.size(); ++s) {
+          ss.push_back({0, uint32_t(fb->sequences[s])});
+          data::FrameBatch x;
+          x.width = fb->width;
+          x.height = fb->height;
+          x.frame_offset = {0, uint32_t(fb->num_frames(s))};
+          auto fr0 = fb->frame_offset[s] * fb->frame_bytes();
+          x.pixels.assign(fb->pixels.begin() + fr0, fb->pixels.begin() + fr0 + fb->num_frames(s) * fb->frame_bytes());
+          fbs.push_back(std::move(x));
+        }
+        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size);
+        auto feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+        auto lg = model->forward(hb.tokens.to(device), feats);
+        add_loss(st, next_token_loss(lg, hb.tokens, hb.mask, hb.kind, hb.role));
+      }
+    }
+    const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
+    json j = {{"step", at_step}, {"split", "val"}, {"loss", loss}, {"targets", st[1]}};
+    j.update(splits_json(st));
+    metrics << j.dump() << "\n" << std::flush;
+    curve.val.emplace_back(at_step, loss);
+  };
+
+  std::signal(SIGINT, on_sigint);
+  const bool tty = isatty(STDERR_FILENO);
+  auto t_start = Clock::now(), last_print = t_start - std::chrono::hours(1);
+  const int64_t first_step = step;
+  int64_t consumed = 0;
+  double sum_step_time = 0;
+  int rc = 0;
+  while (step < total) {
+    auto t0 = Clock::now();
+    double wait = 0;
+    std::vector<double> st(kStats, 0.0);
+    // global count of loss targets in this step's batch, so every micro-batch on every rank is
+    // scaled identically (the sum over the global batch / its target count)
+    double global_targets = 0;
+    for (int64_t i = 0; i < G; ++i) {
+      auto s = stream.at(uint64_t(step * G + i));
+      global_targets += double(count_targets(srcs[s.src].ds->tokens(s.row), srcs[s.src].ds->mask(s.row), ids));
+    }
+    for (int a = 0; a < tc.grad_accum; ++a) {
+      std::vector<Sample> ss;
+      std::vector<data::FrameBatch> fbs;
+      auto w0 = Clock::now();
+      for (int j = 0; j < tc.micro_batch; ++j) {
+        ss.push_back(order[size_t(consumed++)]);
+        fbs.push_back(feeder.next(ss.back()));
+      }
+      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size);
+      wait += std::chrono::duration<double>(Clock::now() - w0).count();
+      torch::Tensor feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+      torch::Tensor lg;
+      try {
+        lg = model->forward(hb.tokens.to(device), feats);
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
+      }
+      auto l = next_token_loss(lg, hb.tokens, hb.mask, hb.kind, hb.role);
+      (l.sum / std::max(1.0, global_targets)).backward();
+      add_loss(st, l);
+      st[kStats - 3] += double(hb.real_tokens);
+      st[kStats - 2] += double(hb.frames);
+    }
+    st[kStats - 1] = g_interrupted.load() ? 1.0 : 0.0;
+    // all-reduce gradients (one flat buffer) and statistics
+    auto stats = torch::tensor(st, torch::kDouble);
+    if (dist.world > 1) {
+      auto g = grads_of(params);
+      std::vector<torch::Tensor> flat_parts;
+      for (size_t i = 0; i < g.size(); ++i)
+        flat_parts.push_back(g[i].defined() ? g[i].reshape({-1}) : torch::zeros({params[i].numel()}, params[i].options()));
+      auto flat = torch::cat(flat_parts).to(torch::kCPU);
+      dist.allreduce(flat);
+      int64_t off = 0;
+      torch::NoGradGuard ng;
+      for (size_t i = 0; i < params.size(); ++i) {
+        const int64_t n = params[i].numel();
+        auto part = flat.narrow(0, off, n).view(params[i].sizes()).to(params[i].device());
+        if (params[i].grad().defined())
+          params[i].mutable_grad().copy_(part);
+        else
+          params[i].mutable_grad() = part.clone();
+        off += n;
+      }
+      dist.allreduce(stats);
+      std::memcpy(st.data(), stats.data_ptr<double>(), sizeof(double) * kStats);
+    }
+    const double loss = st[1] > 0 ? st[0] / st[1] : 0.0;
+    if (!std::isfinite(loss)) {
+      if (lead)
+        fmt::print(stderr, "\nerror: the loss is {} at step {}; stopping. The last good checkpoint is {}\n", loss,
+                   step + 1, fs::exists(ckpt) ? ckpt.string() + " (not overwritten)" : std::string("(none written yet)"));
+      rc = 1;
+      break;
+    }
+    double gnorm = 0;
+    {
+      torch::NoGradGuard ng;
+      double sq = 0;
+      for (const auto& p : params)
+        if (p.grad().defined()) sq += p.grad().pow(2).sum().item<double>();
+      gnorm = std::sqrt(sq);
+      if (tc.grad_clip > 0 && gnorm > tc.grad_clip)
+        for (auto& p : params)
+          if (p.grad().defined()) p.mutable_grad().mul_(tc.grad_clip / (gnorm + 1e-6));
+    }
+    const double lr = learning_rate(tc, step, total);
+    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+    opt.step();
+    opt.zero_grad();
+    ++step;
+    const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
+    sum_step_time += dt;
+    if (lead) {
+      json j = {{"step", step},
+                {"loss", loss},
+                {"lr", lr},
+                {"grad_norm", gnorm},
+                {"targets", st[1]},
+                {"tokens_per_s", st[kStats - 3] / dt},
+                {"frames_per_s", st[kStats - 2] / dt},
+                {"step_time_s", dt},
+                {"data_wait_s", wait},
+                {"epoch", double(step * G) / double(stream.epoch_len())}};
+      j.update(splits_json(st));
+      metrics << j.dump() << "\n" << std::flush;
+      curve.train.emplace_back(step, loss);
+      const bool last = step == total;
+      if (o.plot_every > 0 && (step % o.plot_every == 0 || last))
+        write_plot(run / "loss.svg", curve, fmt::format("{} ({}), global batch {}", mc.name, run.filename().string(), G));
+      auto now = Clock::now();
+      if (o.progress && (tty ? now - last_print > std::chrono::milliseconds(200) : now - last_print > std::chrono::seconds(10) || last)) {
+        last_print = now;
+        const double per = sum_step_time / double(step - first_step);
+        const int width = 24;
+        const int filled = int(double(width) * double(step) / double(total));
+        fmt::print(stderr, "{}training [{}{}] {}/{} loss {:.4f} lr {:.2e} {:.0f} tok/s ETA {}{}", tty ? "\r" : "",
+                   std::string(filled, '#'), std::string(width - filled, '.'), step, total, loss, lr,
+                   st[kStats - 3] / dt, hms(per * double(total - step)), tty ? "" : "\n");
+        std::fflush(stderr);
+      }
+    }
+    const bool stop = st[kStats - 1] > 0 || (o.stop_after > 0 && step - first_step >= o.stop_after);
+    if (o.eval_every > 0 && step % o.eval_every == 0 && step != total) evaluate(step);
+    if (step == total || stop || (o.checkpoint_every > 0 && step % o.checkpoint_every == 0)) {
+      try {
+        save_checkpoint(step);
+      } catch (const std::exception& e) {
+        if (lead) fmt::print(stderr, "\nwarning: checkpoint at step {} not written: {}\n", step, e.what());
+        if (step == total || stop) rc = 1;
+      }
+    }
+    if (stop && step != total) {
+      if (lead)
+        fmt::print(stderr, "\n{} at step {}/{}; checkpoint {} written; continue with --resume\n",
+                   st[kStats - 1] > 0 ? "interrupted" : "stopped", step, total, ckpt.string());
+      dist.barrier();
+      return st[kStats - 1] > 0 ? 130 : rc;
+    }
+  }
+  if (rc == 0 && step == total) {
+    evaluate(step);
+    if (lead) {
+      write_plot(run / "loss.svg", curve, fmt::format("{} ({}), global batch {}", mc.name, run.filename().string(), G));
+      if (o.progress) fmt::print(stderr, "\ndone: {} steps, run directory {}\n", step, run.string());
+    }
+  }
+  dist.barrier();
+  return rc;
+}
+
+}  // namespace d2e::idm

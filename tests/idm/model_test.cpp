@@ -1,0 +1,263 @@
+// The libtorch IDM: shapes of every preset, the loss mask and its splits, and the inference
+// interface (append with the KV cache equals a prefill of the whole sequence).
+#include "idm/model.hpp"  // libtorch first (see src/idm/train.cpp)
+
+#include "data/factorized.hpp"
+#include "idm/inference_model.hpp"
+#include "idm/safetensors.hpp"
+#include "idm/tokens.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace d2e;
+
+namespace {
+
+// A sequence of real event tokens: screen, mouse, keyboard, screen, then padding.
+struct Seq {
+  data::Vocabulary vocab;
+  std::vector<int32_t> tokens;
+  std::vector<uint8_t> mask;
+  int frames = 0;
+};
+
+Seq make_seq(int k, int pad_to = 0) {
+  data::ImageTokenConfig img;
+  img.length = k;
+  data::FactorizedEncoder enc(img);
+  Seq s;
+  s.vocab = enc.make_vocabulary();
+  auto add = [&](const std::string& text) {
+    for (size_t i = 0; i < text.size();) {
+      size_t j = text.find('>', i);
+      s.tokens.push_back(s.vocab.id(text.substr(i, j + 1 - i)));
+      s.mask.push_back(1);
+      i = j + 1;
+    }
+  };
+  auto screen = [&] {
+    std::string t = "<EVENT_START><SCREEN><0><1><2><img>";
+    for (int i = 0; i < k; ++i) t += "<IMG_CONTEXT>";
+    add(t + "</img><EVENT_END>");
+    ++s.frames;
+  };
+  screen();
+  add("<EVENT_START><MOUSE><0><1><3><SIGN_PLUS><0><0><1><2><SIGN_MINUS><0><0><0><5><MB_0><MB_0><MB_1><EVENT_END>");
+  add("<EVENT_START><KEYBOARD><0><1><4><VK_65><press><EVENT_END>");
+  screen();
+  add("<EVENT_START><MOUSE><0><1><6><SIGN_PLUS><0><0><0><1><SIGN_PLUS><0><0><0><0><MB_0><MB_0><MB_0>"
+      "<SIGN_MINUS><1><EVENT_END>");
+  while (int(s.tokens.size()) < pad_to) {
+    s.tokens.push_back(s.vocab.pad_id());
+    s.mask.push_back(0);
+  }
+  return s;
+}
+
+idm::ModelConfig micro(const data::Vocabulary& v) {
+  idm::ModelConfig c = idm::ModelConfig::preset("tiny");
+  c.name = "micro";
+  c.vision = {.image_size = 32, .patch_size = 8, .hidden = 32, .layers = 1, .heads = 2, .mlp = 64};
+  c.lm = {.hidden = 64, .layers = 2, .heads = 4, .kv_heads = 2, .ffn = 128};
+  int32_t mx = 0;
+  for (const auto& t : v.sorted_tokens()) mx = std::max(mx, v.id(t));
+  c.vocab_size = mx + 1;
+  c.pad_id = v.pad_id();
+  c.image_token_id = v.id("<IMG_CONTEXT>");
+  return c;
+}
+
+torch::Tensor as_tensor(const std::vector<int32_t>& t) {
+  return torch::tensor(std::vector<int64_t>(t.begin(), t.end()), torch::kLong).unsqueeze(0);
+}
+
+}  // namespace
+
+TEST(IdmModel, PresetShapes) {
+  at::set_num_threads(2);
+  for (const std::string name : {"tiny", "small"}) {
+    auto c = idm::ModelConfig::preset(name);
+    const int k = c.image_tokens();
+    Seq s = make_seq(k, 2 * k + 80);
+    auto m = micro(s.vocab);
+    c.vocab_size = m.vocab_size;
+    c.pad_id = m.pad_id;
+    c.image_token_id = m.image_token_id;
+    idm::IdmModel model(c);
+    int64_t n = 0;
+    for (const auto& p : model->parameters()) n += p.numel();
+    EXPECT_EQ(n, c.parameter_count()) << name;
+    const int S = c.vision.image_size;
+    auto px = torch::randint(0, 256, {s.frames, S, S, 3}, torch::kByte);
+    auto f = model->encode_frames(px);
+    EXPECT_EQ(f.sizes().vec(), (std::vector<int64_t>{s.frames, k, c.lm.hidden})) << name;
+    auto tok = as_tensor(s.tokens).repeat({2, 1});
+    auto lg = model->forward(tok, torch::cat({f, f}));
+    EXPECT_EQ(lg.sizes().vec(), (std::vector<int64_t>{2, int64_t(s.tokens.size()), c.vocab_size})) << name;
+    // wrong number of frames is a clear error naming both counts
+    try {
+      model->forward(tok, f);
+      ADD_FAILURE() << "expected an error";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("image-context tokens"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(idm::ModelConfig::preset("tiny").image_tokens(), 16);
+  EXPECT_EQ(idm::ModelConfig::preset("small").image_tokens(), 36);
+  EXPECT_EQ(idm::ModelConfig::preset("internvl3-1b").image_tokens(), 256);
+  EXPECT_THROW(idm::ModelConfig::preset("huge"), std::invalid_argument);
+}
+
+// The paper's dimensions on random weights: one forward and backward pass, with one frame and a
+// short sequence (a full 2048/8192-token pass is too slow for this 2-core machine).
+TEST(IdmModel, DISABLED_InternVL3_1B_ForwardBackward) {
+  at::set_num_threads(2);
+  auto c = idm::ModelConfig::preset("internvl3-1b");
+  Seq s = make_seq(256);
+  auto m = micro(s.vocab);
+  c.vocab_size = m.vocab_size;
+  c.pad_id = m.pad_id;
+  c.image_token_id = m.image_token_id;
+  auto t0 = std::chrono::steady_clock::now();
+  idm::IdmModel model(c);
+  int64_t n = 0;
+  for (const auto& p : model->parameters()) n += p.numel();
+  EXPECT_EQ(n, c.parameter_count());
+  EXPECT_GT(n, 800'000'000);  // ~0.9B with a small vocabulary
+  std::vector<int32_t> one(s.tokens.begin(), s.tokens.begin() + 264 + 19 + 8);  // a screen, a mouse, a key
+  auto px = torch::randint(0, 256, {1, 448, 448, 3}, torch::kByte);
+  auto lg = model->forward(as_tensor(one), model->encode_frames(px));
+  EXPECT_EQ(lg.size(1), int64_t(one.size()));
+  EXPECT_EQ(lg.size(2), c.vocab_size);
+  lg.logsumexp(-1).mean().backward();
+  EXPECT_TRUE(model->vision->patch_embed->weight.grad().defined());
+  EXPECT_GT(model->vision->patch_embed->weight.grad().abs().sum().item<double>(), 0.0);
+  std::printf("internvl3-1b: %lld parameters, forward+backward of %zu tokens + 1 frame in %.1f s\n",
+              static_cast<long long>(n), one.size(),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+}
+
+TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
+  const int k = 4;
+  Seq s = make_seq(k, 120);
+  auto ids = idm::TokenIds::from_vocabulary(s.vocab);
+  idm::TargetInfo ti;
+  idm::classify_targets(s.tokens, s.mask, ids, ti);
+  ASSERT_EQ(ti.mask.size(), s.tokens.size() - 1);
+  size_t carried = 0;
+  for (size_t t = 0; t + 1 < s.tokens.size(); ++t) {
+    const int32_t tgt = s.tokens[t + 1];
+    const bool want = s.mask[t + 1] && tgt != ids.pad && tgt != ids.image_context;
+    EXPECT_EQ(bool(ti.mask[t]), want) << t;
+    carried += want;
+  }
+  EXPECT_EQ(idm::count_targets(s.tokens, s.mask, ids), carried);
+  // screen-event tokens carry loss: <SCREEN>, its timestamp, <img>, </img>, <EVENT_END>
+  EXPECT_EQ(ti.mask[0], 1);  // target <SCREEN>
+  EXPECT_EQ(ti.kind[0], uint8_t(idm::TargetKind::Screen));
+  EXPECT_EQ(ti.role[1], uint8_t(idm::TargetRole::Timestamp));
+  EXPECT_EQ(ti.mask[5], 0);  // first <IMG_CONTEXT>
+  EXPECT_EQ(ti.mask[4 + k + 1], 1);  // </img>
+  // the mouse event starts at 8 + k: roles of its targets
+  const size_t m0 = 8 + k;
+  EXPECT_EQ(ti.kind[m0], uint8_t(idm::TargetKind::Mouse));  // target <MOUSE>
+  EXPECT_EQ(ti.role[m0 + 1], uint8_t(idm::TargetRole::Timestamp));
+  for (size_t o = 5; o <= 14; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Delta)) << o;
+  for (size_t o = 15; o <= 17; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Button)) << o;
+  EXPECT_EQ(ti.role[m0 + 18 - 1], uint8_t(idm::TargetRole::Structure));  // <EVENT_END>, no scroll
+  const size_t k0 = m0 + 19;
+  EXPECT_EQ(ti.kind[k0 + 4], uint8_t(idm::TargetKind::Keyboard));
+  EXPECT_EQ(ti.role[k0 + 4], uint8_t(idm::TargetRole::Key));  // <VK_65>
+  EXPECT_EQ(ti.role[k0 + 5], uint8_t(idm::TargetRole::Key));  // <press>
+  // the last mouse event has a scroll
+  const size_t m1 = k0 + 8 + 8 + k;
+  EXPECT_EQ(ti.role[m1 + 18 - 1], uint8_t(idm::TargetRole::Scroll));
+  EXPECT_EQ(ti.role[m1 + 19 - 1], uint8_t(idm::TargetRole::Scroll));
+  EXPECT_EQ(ti.role[m1 + 20 - 1], uint8_t(idm::TargetRole::Structure));
+
+  // next_token_loss = plain CE averaged over exactly those targets
+  torch::manual_seed(1);
+  auto c = micro(s.vocab);
+  idm::IdmModel model(c);
+  auto tok = as_tensor(s.tokens);
+  auto px = torch::randint(0, 256, {s.frames, 32, 32, 3}, torch::kByte);
+  auto lg = model->forward(tok, model->encode_frames(px));
+  auto u8 = [](const std::vector<uint8_t>& v) { return torch::tensor(std::vector<int64_t>(v.begin(), v.end())).to(torch::kByte).unsqueeze(0); };
+  auto l = idm::next_token_loss(lg, tok, u8(ti.mask), u8(ti.kind), u8(ti.role));
+  auto logp = torch::log_softmax(lg[0], -1);
+  double manual = 0;
+  for (size_t t = 0; t + 1 < s.tokens.size(); ++t)
+    if (ti.mask[t]) manual -= logp[int64_t(t)][s.tokens[t + 1]].item<double>();
+  EXPECT_EQ(l.count, double(carried));
+  EXPECT_NEAR(l.sum.item<double>(), manual, 1e-3);
+  EXPECT_NEAR(l.total, manual, 1e-3);
+  double kinds = 0, roles = 0;
+  for (double x : l.kind_count) kinds += x;
+  for (double x : l.role_count) roles += x;
+  EXPECT_EQ(kinds, double(carried));
+  EXPECT_EQ(roles, double(carried));
+  EXPECT_GT(l.kind_count[int(idm::TargetKind::Screen)], 0);
+}
+
+TEST(IdmInference, AppendWithCacheEqualsPrefill) {
+  at::set_num_threads(2);
+  const int k = 4;
+  Seq s = make_seq(k);
+  torch::manual_seed(3);
+  auto c = micro(s.vocab);
+  idm::IdmModel model(c);
+  const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_infer";
+  fs::remove_all(run);
+  fs::create_directories(run);
+  json cfg = {{"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true},
+              {"vocab", {{"file", "vocab.json"}}}};
+  std::ofstream(run / "config.json") << cfg.dump();
+  std::ofstream(run / "vocab.json") << s.vocab.to_json().dump();
+  idm::export_safetensors(*model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
+
+  auto im = idm::open_inference_model(run, "cpu", 2);
+  EXPECT_EQ(im->image_tokens(), k);
+  EXPECT_EQ(im->image_size(), 32);
+  EXPECT_EQ(im->vocab_size(), c.vocab_size);
+  EXPECT_EQ(im->tau_ns(), 100000000);
+  EXPECT_TRUE(im->true_timestamps());
+  EXPECT_EQ(im->vocab_path(), run / "vocab.json");
+  std::vector<uint8_t> rgb0(32 * 32 * 3), rgb1(32 * 32 * 3);
+  for (size_t i = 0; i < rgb0.size(); ++i) rgb0[i] = uint8_t(i * 7), rgb1[i] = uint8_t(255 - i * 3);
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()), im->encode_frame(rgb1.data())};
+  auto full = im->prefill(s.tokens, fr);
+  ASSERT_EQ(full.size(), size_t(c.vocab_size));
+  // the same from the training forward pass
+  {
+    torch::NoGradGuard ng;
+    auto px = torch::cat({torch::from_blob(rgb0.data(), {1, 32, 32, 3}, torch::kByte),
+                          torch::from_blob(rgb1.data(), {1, 32, 32, 3}, torch::kByte)});
+    auto lg = model->forward(as_tensor(s.tokens), model->encode_frames(px));
+    auto last = lg[0][int64_t(s.tokens.size()) - 1];
+    for (int i = 0; i < c.vocab_size; ++i) EXPECT_NEAR(full[i], last[i].item<float>(), 1e-4);
+  }
+  // first event (with frame 0) by prefill, then the rest in pieces by append, frame 1 bound in its piece
+  const size_t first = 8 + k, second_screen = first + 19 + 8;
+  std::span<const int32_t> all(s.tokens);
+  im->prefill(all.subspan(0, first), std::span(fr).subspan(0, 1));
+  im->append(all.subspan(first, 19), {});
+  im->append(all.subspan(first + 19, second_screen - first - 19), {});
+  im->append(all.subspan(second_screen, 8 + k), std::span(fr).subspan(1, 1));
+  std::vector<float> inc;
+  for (size_t i = second_screen + 8 + k; i < s.tokens.size(); ++i) inc = im->append(all.subspan(i, 1), {});
+  double worst = 0;
+  for (int i = 0; i < c.vocab_size; ++i) worst = std::max(worst, double(std::fabs(inc[i] - full[i])));
+  EXPECT_LT(worst, 1e-4);
+  // evicting keeps working (positions continue), and over-evicting is an error
+  im->evict_front(first);
+  auto after = im->append(all.subspan(0, 1), {});
+  EXPECT_EQ(after.size(), size_t(c.vocab_size));
+  EXPECT_THROW(im->evict_front(100000), std::invalid_argument);
+}

@@ -1,0 +1,268 @@
+// `owl idm train` end to end on FSL data built from the real recordings in testdata/owamcap:
+// the model learns (overfits a few sequences), resume equals an uninterrupted run, 2 processes
+// over c10d Gloo equal 1 process with the same global batch, safetensors load with numpy and
+// re-import, and bad input / NaN / Ctrl-C behave as documented.
+#include "idm/safetensors.hpp"
+#include "idm/train.hpp"
+#include "run_program.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace d2e;
+
+namespace {
+
+using Result = d2e_test::ProgramResult;
+Result owl(const std::string& args) { return d2e_test::run_owl(args); }
+
+const fs::path& root() {
+  static fs::path p = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_train";
+  return p;
+}
+std::string fsl4() { return (root() / "fsl4").string(); }
+std::string fresh(const std::string& name) {
+  fs::path p = root() / name;
+  fs::remove_all(p);
+  return p.string();
+}
+
+// A model much smaller than `tiny` (32 px, 4 tokens per frame, LM 64 x 2) so that the default
+// suite stays fast; the code path is the same for every preset.
+std::string micro_config() {
+  fs::path p = root() / "micro.json";
+  std::ofstream(p) << R"({"preset": "tiny",
+    "model": {"name": "micro", "vision": {"image_size": 32, "patch_size": 8, "hidden": 32, "layers": 1, "heads": 2, "mlp": 64},
+              "lm": {"hidden": 64, "layers": 2, "heads": 4, "kv_heads": 2, "ffn": 128}},
+    "train": {"lr": 0.003, "warmup_steps": 2}})";
+  return p.string();
+}
+
+std::vector<json> read_metrics(const std::string& run, const std::string& split = "") {
+  std::ifstream in(fs::path(run) / "metrics.jsonl");
+  std::vector<json> out;
+  std::string line;
+  while (std::getline(in, line)) {
+    json j = json::parse(line);
+    if (j.value("split", std::string()) == split) out.push_back(j);
+  }
+  return out;
+}
+
+std::string train_cmd(const std::string& run, const std::string& extra) {
+  return "idm train " + fsl4() + " -o " + run + " --config " + micro_config() + " --threads 1 --no-progress " + extra;
+}
+
+std::map<std::string, std::vector<float>> weights(const std::string& file) {
+  auto f = idm::SafetensorsFile::read(file);
+  std::map<std::string, std::vector<float>> w;
+  for (const auto& [name, e] : f.tensors) {
+    std::vector<float> v((e.end - e.begin) / 4);
+    std::memcpy(v.data(), f.data.data() + e.begin, e.end - e.begin);
+    w[name] = std::move(v);
+  }
+  return w;
+}
+
+class IdmTrain : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    fs::create_directories(root());
+    if (fs::exists(root() / "fsl4" / "meta.json")) return;
+    const std::string src = std::string(D2E_SHARED_DIR) + "/testdata/owamcap";
+    auto r = owl("data events " + src + " -o " + fresh("ev") + " --intervals all --mouse-from-absolute");
+    ASSERT_EQ(r.rc, 0) << r.out;
+    for (int k : {4, 16}) {
+      r = owl(fmt_fsl(k));
+      ASSERT_EQ(r.rc, 0) << r.out;
+    }
+  }
+  static std::string fmt_fsl(int k) {
+    return "data fsl " + (root() / "ev").string() + " -o " + (root() / ("fsl" + std::to_string(k))).string() +
+           " --seq-len 256 --image-tokens " + std::to_string(k);
+  }
+};
+
+}  // namespace
+
+TEST_F(IdmTrain, OverfitsAFewRealSequences) {
+  const std::string run = fresh("overfit");
+  auto r = owl(train_cmd(run, "--limit 2 --micro-batch 2 --steps 160 --lr 0.004 --val " + fsl4() +
+                                  " --val-sequences 2 --eval-every 80 --plot-every 40"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto m = read_metrics(run);
+  ASSERT_EQ(m.size(), 160u);
+  const double first = m.front()["loss"], last = m.back()["loss"];
+  EXPECT_GT(first, 4.0);   // ~ln(vocab) at random init
+  EXPECT_LT(last, 0.15) << "first " << first;
+  for (const char* k : {"lr", "grad_norm", "tokens_per_s", "frames_per_s", "data_wait_s", "loss_by_kind", "loss_by_role"})
+    EXPECT_TRUE(m.back().contains(k)) << k;
+  EXPECT_TRUE(m.back()["loss_by_kind"]["screen"].is_number());
+  EXPECT_TRUE(m.back()["loss_by_role"]["timestamp"].is_number());
+  auto v = read_metrics(run, "val");
+  ASSERT_EQ(v.size(), 2u);  // step 80 and the end
+  EXPECT_LT(v.back()["loss"].get<double>(), 0.5);  // the validation rows are the trained ones here
+  json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
+  EXPECT_EQ(cfg["image_tokens"], 4);
+  EXPECT_EQ(cfg["image_size"], 32);
+  EXPECT_EQ(cfg["tau_ns"], 100000000);
+  EXPECT_EQ(cfg["true_timestamps"], true);
+  EXPECT_EQ(cfg["timestamp_format"], 3);
+  EXPECT_EQ(cfg["vocab"]["hash"].get<std::string>().size(), 16u);
+  std::ifstream svg(fs::path(run) / "loss.svg");
+  std::stringstream ss;
+  ss << svg.rdbuf();
+  EXPECT_NE(ss.str().find("<polyline"), std::string::npos);
+}
+
+TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
+  const std::string a = fresh("resume_a"), b = fresh("resume_b");
+  auto r = owl(train_cmd(a, "--steps 10 --micro-batch 2 --grad-accum 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = owl(train_cmd(b, "--steps 10 --micro-batch 2 --grad-accum 2 --stop-after 4"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(read_metrics(b).size(), 4u);
+  // the resumed run re-reads everything from the run directory; pass different hyper-parameters to prove it
+  r = owl("idm train " + fsl4() + " -o " + b + " --resume --threads 1 --no-progress --lr 0.5");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto ma = read_metrics(a), mb = read_metrics(b);
+  ASSERT_EQ(ma.size(), 10u);
+  ASSERT_EQ(mb.size(), 10u);
+  for (size_t i = 0; i < ma.size(); ++i) {
+    EXPECT_EQ(ma[i]["step"], mb[i]["step"]);
+    EXPECT_EQ(ma[i]["loss"].get<double>(), mb[i]["loss"].get<double>()) << "step " << i + 1;
+    EXPECT_EQ(ma[i]["lr"].get<double>(), mb[i]["lr"].get<double>());
+  }
+  EXPECT_EQ(weights(a + "/model.safetensors"), weights(b + "/model.safetensors"));
+}
+
+TEST_F(IdmTrain, TwoGlooProcessesEqualOneWithTheSameGlobalBatch) {
+  if (!idm::have_gloo()) GTEST_SKIP() << "this libtorch has no c10d ProcessGroupGloo";
+  const std::string one = fresh("ddp1"), two = fresh("ddp2");
+  auto r = owl(train_cmd(one, "--steps 5 --micro-batch 1 --grad-accum 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = owl(train_cmd(two, "--steps 5 --micro-batch 1 --grad-accum 1 --nproc 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto m1 = read_metrics(one), m2 = read_metrics(two);
+  ASSERT_EQ(m1.size(), 5u);
+  ASSERT_EQ(m2.size(), 5u);
+  for (size_t i = 0; i < m1.size(); ++i) EXPECT_NEAR(m1[i]["loss"].get<double>(), m2[i]["loss"].get<double>(), 1e-5);
+  auto w1 = weights(one + "/model.safetensors"), w2 = weights(two + "/model.safetensors");
+  ASSERT_EQ(w1.size(), w2.size());
+  double worst = 0;
+  for (const auto& [name, v] : w1) {
+    ASSERT_EQ(v.size(), w2[name].size()) << name;
+    for (size_t i = 0; i < v.size(); ++i) worst = std::max(worst, double(std::fabs(v[i] - w2[name][i])));
+  }
+  EXPECT_LT(worst, 1e-5);
+  json cfg = json::parse(std::ifstream(fs::path(two) / "config.json"));
+  EXPECT_EQ(cfg["world_size"], 2);
+  EXPECT_EQ(cfg["global_batch"], 2);
+}
+
+TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
+  const std::string run = fresh("st");
+  auto r = owl(train_cmd(run, "--steps 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const std::string st = run + "/model.safetensors";
+  auto w = weights(st);
+  double sum = 0;
+  size_t count = 0;
+  for (const auto& [n, v] : w)
+    for (float x : v) sum += x, ++count;
+  // numpy alone: header length, JSON header, raw little-endian float32 bytes
+  const std::string py = run + "/load.py";
+  std::ofstream(py) << "import json, sys, numpy as np\n"
+                       "b = open(sys.argv[1], 'rb').read()\n"
+                       "n = int.from_bytes(b[:8], 'little'); h = json.loads(b[8:8 + n]); base = 8 + n\n"
+                       "meta = h.pop('__metadata__'); cfg = json.loads(meta['config'])\n"
+                       "tot = 0.0; cnt = 0\n"
+                       "for k, e in h.items():\n"
+                       "    s, t = e['data_offsets']; assert e['dtype'] == 'F32'\n"
+                       "    a = np.frombuffer(b, np.float32, count=(t - s) // 4, offset=base + s).reshape(e['shape'])\n"
+                       "    tot += float(a.astype(np.float64).sum()); cnt += a.size\n"
+                       "print(len(h), cnt, repr(tot), cfg['model']['lm']['hidden'], h['lm.embed_tokens.weight']['shape'])\n";
+  r = d2e_test::run_program("/usr/bin/python3 " + py + " " + st + " 2>&1");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  std::istringstream is(r.out);
+  size_t nt = 0, nc = 0;
+  double psum = 0;
+  int hidden = 0;
+  is >> nt >> nc >> psum >> hidden;
+  EXPECT_EQ(nt, w.size());
+  EXPECT_EQ(nc, count);
+  EXPECT_NEAR(psum, sum, 1e-6 * (1 + std::fabs(sum)));
+  EXPECT_EQ(hidden, 64);
+  EXPECT_NE(r.out.find("[296, 64]"), std::string::npos) << r.out;
+  // re-import into d2e (a fresh model from the run's config) and export again: same tensors
+  EXPECT_EQ(idm::reexport_safetensors(st, run + "/again.safetensors"), w.size());
+  EXPECT_EQ(weights(run + "/again.safetensors"), w);
+  // and from the checkpoint
+  idm::reexport_safetensors(run + "/checkpoint.pt", run + "/from_ckpt.safetensors");
+  EXPECT_EQ(weights(run + "/from_ckpt.safetensors"), w);
+}
+
+TEST_F(IdmTrain, BadInputIsNamed) {
+  // K mismatch: the dataset has 16 image tokens per frame, the micro model produces 4
+  auto r = owl(
+      "idm train " + (root() / "fsl16").string() + " -o " + fresh("bad_k") + " --config " + micro_config() + " --steps 1");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("16 image tokens per frame"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("produces 4"), std::string::npos) << r.out;
+  // vocabulary mismatch between datasets: fsl16 mixes in with a different K, so use the vocab check
+  // through a dataset whose vocab.json was edited (a different pad id)
+  const fs::path odd = root() / "fsl4_odd";
+  fs::remove_all(odd);
+  fs::copy(fsl4(), odd, fs::copy_options::recursive);
+  {
+    json v = json::parse(std::ifstream(odd / "vocab.json"));
+    v["host"] = "other-host";
+    std::ofstream(odd / "vocab.json") << v.dump();
+  }
+  r = owl(train_cmd(fresh("bad_vocab"), "--steps 1 " + odd.string()));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("vocabulary"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("differs"), std::string::npos) << r.out;
+  // missing media: the error names the video and the frame time
+  r = owl(train_cmd(fresh("bad_media"), "--steps 1 --media-root /nonexistent"));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find(".mkv"), std::string::npos) << r.out;
+  // usage
+  r = owl("idm train " + fsl4() + " -o " + fresh("bad_usage") + " --preset huge");
+  EXPECT_EQ(r.rc, 2) << r.out;
+}
+
+TEST_F(IdmTrain, NanLossStopsAndKeepsTheLastCheckpoint) {
+  const std::string run = fresh("nan");
+  auto r = owl(train_cmd(run, "--steps 30 --lr 1e30 --warmup-steps 0 --grad-clip 0 --checkpoint-every 1"));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("the loss is"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("last good checkpoint"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(fs::path(run) / "checkpoint.pt"));
+  for (const auto& m : read_metrics(run)) EXPECT_TRUE(std::isfinite(m["loss"].get<double>()));
+}
+
+TEST_F(IdmTrain, CtrlCWritesACheckpointAndResumes) {
+  const std::string run = fresh("sigint");
+  const std::string cmd = d2e_test::owl_program() + " " + train_cmd(run, "--steps 100000 --micro-batch 1");
+  // start, wait for two logged steps, Ctrl-C, report the exit code
+  auto r = d2e_test::run_program("(" + cmd + " > " + run + ".log 2>&1 & pid=$!; for i in $(seq 600); do "
+                                 "[ $(cat " + run + "/metrics.jsonl 2>/dev/null | wc -l) -ge 2 ] && break; sleep 0.1; done; "
+                                 "kill -INT $pid; wait $pid; echo rc=$?)");
+  EXPECT_NE(r.out.find("rc=130"), std::string::npos) << r.out;
+  ASSERT_TRUE(fs::exists(fs::path(run) / "checkpoint.pt"));
+  const size_t done = read_metrics(run).size();
+  EXPECT_GE(done, 2u);
+  std::ifstream log(run + ".log");
+  std::stringstream ls;
+  ls << log.rdbuf();
+  EXPECT_NE(ls.str().find("interrupted at step"), std::string::npos) << ls.str();
+}
