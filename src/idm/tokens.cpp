@@ -44,16 +44,15 @@ void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> 
   for (size_t i = 0; i < L; ++i) {
     const int32_t tok = tokens[i];
     if (tok == ids.event_start) {
+      // the <EVENT_START> target belongs to the event it opens (its type token follows)
       offset = 0;
-      kind = TargetKind::Other;
+      const int32_t type = i + 1 < L ? tokens[i + 1] : -1;
+      kind = type == ids.keyboard ? TargetKind::Keyboard
+             : type == ids.mouse  ? TargetKind::Mouse
+             : type == ids.screen ? TargetKind::Screen
+                                  : TargetKind::Other;
     } else if (offset >= 0) {
       ++offset;
-    }
-    if (offset == 1) {
-      kind = tok == ids.keyboard ? TargetKind::Keyboard
-             : tok == ids.mouse  ? TargetKind::Mouse
-             : tok == ids.screen ? TargetKind::Screen
-                                 : TargetKind::Other;
     }
     if (i == 0) continue;  // token 0 is nobody's target
     const size_t t = i - 1;

@@ -130,7 +130,7 @@ TEST(IdmModel, DISABLED_InternVL3_1B_ForwardBackward) {
   int64_t n = 0;
   for (const auto& p : model->parameters()) n += p.numel();
   EXPECT_EQ(n, c.parameter_count());
-  EXPECT_GT(n, 800'000'000);  // ~0.9B with a small vocabulary
+  EXPECT_GT(n, 600'000'000);  // ~0.67B with the 296-token vocabulary (InternViT-300M + Qwen2.5-0.5B without its 151k embeddings)
   std::vector<int32_t> one(s.tokens.begin(), s.tokens.begin() + 264 + 19 + 8);  // a screen, a mouse, a key
   auto px = torch::randint(0, 256, {1, 448, 448, 3}, torch::kByte);
   auto lg = model->forward(as_tensor(one), model->encode_frames(px));
@@ -167,7 +167,8 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   EXPECT_EQ(ti.mask[4 + k + 1], 1);  // </img>
   // the mouse event starts at 8 + k: roles of its targets
   const size_t m0 = 8 + k;
-  EXPECT_EQ(ti.kind[m0], uint8_t(idm::TargetKind::Mouse));  // target <MOUSE>
+  EXPECT_EQ(ti.kind[m0], uint8_t(idm::TargetKind::Mouse));      // target <MOUSE>
+  EXPECT_EQ(ti.kind[m0 - 1], uint8_t(idm::TargetKind::Mouse));  // its <EVENT_START>: the event it opens
   EXPECT_EQ(ti.role[m0 + 1], uint8_t(idm::TargetRole::Timestamp));
   for (size_t o = 5; o <= 14; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Delta)) << o;
   for (size_t o = 15; o <= 17; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Button)) << o;

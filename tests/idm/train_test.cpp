@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -77,7 +78,8 @@ class IdmTrain : public ::testing::Test {
   static void SetUpTestSuite() {
     fs::create_directories(root());
     if (fs::exists(root() / "fsl4" / "meta.json")) return;
-    const std::string src = std::string(D2E_SHARED_DIR) + "/testdata/owamcap";
+    const char* env = std::getenv("D2E_SHARED_DIR");  // overrides the configured folder
+    const std::string src = std::string(env && *env ? env : D2E_SHARED_DIR) + "/testdata/owamcap";
     auto r = owl("data events " + src + " -o " + fresh("ev") + " --intervals all --mouse-from-absolute");
     ASSERT_EQ(r.rc, 0) << r.out;
     for (int k : {4, 16}) {
@@ -95,11 +97,11 @@ class IdmTrain : public ::testing::Test {
 
 TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   const std::string run = fresh("overfit");
-  auto r = owl(train_cmd(run, "--limit 2 --micro-batch 2 --steps 160 --lr 0.004 --val " + fsl4() +
-                                  " --val-sequences 2 --eval-every 80 --plot-every 40"));
+  auto r = owl(train_cmd(run, "--limit 2 --micro-batch 2 --steps 100 --lr 0.004 --val " + fsl4() +
+                                  " --val-sequences 2 --eval-every 50 --plot-every 25"));
   ASSERT_EQ(r.rc, 0) << r.out;
   auto m = read_metrics(run);
-  ASSERT_EQ(m.size(), 160u);
+  ASSERT_EQ(m.size(), 100u);
   const double first = m.front()["loss"], last = m.back()["loss"];
   EXPECT_GT(first, 4.0);   // ~ln(vocab) at random init
   EXPECT_LT(last, 0.15) << "first " << first;
@@ -108,7 +110,7 @@ TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   EXPECT_TRUE(m.back()["loss_by_kind"]["screen"].is_number());
   EXPECT_TRUE(m.back()["loss_by_role"]["timestamp"].is_number());
   auto v = read_metrics(run, "val");
-  ASSERT_EQ(v.size(), 2u);  // step 80 and the end
+  ASSERT_EQ(v.size(), 2u);  // step 50 and the end
   EXPECT_LT(v.back()["loss"].get<double>(), 0.5);  // the validation rows are the trained ones here
   json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
   EXPECT_EQ(cfg["image_tokens"], 4);
@@ -265,4 +267,36 @@ TEST_F(IdmTrain, CtrlCWritesACheckpointAndResumes) {
   std::stringstream ls;
   ls << log.rdbuf();
   EXPECT_NE(ls.str().find("interrupted at step"), std::string::npos) << ls.str();
+}
+
+TEST_F(IdmTrain, FullDiskKeepsThePreviousCheckpoint) {
+  // a small tmpfs as the run directory's disk (needs root; skipped otherwise)
+  const fs::path mnt = root() / "small_disk";
+  d2e_test::run_program("umount " + mnt.string() + " 2>/dev/null");
+  fs::remove_all(mnt);
+  fs::create_directories(mnt);
+  if (d2e_test::run_program("mount -t tmpfs -o size=8m tmpfs " + mnt.string() + " 2>&1").rc != 0)
+    GTEST_SKIP() << "cannot mount a tmpfs here";
+  const std::string run = (mnt / "run").string();
+  auto r = owl(train_cmd(run, "--steps 4 --stop-after 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const auto before = weights(run + "/model.safetensors");
+  std::ifstream c0(run + "/checkpoint.pt", std::ios::binary);
+  const std::string ckpt0((std::istreambuf_iterator<char>(c0)), std::istreambuf_iterator<char>());
+  // fill the disk but for ~64 KiB: the metrics still fit, a checkpoint does not
+  d2e_test::run_program("dd if=/dev/zero of=" + mnt.string() + "/fill bs=4k 2>/dev/null");
+  d2e_test::run_program("truncate -s -64K " + mnt.string() + "/fill");
+  r = owl("idm train " + fsl4() + " -o " + run + " --resume --threads 1 --no-progress --checkpoint-every 1");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("previous file is unchanged"), std::string::npos) << r.out;
+  std::ifstream c1(run + "/checkpoint.pt", std::ios::binary);
+  const std::string ckpt1((std::istreambuf_iterator<char>(c1)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(ckpt0, ckpt1);
+  EXPECT_EQ(weights(run + "/model.safetensors"), before);
+  EXPECT_FALSE(fs::exists(run + "/checkpoint.pt.tmp"));
+  // with space again, resume from the intact checkpoint
+  fs::remove(mnt / "fill");
+  r = owl("idm train " + fsl4() + " -o " + run + " --resume --threads 1 --no-progress");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  d2e_test::run_program("umount " + mnt.string());
 }
