@@ -1,7 +1,8 @@
 #!/bin/bash
 # IDM training benchmark: d2e (libtorch C++) vs the same architecture and batch in Python PyTorch.
 #   bench/idm/run.sh [BUILD_DIR] [ROUNDS]
-# For tiny and small: ROUNDS interleaved rounds of (d2e, pytorch), each a process running 1 warm-up
+# SPECS="preset batch seq;..." (default "tiny 2 1024;small 1 1024"), THREADS (default nproc), STEPS (3).
+# For each spec: ROUNDS interleaved rounds of (d2e, pytorch), each a process running 1 warm-up
 # + STEPS timed training steps; reports the best step time of each, the ratio d2e/pytorch, tokens/s,
 # and MFU against the float32 matmul peak measured by the d2e process of the same round. Then peak
 # memory for tiny at sequence length 2048, and the data-wait share of `owl idm train` with one
@@ -19,7 +20,8 @@ echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -
 echo "commit: $(git -C "$HERE" rev-parse --short HEAD); threads $THREADS; $ROUNDS rounds x $STEPS steps"
 jget() { $PY -c "import json,sys; print(json.loads(sys.argv[1])[sys.argv[2]])" "$1" "$2"; }
 printf "%-6s %5s %5s | %10s %10s %7s | %9s %9s | %8s %6s\n" preset batch seq d2e_s torch_s ratio d2e_tok/s torch_tok/s peak_GF MFU
-for spec in "tiny 4 1024" "small 2 1024"; do
+IFS=';' read -ra SPEC_LIST <<< "${SPECS:-tiny 2 1024;small 1 1024}"
+for spec in "${SPEC_LIST[@]}"; do
   set -- $spec
   best_d=1e9; best_p=1e9; line_d=""; peak=0
   for r in $(seq "$ROUNDS"); do
@@ -47,7 +49,7 @@ echo "  d2e $(jget "$m" peak_rss_mb) MB, pytorch $(jget "$mp" peak_rss_mb) MB"
 T=$(mktemp -d)
 "$OWL" data events "$HERE/../../../shared/testdata/owamcap" -o "$T/ev" --intervals all --mouse-from-absolute >/dev/null 2>&1
 "$OWL" data fsl "$T/ev" -o "$T/fsl" --image-tokens 16 --seq-len 1024 >/dev/null 2>&1
-"$OWL" idm train "$T/fsl" -o "$T/run" --preset tiny --steps 12 --micro-batch 2 --workers 1 --threads "$THREADS" --no-progress >/dev/null 2>&1
+"$OWL" idm train "$T/fsl" -o "$T/run" --preset tiny --steps 8 --micro-batch 1 --workers 1 --threads "$THREADS" --no-progress >/dev/null 2>&1
 $PY - "$T/run/metrics.jsonl" <<'EOF'
 import json, sys
 m = [json.loads(l) for l in open(sys.argv[1]) if '"split"' not in l][2:]  # skip 2 warm-up steps

@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <cmath>
 #include <chrono>
@@ -31,6 +32,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <sstream>
 #include <thread>
 
 namespace d2e::idm {
@@ -676,7 +678,14 @@ int train(const TrainOptions& o) {
       ar.write("step", c10::IValue(at_step));
       ar.write("torch_rng", at::detail::getDefaultCPUGenerator().get_state());
       ar.write("config", c10::IValue(run_cfg.dump()));
-      ar.save_to(tmp.string());
+      // serialise in memory: libtorch's file writer aborts (throws from a destructor) on a full disk
+      std::ostringstream buf;
+      ar.save_to(buf);
+      const std::string bytes = std::move(buf).str();
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+      out.flush();
+      if (!out) throw std::runtime_error(fmt::format("{}: write failed: {}", tmp.string(), std::strerror(errno)));
     });
     if (o.export_safetensors)
       export_safetensors(*model, run / "model.safetensors",

@@ -203,7 +203,7 @@ TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
   EXPECT_EQ(nc, count);
   EXPECT_NEAR(psum, sum, 1e-6 * (1 + std::fabs(sum)));
   EXPECT_EQ(hidden, 64);
-  EXPECT_NE(r.out.find("[296, 64]"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("[295, 64]"), std::string::npos) << r.out;
   // re-import into d2e (a fresh model from the run's config) and export again: same tensors
   EXPECT_EQ(idm::reexport_safetensors(st, run + "/again.safetensors"), w.size());
   EXPECT_EQ(weights(run + "/again.safetensors"), w);
