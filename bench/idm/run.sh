@@ -47,7 +47,7 @@ mp=$($PY "$HERE/pytorch_step.py" --preset tiny --batch 1 --seq 2048 --steps 1 --
 echo "  d2e $(jget "$m" peak_rss_mb) MB, pytorch $(jget "$mp" peak_rss_mb) MB"
 # data wait with one worker: real FSL data (K = 16 for tiny)
 T=$(mktemp -d)
-"$OWL" data events "$HERE/../../../shared/testdata/owamcap" -o "$T/ev" --intervals all --mouse-from-absolute >/dev/null 2>&1
+"$OWL" data events "${D2E_SHARED_DIR:-$HERE/../../../shared}/testdata/owamcap" -o "$T/ev" --intervals all --mouse-from-absolute >/dev/null 2>&1
 "$OWL" data fsl "$T/ev" -o "$T/fsl" --image-tokens 16 --seq-len 1024 >/dev/null 2>&1
 "$OWL" idm train "$T/fsl" -o "$T/run" --preset tiny --steps 8 --micro-batch 1 --workers 1 --threads "$THREADS" --no-progress >/dev/null 2>&1
 $PY - "$T/run/metrics.jsonl" <<'EOF'
