@@ -1,0 +1,57 @@
+// owl sim demos: scripted-expert demonstrations (images, proprio, actions as .npy) for one or all tasks.
+#include "command.hpp"
+
+#include "sim/demos.hpp"
+#include "sim/env.hpp"
+#include "util/progress.hpp"
+
+#include <fmt/format.h>
+
+#include <memory>
+
+using namespace d2e;
+
+static owl::Command demos_cmd{
+    "sim", "demos", "Write scripted-expert demonstrations (layout: docs/sim.md)", [](CLI::App& app) {
+      struct Opt {
+        std::string task, out, shard;
+        bool all = false, keep_failed = false, quiet = false;
+        sim::DemoOptions d;
+      };
+      auto o = std::make_shared<Opt>();
+      app.add_option("task", o->task, "task id (owl sim list)");
+      app.add_flag("--all", o->all, "every task");
+      app.add_option("-n,--episodes", o->d.episodes, "episodes per task (seeds seed+1000*task+k)")
+          ->capture_default_str();
+      app.add_option("--seed", o->d.seed, "base seed")->capture_default_str();
+      app.add_option("-o,--output", o->out, "output folder")->required();
+      app.add_option("--size", o->d.image_size, "image width and height")->capture_default_str();
+      app.add_option("--shard", o->shard, "I/N: write only episodes k with k % N == I");
+      app.add_flag("--keep-failed", o->d.keep_failed, "also write episodes the expert failed");
+      app.add_flag("-q,--quiet", o->quiet, "no progress");
+      return owl::Run([o] {
+        if (o->all == !o->task.empty()) throw owl::UsageError("give a TASK or --all (not both)");
+        if (!o->all) o->d.tasks = {o->task};
+        if (o->d.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
+        if (o->d.image_size < 8 || o->d.image_size > 1024) throw owl::UsageError("--size must be 8..1024");
+        if (!o->shard.empty()) {
+          int i = -1, n = -1;
+          char c = 0;
+          if (std::sscanf(o->shard.c_str(), "%d/%d%c", &i, &n, &c) != 2 || n < 1 || i < 0 || i >= n)
+            throw owl::UsageError("--shard must be I/N with 0 <= I < N, got '" + o->shard + "'");
+          o->d.shard = i, o->d.shards = n;
+        }
+        for (const auto& t : o->d.tasks) sim::find_task(t);
+        auto progress = std::make_unique<Progress>("demos", 0, "episodes");
+        progress->set_enabled(!o->quiet);
+        o->d.on_episode = [&](const std::string&, int done, int total, bool) {
+          progress->set_total(total);
+          progress->update(done);
+        };
+        auto sum = sim::write_demos(o->out, o->d);
+        progress->finish();
+        fmt::print(stderr, "{}: {} episodes written ({} steps), {} expert failures{}\n", o->out, sum.written,
+                   sum.steps, sum.failed, sum.failed && !o->d.keep_failed ? " (not written)" : "");
+        return 0;
+      });
+    }};

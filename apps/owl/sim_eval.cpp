@@ -1,0 +1,68 @@
+// owl sim eval: success rate per task of a policy over K seeded episodes per task.
+#include "command.hpp"
+
+#include "sim/policy.hpp"
+#include "util/progress.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <iostream>
+
+using namespace d2e;
+
+static owl::Command eval_cmd{
+    "sim", "eval", "Evaluate a policy: success % per task over seeded episodes", [](CLI::App& app) {
+      struct Opt {
+        std::string policy = "expert", json_out;
+        std::vector<std::string> tasks;
+        bool quiet = false;
+        sim::EvalOptions e;
+      };
+      auto o = std::make_shared<Opt>();
+      app.add_option("--policy", o->policy, "built-in policy: expert, random, noop")->capture_default_str();
+      app.add_option("-t,--task", o->tasks, "task id (repeatable; default: all)");
+      app.add_option("-k,--episodes", o->e.episodes, "episodes per task")->capture_default_str();
+      app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")->capture_default_str();
+      app.add_option("--json", o->json_out, "also write per-episode results and the summary as JSON");
+      app.add_flag("-q,--quiet", o->quiet, "no progress");
+      return owl::Run([o] {
+        if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
+        o->e.tasks = o->tasks;
+        auto policy = sim::make_builtin_policy(o->policy);
+        Progress progress("eval " + o->policy, 0, "episodes");
+        progress.set_enabled(!o->quiet);
+        nlohmann::json episodes = nlohmann::json::array();
+        o->e.on_episode = [&](const sim::EpisodeResult& r, int done, int total) {
+          progress.set_total(total);
+          progress.update(done);
+          episodes.push_back(
+              {{"task", r.task}, {"seed", r.seed}, {"success", r.success}, {"unstable", r.unstable}, {"steps", r.steps}});
+        };
+        auto results = sim::evaluate(*policy, o->e);
+        progress.finish();
+        fmt::print("policy {}, {} episodes per task, seed {}\n", o->policy, o->e.episodes, o->e.seed);
+        fmt::print("{:<11} {:>8} {:>15} {:>9} {:>10}\n", "task", "success", "95% interval", "unstable", "steps(ok)");
+        int n = 0, s = 0;
+        nlohmann::json summary = nlohmann::json::array();
+        for (const auto& r : results) {
+          auto [lo, hi] = r.interval();
+          fmt::print("{:<11} {:>7.1f}% {:>6.1f}%..{:>5.1f}% {:>9} {:>10.1f}\n", r.task, 100 * r.rate(), 100 * lo, 100 * hi,
+                     r.unstable, r.mean_steps);
+          n += r.episodes, s += r.successes;
+          summary.push_back({{"task", r.task}, {"episodes", r.episodes}, {"successes", r.successes},
+                             {"rate", r.rate()}, {"ci95", {lo, hi}}, {"unstable", r.unstable},
+                             {"mean_steps", r.mean_steps}});
+        }
+        fmt::print("{:<11} {:>7.1f}%\n", "overall", n ? 100.0 * s / n : 0.0);
+        if (!o->json_out.empty()) {
+          std::ofstream f(o->json_out);
+          f << nlohmann::json{{"policy", o->policy}, {"seed", o->e.seed}, {"tasks", summary}, {"episodes", episodes}}
+                   .dump(1)
+            << "\n";
+          if (!f) throw std::runtime_error(o->json_out + ": write failed");
+        }
+        return 0;
+      });
+    }};

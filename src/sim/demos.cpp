@@ -1,0 +1,124 @@
+#include "sim/demos.hpp"
+
+#include "sim/policy.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+namespace d2e::sim {
+
+namespace fs = std::filesystem;
+
+void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape,
+               const void* data, size_t bytes) {
+  std::string dims;
+  for (size_t i = 0; i < shape.size(); ++i) dims += fmt::format("{}{}", i ? ", " : "", shape[i]);
+  if (shape.size() == 1) dims += ",";
+  std::string header = fmt::format("{{'descr': '{}', 'fortran_order': False, 'shape': ({}), }}", descr, dims);
+  // Magic (6) + version (2) + length (2) + header, padded with spaces and a newline to 64 bytes.
+  size_t total = 10 + header.size() + 1;
+  header.append((64 - total % 64) % 64, ' ');
+  header += '\n';
+  std::string tmp = path + ".tmp";
+  std::ofstream f(tmp, std::ios::binary);
+  if (!f) throw SimError(tmp + ": cannot create");
+  const uint16_t len = static_cast<uint16_t>(header.size());
+  f.write("\x93NUMPY\x01\x00", 8);
+  const char lenb[2] = {static_cast<char>(len & 0xff), static_cast<char>(len >> 8)};
+  f.write(lenb, 2);
+  f.write(header.data(), static_cast<std::streamsize>(header.size()));
+  f.write(static_cast<const char*>(data), static_cast<std::streamsize>(bytes));
+  f.close();
+  if (!f) throw SimError(tmp + ": write failed");
+  fs::rename(tmp, path);
+}
+
+namespace {
+
+void write_text(const fs::path& path, const std::string& text) {
+  fs::path tmp = path;
+  tmp += ".tmp";
+  std::ofstream f(tmp);
+  f << text;
+  f.close();
+  if (!f) throw SimError(tmp.string() + ": write failed");
+  fs::rename(tmp, path);
+}
+
+}  // namespace
+
+DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
+  if (options.shards < 1 || options.shard < 0 || options.shard >= options.shards)
+    throw SimError(fmt::format("bad shard {}/{} (expected 0 <= I < N)", options.shard, options.shards));
+  std::vector<std::string> ids = options.tasks;
+  if (ids.empty())
+    for (const auto& t : tasks()) ids.push_back(t.id);
+  for (const auto& id : ids) find_task(id);
+  fs::create_directories(dir);
+
+  nlohmann::json meta = {{"format", "d2e-sim-demos"}, {"version", 1}, {"image_size", options.image_size},
+                         {"control_hz", 20}, {"seed", options.seed}, {"episodes_per_task", options.episodes}};
+  for (const auto& id : ids) {
+    const TaskInfo& t = find_task(id);
+    meta["tasks"][id] = {{"index", task_index(id)},       {"family", t.family},
+                         {"instruction", t.instruction},  {"camera", t.camera},
+                         {"step_limit", t.step_limit},    {"action_names", t.action_names},
+                         {"proprio_names", t.proprio_names}};
+  }
+  write_text(fs::path(dir) / "dataset.json", meta.dump(1) + "\n");
+
+  fs::path index_path = fs::path(dir) / fmt::format("episodes-{}-of-{}.jsonl", options.shard, options.shards);
+  std::ofstream index(index_path);
+  if (!index) throw SimError(index_path.string() + ": cannot create");
+
+  auto policy = make_builtin_policy("expert");
+  DemoSummary sum;
+  int total = 0;
+  for (int k = options.shard; k < options.episodes; k += options.shards) ++total;
+  total *= static_cast<int>(ids.size());
+  int done = 0;
+  const int S = options.image_size;
+  for (const auto& id : ids) {
+    auto env = make_env(id, options.scenes);
+    Renderer renderer(env->model(), S, S);
+    const TaskInfo& t = env->task();
+    for (int k = options.shard; k < options.episodes; k += options.shards) {
+      std::vector<uint8_t> images;
+      std::vector<float> proprio, actions;
+      uint64_t seed = episode_seed(options.seed, task_index(id), k);
+      EpisodeResult r = run_episode(*env, *policy, seed, &renderer, [&](const Observation& o, const std::vector<float>& a) {
+        images.insert(images.end(), o.image->rgb.begin(), o.image->rgb.end());
+        proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
+        actions.insert(actions.end(), a.begin(), a.end());
+      });
+      ++done;
+      if (options.on_episode) options.on_episode(id, done, total, r.success);
+      if (!r.success) ++sum.failed;
+      if (!r.success && !options.keep_failed) continue;
+      std::string rel = fmt::format("{}/episode_{:06d}", id, k);
+      fs::path ep = fs::path(dir) / rel;
+      fs::create_directories(ep);
+      const int64_t T = r.steps;
+      write_npy((ep / "images.npy").string(), "|u1", {T, S, S, 3}, images.data(), images.size());
+      write_npy((ep / "proprio.npy").string(), "<f4", {T, t.proprio_dim()}, proprio.data(),
+                proprio.size() * sizeof(float));
+      write_npy((ep / "actions.npy").string(), "<f4", {T, t.action_dim()}, actions.data(),
+                actions.size() * sizeof(float));
+      nlohmann::json info = {{"task", id},      {"task_index", task_index(id)}, {"instruction", t.instruction},
+                             {"episode", k},    {"seed", seed},                 {"steps", T},
+                             {"success", r.success}, {"unstable", r.unstable},   {"path", rel}};
+      write_text(ep / "episode.json", info.dump(1) + "\n");
+      index << info.dump() << "\n";
+      ++sum.written;
+      sum.steps += r.steps;
+    }
+  }
+  index.close();
+  if (!index) throw SimError(index_path.string() + ": write failed");
+  return sum;
+}
+
+}  // namespace d2e::sim

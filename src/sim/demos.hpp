@@ -1,0 +1,39 @@
+// Scripted-expert demonstrations written as a dataset of NumPy arrays (layout in docs/sim.md):
+//
+//   DIR/dataset.json                        format, image size, control rate, per-task names
+//   DIR/episodes-I-of-N.jsonl               one line per episode written by shard I of N
+//   DIR/TASK/episode_KKKKKK/images.npy      uint8  [T, H, W, 3]  camera image before each action
+//   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]
+//   DIR/TASK/episode_KKKKKK/actions.npy     float32 [T, A]       action taken after seeing step t
+//   DIR/TASK/episode_KKKKKK/episode.json    task, instruction, seed, steps, success
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace d2e::sim {
+
+struct DemoOptions {
+  std::vector<std::string> tasks;  // empty: all
+  int episodes = 10;               // per task, before sharding
+  uint64_t seed = 0;
+  int image_size = 64;
+  int shard = 0, shards = 1;       // this process writes episodes k with k % shards == shard
+  bool keep_failed = false;        // also write episodes whose expert failed
+  std::string scenes;
+  std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
+};
+
+struct DemoSummary {
+  int written = 0, failed = 0, steps = 0;
+};
+
+DemoSummary write_demos(const std::string& dir, const DemoOptions& options);
+
+// Writes a C-order .npy file (format 1.0). descr: "|u1", "<f4", ...
+void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape,
+               const void* data, size_t bytes);
+
+}  // namespace d2e::sim

@@ -1,0 +1,143 @@
+// d2e::sim — small MuJoCo benchmark tasks in the spirit of LIBERO (manipulation) and CANVAS (navigation).
+//
+//   auto env = sim::make_env("pick_place");          // loads sim/scenes/pick_place.xml
+//   env->reset(7);                                    // seeded initial state
+//   auto expert = env->make_expert();
+//   while (!env->done()) env->step(expert->act(*env));
+//   bool ok = env->success();
+//
+// Actions are floats in [-1, 1]. Manipulation (4): end-effector delta x, y, z (times 2 cm per step)
+// and gripper (-1 open, +1 closed). Navigation (2): forward speed (times 0.5 m/s) and turn rate
+// (times 1.5 rad/s). One step is 50 ms of simulated time (20 Hz control).
+#pragma once
+
+#include <mujoco/mujoco.h>
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace d2e::sim {
+
+// Bad scene files, unknown task ids, bad actions. Text says what, where and what was expected.
+struct SimError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct TaskInfo {
+  std::string id;           // "reach", "push", "pick_place", "stack", "nav"
+  std::string family;       // "manipulation" or "navigation"
+  std::string instruction;  // the language instruction that conditions a policy
+  std::string scene;        // scene file name under the scene folder
+  std::string camera;       // the policy's camera
+  int step_limit = 0;
+  std::vector<std::string> action_names;
+  std::vector<std::string> proprio_names;
+  int action_dim() const { return static_cast<int>(action_names.size()); }
+  int proprio_dim() const { return static_cast<int>(proprio_names.size()); }
+};
+
+// All tasks, in a fixed order (their index is the task's integer id).
+const std::vector<TaskInfo>& tasks();
+// Throws SimError listing the known ids.
+const TaskInfo& find_task(std::string_view id);
+int task_index(std::string_view id);
+
+// The folder holding the MJCF scenes: $D2E_SIM_SCENES if set, else the source tree's sim/scenes.
+std::string scene_dir();
+
+// Loads an MJCF file; throws SimError naming the file and MuJoCo's message.
+struct ModelDeleter {
+  void operator()(mjModel* m) const { mj_deleteModel(m); }
+};
+using ModelPtr = std::unique_ptr<mjModel, ModelDeleter>;
+ModelPtr load_model(const std::string& path);
+
+class Env;
+
+// A scripted expert: reads the privileged simulator state, returns the next action.
+class Expert {
+ public:
+  virtual ~Expert() = default;
+  virtual std::vector<float> act(const Env& env) = 0;
+};
+
+struct StepResult {
+  bool done = false;      // success, step limit or unstable
+  bool success = false;
+  bool unstable = false;  // NaN / diverged state: the episode ends as a failure
+};
+
+class Env {
+ public:
+  virtual ~Env();
+  Env(const Env&) = delete;
+  Env& operator=(const Env&) = delete;
+
+  const TaskInfo& task() const { return *task_; }
+  const mjModel* model() const { return model_.get(); }
+  const mjData* data() const { return data_; }
+
+  // Seeded initial state; the same seed gives the same state bit for bit.
+  void reset(uint64_t seed);
+  // Applies one action (size task().action_dim(); values clipped to [-1, 1]) for one control step.
+  StepResult step(std::span<const float> action);
+  bool success() const { return success_; }
+  bool unstable() const { return unstable_; }
+  bool done() const { return success_ || unstable_ || steps_ >= task_->step_limit; }
+  int steps() const { return steps_; }
+  uint64_t seed() const { return seed_; }
+
+  std::vector<float> proprio() const;
+  // qpos and qvel, for reproducibility checks.
+  std::vector<double> state() const;
+
+  virtual std::unique_ptr<Expert> make_expert() const = 0;
+
+  // Names a body/site/joint id; throws SimError if the scene lacks it.
+  int id(mjtObj type, const char* name) const;
+
+ protected:
+  Env(const TaskInfo& task, ModelPtr model);
+  virtual void randomize(uint64_t seed) = 0;       // place objects; called after mj_resetData
+  virtual void apply_action(std::span<const float> a) = 0;
+  virtual void before_substep() {}
+  virtual bool check_success() const = 0;
+  virtual void write_proprio(std::vector<float>& out) const = 0;
+  virtual int substeps() const;
+
+  const TaskInfo* task_;
+  ModelPtr model_;
+  mjData* data_ = nullptr;
+
+ private:
+  bool success_ = false, unstable_ = false;
+  int steps_ = 0;
+  uint64_t seed_ = 0;
+};
+
+// Creates the task's environment from scene_dir() (or `scenes` when not empty).
+std::unique_ptr<Env> make_env(std::string_view task_id, const std::string& scenes = {});
+
+// Deterministic random numbers (splitmix64 / xoshiro-free: the same on every platform and stdlib).
+class Rng {
+ public:
+  explicit Rng(uint64_t seed) : s_(seed * 0x9E3779B97F4A7C15ull + 0x1234567ull) {}
+  uint64_t next() {
+    uint64_t z = (s_ += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  double uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
+  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
+
+ private:
+  uint64_t s_;
+};
+
+}  // namespace d2e::sim

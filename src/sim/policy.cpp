@@ -1,0 +1,138 @@
+#include "sim/policy.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+
+namespace d2e::sim {
+
+namespace {
+
+class ExpertPolicy : public Policy {
+ public:
+  std::string name() const override { return "expert"; }
+  bool wants_images() const override { return false; }
+  void reset(const Env& env) override { expert_ = env.make_expert(); }
+  std::vector<float> act(const Observation& obs) override { return expert_->act(*obs.env); }
+
+ private:
+  std::unique_ptr<Expert> expert_;
+};
+
+class RandomPolicy : public Policy {
+ public:
+  std::string name() const override { return "random"; }
+  bool wants_images() const override { return false; }
+  void reset(const Env& env) override { rng_ = Rng(env.seed() ^ 0xA5A5A5A5ull); }
+  std::vector<float> act(const Observation& obs) override {
+    std::vector<float> a(obs.task->action_dim());
+    for (float& v : a) v = static_cast<float>(rng_.uniform(-1, 1));
+    return a;
+  }
+
+ private:
+  Rng rng_{0};
+};
+
+class NoopPolicy : public Policy {
+ public:
+  std::string name() const override { return "noop"; }
+  bool wants_images() const override { return false; }
+  void reset(const Env&) override {}
+  std::vector<float> act(const Observation& obs) override {
+    std::vector<float> a(obs.task->action_dim(), 0.0f);
+    if (obs.task->family == "manipulation") a[3] = -1.0f;
+    return a;
+  }
+};
+
+}  // namespace
+
+const std::vector<std::string>& builtin_policies() {
+  static const std::vector<std::string> names = {"expert", "random", "noop"};
+  return names;
+}
+
+std::unique_ptr<Policy> make_builtin_policy(const std::string& name) {
+  if (name == "expert") return std::make_unique<ExpertPolicy>();
+  if (name == "random") return std::make_unique<RandomPolicy>();
+  if (name == "noop") return std::make_unique<NoopPolicy>();
+  throw SimError(fmt::format("unknown policy '{}' (built in: expert, random, noop)", name));
+}
+
+uint64_t episode_seed(uint64_t seed, int task_index, int episode) {
+  return seed + 1000ull * static_cast<uint64_t>(task_index) + static_cast<uint64_t>(episode);
+}
+
+std::pair<double, double> TaskResult::interval() const {
+  if (episodes == 0) return {0, 1};
+  const double z = 1.96, n = episodes, p = rate();
+  double denom = 1 + z * z / n;
+  double centre = (p + z * z / (2 * n)) / denom;
+  double half = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom;
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
+                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step) {
+  env.reset(seed);
+  policy.reset(env);
+  Observation obs;
+  obs.task = &env.task();
+  obs.task_index = task_index(env.task().id);
+  obs.env = &env;
+  Image image;
+  int camera = -1;
+  if (renderer) {
+    camera = env.id(mjOBJ_CAMERA, env.task().camera.c_str());
+    image = {renderer->width(), renderer->height(),
+             std::vector<uint8_t>(static_cast<size_t>(renderer->width()) * renderer->height() * 3)};
+  }
+  while (!env.done()) {
+    obs.step = env.steps();
+    obs.proprio = env.proprio();
+    if (renderer) {
+      renderer->render_into(env.data(), camera, image.rgb.data());
+      obs.image = &image;
+    }
+    std::vector<float> action = policy.act(obs);
+    if (static_cast<int>(action.size()) != env.task().action_dim())
+      throw SimError(fmt::format("policy {} returned {} action values for task {}, expected {}", policy.name(),
+                                 action.size(), env.task().id, env.task().action_dim()));
+    if (on_step) on_step(obs, action);
+    env.step(action);
+  }
+  return {env.task().id, seed, env.success(), env.unstable(), env.steps()};
+}
+
+std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
+  std::vector<std::string> ids = options.tasks;
+  if (ids.empty())
+    for (const auto& t : tasks()) ids.push_back(t.id);
+  for (const auto& id : ids) find_task(id);  // reject unknown ids before running anything
+  std::vector<TaskResult> results;
+  const int total = static_cast<int>(ids.size()) * options.episodes;
+  int done = 0;
+  for (const auto& id : ids) {
+    auto env = make_env(id, options.scenes);
+    std::unique_ptr<Renderer> renderer;
+    if (policy.wants_images())
+      renderer = std::make_unique<Renderer>(env->model(), policy.image_size(), policy.image_size());
+    TaskResult r;
+    r.task = id;
+    double steps = 0;
+    for (int k = 0; k < options.episodes; ++k) {
+      EpisodeResult e = run_episode(*env, policy, episode_seed(options.seed, task_index(id), k), renderer.get());
+      ++r.episodes;
+      r.successes += e.success;
+      r.unstable += e.unstable;
+      if (e.success) steps += e.steps;
+      if (options.on_episode) options.on_episode(e, ++done, total);
+    }
+    r.mean_steps = r.successes ? steps / r.successes : 0;
+    results.push_back(r);
+  }
+  return results;
+}
+
+}  // namespace d2e::sim

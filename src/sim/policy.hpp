@@ -1,0 +1,81 @@
+// The policy interface and the evaluation harness.
+//
+// A policy sees an Observation per control step (the task, its instruction, the camera image at the
+// policy's input size, proprio) and returns one action. Chunking policies keep their own queue.
+// `env` gives the privileged simulator state; only scripted experts may read it.
+//
+//   auto policy = sim::make_builtin_policy("expert");
+//   sim::EvalOptions opt{.tasks = {"reach", "push"}, .episodes = 20, .seed = 1000};
+//   for (auto& r : sim::evaluate(*policy, opt)) fmt::print("{} {:.0f}%\n", r.task, 100 * r.rate());
+#pragma once
+
+#include "sim/env.hpp"
+#include "sim/render.hpp"
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace d2e::sim {
+
+struct Observation {
+  const TaskInfo* task = nullptr;
+  int task_index = 0;
+  int step = 0;
+  const Image* image = nullptr;  // null when the policy does not want images
+  std::vector<float> proprio;
+  const Env* env = nullptr;
+};
+
+class Policy {
+ public:
+  virtual ~Policy() = default;
+  virtual std::string name() const = 0;
+  virtual bool wants_images() const { return true; }
+  virtual int image_size() const { return 64; }
+  virtual void reset(const Env& env) = 0;  // a new episode begins
+  virtual std::vector<float> act(const Observation& obs) = 0;
+};
+
+// "expert" (the scripted expert), "random" (uniform actions, seeded per episode), "noop" (zeros; the
+// gripper stays open).
+std::unique_ptr<Policy> make_builtin_policy(const std::string& name);
+const std::vector<std::string>& builtin_policies();
+
+// Episode seeds: seed + 1000 * task index + episode, so tasks and episodes never share a seed.
+uint64_t episode_seed(uint64_t seed, int task_index, int episode);
+
+struct EpisodeResult {
+  std::string task;
+  uint64_t seed = 0;
+  bool success = false, unstable = false;
+  int steps = 0;
+};
+
+struct TaskResult {
+  std::string task;
+  int episodes = 0, successes = 0, unstable = 0;
+  double mean_steps = 0;  // over successful episodes
+  double rate() const { return episodes ? static_cast<double>(successes) / episodes : 0; }
+  // 95% Wilson score interval of the success rate.
+  std::pair<double, double> interval() const;
+};
+
+struct EvalOptions {
+  std::vector<std::string> tasks;  // empty: all
+  int episodes = 10;
+  uint64_t seed = 1000000;
+  std::string scenes;  // scene folder; empty: scene_dir()
+  // Called after each episode (for progress and logs).
+  std::function<void(const EpisodeResult&, int done, int total)> on_episode;
+};
+
+// Runs `episodes` seeded episodes per task; an unstable simulation counts as a failure.
+std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options);
+
+// One episode with the policy; `on_step` (if set) sees each observation and the action taken.
+EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
+                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step = {});
+
+}  // namespace d2e::sim
