@@ -59,20 +59,29 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
   for (const auto& id : ids) find_task(id);
   fs::create_directories(dir);
 
+  // dataset.json describes every task in the folder; a run adds its tasks to what is there.
+  const fs::path meta_path = fs::path(dir) / "dataset.json";
   nlohmann::json meta = {{"format", "d2e-sim-demos"}, {"version", 1}, {"image_size", options.image_size},
-                         {"control_hz", 20}, {"seed", options.seed}, {"episodes_per_task", options.episodes}};
+                         {"control_hz", 20}, {"tasks", nlohmann::json::object()}};
+  if (fs::exists(meta_path)) {
+    std::ifstream f(meta_path);
+    nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
+    if (old.is_discarded() || old.value("format", "") != "d2e-sim-demos")
+      throw SimError(meta_path.string() + ": not a d2e-sim-demos dataset.json; use another output folder");
+    if (old.value("image_size", 0) != options.image_size)
+      throw SimError(fmt::format("{}: holds {} px images, this run asks for {} px; use another output folder",
+                                 meta_path.string(), old.value("image_size", 0), options.image_size));
+    if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
+  }
   for (const auto& id : ids) {
     const TaskInfo& t = find_task(id);
     meta["tasks"][id] = {{"index", task_index(id)},       {"family", t.family},
                          {"instruction", t.instruction},  {"camera", t.camera},
                          {"step_limit", t.step_limit},    {"action_names", t.action_names},
-                         {"proprio_names", t.proprio_names}};
+                         {"proprio_names", t.proprio_names}, {"seed", options.seed},
+                         {"episodes", options.episodes}};
   }
-  write_text(fs::path(dir) / "dataset.json", meta.dump(1) + "\n");
-
-  fs::path index_path = fs::path(dir) / fmt::format("episodes-{}-of-{}.jsonl", options.shard, options.shards);
-  std::ofstream index(index_path);
-  if (!index) throw SimError(index_path.string() + ": cannot create");
+  write_text(meta_path, meta.dump(1) + "\n");
 
   auto policy = make_builtin_policy("expert");
   DemoSummary sum;
@@ -85,6 +94,10 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     auto env = make_env(id, options.scenes);
     Renderer renderer(env->model(), S, S);
     const TaskInfo& t = env->task();
+    fs::create_directories(fs::path(dir) / id);
+    fs::path index_path = fs::path(dir) / id / fmt::format("episodes-{}-of-{}.jsonl", options.shard, options.shards);
+    std::ofstream index(index_path);
+    if (!index) throw SimError(index_path.string() + ": cannot create");
     for (int k = options.shard; k < options.episodes; k += options.shards) {
       std::vector<uint8_t> images;
       std::vector<float> proprio, actions;
@@ -115,9 +128,9 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
       ++sum.written;
       sum.steps += r.steps;
     }
+    index.close();
+    if (!index) throw SimError(index_path.string() + ": write failed");
   }
-  index.close();
-  if (!index) throw SimError(index_path.string() + ": write failed");
   return sum;
 }
 

@@ -1,7 +1,7 @@
 // Scripted-expert demonstrations written as a dataset of NumPy arrays (layout in docs/sim.md):
 //
 //   DIR/dataset.json                        format, image size, control rate, per-task names
-//   DIR/episodes-I-of-N.jsonl               one line per episode written by shard I of N
+//   DIR/TASK/episodes-I-of-N.jsonl          one line per episode written by shard I of N
 //   DIR/TASK/episode_KKKKKK/images.npy      uint8  [T, H, W, 3]  camera image before each action
 //   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]
 //   DIR/TASK/episode_KKKKKK/actions.npy     float32 [T, A]       action taken after seeing step t

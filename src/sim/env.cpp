@@ -110,7 +110,10 @@ StepResult Env::step(std::span<const float> action) {
       if (!std::isfinite(data_->qpos[k])) unstable_ = true;
     for (int k = 0; k < model_->nv; ++k)
       if (!std::isfinite(data_->qvel[k]) || std::abs(data_->qvel[k]) > 1e3) unstable_ = true;
-    if (data_->warning[mjWARN_BADQACC].number > 0) unstable_ = true;
+    // MuJoCo itself resets the state when it finds NaN/huge positions, velocities or accelerations
+    // (and counts a warning); such an episode is over.
+    for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC})
+      if (data_->warning[w].number > 0) unstable_ = true;
   }
   ++steps_;
   if (!unstable_) success_ = check_success();

@@ -81,6 +81,8 @@ class Env {
   const TaskInfo& task() const { return *task_; }
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_; }
+  // For tools and tests that perturb the state directly (e.g. to check the NaN handling).
+  mjData* mutable_data() { return data_; }
 
   // Seeded initial state; the same seed gives the same state bit for bit.
   void reset(uint64_t seed);

@@ -1,0 +1,5 @@
+d2e_add_test(NAME sim_tasks_test SOURCES tasks_test.cpp LIBS d2e_sim LABELS sim)
+if(TARGET owl)
+  d2e_add_test(NAME sim_cli_test SOURCES cli_test.cpp LIBS d2e_sim LABELS sim)
+  add_dependencies(sim_cli_test owl)
+endif()

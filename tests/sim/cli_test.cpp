@@ -1,0 +1,110 @@
+// owl sim list/render/demos/eval as a user runs them; the demos are read back with python3 + numpy.
+#include "run_program.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+using namespace d2e_test;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path temp_dir(const std::string& name) {
+  auto d = fs::temp_directory_path() / ("d2e_sim_cli_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(SimCli, ListShowsEveryTask) {
+  auto r = run_owl("sim list");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  for (const char* t : {"reach", "push", "pick_place", "stack", "nav"}) EXPECT_NE(r.out.find(t), std::string::npos) << t;
+  auto j = run_owl("sim list --json");
+  EXPECT_NE(j.out.find("\"instruction\":\"go to the red ball\""), std::string::npos) << j.out;
+}
+
+TEST(SimCli, RenderWritesAPngOfTheRequestedSize) {
+  auto dir = temp_dir("render");
+  auto png = (dir / "stack.png").string();
+  auto r = run_owl("sim render stack --seed 2 --size 96 -o " + png);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  std::ifstream f(png, std::ios::binary);
+  unsigned char h[24] = {};
+  f.read(reinterpret_cast<char*>(h), 24);
+  ASSERT_EQ(std::string(reinterpret_cast<char*>(h) + 1, 3), "PNG");
+  EXPECT_EQ((h[16] << 24) | (h[17] << 16) | (h[18] << 8) | h[19], 96);  // IHDR width
+  EXPECT_EQ((h[20] << 24) | (h[21] << 16) | (h[22] << 8) | h[23], 96);  // IHDR height
+  EXPECT_EQ(run_owl("sim render stack --camera nope -o " + png).rc, 1);
+  EXPECT_EQ(run_owl("sim render nope -o " + png).rc, 1);
+  fs::remove_all(dir);
+}
+
+TEST(SimCli, DemosAreReadableWithNumpyAndShardsSplitTheEpisodes) {
+  if (std::system("/usr/bin/python3 -c 'import numpy' 2>/dev/null") != 0) GTEST_SKIP() << "python3-numpy not installed";
+  auto dir = temp_dir("demos");
+  auto out = (dir / "demos").string();
+  auto r = run_owl("sim demos reach -n 3 --seed 5 --size 32 -o " + out + " --shard 0/2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim demos reach -n 3 --seed 5 --size 32 -o " + out + " --shard 1/2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim demos nav -n 1 --seed 5 --size 32 -o " + out);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("1 episodes written"), std::string::npos) << r.out;
+  auto script = (dir / "check.py").string();
+  std::ofstream(script) << R"(import glob, json, os, sys
+import numpy as np
+root = sys.argv[1]
+meta = json.load(open(os.path.join(root, "dataset.json")))
+assert meta["format"] == "d2e-sim-demos" and meta["image_size"] == 32, meta
+eps = {}
+for p in sorted(glob.glob(os.path.join(root, "*", "episodes-*.jsonl"))):
+    for line in open(p):
+        e = json.loads(line)
+        eps.setdefault(e["task"], []).append(e["episode"])
+        d = os.path.join(root, e["path"])
+        img = np.load(os.path.join(d, "images.npy"))
+        pro = np.load(os.path.join(d, "proprio.npy"))
+        act = np.load(os.path.join(d, "actions.npy"))
+        names = meta["tasks"][e["task"]]
+        T = e["steps"]
+        assert img.dtype == np.uint8 and img.shape == (T, 32, 32, 3), img.shape
+        assert pro.dtype == np.float32 and pro.shape == (T, len(names["proprio_names"])), pro.shape
+        assert act.dtype == np.float32 and act.shape == (T, len(names["action_names"])), act.shape
+        assert np.all(np.abs(act) <= 1.0) and e["success"]
+        assert img.std() > 1.0
+        assert json.load(open(os.path.join(d, "episode.json")))["seed"] == e["seed"]
+assert sorted(eps["reach"]) == [0, 1, 2], eps
+assert eps["nav"] == [0], eps
+print("ok")
+)";
+  auto py = run_program("/usr/bin/python3 " + script + " " + out + " 2>&1");
+  EXPECT_EQ(py.rc, 0) << py.out;
+  EXPECT_TRUE(fs::exists(fs::path(out) / "reach" / "episodes-0-of-2.jsonl"));
+  EXPECT_TRUE(fs::exists(fs::path(out) / "reach" / "episodes-1-of-2.jsonl"));
+  EXPECT_TRUE(fs::exists(fs::path(out) / "nav" / "episodes-0-of-1.jsonl"));
+  // Another image size into the same folder is refused.
+  r = run_owl("sim demos reach -n 1 --size 48 -o " + out);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("32 px"), std::string::npos) << r.out;
+  fs::remove_all(dir);
+}
+
+TEST(SimCli, EvalReportsSuccessPerTaskAndRejectsBadUsage) {
+  auto r = run_owl("sim eval --policy expert -t reach -t push -k 3 -q");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("reach         100.0%"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("push          100.0%"), std::string::npos) << r.out;
+  r = run_owl("sim eval --policy noop -t stack -k 2 -q");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stack           0.0%"), std::string::npos) << r.out;
+  EXPECT_EQ(run_owl("sim eval --policy genius -k 1").rc, 1);
+  EXPECT_EQ(run_owl("sim eval -t fly -k 1").rc, 1);
+  EXPECT_EQ(run_owl("sim demos -o /tmp/x").rc, 2);
+  EXPECT_EQ(run_owl("sim demos reach --shard 3/2 -o /tmp/x").rc, 2);
+}
+
+}  // namespace

@@ -1,0 +1,196 @@
+// The simulated tasks: scenes load and render, seeds reproduce, experts succeed, no-op and random
+// policies fail, bad scenes and unstable states are reported.
+#include "sim/env.hpp"
+#include "sim/policy.hpp"
+#include "sim/render.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+using namespace d2e;
+
+namespace {
+
+std::vector<std::string> task_ids() {
+  std::vector<std::string> ids;
+  for (const auto& t : sim::tasks()) ids.push_back(t.id);
+  return ids;
+}
+
+class PerTask : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(PerTask, LoadsAndRendersANonConstantImageOfTheRequestedSize) {
+  auto env = sim::make_env(GetParam());
+  env->reset(0);
+  sim::Renderer r(env->model(), 64, 48);
+  auto img = r.render(env->data(), env->task().camera);
+  ASSERT_EQ(img.width, 64);
+  ASSERT_EQ(img.height, 48);
+  ASSERT_EQ(img.rgb.size(), 64u * 48 * 3);
+  std::set<uint32_t> colours;
+  double mean = 0, var = 0;
+  for (size_t i = 0; i + 2 < img.rgb.size(); i += 3) {
+    colours.insert(img.rgb[i] << 16 | img.rgb[i + 1] << 8 | img.rgb[i + 2]);
+    mean += img.rgb[i];
+  }
+  mean /= 64 * 48;
+  for (size_t i = 0; i < img.rgb.size(); i += 3) var += (img.rgb[i] - mean) * (img.rgb[i] - mean);
+  EXPECT_GT(colours.size(), 20u);
+  EXPECT_GT(std::sqrt(var / (64 * 48)), 5.0);
+}
+
+TEST_P(PerTask, SameSeedGivesTheSameStateAndImageOtherSeedsDiffer) {
+  auto a = sim::make_env(GetParam());
+  auto b = sim::make_env(GetParam());
+  sim::Renderer ra(a->model(), 32, 32), rb(b->model(), 32, 32);
+  const std::string cam = a->task().camera;
+  a->reset(11);
+  auto img_a = ra.render(a->data(), cam);
+  auto state_a = a->state();
+  // Step b from another seed first, so leftovers of an earlier episode would show.
+  b->reset(12);
+  auto img_other = rb.render(b->data(), cam);
+  std::vector<float> act(b->task().action_dim(), 0.5f);
+  for (int i = 0; i < 5; ++i) b->step(act);
+  b->reset(11);
+  EXPECT_EQ(b->state(), state_a);
+  EXPECT_EQ(rb.render(b->data(), cam).rgb, img_a.rgb);
+  EXPECT_NE(img_other.rgb, img_a.rgb);
+  // The expert's rollout from the same seed is the same, step for step.
+  for (auto* env : {a.get(), b.get()}) {
+    env->reset(11);
+    auto expert = env->make_expert();
+    for (int i = 0; i < 30 && !env->done(); ++i) env->step(expert->act(*env));
+  }
+  EXPECT_EQ(a->state(), b->state());
+}
+
+TEST_P(PerTask, ExpertSucceedsWithinTheStepLimit) {
+  auto policy = sim::make_builtin_policy("expert");
+  sim::EvalOptions opt;
+  opt.tasks = {GetParam()};
+  opt.episodes = 20;
+  opt.seed = 500;
+  int max_steps = 0;
+  opt.on_episode = [&](const sim::EpisodeResult& e, int, int) {
+    if (e.success) max_steps = std::max(max_steps, e.steps);
+  };
+  auto r = sim::evaluate(*policy, opt).at(0);
+  EXPECT_GE(r.rate(), 0.95) << r.successes << "/" << r.episodes;
+  EXPECT_EQ(r.unstable, 0);
+  EXPECT_LE(max_steps, sim::find_task(GetParam()).step_limit);
+}
+
+TEST_P(PerTask, NoopAndRandomPoliciesFail) {
+  for (const char* name : {"noop", "random"}) {
+    auto policy = sim::make_builtin_policy(name);
+    sim::EvalOptions opt;
+    opt.tasks = {GetParam()};
+    opt.episodes = 10;
+    opt.seed = 700;
+    int steps = 0;
+    opt.on_episode = [&](const sim::EpisodeResult& e, int, int) {
+      if (!e.success) steps = e.steps;
+    };
+    auto r = sim::evaluate(*policy, opt).at(0);
+    // Random flailing may touch the reach marker now and then; it never solves the others.
+    EXPECT_LE(r.successes, GetParam() == "reach" && std::string(name) == "random" ? 2 : 0) << name;
+    EXPECT_EQ(steps, sim::find_task(GetParam()).step_limit) << name << ": a failed episode runs to the limit";
+  }
+}
+
+TEST_P(PerTask, InitialStateIsNotASuccess) {
+  auto env = sim::make_env(GetParam());
+  std::vector<float> still(env->task().action_dim(), 0.0f);
+  if (env->task().family == "manipulation") still[3] = -1.0f;
+  for (uint64_t seed = 0; seed < 50; ++seed) {
+    env->reset(seed);
+    ASSERT_FALSE(env->step(still).success) << "seed " << seed;
+  }
+}
+
+TEST_P(PerTask, NanStateEndsTheEpisodeAsAFailure) {
+  auto env = sim::make_env(GetParam());
+  env->reset(3);
+  env->mutable_data()->qvel[0] = std::nan("");
+  std::vector<float> act(env->task().action_dim(), 0.0f);
+  auto r = env->step(act);
+  EXPECT_TRUE(r.done);
+  EXPECT_TRUE(r.unstable);
+  EXPECT_FALSE(r.success);
+  EXPECT_TRUE(env->done());
+}
+
+INSTANTIATE_TEST_SUITE_P(Tasks, PerTask, ::testing::ValuesIn(task_ids()));
+
+TEST(Sim, SuccessTestsRejectNearMisses) {
+  // pick_place: carried over the bin but never released is not a success.
+  auto env = sim::make_env("pick_place");
+  env->reset(4);
+  auto expert = env->make_expert();
+  bool released = false;
+  while (!env->done()) {
+    auto a = expert->act(*env);
+    if (a[3] < 0 && env->steps() > 20) a[3] = 1.0f, released = true;  // keep holding after the grasp
+    env->step(a);
+  }
+  EXPECT_TRUE(released);
+  EXPECT_FALSE(env->success());
+}
+
+TEST(Sim, MalformedSceneNamesTheFileAndMujocosMessage) {
+  auto dir = std::filesystem::temp_directory_path() / "d2e_sim_bad_scene";
+  std::filesystem::create_directories(dir);
+  auto path = (dir / "bad.xml").string();
+  std::ofstream(path) << "<mujoco><worldbody><geom type=\"box\" size=\"oops\"/></worldbody></mujoco>\n";
+  try {
+    sim::load_model(path);
+    FAIL() << "no error";
+  } catch (const sim::SimError& e) {
+    std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find("MuJoCo"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("size"), std::string::npos) << msg;
+  }
+  EXPECT_THROW(sim::load_model((dir / "missing.xml").string()), sim::SimError);
+  // A scene folder whose reach.xml lacks the arm is rejected with the missing part named.
+  std::ofstream(dir / "reach.xml") << "<mujoco><worldbody><geom type=\"plane\" size=\"1 1 1\"/></worldbody></mujoco>\n";
+  try {
+    sim::make_env("reach", dir.string());
+    FAIL() << "no error";
+  } catch (const sim::SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("arm_x"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Sim, UnknownTaskAndWrongActionSizeAreErrors) {
+  try {
+    sim::find_task("fly");
+    FAIL();
+  } catch (const sim::SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("pick_place"), std::string::npos) << e.what();
+  }
+  auto env = sim::make_env("nav");
+  env->reset(0);
+  std::vector<float> wrong(4, 0.0f);
+  EXPECT_THROW(env->step(wrong), sim::SimError);
+  EXPECT_THROW(sim::make_builtin_policy("genius"), sim::SimError);
+}
+
+TEST(Sim, WilsonIntervalBracketsTheRate) {
+  sim::TaskResult r;
+  r.episodes = 50;
+  r.successes = 45;
+  auto [lo, hi] = r.interval();
+  EXPECT_LT(lo, 0.9);
+  EXPECT_GT(hi, 0.9);
+  EXPECT_NEAR(lo, 0.786, 0.01);
+  EXPECT_NEAR(hi, 0.957, 0.01);
+}
+
+}  // namespace
