@@ -1,5 +1,5 @@
 # Benchmarks: each prints a table with ratios against a baseline measured in the same run.
-foreach(area mcap owa media capture data)
+foreach(area mcap owa media capture data sim)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt")
     add_subdirectory(${area})
   endif()

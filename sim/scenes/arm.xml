@@ -8,7 +8,7 @@
   <option timestep="0.002" gravity="0 0 -9.81" cone="elliptic" impratio="5"/>
   <visual>
     <global offwidth="256" offheight="256"/>
-    <quality shadowsize="1024"/>
+    <quality offsamples="0"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
   </visual>
   <asset>
@@ -26,22 +26,22 @@
     </default>
   </default>
   <worldbody>
-    <light name="key" pos="0.4 -0.6 1.4" dir="-0.3 0.5 -1" diffuse="0.6 0.6 0.6" castshadow="true"/>
+    <light name="key" pos="0.4 -0.6 1.4" dir="-0.3 0.5 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
     <light name="fill" pos="-0.6 0.4 1.2" dir="0.4 -0.3 -1" diffuse="0.25 0.25 0.25" castshadow="false"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" material="floor_mat"/>
     <geom name="table" type="box" pos="0 0 -0.025" size="0.42 0.42 0.025" material="table_mat"/>
     <geom name="table_leg" type="box" pos="0 0 -0.4" size="0.05 0.05 0.35" material="dark_mat" contype="0" conaffinity="0"/>
-    <!-- the gantry frame (visual only) -->
-    <geom name="rail_l" type="box" pos="-0.44 0 0.5" size="0.015 0.45 0.015" material="arm_mat" contype="0" conaffinity="0"/>
-    <geom name="rail_r" type="box" pos="0.44 0 0.5" size="0.015 0.45 0.015" material="arm_mat" contype="0" conaffinity="0"/>
-    <camera name="agentview" pos="0 -0.78 0.62" xyaxes="1 0 0 0 0.62 0.78" fovy="50"/>
+    <!-- the gantry frame; group 3 is not rendered, so only the column, palm and fingers show -->
+    <geom name="rail_l" type="box" pos="-0.44 0 0.5" size="0.015 0.45 0.015" material="arm_mat" contype="0" conaffinity="0" group="3"/>
+    <geom name="rail_r" type="box" pos="0.44 0 0.5" size="0.015 0.45 0.015" material="arm_mat" contype="0" conaffinity="0" group="3"/>
+    <camera name="agentview" pos="0 -0.5 0.52" xyaxes="1 0 0 0 0.72 0.69" fovy="58"/>
     <camera name="topdown" pos="0 0 1.2" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <body name="carriage_x" pos="0 0 0.5">
       <joint name="arm_x" type="slide" axis="1 0 0" range="-0.32 0.32" damping="40"/>
-      <geom name="bridge" type="box" size="0.02 0.45 0.012" material="arm_mat" contype="0" conaffinity="0" mass="0.5"/>
+      <geom name="bridge" type="box" size="0.02 0.45 0.012" material="arm_mat" contype="0" conaffinity="0" mass="0.5" group="3"/>
       <body name="carriage_y" pos="0 0 0">
         <joint name="arm_y" type="slide" axis="0 1 0" range="-0.32 0.32" damping="40"/>
-        <geom name="slider" type="box" size="0.035 0.035 0.02" material="dark_mat" contype="0" conaffinity="0" mass="0.3"/>
+        <geom name="slider" type="box" size="0.035 0.035 0.02" material="dark_mat" contype="0" conaffinity="0" mass="0.3" group="3"/>
         <body name="hand" pos="0 0 -0.3">
           <joint name="arm_z" type="slide" axis="0 0 1" range="-0.19 0.2" damping="40"/>
           <geom name="column" type="cylinder" pos="0 0 0.16" size="0.012 0.14" material="arm_mat" contype="0" conaffinity="0" mass="0.2"/>
