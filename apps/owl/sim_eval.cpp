@@ -21,7 +21,7 @@ static owl::Command eval_cmd{
         sim::EvalOptions e;
       };
       auto o = std::make_shared<Opt>();
-      app.add_option("--policy", o->policy, "built-in policy: expert, random, noop")->capture_default_str();
+      app.add_option("--policy", o->policy, "expert, random, noop, or a run folder from owl sim train")->capture_default_str();
       app.add_option("-t,--task", o->tasks, "task id (repeatable; default: all)");
       app.add_option("-k,--episodes", o->e.episodes, "episodes per task")->capture_default_str();
       app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")->capture_default_str();
@@ -30,7 +30,7 @@ static owl::Command eval_cmd{
       return owl::Run([o] {
         if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
         o->e.tasks = o->tasks;
-        auto policy = sim::make_builtin_policy(o->policy);
+        auto policy = sim::make_policy(o->policy);
         Progress progress("eval " + o->policy, 0, "episodes");
         progress.set_enabled(!o->quiet);
         nlohmann::json episodes = nlohmann::json::array();

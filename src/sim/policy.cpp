@@ -60,6 +60,22 @@ std::unique_ptr<Policy> make_builtin_policy(const std::string& name) {
   throw SimError(fmt::format("unknown policy '{}' (built in: expert, random, noop)", name));
 }
 
+namespace {
+PolicyLoader& loader() {
+  static PolicyLoader l;
+  return l;
+}
+}  // namespace
+
+void set_policy_loader(PolicyLoader l) { loader() = std::move(l); }
+
+std::unique_ptr<Policy> make_policy(const std::string& spec) {
+  for (const auto& n : builtin_policies())
+    if (n == spec) return make_builtin_policy(spec);
+  if (loader()) return loader()(spec);
+  return make_builtin_policy(spec);  // the unknown-name error
+}
+
 uint64_t episode_seed(uint64_t seed, int task_index, int episode) {
   return seed + 1000ull * static_cast<uint64_t>(task_index) + static_cast<uint64_t>(episode);
 }

@@ -43,6 +43,12 @@ class Policy {
 std::unique_ptr<Policy> make_builtin_policy(const std::string& name);
 const std::vector<std::string>& builtin_policies();
 
+// A built-in name, else whatever the registered loader makes of `spec` (e.g. a trained run folder:
+// d2e_policy registers one through owl). Throws SimError when neither applies.
+using PolicyLoader = std::function<std::unique_ptr<Policy>(const std::string& spec)>;
+void set_policy_loader(PolicyLoader loader);
+std::unique_ptr<Policy> make_policy(const std::string& spec);
+
 // Episode seeds: seed + 1000 * task index + episode, so tasks and episodes never share a seed.
 uint64_t episode_seed(uint64_t seed, int task_index, int episode);
 

@@ -1,0 +1,50 @@
+// owl sim train: the openvla-oft style policy (src/policy) trained on owl sim demos; also makes run
+// folders usable as `owl sim eval --policy RUN`. Only built when libtorch is found.
+#ifdef D2E_HAVE_POLICY
+#include "command.hpp"
+
+#include "policy/policy.hpp"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+
+using namespace d2e;
+
+static const bool policy_loader_set = [] {
+  sim::set_policy_loader([](const std::string& spec) -> std::unique_ptr<sim::Policy> {
+    if (!std::filesystem::is_directory(spec))
+      throw sim::SimError("unknown policy '" + spec + "' (built in: expert, random, noop; or a run folder)");
+    return policy::load_policy(spec);
+  });
+  return true;
+}();
+
+static owl::Command train_cmd{
+    "sim", "train", "Train the chunked L1-regression policy on sim demos (from scratch or a backbone)",
+    [](CLI::App& app) {
+      auto o = std::make_shared<policy::TrainOptions>();
+      app.add_option("demos", o->demos, "folder from owl sim demos")->required();
+      app.add_option("-o,--output", o->out, "run folder (policy.pt, config.json, loss.csv)")->required();
+      app.add_option("--init", o->init, "scratch, or a torch archive with backbone.* tensors")->capture_default_str();
+      app.add_option("--steps", o->steps, "optimizer steps")->capture_default_str();
+      app.add_option("--batch", o->batch, "batch size")->capture_default_str();
+      app.add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str();
+      app.add_option("--chunk", o->chunk, "actions per chunk (K)")->capture_default_str();
+      app.add_option("--dim", o->dim, "transformer width")->capture_default_str();
+      app.add_option("--layers", o->layers, "transformer blocks")->capture_default_str();
+      app.add_option("--seed", o->seed, "initialisation and sampling seed")->capture_default_str();
+      app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
+      return owl::Run([o] {
+        if (o->steps < 1 || o->batch < 1 || o->chunk < 1 || o->dim < 8 || o->layers < 1)
+          throw owl::UsageError("--steps, --batch, --chunk, --layers must be >= 1 and --dim >= 8");
+        o->on_log = [total = o->steps](int step, double loss) {
+          fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
+        };
+        auto s = policy::train(*o);
+        fmt::print("{}: {} episodes, {} samples, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out, s.episodes,
+                   s.samples, s.first_loss, s.final_loss);
+        return 0;
+      });
+    }};
+#endif

@@ -1,0 +1,455 @@
+#include "policy/policy.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+namespace d2e::policy {
+
+namespace fs = std::filesystem;
+using sim::SimError;
+
+namespace {
+
+constexpr int kAmax = 4;   // widest action (the arm's); narrower ones are zero-padded and masked
+constexpr int kPmax = 4;   // widest proprio
+constexpr int kPatch = 8;
+
+// ------------------------------------------------------------------ .npy reading (C order, v1/v2)
+struct Npy {
+  std::string descr;
+  std::vector<int64_t> shape;
+  std::vector<char> bytes;
+};
+
+Npy read_npy(const fs::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw SimError(path.string() + ": cannot open");
+  char magic[8];
+  f.read(magic, 8);
+  if (!f || std::string(magic + 1, 5) != "NUMPY") throw SimError(path.string() + ": not a .npy file");
+  uint32_t len = 0;
+  if (magic[6] == 1) {
+    unsigned char b[2];
+    f.read(reinterpret_cast<char*>(b), 2);
+    len = b[0] | (b[1] << 8);
+  } else {
+    unsigned char b[4];
+    f.read(reinterpret_cast<char*>(b), 4);
+    len = b[0] | (b[1] << 8) | (b[2] << 16) | (static_cast<uint32_t>(b[3]) << 24);
+  }
+  std::string h(len, '\0');
+  f.read(h.data(), len);
+  Npy n;
+  auto d = h.find("'descr': '");
+  auto s = h.find("'shape': (");
+  if (d == std::string::npos || s == std::string::npos || h.find("'fortran_order': False") == std::string::npos)
+    throw SimError(path.string() + ": unsupported .npy header: " + h);
+  n.descr = h.substr(d + 10, h.find('\'', d + 10) - d - 10);
+  std::string dims = h.substr(s + 10, h.find(')', s) - s - 10);
+  size_t count = 1;
+  for (size_t p = 0; p < dims.size();) {
+    while (p < dims.size() && (dims[p] == ' ' || dims[p] == ',')) ++p;
+    if (p >= dims.size()) break;
+    size_t q = p;
+    while (q < dims.size() && std::isdigit(static_cast<unsigned char>(dims[q]))) ++q;
+    n.shape.push_back(std::stoll(dims.substr(p, q - p)));
+    count *= n.shape.back();
+    p = q;
+  }
+  size_t item = n.descr == "|u1" ? 1 : n.descr == "<f4" ? 4 : 0;
+  if (!item) throw SimError(path.string() + ": unsupported dtype " + n.descr);
+  n.bytes.resize(count * item);
+  f.read(n.bytes.data(), static_cast<std::streamsize>(n.bytes.size()));
+  if (!f) throw SimError(path.string() + ": truncated data");
+  return n;
+}
+
+// ------------------------------------------------------------------ normalisation (q01/q99 to [-1, 1])
+struct Bounds {
+  std::vector<float> lo, hi;
+  float norm(int i, float v) const {
+    float r = hi[i] - lo[i];
+    return r < 1e-6f ? 0.0f : std::clamp(2 * (v - lo[i]) / r - 1, -1.0f, 1.0f);
+  }
+  float denorm(int i, float v) const { return lo[i] + (std::clamp(v, -1.0f, 1.0f) + 1) / 2 * (hi[i] - lo[i]); }
+  nlohmann::json to_json() const { return {{"q01", lo}, {"q99", hi}}; }
+  static Bounds from_json(const nlohmann::json& j) { return {j.at("q01").get<std::vector<float>>(), j.at("q99").get<std::vector<float>>()}; }
+  static Bounds of(const std::vector<float>& rows, int dim) {
+    Bounds b;
+    size_t n = rows.size() / dim;
+    for (int d = 0; d < dim; ++d) {
+      std::vector<float> col(n);
+      for (size_t i = 0; i < n; ++i) col[i] = rows[i * dim + d];
+      std::sort(col.begin(), col.end());
+      b.lo.push_back(col[static_cast<size_t>(0.01 * (n - 1))]);
+      b.hi.push_back(col[static_cast<size_t>(0.99 * (n - 1))]);
+    }
+    return b;
+  }
+};
+
+// ------------------------------------------------------------------ the network
+struct BlockImpl : torch::nn::Module {
+  BlockImpl(int64_t d, int64_t heads)
+      : ln1(register_module("ln1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
+        ln2(register_module("ln2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
+        attn(register_module("attn", torch::nn::MultiheadAttention(d, heads))),
+        fc1(register_module("fc1", torch::nn::Linear(d, 2 * d))),
+        fc2(register_module("fc2", torch::nn::Linear(2 * d, d))) {}
+  torch::Tensor forward(torch::Tensor x) {  // [T, B, D], bidirectional
+    auto h = ln1(x);
+    x = x + std::get<0>(attn(h, h, h));
+    return x + fc2(torch::gelu(fc1(ln2(x))));
+  }
+  torch::nn::LayerNorm ln1, ln2;
+  torch::nn::MultiheadAttention attn;
+  torch::nn::Linear fc1, fc2;
+};
+TORCH_MODULE(Block);
+
+struct BackboneImpl : torch::nn::Module {
+  BackboneImpl(int64_t d, int64_t layers, int64_t heads, int64_t tokens) {
+    patch = register_module("patch", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, d, kPatch).stride(kPatch)));
+    pos = register_parameter("pos", torch::randn({tokens, 1, d}) * 0.02);
+    blocks = register_module("blocks", torch::nn::ModuleList());
+    for (int64_t i = 0; i < layers; ++i) blocks->push_back(Block(d, heads));
+    norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})));
+  }
+  // pixels [B, S, S, 3] uint8 -> patch tokens [N, B, D]
+  torch::Tensor embed(const torch::Tensor& pixels) {
+    auto x = pixels.permute({0, 3, 1, 2}).to(torch::kFloat32).div(127.5).sub(1.0);
+    return patch(x).flatten(2).permute({2, 0, 1});
+  }
+  torch::Tensor forward(torch::Tensor x) {  // [T, B, D]
+    x = x + pos;
+    for (auto& b : *blocks) x = b->as<Block>()->forward(x);
+    return norm(x);
+  }
+  torch::nn::Conv2d patch{nullptr};
+  torch::Tensor pos;
+  torch::nn::ModuleList blocks{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+};
+TORCH_MODULE(Backbone);
+
+struct Config {
+  int image_size = 64, chunk = 8, dim = 128, layers = 3, heads = 4, tasks = 0;
+  int patches() const { return (image_size / kPatch) * (image_size / kPatch); }
+  int tokens() const { return 2 + patches() + chunk * kAmax; }
+  nlohmann::json to_json() const {
+    return {{"image_size", image_size}, {"chunk", chunk}, {"dim", dim}, {"layers", layers}, {"heads", heads}, {"tasks", tasks}};
+  }
+  static Config from_json(const nlohmann::json& j) {
+    Config c;
+    c.image_size = j.at("image_size");
+    c.chunk = j.at("chunk");
+    c.dim = j.at("dim");
+    c.layers = j.at("layers");
+    c.heads = j.at("heads");
+    c.tasks = j.at("tasks");
+    return c;
+  }
+};
+
+struct ResBlockImpl : torch::nn::Module {
+  explicit ResBlockImpl(int64_t d)
+      : ln(register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
+        fc(register_module("fc", torch::nn::Linear(d, d))) {}
+  torch::Tensor forward(const torch::Tensor& x) { return x + torch::relu(fc(ln(x))); }
+  torch::nn::LayerNorm ln;
+  torch::nn::Linear fc;
+};
+TORCH_MODULE(ResBlock);
+
+struct NetImpl : torch::nn::Module {
+  explicit NetImpl(const Config& c) : cfg(c) {
+    const int64_t d = c.dim;
+    backbone = register_module("backbone", Backbone(d, c.layers, c.heads, c.tokens()));
+    task_embed = register_module("task_embed", torch::nn::Embedding(c.tasks, d));
+    proprio = register_module("proprio", torch::nn::Sequential(torch::nn::Linear(kPmax, d), torch::nn::GELU(),
+                                                                torch::nn::Linear(d, d)));
+    placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, 1, d}) * 0.02);
+    head_in = register_module("head_in", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
+                                                                torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
+    res1 = register_module("res1", ResBlock(d));
+    res2 = register_module("res2", ResBlock(d));
+    head_out = register_module("head_out", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})),
+                                                                  torch::nn::Linear(d, kAmax)));
+  }
+  // pixels [B,S,S,3] u8, proprio [B,4], task [B] i64 -> normalised chunk [B, K, 4]
+  torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task) {
+    const int64_t B = pixels.size(0);
+    auto vision = backbone->embed(pixels);
+    auto t = task_embed(task).unsqueeze(0);
+    auto p = proprio->forward(prop).unsqueeze(0);
+    auto ph = placeholders.expand({-1, B, -1});
+    auto x = backbone->forward(torch::cat({t, p, vision, ph}, 0));
+    auto h = x.slice(0, x.size(0) - cfg.chunk * kAmax).permute({1, 0, 2});  // [B, K*4, D]
+    h = h.reshape({B, cfg.chunk, kAmax * cfg.dim});
+    h = res2(res1(head_in->forward(h)));
+    return head_out->forward(h);
+  }
+  Config cfg;
+  Backbone backbone{nullptr};
+  torch::nn::Embedding task_embed{nullptr};
+  torch::nn::Sequential proprio{nullptr}, head_in{nullptr}, head_out{nullptr};
+  torch::Tensor placeholders;
+  ResBlock res1{nullptr}, res2{nullptr};
+};
+TORCH_MODULE(Net);
+
+// Loads the "backbone.*" tensors of a torch archive into the net; every one the net has must be
+// present with the same shape.
+void load_backbone(Net& net, const std::string& path) {
+  torch::serialize::InputArchive ar;
+  try {
+    ar.load_from(path);
+  } catch (const c10::Error& e) {
+    throw SimError(path + ": not a torch archive: " + e.what_without_backtrace());
+  }
+  torch::NoGradGuard ng;
+  int loaded = 0;
+  // torch::save nests one archive per submodule: "backbone.blocks.0.fc1.weight" is the tensor
+  // "weight" in archive backbone / blocks / 0 / fc1.
+  auto load = [&](const std::string& name, torch::Tensor& dst, bool buffer) {
+    if (name.rfind("backbone.", 0) != 0) return;
+    std::vector<std::string> parts;
+    for (size_t a = 0, b; a <= name.size(); a = b + 1) {
+      b = name.find('.', a);
+      if (b == std::string::npos) b = name.size();
+      parts.push_back(name.substr(a, b - a));
+    }
+    std::vector<torch::serialize::InputArchive> chain(parts.size());
+    torch::serialize::InputArchive* cur = &ar;
+    bool found = true;
+    for (size_t i = 0; i + 1 < parts.size() && found; ++i) {
+      found = cur->try_read(parts[i], chain[i]);
+      cur = &chain[i];
+    }
+    torch::Tensor src;
+    if (!found || !cur->try_read(parts.back(), src, buffer))
+      throw SimError(fmt::format("{}: backbone tensor '{}' missing", path, name));
+    if (src.sizes() != dst.sizes())
+      throw SimError(fmt::format("{}: backbone tensor '{}' has shape {}, the policy needs {}", path, name,
+                                 fmt::join(src.sizes(), "x"), fmt::join(dst.sizes(), "x")));
+    dst.copy_(src);
+    ++loaded;
+  };
+  for (auto& p : net->named_parameters()) load(p.key(), p.value(), false);
+  for (auto& b : net->named_buffers()) load(b.key(), b.value(), true);
+  if (!loaded) throw SimError(path + ": no backbone tensors loaded");
+}
+
+// ------------------------------------------------------------------ the demos in memory
+struct Demos {
+  int image_size = 0;
+  std::vector<std::string> task_ids;        // tasks present
+  std::map<std::string, Bounds> act_bounds, prop_bounds;
+  torch::Tensor images;                     // [N, S, S, 3] u8
+  std::vector<float> proprio, actions;      // normalised, padded to 4 per step
+  std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
+  int episodes = 0;
+};
+
+Demos load_demos(const std::string& dir) {
+  fs::path meta_path = fs::path(dir) / "dataset.json";
+  std::ifstream mf(meta_path);
+  if (!mf) throw SimError(meta_path.string() + ": not found (write demos with owl sim demos)");
+  auto meta = nlohmann::json::parse(mf, nullptr, false);
+  if (meta.is_discarded() || meta.value("format", "") != "d2e-sim-demos")
+    throw SimError(meta_path.string() + ": not a d2e-sim-demos dataset");
+  Demos d;
+  d.image_size = meta.at("image_size");
+  if (d.image_size % kPatch) throw SimError(fmt::format("{}: image size {} is not a multiple of {}", meta_path.string(), d.image_size, kPatch));
+  struct Ep { std::string task; Npy img, pro, act; };
+  std::vector<Ep> eps;
+  for (auto& [id, info] : meta.at("tasks").items()) {
+    sim::find_task(id);
+    for (auto& entry : fs::directory_iterator(fs::path(dir) / id)) {
+      if (!entry.is_directory() || !fs::exists(entry.path() / "actions.npy")) continue;
+      eps.push_back({id, read_npy(entry.path() / "images.npy"), read_npy(entry.path() / "proprio.npy"),
+                     read_npy(entry.path() / "actions.npy")});
+    }
+    d.task_ids.push_back(id);
+  }
+  if (eps.empty()) throw SimError(dir + ": no episodes");
+  std::sort(eps.begin(), eps.end(), [](const Ep& a, const Ep& b) { return a.task < b.task; });
+  // Bounds per task from the raw values.
+  std::map<std::string, std::vector<float>> raw_a, raw_p;
+  size_t steps = 0;
+  for (auto& e : eps) {
+    const auto& t = sim::find_task(e.task);
+    if (e.act.shape.size() != 2 || e.act.shape[1] != t.action_dim() || e.pro.shape[1] != t.proprio_dim() ||
+        e.img.shape[0] != e.act.shape[0] || e.img.shape[1] != d.image_size)
+      throw SimError(dir + ": episode of " + e.task + " has inconsistent array shapes");
+    auto* a = reinterpret_cast<const float*>(e.act.bytes.data());
+    auto* p = reinterpret_cast<const float*>(e.pro.bytes.data());
+    raw_a[e.task].insert(raw_a[e.task].end(), a, a + e.act.bytes.size() / 4);
+    raw_p[e.task].insert(raw_p[e.task].end(), p, p + e.pro.bytes.size() / 4);
+    steps += e.act.shape[0];
+  }
+  for (auto& [id, v] : raw_a) {
+    d.act_bounds[id] = Bounds::of(v, sim::find_task(id).action_dim());
+    d.prop_bounds[id] = Bounds::of(raw_p[id], sim::find_task(id).proprio_dim());
+  }
+  const int S = d.image_size;
+  d.images = torch::empty({static_cast<int64_t>(steps), S, S, 3}, torch::kUInt8);
+  size_t at = 0;
+  for (auto& e : eps) {
+    const auto& t = sim::find_task(e.task);
+    const int T = static_cast<int>(e.act.shape[0]), A = t.action_dim(), P = t.proprio_dim();
+    std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, e.img.bytes.data(), e.img.bytes.size());
+    auto* a = reinterpret_cast<const float*>(e.act.bytes.data());
+    auto* p = reinterpret_cast<const float*>(e.pro.bytes.data());
+    for (int s = 0; s < T; ++s) {
+      for (int i = 0; i < kAmax; ++i) d.actions.push_back(i < A ? d.act_bounds[e.task].norm(i, a[s * A + i]) : 0.0f);
+      for (int i = 0; i < kPmax; ++i) d.proprio.push_back(i < P ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
+      d.task.push_back(sim::task_index(e.task));
+      d.episode_end.push_back(static_cast<int>(at + T));
+      d.t_in_episode.push_back(s);
+    }
+    at += T;
+  }
+  d.episodes = static_cast<int>(eps.size());
+  return d;
+}
+
+void check_run(const fs::path& dir) {
+  if (!fs::exists(dir / "config.json") || !fs::exists(dir / "policy.pt"))
+    throw SimError(dir.string() + ": not a policy run (needs config.json and policy.pt from owl sim train)");
+}
+
+class LearnedPolicy : public sim::Policy {
+ public:
+  explicit LearnedPolicy(const fs::path& dir) {
+    check_run(dir);
+    std::ifstream f(dir / "config.json");
+    auto j = nlohmann::json::parse(f);
+    cfg_ = Config::from_json(j.at("model"));
+    for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
+    for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
+    net_ = Net(cfg_);
+    torch::load(net_, (dir / "policy.pt").string());
+    net_->eval();
+  }
+  std::string name() const override { return "learned"; }
+  int image_size() const override { return cfg_.image_size; }
+  void reset(const sim::Env& env) override {
+    queue_.clear();
+    if (!act_.count(env.task().id)) throw SimError("the policy was not trained on task " + env.task().id);
+  }
+  std::vector<float> act(const sim::Observation& obs) override {
+    const std::string& id = obs.task->id;
+    if (queue_.empty()) {
+      torch::NoGradGuard ng;
+      const int S = cfg_.image_size;
+      auto img = torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8);
+      std::vector<float> p(kPmax, 0.0f);
+      for (int i = 0; i < obs.task->proprio_dim(); ++i) p[i] = prop_[id].norm(i, obs.proprio[i]);
+      auto prop = torch::from_blob(p.data(), {1, kPmax}, torch::kFloat32);
+      auto task = torch::full({1}, obs.task_index, torch::kInt64);
+      auto out = net_->forward(img, prop, task).contiguous();
+      const float* o = out.data_ptr<float>();
+      for (int k = 0; k < cfg_.chunk; ++k) {
+        std::vector<float> a(obs.task->action_dim());
+        for (int i = 0; i < obs.task->action_dim(); ++i) a[i] = act_[id].denorm(i, o[k * kAmax + i]);
+        if (obs.task->family == "manipulation") a[3] = a[3] >= 0 ? 1.0f : -1.0f;
+        queue_.push_back(std::move(a));
+      }
+    }
+    auto a = std::move(queue_.front());
+    queue_.pop_front();
+    return a;
+  }
+
+ private:
+  Config cfg_;
+  Net net_{nullptr};
+  std::map<std::string, Bounds> act_, prop_;
+  std::deque<std::vector<float>> queue_;
+};
+
+}  // namespace
+
+TrainSummary train(const TrainOptions& o) {
+  if (o.threads > 0) torch::set_num_threads(o.threads);
+  torch::manual_seed(o.seed);
+  Demos d = load_demos(o.demos);
+  Config cfg;
+  cfg.image_size = d.image_size;
+  cfg.chunk = o.chunk;
+  cfg.dim = o.dim;
+  cfg.layers = o.layers;
+  cfg.heads = o.heads;
+  cfg.tasks = static_cast<int>(sim::tasks().size());
+  Net net(cfg);
+  if (!o.init.empty() && o.init != "scratch") load_backbone(net, o.init);
+  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
+  fs::create_directories(o.out);
+  std::ofstream loss_csv(fs::path(o.out) / "loss.csv");
+  loss_csv << "step,loss\n";
+  const int64_t N = d.images.size(0), K = cfg.chunk;
+  std::mt19937_64 rng(o.seed);
+  TrainSummary sum;
+  sum.samples = static_cast<int>(N);
+  sum.episodes = d.episodes;
+  double window = 0;
+  for (int step = 1; step <= o.steps; ++step) {
+    std::vector<int64_t> idx(o.batch);
+    std::vector<float> prop(o.batch * kPmax), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
+    std::vector<int64_t> task(o.batch);
+    for (int b = 0; b < o.batch; ++b) {
+      int64_t i = static_cast<int64_t>(rng() % N);
+      idx[b] = i;
+      task[b] = d.task[i];
+      std::copy_n(d.proprio.begin() + i * kPmax, kPmax, prop.begin() + b * kPmax);
+      const int A = sim::tasks()[d.task[i]].action_dim();
+      for (int64_t k = 0; k < K && i + k < d.episode_end[i]; ++k)
+        for (int a = 0; a < A; ++a) {
+          target[(b * K + k) * kAmax + a] = d.actions[(i + k) * kAmax + a];
+          mask[(b * K + k) * kAmax + a] = 1.0f;
+        }
+    }
+    auto img = d.images.index_select(0, torch::tensor(idx));
+    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, kPmax}).clone(),
+                            torch::tensor(task));
+    auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
+    auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
+    auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
+    opt.zero_grad();
+    loss.backward();
+    torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
+    opt.step();
+    double l = loss.item<double>();
+    loss_csv << step << "," << l << "\n";
+    window += l;
+    if (step % 25 == 0 || step == o.steps) {
+      int n = step % 25 == 0 ? 25 : step % 25;
+      double mean = window / n;
+      window = 0;
+      if (step <= 25) sum.first_loss = mean;
+      sum.final_loss = mean;
+      if (o.on_log) o.on_log(step, mean);
+    }
+  }
+  torch::save(net, (fs::path(o.out) / "policy.pt").string());
+  nlohmann::json cfgj = {{"format", "d2e-sim-policy"}, {"version", 1}, {"model", cfg.to_json()},
+                         {"demos", o.demos}, {"init", o.init.empty() ? "scratch" : o.init},
+                         {"steps", o.steps}, {"batch", o.batch}, {"lr", o.lr}, {"seed", o.seed},
+                         {"first_loss", sum.first_loss}, {"final_loss", sum.final_loss}};
+  for (auto& [id, b] : d.act_bounds) cfgj["actions"][id] = b.to_json();
+  for (auto& [id, b] : d.prop_bounds) cfgj["proprio"][id] = b.to_json();
+  std::ofstream(fs::path(o.out) / "config.json") << cfgj.dump(1) << "\n";
+  return sum;
+}
+
+std::unique_ptr<sim::Policy> load_policy(const std::string& run_dir) { return std::make_unique<LearnedPolicy>(run_dir); }
+
+}  // namespace d2e::policy
