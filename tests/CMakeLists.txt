@@ -18,7 +18,7 @@ function(d2e_add_test)
     PROPERTIES LABELS "${T_LABELS}")
 endfunction()
 
-foreach(area util mcap mcap_tools owa media capture data idm interop apps)
+foreach(area util mcap mcap_tools owa media capture data idm corpus interop apps)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt")
     add_subdirectory(${area})
   endif()

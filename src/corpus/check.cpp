@@ -1,0 +1,184 @@
+#include "corpus/check.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "media/video_reader.hpp"
+#include "owa/messages.hpp"
+#include "owa/reader.hpp"
+
+namespace fs = std::filesystem;
+
+namespace d2e::corpus {
+
+namespace {
+constexpr int kW = 80, kH = 60;
+constexpr double kSameMad = 0.5;  // mean abs luma difference below which two frames count as the same
+
+double mad(const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+  int64_t s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += std::abs(int(a[i]) - int(b[i]));
+  return a.empty() ? 0 : double(s) / double(a.size());
+}
+}  // namespace
+
+bool CheckResult::ok() const {
+  return std::all_of(items.begin(), items.end(), [](const CheckItem& c) { return c.ok; });
+}
+
+std::string CheckResult::failures() const {
+  std::string s;
+  for (const auto& c : items)
+    if (!c.ok) s += (s.empty() ? "" : "; ") + c.name + ": " + c.detail;
+  return s;
+}
+
+CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
+  if (!fs::exists(mcap_path)) throw std::runtime_error(mcap_path + ": no such recording");
+  CheckResult r;
+  auto& st = r.stats;
+  auto add = [&](std::string name, bool ok, double value, std::string detail) {
+    r.items.push_back({std::move(name), ok, value, std::move(detail)});
+  };
+
+  std::vector<int64_t> raw_times;  // log time of raw motion of >= 3 px
+  int64_t video_start_utc = 0;
+  int64_t first_screen = -1, last_screen = -1;
+  try {
+    owa::Reader reader(mcap_path);
+    st.has_summary = reader.has_summary();
+    owa::McapMessage m;
+    auto cur = reader.messages();
+    while (cur.next(m)) {
+      const std::string topic(m.topic);
+      ++st.events[topic];
+      if (topic == "screen") {
+        const int64_t t = static_cast<int64_t>(m.log_time);
+        if (first_screen < 0) first_screen = t;
+        last_screen = t;
+      } else if (topic == "mouse/raw") {
+        auto e = m.as<owa::RawMouseEvent>();
+        if (e.is_relative()) {
+          st.raw_dx += e.last_x, st.raw_dy += e.last_y;
+          if (std::abs(e.last_x) + std::abs(e.last_y) >= 3) raw_times.push_back(static_cast<int64_t>(m.log_time));
+        }
+      } else if (topic == "keyboard") {
+        auto e = m.as<owa::KeyboardEvent>();
+        st.keys.emplace_back(e.event_type == owa::KeyEventType::Press, static_cast<int>(e.vk));
+      }
+    }
+    for (const auto& md : reader.metadata()) {
+      if (md.name != "video_stats") continue;
+      auto it = md.metadata.find("dropped_frames");
+      if (it != md.metadata.end()) st.drops = std::stoull(it->second);
+      it = md.metadata.find("video_start_utc_ns");
+      if (it != md.metadata.end()) video_start_utc = std::stoll(it->second);
+    }
+  } catch (const std::exception& e) {
+    add("readable", false, 0, fmt::format("{}: {}", mcap_path, e.what()));
+    return r;
+  }
+  st.frames = st.events["screen"];
+  st.duration_s = first_screen >= 0 ? double(last_screen - first_screen) / 1e9 : 0;
+
+  // Frames, decoded small and grey.
+  std::vector<std::vector<uint8_t>> grey;
+  std::vector<int64_t> frame_utc;
+  const std::string mkv = fs::path(mcap_path).replace_extension(".mkv").string();
+  std::string video_error;
+  try {
+    media::VideoReader vr(mkv);
+    vr.decode_all({media::PixelFormat::RGB24, kW, kH}, [&](const media::Image& img) {
+      std::vector<uint8_t> g(kW * kH);
+      for (int i = 0; i < kW * kH; ++i) {
+        const uint8_t* p = &img.data[size_t(i) * 3];
+        g[i] = static_cast<uint8_t>((p[0] * 77 + p[1] * 150 + p[2] * 29) >> 8);
+      }
+      grey.push_back(std::move(g));
+      frame_utc.push_back(video_start_utc + img.pts_ns);
+    });
+  } catch (const std::exception& e) {
+    video_error = e.what();
+  }
+  st.decoded = grey.size();
+  const bool readable = st.has_summary && video_error.empty() && !grey.empty();
+  add("readable", readable, readable ? 1 : 0,
+      !st.has_summary ? "the .mcap has no summary (not finalized; `owl mcap recover` restores it)"
+      : !video_error.empty() ? mkv + ": " + video_error
+      : grey.empty()        ? mkv + ": no frames"
+                            : "finalized .mcap, .mkv decodes");
+
+  if (spec.seconds > 0)
+    add("duration", st.duration_s >= 0.9 * spec.seconds, st.duration_s,
+        fmt::format("{:.1f} s of screen (asked {:.0f} s)", st.duration_s, spec.seconds));
+  const double rate = st.duration_s > 0 ? double(st.frames) / st.duration_s : 0;
+  add("frame_rate", rate >= 0.9 * spec.fps, rate, fmt::format("{:.1f} fps (capture rate {:.0f})", rate, spec.fps));
+  add("drops", st.drops == 0, double(st.drops), fmt::format("{} dropped frames", st.drops));
+
+  // Black / constant / repeated frames.
+  uint64_t black = 0, same = 0;
+  double luma_sum = 0;
+  for (size_t i = 0; i < grey.size(); ++i) {
+    double mean = 0, var = 0;
+    for (uint8_t v : grey[i]) mean += v;
+    mean /= double(grey[i].size());
+    for (uint8_t v : grey[i]) var += (v - mean) * (v - mean);
+    const double sd = std::sqrt(var / double(grey[i].size()));
+    luma_sum += mean;
+    if (mean <= 8 && sd <= 4) ++black;
+    if (i > 0 && mad(grey[i], grey[i - 1]) < kSameMad) ++same;
+  }
+  st.black_fraction = grey.empty() ? 1 : double(black) / double(grey.size());
+  st.mean_luma = grey.empty() ? 0 : luma_sum / double(grey.size());
+  st.repeated_fraction = grey.size() > 1 ? double(same) / double(grey.size() - 1) : 1;
+  const bool constant = grey.size() > 1 && same == grey.size() - 1;
+  add("rendered", st.black_fraction < 0.5 && !constant, 1 - st.black_fraction,
+      constant ? "every frame is the same (frozen or blank screen)"
+               : fmt::format("{:.0f} % of frames black", 100 * st.black_fraction));
+  add("repeated", st.repeated_fraction <= spec.max_repeated, st.repeated_fraction,
+      fmt::format("{:.1f} % of consecutive frames repeat (limit {:.0f} %)", 100 * st.repeated_fraction,
+                  100 * spec.max_repeated));
+
+  // Input delivered.
+  const double dur = std::max(st.duration_s, 1e-9);
+  auto per_s = [&](const char* t) { return double(st.events.count(t) ? st.events.at(t) : 0) / dur; };
+  std::string rates = fmt::format("keyboard {:.2f}/s, mouse/raw {:.2f}/s, mouse {:.2f}/s", per_s("keyboard"),
+                                  per_s("mouse/raw"), per_s("mouse"));
+  bool input_ok = true;
+  if (spec.expect_keys && per_s("keyboard") <= 0) input_ok = false;
+  if (spec.kind == "mouse_look" && per_s("mouse/raw") <= 0) input_ok = false;
+  if (spec.kind == "cursor" && per_s("mouse") <= 0) input_ok = false;
+  add("input", input_ok, per_s("keyboard") + per_s("mouse/raw"), rates);
+
+  // Visible effect of mouse motion (mouse-look games): a frame within 300 ms after a motion
+  // differs from the frame on screen when it started.
+  if (spec.kind == "mouse_look" && !grey.empty()) {
+    std::vector<int64_t> moments;
+    for (int64_t t : raw_times)
+      if (moments.empty() || t - moments.back() >= 500'000'000) moments.push_back(t);
+    size_t changed = 0, counted = 0;
+    for (int64_t t : moments) {
+      auto it = std::upper_bound(frame_utc.begin(), frame_utc.end(), t);
+      if (it == frame_utc.begin() || it == frame_utc.end()) continue;
+      const size_t a = size_t(it - frame_utc.begin()) - 1;
+      ++counted;
+      for (size_t b = a + 1; b < frame_utc.size() && frame_utc[b] <= t + 300'000'000; ++b)
+        if (mad(grey[a], grey[b]) >= 1.0) {
+          ++changed;
+          break;
+        }
+    }
+    st.motion_effect = counted ? double(changed) / double(counted) : -1;
+    add("mouse_effect", counted >= 3 && st.motion_effect >= 0.5, st.motion_effect,
+        counted < 3 ? fmt::format("only {} mouse motions to judge", counted)
+                    : fmt::format("{:.0f} % of {} mouse motions changed the picture within 300 ms",
+                                  100 * st.motion_effect, counted));
+  }
+  return r;
+}
+
+}  // namespace d2e::corpus
