@@ -117,7 +117,10 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
         fmt::format("{:.1f} s of screen (asked {:.0f} s)", st.duration_s, spec.seconds));
   const double rate = st.duration_s > 0 ? double(st.frames) / st.duration_s : 0;
   add("frame_rate", rate >= 0.9 * spec.fps, rate, fmt::format("{:.1f} fps (capture rate {:.0f})", rate, spec.fps));
-  add("drops", st.drops == 0, double(st.drops), fmt::format("{} dropped frames", st.drops));
+  const double drop_fraction = st.drops ? double(st.drops) / double(st.drops + st.frames) : 0;
+  add("drops", st.drops == 0 || drop_fraction <= spec.max_drop_fraction, double(st.drops),
+      fmt::format("{} dropped frames ({:.1f} %, limit {:.1f} %)", st.drops, 100 * drop_fraction,
+                  100 * spec.max_drop_fraction));
 
   // Black / constant / repeated frames.
   uint64_t black = 0, same = 0;

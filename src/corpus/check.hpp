@@ -8,7 +8,7 @@
 //  readable   the .mcap has its summary (finalized) and the .mkv decodes
 //  duration   screen span >= 90 % of the asked seconds
 //  frame_rate frames / duration >= 90 % of the capture rate
-//  drops      no dropped frames (video_stats metadata)
+//  drops      no dropped frames (video_stats metadata; max_drop_fraction allows a few)
 //  rendered   frames are not black (mean luma > 8 or spread > 4) and not constant
 //  repeated   fraction of consecutive frames that are the same (mean abs diff < 0.5 at 80x60) <= limit
 //  input      events per second by topic: keyboard / mouse/raw (or mouse for cursor games) > 0
@@ -28,6 +28,7 @@ struct CheckSpec {
   double seconds = 0;        // asked duration (0 = not checked)
   double fps = 20;           // capture rate
   double max_repeated = 0.5; // bound on the repeated-frame fraction
+  double max_drop_fraction = 0;  // dropped / (frames + dropped) allowed (0: none)
   bool expect_keys = true;   // the profile has keys
 };
 

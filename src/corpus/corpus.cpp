@@ -140,6 +140,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
   manifest["test_fraction"] = o.test_fraction;
   manifest["seconds"] = o.seconds;
   manifest["max_repeated"] = o.max_repeated;
+  manifest["max_drop_fraction"] = o.max_drop_fraction;
   manifest["episodes_per_game"] = o.episodes;
   manifest["shard"] = fmt::format("{}/{}", o.shard_index, o.shard_count);
   json profs = json::object();
@@ -177,13 +178,15 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       spec.dir = (fs::path(o.out) / job.id).string();
       spec.encoder = o.encoder, spec.preset = o.preset;
       spec.max_repeated = o.max_repeated;
+      spec.max_drop_fraction = o.max_drop_fraction;
       spec.keep_home = o.keep_home;
       log(fmt::format("{}: start (seed {}, attempt {}, {} running)", job.id, job.seed, job.attempt, running_with));
       EpisodeResult r = run_episode(spec, stop, log);
       std::unique_lock lk(mu);
       --active;
       const auto& s = r.check.stats;
-      const bool starved = s.drops > 0 || s.repeated_fraction > o.max_repeated;
+      const bool starved = (s.drops > 0 && double(s.drops) > o.max_drop_fraction * double(s.drops + s.frames)) ||
+                           s.repeated_fraction > o.max_repeated;
       if (r.status == "failed" && starved && limit > 1) {
         --limit;
         log(fmt::format("{}: {} dropped, {:.0f} % repeated frames with {} episodes running: parallelism lowered to {}",
@@ -271,7 +274,8 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
     cs.seconds = e.value("seconds", 0.0);
     cs.fps = fps.count(e.value("game", "")) ? fps[e.value("game", "")] : 20;
     if (m.contains("max_repeated")) cs.max_repeated = m["max_repeated"].get<double>();
-    cs.expect_keys = e["events"].value("keyboard", 0) > 0;
+    if (m.contains("max_drop_fraction")) cs.max_drop_fraction = m["max_drop_fraction"].get<double>();
+    cs.expect_keys = e.value("key_presses", 0) > 0;
     CheckResult r;
     try {
       r = check_episode(mcap.string(), cs);

@@ -276,6 +276,7 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
 
   const Script script = make_script(p, spec.seed, spec.seconds);
   res.actions = script.actions.size();
+  res.key_presses = script.count(Action::Type::KeyDown);
   try {
     fs::create_directories(spec.dir);
     for (const auto& f : {res.mcap, res.mkv, res.log}) fs::remove(f);
@@ -470,7 +471,8 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
     cs.seconds = res.status == "ok" || res.status.empty() ? spec.seconds : 0;
     cs.fps = p.fps;
     cs.max_repeated = spec.max_repeated;
-    cs.expect_keys = !p.actions.keys.empty() || !p.actions.chords.empty();
+    cs.max_drop_fraction = spec.max_drop_fraction;
+    cs.expect_keys = script.count(Action::Type::KeyDown) > 0;
     try {
       res.check = check_episode(res.mcap, cs);
     } catch (const std::exception& e) {
@@ -521,6 +523,7 @@ std::string episode_json(const EpisodeResult& r, const std::string& relative_to)
   j["wall_s"] = r.wall_s;
   j["actions"] = r.actions;
   j["actions_injected"] = r.actions_injected;
+  j["key_presses"] = r.key_presses;
   j["files"] = {{"mcap", rel(r.mcap)}, {"mkv", rel(r.mkv)}, {"log", rel(r.log)}, {"dir", rel(r.dir)}};
   return j.dump(1);
 }

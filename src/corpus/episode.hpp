@@ -28,6 +28,7 @@ struct EpisodeSpec {
   std::string encoder = "libx264";
   std::string preset = "ultrafast";
   double max_repeated = 0.5;
+  double max_drop_fraction = 0;
   bool keep_home = false;          // keep the game's HOME (configs, worlds) after the episode
 };
 
@@ -40,7 +41,7 @@ struct EpisodeResult {
   CheckResult check;
   std::map<std::string, double> cpu_s;  // game, xvfb, recorder (encoder + listener + writer), player
   double wall_s = 0;
-  size_t actions = 0, actions_injected = 0;
+  size_t actions = 0, actions_injected = 0, key_presses = 0;
   std::string display;
   std::string dir, mcap, mkv, log;  // paths as given
 };

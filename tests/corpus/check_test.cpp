@@ -1,0 +1,110 @@
+// The episode check on real recordings of a private Xvfb: a frozen screen and a black screen are
+// rejected; a screen that changes passes the rendered/repeated checks.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <thread>
+
+#include "capture/owamcap_sink.hpp"
+#include "capture/recording.hpp"
+#include "corpus/check.hpp"
+#include "media/errors.hpp"
+// Xlib (through the helper) last.
+#include "capture/xvfb.hpp"
+
+using namespace d2e;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Records 3 s of the display; paint(i) is called every 50 ms (i = step).
+std::string record(d2e::testing::Xvfb& x, const std::string& name, const std::function<void(int)>& paint) {
+  const fs::path dir = fs::temp_directory_path() / ("d2e_corpus_check_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string base = (dir / name).string();
+  media::quiet_ffmpeg_logs();
+  capture::RecordingOptions ro;
+  ro.display = x.display();
+  ro.audio = false;
+  ro.video_options.path = base + ".mkv";
+  ro.video_options.uri = name + ".mkv";
+  ro.video_options.fps = 20;
+  ro.video_options.encoder = "libx264";
+  ro.video_options.preset = "ultrafast";
+  capture::Recording rec(ro, std::make_unique<capture::OwaMcapSink>(base + ".mcap"));
+  rec.start();
+  for (int i = 0; i < 60; ++i) {
+    paint(i);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  rec.stop();
+  return base + ".mcap";
+}
+
+const corpus::CheckItem& item(const corpus::CheckResult& r, const std::string& name) {
+  for (const auto& c : r.items)
+    if (c.name == name) return c;
+  throw std::runtime_error("no check " + name);
+}
+
+corpus::CheckSpec spec(double max_repeated) {
+  corpus::CheckSpec s;
+  s.kind = "keyboard";
+  s.fps = 20;
+  s.max_repeated = max_repeated;
+  s.max_drop_fraction = 1;  // the shared test machine may be loaded; drops are not what is tested here
+  s.expect_keys = false;
+  return s;
+}
+
+struct Win {
+  Display* d;
+  Window w;
+  explicit Win(const std::string& disp) {
+    d = XOpenDisplay(disp.c_str());
+    w = XCreateSimpleWindow(d, DefaultRootWindow(d), 0, 0, 640, 480, 0, 0, BlackPixel(d, 0));
+    XMapRaised(d, w);
+    XSync(d, False);
+  }
+  void fill(unsigned long colour) {
+    XSetWindowBackground(d, w, colour);
+    XClearWindow(d, w);
+    XSync(d, False);
+  }
+  ~Win() { XCloseDisplay(d); }
+};
+
+}  // namespace
+
+TEST(CorpusCheck, FrozenScreenIsRejected) {
+  d2e::testing::Xvfb x(640, 480);
+  Win w(x.display());
+  w.fill(0x808080);  // grey, never changing
+  auto r = corpus::check_episode(record(x, "frozen", [](int) {}), spec(0.5));
+  EXPECT_FALSE(r.ok());
+  EXPECT_TRUE(item(r, "readable").ok);
+  EXPECT_FALSE(item(r, "rendered").ok) << item(r, "rendered").detail;
+  EXPECT_FALSE(item(r, "repeated").ok);
+  EXPECT_GT(r.stats.repeated_fraction, 0.95);
+  EXPECT_LT(r.stats.black_fraction, 0.01);
+}
+
+TEST(CorpusCheck, BlackScreenIsRejected) {
+  d2e::testing::Xvfb x(640, 480);
+  Win w(x.display());
+  auto r = corpus::check_episode(record(x, "black", [](int) {}), spec(0.5));
+  EXPECT_FALSE(item(r, "rendered").ok);
+  EXPECT_GT(r.stats.black_fraction, 0.99);
+}
+
+TEST(CorpusCheck, ChangingScreenPasses) {
+  d2e::testing::Xvfb x(640, 480);
+  Win w(x.display());
+  auto r = corpus::check_episode(record(x, "changing", [&](int i) { w.fill((i * 37 % 200 + 40) * 0x010101ul); }),
+                                 spec(1.0));
+  EXPECT_TRUE(item(r, "rendered").ok) << item(r, "rendered").detail;
+  EXPECT_LT(r.stats.repeated_fraction, 0.8);
+  EXPECT_GT(r.stats.frames, 40u);
+}
