@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <thread>
 
 namespace {
@@ -44,6 +46,34 @@ void print_total(const std::string& out, const data::EventDatasetSummary& s) {
   }
 }
 
+// A gameplay corpus folder (owl corpus record: manifest.json with "d2e_corpus") stands for the
+// .mcap files of its usable episodes (status ok); failed or interrupted ones are left out.
+std::vector<std::string> corpus_inputs(const std::vector<std::string>& inputs) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> out;
+  for (const auto& in : inputs) {
+    const fs::path manifest = fs::path(in) / "manifest.json";
+    std::ifstream f(manifest);
+    nlohmann::json m;
+    if (!fs::is_directory(in) || !f || !(m = nlohmann::json::parse(f, nullptr, false)).is_object() ||
+        !m.contains("d2e_corpus")) {
+      out.push_back(in);
+      continue;
+    }
+    size_t used = 0, left = 0;
+    for (const auto& e : m.value("episodes", nlohmann::json::array())) {
+      if (e.value("status", "") != "ok") {
+        ++left;
+        continue;
+      }
+      out.push_back((fs::path(in) / e["files"].value("mcap", "")).lexically_normal().string());
+      ++used;
+    }
+    fmt::print("{}: corpus manifest: {} usable episode(s), {} failed/interrupted left out\n", in, used, left);
+  }
+  return out;
+}
+
 }  // namespace
 
 static owl::Command events_cmd{
@@ -59,7 +89,10 @@ static owl::Command events_cmd{
         unsigned threads = 0;
       };
       auto o = std::make_shared<Opts>();
-      app.add_option("INPUT", o->inputs, ".mcap files or directories (searched recursively)")->required();
+      app.add_option("INPUT", o->inputs,
+                     ".mcap files or directories (searched recursively; a corpus folder of `owl corpus record` gives "
+                     "its usable episodes from manifest.json)")
+          ->required();
       app.add_option("-o,--output", o->output, "output directory")->required();
       app.add_option("--topics", o->topics, "topics kept (screen, keyboard, mouse/raw)")->capture_default_str();
       app.add_flag("--mouse-from-absolute", o->from_abs,
@@ -127,7 +160,7 @@ static owl::Command events_cmd{
         }
         d2e::Progress progress("converting", 0, "recordings");
         std::vector<std::string> lines;
-        auto sum = data::build_event_dataset(o->inputs, o->output, cfg, &progress,
+        auto sum = data::build_event_dataset(corpus_inputs(o->inputs), o->output, cfg, &progress,
                                              [&](const std::string& l) { lines.push_back(l); });
         progress.finish();
         size_t shown = 0;

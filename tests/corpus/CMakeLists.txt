@@ -2,3 +2,7 @@ d2e_add_test(NAME corpus_profile_test SOURCES profile_test.cpp LIBS d2e_corpus L
 d2e_add_test(NAME corpus_player_test SOURCES player_test.cpp LIBS d2e_corpus LABELS corpus)
 d2e_add_test(NAME corpus_inject_test SOURCES inject_test.cpp LIBS d2e_corpus LABELS corpus xvfb)
 d2e_add_test(NAME corpus_check_test SOURCES check_test.cpp LIBS d2e_corpus LABELS corpus xvfb)
+d2e_add_test(NAME corpus_record_test SOURCES record_test.cpp LIBS d2e_corpus LABELS corpus xvfb)
+if(TARGET owl)
+  add_dependencies(corpus_record_test owl)
+endif()
