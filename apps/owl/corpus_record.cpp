@@ -28,7 +28,7 @@ static owl::Command record_cmd{
         std::vector<std::string> profiles;
         bool all = false, keep_home = false, quiet = false;
         int episodes = -1, parallel = 1, retries = 2;
-        double seconds = -1, test_fraction = 0.2, max_repeated = 0.5, max_drops = 0;
+        double seconds = -1, test_fraction = 0.2, max_repeated = -1, max_drops = 0;
         uint64_t seed = 1;
         std::string out, preset_name, shard, profile_dir, encoder = "libx264", enc_preset = "ultrafast";
       };
@@ -53,9 +53,8 @@ static owl::Command record_cmd{
       app.add_option("--test-fraction", o->test_fraction, "fraction of episodes in the test split")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
-      app.add_option("--max-repeated", o->max_repeated, "bound on the fraction of repeated consecutive frames")
-          ->check(CLI::Range(0.0, 1.0))
-          ->capture_default_str();
+      app.add_option("--max-repeated", o->max_repeated, "bound on the fraction of repeated consecutive frames (default: each profile's max_repeated)")
+          ->check(CLI::Range(0.0, 1.0));
       app.add_option("--max-drops", o->max_drops,
                      "fraction of dropped frames an episode may have (default 0: none; a shared machine may need a little)")
           ->check(CLI::Range(0.0, 1.0))

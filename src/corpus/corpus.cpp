@@ -139,13 +139,13 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
   manifest["seed"] = o.seed;
   manifest["test_fraction"] = o.test_fraction;
   manifest["seconds"] = o.seconds;
-  manifest["max_repeated"] = o.max_repeated;
   manifest["max_drop_fraction"] = o.max_drop_fraction;
   manifest["episodes_per_game"] = o.episodes;
   manifest["shard"] = fmt::format("{}/{}", o.shard_index, o.shard_count);
   json profs = json::object();
   for (const auto& p : o.profiles)
-    profs[p.name] = {{"hash", p.hash}, {"kind", p.kind}, {"package", p.package}, {"fps", p.fps}, {"file", fs::path(p.file).filename().string()}};
+    profs[p.name] = {{"hash", p.hash}, {"kind", p.kind}, {"package", p.package}, {"fps", p.fps},
+                     {"max_repeated", o.max_repeated >= 0 ? o.max_repeated : p.max_repeated}, {"file", fs::path(p.file).filename().string()}};
   manifest["profiles"] = profs;
   auto write_manifest = [&] {  // under mu
     json eps = json::array();
@@ -177,7 +177,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       spec.seconds = o.seconds;
       spec.dir = (fs::path(o.out) / job.id).string();
       spec.encoder = o.encoder, spec.preset = o.preset;
-      spec.max_repeated = o.max_repeated;
+      spec.max_repeated = o.max_repeated >= 0 ? o.max_repeated : job.profile->max_repeated;
       spec.max_drop_fraction = o.max_drop_fraction;
       spec.keep_home = o.keep_home;
       log(fmt::format("{}: start (seed {}, attempt {}, {} running)", job.id, job.seed, job.attempt, running_with));
@@ -186,7 +186,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       --active;
       const auto& s = r.check.stats;
       const bool starved = (s.drops > 0 && double(s.drops) > o.max_drop_fraction * double(s.drops + s.frames)) ||
-                           s.repeated_fraction > o.max_repeated;
+                           s.repeated_fraction > spec.max_repeated;
       if (r.status == "failed" && starved && limit > 1) {
         --limit;
         log(fmt::format("{}: {} dropped, {:.0f} % repeated frames with {} episodes running: parallelism lowered to {}",
@@ -257,8 +257,9 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
   if (!m.contains("d2e_corpus") || !m.contains("episodes"))
     throw std::runtime_error(mpath.string() + ": not a d2e corpus manifest (no d2e_corpus/episodes)");
   std::map<std::string, std::string> kinds;
-  std::map<std::string, double> fps;
-  for (auto& [name, p] : m["profiles"].items()) kinds[name] = p.value("kind", ""), fps[name] = p.value("fps", 20.0);
+  std::map<std::string, double> fps, max_rep;
+  for (auto& [name, p] : m["profiles"].items())
+    kinds[name] = p.value("kind", ""), fps[name] = p.value("fps", 20.0), max_rep[name] = p.value("max_repeated", 0.5);
   int bad = 0;
   for (auto& e : m["episodes"]) {
     const std::string id = e.value("id", "?");
@@ -273,7 +274,7 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
     cs.kind = kinds[e.value("game", "")];
     cs.seconds = e.value("seconds", 0.0);
     cs.fps = fps.count(e.value("game", "")) ? fps[e.value("game", "")] : 20;
-    if (m.contains("max_repeated")) cs.max_repeated = m["max_repeated"].get<double>();
+    cs.max_repeated = max_rep.count(e.value("game", "")) ? max_rep[e.value("game", "")] : 0.5;
     if (m.contains("max_drop_fraction")) cs.max_drop_fraction = m["max_drop_fraction"].get<double>();
     cs.expect_keys = e.value("key_presses", 0) > 0;
     CheckResult r;

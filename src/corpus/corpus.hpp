@@ -50,7 +50,7 @@ struct RecordOptions {
   int retries = 2;           // extra attempts per episode
   double test_fraction = 0.2;
   std::string encoder = "libx264", preset = "ultrafast";
-  double max_repeated = 0.5;
+  double max_repeated = -1;  // < 0: each profile's max_repeated
   double max_drop_fraction = 0;  // dropped frames allowed per episode (fraction; 0 = none)
   bool keep_home = false;
   std::string preset_name;  // written to the manifest

@@ -22,6 +22,7 @@
 
 #include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
+#include "capture/x11.hpp"
 
 // Xlib last: it defines None, Status, ... which clash with names in the headers above.
 #include <X11/Xlib.h>
@@ -329,12 +330,10 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
     } game_guard{game};
 
     // Readiness: a window of at least a quarter of the screen, then content on the screen.
-    Display* d = XOpenDisplay(x.name().c_str());
-    if (!d) throw std::runtime_error("cannot open " + x.name());
-    struct Closer {
-      Display* d;
-      ~Closer() { XCloseDisplay(d); }
-    } closer{d};
+    // capture's open_display installs the process-wide X error handler that records errors
+    // instead of exiting (the game's windows come and go between our requests).
+    auto dpy = capture::open_display(x.name());
+    Display* d = dpy.get();
     const auto t_launch = clock_type::now();
     Window win = 0;
     while (!stop && game.running() && seconds_since(t_launch) < p.ready.window_timeout_s &&

@@ -184,6 +184,7 @@ Profile parse_profile(const std::string& text, const std::string& file) {
       o.fail("window", fmt::format("{}x{}: need even sizes in 160x120 .. 1920x1080", p.width, p.height));
   }
   p.fps = o.num("fps", 20, 5, 60);
+  p.max_repeated = o.num("max_repeated", 0.5, 0, 1);
 
   {
     Obj r = o.object("ready");

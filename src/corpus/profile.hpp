@@ -83,6 +83,9 @@ struct Profile {
   std::map<std::string, std::string> files;  // written below the episode's HOME before launch
   int width = 640, height = 480;
   double fps = 20;  // capture rate
+  // Bound on the fraction of repeated consecutive frames (check "repeated"): low for 3D games
+  // whose picture changes all the time, high for 2D/strategy games with static scenes.
+  double max_repeated = 0.5;
 
   struct Ready {
     double window_timeout_s = 30;  // a mapped window of at least half the screen must appear
