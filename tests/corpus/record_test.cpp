@@ -1,5 +1,5 @@
 // owl corpus record end to end, with real games under private Xvfb servers: two games of
-// different kinds (SuperTux: keyboard, mtPaint: cursor) as two shards, merged, checked and
+// different kinds (SuperTux: keyboard, OpenTTD: cursor) as two shards, merged, checked and
 // turned into an event dataset; a game that crashes mid-episode; Ctrl-C; bad profiles and
 // missing games rejected before anything starts.
 #include <gtest/gtest.h>
@@ -45,21 +45,21 @@ const std::string kLenient = " --max-drops 1 --max-repeated 1 --retries 0 -q";
 }  // namespace
 
 TEST(CorpusRecord, TwoGamesTwoShardsMergedCheckedAndConverted) {
-  if (!have("/usr/games/supertux2") || !have("/usr/bin/mtpaint")) GTEST_SKIP() << "needs supertux and mtpaint";
+  if (!have("/usr/games/supertux2") || !have("/usr/games/openttd")) GTEST_SKIP() << "needs supertux and openttd";
   const fs::path d = temp_dir("record");
   for (int shard = 0; shard < 2; ++shard) {
-    auto r = run_owl("corpus record supertux mtpaint --seconds 6 --seed 5 --shard " + std::to_string(shard) + "/2 -o " +
+    auto r = run_owl("corpus record supertux openttd --seconds 6 --seed 5 --shard " + std::to_string(shard) + "/2 -o " +
                      (d / ("s" + std::to_string(shard))).string() + kLenient);
     ASSERT_EQ(r.rc, 0) << r.out;
   }
-  // Shard 0 holds the first episode in order (supertux), shard 1 the second (mtpaint).
+  // Shard 0 holds the first episode in order (supertux), shard 1 the second (openttd).
   auto m0 = manifest(d / "s0"), m1 = manifest(d / "s1");
   ASSERT_EQ(m0["episodes"].size(), 1u);
   ASSERT_EQ(m1["episodes"].size(), 1u);
   const auto& tux = m0["episodes"][0];
   const auto& paint = m1["episodes"][0];
   EXPECT_EQ(tux["game"], "supertux");
-  EXPECT_EQ(paint["game"], "mtpaint");
+  EXPECT_EQ(paint["game"], "openttd");
   for (const auto* e : {&tux, &paint}) {
     EXPECT_EQ((*e)["status"], "ok") << e->dump(1);
     EXPECT_GE((*e)["duration_s"].get<double>(), 5.4);
