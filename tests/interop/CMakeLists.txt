@@ -9,8 +9,8 @@ if(NOT D2E_NODE)
   set(D2E_NODE node)  # the tests then fail with "could not find executable"
 endif()
 foreach(direction d2e_to_ts ts_to_d2e)
-  add_test(NAME interop_mcap_${direction}
+  add_test(NAME interop.mcap_${direction}
     COMMAND ${D2E_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/${direction}.mjs
             $<TARGET_FILE:mcap_interop_tool> ${CMAKE_CURRENT_BINARY_DIR}/${direction})
-  set_tests_properties(interop_mcap_${direction} PROPERTIES LABELS interop TIMEOUT 120)
+  set_tests_properties(interop.mcap_${direction} PROPERTIES LABELS interop TIMEOUT 120)
 endforeach()
