@@ -9,6 +9,8 @@
 #include <cstdlib>
 #include <string_view>
 
+using namespace d2e;
+
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   const auto& types = owa::message_types();

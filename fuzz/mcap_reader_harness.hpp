@@ -14,7 +14,7 @@
 #include <cstdint>
 #include <memory>
 
-namespace mcap_fuzz {
+namespace d2e::mcap_fuzz {
 
 // Hostile chunk sizes are rejected instead of allocated.
 inline constexpr uint64_t kMaxChunk = uint64_t{64} << 20;
@@ -125,4 +125,4 @@ inline void run(const uint8_t* data, size_t size) {
   indexed(bytes, true);
 }
 
-}  // namespace mcap_fuzz
+}  // namespace d2e::mcap_fuzz

@@ -10,6 +10,8 @@
 #include <cstdio>
 #include <thread>
 
+using namespace d2e;
+
 namespace {
 
 void print_episode(const std::string& line) {

@@ -12,6 +12,8 @@
 #include <filesystem>
 #include <thread>
 
+using namespace d2e;
+
 static owl::Command fsl_cmd{
     "data", "fsl",
     "Tokenize events and pack them into fixed-length sequences (NEP-tau), written as numpy arrays + JSONL",

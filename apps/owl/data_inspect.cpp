@@ -5,6 +5,8 @@
 
 #include <fmt/format.h>
 
+using namespace d2e;
+
 static owl::Command inspect_cmd{
     "data", "inspect", "Show an FSL dataset's statistics and sequences as token text",
     [](CLI::App& app) {

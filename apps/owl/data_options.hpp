@@ -27,14 +27,14 @@ struct VocabOptions {
                    "(default: a standalone vocabulary with <pad> = 0)");
     app.add_option("--pad-id", pad_id, "padding token id (default: the host's pad token, 0 standalone)");
   }
-  data::FactorizedEncoder encoder() const {
-    data::ImageTokenConfig img = preset == "smolvlm" ? data::ImageTokenConfig::smolvlm() : data::ImageTokenConfig::internvl3();
+  d2e::data::FactorizedEncoder encoder() const {
+    d2e::data::ImageTokenConfig img = preset == "smolvlm" ? d2e::data::ImageTokenConfig::smolvlm() : d2e::data::ImageTokenConfig::internvl3();
     if (image_tokens >= 0) img.length = image_tokens;
-    return data::FactorizedEncoder(img);
+    return d2e::data::FactorizedEncoder(img);
   }
-  data::Vocabulary vocabulary(const data::FactorizedEncoder& enc) const {
-    data::HostTokenizer host = host_tokenizer.empty() ? data::HostTokenizer::standalone()
-                                                      : data::HostTokenizer::from_tokenizer_json(host_tokenizer, pad_id);
+  d2e::data::Vocabulary vocabulary(const d2e::data::FactorizedEncoder& enc) const {
+    d2e::data::HostTokenizer host = host_tokenizer.empty() ? d2e::data::HostTokenizer::standalone()
+                                                           : d2e::data::HostTokenizer::from_tokenizer_json(host_tokenizer, pad_id);
     if (pad_id >= 0) host.pad_id = pad_id;
     return enc.make_vocabulary(host);
   }

@@ -7,6 +7,8 @@
 
 #include <fstream>
 
+using namespace d2e;
+
 static owl::Command synth_cmd{
     "data", "synth", "Write synthetic desktop events (20 Hz screen + mouse, clicks, wheel, keys) as JSONL",
     [](CLI::App& app) {

@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command cat{
     "mcap", "cat", "Print messages in log-time order (readable text, or JSON lines with --json)",
     [](CLI::App& app) {

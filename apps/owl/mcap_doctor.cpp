@@ -5,6 +5,8 @@
 
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command doctor{
     "mcap", "doctor", "Check structure, every CRC, and that indexes and statistics agree with the data",
     [](CLI::App& app) {

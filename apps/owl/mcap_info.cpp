@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Group mcap_group{"mcap", "Inspect, check, repair and print MCAP / OWAMcap files"};
 
 static owl::Command info{

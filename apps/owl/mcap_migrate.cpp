@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <filesystem>
 
+using namespace d2e;
+
 static owl::Command migrate{
     "mcap", "migrate",
     "Rewrite OWAMcap files of older versions (0.3.x-0.5.x) in the current form, verified, keeping <file>.backup",

@@ -5,6 +5,8 @@
 
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command recover{
     "mcap", "recover", "Rewrite a damaged or summary-less MCAP file into a valid one with every recoverable message",
     [](CLI::App& app) {

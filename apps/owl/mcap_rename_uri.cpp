@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <filesystem>
 
+using namespace d2e;
+
 static owl::Command rename_uri{
     "mcap", "rename-uri", "Set the media_ref uri of every screen message (pts_ns kept), keeping <file>.backup",
     [](CLI::App& app) {

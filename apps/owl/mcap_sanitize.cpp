@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <filesystem>
 
+using namespace d2e;
+
 static owl::Command sanitize{
     "mcap", "sanitize",
     "Keep only the messages recorded while a chosen window was active (refuses to drop more than a ratio)",

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 
+using namespace d2e;
+
 static owl::Command subtitle{
     "mcap", "subtitle", "Write SRT or ASS subtitles of keyboard and mouse activity, to watch with the .mkv",
     [](CLI::App& app) {

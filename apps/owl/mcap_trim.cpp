@@ -5,6 +5,8 @@
 
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command trim{
     "mcap", "trim", "Cut a recording (.mcap and its video) to a time range; needs ffmpeg",
     [](CLI::App& app) {

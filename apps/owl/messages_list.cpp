@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <regex>
 
+using namespace d2e;
+
 static owl::Group messages_group{"messages", "List, describe and validate OWA message types"};
 
 static owl::Command list{

@@ -6,6 +6,8 @@
 
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command show{
     "messages", "show", "Describe one message type: fields, JSON schema, example",
     [](CLI::App& app) {

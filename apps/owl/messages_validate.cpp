@@ -6,6 +6,8 @@
 
 #include <cstdio>
 
+using namespace d2e;
+
 static owl::Command validate{
     "messages", "validate",
     "Check that every message in FILE... decodes as its type (no FILE: check the type registry)",

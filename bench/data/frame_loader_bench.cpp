@@ -26,6 +26,8 @@
 #include <string>
 #include <vector>
 
+using namespace d2e;
+
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 

@@ -20,6 +20,7 @@
 #include <ctime>
 #include <unordered_map>
 
+using namespace d2e;
 using namespace data;
 using Clock = std::chrono::steady_clock;
 

@@ -35,6 +35,8 @@
 #include <string>
 #include <vector>
 
+using namespace d2e;
+
 namespace {
 
 // Rates are computed from the thread's CPU time (user + system), which stays

@@ -15,6 +15,7 @@
 #include <string>
 #include <unistd.h>
 
+using namespace d2e;
 using namespace owa;
 using Clock = std::chrono::steady_clock;
 

@@ -13,7 +13,7 @@
 #include "capture/events.hpp"
 #include "owa/messages.hpp"
 
-namespace owa {
+namespace d2e::owa {
 class Writer;
 }
 

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-namespace data {
+namespace d2e::data {
 
 struct Error : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -23,4 +23,4 @@ struct UnsupportedTokenError : Error {
   using Error::Error;
 };
 
-}  // namespace data
+}  // namespace d2e::data

@@ -13,7 +13,7 @@
 #include <ostream>
 #include <unordered_map>
 
-namespace data {
+namespace d2e::data {
 
 std::string_view topic_name(EventKind kind) {
   switch (kind) {
@@ -213,4 +213,4 @@ void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out)
   }
 }
 
-}  // namespace data
+}  // namespace d2e::data

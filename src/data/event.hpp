@@ -26,7 +26,7 @@ namespace d2e {
 class Progress;
 }
 
-namespace data {
+namespace d2e::data {
 
 enum class EventKind : uint8_t { Keyboard = 0, MouseRaw = 1, Screen = 2 };
 inline constexpr int kEventKinds = 3;
@@ -102,4 +102,4 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
 // Writes episodes back in the same format (one line per event, episode after episode).
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out);
 
-}  // namespace data
+}  // namespace d2e::data

@@ -20,7 +20,7 @@
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace data {
+namespace d2e::data {
 
 namespace {
 
@@ -361,4 +361,4 @@ std::string event_dataset_media_root(const std::string& dir) {
   return read_meta(dir).value("mcap_root_directory", "");
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -34,7 +34,7 @@ namespace d2e {
 class Progress;
 }
 
-namespace data {
+namespace d2e::data {
 
 inline constexpr const char* kEventFormat = "d2e-events/1";
 
@@ -74,4 +74,4 @@ bool is_event_dataset(const std::string& dir);
 std::string event_dataset_split_file(const std::string& dir, const std::string& split);
 std::string event_dataset_media_root(const std::string& dir);
 
-}  // namespace data
+}  // namespace d2e::data

@@ -7,7 +7,7 @@
 #include <charconv>
 #include <cstdlib>
 
-namespace data {
+namespace d2e::data {
 
 namespace {
 
@@ -469,4 +469,4 @@ std::string FactorizedIds::to_text(std::span<const int32_t> ids, bool collapse_i
   return s;
 }
 
-}  // namespace data
+}  // namespace d2e::data

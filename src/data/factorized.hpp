@@ -26,7 +26,7 @@
 #include <string_view>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 inline constexpr int64_t kTimestampUnitNs = 10'000'000;  // 10 ms
 inline constexpr int64_t kTimestampUnits = 1000;         // 3 decimal digits -> 10 s window
@@ -140,4 +140,4 @@ class FactorizedIds {
   std::vector<std::string_view> ids_to_tokens(std::span<const int32_t> ids) const;
 };
 
-}  // namespace data
+}  // namespace d2e::data

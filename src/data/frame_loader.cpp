@@ -12,7 +12,7 @@
 
 namespace fs = std::filesystem;
 
-namespace data {
+namespace d2e::data {
 
 FrameLoader::FrameLoader(const FslDataset& ds, FrameLoaderOptions options, std::vector<size_t> order)
     : ds_(ds), opt_(std::move(options)), order_(std::move(order)) {
@@ -151,4 +151,4 @@ FrameLoaderStats FrameLoader::stats() const {
   return stats_;
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -37,7 +37,7 @@
 #include <thread>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 struct FrameLoaderOptions {
   int width = 224, height = 224;
@@ -107,4 +107,4 @@ class FrameLoader {
   std::vector<std::thread> threads_;
 };
 
-}  // namespace data
+}  // namespace d2e::data

@@ -19,7 +19,7 @@
 #include <emmintrin.h>
 #endif
 
-namespace data {
+namespace d2e::data {
 
 using nlohmann::json;
 
@@ -399,4 +399,4 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
   return {plan.total, static_cast<uint64_t>(N)};
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -29,7 +29,7 @@ namespace d2e {
 class Progress;
 }
 
-namespace data {
+namespace d2e::data {
 
 enum class BadEventPolicy : uint8_t { Error, Skip };
 
@@ -91,4 +91,4 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
                                  const Vocabulary& vocab, const FslConfig& config, const std::string& out_dir,
                                  const std::string& source_description = "", d2e::Progress* progress = nullptr);
 
-}  // namespace data
+}  // namespace d2e::data

@@ -7,7 +7,7 @@
 #include <algorithm>
 #include <fstream>
 
-namespace data {
+namespace d2e::data {
 
 using nlohmann::json;
 
@@ -127,4 +127,4 @@ FslInspectStats inspect_fsl(const FslDataset& ds) {
   return st;
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -32,7 +32,7 @@
 #include <string>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 inline constexpr const char* kFslFormat = "d2e-fsl/1";
 
@@ -84,4 +84,4 @@ struct FslInspectStats {
 };
 FslInspectStats inspect_fsl(const FslDataset& ds);
 
-}  // namespace data
+}  // namespace d2e::data

@@ -6,7 +6,7 @@
 #include <cctype>
 #include <charconv>
 
-namespace data {
+namespace d2e::data {
 
 namespace {
 
@@ -184,4 +184,4 @@ Event HierarchicalEncoder::decode_text(std::string_view text, const Event* frame
   return e;
 }
 
-}  // namespace data
+}  // namespace d2e::data

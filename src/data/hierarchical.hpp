@@ -16,7 +16,7 @@
 #include <string_view>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 class HierarchicalEncoder {
  public:
@@ -37,4 +37,4 @@ class HierarchicalEncoder {
   ImageTokenConfig image_;
 };
 
-}  // namespace data
+}  // namespace d2e::data

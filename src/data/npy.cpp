@@ -12,7 +12,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-namespace data::npy {
+namespace d2e::data::npy {
 
 std::string make_header(const std::string& descr, const std::vector<int64_t>& shape) {
   std::string sh = "(";
@@ -167,4 +167,4 @@ Array& Array::operator=(Array&& o) noexcept {
   return *this;
 }
 
-}  // namespace data::npy
+}  // namespace d2e::data::npy

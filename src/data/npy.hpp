@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace data::npy {
+namespace d2e::data::npy {
 
 // The header bytes ("\x93NUMPY", version 1.0, dict, padded so the data starts 64-aligned).
 std::string make_header(const std::string& descr, const std::vector<int64_t>& shape);
@@ -66,4 +66,4 @@ class Array {
   size_t count_ = 0;  // elements, from the shape
 };
 
-}  // namespace data::npy
+}  // namespace d2e::data::npy

@@ -13,7 +13,7 @@
 #include <limits>
 #include <optional>
 
-namespace data {
+namespace d2e::data {
 
 namespace {
 
@@ -346,4 +346,4 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
   return res;
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -43,7 +43,7 @@
 #include <utility>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 enum class IntervalMode : uint8_t { Inactivity, All, Given };
 
@@ -88,4 +88,4 @@ struct Stage1Result {
 Stage1Result convert_recording(const std::string& mcap_path, const std::string& episode_path,
                                const Stage1Config& config);
 
-}  // namespace data
+}  // namespace d2e::data

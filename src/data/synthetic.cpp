@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <random>
 
-namespace data {
+namespace d2e::data {
 
 std::vector<Episode> synthetic_episodes(size_t num_events, size_t events_per_episode, uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -53,4 +53,4 @@ std::vector<Episode> synthetic_episodes(size_t num_events, size_t events_per_epi
   return out;
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -10,8 +10,8 @@
 #include <cstdint>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 std::vector<Episode> synthetic_episodes(size_t num_events, size_t events_per_episode, uint64_t seed = 1);
 
-}  // namespace data
+}  // namespace d2e::data

@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <fstream>
 
-namespace data {
+namespace d2e::data {
 
 using nlohmann::json;
 
@@ -150,4 +150,4 @@ Vocabulary Vocabulary::from_json(const json& j) {
   return v;
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -18,7 +18,7 @@
 #include <unordered_map>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 
 // How a screen event's placeholder is expanded into image tokens (reference ImageTokenConfig).
 struct ImageTokenConfig {
@@ -93,4 +93,4 @@ class Vocabulary {
   void index();
 };
 
-}  // namespace data
+}  // namespace d2e::data

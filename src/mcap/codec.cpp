@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <cstring>
 
-namespace mcap {
+namespace d2e::mcap {
 namespace {
 
 // Bounds-checked little-endian reader over a record body.
@@ -465,4 +465,4 @@ void append_record(ByteBuffer& o, const DataEnd& r) {
   close_record(o, s);
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

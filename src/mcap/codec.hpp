@@ -10,7 +10,7 @@
 
 #include "mcap/records.hpp"
 
-namespace mcap {
+namespace d2e::mcap {
 
 Header decode_header(ByteView body);
 Footer decode_footer(ByteView body);
@@ -60,4 +60,4 @@ void append_record(ByteBuffer& out, const DataEnd& r);
 // Encoded size of an Attachment record up to (not including) its crc field, for CRC computation.
 // The CRC of an attachment covers every byte of the record body before the crc field.
 
-}  // namespace mcap
+}  // namespace d2e::mcap

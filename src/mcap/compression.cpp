@@ -5,7 +5,7 @@
 #include <lz4frame.h>
 #include <zstd.h>
 
-namespace mcap {
+namespace d2e::mcap {
 
 uint64_t max_plausible_uncompressed(std::string_view compression, uint64_t compressed) {
   if (compression.empty() || compression == "none") return compressed;
@@ -127,4 +127,4 @@ void Decompressor::decompress(std::string_view compression, ByteView in, uint64_
   throw Error("unsupported chunk compression '" + std::string(compression) + "' (supported: none, zstd, lz4)");
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -5,7 +5,7 @@
 
 #include <memory>
 
-namespace mcap {
+namespace d2e::mcap {
 
 // The largest uncompressed size a chunk of `compressed` bytes can plausibly have
 // (zstd reaches about 32000:1 on runs of one byte value, lz4 about 255:1).
@@ -48,4 +48,4 @@ class Decompressor {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

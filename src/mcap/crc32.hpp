@@ -4,10 +4,10 @@
 #include <cstddef>
 #include <cstdint>
 
-namespace mcap {
+namespace d2e::mcap {
 
 // Continue a CRC: crc32_update(0, a) then crc32_update(that, b) == crc of a+b.
 uint32_t crc32_update(uint32_t crc, const void* data, size_t size);
 inline uint32_t crc32(const void* data, size_t size) { return crc32_update(0, data, size); }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -1,6 +1,6 @@
 #include "mcap/errors.hpp"
 
-namespace mcap {
+namespace d2e::mcap {
 
 static std::string describe(const std::string& what, const std::string& file, uint64_t offset) {
   std::string s;
@@ -12,4 +12,4 @@ static std::string describe(const std::string& what, const std::string& file, ui
 Error::Error(std::string what, std::string file, uint64_t offset)
     : std::runtime_error(describe(what, file, offset)), reason_(std::move(what)), file_(std::move(file)), offset_(offset) {}
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <string>
 
-namespace mcap {
+namespace d2e::mcap {
 
 class Error : public std::runtime_error {
  public:
@@ -22,4 +22,4 @@ class Error : public std::runtime_error {
   uint64_t offset_;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -9,7 +9,7 @@
 #include <cstring>
 #include <queue>
 
-namespace mcap {
+namespace d2e::mcap {
 
 namespace {
 constexpr uint64_t kFooterRecordSize = 1 + 8 + 20;
@@ -645,4 +645,4 @@ void Reader::for_each_message(const ReadOptions& options, const std::function<bo
     if (!f(v)) break;
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -21,7 +21,7 @@
 #include <optional>
 #include <vector>
 
-namespace mcap {
+namespace d2e::mcap {
 
 enum class ReadOrder { File, LogTime, ReverseLogTime };
 
@@ -133,4 +133,4 @@ class Reader {
   friend struct MessageCursor::Impl;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -2,7 +2,7 @@
 
 #include <cstdio>
 
-namespace mcap {
+namespace d2e::mcap {
 
 std::string opcode_name(uint8_t opcode) {
   switch (static_cast<Opcode>(opcode)) {
@@ -43,4 +43,4 @@ std::optional<Compression> parse_compression(std::string_view name) {
   return std::nullopt;
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -13,7 +13,7 @@
 #include <utility>
 #include <vector>
 
-namespace mcap {
+namespace d2e::mcap {
 
 using ByteView = std::span<const uint8_t>;
 using ByteBuffer = std::vector<uint8_t>;
@@ -163,4 +163,4 @@ struct DataEnd {
   uint32_t data_section_crc = 0;  // 0: not computed
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -9,7 +9,7 @@
 #include <cerrno>
 #include <cstring>
 
-namespace mcap {
+namespace d2e::mcap {
 
 FileSource::FileSource(std::string path) : path_(std::move(path)) {
   fd_ = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
@@ -62,4 +62,4 @@ void MemorySource::read(uint64_t offset, size_t n, uint8_t* dst) {
 
 std::unique_ptr<Source> open_file(const std::string& path) { return std::make_unique<FileSource>(path); }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -7,7 +7,7 @@
 #include <memory>
 #include <string>
 
-namespace mcap {
+namespace d2e::mcap {
 
 class Source {
  public:
@@ -56,4 +56,4 @@ class MemorySource final : public Source {
 
 std::unique_ptr<Source> open_file(const std::string& path);
 
-}  // namespace mcap
+}  // namespace d2e::mcap

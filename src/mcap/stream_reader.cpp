@@ -7,7 +7,7 @@
 #include <algorithm>
 #include <cstring>
 
-namespace mcap {
+namespace d2e::mcap {
 
 StreamReader::StreamReader(Source& source, StreamOptions options) : src_(source), opt_(options) {
   file_size_ = src_.size();
@@ -180,4 +180,4 @@ bool StreamReader::next_top(RecordRef& record) {
   return true;
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -16,7 +16,7 @@
 #include <optional>
 #include <vector>
 
-namespace mcap {
+namespace d2e::mcap {
 
 struct StreamOptions {
   bool expand_chunks = true;  // false: yield Chunk records themselves
@@ -87,4 +87,4 @@ class StreamReader {
   uint64_t crc_pos_ = 0;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -13,7 +13,7 @@
 #include <limits>
 #include <type_traits>
 
-namespace mcap {
+namespace d2e::mcap {
 
 // ------------------------------------------------------------------- sinks
 
@@ -453,4 +453,4 @@ bool Writer::is_open() const { return impl_->open; }
 const Statistics& Writer::statistics() const { return impl_->statistics(); }
 uint64_t Writer::bytes_written() const { return impl_->position(); }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -22,7 +22,7 @@
 #include <memory>
 #include <string>
 
-namespace mcap {
+namespace d2e::mcap {
 
 enum class SyncPolicy { None, EveryChunk, OnClose };
 
@@ -128,4 +128,4 @@ class Writer {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

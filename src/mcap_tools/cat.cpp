@@ -9,7 +9,7 @@
 #include <cstring>
 #include <set>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 void append_base64(std::string& out, mcap::ByteView d) {
   static const char* T = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -156,4 +156,4 @@ uint64_t cat(mcap::Reader& reader, const CatOptions& options, std::FILE* out) {
   return n;
 }
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

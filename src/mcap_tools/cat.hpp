@@ -14,7 +14,7 @@
 #include <memory>
 #include <string>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 enum class CatFormat { JsonLines, Text };
 
@@ -47,4 +47,4 @@ uint64_t cat(mcap::Reader& reader, const CatOptions& options, std::FILE* out);
 
 void append_base64(std::string& out, mcap::ByteView data);
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

@@ -14,7 +14,7 @@
 #include <map>
 #include <set>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 namespace {
 
 struct ChunkSeen {
@@ -383,4 +383,4 @@ class Doctor {
 
 DoctorReport doctor(const std::string& path) { return Doctor(path).run(); }
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

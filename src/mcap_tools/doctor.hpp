@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 struct Problem {
   uint64_t offset = 0;  // file offset the problem is about
@@ -22,4 +22,4 @@ struct DoctorReport {
 
 DoctorReport doctor(const std::string& path);
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

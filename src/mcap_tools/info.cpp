@@ -6,7 +6,7 @@
 #include <ctime>
 #include <map>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 FileInfo inspect_file(const std::string& path, bool recover) {
   mcap::ReaderOptions opt;
@@ -161,4 +161,4 @@ std::string format_info(const FileInfo& info) {
   return o;
 }
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 struct ChannelInfo {
   uint16_t id = 0;
@@ -49,4 +49,4 @@ std::string format_duration_ns(uint64_t ns);
 std::string format_bytes(uint64_t bytes);   // 1024-based: "12.3 KiB"
 std::string format_utc_ns(uint64_t ns);     // "2025-06-27T09:49:52.129876000Z"
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <set>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 RecoverReport recover_file(const std::string& in, const std::string& out, mcap::WriterOptions options) {
   namespace fs = std::filesystem;
@@ -108,4 +108,4 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
   return rep;
 }
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

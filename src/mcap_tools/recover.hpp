@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace mcap_tools {
+namespace d2e::mcap_tools {
 
 struct RecoverReport {
   uint64_t messages = 0, schemas = 0, channels = 0, attachments = 0, metadata = 0;
@@ -21,4 +21,4 @@ struct RecoverReport {
 // chooses chunking and compression of the output.
 RecoverReport recover_file(const std::string& in, const std::string& out, mcap::WriterOptions options = {});
 
-}  // namespace mcap_tools
+}  // namespace d2e::mcap_tools

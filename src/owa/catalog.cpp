@@ -6,7 +6,7 @@
 
 #include <set>
 
-namespace owa {
+namespace d2e::owa {
 
 using ojson = nlohmann::ordered_json;
 
@@ -145,4 +145,4 @@ FileValidation validate_file(const std::string& path, size_t max_errors, bool al
   return v;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 struct PropertyInfo {
   std::string name;
@@ -39,4 +39,4 @@ struct FileValidation {
 };
 FileValidation validate_file(const std::string& path, size_t max_errors = 20, bool allow_non_owa = false);
 
-}  // namespace owa
+}  // namespace d2e::owa

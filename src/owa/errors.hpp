@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <string>
 
-namespace owa {
+namespace d2e::owa {
 
 // Any error of the owa library.
 class Error : public std::runtime_error {
@@ -38,4 +38,4 @@ class NotSupportedError : public Error {
   using Error::Error;
 };
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <unistd.h>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -175,4 +175,4 @@ void verify_rewrite(const std::string& a_path, const std::string& b_path, const 
   }
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

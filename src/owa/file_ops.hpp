@@ -9,7 +9,7 @@
 #include <functional>
 #include <string>
 
-namespace owa {
+namespace d2e::owa {
 
 // A fresh temporary path in the folder of `target` (".<name>.tmp-XXXXXX.mcap").
 std::string temp_path_for(const std::string& target);
@@ -59,4 +59,4 @@ using ExpectedJson = std::function<std::string(const McapMessage& a)>;
 void verify_rewrite(const std::string& a, const std::string& b, const ExpectedJson& expected,
                     const std::function<bool(const McapMessage&)>& keep = {}, bool check_metadata = true);
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstring>
 
-namespace owa::json {
+namespace d2e::owa::json {
 
 namespace {
 void append_utf8(std::string& out, uint32_t cp) {
@@ -413,4 +413,4 @@ std::string pretty(std::string_view text, int indent) {
   return out;
 }
 
-}  // namespace owa::json
+}  // namespace d2e::owa::json

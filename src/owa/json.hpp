@@ -12,7 +12,7 @@
 #include <string>
 #include <string_view>
 
-namespace owa::json {
+namespace d2e::owa::json {
 
 // Appends s as a JSON string literal (with quotes). Invalid UTF-8 bytes become U+FFFD.
 inline void append_string(std::string& out, std::string_view s) { d2e::append_json_string(out, s); }
@@ -91,4 +91,4 @@ std::string pretty(std::string_view text, int indent = 2);
 // Validate that text is one JSON value (throws DecodeError).
 void validate(std::string_view text);
 
-}  // namespace owa::json
+}  // namespace d2e::owa::json

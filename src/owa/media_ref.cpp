@@ -10,7 +10,7 @@
 #include <jpeglib.h>
 #include <png.h>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -408,4 +408,4 @@ Image load_image(const MediaRef& ref, const std::string& base_dir) {
   return decode_image(data.data(), data.size(), path);
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

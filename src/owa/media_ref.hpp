@@ -23,7 +23,7 @@
 #include <string_view>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 struct MediaRef {
   std::string uri;
@@ -83,4 +83,4 @@ bool has_video_frame_decoder();
 // Pixels of any MediaRef (RGBA). Relative paths resolve against base_dir.
 Image load_image(const MediaRef& ref, const std::string& base_dir = ".");
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -8,7 +8,7 @@
 #include "media/video_reader.hpp"
 #include "owa/media_ref.hpp"
 
-namespace owa {
+namespace d2e::owa {
 
 inline void install_media_video_decoder() {
   set_video_frame_decoder([](const std::string& path, int64_t pts_ns) {
@@ -33,4 +33,4 @@ inline void install_media_video_decoder() {
   });
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

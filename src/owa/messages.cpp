@@ -9,7 +9,7 @@
 #include <cstdio>
 #include <cstring>
 
-namespace owa {
+namespace d2e::owa {
 
 // ---------------------------------------------------------------------------
 // Registry
@@ -1024,4 +1024,4 @@ KeyboardRepeatTiming KeyboardRepeatTiming::from_metadata(const std::map<std::str
   return t;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

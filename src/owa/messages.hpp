@@ -24,7 +24,7 @@
 #include <variant>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 enum class MessageType {
   KeyboardEvent,
@@ -262,4 +262,4 @@ struct MessageTraits {
   static const TypeInfo& info() { return type_info(T::kType); }
 };
 
-}  // namespace owa
+}  // namespace d2e::owa

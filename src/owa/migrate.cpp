@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <set>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -177,4 +177,4 @@ MigrateResult migrate_file(const std::string& path, const MigrateOptions& option
   return w;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 struct MigrationCheck {
   std::string path;
@@ -50,4 +50,4 @@ MigrateResult migrate_file(const std::string& path, const MigrateOptions& option
 // Writes the current form of `in` to `out` (no verification, no replacement).
 MigrateResult write_migrated(const std::string& in, const std::string& out, bool progress = false);
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -5,7 +5,7 @@
 #include <ctime>
 #include <regex>
 
-namespace owa {
+namespace d2e::owa {
 
 // ---------------------------------------------------------------------------
 // Version
@@ -238,4 +238,4 @@ std::string format_seconds(uint64_t ns) {
   return buf;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 struct ReaderOptions {
   bool allow_non_owa = false;  // read files whose profile is not "owa"
@@ -160,4 +160,4 @@ class Reader {
 std::string format_utc_ms(uint64_t ns);
 std::string format_seconds(uint64_t ns);
 
-}  // namespace owa
+}  // namespace d2e::owa

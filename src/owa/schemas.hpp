@@ -3,7 +3,7 @@
 
 #include <string_view>
 
-namespace owa {
+namespace d2e::owa {
 
 extern const std::string_view kKeyboardEventSchema;  // desktop/KeyboardEvent, 711 bytes
 extern const std::string_view kKeyboardStateSchema;  // desktop/KeyboardState, 651 bytes
@@ -14,4 +14,4 @@ extern const std::string_view kPointerBallisticsConfigSchema;  // desktop/Pointe
 extern const std::string_view kWindowInfoSchema;  // desktop/WindowInfo, 725 bytes
 extern const std::string_view kScreenCapturedSchema;  // desktop/ScreenCaptured, 3061 bytes
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -1,6 +1,6 @@
 #include "owa/screen.hpp"
 
-namespace owa {
+namespace d2e::owa {
 
 ScreenCaptured embed_image(const Image& image, ImageFormat format, int jpeg_quality, std::optional<int64_t> utc_ns) {
   ScreenCaptured s;
@@ -19,4 +19,4 @@ Image load_frame(ScreenCaptured& screen, const std::string& mcap_path) {
   return im;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -7,7 +7,7 @@
 
 #include <optional>
 
-namespace owa {
+namespace d2e::owa {
 
 // A ScreenCaptured holding `image` as a data: URI (PNG keeps alpha; JPEG quality 85
 // by default), with shape and source_shape set to the image size.
@@ -18,4 +18,4 @@ ScreenCaptured embed_image(const Image& image, ImageFormat format = ImageFormat:
 // `mcap_path` (a .mcap file or a folder). Sets shape, and source_shape if unset.
 Image load_frame(ScreenCaptured& screen, const std::string& mcap_path = ".");
 
-}  // namespace owa
+}  // namespace d2e::owa

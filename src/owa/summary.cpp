@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <map>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -290,4 +290,4 @@ void append_line(std::string& out, const McapMessage& m) {
   out += '\n';
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

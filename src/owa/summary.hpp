@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 struct TopicSummary {
   std::string topic, type;
@@ -61,4 +61,4 @@ void append_pretty(std::string& out, const McapMessage& m);
 // description for input events (key names, decoded raw mouse buttons).
 void append_line(std::string& out, const McapMessage& m);
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -12,7 +12,7 @@
 #include <map>
 #include <set>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -361,4 +361,4 @@ SubtitleResult make_subtitles(const std::string& mcap_path, const SubtitleOption
   return res;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

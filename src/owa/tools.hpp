@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <string>
 
-namespace owa {
+namespace d2e::owa {
 
 struct RewriteCommon {
   bool dry_run = false;  // compute and report, change nothing
@@ -57,4 +57,4 @@ SubtitleResult make_subtitles(const std::string& mcap_path, const SubtitleOption
 std::string srt_time(int64_t ns);
 std::string ass_time(int64_t ns);
 
-}  // namespace owa
+}  // namespace d2e::owa

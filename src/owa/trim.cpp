@@ -16,7 +16,7 @@
 #include <unistd.h>
 #include <vector>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace fs = std::filesystem;
 
@@ -259,4 +259,4 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
   return res;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

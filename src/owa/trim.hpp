@@ -15,7 +15,7 @@
 #include <optional>
 #include <string>
 
-namespace owa {
+namespace d2e::owa {
 
 struct TrimOptions {
   // Exactly one pair: seconds of video time, or seconds after the first message.
@@ -34,4 +34,4 @@ struct TrimResult {
 
 TrimResult trim(const std::string& input_mcap, const std::string& output_mcap, const TrimOptions& options);
 
-}  // namespace owa
+}  // namespace d2e::owa

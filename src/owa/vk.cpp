@@ -4,7 +4,7 @@
 #include <cctype>
 #include <cstdio>
 
-namespace owa {
+namespace d2e::owa {
 
 namespace {
 struct Names {
@@ -105,4 +105,4 @@ std::string vk_label(int64_t vk) {
   return std::string(n);
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -7,7 +7,7 @@
 #include <string>
 #include <string_view>
 
-namespace owa {
+namespace d2e::owa {
 
 // Enum name of a VK code ("KEY_A", "LSHIFT"); empty for codes without a name.
 std::string_view vk_name(int64_t vk);
@@ -17,4 +17,4 @@ std::optional<int> vk_from_name(std::string_view name);
 // ALT, WIN, SPACE, arrows, F1..F24; else the enum name without "KEY_"; "?<vk>" if unknown.
 std::string vk_label(int64_t vk);
 
-}  // namespace owa
+}  // namespace d2e::owa

@@ -1,6 +1,6 @@
 #include "owa/writer.hpp"
 
-namespace owa {
+namespace d2e::owa {
 
 const std::string_view kLibraryString = "mcap-owa-support 0.6.6; mcap 1.3.0; d2e 0.1.0";
 
@@ -104,4 +104,4 @@ void Writer::close() {
   if (mcap_ && mcap_->is_open()) mcap_->close();
 }
 
-}  // namespace owa
+}  // namespace d2e::owa

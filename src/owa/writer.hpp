@@ -13,7 +13,7 @@
 #include <string>
 #include <string_view>
 
-namespace owa {
+namespace d2e::owa {
 
 // Header.library written by d2e. It starts with the reference's form so that the
 // Python reader's version regex sees format 0.6.6 (the format d2e writes).
@@ -97,4 +97,4 @@ class Writer {
   uint64_t count_ = 0;
 };
 
-}  // namespace owa
+}  // namespace d2e::owa

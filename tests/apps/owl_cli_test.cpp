@@ -12,6 +12,8 @@
 #include <sstream>
 #include <sys/wait.h>
 
+using namespace d2e;
+
 namespace {
 
 struct Run {

@@ -8,6 +8,7 @@
 
 #include "capture/owamcap_sink.hpp"
 
+using namespace d2e;
 using namespace d2e::capture;
 
 namespace {

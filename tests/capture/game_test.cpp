@@ -20,6 +20,8 @@
 #include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
+using namespace d2e;
+
 using d2e::testing::probe_mkv;
 using d2e::testing::Xvfb;
 namespace fs = std::filesystem;

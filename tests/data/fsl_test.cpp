@@ -12,6 +12,7 @@
 #include <random>
 #include <sstream>
 
+using namespace d2e;
 using namespace data;
 namespace fs = std::filesystem;
 

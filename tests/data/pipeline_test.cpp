@@ -16,6 +16,8 @@
 #include <sstream>
 #include <sys/wait.h>
 
+using namespace d2e;
+
 namespace fs = std::filesystem;
 
 namespace {

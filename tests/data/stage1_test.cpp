@@ -10,6 +10,8 @@
 
 #include <filesystem>
 
+using namespace d2e;
+
 namespace fs = std::filesystem;
 
 namespace {

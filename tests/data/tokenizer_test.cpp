@@ -10,6 +10,7 @@
 #include <fstream>
 #include <random>
 
+using namespace d2e;
 using namespace data;
 
 namespace {

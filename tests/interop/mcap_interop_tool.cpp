@@ -35,6 +35,8 @@
 #include <tuple>
 #include <vector>
 
+using namespace d2e;
+
 namespace {
 
 using nlohmann::json;

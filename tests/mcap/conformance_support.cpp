@@ -10,10 +10,12 @@
 #include <sstream>
 #include <stdexcept>
 
+using namespace d2e;
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace conformance {
+namespace d2e::conformance {
 namespace {
 
 std::string read_text(const std::string& path) {
@@ -268,4 +270,4 @@ json to_json(uint8_t opcode, mcap::ByteView body) {
   }
 }
 
-}  // namespace conformance
+}  // namespace d2e::conformance

@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-namespace conformance {
+namespace d2e::conformance {
 
 struct Variant {
   std::string name;       // e.g. TenMessages-ch-chx-mx
@@ -41,4 +41,4 @@ mcap::ByteBuffer write_variant(const Variant& v);
 // with fields sorted by name, integers as strings, bytes as lists of strings.
 nlohmann::json to_json(uint8_t opcode, mcap::ByteView body);
 
-}  // namespace conformance
+}  // namespace d2e::conformance

@@ -17,6 +17,8 @@
 #include <fstream>
 #include <map>
 
+using namespace d2e;
+
 using nlohmann::json;
 
 namespace {

@@ -13,6 +13,7 @@
 #include <cstring>
 #include <thread>
 
+using namespace d2e;
 using namespace mcap_test;
 
 namespace {

@@ -14,6 +14,8 @@
 #include <fstream>
 #include <iterator>
 
+using namespace d2e;
+
 namespace fs = std::filesystem;
 
 namespace {

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <iostream>
 
+using namespace d2e;
+
 int main(int argc, char** argv) {
   if (argc != 2) {
     std::cerr << "usage: mcap_fuzz_seeds OUTDIR\n";

@@ -5,7 +5,9 @@
 #include <fstream>
 #include <unistd.h>
 
-namespace mcap_test {
+using namespace d2e;
+
+namespace d2e::mcap_test {
 
 TempDir::TempDir() {
   static std::atomic<int> counter{0};
@@ -87,4 +89,4 @@ void write_bytes(const std::string& path, const mcap::ByteBuffer& b) {
   f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
 }
 
-}  // namespace mcap_test
+}  // namespace d2e::mcap_test

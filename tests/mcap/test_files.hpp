@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace mcap_test {
+namespace d2e::mcap_test {
 
 // A fresh folder under the build tree, removed when the object dies.
 class TempDir {
@@ -43,4 +43,4 @@ std::vector<Written> expected(std::vector<Written> in, const mcap::ReadOptions& 
 mcap::ByteBuffer read_bytes(const std::string& path);
 void write_bytes(const std::string& path, const mcap::ByteBuffer& b);
 
-}  // namespace mcap_test
+}  // namespace d2e::mcap_test

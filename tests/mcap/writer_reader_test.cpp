@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+using namespace d2e;
 using namespace mcap_test;
 
 namespace {

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <sstream>
 
+using namespace d2e;
 using namespace mcap_test;
 using nlohmann::json;
 

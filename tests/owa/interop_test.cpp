@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+using namespace d2e;
 using namespace owa;
 using owa_test::TempDir;
 namespace fs = std::filesystem;

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 
+using namespace d2e;
 using namespace owa;
 namespace fs = std::filesystem;
 

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+using namespace d2e;
 using namespace owa;
 
 TEST(OwaMediaVideo, ScreenFramesOfARealRecording) {

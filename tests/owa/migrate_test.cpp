@@ -11,6 +11,7 @@
 
 #include <fstream>
 
+using namespace d2e;
 using namespace owa;
 using owa_test::TempDir;
 namespace fs = std::filesystem;

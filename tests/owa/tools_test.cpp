@@ -16,6 +16,7 @@
 #include <cstring>
 #include <fstream>
 
+using namespace d2e;
 using namespace owa;
 using owa_test::TempDir;
 namespace fs = std::filesystem;
