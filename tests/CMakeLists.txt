@@ -9,8 +9,7 @@ target_link_libraries(d2e_testing INTERFACE GTest::gtest GTest::gtest_main)
 
 # d2e_add_test(NAME area_name SOURCES ... LIBS ... [LABELS ...])
 # The area is the folder (tests/<area>/): every test's name starts with "<area>." (gtest's
-# Suite.Case after it) and every test has the ctest label <area> (the folder's LABELS, set
-# below), so `ctest -R '^mcap\.'` and `ctest -L '^mcap$'` select exactly the mcap tests.
+# Suite.Case after it) and every test has the ctest label <area>, so `ctest -R '^mcap\.'` and `ctest -L '^mcap$'` select exactly the mcap tests.
 # LABELS adds labels (xvfb, slow, ...).
 function(d2e_add_test)
   cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
@@ -21,24 +20,24 @@ function(d2e_add_test)
     TEST_PREFIX "${area}."
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
     DISCOVERY_TIMEOUT 60)
-  if(T_LABELS)
-    # Not through gtest_discover_tests(PROPERTIES LABELS ...): CMake 3.25 splits a list there
-    # and keeps only its first label. This file runs after the discovered tests are included.
-    set(labels_file "${CMAKE_CURRENT_BINARY_DIR}/${T_NAME}_labels.cmake")
-    file(WRITE "${labels_file}"
-      "foreach(t IN LISTS ${T_NAME}_TESTS)\n"
-      "  set_tests_properties(\"\${t}\" PROPERTIES LABELS \"${T_LABELS}\")\n"
-      "endforeach()\n")
-    set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${labels_file}")
-  endif()
+  # The labels (<area> and LABELS) are set by a file that runs after the discovered tests are
+  # included: not through gtest_discover_tests(PROPERTIES LABELS ...), where CMake 3.25 keeps
+  # only the first label of a list, and not through the folder's LABELS alone, which ctest -L
+  # does not apply to discovered tests.
+  set(labels_file "${CMAKE_CURRENT_BINARY_DIR}/${T_NAME}_labels.cmake")
+  file(WRITE "${labels_file}"
+    "foreach(t IN LISTS ${T_NAME}_TESTS)\n"
+    "  set_tests_properties(\"\${t}\" PROPERTIES LABELS \"${area};${T_LABELS}\")\n"
+    "endforeach()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${labels_file}")
 endfunction()
 
 foreach(area util mcap mcap_tools owa media capture data idm interop apps)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/CMakeLists.txt")
     add_subdirectory(${area})
     set_property(DIRECTORY ${area} APPEND PROPERTY LABELS ${area})
-    # Tests added with plain add_test (scripts, node) get the label the same way and must be
-    # named "<area>.<name>" by their CMakeLists.
+    # Tests added with plain add_test (scripts, node) must be named "<area>.<name>" and
+    # labelled <area> by their CMakeLists (the folder's LABELS covers them too).
     get_property(plain_tests DIRECTORY ${area} PROPERTY TESTS)
     foreach(t IN LISTS plain_tests)
       if(NOT t MATCHES "^${area}\\.")
