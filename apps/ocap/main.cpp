@@ -12,6 +12,7 @@
 
 #include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
+#include "util/error.hpp"
 
 extern "C" {
 #include <libavutil/log.h>
@@ -199,12 +200,12 @@ int main(int argc, char** argv) {
       return 1;
     }
     return 0;
-  } catch (const std::exception& e) {
-    fmt::print(stderr, "ocap: {}\n", e.what());
+  } catch (...) {
+    int rc = d2e::report_exception("ocap");  // 1 bad input, 3 a bug in d2e (util/error.hpp)
     if (!started) {
       std::error_code ec;
       for (const auto& p : created) fs::remove(p, ec);
     }
-    return 1;
+    return rc;
   }
 }

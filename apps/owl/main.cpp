@@ -1,6 +1,8 @@
 // owl: the d2e toolkit's command-line entry point (`owl mcap ...`, `owl video ...`, ...).
 #include "command.hpp"
 
+#include "util/error.hpp"
+
 #include <cstdio>
 #include <map>
 
@@ -58,8 +60,7 @@ int main(int argc, char** argv) {
   } catch (const owl::UsageError& e) {
     std::fprintf(stderr, "owl: %s\n", e.what());
     return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "owl: error: %s\n", e.what());
-    return 1;
+  } catch (...) {
+    return d2e::report_exception("owl");  // 1 bad input, 3 a bug in d2e (util/error.hpp)
   }
 }

@@ -1,2 +1,2 @@
-add_library(d2e_util progress.cpp json_text.cpp)
+add_library(d2e_util progress.cpp json_text.cpp error.cpp)
 target_include_directories(d2e_util PUBLIC ${CMAKE_SOURCE_DIR}/src)

@@ -1,0 +1,1 @@
+d2e_add_test(NAME util_error_test SOURCES error_test.cpp LIBS d2e_util)
