@@ -5,6 +5,7 @@
 
 #include "capture/types.hpp"
 #include "owa/writer.hpp"
+#include "util/time.hpp"
 
 namespace d2e::capture {
 
@@ -98,7 +99,7 @@ OwaMcapSink::OwaMcapSink(const std::string& path, uint64_t flush_interval_ms) : 
 OwaMcapSink::~OwaMcapSink() = default;  // owa::Writer closes if still open (errors swallowed)
 
 void OwaMcapSink::write(const Event& event) {
-  writer_->write(topic_of(event.body), static_cast<uint64_t>(event.log_time_ns), to_owa_message(event.body));
+  writer_->write(topic_of(event.body), ns_to_log_time(event.log_time_ns), to_owa_message(event.body));
 }
 
 void OwaMcapSink::write_metadata(const std::string& name, const std::map<std::string, std::string>& values) {

@@ -4,6 +4,7 @@
 #include "media/video_reader.hpp"
 #include "owa/media_ref.hpp"
 #include "owa/reader.hpp"
+#include "util/time.hpp"
 
 #include <fmt/format.h>
 
@@ -134,7 +135,7 @@ class Converter {
       } catch (const owa::Error& e) {
         throw BadInputSignal{BadInput::Unsupported, fmt::format("invalid payload: {} ({})", e.what(), m.context())};
       }
-      int64_t ts = static_cast<int64_t>(m.log_time);
+      int64_t ts = log_time_to_ns(m.log_time);
       if (topic == "screen") {
         auto* s = std::get_if<owa::ScreenCaptured>(&*msg);
         if (!s) throw wrong_type(m, "desktop/ScreenCaptured");
@@ -292,7 +293,7 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
   // 1. intervals
   Intervals ivs;
   if (reader.message_count() > 0) {
-    int64_t first = static_cast<int64_t>(reader.start_time()), last = static_cast<int64_t>(reader.end_time());
+    int64_t first = log_time_to_ns(reader.start_time()), last = log_time_to_ns(reader.end_time());
     if (cfg.intervals == IntervalMode::All) {
       ivs.push_back({first, last});
     } else if (cfg.intervals == IntervalMode::Given) {
@@ -305,7 +306,7 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
       std::vector<int64_t> screen_ts, input_ts;
       auto cur = reader.messages(owa::ReadFilter::only({"screen", "keyboard", mouse_topic}));
       for (owa::McapMessage m; cur.next(m);)
-        (m.topic == "screen" ? screen_ts : input_ts).push_back(static_cast<int64_t>(m.log_time));
+        (m.topic == "screen" ? screen_ts : input_ts).push_back(log_time_to_ns(m.log_time));
       if (!screen_ts.empty()) {
         Intervals boundary = {{screen_ts.front(), screen_ts.back()}};
         ivs = intersect(intersect(activity(screen_ts, std::llround(cfg.screen_gap_s * 1e9)),
@@ -327,7 +328,7 @@ Stage1Result convert_recording(const std::string& mcap_path, const std::string& 
   if (!ivs.empty()) {
     auto cur = reader.messages(owa::ReadFilter::only(read_topics));
     for (owa::McapMessage m; cur.next(m);) {
-      int64_t ts = static_cast<int64_t>(m.log_time);
+      int64_t ts = log_time_to_ns(m.log_time);
       while (k < ivs.size() && ts > ivs[k].second) {
         if (open) conv.end_interval(), open = false;
         ++k;

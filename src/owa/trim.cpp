@@ -3,6 +3,7 @@
 #include "owa/file_ops.hpp"
 #include "owa/reader.hpp"
 #include "owa/writer.hpp"
+#include "util/time.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -137,7 +138,7 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
         if (!fs::exists(p) && fs::exists(sc.media_ref->uri)) p = sc.media_ref->uri;  // relative to the CWD
         videos.insert(p);
         if (!screen_utc0)
-          screen_utc0 = static_cast<int64_t>(sc.utc_ns.value_or(static_cast<int64_t>(m.log_time))) - *sc.media_ref->pts_ns;
+          screen_utc0 = static_cast<int64_t>(sc.utc_ns.value_or(log_time_to_ns(m.log_time))) - *sc.media_ref->pts_ns;
       }
     }
     return true;
