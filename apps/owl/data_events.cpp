@@ -13,6 +13,8 @@
 #include <fstream>
 #include <thread>
 
+using namespace d2e;
+
 namespace {
 
 void print_episode(const std::string& line) {

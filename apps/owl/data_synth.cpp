@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <fstream>
 
+using namespace d2e;
+
 static owl::Command synth_cmd{
     "data", "synth", "Write synthetic desktop events (20 Hz screen + mouse, clicks, wheel, keys) as JSONL",
     [](CLI::App& app) {

@@ -2,6 +2,8 @@
 #include "command.hpp"
 #include "read_flags.hpp"
 
+#include "util/error.hpp"
+
 #include <cstdio>
 #include <map>
 
@@ -60,8 +62,7 @@ int main(int argc, char** argv) {
   } catch (const owl::UsageError& e) {
     std::fprintf(stderr, "owl: %s\n", e.what());
     return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "owl: error: %s\n", e.what());
-    return 1;
+  } catch (...) {
+    return d2e::report_exception("owl");  // 1 bad input, 3 a bug in d2e (util/error.hpp)
   }
 }

@@ -20,7 +20,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-namespace data {
+namespace d2e::data {
 
 std::string_view topic_name(EventKind kind) {
   switch (kind) {
@@ -590,4 +590,4 @@ void write_episode_jsonl(const Episode& episode, std::ostream& out) {
   w.episode(episode);
 }
 
-}  // namespace data
+}  // namespace d2e::data

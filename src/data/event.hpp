@@ -26,7 +26,7 @@ namespace d2e {
 class Progress;
 }
 
-namespace data {
+namespace d2e::data {
 
 enum class EventKind : uint8_t { Keyboard = 0, MouseRaw = 1, Screen = 2 };
 inline constexpr int kEventKinds = 3;
@@ -103,4 +103,4 @@ std::vector<Episode> parse_events_jsonl(std::istream& in, const std::string& nam
 void write_events_jsonl(const std::vector<Episode>& episodes, std::ostream& out);
 void write_episode_jsonl(const Episode& episode, std::ostream& out);  // one episode, without copying it
 
-}  // namespace data
+}  // namespace d2e::data

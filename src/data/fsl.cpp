@@ -21,7 +21,7 @@
 #include <emmintrin.h>
 #endif
 
-namespace data {
+namespace d2e::data {
 
 using nlohmann::json;
 
@@ -507,4 +507,4 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
   return {plan.total, static_cast<uint64_t>(N), std::move(plan.episodes)};
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <cstring>
 
-namespace mcap {
+namespace d2e::mcap {
 
 namespace {
 // Length of the well-formed UTF-8 sequence at s[i], or 0.
@@ -522,4 +522,4 @@ void append_record(ByteBuffer& o, const DataEnd& r) {
   close_record(o, s);
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

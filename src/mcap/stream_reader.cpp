@@ -10,7 +10,7 @@
 #include <cstring>
 #include <string>
 
-namespace mcap {
+namespace d2e::mcap {
 
 namespace {
 uint64_t env_u64(const char* name, uint64_t fallback) {
@@ -227,4 +227,4 @@ bool StreamReader::next_top(RecordRef& record) {
   return true;
 }
 
-}  // namespace mcap
+}  // namespace d2e::mcap

@@ -16,7 +16,7 @@
 #include <optional>
 #include <vector>
 
-namespace mcap {
+namespace d2e::mcap {
 
 // Defaults of every reader's safety checks (StreamOptions, ReaderOptions and the
 // readers built on them take their initial values from here). Initialised from the
@@ -109,4 +109,4 @@ class StreamReader {
   uint64_t crc_pos_ = 0;
 };
 
-}  // namespace mcap
+}  // namespace d2e::mcap

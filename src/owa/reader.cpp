@@ -6,7 +6,7 @@
 #include <ctime>
 #include <regex>
 
-namespace owa {
+namespace d2e::owa {
 
 // ---------------------------------------------------------------------------
 // Version
@@ -247,4 +247,4 @@ std::string format_seconds(uint64_t ns) {
   return buf;
 }
 
-}  // namespace owa
+}  // namespace d2e::owa
