@@ -11,7 +11,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
-namespace data {
+namespace d2e::data {
 
 namespace {
 
@@ -106,4 +106,4 @@ void write_file_atomically(const std::string& path, std::string_view text) {
   f.commit();
 }
 
-}  // namespace data
+}  // namespace d2e::data

@@ -13,7 +13,7 @@
 #include <string>
 #include <string_view>
 
-namespace data {
+namespace d2e::data {
 
 class OutputFile {
  public:
@@ -49,4 +49,4 @@ class OutputFile {
 // Writes a whole small file through OutputFile.
 void write_file_atomically(const std::string& path, std::string_view text);
 
-}  // namespace data
+}  // namespace d2e::data

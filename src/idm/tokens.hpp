@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-namespace data {
+namespace d2e::data {
 class Vocabulary;
 }
 

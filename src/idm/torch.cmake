@@ -1,20 +1,10 @@
 # d2e_idm: the libtorch Generalist-IDM (model, training, checkpoints, safetensors, inference).
 # Any libtorch works (Debian's CPU libtorch-dev 1.13 by default; point Torch_DIR at a CUDA build
 # of libtorch to enable --device cuda). c10d's ProcessGroupGloo is used for data parallelism.
-find_package(Torch QUIET PATHS /usr/lib/x86_64-linux-gnu/cmake/Torch /usr/share/cmake/Torch)
 if(NOT Torch_FOUND)
   message(STATUS "d2e_idm: libtorch not found (set Torch_DIR); the IDM model is not built")
   return()
 endif()
-# Torch's imported targets are local to this directory; d2e_idm's users (owl, tests, bench) need them.
-foreach(t torch torch_cpu torch_cuda c10 c10_cuda torch_library caffe2::mkl caffe2::cudart)
-  if(TARGET ${t})
-    get_target_property(_imp ${t} IMPORTED)
-    if(_imp)
-      set_target_properties(${t} PROPERTIES IMPORTED_GLOBAL TRUE)
-    endif()
-  endif()
-endforeach()
 add_library(d2e_idm
   ${CMAKE_CURRENT_LIST_DIR}/config.cpp
   ${CMAKE_CURRENT_LIST_DIR}/tokens.cpp

@@ -4,10 +4,10 @@ if(TARGET d2e_idm)
   set_source_files_properties(${CMAKE_CURRENT_LIST_DIR}/model_test.cpp PROPERTIES
     COMPILE_OPTIONS "-Wno-unused-parameter;-Wno-deprecated-declarations;-Wno-missing-field-initializers")
   # The paper-sized (internvl3-1b) forward+backward: ~1 min and ~12 GB, so slow.
-  add_test(NAME idm_internvl3_1b_test
+  add_test(NAME idm.internvl3_1b_forward_backward
     COMMAND idm_model_test --gtest_also_run_disabled_tests --gtest_filter=IdmModel.DISABLED_InternVL3_1B_ForwardBackward
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
-  set_tests_properties(idm_internvl3_1b_test PROPERTIES LABELS "idm;slow")
+  set_tests_properties(idm.internvl3_1b_forward_backward PROPERTIES LABELS "idm;slow")
   if(TARGET owl)
     d2e_add_test(NAME idm_train_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/train_test.cpp LIBS d2e_idm LABELS idm)
     add_dependencies(idm_train_test owl)
