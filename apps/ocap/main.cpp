@@ -1,26 +1,26 @@
 // ocap: record the X11 screen, keyboard, mouse and active window (Linux counterpart of OWA's ocap).
-#include <fmt/format.h>
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/file.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <CLI/CLI.hpp>
-#include <atomic>
-#include <chrono>
-#include <cerrno>
-#include <cmath>
-#include <cstring>
-#include <filesystem>
-#include <thread>
-#include <algorithm>
-#include <cstdio>
-#include <optional>
-
 #include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
 #include "util/error.hpp"
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <filesystem>
+#include <optional>
+#include <signal.h>
+#include <thread>
+#include <unistd.h>
 
 extern "C" {
 #include <libavutil/log.h>
@@ -107,7 +107,8 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--fps", fps, "target frame rate")->capture_default_str()->check(CLI::Range(0.1, 240.0));
   app.add_option("--window-name", window_name, "record only the window whose title contains this text");
-  app.add_option("--monitor", monitor, "record only this monitor (XRandR index, 0 = first)")->check(CLI::NonNegativeNumber);
+  app.add_option("--monitor", monitor, "record only this monitor (XRandR index, 0 = first)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--region", region, "record only this area, WxH+X+Y");
   app.add_flag("--no-audio", no_audio, "do not record audio");
   app.add_flag("--no-video", no_video, "record input events only");
@@ -116,9 +117,13 @@ int main(int argc, char** argv) {
                  "video encoder: auto (hevc_nvenc, h264_nvenc, then libx264) or an FFmpeg encoder name "
                  "(libx264, libx265, h264_nvenc, hevc_nvenc, ...)")
       ->capture_default_str();
-  app.add_option("--preset", preset, "encoder preset (default: superfast for libx264, ultrafast for libx265, p1 for NVENC)");
-  app.add_option("--crf", crf, "quality for software encoders (lower = better)")->capture_default_str()->check(CLI::Range(0, 51));
-  app.add_option("--start-after", start_after, "wait this many seconds before recording")->check(CLI::NonNegativeNumber);
+  app.add_option("--preset", preset,
+                 "encoder preset (default: superfast for libx264, ultrafast for libx265, p1 for NVENC)");
+  app.add_option("--crf", crf, "quality for software encoders (lower = better)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 51));
+  app.add_option("--start-after", start_after, "wait this many seconds before recording")
+      ->check(CLI::NonNegativeNumber);
   auto* stop_opt = app.add_option("--stop-after", stop_after, "stop after this many seconds of recording (> 0)")
                        ->check(CLI::PositiveNumber);
   app.add_option("--display", display, "X display (default: $DISPLAY)");
@@ -178,7 +183,8 @@ int main(int argc, char** argv) {
       std::error_code ec;
       const bool link = fs::is_symlink(p, ec);
       if (link && !follow_symlinks)
-        throw CaptureError(p.string() + " is a symbolic link; ocap does not write through links (use --follow-symlinks)");
+        throw CaptureError(p.string() +
+                           " is a symbolic link; ocap does not write through links (use --follow-symlinks)");
       if ((link || fs::exists(p, ec)) && !overwrite)
         throw CaptureError(p.string() + " already exists (use --overwrite to replace it)");
     }
@@ -248,14 +254,13 @@ int main(int argc, char** argv) {
     for (auto& n : rec.take_notes()) eprint("ocap: {}\n", n);
     if (rec.video() && !window_name.empty())
       eprint(
-                 "ocap: note: the video shows only the window (its area follows the window); mouse and window "
-                 "events stay in screen coordinates\n");
+          "ocap: note: the video shows only the window (its area follows the window); mouse and window "
+          "events stay in screen coordinates\n");
     if (rec.video())
-      eprint("ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {}\n",
-                 rec.video()->width(), rec.video()->height(), fps, rec.video()->encoder_name(),
-                 rec.video()->has_audio() ? " + Opus audio" : "", mkv.string(), mcap_path.string());
-    else
-      eprint("ocap: recording input events only -> {}\n", mcap_path.string());
+      eprint("ocap: recording {}x{} at {} fps with {}{} -> {}, events -> {}\n", rec.video()->width(),
+             rec.video()->height(), fps, rec.video()->encoder_name(), rec.video()->has_audio() ? " + Opus audio" : "",
+             mkv.string(), mcap_path.string());
+    else eprint("ocap: recording input events only -> {}\n", mcap_path.string());
     rec.start();
     started = true;
 
@@ -271,10 +276,8 @@ int main(int argc, char** argv) {
         next_status += std::chrono::seconds(tty ? 1 : 5);
         const std::string line = fmt::format("{} | {:5.1f} fps | drops {} | events {} | {}", clock_text(st.elapsed_s),
                                              st.fps, st.dropped, st.events, human_bytes(st.bytes));
-        if (tty)
-          eprint("\r{}   ", line);
-        else
-          eprint("{}\n", line);
+        if (tty) eprint("\r{}   ", line);
+        else eprint("{}\n", line);
       }
     }
     if (tty && !quiet) eprint("\n");
@@ -282,14 +285,14 @@ int main(int argc, char** argv) {
     if (st.target_lost) eprint("ocap: warning: {}\n", st.target_note);
     rec.stop();
     st = rec.status();
-    eprint("ocap: {} | {} frames, {} dropped | {} events | {}\n", clock_text(st.elapsed_s), st.frames,
-               st.dropped, st.events, human_bytes(st.bytes));
+    eprint("ocap: {} | {} frames, {} dropped | {} events | {}\n", clock_text(st.elapsed_s), st.frames, st.dropped,
+           st.events, human_bytes(st.bytes));
     if (st.failed) {
       eprint("ocap: recording stopped early: {}\n", st.error);
       eprint(
-                 "ocap: what was written so far is kept; if {} lacks its summary, restore it with: "
-                 "owl mcap recover {} {}\n",
-                 mcap_path.string(), mcap_path.string(), fs::path(base).concat(".recovered.mcap").string());
+          "ocap: what was written so far is kept; if {} lacks its summary, restore it with: "
+          "owl mcap recover {} {}\n",
+          mcap_path.string(), mcap_path.string(), fs::path(base).concat(".recovered.mcap").string());
       return 1;
     }
     return 0;

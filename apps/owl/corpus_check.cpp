@@ -1,5 +1,6 @@
 // owl corpus check: re-check every episode of a corpus folder from its files.
 #include "command.hpp"
+
 #include "corpus/corpus.hpp"
 
 #include <fmt/format.h>

@@ -1,13 +1,14 @@
 // owl corpus record: play and record games under private Xvfb servers into a corpus folder.
 #include "command.hpp"
+
 #include "corpus/corpus.hpp"
 #include "media/errors.hpp"
 
 #include <fmt/format.h>
-#include <signal.h>
 
 #include <atomic>
 #include <mutex>
+#include <signal.h>
 
 static owl::Group corpus_group{"corpus", "Gameplay corpus: real games under Xvfb, a scripted player, ocap recordings"};
 
@@ -22,8 +23,7 @@ void on_signal(int sig) {
 }  // namespace
 
 static owl::Command record_cmd{
-    "corpus", "record", "Record episodes of games (profiles) played by the scripted player",
-    [](CLI::App& app) {
+    "corpus", "record", "Record episodes of games (profiles) played by the scripted player", [](CLI::App& app) {
       struct Opts {
         std::vector<std::string> profiles;
         bool all = false, keep_home = false, quiet = false;
@@ -40,7 +40,8 @@ static owl::Command record_cmd{
                      "(-n/--seconds/PROFILE override it)")
           ->check(CLI::IsMember({"default", "quick"}));
       app.add_option("-n,--episodes", o->episodes, "episodes per game (default 1)")->check(CLI::PositiveNumber);
-      app.add_option("--seconds", o->seconds, "seconds of play per episode (default 60)")->check(CLI::Range(1.0, 86400.0));
+      app.add_option("--seconds", o->seconds, "seconds of play per episode (default 60)")
+          ->check(CLI::Range(1.0, 86400.0));
       app.add_option("--seed", o->seed, "corpus seed: episode seeds and the train/test split follow from it")
           ->capture_default_str();
       app.add_option("-j,--parallel", o->parallel, "episodes at once (lowered when frames drop)")
@@ -49,17 +50,22 @@ static owl::Command record_cmd{
       app.add_option("--shard", o->shard,
                      "I/N: record only episodes with index % N == I (default: from SLURM_ARRAY_TASK_ID/COUNT or "
                      "JOB_COMPLETION_INDEX + D2E_SHARD_COUNT); join with `owl corpus merge`");
-      app.add_option("--retries", o->retries, "extra attempts for a failed episode")->check(CLI::Range(0, 10))->capture_default_str();
+      app.add_option("--retries", o->retries, "extra attempts for a failed episode")
+          ->check(CLI::Range(0, 10))
+          ->capture_default_str();
       app.add_option("--test-fraction", o->test_fraction, "fraction of episodes in the test split")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
-      app.add_option("--max-repeated", o->max_repeated, "bound on the fraction of repeated consecutive frames (default: each profile's max_repeated)")
+      app.add_option("--max-repeated", o->max_repeated,
+                     "bound on the fraction of repeated consecutive frames (default: each profile's max_repeated)")
           ->check(CLI::Range(0.0, 1.0));
-      app.add_option("--max-drops", o->max_drops,
-                     "fraction of dropped frames an episode may have (default 0: none; a shared machine may need a little)")
+      app.add_option(
+             "--max-drops", o->max_drops,
+             "fraction of dropped frames an episode may have (default 0: none; a shared machine may need a little)")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
-      app.add_option("--profiles", o->profile_dir, "profile directory (default: $D2E_CORPUS_PROFILES or corpus/profiles)");
+      app.add_option("--profiles", o->profile_dir,
+                     "profile directory (default: $D2E_CORPUS_PROFILES or corpus/profiles)");
       app.add_option("--encoder", o->encoder, "video encoder")->capture_default_str();
       app.add_option("--encoder-preset", o->enc_preset, "encoder preset")->capture_default_str();
       app.add_flag("--keep-home", o->keep_home, "keep each episode's game HOME (configs, worlds)");
@@ -119,10 +125,11 @@ static owl::Command record_cmd{
           std::lock_guard lk(mu);
           fmt::print(stderr, "corpus: {}\n", l);
         });
-        fmt::print("{}: {} ok, {} failed, {} interrupted ({} attempts); {:.1f} min of gameplay in {:.1f} min "
-                   "({:.2f} gameplay-min per wall-min); parallelism at the end {}\n",
-                   ro.out, sum.ok, sum.failed, sum.interrupted, sum.attempts, sum.gameplay_s / 60, sum.wall_s / 60,
-                   sum.wall_s > 0 ? sum.gameplay_s / sum.wall_s : 0.0, sum.final_parallel);
+        fmt::print(
+            "{}: {} ok, {} failed, {} interrupted ({} attempts); {:.1f} min of gameplay in {:.1f} min "
+            "({:.2f} gameplay-min per wall-min); parallelism at the end {}\n",
+            ro.out, sum.ok, sum.failed, sum.interrupted, sum.attempts, sum.gameplay_s / 60, sum.wall_s / 60,
+            sum.wall_s > 0 ? sum.gameplay_s / sum.wall_s : 0.0, sum.final_parallel);
         if (g_stop) return 130;
         return sum.failed > 0 ? 1 : 0;
       });

@@ -1,5 +1,6 @@
 // owl corpus script: print the player's action script for a profile and seed (no game needed).
 #include "command.hpp"
+
 #include "corpus/player.hpp"
 #include "corpus/profile.hpp"
 
@@ -26,9 +27,11 @@ static owl::Command script_cmd{
         auto s = c::make_script(p, o->seed, o->seconds);
         using T = c::Action::Type;
         if (!o->summary) fmt::print("{}", s.to_text());
-        fmt::print("# {} seed {} {:.1f} s: {} actions: {} key presses, {} moves (sum dx {} dy {}), {} absolute moves, {} button presses\n",
-                   p.name, o->seed, s.duration_s, s.actions.size(), s.count(T::KeyDown), s.count(T::Move), s.sum_dx(),
-                   s.sum_dy(), s.count(T::MoveTo), s.count(T::ButtonDown));
+        fmt::print(
+            "# {} seed {} {:.1f} s: {} actions: {} key presses, {} moves (sum dx {} dy {}), {} absolute moves, {} "
+            "button presses\n",
+            p.name, o->seed, s.duration_s, s.actions.size(), s.count(T::KeyDown), s.count(T::Move), s.sum_dx(),
+            s.sum_dy(), s.count(T::MoveTo), s.count(T::ButtonDown));
         return 0;
       });
     }};

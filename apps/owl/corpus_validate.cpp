@@ -1,5 +1,6 @@
 // owl corpus validate: check game profiles (every field, key names, ranges) without running anything.
 #include "command.hpp"
+
 #include "corpus/profile.hpp"
 
 #include <fmt/format.h>
@@ -7,8 +8,7 @@
 #include <filesystem>
 
 static owl::Command validate_cmd{
-    "corpus", "validate", "Validate game profiles (files or the profile directory)",
-    [](CLI::App& app) {
+    "corpus", "validate", "Validate game profiles (files or the profile directory)", [](CLI::App& app) {
       auto files = std::make_shared<std::vector<std::string>>();
       app.add_option("PROFILE", *files, "profile .json files or directories (default: the profile directory)");
       app.footer("Exit status: 0 all valid, 1 some profile is invalid (each problem names the file and the field).");

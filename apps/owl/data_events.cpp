@@ -1,5 +1,6 @@
 // owl data events: OWAMcap recordings -> event dataset (Stage 1); owl data merge: join shards.
 #include "command.hpp"
+
 #include "data/event_dataset.hpp"
 #include "util/progress.hpp"
 #include "util/same_file.hpp"
@@ -21,27 +22,30 @@ void print_episode(const std::string& line) {
   auto j = nlohmann::json::parse(line);
   const auto& ev = j["events"];
   const auto& bad = j["bad"];
-  uint64_t nbad = bad["unsupported"].get<uint64_t>() + bad["out_of_range"].get<uint64_t>() + bad["missing_media"].get<uint64_t>();
+  uint64_t nbad = bad["unsupported"].get<uint64_t>() + bad["out_of_range"].get<uint64_t>() +
+                  bad["missing_media"].get<uint64_t>();
   if (j.contains("error")) {
     fmt::print("  {} [{}]: SKIPPED: {}\n", j["path"].get<std::string>(), j["split"].get<std::string>(),
                j["error"].get<std::string>());
     return;
   }
-  fmt::print("  {} [{}]: {} interval(s), {:.1f} s kept; events {} keyboard / {} mouse/raw / {} screen; bad {} "
-             "(unsupported {}, out of range {}, missing media {})\n",
-             j["path"].get<std::string>(), j["split"].get<std::string>(), j["intervals"].size(),
-             j["kept_ns"].get<int64_t>() / 1e9, ev["keyboard"].get<uint64_t>(), ev["mouse/raw"].get<uint64_t>(),
-             ev["screen"].get<uint64_t>(), nbad, bad["unsupported"].get<uint64_t>(), bad["out_of_range"].get<uint64_t>(),
-             bad["missing_media"].get<uint64_t>());
+  fmt::print(
+      "  {} [{}]: {} interval(s), {:.1f} s kept; events {} keyboard / {} mouse/raw / {} screen; bad {} "
+      "(unsupported {}, out of range {}, missing media {})\n",
+      j["path"].get<std::string>(), j["split"].get<std::string>(), j["intervals"].size(),
+      j["kept_ns"].get<int64_t>() / 1e9, ev["keyboard"].get<uint64_t>(), ev["mouse/raw"].get<uint64_t>(),
+      ev["screen"].get<uint64_t>(), nbad, bad["unsupported"].get<uint64_t>(), bad["out_of_range"].get<uint64_t>(),
+      bad["missing_media"].get<uint64_t>());
   for (const auto& ex : j["bad_examples"]) fmt::print("      skipped: {}\n", ex.get<std::string>());
 }
 
 void print_total(const std::string& out, const data::EventDatasetSummary& s) {
   const auto& t = s.total;
-  fmt::print("{}: {} episodes ({} train, {} test, {} skipped files), {:.1f} s kept, {} events ({} keyboard, {} mouse/raw, "
-             "{} screen), bad input skipped: {} (unsupported {}, out of range {}, missing media {})\n",
-             out, s.episodes, s.train, s.test, s.failed, t.kept_ns / 1e9, t.events[0] + t.events[1] + t.events[2],
-             t.events[0], t.events[1], t.events[2], t.bad_total(), t.bad[0], t.bad[1], t.bad[2]);
+  fmt::print(
+      "{}: {} episodes ({} train, {} test, {} skipped files), {:.1f} s kept, {} events ({} keyboard, {} mouse/raw, "
+      "{} screen), bad input skipped: {} (unsupported {}, out of range {}, missing media {})\n",
+      out, s.episodes, s.train, s.test, s.failed, t.kept_ns / 1e9, t.events[0] + t.events[1] + t.events[2], t.events[0],
+      t.events[1], t.events[2], t.bad_total(), t.bad[0], t.bad[1], t.bad[2]);
   if (!t.ignored_topics.empty()) {
     std::string ig;
     for (auto& [k, v] : t.ignored_topics) ig += fmt::format("{}{} ({})", ig.empty() ? "" : ", ", k, v);
@@ -80,7 +84,8 @@ std::vector<std::string> corpus_inputs(const std::vector<std::string>& inputs) {
 }  // namespace
 
 static owl::Command events_cmd{
-    "data", "events", "Convert OWAMcap recordings into an event dataset (Stage 1: intervals, resampling, train/test split)",
+    "data", "events",
+    "Convert OWAMcap recordings into an event dataset (Stage 1: intervals, resampling, train/test split)",
     [](CLI::App& app) {
       struct Opts {
         std::vector<std::string> inputs;
@@ -98,9 +103,10 @@ static owl::Command events_cmd{
           ->required();
       app.add_option("-o,--output", o->output, "output directory")->required();
       app.add_option("--topics", o->topics, "topics kept (screen, keyboard, mouse/raw)")->capture_default_str();
-      app.add_flag("--mouse-from-absolute", o->from_abs,
-                   "derive mouse/raw (relative movement, buttons, wheel) from the absolute `mouse` topic, for recordings "
-                   "without mouse/raw");
+      app.add_flag(
+          "--mouse-from-absolute", o->from_abs,
+          "derive mouse/raw (relative movement, buttons, wheel) from the absolute `mouse` topic, for recordings "
+          "without mouse/raw");
       app.add_option("--intervals", o->intervals,
                      "inactivity: split at screen gaps > --screen-gap or input gaps > --input-gap; all: whole file; "
                      "given: the --interval list")
@@ -119,20 +125,24 @@ static owl::Command events_cmd{
       app.add_option("--mouse-hz", o->mouse_hz, "mouse movement rate after summing (0 = keep all)")
           ->check(CLI::NonNegativeNumber)
           ->capture_default_str();
-      app.add_option("--test-fraction", o->test_fraction, "fraction of episodes in the test split (by path hash and seed)")
+      app.add_option("--test-fraction", o->test_fraction,
+                     "fraction of episodes in the test split (by path hash and seed)")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
       app.add_option("--seed", o->seed, "split seed")->capture_default_str();
-      app.add_option("--on-bad", o->on_bad,
-                     "bad input (unsupported messages, out-of-range values, missing/unreadable media, unreadable files): "
-                     "error (stop with file, topic, time) or skip (skip and count per episode)")
+      app.add_option(
+             "--on-bad", o->on_bad,
+             "bad input (unsupported messages, out-of-range values, missing/unreadable media, unreadable files): "
+             "error (stop with file, topic, time) or skip (skip and count per episode)")
           ->check(CLI::IsMember({"error", "skip"}))
           ->capture_default_str();
       app.add_flag("--no-check-media", o->no_check_media, "do not open the videos to check that frames exist");
       app.add_flag("--follow-symlinks", o->follow_symlinks,
                    "search directories reached through symbolic links too (each directory once: loops are skipped)");
-      app.add_option("--shard", o->shard, "I/N: convert only the recordings with index % N == I (join with owl data merge)");
-      app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
+      app.add_option("--shard", o->shard,
+                     "I/N: convert only the recordings with index % N == I (join with owl data merge)");
+      app.add_option("-j,--threads", o->threads,
+                     "worker threads (default: all cores); the output does not depend on it");
       return owl::Run([o] {
         data::EventDatasetConfig cfg;
         auto& s = cfg.stage1;
@@ -142,7 +152,7 @@ static owl::Command events_cmd{
               data::stage1_supported_topics().end())
             throw owl::UsageError("--topics: '" + t + "' is not supported (supported: screen, keyboard, mouse/raw)");
         s.mouse_from_absolute = o->from_abs;
-        s.intervals = o->intervals == "all" ? data::IntervalMode::All
+        s.intervals = o->intervals == "all"     ? data::IntervalMode::All
                       : o->intervals == "given" ? data::IntervalMode::Given
                                                 : data::IntervalMode::Inactivity;
         if (s.intervals == data::IntervalMode::Given && o->given.empty())
@@ -192,19 +202,18 @@ static owl::Command events_cmd{
       });
     }};
 
-static owl::Command merge_cmd{"data", "merge", "Join the shards of `owl data events --shard I/N` into one event dataset",
-                              [](CLI::App& app) {
-                                auto dirs = std::make_shared<std::vector<std::string>>();
-                                auto out = std::make_shared<std::string>();
-                                auto partial = std::make_shared<bool>(false);
-                                app.add_option("SHARD", *dirs, "shard directories")->required();
-                                app.add_option("-o,--output", *out, "output directory")->required();
-                                app.add_flag("--allow-partial", *partial,
-                                             "merge shards that are not one complete set (recorded in meta.json)");
-                                return owl::Run([dirs, out, partial] {
-                                  d2e::ensure_output_distinct(*out, {dirs->begin(), dirs->end()}, "output directory");
-                                  auto sum = data::merge_event_datasets(*dirs, *out, *partial);
-                                  print_total(*out, sum);
-                                  return 0;
-                                });
-                              }};
+static owl::Command merge_cmd{
+    "data", "merge", "Join the shards of `owl data events --shard I/N` into one event dataset", [](CLI::App& app) {
+      auto dirs = std::make_shared<std::vector<std::string>>();
+      auto out = std::make_shared<std::string>();
+      auto partial = std::make_shared<bool>(false);
+      app.add_option("SHARD", *dirs, "shard directories")->required();
+      app.add_option("-o,--output", *out, "output directory")->required();
+      app.add_flag("--allow-partial", *partial, "merge shards that are not one complete set (recorded in meta.json)");
+      return owl::Run([dirs, out, partial] {
+        d2e::ensure_output_distinct(*out, {dirs->begin(), dirs->end()}, "output directory");
+        auto sum = data::merge_event_datasets(*dirs, *out, *partial);
+        print_total(*out, sum);
+        return 0;
+      });
+    }};

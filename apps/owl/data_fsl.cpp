@@ -1,7 +1,8 @@
 // owl data fsl: events -> tokens -> NEP-tau ordered, fixed-length packed sequences on disk.
 #include "command.hpp"
-#include "data/fsl.hpp"
+
 #include "data/event_dataset.hpp"
+#include "data/fsl.hpp"
 #include "data/fsl_dataset.hpp"
 #include "data/output_file.hpp"
 #include "data_options.hpp"
@@ -10,14 +11,13 @@
 
 #include <fmt/format.h>
 
-#include <unistd.h>
-
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <thread>
+#include <unistd.h>
 
 using namespace d2e;
 
@@ -41,20 +41,24 @@ static owl::Command fsl_cmd{
                      "events, or a directory holding events.jsonl")
           ->required();
       app.add_option("-o,--output", o->output, "output dataset directory")->required();
-      app.add_option("--seq-len", o->seq_len, "tokens per sequence")->check(CLI::Range(1, 1 << 24))->capture_default_str();
+      app.add_option("--seq-len", o->seq_len, "tokens per sequence")
+          ->check(CLI::Range(1, 1 << 24))
+          ->capture_default_str();
       app.add_option("--tau", o->tau_ms, "NEP-tau shift of action events in ms (0 = no reordering)")
           ->check(CLI::Range(0.0, 1e7))
           ->capture_default_str();
       app.add_flag("--drop-imageless", o->drop_imageless,
                    "drop sequences without any screen frame (the reference keeps them, see docs/data-quirks.md)");
-      app.add_option("--on-bad", o->on_bad, "events that cannot be encoded (vk > 255, flags > 0xFFF, scroll beyond +-9): "
-                                            "error, or skip and count")
+      app.add_option("--on-bad", o->on_bad,
+                     "events that cannot be encoded (vk > 255, flags > 0xFFF, scroll beyond +-9): "
+                     "error, or skip and count")
           ->check(CLI::IsMember({"error", "skip"}))
           ->capture_default_str();
       app.add_option("--split", o->split, "event dataset: which split to pack")
           ->check(CLI::IsMember({"train", "test"}))
           ->capture_default_str();
-      app.add_option("-j,--threads", o->threads, "worker threads (default: all cores); the output does not depend on it");
+      app.add_option("-j,--threads", o->threads,
+                     "worker threads (default: all cores); the output does not depend on it");
       o->vocab.add(app);
       return owl::Run([o] {
         namespace fs = std::filesystem;
@@ -71,8 +75,9 @@ static owl::Command fsl_cmd{
                 fs::exists(fs::path(dir) / "meta.json", ec)
                     ? dir + "/meta.json: not the meta.json of an event dataset (format " + data::kEventFormat +
                           " expected), and the directory holds no events.jsonl"
-                    : dir + ": not an event dataset (no meta.json: an `owl data events` output that is incomplete, or "
-                            "another directory) and no events.jsonl");
+                    : dir +
+                          ": not an event dataset (no meta.json: an `owl data events` output that is incomplete, or "
+                          "another directory) and no events.jsonl");
           }
         }
         // The output must not be the input, its dataset, or hold a file of the same name, and it must be
@@ -89,7 +94,8 @@ static owl::Command fsl_cmd{
           if (ec) throw std::runtime_error(o->output + ": cannot create the output directory: " + ec.message());
           std::string probe = (fs::path(o->output) / ".write-test-XXXXXX").string();
           int fd = ::mkstemp(probe.data());
-          if (fd < 0) throw std::runtime_error(o->output + ": cannot write to the output directory: " + std::strerror(errno));
+          if (fd < 0)
+            throw std::runtime_error(o->output + ": cannot write to the output directory: " + std::strerror(errno));
           ::close(fd);
           fs::remove(probe, ec);
         }
@@ -131,13 +137,15 @@ static owl::Command fsl_cmd{
         uint64_t slots = res.sequences * static_cast<uint64_t>(cfg.seq_len);
         uint64_t bad = 0;
         for (auto b : t.skipped_bad) bad += b;
-        fmt::print("{}: {} episodes, {} sequences x {} tokens, {} events ({} keyboard, {} mouse/raw, {} screen), "
-                   "padding {:.1f}%, tau {} ms\n",
-                   o->output, episodes.size(), res.sequences, cfg.seq_len, t.events[0] + t.events[1] + t.events[2],
-                   t.events[0], t.events[1], t.events[2], slots ? 100.0 * (slots - t.tokens) / slots : 0.0, o->tau_ms);
-        fmt::print("  clamped deltas: {} (in {} mouse events); skipped: {} unencodable, {} longer than --seq-len; "
-                   "dropped image-less sequences: {}\n",
-                   t.clamped_values, t.clamped_events, bad, t.skipped_too_long, t.dropped_imageless);
+        fmt::print(
+            "{}: {} episodes, {} sequences x {} tokens, {} events ({} keyboard, {} mouse/raw, {} screen), "
+            "padding {:.1f}%, tau {} ms\n",
+            o->output, episodes.size(), res.sequences, cfg.seq_len, t.events[0] + t.events[1] + t.events[2],
+            t.events[0], t.events[1], t.events[2], slots ? 100.0 * (slots - t.tokens) / slots : 0.0, o->tau_ms);
+        fmt::print(
+            "  clamped deltas: {} (in {} mouse events); skipped: {} unencodable, {} longer than --seq-len; "
+            "dropped image-less sequences: {}\n",
+            t.clamped_values, t.clamped_events, bad, t.skipped_too_long, t.dropped_imageless);
         if (t.skipped_too_long > 0)
           std::fprintf(stderr,
                        "owl: warning: %llu events were dropped because they do not fit in one sequence of --seq-len %d "

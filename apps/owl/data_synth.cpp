@@ -1,6 +1,7 @@
 // owl data synth: writes synthetic events in the JSONL event format (for trying the
 // pipeline and for benchmarks without recordings).
 #include "command.hpp"
+
 #include "data/synthetic.hpp"
 
 #include <fmt/format.h>
@@ -22,7 +23,9 @@ static owl::Command synth_cmd{
       auto o = std::make_shared<Opts>();
       app.add_option("-o,--output", o->output, "output .jsonl file")->required();
       app.add_option("-n,--events", o->events, "number of events")->check(CLI::PositiveNumber)->capture_default_str();
-      app.add_option("--per-episode", o->per_episode, "events per episode")->check(CLI::Range(size_t{1}, size_t{1} << 40))->capture_default_str();
+      app.add_option("--per-episode", o->per_episode, "events per episode")
+          ->check(CLI::Range(size_t{1}, size_t{1} << 40))
+          ->capture_default_str();
       app.add_option("--seed", o->seed, "random seed")->capture_default_str();
       return owl::Run([o] {
         auto eps = data::synthetic_episodes(o->events, o->per_episode, o->seed);
@@ -32,7 +35,8 @@ static owl::Command synth_cmd{
         f.flush();
         if (!f) {
           f.close();
-          if (std::filesystem::is_regular_file(o->output)) std::remove(o->output.c_str());  // no empty or partial output left behind
+          if (std::filesystem::is_regular_file(o->output))
+            std::remove(o->output.c_str());  // no empty or partial output left behind
           throw std::runtime_error(o->output + ": write failed (no space left?); nothing was written");
         }
         fmt::print("{}: {} events in {} episodes\n", o->output, o->events, eps.size());

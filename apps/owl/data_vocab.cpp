@@ -1,5 +1,6 @@
 // owl data vocab: writes the event-token vocabulary (JSON) with the ids a dataset would use.
 #include "command.hpp"
+
 #include "data_options.hpp"
 
 #include <fmt/format.h>
@@ -13,8 +14,7 @@
 static owl::Group data_group{"data", "Build and inspect training data: event tokenizer, NEP-tau, FSL packing"};
 
 static owl::Command vocab_cmd{
-    "data", "vocab", "Write the factorized event vocabulary (token -> id) as JSON",
-    [](CLI::App& app) {
+    "data", "vocab", "Write the factorized event vocabulary (token -> id) as JSON", [](CLI::App& app) {
       auto opt = std::make_shared<owl::VocabOptions>();
       auto out = std::make_shared<std::string>();
       opt->add(app);
@@ -32,7 +32,8 @@ static owl::Command vocab_cmd{
           f.flush();
           if (!f) {
             f.close();
-            if (std::filesystem::is_regular_file(*out)) std::remove(out->c_str());  // no empty or partial output left behind
+            if (std::filesystem::is_regular_file(*out))
+              std::remove(out->c_str());  // no empty or partial output left behind
             throw std::runtime_error(*out + ": write failed (no space left?); nothing was written");
           }
           std::fprintf(stderr, "%s: %zu tokens (%zu added after host size %lld), pad id %d\n", out->c_str(),

@@ -73,7 +73,9 @@ static owl::Command eval_cmd{
                      "(one path per line, matched by line)")
           ->required();
       app.add_option("PRED", o->pred, "predicted .mcap, directory or .txt list (same form as GT)")->required();
-      app.add_option("--bin-ms", o->opt.bin_ms, "bin size in milliseconds")->check(CLI::PositiveNumber)->capture_default_str();
+      app.add_option("--bin-ms", o->opt.bin_ms, "bin size in milliseconds")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
       app.add_flag("--empty-bins-as-correct", o->opt.empty_bins_as_correct,
                    "a bin without keyboard (button) events on either side scores one correct sample");
       app.add_option("--json", o->json, "also write the result JSON to this file");
@@ -139,8 +141,8 @@ static owl::Command eval_cmd{
               auto pred = idm::load_track(e.pred);
               e.result = idm::evaluate_pair(gt, pred, o->opt);
               if (!o->plot.empty())
-                idm::plot_pair(gt, pred, *e.result, o->opt,
-                               (fs::path(o->plot) / (safe_name(e.name) + ".png")).string(), e.name);
+                idm::plot_pair(gt, pred, *e.result, o->opt, (fs::path(o->plot) / (safe_name(e.name) + ".png")).string(),
+                               e.name);
             } catch (const std::exception& ex) {
               e.error = ex.what();
             }

@@ -48,7 +48,8 @@ static owl::Command label_cmd{
           ->capture_default_str();
       app.add_option("--trim-chunk", c.trim_chunk, "chunked mode: tokens below the window a trim goes down to")
           ->capture_default_str();
-      app.add_option("--temperature", c.decoding.temperature, "sampling temperature (0: greedy)")->capture_default_str();
+      app.add_option("--temperature", c.decoding.temperature, "sampling temperature (0: greedy)")
+          ->capture_default_str();
       app.add_option("--top-p", c.decoding.top_p, "nucleus sampling threshold")->capture_default_str();
       app.add_option("--seed", c.decoding.seed, "sampling seed")->capture_default_str();
       app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input");
@@ -78,8 +79,10 @@ static owl::Command label_cmd{
         b.model_path = o->model;
         auto model = idm::open_inference_model(o->model, o->device, o->threads);
         auto r = idm::label_batch(*model, b);
-        std::fprintf(stderr, "%zu labeled, %zu skipped (complete), %zu failed; %.1f s of video in %.1f s (real-time factor %.2f)\n",
-                     r.labeled, r.skipped, r.failed, r.media_s, r.wall_s, r.wall_s > 0 ? r.media_s / r.wall_s : 0.0);
+        std::fprintf(
+            stderr,
+            "%zu labeled, %zu skipped (complete), %zu failed; %.1f s of video in %.1f s (real-time factor %.2f)\n",
+            r.labeled, r.skipped, r.failed, r.media_s, r.wall_s, r.wall_s > 0 ? r.media_s / r.wall_s : 0.0);
         return r.failed ? 1 : 0;
       });
     }};

@@ -1,22 +1,22 @@
 // owl idm train: train the Generalist-IDM on FSL datasets (docs/idm.md).
 #include "command.hpp"
+
 #include "idm/config.hpp"
 #include "idm/train.hpp"
 
-#include <fmt/format.h>
-
 #include <arpa/inet.h>
+#include <fmt/format.h>
 #include <netinet/in.h>
-#include <signal.h>
-#include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <signal.h>
+#include <spawn.h>
 #include <string>
+#include <unistd.h>
 #include <vector>
 
 extern char** environ;
@@ -131,8 +131,9 @@ static owl::Command idm_train_cmd{
       auto nproc = std::make_shared<int>(1);
       auto seed = std::make_shared<int64_t>(-1);
       app.add_option("FSL_DIR", o->train_dirs, "training datasets (owl data fsl, train split); mixed")->required();
-      app.add_option("-o,--output", o->run_dir, "run directory (config.json, metrics.jsonl, loss.svg, checkpoint.pt, "
-                                                "model.safetensors)")
+      app.add_option("-o,--output", o->run_dir,
+                     "run directory (config.json, metrics.jsonl, loss.svg, checkpoint.pt, "
+                     "model.safetensors)")
           ->required();
       app.add_option("-w,--weight", o->weights, "per dataset (in order): sequences per epoch = weight x its size")
           ->expected(1, 1 << 20);
@@ -143,17 +144,25 @@ static owl::Command idm_train_cmd{
       app.add_option("--config", o->config_file, "JSON {\"preset\":..,\"model\":{..},\"train\":{..}} (docs/idm.md)")
           ->excludes(preset);
       auto* ep = app.add_option("--epochs", o->epochs, "epochs (default 1)")->check(CLI::PositiveNumber);
-      app.add_option("--steps", o->steps, "optimizer steps (instead of --epochs)")->check(CLI::PositiveNumber)->excludes(ep);
-      app.add_option("--micro-batch", o->micro_batch, "sequences per forward pass per process")->check(CLI::PositiveNumber);
-      app.add_option("--grad-accum", o->grad_accum, "micro-batches per optimizer step per process")->check(CLI::PositiveNumber);
-      app.add_option("--global-batch", o->global_batch, "sequences per optimizer step over all processes (sets grad-accum)")
+      app.add_option("--steps", o->steps, "optimizer steps (instead of --epochs)")
+          ->check(CLI::PositiveNumber)
+          ->excludes(ep);
+      app.add_option("--micro-batch", o->micro_batch, "sequences per forward pass per process")
+          ->check(CLI::PositiveNumber);
+      app.add_option("--grad-accum", o->grad_accum, "micro-batches per optimizer step per process")
+          ->check(CLI::PositiveNumber);
+      app.add_option("--global-batch", o->global_batch,
+                     "sequences per optimizer step over all processes (sets grad-accum)")
           ->check(CLI::PositiveNumber);
       app.add_option("--lr", o->lr, "peak learning rate")->check(CLI::PositiveNumber);
       app.add_option("--weight-decay", o->weight_decay, "AdamW weight decay")->check(CLI::NonNegativeNumber);
       app.add_option("--grad-clip", o->grad_clip, "gradient norm clip (0 = off)")->check(CLI::NonNegativeNumber);
-      app.add_option("--warmup-ratio", o->warmup_ratio, "warmup steps as a fraction of all steps")->check(CLI::Range(0.0, 1.0));
-      app.add_option("--warmup-steps", o->warmup_steps, "warmup steps (overrides --warmup-ratio)")->check(CLI::NonNegativeNumber);
-      app.add_option("--seed", *seed, "seed for initialisation and data order (default 42)")->check(CLI::NonNegativeNumber);
+      app.add_option("--warmup-ratio", o->warmup_ratio, "warmup steps as a fraction of all steps")
+          ->check(CLI::Range(0.0, 1.0));
+      app.add_option("--warmup-steps", o->warmup_steps, "warmup steps (overrides --warmup-ratio)")
+          ->check(CLI::NonNegativeNumber);
+      app.add_option("--seed", *seed, "seed for initialisation and data order (default 42)")
+          ->check(CLI::NonNegativeNumber);
       app.add_option("-j,--threads", o->threads, "torch threads per process (default: all cores / local processes)")
           ->check(CLI::PositiveNumber);
       app.add_option("--device", o->device, "cpu or cuda (cuda needs a CUDA libtorch; untested here)")
@@ -178,7 +187,8 @@ static owl::Command idm_train_cmd{
       return owl::Run([o, nproc, seed] {
         if (*seed >= 0) o->seed = uint64_t(*seed);
         if (*nproc > 1) {
-          if (!idm::have_gloo()) throw std::runtime_error("--nproc needs c10d ProcessGroupGloo, missing in this libtorch");
+          if (!idm::have_gloo())
+            throw std::runtime_error("--nproc needs c10d ProcessGroupGloo, missing in this libtorch");
           return spawn_local(*nproc);
         }
         try {

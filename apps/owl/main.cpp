@@ -1,7 +1,7 @@
 // owl: the d2e toolkit's command-line entry point (`owl mcap ...`, `owl video ...`, ...).
 #include "command.hpp"
-#include "read_flags.hpp"
 
+#include "read_flags.hpp"
 #include "util/error.hpp"
 
 #include <cstdio>

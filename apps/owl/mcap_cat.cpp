@@ -11,8 +11,7 @@
 using namespace d2e;
 
 static owl::Command cat{
-    "mcap", "cat", "Print messages in log-time order (readable text, or JSON lines with --json)",
-    [](CLI::App& app) {
+    "mcap", "cat", "Print messages in log-time order (readable text, or JSON lines with --json)", [](CLI::App& app) {
       struct Args {
         std::string file;
         std::vector<std::string> topics, exclude;
@@ -24,14 +23,17 @@ static owl::Command cat{
       app.add_option("FILE", a->file, "MCAP file")->required();
       app.add_option("--topics", a->topics, "only these topics (repeatable)");
       app.add_option("--exclude", a->exclude, "leave out these topics (repeatable)");
-      app.add_option("--from", a->from_s, "start, in seconds after the first message (inclusive)")->check(CLI::NonNegativeNumber);
-      app.add_option("--to", a->to_s, "end, in seconds after the first message (exclusive)")->check(CLI::NonNegativeNumber);
+      app.add_option("--from", a->from_s, "start, in seconds after the first message (inclusive)")
+          ->check(CLI::NonNegativeNumber);
+      app.add_option("--to", a->to_s, "end, in seconds after the first message (exclusive)")
+          ->check(CLI::NonNegativeNumber);
       app.add_flag("--no-pretty", a->no_pretty, "OWA files: one line per message instead of indented JSON blocks");
       app.add_option("--start", a->start, "first log_time in ns (inclusive)");
       app.add_option("--end", a->end, "last log_time in ns (exclusive)");
       app.add_option("-n,--limit", a->limit, "print at most N messages (N >= 1)")->check(CLI::PositiveNumber);
-      app.add_flag("--json", a->json,
-                   "one JSON object per line: {\"topic\",\"log_time\",\"publish_time\",\"sequence\",\"schema\",\"data\"}");
+      app.add_flag(
+          "--json", a->json,
+          "one JSON object per line: {\"topic\",\"log_time\",\"publish_time\",\"sequence\",\"schema\",\"data\"}");
       app.add_flag("--reverse", a->reverse, "newest first");
       app.add_flag("--recover", a->recover, "read a damaged or truncated file up to its damage");
       return owl::Run([a] {

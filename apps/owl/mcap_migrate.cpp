@@ -2,7 +2,6 @@
 #include "command.hpp"
 
 #include "owa/migrate.hpp"
-
 #include "util/same_file.hpp"
 
 #include <cstdio>
@@ -53,13 +52,14 @@ static owl::Command migrate{
             }
             if (a->verbose)
               for (const auto& why : r.reasons) std::printf("  %s: %s\n", f.c_str(), why.c_str());
-            std::printf("%s: %s %s -> 0.6.6: %llu messages (%llu changed), %llu schemas renamed, %llu metadata records "
-                        "(%llu converted)%s\n",
-                        f.c_str(), a->dry_run ? "would migrate" : "migrated", r.from_version.c_str(),
-                        static_cast<unsigned long long>(r.messages), static_cast<unsigned long long>(r.changed_messages),
-                        static_cast<unsigned long long>(r.renamed_schemas), static_cast<unsigned long long>(r.metadata),
-                        static_cast<unsigned long long>(r.converted_metadata),
-                        r.backup_path.empty() ? "" : (", backup " + r.backup_path).c_str());
+            std::printf(
+                "%s: %s %s -> 0.6.6: %llu messages (%llu changed), %llu schemas renamed, %llu metadata records "
+                "(%llu converted)%s\n",
+                f.c_str(), a->dry_run ? "would migrate" : "migrated", r.from_version.c_str(),
+                static_cast<unsigned long long>(r.messages), static_cast<unsigned long long>(r.changed_messages),
+                static_cast<unsigned long long>(r.renamed_schemas), static_cast<unsigned long long>(r.metadata),
+                static_cast<unsigned long long>(r.converted_metadata),
+                r.backup_path.empty() ? "" : (", backup " + r.backup_path).c_str());
             ++ok;
           } catch (const std::exception& e) {
             std::fprintf(stderr, "Migration failed: %s\n", e.what());

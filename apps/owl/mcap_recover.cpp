@@ -30,12 +30,13 @@ static owl::Command recover{
         for (auto& d : rep.damages)
           std::fprintf(stderr, "%s: at byte %llu: %s\n", a->in.c_str(), static_cast<unsigned long long>(d.offset),
                        d.reason.c_str());
-        std::printf("recovered %llu messages, %llu schemas, %llu channels, %llu attachments, %llu metadata "
-                    "(%llu of %llu input bytes intact) -> %s\n",
-                    static_cast<unsigned long long>(rep.messages), static_cast<unsigned long long>(rep.schemas),
-                    static_cast<unsigned long long>(rep.channels), static_cast<unsigned long long>(rep.attachments),
-                    static_cast<unsigned long long>(rep.metadata), static_cast<unsigned long long>(rep.good_bytes),
-                    static_cast<unsigned long long>(rep.input_bytes), a->out.c_str());
+        std::printf(
+            "recovered %llu messages, %llu schemas, %llu channels, %llu attachments, %llu metadata "
+            "(%llu of %llu input bytes intact) -> %s\n",
+            static_cast<unsigned long long>(rep.messages), static_cast<unsigned long long>(rep.schemas),
+            static_cast<unsigned long long>(rep.channels), static_cast<unsigned long long>(rep.attachments),
+            static_cast<unsigned long long>(rep.metadata), static_cast<unsigned long long>(rep.good_bytes),
+            static_cast<unsigned long long>(rep.input_bytes), a->out.c_str());
         return 0;
       });
     }};

@@ -2,7 +2,6 @@
 #include "command.hpp"
 
 #include "owa/tools.hpp"
-
 #include "util/same_file.hpp"
 
 #include <cstdio>

@@ -3,7 +3,6 @@
 #include "command.hpp"
 
 #include "owa/tools.hpp"
-
 #include "util/same_file.hpp"
 
 #include <cstdio>
@@ -23,8 +22,10 @@ static owl::Command sanitize{
       };
       auto a = std::make_shared<Args>();
       app.add_option("FILE", a->files, "OWAMcap files")->required();
-      auto* kw = app.add_option("--keep-window", a->window, "window title to keep (case-insensitive substring by default)");
-      auto* ad = app.add_flag("--auto-detect-window", a->auto_detect, "keep the most frequent window title of each file");
+      auto* kw = app.add_option("--keep-window", a->window,
+                                "window title to keep (case-insensitive substring by default)");
+      auto* ad = app.add_flag("--auto-detect-window", a->auto_detect,
+                              "keep the most frequent window title of each file");
       kw->excludes(ad);
       ad->excludes(kw);
       app.add_flag("--exact,!--substring", a->exact, "match the title exactly (default: substring)");
@@ -49,8 +50,8 @@ static owl::Command sanitize{
             o.progress = true;
             auto r = owa::sanitize(f, o);
             std::printf("\xE2\x9C\x93 %s: %llu messages %sremoved (%.1f%%)%s\n",
-                        std::filesystem::path(f).filename().string().c_str(), static_cast<unsigned long long>(r.removed),
-                        a->dry_run ? "would be " : "", 100.0 * r.ratio(),
+                        std::filesystem::path(f).filename().string().c_str(),
+                        static_cast<unsigned long long>(r.removed), a->dry_run ? "would be " : "", 100.0 * r.ratio(),
                         a->auto_detect ? (" (window: '" + r.window + "')").c_str() : "");
             ++ok;
           } catch (const std::exception& e) {
@@ -58,7 +59,8 @@ static owl::Command sanitize{
             ++failed;
           }
         }
-        std::printf("\nSanitization %s\nSuccessful: %d\nFailed: %d\n", a->dry_run ? "Analysis" : "Complete", ok, failed);
+        std::printf("\nSanitization %s\nSuccessful: %d\nFailed: %d\n", a->dry_run ? "Analysis" : "Complete", ok,
+                    failed);
         return failed ? 1 : 0;
       });
     }};

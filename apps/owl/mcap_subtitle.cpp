@@ -23,7 +23,8 @@ static owl::Command subtitle{
       app.add_option("-o,--output", a->output, "output file (default: INPUT with .ass or .srt)");
       app.add_option("-f,--format", a->format, "srt or ass (default: from --output's extension, else ass)")
           ->check(CLI::IsMember({"srt", "ass"}));
-      app.add_option("--width", a->width, "video width (ASS play resolution, cursor bounds)")->check(CLI::PositiveNumber);
+      app.add_option("--width", a->width, "video width (ASS play resolution, cursor bounds)")
+          ->check(CLI::PositiveNumber);
       app.add_option("--height", a->height, "video height")->check(CLI::PositiveNumber);
       return owl::Run([a] {
         namespace fs = std::filesystem;
@@ -66,8 +67,8 @@ static owl::Command subtitle{
         std::printf("Subtitle saved: %s (%llu key presses, %llu clicks)\n", out.c_str(),
                     static_cast<unsigned long long>(r.key_presses), static_cast<unsigned long long>(r.clicks));
         if (o.format == owa::SubtitleFormat::Ass)
-          std::printf("Play with: mpv %s --sub-file=%s\n", fs::path(a->input).replace_extension(".mkv").string().c_str(),
-                      out.c_str());
+          std::printf("Play with: mpv %s --sub-file=%s\n",
+                      fs::path(a->input).replace_extension(".mkv").string().c_str(), out.c_str());
         return 0;
       });
     }};

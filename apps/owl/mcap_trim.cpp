@@ -8,8 +8,7 @@
 using namespace d2e;
 
 static owl::Command trim{
-    "mcap", "trim", "Cut a recording (.mcap and its video) to a time range; needs ffmpeg",
-    [](CLI::App& app) {
+    "mcap", "trim", "Cut a recording (.mcap and its video) to a time range; needs ffmpeg", [](CLI::App& app) {
       struct Args {
         std::string input, output;
         double vs = -1, ve = -1, ms = -1, me = -1, max_margin = 5.0;
@@ -19,8 +18,10 @@ static owl::Command trim{
       app.add_option("OUTPUT", a->output, "output .mcap (the video goes next to it, as OUTPUT.mkv)")->required();
       auto* vs = app.add_option("--video-start", a->vs, "start, seconds of video time")->check(CLI::NonNegativeNumber);
       auto* ve = app.add_option("--video-end", a->ve, "end, seconds of video time")->check(CLI::NonNegativeNumber);
-      auto* ms = app.add_option("--mcap-start", a->ms, "start, seconds after the first message")->check(CLI::NonNegativeNumber);
-      auto* me = app.add_option("--mcap-end", a->me, "end, seconds after the first message")->check(CLI::NonNegativeNumber);
+      auto* ms = app.add_option("--mcap-start", a->ms, "start, seconds after the first message")
+                     ->check(CLI::NonNegativeNumber);
+      auto* me =
+          app.add_option("--mcap-end", a->me, "end, seconds after the first message")->check(CLI::NonNegativeNumber);
       vs->excludes(ms)->excludes(me);
       ve->excludes(ms)->excludes(me);
       app.add_option("--max-margin", a->max_margin, "refuse more than this many seconds of extra video content")

@@ -12,8 +12,7 @@ using namespace d2e;
 static owl::Group messages_group{"messages", "List, describe and validate OWA message types"};
 
 static owl::Command list{
-    "messages", "list", "List the OWA message types (domain/Type) with their class names",
-    [](CLI::App& app) {
+    "messages", "list", "List the OWA message types (domain/Type) with their class names", [](CLI::App& app) {
       struct Args {
         std::vector<std::string> types;
         std::string domain, search, format = "table";
@@ -39,7 +38,8 @@ static owl::Command list{
         }
         std::vector<const owa::TypeInfo*> sel;
         for (const auto& t : owa::message_types()) {
-          if (!a->types.empty() && std::find(a->types.begin(), a->types.end(), std::string(t.name)) == a->types.end()) continue;
+          if (!a->types.empty() && std::find(a->types.begin(), a->types.end(), std::string(t.name)) == a->types.end())
+            continue;
           if (!a->domain.empty() && t.domain != a->domain) continue;
           if (!a->search.empty() && !std::regex_search(std::string(t.name), re)) continue;
           sel.push_back(&t);
@@ -67,7 +67,8 @@ static owl::Command list{
           std::printf("%s\n", owa::json::pretty(out).c_str());
           return 0;
         }
-        std::printf("%-32s %-8s %-24s%s\n", "Message Type", "Domain", "Class Name", a->verbose ? " Module / Schema Properties" : "");
+        std::printf("%-32s %-8s %-24s%s\n", "Message Type", "Domain", "Class Name",
+                    a->verbose ? " Module / Schema Properties" : "");
         std::printf("%s\n", std::string(a->verbose ? 110 : 66, '-').c_str());
         for (size_t i = 0; i < shown; ++i) {
           const auto& t = *sel[i];

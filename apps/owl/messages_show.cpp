@@ -9,15 +9,15 @@
 using namespace d2e;
 
 static owl::Command show{
-    "messages", "show", "Describe one message type: fields, JSON schema, example",
-    [](CLI::App& app) {
+    "messages", "show", "Describe one message type: fields, JSON schema, example", [](CLI::App& app) {
       struct Args {
         std::string type, format = "text";
         bool example = false;
       };
       auto a = std::make_shared<Args>();
       app.add_option("TYPE", a->type, "message type, e.g. desktop/KeyboardEvent")->required();
-      app.add_option("--output-format", a->format, "text, json or schema")->check(CLI::IsMember({"text", "rich", "json", "schema"}));
+      app.add_option("--output-format", a->format, "text, json or schema")
+          ->check(CLI::IsMember({"text", "rich", "json", "schema"}));
       app.add_flag("-e,--example", a->example, "also print an example message");
       return owl::Run([a] {
         const owa::TypeInfo* t = owa::find_type(a->type);
@@ -62,7 +62,8 @@ static owl::Command show{
         for (const auto& p : owa::schema_properties(*t)) {
           std::string d = p.description;
           if (!p.default_value.empty()) d += (d.empty() ? "" : " ") + std::string("(default ") + p.default_value + ")";
-          std::printf("%-16s %-40s %-8s %s\n", p.name.c_str(), p.type.c_str(), p.required ? "\xE2\x9C\x93" : "", d.c_str());
+          std::printf("%-16s %-40s %-8s %s\n", p.name.c_str(), p.type.c_str(), p.required ? "\xE2\x9C\x93" : "",
+                      d.c_str());
         }
         std::printf("\nJSON schema:\n%s\n", owa::json::pretty(t->schema).c_str());
         if (a->example) std::printf("\nExample:\n%s\n", owa::example_json(t->type).c_str());

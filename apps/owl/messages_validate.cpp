@@ -10,8 +10,7 @@ using namespace d2e;
 
 static owl::Command validate{
     "messages", "validate",
-    "Check that every message in FILE... decodes as its type (no FILE: check the type registry)",
-    [](CLI::App& app) {
+    "Check that every message in FILE... decodes as its type (no FILE: check the type registry)", [](CLI::App& app) {
       struct Args {
         std::vector<std::string> files;
         bool verbose = false, allow_non_owa = false;

@@ -5,16 +5,16 @@
 
 #include <set>
 
-namespace d2e {}  // (the libraries move into d2e::)
+namespace d2e {}  // namespace d2e
 using namespace d2e;
 
 namespace owl {
 
 void add_read_flags(CLI::App& app, const std::string& group, const std::string& name) {
   // Commands that only read may skip CRC checks; rewrites and repairs never do.
-  static const std::set<std::string> read_only = {"mcap cat",      "mcap info",     "messages list",
+  static const std::set<std::string> read_only = {"mcap cat",      "mcap info",         "messages list",
                                                   "messages show", "messages validate", "data events"};
-  static const std::set<std::string> reading = {"mcap doctor",  "mcap recover", "mcap migrate", "mcap rename-uri",
+  static const std::set<std::string> reading = {"mcap doctor",   "mcap recover", "mcap migrate", "mcap rename-uri",
                                                 "mcap sanitize", "mcap trim",    "mcap subtitle"};
   const std::string key = group + " " + name;
   const bool ro = read_only.count(key) > 0;

@@ -50,8 +50,8 @@ static owl::Command demos_cmd{
         };
         auto sum = sim::write_demos(o->out, o->d);
         progress->finish();
-        fmt::print(stderr, "{}: {} episodes written ({} steps), {} expert failures{}\n", o->out, sum.written,
-                   sum.steps, sum.failed, sum.failed && !o->d.keep_failed ? " (not written)" : "");
+        fmt::print(stderr, "{}: {} episodes written ({} steps), {} expert failures{}\n", o->out, sum.written, sum.steps,
+                   sum.failed, sum.failed && !o->d.keep_failed ? " (not written)" : "");
         return 0;
       });
     }};

@@ -21,7 +21,8 @@ static owl::Command eval_cmd{
         sim::EvalOptions e;
       };
       auto o = std::make_shared<Opt>();
-      app.add_option("--policy", o->policy, "expert, random, noop, or a run folder from owl sim train")->capture_default_str();
+      app.add_option("--policy", o->policy, "expert, random, noop, or a run folder from owl sim train")
+          ->capture_default_str();
       app.add_option("-t,--task", o->tasks, "task id (repeatable; default: all)");
       app.add_option("-k,--episodes", o->e.episodes, "episodes per task")->capture_default_str();
       app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")->capture_default_str();
@@ -37,8 +38,11 @@ static owl::Command eval_cmd{
         o->e.on_episode = [&](const sim::EpisodeResult& r, int done, int total) {
           progress.set_total(total);
           progress.update(done);
-          episodes.push_back(
-              {{"task", r.task}, {"seed", r.seed}, {"success", r.success}, {"unstable", r.unstable}, {"steps", r.steps}});
+          episodes.push_back({{"task", r.task},
+                              {"seed", r.seed},
+                              {"success", r.success},
+                              {"unstable", r.unstable},
+                              {"steps", r.steps}});
         };
         auto results = sim::evaluate(*policy, o->e);
         progress.finish();
@@ -48,11 +52,15 @@ static owl::Command eval_cmd{
         nlohmann::json summary = nlohmann::json::array();
         for (const auto& r : results) {
           auto [lo, hi] = r.interval();
-          fmt::print("{:<11} {:>7.1f}% {:>6.1f}%..{:>5.1f}% {:>9} {:>10.1f}\n", r.task, 100 * r.rate(), 100 * lo, 100 * hi,
-                     r.unstable, r.mean_steps);
+          fmt::print("{:<11} {:>7.1f}% {:>6.1f}%..{:>5.1f}% {:>9} {:>10.1f}\n", r.task, 100 * r.rate(), 100 * lo,
+                     100 * hi, r.unstable, r.mean_steps);
           n += r.episodes, s += r.successes;
-          summary.push_back({{"task", r.task}, {"episodes", r.episodes}, {"successes", r.successes},
-                             {"rate", r.rate()}, {"ci95", {lo, hi}}, {"unstable", r.unstable},
+          summary.push_back({{"task", r.task},
+                             {"episodes", r.episodes},
+                             {"successes", r.successes},
+                             {"rate", r.rate()},
+                             {"ci95", {lo, hi}},
+                             {"unstable", r.unstable},
                              {"mean_steps", r.mean_steps}});
         }
         fmt::print("{:<11} {:>7.1f}%\n", "overall", n ? 100.0 * s / n : 0.0);

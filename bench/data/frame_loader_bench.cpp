@@ -10,9 +10,9 @@
 // baseline decodes the same sequences in the same order with one media::BatchDecoder on the
 // calling thread (one decode() per sequence, RGB24 at size x size); the loader then delivers
 // them with W worker threads and prefetch. Reported: sequences/s, frames/s and loader / baseline.
+#include "data/frame_loader.hpp"
 #include "data/fsl.hpp"
 #include "data/fsl_dataset.hpp"
-#include "data/frame_loader.hpp"
 #include "media/batch_decoder.hpp"
 #include "media/video_reader.hpp"
 
@@ -52,7 +52,9 @@ int main(int argc, char** argv) {
     else if (a == "--size") size = std::stoi(val());
     else if (a == "--workers") workers.push_back(static_cast<unsigned>(std::stoul(val())));
     else {
-      fmt::print(stderr, "usage: {} [--videos DIR] [--episodes N] [--sequences S] [--batch B] [--workers W]... [--size PX]\n", argv[0]);
+      fmt::print(stderr,
+                 "usage: {} [--videos DIR] [--episodes N] [--sequences S] [--batch B] [--workers W]... [--size PX]\n",
+                 argv[0]);
       return 2;
     }
   }
@@ -96,9 +98,11 @@ int main(int argc, char** argv) {
   if (order.size() > nseq) order.resize(nseq);
   size_t frames = 0;
   for (size_t r : order) frames += ds.sequence(r).frames.size();
-  fmt::print("{} videos from {}, {} sequences of {} tokens in the dataset; loading {} sequences ({} frames, {:.1f} per "
-             "sequence) at {}x{} RGB24, batch {}\n",
-             files.size(), videos, ds.size(), cfg.seq_len, order.size(), frames, double(frames) / order.size(), size, size, batch);
+  fmt::print(
+      "{} videos from {}, {} sequences of {} tokens in the dataset; loading {} sequences ({} frames, {:.1f} per "
+      "sequence) at {}x{} RGB24, batch {}\n",
+      files.size(), videos, ds.size(), cfg.seq_len, order.size(), frames, double(frames) / order.size(), size, size,
+      batch);
 
   data::FrameLoaderOptions ropt;
   ropt.workers = 1, ropt.prefetch = 1;
@@ -130,7 +134,8 @@ int main(int argc, char** argv) {
   auto [b1, n1] = baseline();
   double base_s = std::min(b0, b1);
   double base_fps = n1 / base_s;
-  fmt::print("  batch decoder (1 thread)  : {:8.1f} frames/s {:7.2f} sequences/s   [baseline]\n", base_fps, order.size() / base_s);
+  fmt::print("  batch decoder (1 thread)  : {:8.1f} frames/s {:7.2f} sequences/s   [baseline]\n", base_fps,
+             order.size() / base_s);
   for (unsigned w : workers) {
     data::FrameLoaderOptions o;
     o.width = o.height = size;
@@ -145,7 +150,8 @@ int main(int argc, char** argv) {
     }
     double s = std::chrono::duration<double>(Clock::now() - t).count();
     fmt::print("  frame loader ({} worker{}) : {:8.1f} frames/s {:7.2f} sequences/s   {:.2f}x baseline{}\n", w,
-               w > 1 ? "s" : " ", n / s, order.size() / s, (n / s) / base_fps, n == n1 ? "" : "  (FRAME COUNT MISMATCH)");
+               w > 1 ? "s" : " ", n / s, order.size() / s, (n / s) / base_fps,
+               n == n1 ? "" : "  (FRAME COUNT MISMATCH)");
   }
   fs::remove_all(tmp);
   return 0;

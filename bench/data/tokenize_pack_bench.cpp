@@ -155,22 +155,22 @@ int main(int argc, char** argv) {
   std::unordered_map<std::string, int32_t> lookup;
   for (const auto& t : vocab.sorted_tokens()) lookup[t] = vocab.id(t);
   NaiveOut naive;
-  Timing t_naive = best_of(std::min(reps, 2), [&] { naive_pipeline(eps, enc, lookup, vocab.pad_id(), L, cfg.tau_ns, naive); });
+  Timing t_naive = best_of(std::min(reps, 2),
+                           [&] { naive_pipeline(eps, enc, lookup, vocab.pad_id(), L, cfg.tau_ns, naive); });
   bool same = naive.rows == rows && naive.tokens == tokens && naive.mask == mask;
 
   double ev = static_cast<double>(n_events);
-  fmt::print("data_tokenize_pack_bench: {} events ({} keyboard, {} mouse/raw, {} screen) in {} episodes -> {} sequences x {} "
-             "tokens ({:.1f} tokens/event, tau 100 ms, 256 image tokens), best of {}\n",
-             n_events, kinds[0], kinds[1], kinds[2], eps.size(), rows, L, static_cast<double>(plan.total.tokens) / ev, reps);
+  fmt::print(
+      "data_tokenize_pack_bench: {} events ({} keyboard, {} mouse/raw, {} screen) in {} episodes -> {} sequences x {} "
+      "tokens ({:.1f} tokens/event, tau 100 ms, 256 image tokens), best of {}\n",
+      n_events, kinds[0], kinds[1], kinds[2], eps.size(), rows, L, static_cast<double>(plan.total.tokens) / ev, reps);
   fmt::print("{:<34} {:>9} {:>12} {:>9} {:>10} | {:>9} {:>12} {:>9}\n", "pipeline", "wall ms", "events/s", "vs naive",
              "vs memcpy", "cpu ms", "events/s", "vs naive");
   auto row = [&](const char* name, const Timing& t, bool cpu_valid = true) {
-    fmt::print("{:<34} {:>9.1f} {:>12.3e} {:>8.1f}x {:>9.2f}x | ", name, t.wall * 1e3, ev / t.wall, t_naive.wall / t.wall,
-               t_memcpy.wall / t.wall);
-    if (cpu_valid)
-      fmt::print("{:>9.1f} {:>12.3e} {:>8.1f}x\n", t.cpu * 1e3, ev / t.cpu, t_naive.cpu / t.cpu);
-    else
-      fmt::print("{:>9} {:>12} {:>9}\n", "-", "-", "-");
+    fmt::print("{:<34} {:>9.1f} {:>12.3e} {:>8.1f}x {:>9.2f}x | ", name, t.wall * 1e3, ev / t.wall,
+               t_naive.wall / t.wall, t_memcpy.wall / t.wall);
+    if (cpu_valid) fmt::print("{:>9.1f} {:>12.3e} {:>8.1f}x\n", t.cpu * 1e3, ev / t.cpu, t_naive.cpu / t.cpu);
+    else fmt::print("{:>9} {:>12} {:>9}\n", "-", "-", "-");
   };
   row("naive (text + hash lookup)", t_naive);
   row("memcpy bound (same bytes)", t_memcpy);
@@ -180,6 +180,7 @@ int main(int argc, char** argv) {
   row("d2e total, 2 threads", t_total2, false);
   fmt::print("naive output identical to d2e: {}\n", same ? "yes" : "NO");
   fmt::print("target >= 5M events/s on one core: {:.2f}M events/s by wall clock, {:.2f}M by CPU time: {}\n",
-             ev / t_total.wall / 1e6, ev / t_total.cpu / 1e6, ev / t_total.wall >= 5e6 ? "met" : (ev / t_total.cpu >= 5e6 ? "met by CPU time only" : "NOT met"));
+             ev / t_total.wall / 1e6, ev / t_total.cpu / 1e6,
+             ev / t_total.wall >= 5e6 ? "met" : (ev / t_total.cpu >= 5e6 ? "met by CPU time only" : "NOT met"));
   return same ? 0 : 1;
 }

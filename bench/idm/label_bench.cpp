@@ -19,8 +19,6 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -28,6 +26,7 @@
 #include <fstream>
 #include <map>
 #include <string>
+#include <unistd.h>
 
 using namespace d2e;
 namespace fs = std::filesystem;
@@ -49,7 +48,8 @@ int main(int argc, char** argv) {
     else if (a == "--window") window = std::stoul(val());
     else if (a == "--model") model_path = val();
     else {
-      std::fprintf(stderr, "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--model RUN_DIR]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--model RUN_DIR]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -117,8 +117,8 @@ int main(int argc, char** argv) {
         outputs[m] = path;
       }
     }
-  std::printf("idm_label_bench: %s, %.0f s of video, window %zu tokens, best of %d interleaved runs\n", model_name.c_str(),
-              seconds, window, reps);
+  std::printf("idm_label_bench: %s, %.0f s of video, window %zu tokens, best of %d interleaved runs\n",
+              model_name.c_str(), seconds, window, reps);
   std::printf("%-10s %10s %12s %9s %9s %11s %9s %10s %10s %10s\n", "mode", "RTF", "vs recompute", "prefills",
               "evictions", "tokens_in", "actions", "key_acc", "pearson_x", "scale_x");
   for (auto m : modes) {

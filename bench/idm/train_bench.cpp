@@ -61,7 +61,9 @@ int main(int argc, char** argv) {
     else if (a == "--peak") peak = true;
     else if (a == "--memory") memory = true;
     else {
-      std::fprintf(stderr, "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] [--peak] [--memory]\n");
+      std::fprintf(
+          stderr,
+          "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] [--peak] [--memory]\n");
       return 2;
     }
   }
@@ -103,7 +105,8 @@ int main(int argc, char** argv) {
   std::sort(times.begin(), times.end());
   const double best = times.front(), median = times[times.size() / 2];
   const double tok = double(batch) * seq;
-  const double flops = 3.0 * (tok * cfg.lm_flops_per_token(seq) + double(batch) * frames_per_seq * cfg.vision_flops_per_frame());
+  const double flops = 3.0 * (tok * cfg.lm_flops_per_token(seq) +
+                              double(batch) * frames_per_seq * cfg.vision_flops_per_frame());
   out["parameters"] = cfg.parameter_count();
   out["frames"] = batch * frames_per_seq;
   out["step_s_best"] = best;

@@ -26,11 +26,12 @@
 #include <libdeflate.h>
 #endif
 
-#include <chrono>
-#include <ctime>
 #include <sys/resource.h>
+
+#include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -46,9 +47,7 @@ double cpu_now() {
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
 }
-double wall_now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double wall_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 long minor_faults() {
   rusage ru{};
   getrusage(RUSAGE_THREAD, &ru);
@@ -96,11 +95,10 @@ Payloads json_events(size_t n, uint64_t t0, uint64_t step) {
   char buf[256];
   for (size_t i = 0; i < n; ++i) {
     uint64_t r = rng.next();
-    int len = std::snprintf(buf, sizeof buf,
-                            "{\"event_type\":\"%s\",\"vk\":%u,\"scan\":%u,\"x\":%u,\"y\":%u,\"timestamp\":%llu}",
-                            types[r & 3], unsigned(8 + (r >> 8) % 250), unsigned((r >> 16) % 128),
-                            unsigned((r >> 24) % 1920), unsigned((r >> 36) % 1080),
-                            static_cast<unsigned long long>(t0 + i * step));
+    int len = std::snprintf(
+        buf, sizeof buf, "{\"event_type\":\"%s\",\"vk\":%u,\"scan\":%u,\"x\":%u,\"y\":%u,\"timestamp\":%llu}",
+        types[r & 3], unsigned(8 + (r >> 8) % 250), unsigned((r >> 16) % 128), unsigned((r >> 24) % 1920),
+        unsigned((r >> 36) % 1080), static_cast<unsigned long long>(t0 + i * step));
     p.add(buf, static_cast<size_t>(len));
   }
   return p;
@@ -208,7 +206,8 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     mcap::Writer w(path, opt);
     uint16_t s = w.add_schema("bench/Event", "jsonschema", {'{', '}'});
     uint16_t ch = w.add_channel("events", "json", s);
-    for (size_t i = 0; i < n; ++i) w.write(ch, 1'700'000'000'000'000'000ull + i * step, pool.at(i % pool.count()), uint32_t(i));
+    for (size_t i = 0; i < n; ++i)
+      w.write(ch, 1'700'000'000'000'000'000ull + i * step, pool.at(i % pool.count()), uint32_t(i));
     w.close();
     return since(t);
   };
@@ -224,7 +223,9 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     mcap::WriterOptions no_index = no_crc;
     no_index.message_indexes = false;
     Span best_crc{1e9, 1e9, 0}, best_idx{1e9, 1e9, 0}, best{1e9, 1e9, 0};
-    auto keep = [](Span& b, Span s) { if (s.cpu < b.cpu) b = s; };
+    auto keep = [](Span& b, Span s) {
+      if (s.cpu < b.cpu) b = s;
+    };
     for (int rep = 0; rep < 2; ++rep) {
       keep(best_idx, write_once(no_index));
       keep(best_crc, write_once(no_crc));
@@ -250,7 +251,8 @@ void throughput(const std::string& name, const std::string& path, const Payloads
     Span s = since(t);
     ZSTD_freeCCtx(cctx);
     char note[96];
-    std::snprintf(note, sizeof note, "%zu chunks, %.1f MB records", cs.uncompressed.size(), cs.uncompressed_bytes / 1e6);
+    std::snprintf(note, sizeof note, "%zu chunks, %.1f MB records", cs.uncompressed.size(),
+                  cs.uncompressed_bytes / 1e6);
     add_row(name, "baseline: ZSTD_compress chunks (lvl 1)", s, payload_bytes, double(n), note);
   }
   // The two CRCs the writer computes by default: chunk CRC over the uncompressed
@@ -439,13 +441,13 @@ void print_table() {
     double rate = r.messages / r.seconds;
     if (r.messages > 0) std::snprintf(mps, sizeof mps, rate >= 1e6 ? "%.2fM" : "%.0f", rate >= 1e6 ? rate / 1e6 : rate);
     std::printf("%-3s %-45s %9.1f %9.1f %8s %8s  %s%s\n", r.workload.c_str(), r.what.c_str(), r.seconds * 1e3,
-                r.wall * 1e3, mbs, mps,
-                ratio, note.c_str());
+                r.wall * 1e3, mbs, mps, ratio, note.c_str());
   }
   std::printf("\n(a) targets (fastest public C++ MCAP library on this machine): write 3.5 Mmsg/s, read 8 Mmsg/s.\n");
   std::printf("Rates and ratios use CPU time (one core); so do the open and first-message latencies in (c).\n");
-  std::printf("MB/s counts message payload bytes; reads come from the page cache. Ratios: writers against the\n"
-              "ZSTD_compress row, readers against the ZSTD_decompress (or pread+decompress) row of their workload.\n");
+  std::printf(
+      "MB/s counts message payload bytes; reads come from the page cache. Ratios: writers against the\n"
+      "ZSTD_compress row, readers against the ZSTD_decompress (or pread+decompress) row of their workload.\n");
 }
 
 }  // namespace

@@ -25,8 +25,6 @@
 #include "media/errors.hpp"
 #include "media/probe.hpp"
 
-#include <sched.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -34,6 +32,7 @@
 #include <cstring>
 #include <filesystem>
 #include <random>
+#include <sched.h>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -46,9 +45,9 @@ namespace {
 
 struct Episode {
   std::string name, default_path, optimized_path;
-  std::vector<int64_t> pts;         // frame times (optimized file), sorted
-  std::vector<int64_t> size;        // compressed size of each frame (optimized file)
-  std::vector<size_t> key_before;   // index of the keyframe at or before each frame
+  std::vector<int64_t> pts;        // frame times (optimized file), sorted
+  std::vector<int64_t> size;       // compressed size of each frame (optimized file)
+  std::vector<size_t> key_before;  // index of the keyframe at or before each frame
 };
 
 struct Sample {
@@ -57,15 +56,15 @@ struct Sample {
 
 struct Args {
   std::string dir;
-  double seconds = 30;     // decode time per configuration
-  int window = 14;         // frames per sample
+  double seconds = 30;  // decode time per configuration
+  int window = 14;      // frames per sample
   unsigned seed = 1;
   bool pin = true;
-  int size = 0;            // output square size (0 = native)
-  double slice = 1.0;      // seconds per configuration per round
-  int io_buffer = 8192;    // AVIOContext buffer, bytes per read
-  int only = 0;            // run only this configuration (1..3), for profiling
-  bool sweep = false;      // the encoding sweep (DIR/sweep/*)
+  int size = 0;          // output square size (0 = native)
+  double slice = 1.0;    // seconds per configuration per round
+  int io_buffer = 8192;  // AVIOContext buffer, bytes per read
+  int only = 0;          // run only this configuration (1..3), for profiling
+  bool sweep = false;    // the encoding sweep (DIR/sweep/*)
 };
 
 // Output frames as the run asks for them: one decoder thread, the chosen read size and pixel size.
@@ -109,14 +108,13 @@ struct Config {
       : name(std::move(n)), optimized(opt), batch(b), dec(o), rng(seed) {}
 };
 
-
 // ---- --sweep ------------------------------------------------------------------------------
 
 // One encoding of all episodes with its frame tables.
 struct FileSet {
   std::string name, dir;
-  std::vector<std::string> paths;                 // per episode
-  std::vector<std::vector<int64_t>> pts, size;    // per episode, per frame (presentation order)
+  std::vector<std::string> paths;               // per episode
+  std::vector<std::vector<int64_t>> pts, size;  // per episode, per frame (presentation order)
   std::vector<std::vector<size_t>> key_before;
   uint64_t frames = 0, bytes = 0;
   double keyint = 0;
@@ -135,7 +133,10 @@ FileSet load_set(const std::string& name, const std::string& dir, const std::vec
     std::vector<size_t> kb;
     size_t last_key = 0;
     for (size_t i = 0; i < pk.size(); ++i) {
-      if (pk[i].key) { last_key = i; ++keys; }
+      if (pk[i].key) {
+        last_key = i;
+        ++keys;
+      }
       pts.push_back(pk[i].pts_ns);
       size.push_back(pk[i].size);
       kb.push_back(last_key);
@@ -207,11 +208,11 @@ int run_sweep(const Args& a) {
       std::fprintf(stderr, "%s has fewer frames than the window\n", names[e].c_str());
       return 1;
     }
-  std::printf("decode_bench --sweep: %zu episodes in %s, %llu frames, window %d frames, %s, %.0f s per "
-              "configuration, %d-byte reads, one core%s, one decoder thread\n\n",
-              names.size(), a.dir.c_str(), static_cast<unsigned long long>(sets[0].frames), a.window,
-              output_label(a).c_str(),
-              a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
+  std::printf(
+      "decode_bench --sweep: %zu episodes in %s, %llu frames, window %d frames, %s, %.0f s per "
+      "configuration, %d-byte reads, one core%s, one decoder thread\n\n",
+      names.size(), a.dir.c_str(), static_cast<unsigned long long>(sets[0].frames), a.window, output_label(a).c_str(),
+      a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
 
   BatchOptions bo = batch_options(a);
   std::vector<std::unique_ptr<SweepTask>> tasks;
@@ -284,13 +285,15 @@ int run_sweep(const Args& a) {
   auto ips = [](const SweepTask& t) { return t.images / t.secs; };
   const SweepTask& per_frame = *tasks[0];
   const SweepTask& def_seq = *tasks[1];
-  std::printf("default x264 (keyframe interval mean %.1f, %.2f KB/frame): per-frame %.1f images/s, %.2f KB read/image; "
-              "sequential %.1f images/s\n\n",
-              sets[0].keyint, sets[0].bytes / 1024.0 / sets[0].frames, ips(per_frame),
-              per_frame.dec->stats().bytes_read / 1024.0 / per_frame.images, ips(def_seq));
-  std::printf("| setting | KB/frame | batch images/s | vs per-frame default | ceiling images/s | batch %% of ceiling | "
-              "ceiling vs default ceiling | frames decoded/image | KB read/image | requested KB/image | read/requested |"
-              " read/least needed |\n");
+  std::printf(
+      "default x264 (keyframe interval mean %.1f, %.2f KB/frame): per-frame %.1f images/s, %.2f KB read/image; "
+      "sequential %.1f images/s\n\n",
+      sets[0].keyint, sets[0].bytes / 1024.0 / sets[0].frames, ips(per_frame),
+      per_frame.dec->stats().bytes_read / 1024.0 / per_frame.images, ips(def_seq));
+  std::printf(
+      "| setting | KB/frame | batch images/s | vs per-frame default | ceiling images/s | batch %% of ceiling | "
+      "ceiling vs default ceiling | frames decoded/image | KB read/image | requested KB/image | read/requested |"
+      " read/least needed |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (auto& tp : tasks) {
     if (tp->kind != SweepTask::Batch) continue;
@@ -323,8 +326,10 @@ int main(int argc, char** argv) {
       return argv[++i];
     };
     if (s == "--dir") a.dir = next();
-    else if (s == "--seconds") { a.seconds = std::stod(next()); seconds_set = true; }
-    else if (s == "--window") a.window = std::stoi(next());
+    else if (s == "--seconds") {
+      a.seconds = std::stod(next());
+      seconds_set = true;
+    } else if (s == "--window") a.window = std::stoi(next());
     else if (s == "--size") a.size = std::stoi(next());
     else if (s == "--seed") a.seed = static_cast<unsigned>(std::stoul(next()));
     else if (s == "--paper") paper = true;
@@ -332,13 +337,21 @@ int main(int argc, char** argv) {
     else if (s == "--only") a.only = std::stoi(next());
     else if (s == "--io-buffer") a.io_buffer = std::stoi(next());
     else if (s == "--sweep") a.sweep = true;
-    else if (s == "-h" || s == "--help") { usage(); return 0; }
-    else { usage(); return 2; }
+    else if (s == "-h" || s == "--help") {
+      usage();
+      return 0;
+    } else {
+      usage();
+      return 2;
+    }
   }
   if (a.dir.empty()) a.dir = root + (paper ? "/build/bench-videos-paper" : "/build/bench-videos");
   if (paper && !seconds_set) a.seconds = 120;
   if (a.sweep && !seconds_set) a.seconds = 15;
-  if (a.window < 1) { std::fputs("--window must be >= 1\n", stderr); return 2; }
+  if (a.window < 1) {
+    std::fputs("--window must be >= 1\n", stderr);
+    return 2;
+  }
   quiet_ffmpeg_logs();
 
   if (a.pin) {
@@ -384,7 +397,10 @@ int main(int argc, char** argv) {
   }
   eps.erase(std::remove_if(eps.begin(), eps.end(), [&](const Episode& e) { return e.pts.size() < size_t(a.window); }),
             eps.end());
-  if (eps.empty()) { std::fprintf(stderr, "no usable episodes in %s\n", a.dir.c_str()); return 1; }
+  if (eps.empty()) {
+    std::fprintf(stderr, "no usable episodes in %s\n", a.dir.c_str());
+    return 1;
+  }
   auto def_probe = probe_video(eps[0].default_path, 1);
   auto opt_probe = probe_video(eps[0].optimized_path, 1);
 
@@ -398,9 +414,7 @@ int main(int argc, char** argv) {
   std::printf("  optimized x264: %s, keyframe interval mean %.1f frames, B-frames %lld\n", opt_probe.codec.c_str(),
               opt_probe.keyframe_interval_frames.mean, static_cast<long long>(opt_probe.b_frames));
   std::printf("  window %d frames per sample, output %s, %.0f s per configuration, %d-byte reads, one core%s\n\n",
-              a.window,
-              output_label(a).c_str(),
-              a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
+              a.window, output_label(a).c_str(), a.seconds, a.io_buffer, a.pin ? " (pinned)" : "");
 
   BatchOptions bo = batch_options(a);
   std::vector<std::unique_ptr<Config>> cfgs;
@@ -482,7 +496,9 @@ int main(int argc, char** argv) {
   const Config& base = *cfgs[0];
   double base_ips = base.images / base.secs;
   double seq_ips = seq_frames / seq_secs;
-  std::printf("| configuration | images/s | vs per-frame default | KB read/image | samples | paper images/s | paper KB/image |\n");
+  std::printf(
+      "| configuration | images/s | vs per-frame default | KB read/image | samples | paper images/s | paper KB/image "
+      "|\n");
   std::printf("|---|---|---|---|---|---|---|\n");
   for (size_t i = 0; i < cfgs.size(); ++i) {
     const Config& c = *cfgs[i];
@@ -511,16 +527,18 @@ int main(int argc, char** argv) {
               verdict(b_ips >= 10 * base_ips));
   std::printf("  batch / sequential ceiling     = %.0f%%  (target >= 70%%: %s)\n", 100 * b_ips / seq_ips,
               verdict(b_ips >= 0.7 * seq_ips));
-  std::printf("  KB read / image                = %.2f; encoded size of the requested frames %.2f KB/image -> %.2fx "
-              "(target <= 1.2x: %s)\n",
-              b_kb, req_kb, b_kb / req_kb, verdict(b_kb <= 1.2 * req_kb));
-  std::printf("  least any decoder must read    = %.2f KB/image (keyframe before the window .. window end) -> "
-              "batch reads %.2fx that\n",
-              need_kb, b_kb / need_kb);
-  std::printf("  frames decoded per image: per-frame default %.1f, per-frame optimized %.1f, batch %.2f, "
-              "sequential 1.00\n",
-              double(cfgs[0]->dec.stats().frames_decoded) / cfgs[0]->images,
-              double(cfgs[1]->dec.stats().frames_decoded) / cfgs[1]->images,
-              double(b.dec.stats().frames_decoded) / b.images);
+  std::printf(
+      "  KB read / image                = %.2f; encoded size of the requested frames %.2f KB/image -> %.2fx "
+      "(target <= 1.2x: %s)\n",
+      b_kb, req_kb, b_kb / req_kb, verdict(b_kb <= 1.2 * req_kb));
+  std::printf(
+      "  least any decoder must read    = %.2f KB/image (keyframe before the window .. window end) -> "
+      "batch reads %.2fx that\n",
+      need_kb, b_kb / need_kb);
+  std::printf(
+      "  frames decoded per image: per-frame default %.1f, per-frame optimized %.1f, batch %.2f, "
+      "sequential 1.00\n",
+      double(cfgs[0]->dec.stats().frames_decoded) / cfgs[0]->images,
+      double(cfgs[1]->dec.stats().frames_decoded) / cfgs[1]->images, double(b.dec.stats().frames_decoded) / b.images);
   return 0;
 }

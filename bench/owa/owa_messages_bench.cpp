@@ -25,11 +25,16 @@ double seconds_since(Clock::time_point t) { return std::chrono::duration<double>
 // The i-th synthetic event, as a recorder would produce (deterministic).
 AnyMessage event(uint64_t i, const char** topic) {
   switch (i % 8) {
-    case 0: case 1: case 2: {
+    case 0:
+    case 1:
+    case 2: {
       *topic = "mouse";
-      return MouseEvent{MouseEventType::Move, static_cast<int64_t>(i % 1920), static_cast<int64_t>(i % 1080), {}, {}, {}, {}, {}};
+      return MouseEvent{
+          MouseEventType::Move, static_cast<int64_t>(i % 1920), static_cast<int64_t>(i % 1080), {}, {}, {}, {}, {}};
     }
-    case 3: case 4: case 5: {
+    case 3:
+    case 4:
+    case 5: {
       *topic = "mouse/raw";
       RawMouseEvent r;
       r.last_x = static_cast<int64_t>(i % 7) - 3;
@@ -41,7 +46,8 @@ AnyMessage event(uint64_t i, const char** topic) {
     }
     case 6: {
       *topic = "keyboard";
-      return KeyboardEvent{i % 16 == 6 ? KeyEventType::Press : KeyEventType::Release, static_cast<int64_t>(65 + i % 26), {}};
+      return KeyboardEvent{
+          i % 16 == 6 ? KeyEventType::Press : KeyEventType::Release, static_cast<int64_t>(65 + i % 26), {}};
     }
     default: {
       *topic = "mouse";
@@ -52,7 +58,8 @@ AnyMessage event(uint64_t i, const char** topic) {
 
 void row(const char* name, uint64_t n, double secs, double baseline_rate) {
   double rate = n / secs;
-  std::printf("%-34s %10.3f s %12.0f msg/s %8.2fx raw\n", name, secs, rate, baseline_rate > 0 ? rate / baseline_rate : 1.0);
+  std::printf("%-34s %10.3f s %12.0f msg/s %8.2fx raw\n", name, secs, rate,
+              baseline_rate > 0 ? rate / baseline_rate : 1.0);
 }
 }  // namespace
 

@@ -1,10 +1,10 @@
 #include "capture/events.hpp"
-#include "capture/overload.hpp"
 
-#include <time.h>
+#include "capture/overload.hpp"
 
 #include <algorithm>
 #include <chrono>
+#include <time.h>
 
 namespace d2e::capture {
 
@@ -57,8 +57,7 @@ void EventQueue::push_metadata(std::string name, std::map<std::string, std::stri
 std::vector<Event> EventQueue::drain(int timeout_ms) {
   std::unique_lock lk(mu_);
   if (q_.empty() && meta_.empty() && timeout_ms > 0)
-    cv_.wait_for(lk, std::chrono::milliseconds(timeout_ms),
-                 [&] { return !q_.empty() || !meta_.empty(); });
+    cv_.wait_for(lk, std::chrono::milliseconds(timeout_ms), [&] { return !q_.empty() || !meta_.empty(); });
   std::vector<Event> out(std::make_move_iterator(q_.begin()), std::make_move_iterator(q_.end()));
   q_.clear();
   return out;

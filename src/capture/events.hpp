@@ -18,9 +18,18 @@ namespace d2e::capture {
 
 // Windows RAWMOUSE usButtonFlags (RI_MOUSE_*).
 enum RawButtonFlag : uint16_t {
-  kRiLeftDown = 0x0001, kRiLeftUp = 0x0002, kRiRightDown = 0x0004, kRiRightUp = 0x0008,
-  kRiMiddleDown = 0x0010, kRiMiddleUp = 0x0020, kRiButton4Down = 0x0040, kRiButton4Up = 0x0080,
-  kRiButton5Down = 0x0100, kRiButton5Up = 0x0200, kRiWheel = 0x0400, kRiHWheel = 0x0800,
+  kRiLeftDown = 0x0001,
+  kRiLeftUp = 0x0002,
+  kRiRightDown = 0x0004,
+  kRiRightUp = 0x0008,
+  kRiMiddleDown = 0x0010,
+  kRiMiddleUp = 0x0020,
+  kRiButton4Down = 0x0040,
+  kRiButton4Up = 0x0080,
+  kRiButton5Down = 0x0100,
+  kRiButton5Up = 0x0200,
+  kRiWheel = 0x0400,
+  kRiHWheel = 0x0800,
 };
 inline constexpr int kWheelDelta = 120;
 
@@ -64,21 +73,21 @@ struct MouseState {
 struct WindowInfo {
   std::string title;
   std::array<int, 4> rect{0, 0, 0, 0};  // left, top, right, bottom
-  int64_t hwnd = -1;                     // X window id, -1 = no active window
+  int64_t hwnd = -1;                    // X window id, -1 = no active window
   bool operator==(const WindowInfo&) const = default;
 };
 
 // topic "screen", desktop/ScreenCaptured
 struct ScreenFrame {
-  int64_t utc_ns = 0;   // CLOCK_REALTIME when the frame was grabbed
-  int64_t pts_ns = 0;   // the frame's container timestamp (after time-base rounding), in ns
+  int64_t utc_ns = 0;                       // CLOCK_REALTIME when the frame was grabbed
+  int64_t pts_ns = 0;                       // the frame's container timestamp (after time-base rounding), in ns
   int source_width = 0, source_height = 0;  // captured area
   int width = 0, height = 0;                // encoded frame
   std::string uri;                          // video path relative to the events file
 };
 
-using EventBody = std::variant<KeyboardEvent, RawMouseEvent, MouseEvent, KeyboardState, MouseState,
-                               WindowInfo, ScreenFrame>;
+using EventBody =
+    std::variant<KeyboardEvent, RawMouseEvent, MouseEvent, KeyboardState, MouseState, WindowInfo, ScreenFrame>;
 
 struct Event {
   int64_t log_time_ns = 0;  // CLOCK_REALTIME ns
@@ -118,9 +127,8 @@ class EventSink {
  public:
   virtual ~EventSink() = default;
   virtual void write(const Event& event) = 0;
-  virtual void write_metadata(const std::string& name,
-                              const std::map<std::string, std::string>& values) = 0;
-  virtual void poll() {}   // called at least every 100 ms: flush by age
+  virtual void write_metadata(const std::string& name, const std::map<std::string, std::string>& values) = 0;
+  virtual void poll() {}  // called at least every 100 ms: flush by age
   virtual void flush() = 0;
   virtual void close() {}  // after the last write: complete the file
   virtual uint64_t bytes_written() const = 0;

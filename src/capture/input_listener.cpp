@@ -1,17 +1,17 @@
 #include "capture/input_listener.hpp"
 
+#include "capture/keymap.hpp"
+#include "capture/x11.hpp"
+
 #include <X11/XKBlib.h>
 #include <X11/extensions/XInput2.h>
 #include <X11/keysym.h>
-#include <poll.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-
-#include "capture/keymap.hpp"
-#include "capture/x11.hpp"
+#include <poll.h>
+#include <unistd.h>
 
 namespace d2e::capture {
 
@@ -19,17 +19,17 @@ InputListener::InputListener(EventQueue& queue, InputOptions options)
     : queue_(queue), opt_(std::move(options)), dpy_(open_display(opt_.display).release()) {
   Display* d = dpy_;
   try {
-  int ev = 0, err = 0;
-  if (!XQueryExtension(d, "XInputExtension", &xi_opcode_, &ev, &err))
-    throw CaptureError("X server has no XInput extension (needed for raw keyboard/mouse events)");
-  int major = 2, minor = 1;
-  if (XIQueryVersion(d, &major, &minor) != Success || major < 2 || (major == 2 && minor < 1))
-    throw CaptureError("X server's XInput is " + std::to_string(major) + "." +
-                       std::to_string(minor) + ", raw events need 2.1 or newer");
-  numlock_mask_ = XkbKeysymToModifiers(d, XK_Num_Lock);
-  active_window_atom_ = XInternAtom(d, "_NET_ACTIVE_WINDOW", False);
-  repeat_ = query_keyboard_repeat(d);
-  pointer_ = query_pointer_control(d);
+    int ev = 0, err = 0;
+    if (!XQueryExtension(d, "XInputExtension", &xi_opcode_, &ev, &err))
+      throw CaptureError("X server has no XInput extension (needed for raw keyboard/mouse events)");
+    int major = 2, minor = 1;
+    if (XIQueryVersion(d, &major, &minor) != Success || major < 2 || (major == 2 && minor < 1))
+      throw CaptureError("X server's XInput is " + std::to_string(major) + "." + std::to_string(minor) +
+                         ", raw events need 2.1 or newer");
+    numlock_mask_ = XkbKeysymToModifiers(d, XK_Num_Lock);
+    active_window_atom_ = XInternAtom(d, "_NET_ACTIVE_WINDOW", False);
+    repeat_ = query_keyboard_repeat(d);
+    pointer_ = query_pointer_control(d);
   } catch (...) {
     DisplayCloser{}(d);
     throw;
@@ -97,9 +97,7 @@ void InputListener::poll_pointer(bool force) {
   Window root_ret = 0, child = 0;
   int rx = 0, ry = 0, wx = 0, wy = 0;
   unsigned mask = 0;
-  if (!XQueryPointer(dpy_, DefaultRootWindow(dpy_), &root_ret, &child, &rx, &ry, &wx,
-                     &wy, &mask))
-    return;
+  if (!XQueryPointer(dpy_, DefaultRootWindow(dpy_), &root_ret, &child, &rx, &ry, &wx, &wy, &mask)) return;
   if (force || rx != last_x_ || ry != last_y_) {
     if (last_x_ != -1 || force) push(MouseEvent{MouseEvent::Type::Move, rx, ry, {}, false, 0, 0});
     last_x_ = rx;
@@ -245,15 +243,30 @@ void InputListener::handle_raw(int evtype, const void* data) {
       std::string name;
       int sdx = 0, sdy = 0;
       switch (b) {
-        case 1: e.button_flags = press ? kRiLeftDown : kRiLeftUp; name = "left"; break;
-        case 2: e.button_flags = press ? kRiMiddleDown : kRiMiddleUp; name = "middle"; break;
-        case 3: e.button_flags = press ? kRiRightDown : kRiRightUp; name = "right"; break;
+        case 1:
+          e.button_flags = press ? kRiLeftDown : kRiLeftUp;
+          name = "left";
+          break;
+        case 2:
+          e.button_flags = press ? kRiMiddleDown : kRiMiddleUp;
+          name = "middle";
+          break;
+        case 3:
+          e.button_flags = press ? kRiRightDown : kRiRightUp;
+          name = "right";
+          break;
         case 4: sdy = 1; break;
         case 5: sdy = -1; break;
         case 6: sdx = -1; break;
         case 7: sdx = 1; break;
-        case 8: e.button_flags = press ? kRiButton4Down : kRiButton4Up; name = "x1"; break;
-        case 9: e.button_flags = press ? kRiButton5Down : kRiButton5Up; name = "x2"; break;
+        case 8:
+          e.button_flags = press ? kRiButton4Down : kRiButton4Up;
+          name = "x1";
+          break;
+        case 9:
+          e.button_flags = press ? kRiButton5Down : kRiButton5Up;
+          name = "x2";
+          break;
         default: name = "unknown"; break;
       }
       const bool wheel = b >= 4 && b <= 7;
@@ -275,8 +288,7 @@ void InputListener::handle_raw(int evtype, const void* data) {
       }
       break;
     }
-    default:
-      break;
+    default: break;
   }
 }
 
@@ -297,12 +309,10 @@ void InputListener::run() {
     while (XPending(d) > 0) {
       XEvent ev;
       XNextEvent(d, &ev);
-      if (ev.type == GenericEvent && ev.xcookie.extension == xi_opcode_ &&
-          XGetEventData(d, &ev.xcookie)) {
+      if (ev.type == GenericEvent && ev.xcookie.extension == xi_opcode_ && XGetEventData(d, &ev.xcookie)) {
         handle_raw(ev.xcookie.evtype, ev.xcookie.data);
         XFreeEventData(d, &ev.xcookie);
-      } else if (ev.type == PropertyNotify && opt_.window &&
-                 ev.xproperty.atom == active_window_atom_) {
+      } else if (ev.type == PropertyNotify && opt_.window && ev.xproperty.atom == active_window_atom_) {
         emit_window(true);
       }
     }

@@ -12,22 +12,22 @@
 // recorded; the server's repeat timing is available through repeat_timing() for the metadata.
 #pragma once
 
+#include "capture/events.hpp"
+#include "capture/types.hpp"
+
 #include <atomic>
 #include <cstdint>
 #include <string>
 #include <thread>
-
-#include "capture/events.hpp"
-#include "capture/types.hpp"
 
 struct _XDisplay;
 
 namespace d2e::capture {
 
 struct InputOptions {
-  std::string display;          // empty = $DISPLAY
-  int pointer_poll_hz = 125;    // absolute position polling (0 = only after raw motion)
-  int state_interval_ms = 1000; // keyboard/state, mouse/state, window
+  std::string display;           // empty = $DISPLAY
+  int pointer_poll_hz = 125;     // absolute position polling (0 = only after raw motion)
+  int state_interval_ms = 1000;  // keyboard/state, mouse/state, window
   bool keyboard = true, mouse = true, window = true;
 };
 
@@ -76,9 +76,9 @@ class InputListener {
 
   // listener-thread state
   int last_x_ = -1, last_y_ = -1;
-  int press_vk_[256] = {};      // VK reported at each held key's press
-  bool key_down_[256] = {};     // tracked from raw key events, re-synced every state interval
-  bool button_down_[10] = {};   // X buttons 1..9, same
+  int press_vk_[256] = {};     // VK reported at each held key's press
+  bool key_down_[256] = {};    // tracked from raw key events, re-synced every state interval
+  bool button_down_[10] = {};  // X buttons 1..9, same
   WindowInfo last_window_;
   bool have_window_ = false;
   struct Remainder {

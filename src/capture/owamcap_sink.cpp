@@ -1,11 +1,11 @@
 #include "capture/owamcap_sink.hpp"
+
 #include "capture/overload.hpp"
-
-#include <filesystem>
-
 #include "capture/types.hpp"
 #include "owa/writer.hpp"
 #include "util/time.hpp"
+
+#include <filesystem>
 
 namespace d2e::capture {
 
@@ -17,73 +17,72 @@ owa::MouseButton button_of(const std::string& name) {
 }  // namespace
 
 owa::AnyMessage to_owa_message(const EventBody& body) {
-  return std::visit(
-      Overload{
-          [](const KeyboardEvent& e) -> owa::AnyMessage {
-            owa::KeyboardEvent m;
-            m.event_type = e.press ? owa::KeyEventType::Press : owa::KeyEventType::Release;
-            m.vk = e.vk;
-            return m;
-          },
-          [](const RawMouseEvent& e) -> owa::AnyMessage {
-            owa::RawMouseEvent m;
-            m.last_x = e.last_x;
-            m.last_y = e.last_y;
-            m.us_flags = owa::raw_mouse::kMoveRelative;
-            m.button_flags = e.button_flags;
-            m.button_data = e.button_data;
-            if (e.device_handle >= 0) m.device_handle = e.device_handle;
-            if (e.timestamp != 0) m.timestamp = e.timestamp;
-            return m;
-          },
-          [](const MouseEvent& e) -> owa::AnyMessage {
-            owa::MouseEvent m;
-            m.x = e.x;
-            m.y = e.y;
-            switch (e.type) {
-              case MouseEvent::Type::Move: m.event_type = owa::MouseEventType::Move; break;
-              case MouseEvent::Type::Click:
-                m.event_type = owa::MouseEventType::Click;
-                m.button = button_of(e.button);
-                m.pressed = e.pressed;
-                break;
-              case MouseEvent::Type::Scroll:
-                m.event_type = owa::MouseEventType::Scroll;
-                m.dx = e.dx;
-                m.dy = e.dy;
-                break;
-            }
-            return m;
-          },
-          [](const KeyboardState& e) -> owa::AnyMessage {
-            owa::KeyboardState m;
-            m.buttons.assign(e.buttons.begin(), e.buttons.end());
-            return m;
-          },
-          [](const MouseState& e) -> owa::AnyMessage {
-            owa::MouseState m;
-            m.x = e.x;
-            m.y = e.y;
-            for (const auto& b : e.buttons) m.buttons.push_back(button_of(b));
-            return m;
-          },
-          [](const WindowInfo& e) -> owa::AnyMessage {
-            owa::WindowInfo m;
-            m.title = e.title;
-            for (size_t i = 0; i < 4; ++i) m.rect[i] = e.rect[i];
-            m.hWnd = e.hwnd;
-            return m;
-          },
-          [](const ScreenFrame& e) -> owa::AnyMessage {
-            owa::ScreenCaptured m;
-            m.utc_ns = e.utc_ns;
-            m.source_shape = owa::Shape{e.source_width, e.source_height};
-            m.shape = owa::Shape{e.width, e.height};
-            m.media_ref = owa::MediaRef{e.uri, e.pts_ns};
-            return m;
-          },
-      },
-      body);
+  return std::visit(Overload{
+                        [](const KeyboardEvent& e) -> owa::AnyMessage {
+                          owa::KeyboardEvent m;
+                          m.event_type = e.press ? owa::KeyEventType::Press : owa::KeyEventType::Release;
+                          m.vk = e.vk;
+                          return m;
+                        },
+                        [](const RawMouseEvent& e) -> owa::AnyMessage {
+                          owa::RawMouseEvent m;
+                          m.last_x = e.last_x;
+                          m.last_y = e.last_y;
+                          m.us_flags = owa::raw_mouse::kMoveRelative;
+                          m.button_flags = e.button_flags;
+                          m.button_data = e.button_data;
+                          if (e.device_handle >= 0) m.device_handle = e.device_handle;
+                          if (e.timestamp != 0) m.timestamp = e.timestamp;
+                          return m;
+                        },
+                        [](const MouseEvent& e) -> owa::AnyMessage {
+                          owa::MouseEvent m;
+                          m.x = e.x;
+                          m.y = e.y;
+                          switch (e.type) {
+                            case MouseEvent::Type::Move: m.event_type = owa::MouseEventType::Move; break;
+                            case MouseEvent::Type::Click:
+                              m.event_type = owa::MouseEventType::Click;
+                              m.button = button_of(e.button);
+                              m.pressed = e.pressed;
+                              break;
+                            case MouseEvent::Type::Scroll:
+                              m.event_type = owa::MouseEventType::Scroll;
+                              m.dx = e.dx;
+                              m.dy = e.dy;
+                              break;
+                          }
+                          return m;
+                        },
+                        [](const KeyboardState& e) -> owa::AnyMessage {
+                          owa::KeyboardState m;
+                          m.buttons.assign(e.buttons.begin(), e.buttons.end());
+                          return m;
+                        },
+                        [](const MouseState& e) -> owa::AnyMessage {
+                          owa::MouseState m;
+                          m.x = e.x;
+                          m.y = e.y;
+                          for (const auto& b : e.buttons) m.buttons.push_back(button_of(b));
+                          return m;
+                        },
+                        [](const WindowInfo& e) -> owa::AnyMessage {
+                          owa::WindowInfo m;
+                          m.title = e.title;
+                          for (size_t i = 0; i < 4; ++i) m.rect[i] = e.rect[i];
+                          m.hWnd = e.hwnd;
+                          return m;
+                        },
+                        [](const ScreenFrame& e) -> owa::AnyMessage {
+                          owa::ScreenCaptured m;
+                          m.utc_ns = e.utc_ns;
+                          m.source_shape = owa::Shape{e.source_width, e.source_height};
+                          m.shape = owa::Shape{e.width, e.height};
+                          m.media_ref = owa::MediaRef{e.uri, e.pts_ns};
+                          return m;
+                        },
+                    },
+                    body);
 }
 
 OwaMcapSink::OwaMcapSink(const std::string& path, uint64_t flush_interval_ms) : path_(path) {

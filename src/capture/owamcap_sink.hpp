@@ -7,11 +7,11 @@
 // thread), so kill -9 loses at most about that much; `owl mcap recover` restores the summary.
 #pragma once
 
-#include <memory>
-#include <string>
-
 #include "capture/events.hpp"
 #include "owa/messages.hpp"
+
+#include <memory>
+#include <string>
 
 namespace d2e::owa {
 class Writer;

@@ -5,6 +5,10 @@
 // the end metadata written, so nothing read before stop() is lost.
 #pragma once
 
+#include "capture/events.hpp"
+#include "capture/input_listener.hpp"
+#include "capture/screen_recorder.hpp"
+
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -12,14 +16,10 @@
 #include <thread>
 #include <vector>
 
-#include "capture/events.hpp"
-#include "capture/input_listener.hpp"
-#include "capture/screen_recorder.hpp"
-
 namespace d2e::capture {
 
 struct RecordingOptions {
-  std::string display;       // empty = $DISPLAY
+  std::string display;  // empty = $DISPLAY
   bool video = true;
   bool audio = true;
   VideoOptions video_options;  // path/uri/target/fps/cursor/encoder; display is filled in
@@ -28,11 +28,11 @@ struct RecordingOptions {
 
 struct RecordingStatus {
   double elapsed_s = 0;
-  double fps = 0;            // encoded frames / elapsed
+  double fps = 0;  // encoded frames / elapsed
   uint64_t frames = 0;
   uint64_t dropped = 0;
-  uint64_t events = 0;       // events written to the sink
-  uint64_t bytes = 0;        // video + events
+  uint64_t events = 0;  // events written to the sink
+  uint64_t bytes = 0;   // video + events
   bool failed = false;
   std::string error;
   // --window-name: the window is gone and the video stopped (a clean end, not a failure).

@@ -7,13 +7,13 @@
 #include <X11/extensions/Xfixes.h>
 #include <sys/ipc.h>
 #include <sys/shm.h>
-#include <dlfcn.h>
-#include <time.h>
 
 #include <algorithm>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <dlfcn.h>
+#include <time.h>
 
 #ifdef D2E_HAVE_PULSE
 #include <pulse/error.h>
@@ -80,7 +80,7 @@ struct ScreenRecorder::Impl {
   VideoOptions opt;
   DisplayPtr dpy;
   Window root = 0;
-  Rect area;          // captured area in root coordinates (even size)
+  Rect area;  // captured area in root coordinates (even size)
   int src_w = 0, src_h = 0;
   Window follow = 0;  // window to follow (Kind::Window)
   int root_w = 0, root_h = 0;
@@ -264,7 +264,8 @@ struct ScreenRecorder::Impl {
     if (fmt->oformat->flags & AVFMT_GLOBALHEADER) c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
     AVDictionary* o = nullptr;
     if (name == "libx264" || name == "libx265") {
-      av_dict_set(&o, "preset", opt.preset.empty() ? (name == "libx264" ? "superfast" : "ultrafast") : opt.preset.c_str(), 0);
+      av_dict_set(&o, "preset",
+                  opt.preset.empty() ? (name == "libx264" ? "superfast" : "ultrafast") : opt.preset.c_str(), 0);
       av_dict_set(&o, "tune", "zerolatency", 0);
       av_dict_set(&o, "crf", std::to_string(opt.crf).c_str(), 0);
       if (name == "libx265") av_dict_set(&o, "x265-params", "log-level=error", 0);
@@ -319,15 +320,15 @@ struct ScreenRecorder::Impl {
     if ((r = avio_open(&fmt->pb, opt.path.c_str(), AVIO_FLAG_WRITE)) < 0)
       throw CaptureError("cannot open " + opt.path + " for writing: " + av_err(r));
     AVDictionary* mo = nullptr;
-    av_dict_set(&mo, "cluster_time_limit", "1000", 0);   // ms: crash loses at most ~1 s
+    av_dict_set(&mo, "cluster_time_limit", "1000", 0);  // ms: crash loses at most ~1 s
     av_dict_set(&mo, "cluster_size_limit", "4194304", 0);
     fmt->flags |= AVFMT_FLAG_FLUSH_PACKETS;
     r = avformat_write_header(fmt, &mo);
     av_dict_free(&mo);
     if (r < 0) throw CaptureError("cannot write Matroska header to " + opt.path + ": " + av_err(r));
 
-    sws = sws_getContext(area.width, area.height, AV_PIX_FMT_BGR0, area.width, area.height, pix_fmt,
-                         SWS_POINT, nullptr, nullptr, nullptr);
+    sws = sws_getContext(area.width, area.height, AV_PIX_FMT_BGR0, area.width, area.height, pix_fmt, SWS_POINT, nullptr,
+                         nullptr, nullptr);
     if (!sws) throw CaptureError("cannot create colour converter");
     const int* bt709 = sws_getCoefficients(SWS_CS_ITU709);
     sws_setColorspaceDetails(sws, bt709, 1, bt709, 0, 0, 1 << 16, 1 << 16);
@@ -345,8 +346,8 @@ struct ScreenRecorder::Impl {
     attr.maxlength = static_cast<uint32_t>(-1);
     attr.fragsize = kChunk * kChannels * 2;
     int err = 0;
-    pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, opt.audio_device.c_str(), "desktop audio",
-                                 &spec, nullptr, &attr, &err);
+    pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, opt.audio_device.c_str(), "desktop audio", &spec,
+                                 nullptr, &attr, &err);
     if (!s) {
       audio_note = std::string("no audio server (") + pa_strerror(err) + "): recording without audio";
       return;
@@ -447,8 +448,7 @@ struct ScreenRecorder::Impl {
   // pts (in the video stream's time base) for a grab at mono_ns; strictly increasing.
   int64_t last_pts = -1;
   int64_t pts_for(int64_t mono_ns) {
-    int64_t p = av_rescale_q_rnd(mono_ns - t0_mono, kNs, vst->time_base,
-                                 static_cast<AVRounding>(AV_ROUND_NEAR_INF));
+    int64_t p = av_rescale_q_rnd(mono_ns - t0_mono, kNs, vst->time_base, static_cast<AVRounding>(AV_ROUND_NEAR_INF));
     if (p <= last_pts) p = last_pts + 1;
     last_pts = p;
     return p;
@@ -457,8 +457,8 @@ struct ScreenRecorder::Impl {
   bool grab_image(GrabSlot& g, int x, int y) {
     Display* d = dpy.get();
     if (use_shm) return XShmGetImage(d, root, g.image, x, y, AllPlanes);
-    XImage* img = XGetImage(d, root, x, y, static_cast<unsigned>(area.width),
-                            static_cast<unsigned>(area.height), AllPlanes, ZPixmap);
+    XImage* img = XGetImage(d, root, x, y, static_cast<unsigned>(area.width), static_cast<unsigned>(area.height),
+                            AllPlanes, ZPixmap);
     if (!img) return false;
     if (g.image) XDestroyImage(g.image);
     g.image = img;
@@ -753,7 +753,8 @@ struct ScreenRecorder::Impl {
 ScreenRecorder::ScreenRecorder(EventQueue& queue, VideoOptions options)
     : impl_(std::make_unique<Impl>(queue, std::move(options))) {
   auto& m = *impl_;
-  if (!(m.opt.fps > 0 && m.opt.fps <= 240)) throw CaptureError("fps must be in (0, 240], got " + std::to_string(m.opt.fps));
+  if (!(m.opt.fps > 0 && m.opt.fps <= 240))
+    throw CaptureError("fps must be in (0, 240], got " + std::to_string(m.opt.fps));
   if (m.opt.path.empty()) throw CaptureError("no output path for the video");
   m.dpy = open_display(m.opt.display);
   m.resolve_area();

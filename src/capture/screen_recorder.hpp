@@ -15,6 +15,9 @@
 // packet, so after kill -9 the .mkv holds everything up to the last closed cluster and plays.
 #pragma once
 
+#include "capture/events.hpp"
+#include "capture/types.hpp"
+
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
@@ -24,9 +27,6 @@
 #include <string>
 #include <thread>
 #include <vector>
-
-#include "capture/events.hpp"
-#include "capture/types.hpp"
 
 namespace d2e::capture {
 
@@ -38,9 +38,9 @@ struct CaptureTarget {
 };
 
 struct VideoOptions {
-  std::string display;      // empty = $DISPLAY
-  std::string path;         // output .mkv
-  std::string uri;          // media_ref.uri written into ScreenFrame (default: path)
+  std::string display;  // empty = $DISPLAY
+  std::string path;     // output .mkv
+  std::string uri;      // media_ref.uri written into ScreenFrame (default: path)
   CaptureTarget target;
   double fps = 60.0;
   bool show_cursor = true;
@@ -60,9 +60,9 @@ struct VideoOptions {
 
 struct VideoStats {
   uint64_t frames_grabbed = 0;
-  uint64_t frames_encoded = 0;   // packets written
-  uint64_t dropped_late = 0;     // frame slots missed by the grabber
-  uint64_t dropped_queue = 0;    // frame slots skipped because every grab buffer was queued (encoder behind)
+  uint64_t frames_encoded = 0;  // packets written
+  uint64_t dropped_late = 0;    // frame slots missed by the grabber
+  uint64_t dropped_queue = 0;   // frame slots skipped because every grab buffer was queued (encoder behind)
   uint64_t bytes_written = 0;
   uint64_t audio_packets = 0;
   double elapsed_s = 0;
@@ -89,9 +89,9 @@ class ScreenRecorder {
   std::string encoder_name() const;
   bool has_audio() const;
   std::string audio_note() const;  // why there is no audio (empty when audio is recorded or not asked for)
-  int width() const;             // encoded size
+  int width() const;               // encoded size
   int height() const;
-  int source_width() const;      // captured area before even-size cropping
+  int source_width() const;  // captured area before even-size cropping
   int source_height() const;
   int64_t start_utc_ns() const;  // CLOCK_REALTIME at pts 0 (valid once the first frame is grabbed)
   // First error of the encoder/muxer thread (e.g. disk full); empty if none. After an error the

@@ -5,14 +5,13 @@
 #include <X11/Xutil.h>
 #include <X11/extensions/Xrandr.h>
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <mutex>
 #include <regex>
 #include <set>
+#include <unistd.h>
 
 namespace d2e::capture {
 
@@ -28,8 +27,7 @@ Rect parse_geometry(const std::string& text) {
     r.x = std::stoi(m[3]);
     r.y = std::stoi(m[4]);
   }
-  if (r.width <= 0 || r.height <= 0)
-    throw CaptureError("bad region '" + text + "': width and height must be positive");
+  if (r.width <= 0 || r.height <= 0) throw CaptureError("bad region '" + text + "': width and height must be positive");
   return r;
 }
 
@@ -69,8 +67,8 @@ DisplayPtr open_display(const std::string& name) {
   Display* d = XOpenDisplay(name.empty() ? nullptr : name.c_str());
   if (!d) {
     const char* env = getenv("DISPLAY");
-    throw CaptureError("cannot open X display '" +
-                       (name.empty() ? std::string(env ? env : "(DISPLAY unset)") : name) + "'");
+    throw CaptureError("cannot open X display '" + (name.empty() ? std::string(env ? env : "(DISPLAY unset)") : name) +
+                       "'");
   }
   XSetErrorHandler(ignore_x_error);
   XSetIOErrorHandler(quiet_io_error);
@@ -103,22 +101,19 @@ PointerControl query_pointer_control(Display* dpy) {
 
 namespace {
 
-std::optional<std::vector<unsigned long>> get_cardinal_property(Display* dpy, Window w,
-                                                                const char* name, Atom type) {
+std::optional<std::vector<unsigned long>> get_cardinal_property(Display* dpy, Window w, const char* name, Atom type) {
   Atom prop = XInternAtom(dpy, name, True);
   if (prop == None) return std::nullopt;
   Atom actual = None;
   int format = 0;
   unsigned long n = 0, after = 0;
   unsigned char* data = nullptr;
-  if (XGetWindowProperty(dpy, w, prop, 0, 64, False, type, &actual, &format, &n, &after, &data) !=
-          Success ||
+  if (XGetWindowProperty(dpy, w, prop, 0, 64, False, type, &actual, &format, &n, &after, &data) != Success ||
       actual != type || format != 32) {
     if (data) XFree(data);
     return std::nullopt;
   }
-  std::vector<unsigned long> v(reinterpret_cast<unsigned long*>(data),
-                               reinterpret_cast<unsigned long*>(data) + n);
+  std::vector<unsigned long> v(reinterpret_cast<unsigned long*>(data), reinterpret_cast<unsigned long*>(data) + n);
   XFree(data);
   return v;
 }
@@ -132,8 +127,7 @@ std::string window_title(Display* dpy, Window w) {
   int format = 0;
   unsigned long n = 0, after = 0;
   unsigned char* data = nullptr;
-  if (XGetWindowProperty(dpy, w, net_wm_name, 0, 4096, False, utf8, &actual, &format, &n, &after,
-                         &data) == Success &&
+  if (XGetWindowProperty(dpy, w, net_wm_name, 0, 4096, False, utf8, &actual, &format, &n, &after, &data) == Success &&
       actual == utf8 && format == 8 && data) {
     std::string s(reinterpret_cast<char*>(data), n);
     XFree(data);
@@ -154,8 +148,7 @@ std::optional<Rect> window_rect(Display* dpy, Window w) {
   if (!XGetWindowAttributes(dpy, w, &a)) return std::nullopt;
   int rx = 0, ry = 0;
   Window child = 0;
-  if (!XTranslateCoordinates(dpy, w, DefaultRootWindow(dpy), 0, 0, &rx, &ry, &child))
-    return std::nullopt;
+  if (!XTranslateCoordinates(dpy, w, DefaultRootWindow(dpy), 0, 0, &rx, &ry, &child)) return std::nullopt;
   return Rect{rx, ry, a.width, a.height};
 }
 
@@ -168,8 +161,7 @@ WindowInfo query_active_window(Display* dpy) {
   auto r = window_rect(dpy, w);
   if (!r) return info;  // vanished
   int l = r->x, t = r->y, rt = r->x + r->width, b = r->y + r->height;
-  if (auto ext = get_cardinal_property(dpy, w, "_NET_FRAME_EXTENTS", XA_CARDINAL);
-      ext && ext->size() == 4) {
+  if (auto ext = get_cardinal_property(dpy, w, "_NET_FRAME_EXTENTS", XA_CARDINAL); ext && ext->size() == 4) {
     l -= static_cast<int>((*ext)[0]);
     rt += static_cast<int>((*ext)[1]);
     t -= static_cast<int>((*ext)[2]);

@@ -2,6 +2,9 @@
 // include it after other headers such as gtest, whose names clash with Xlib macros).
 #pragma once
 
+#include "capture/events.hpp"
+#include "capture/types.hpp"
+
 #include <X11/Xlib.h>
 
 #include <memory>
@@ -9,9 +12,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include "capture/events.hpp"
-#include "capture/types.hpp"
 
 namespace d2e::capture {
 

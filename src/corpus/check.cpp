@@ -1,15 +1,15 @@
 #include "corpus/check.hpp"
 
+#include "media/video_reader.hpp"
+#include "owa/messages.hpp"
+#include "owa/reader.hpp"
+
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <stdexcept>
-
-#include "media/video_reader.hpp"
-#include "owa/messages.hpp"
-#include "owa/reader.hpp"
 
 namespace fs = std::filesystem;
 
@@ -107,10 +107,10 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
   st.decoded = grey.size();
   const bool readable = st.has_summary && video_error.empty() && !grey.empty();
   add("readable", readable, readable ? 1 : 0,
-      !st.has_summary ? "the .mcap has no summary (not finalized; `owl mcap recover` restores it)"
+      !st.has_summary        ? "the .mcap has no summary (not finalized; `owl mcap recover` restores it)"
       : !video_error.empty() ? mkv + ": " + video_error
-      : grey.empty()        ? mkv + ": no frames"
-                            : "finalized .mcap, .mkv decodes");
+      : grey.empty()         ? mkv + ": no frames"
+                             : "finalized .mcap, .mkv decodes");
 
   if (spec.seconds > 0)
     add("duration", st.duration_s >= 0.9 * spec.seconds, st.duration_s,

@@ -24,12 +24,12 @@
 namespace d2e::corpus {
 
 struct CheckSpec {
-  std::string kind;          // profile kind: mouse_look | keyboard | cursor ("" = generic)
-  double seconds = 0;        // asked duration (0 = not checked)
-  double fps = 20;           // capture rate
-  double max_repeated = 0.5; // bound on the repeated-frame fraction
+  std::string kind;              // profile kind: mouse_look | keyboard | cursor ("" = generic)
+  double seconds = 0;            // asked duration (0 = not checked)
+  double fps = 20;               // capture rate
+  double max_repeated = 0.5;     // bound on the repeated-frame fraction
   double max_drop_fraction = 0;  // dropped / (frames + dropped) allowed (0: none)
-  bool expect_keys = true;   // the profile has keys
+  bool expect_keys = true;       // the profile has keys
 };
 
 struct CheckItem {
@@ -49,8 +49,8 @@ struct EpisodeStats {
   double repeated_fraction = 0;
   double black_fraction = 0;
   double mean_luma = 0;
-  double motion_effect = -1;  // fraction of motion moments followed by a change (-1: not measured)
-  int64_t raw_dx = 0, raw_dy = 0;  // sum of mouse/raw deltas
+  double motion_effect = -1;               // fraction of motion moments followed by a change (-1: not measured)
+  int64_t raw_dx = 0, raw_dy = 0;          // sum of mouse/raw deltas
   std::vector<std::pair<bool, int>> keys;  // keyboard: (press, vk) in order
 };
 

@@ -1,6 +1,7 @@
 #include "corpus/corpus.hpp"
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <condition_variable>
@@ -10,7 +11,6 @@
 #include <fstream>
 #include <map>
 #include <mutex>
-#include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <thread>
 
@@ -86,7 +86,10 @@ std::pair<int, int> parse_shard(const std::string& text) {
     if (s == std::string::npos) throw std::invalid_argument("--shard '" + text + "': expected I/N");
     return parse("--shard", text.substr(0, s), text.substr(s + 1));
   }
-  auto env = [](const char* k) { const char* v = std::getenv(k); return std::string(v ? v : ""); };
+  auto env = [](const char* k) {
+    const char* v = std::getenv(k);
+    return std::string(v ? v : "");
+  };
   if (!env("SLURM_ARRAY_TASK_ID").empty() && !env("SLURM_ARRAY_TASK_COUNT").empty()) {
     int id = std::atoi(env("SLURM_ARRAY_TASK_ID").c_str());
     if (!env("SLURM_ARRAY_TASK_MIN").empty()) id -= std::atoi(env("SLURM_ARRAY_TASK_MIN").c_str());
@@ -144,8 +147,12 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
   manifest["shard"] = fmt::format("{}/{}", o.shard_index, o.shard_count);
   json profs = json::object();
   for (const auto& p : o.profiles)
-    profs[p.name] = {{"hash", p.hash}, {"kind", p.kind}, {"package", p.package}, {"fps", p.fps},
-                     {"max_repeated", o.max_repeated >= 0 ? o.max_repeated : p.max_repeated}, {"file", fs::path(p.file).filename().string()}};
+    profs[p.name] = {{"hash", p.hash},
+                     {"kind", p.kind},
+                     {"package", p.package},
+                     {"fps", p.fps},
+                     {"max_repeated", o.max_repeated >= 0 ? o.max_repeated : p.max_repeated},
+                     {"file", fs::path(p.file).filename().string()}};
   manifest["profiles"] = profs;
   auto write_manifest = [&] {  // under mu
     json eps = json::array();
@@ -223,7 +230,8 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
         } else {
           ++sum.failed;
         }
-        log(fmt::format("[{}/{}] {}: {} | {:.1f} s, {} frames, {} dropped, {:.1f} % repeated, keyboard {} mouse/raw {} "
+        log(
+            fmt::format("[{}/{}] {}: {} | {:.1f} s, {} frames, {} dropped, {:.1f} % repeated, keyboard {} mouse/raw {} "
                         "mouse {} events | wall {:.0f} s{}",
                         finished, total, job.id, r.status, s.duration_s, s.frames, s.drops, 100 * s.repeated_fraction,
                         s.events.count("keyboard") ? s.events.at("keyboard") : 0,
@@ -266,7 +274,8 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
     const std::string status = e.value("status", "?");
     if (status != "ok") {
       ++bad;
-      if (log) log(fmt::format("{}: {} (not part of the usable corpus): {}", id, status, e.value("error", "").substr(0, 300)));
+      if (log)
+        log(fmt::format("{}: {} (not part of the usable corpus): {}", id, status, e.value("error", "").substr(0, 300)));
       continue;
     }
     const fs::path mcap = fs::path(dir) / e["files"].value("mcap", "");
@@ -318,7 +327,8 @@ void merge_corpora(const std::vector<std::string>& dirs, const std::string& out)
     }
     for (const char* k : {"seed", "test_fraction"})
       if (m[k] != merged[k])
-        throw std::runtime_error(fmt::format("{}: {} {} differs from the first shard's {}", d, k, m[k].dump(), merged[k].dump()));
+        throw std::runtime_error(
+            fmt::format("{}: {} {} differs from the first shard's {}", d, k, m[k].dump(), merged[k].dump()));
     for (auto& [name, p] : m["profiles"].items()) {
       if (merged["profiles"].contains(name) && merged["profiles"][name]["hash"] != p["hash"])
         throw std::runtime_error(fmt::format("{}: profile {} has hash {} but another shard used {}", d, name,

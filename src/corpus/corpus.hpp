@@ -19,14 +19,14 @@
 // re-recorded once as well and then reported as failed in the manifest, never kept as ok.
 #pragma once
 
+#include "corpus/episode.hpp"
+#include "corpus/profile.hpp"
+
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
-
-#include "corpus/episode.hpp"
-#include "corpus/profile.hpp"
 
 namespace d2e::corpus {
 
@@ -47,10 +47,10 @@ struct RecordOptions {
   int parallel = 1;
   int shard_index = 0, shard_count = 1;
   std::string out;
-  int retries = 2;           // extra attempts per episode
+  int retries = 2;  // extra attempts per episode
   double test_fraction = 0.2;
   std::string encoder = "libx264", preset = "ultrafast";
-  double max_repeated = -1;  // < 0: each profile's max_repeated
+  double max_repeated = -1;      // < 0: each profile's max_repeated
   double max_drop_fraction = 0;  // dropped frames allowed per episode (fraction; 0 = none)
   bool keep_home = false;
   std::string preset_name;  // written to the manifest

@@ -1,28 +1,28 @@
 #include "corpus/episode.hpp"
 
-#include <fcntl.h>
+#include "capture/owamcap_sink.hpp"
+#include "capture/recording.hpp"
+#include "capture/x11.hpp"
+
 #include <fmt/format.h>
-#include <signal.h>
+#include <nlohmann/json.hpp>
 #include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
-#include <time.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
-#include <nlohmann/json.hpp>
 #include <set>
+#include <signal.h>
 #include <sstream>
 #include <thread>
-
-#include "capture/owamcap_sink.hpp"
-#include "capture/recording.hpp"
-#include "capture/x11.hpp"
+#include <time.h>
+#include <unistd.h>
 
 // Xlib last: it defines None, Status, ... which clash with names in the headers above.
 #include <X11/Xlib.h>
@@ -39,9 +39,7 @@ namespace {
 
 void sleep_ms(int ms) { std::this_thread::sleep_for(std::chrono::milliseconds(ms)); }
 
-double seconds_since(clock_type::time_point t) {
-  return std::chrono::duration<double>(clock_type::now() - t).count();
-}
+double seconds_since(clock_type::time_point t) { return std::chrono::duration<double>(clock_type::now() - t).count(); }
 
 // CPU seconds of a process (itself plus waited-for children) or of one of our threads.
 double proc_cpu_s(const std::string& stat_path, bool with_children) {
@@ -116,7 +114,8 @@ class Child {
     return !exited_;
   }
   std::string exit_text() const {
-    if (WIFSIGNALED(status_)) return fmt::format("killed by signal {} ({})", WTERMSIG(status_), strsignal(WTERMSIG(status_)));
+    if (WIFSIGNALED(status_))
+      return fmt::format("killed by signal {} ({})", WTERMSIG(status_), strsignal(WTERMSIG(status_)));
     return fmt::format("exited with status {}", WEXITSTATUS(status_));
   }
   double cpu_s() const { return pid_ > 0 && !exited_ ? proc_cpu_s(fmt::format("/proc/{}/stat", pid_), true) : 0; }
@@ -230,7 +229,8 @@ Window game_window(Display* d, int min_area) {
 
 // Whether the screen shows more than one colour (sampled every 8th pixel).
 bool screen_has_content(Display* d, int w, int h, uint64_t* hash) {
-  XImage* img = XGetImage(d, DefaultRootWindow(d), 0, 0, static_cast<unsigned>(w), static_cast<unsigned>(h), AllPlanes, ZPixmap);
+  XImage* img = XGetImage(d, DefaultRootWindow(d), 0, 0, static_cast<unsigned>(w), static_cast<unsigned>(h), AllPlanes,
+                          ZPixmap);
   if (!img) return false;
   const unsigned long first = XGetPixel(img, 0, 0);
   bool varied = false;
@@ -289,10 +289,10 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
     XServer x(p.width, p.height, (fs::path(spec.dir) / "xvfb.log").string());
     res.display = x.name();
     const std::map<std::string, std::string> vars = {{"home", home.string()},
-                                                      {"width", std::to_string(p.width)},
-                                                      {"height", std::to_string(p.height)},
-                                                      {"seed", std::to_string(spec.seed % 1000000007ull)},
-                                                      {"display", x.name()}};
+                                                     {"width", std::to_string(p.width)},
+                                                     {"height", std::to_string(p.height)},
+                                                     {"seed", std::to_string(spec.seed % 1000000007ull)},
+                                                     {"display", x.name()}};
     for (const auto& [rel, content] : p.files) {
       const fs::path f = home / rel;
       fs::create_directories(f.parent_path());
@@ -301,7 +301,8 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
     std::vector<std::string> argv;
     for (const auto& a : p.command) argv.push_back(expand(a, vars));
     argv[0] = find_program(argv[0]);
-    if (argv[0].empty()) throw ProfileError(fmt::format("'{}' not found: install the Debian package '{}'", p.command[0], p.package));
+    if (argv[0].empty())
+      throw ProfileError(fmt::format("'{}' not found: install the Debian package '{}'", p.command[0], p.package));
     std::map<std::string, std::string> env;
     for (char** e = environ; *e; ++e) {
       const std::string kv = *e;
@@ -340,7 +341,8 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
            !(win = game_window(d, p.width * p.height / 4)))
       sleep_ms(100);
     auto died = [&](const char* when) {
-      return fmt::format("the game {} {}; last lines of {}:\n{}", game.exit_text(), when, res.log, tail_of(res.log, 1500));
+      return fmt::format("the game {} {}; last lines of {}:\n{}", game.exit_text(), when, res.log,
+                         tail_of(res.log, 1500));
     };
     if (!game.running()) throw std::runtime_error(died("before its window appeared"));
     if (stop) {
@@ -348,7 +350,9 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
       game.stop();
       return res;
     }
-    if (!win) throw std::runtime_error(fmt::format("no game window within {} s (ready.window_timeout_s)", p.ready.window_timeout_s));
+    if (!win)
+      throw std::runtime_error(
+          fmt::format("no game window within {} s (ready.window_timeout_s)", p.ready.window_timeout_s));
     const auto t_win = clock_type::now();
     bool content = false;
     while (!stop && game.running() && seconds_since(t_win) < p.ready.change_timeout_s &&
@@ -356,8 +360,9 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
       sleep_ms(200);
     if (!game.running()) throw std::runtime_error(died("while starting"));
     if (!content && p.ready.change_timeout_s > 0)
-      throw std::runtime_error(fmt::format("the screen stayed uniform for {} s after the window appeared (ready.change_timeout_s)",
-                                           p.ready.change_timeout_s));
+      throw std::runtime_error(
+          fmt::format("the screen stayed uniform for {} s after the window appeared (ready.change_timeout_s)",
+                      p.ready.change_timeout_s));
     for (int i = 0; i < static_cast<int>(p.ready.settle_s * 10) && !stop; ++i) sleep_ms(100);
     XSetInputFocus(d, win, RevertToPointerRoot, CurrentTime);
     XSync(d, False);

@@ -8,14 +8,14 @@
 //   // res.status: "ok" | "failed" | "interrupted"; res.error says why
 #pragma once
 
+#include "corpus/check.hpp"
+#include "corpus/player.hpp"
+#include "corpus/profile.hpp"
+
 #include <atomic>
 #include <functional>
 #include <map>
 #include <string>
-
-#include "corpus/check.hpp"
-#include "corpus/player.hpp"
-#include "corpus/profile.hpp"
 
 namespace d2e::corpus {
 
@@ -24,20 +24,20 @@ struct EpisodeSpec {
   std::string id;
   uint64_t seed = 0;
   double seconds = 60;
-  std::string dir;                 // created; holds ID.mcap, ID.mkv, game.log, episode.json
+  std::string dir;  // created; holds ID.mcap, ID.mkv, game.log, episode.json
   std::string encoder = "libx264";
   std::string preset = "ultrafast";
   double max_repeated = 0.5;
   double max_drop_fraction = 0;
-  bool keep_home = false;          // keep the game's HOME (configs, worlds) after the episode
+  bool keep_home = false;  // keep the game's HOME (configs, worlds) after the episode
 };
 
 struct EpisodeResult {
   std::string id, game, profile_hash, kind;
   uint64_t seed = 0;
-  double seconds = 0;   // asked
-  std::string status;   // ok | failed | interrupted
-  std::string error;    // why it failed (with the game log's tail when the game died)
+  double seconds = 0;  // asked
+  std::string status;  // ok | failed | interrupted
+  std::string error;   // why it failed (with the game log's tail when the game died)
   CheckResult check;
   std::map<std::string, double> cpu_s;  // game, xvfb, recorder (encoder + listener + writer), player
   double wall_s = 0;

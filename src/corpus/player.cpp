@@ -1,9 +1,8 @@
 #include "corpus/player.hpp"
 
-#include <fmt/format.h>
-
 #include <X11/Xlib.h>
 #include <X11/extensions/XTest.h>
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <array>
@@ -352,7 +351,8 @@ int64_t Script::sum_dy() const {
   return s;
 }
 size_t Script::count(Action::Type t) const {
-  return static_cast<size_t>(std::count_if(actions.begin(), actions.end(), [t](const Action& a) { return a.type == t; }));
+  return static_cast<size_t>(
+      std::count_if(actions.begin(), actions.end(), [t](const Action& a) { return a.type == t; }));
 }
 
 Script make_script(const Profile& profile, uint64_t seed, double seconds) {

@@ -16,6 +16,8 @@
 // dwell, clicks and drags; wheel bursts of 1-3 notches; respawn keys at a fixed period.
 #pragma once
 
+#include "corpus/profile.hpp"
+
 #include <atomic>
 #include <cstdint>
 #include <map>
@@ -23,16 +25,14 @@
 #include <string>
 #include <vector>
 
-#include "corpus/profile.hpp"
-
 namespace d2e::corpus {
 
 struct Action {
   enum class Type : uint8_t { KeyDown, KeyUp, Move, MoveTo, ButtonDown, ButtonUp } type = Type::KeyDown;
-  int64_t t_ms = 0;   // from the start of play
-  std::string key;    // KeyDown/KeyUp: keysym name
-  int x = 0, y = 0;   // Move: delta; MoveTo: position in the window
-  int button = 0;     // ButtonDown/Up: 1..5 (4/5: wheel up/down)
+  int64_t t_ms = 0;  // from the start of play
+  std::string key;   // KeyDown/KeyUp: keysym name
+  int x = 0, y = 0;  // Move: delta; MoveTo: position in the window
+  int button = 0;    // ButtonDown/Up: 1..5 (4/5: wheel up/down)
   bool operator==(const Action&) const = default;
 };
 

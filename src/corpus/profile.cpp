@@ -1,17 +1,16 @@
 #include "corpus/profile.hpp"
 
-#include <fmt/format.h>
-#include <unistd.h>
-
 #include <X11/Xlib.h>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -206,7 +205,8 @@ Profile parse_profile(const std::string& text, const std::string& file) {
     }
     st.wait_s = s.num("wait_s", 0, 0, 60);
     if (!st.key.empty() + !st.click.empty() > 1) s.fail(s.at("key"), "a step is one key or one click");
-    if (st.key.empty() && st.click.empty() && st.wait_s == 0) s.fail(s.at("wait_s"), "empty step (give key, click or wait_s)");
+    if (st.key.empty() && st.click.empty() && st.wait_s == 0)
+      s.fail(s.at("wait_s"), "empty step (give key, click or wait_s)");
     s.done();
     p.start.push_back(st);
   }
@@ -361,7 +361,8 @@ std::string default_profile_dir() {
 }
 
 Profile find_profile(const std::string& name_or_path, const std::string& dir) {
-  if (name_or_path.size() > 5 && name_or_path.substr(name_or_path.size() - 5) == ".json") return load_profile(name_or_path);
+  if (name_or_path.size() > 5 && name_or_path.substr(name_or_path.size() - 5) == ".json")
+    return load_profile(name_or_path);
   const fs::path p = fs::path(dir) / (name_or_path + ".json");
   if (fs::exists(p)) return load_profile(p.string());
   for (auto& prof : load_profiles(dir))

@@ -53,22 +53,22 @@ enum class MouseMode { Off, RelativeMotion, AbsoluteCursor };
 
 struct MouseSpec {
   MouseMode mode = MouseMode::Off;
-  Range speed{100, 600};       // px/s of a steady movement
+  Range speed{100, 600};         // px/s of a steady movement
   Range smoothness{0.85, 0.95};  // momentum per 10 ms tick (0 = jumps, 1 = never turns)
-  double move_fraction = 0.6;  // fraction of active time the mouse is moving
-  double flick_rate = 0.1;     // per second: short fast movements
-  Range flick_px{80, 300};     // total distance of a flick
-  double click_rate = 0.3;     // per second
+  double move_fraction = 0.6;    // fraction of active time the mouse is moving
+  double flick_rate = 0.1;       // per second: short fast movements
+  Range flick_px{80, 300};       // total distance of a flick
+  double click_rate = 0.3;       // per second
   std::vector<ButtonSpec> buttons;
-  double wheel_rate = 0.05;    // per second: scroll bursts of 1-3 notches
-  std::vector<int> region;     // absolute mode: x0, y0, x1, y1 the cursor stays in (empty = window)
+  double wheel_rate = 0.05;  // per second: scroll bursts of 1-3 notches
+  std::vector<int> region;   // absolute mode: x0, y0, x1, y1 the cursor stays in (empty = window)
 };
 
 // A start-up step: press a key, click at a position, or wait.
 struct StartStep {
-  std::string key;     // keysym name, or
+  std::string key;         // keysym name, or
   std::vector<int> click;  // {x, y} (left click), or
-  double wait_s = 0;   // only wait
+  double wait_s = 0;       // only wait
 };
 
 struct Profile {
@@ -77,7 +77,7 @@ struct Profile {
   std::string name;  // id used in episode names ([a-z0-9_-]+)
   std::string kind;  // "mouse_look", "keyboard" or "cursor"
   std::string description;
-  std::string package;          // Debian package providing the binary
+  std::string package;               // Debian package providing the binary
   std::vector<std::string> command;  // argv; command[0] looked up in PATH and /usr/games
   std::map<std::string, std::string> env;
   std::map<std::string, std::string> files;  // written below the episode's HOME before launch
@@ -95,8 +95,8 @@ struct Profile {
   std::vector<StartStep> start;
 
   struct Actions {
-    double key_rate = 1.5;   // key presses (or chords) started per second of active play
-    int max_held = 2;        // keys held at once
+    double key_rate = 1.5;  // key presses (or chords) started per second of active play
+    int max_held = 2;       // keys held at once
     std::vector<KeySpec> keys;
     std::vector<ChordSpec> chords;
   } actions;

@@ -5,20 +5,19 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
-#include <limits>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <ostream>
-#include <unordered_map>
-
-#include <fcntl.h>
-#include <sys/stat.h>
 #include <unistd.h>
+#include <unordered_map>
 
 namespace d2e::data {
 
@@ -57,8 +56,7 @@ std::string to_string(const Event& e) {
     case EventKind::MouseRaw:
       return fmt::format("mouse/raw t={} dx={} dy={} flags=0x{:03x} data={}", e.timestamp_ns, e.dx, e.dy,
                          e.button_flags, e.button_data);
-    case EventKind::Screen:
-      return fmt::format("screen t={} uri#{} pts={}", e.timestamp_ns, e.uri_index, e.pts_ns);
+    case EventKind::Screen: return fmt::format("screen t={} uri#{} pts={}", e.timestamp_ns, e.uri_index, e.pts_ns);
   }
   return "?";
 }
@@ -102,7 +100,8 @@ T get_int(const json& j, const char* name, const char* alias, bool required, T d
     return static_cast<T>(u);
   }
   auto s = v->get<int64_t>();
-  if (s < static_cast<int64_t>(std::numeric_limits<T>::min()) || s > static_cast<int64_t>(std::numeric_limits<T>::max()))
+  if (s < static_cast<int64_t>(std::numeric_limits<T>::min()) ||
+      s > static_cast<int64_t>(std::numeric_limits<T>::max()))
     throw InvalidInputError(fmt::format("{}: field \"{}\" = {} is out of range", where, name, s));
   return static_cast<T>(s);
 }
@@ -118,8 +117,23 @@ namespace {
 // message; so the fast path changes speed only, never results or errors.
 struct FastFields {
   enum Key : unsigned {
-    kEpisode, kEpisodePath, kTopic, kTimestampNs, kTimestamp, kVk, kEventType, kDx, kLastX, kDy, kLastY,
-    kButtonFlags, kButtonData, kUri, kPtsNs, kMediaRef, kNumKeys
+    kEpisode,
+    kEpisodePath,
+    kTopic,
+    kTimestampNs,
+    kTimestamp,
+    kVk,
+    kEventType,
+    kDx,
+    kLastX,
+    kDy,
+    kLastY,
+    kButtonFlags,
+    kButtonData,
+    kUri,
+    kPtsNs,
+    kMediaRef,
+    kNumKeys
   };
   unsigned seen = 0, is_int = 0;
   std::string_view str[kNumKeys];
@@ -347,22 +361,21 @@ class JsonlEventParser {
       case EventKind::Keyboard: {
         std::string_view t;
         if (!int_field<uint32_t>(f, F::kVk, -1, true, e.vk) || !str_field(f, F::kEventType, -1, t)) return false;
-        if (t == "press")
-          e.action = KeyAction::Press;
-        else if (t == "release")
-          e.action = KeyAction::Release;
-        else
-          return false;
+        if (t == "press") e.action = KeyAction::Press;
+        else if (t == "release") e.action = KeyAction::Release;
+        else return false;
         break;
       }
       case EventKind::MouseRaw:
-        if (!int_field<int32_t>(f, F::kDx, F::kLastX, true, e.dx) || !int_field<int32_t>(f, F::kDy, F::kLastY, true, e.dy) ||
+        if (!int_field<int32_t>(f, F::kDx, F::kLastX, true, e.dx) ||
+            !int_field<int32_t>(f, F::kDy, F::kLastY, true, e.dy) ||
             !int_field<uint32_t>(f, F::kButtonFlags, -1, false, e.button_flags) ||
             !int_field<int32_t>(f, F::kButtonData, -1, false, e.button_data))
           return false;
         break;
       case EventKind::Screen: {
-        if (f.seen >> F::kMediaRef & 1u) return false;  // (a string media_ref is ignored; leave it to the general parser)
+        if (f.seen >> F::kMediaRef & 1u)
+          return false;  // (a string media_ref is ignored; leave it to the general parser)
         std::string_view uri;
         if (!str_field(f, F::kUri, -1, uri) || !int_field<int64_t>(f, F::kPtsNs, -1, true, e.pts_ns)) return false;
         EpisodeState& st = episode(ep);
@@ -390,8 +403,8 @@ class JsonlEventParser {
     if (!topic || !topic->is_string()) throw InvalidInputError(where + ": missing string field \"topic\"");
     EventKind kind;
     if (!kind_from_topic(topic->get<std::string>(), kind))
-      throw InvalidInputError(fmt::format("{}: unsupported topic {} (expected keyboard, mouse/raw or screen)", where,
-                                          topic->dump()));
+      throw InvalidInputError(
+          fmt::format("{}: unsupported topic {} (expected keyboard, mouse/raw or screen)", where, topic->dump()));
     const std::string& ep_path = ep->get_ref<const std::string&>();
     Event e;
     e.kind = kind;
@@ -493,7 +506,8 @@ std::vector<Episode> read_events_jsonl(const std::string& path, d2e::Progress* p
     ~Closer() { ::close(fd); }
   } closer{fd};
   struct stat st {};
-  if (::fstat(fd, &st) == 0 && S_ISDIR(st.st_mode)) throw InvalidInputError(path + ": cannot open for reading (a directory)");
+  if (::fstat(fd, &st) == 0 && S_ISDIR(st.st_mode))
+    throw InvalidInputError(path + ": cannot open for reading (a directory)");
   if (progress && S_ISREG(st.st_mode)) progress->set_total(static_cast<uint64_t>(st.st_size));
 #ifdef POSIX_FADV_SEQUENTIAL
   ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);

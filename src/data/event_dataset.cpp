@@ -34,7 +34,9 @@ json config_json(const EventDatasetConfig& c) {
   for (auto [a, b] : s.given) given.push_back({a, b});
   return {{"topics", s.topics},
           {"mouse_from_absolute", s.mouse_from_absolute},
-          {"intervals", s.intervals == IntervalMode::All ? "all" : s.intervals == IntervalMode::Given ? "given" : "inactivity"},
+          {"intervals", s.intervals == IntervalMode::All     ? "all"
+                        : s.intervals == IntervalMode::Given ? "given"
+                                                             : "inactivity"},
           {"screen_gap_s", s.screen_gap_s},
           {"input_gap_s", s.input_gap_s},
           {"given_intervals_s", given},
@@ -213,8 +215,8 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     for (const char* sub : {"/train", "/test"}) {
       fs::create_directories(out_dir + sub, ec);
       if (ec)
-        throw Error(fmt::format("{}: cannot create the output directory ({})", mcap::printable(out_dir + sub),
-                                ec.message()));
+        throw Error(
+            fmt::format("{}: cannot create the output directory ({})", mcap::printable(out_dir + sub), ec.message()));
     }
     fs::remove(out_dir + "/meta.json", ec);
     if (ec) throw Error(fmt::format("{}: cannot remove ({})", mcap::printable(out_dir + "/meta.json"), ec.message()));
@@ -222,8 +224,8 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
   std::ofstream ep_out(out_dir + "/episodes.jsonl", std::ios::binary | std::ios::trunc),
       train_out(out_dir + "/train/events.jsonl", std::ios::binary | std::ios::trunc),
       test_out(out_dir + "/test/events.jsonl", std::ios::binary | std::ios::trunc);
-  for (auto [f, name] : {std::pair{&ep_out, "/episodes.jsonl"}, {&train_out, "/train/events.jsonl"},
-                         {&test_out, "/test/events.jsonl"}})
+  for (auto [f, name] :
+       {std::pair{&ep_out, "/episodes.jsonl"}, {&train_out, "/train/events.jsonl"}, {&test_out, "/test/events.jsonl"}})
     if (!*f) throw Error(fmt::format("{}: cannot create ({})", mcap::printable(out_dir + name), std::strerror(errno)));
 
   std::vector<Converted> results(recs.size());
@@ -321,15 +323,17 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     if (progress) progress->advance();
   }
   if (!first_error.empty()) throw InvalidInputError(first_error);
-  if (!ep_out.flush() || !train_out.flush() || !test_out.flush()) throw Error(out_dir + ": cannot write the dataset files");
+  if (!ep_out.flush() || !train_out.flush() || !test_out.flush())
+    throw Error(out_dir + ": cannot write the dataset files");
 
-  json meta = {{"format", kEventFormat},
-               {"stage", "event"},
-               {"mcap_root_directory", root},
-               {"num_episodes", sum.episodes},
-               {"splits", {{"train", sum.train}, {"test", sum.test}}},
-               {"config", config_json(config)},
-               {"shard", config.shard_count > 1 ? json{{"index", config.shard_index}, {"count", config.shard_count}} : json()}};
+  json meta = {
+      {"format", kEventFormat},
+      {"stage", "event"},
+      {"mcap_root_directory", root},
+      {"num_episodes", sum.episodes},
+      {"splits", {{"train", sum.train}, {"test", sum.test}}},
+      {"config", config_json(config)},
+      {"shard", config.shard_count > 1 ? json{{"index", config.shard_index}, {"count", config.shard_count}} : json()}};
   write_file(out_dir + "/meta.json", meta.dump(2) + "\n");
   return sum;
 }
@@ -352,9 +356,10 @@ EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, c
       indexes.push_back(i);
       auto [it, fresh] = have.emplace(i, dir);
       if (!fresh && counts.size() == 1)
-        throw Error(fmt::format("{}: is shard {} of {} like {} (a shard may be given once: its episodes would be in "
-                                "more than one shard)",
-                                dir, i, n, it->second));
+        throw Error(
+            fmt::format("{}: is shard {} of {} like {} (a shard may be given once: its episodes would be in "
+                        "more than one shard)",
+                        dir, i, n, it->second));
     }
     std::string problem;
     if (counts.size() > 1) {
@@ -371,7 +376,8 @@ EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, c
       if (!problem.empty()) problem = "incomplete shard set: " + problem;
     }
     if (!problem.empty()) {
-      if (!allow_partial) throw Error("merge: " + problem + " (--allow-partial merges them anyway, recorded in meta.json)");
+      if (!allow_partial)
+        throw Error("merge: " + problem + " (--allow-partial merges them anyway, recorded in meta.json)");
       partial = counts.size() > 1 ? json{{"shard_count", nullptr}, {"shards", labels}}
                                   : json{{"shard_count", *counts.begin()}, {"shards", indexes}};
     }
@@ -389,7 +395,8 @@ EventDatasetSummary merge_event_datasets(const std::vector<std::string>& dirs, c
         throw Error(fmt::format("{}: built with another configuration than {}", dirs[d], dirs[0]));
       if (meta.at("mcap_root_directory") != meta0.at("mcap_root_directory"))
         throw Error(fmt::format("{}: mcap_root_directory {} differs from {}'s {}", dirs[d],
-                                meta.at("mcap_root_directory").dump(), dirs[0], meta0.at("mcap_root_directory").dump()));
+                                meta.at("mcap_root_directory").dump(), dirs[0],
+                                meta0.at("mcap_root_directory").dump()));
     }
     std::istringstream in(read_text(dirs[d] + "/episodes.jsonl"));
     std::string l;
@@ -454,8 +461,6 @@ std::string event_dataset_split_file(const std::string& dir, const std::string& 
   return dir + "/" + split + "/events.jsonl";
 }
 
-std::string event_dataset_media_root(const std::string& dir) {
-  return read_meta(dir).value("mcap_root_directory", "");
-}
+std::string event_dataset_media_root(const std::string& dir) { return read_meta(dir).value("mcap_root_directory", ""); }
 
 }  // namespace d2e::data

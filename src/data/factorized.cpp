@@ -101,7 +101,7 @@ FactorizedEncoder::FactorizedEncoder(ImageTokenConfig image) : image_(std::move(
 }
 
 std::vector<std::string> FactorizedEncoder::event_tokens() {
-  std::vector<std::string> t = {"<EVENT_START>", "<EVENT_END>", "<KEYBOARD>", "<MOUSE>",   "<SCREEN>",
+  std::vector<std::string> t = {"<EVENT_START>", "<EVENT_END>", "<KEYBOARD>",  "<MOUSE>",     "<SCREEN>",
                                 "<press>",       "<release>",   "<SIGN_PLUS>", "<SIGN_MINUS>"};
   for (int i = 0; i < 10; ++i) t.push_back(fmt::format("<{}>", i));
   for (int i = 0; i <= static_cast<int>(kMaxVk); ++i) t.push_back(fmt::format("<VK_{}>", i));
@@ -137,7 +137,9 @@ static void throw_problem(const Event& e, EncodeProblem p) {
 std::string FactorizedEncoder::encode_text(const Event& e, EncodeStats* stats) const {
   if (auto p = check(e); p != EncodeProblem::None) throw_problem(e, p);
   std::string s = "<EVENT_START>";
-  const char* type = e.kind == EventKind::Keyboard ? "<KEYBOARD>" : e.kind == EventKind::MouseRaw ? "<MOUSE>" : "<SCREEN>";
+  const char* type = e.kind == EventKind::Keyboard   ? "<KEYBOARD>"
+                     : e.kind == EventKind::MouseRaw ? "<MOUSE>"
+                                                     : "<SCREEN>";
   s += type;
   unsigned u = timestamp_units(e.timestamp_ns);
   s += fmt::format("<{}><{}><{}>", u / 100, u / 10 % 10, u % 10);
@@ -219,7 +221,8 @@ Event FactorizedEncoder::decode_text(std::string_view text, const Event* frame) 
 }
 
 Event FactorizedEncoder::decode_inner(std::span<const std::string_view> t, const Event* frame) const {
-  if (t.size() < 4) throw InvalidTokenError(fmt::format("Token sequence too short ({} tokens after EVENT_START)", t.size()));
+  if (t.size() < 4)
+    throw InvalidTokenError(fmt::format("Token sequence too short ({} tokens after EVENT_START)", t.size()));
   int64_t units = 0;
   for (int i = 1; i <= 3; ++i) units = units * 10 + digit_of(t[i], 10, "timestamp");
   Event e;
@@ -230,15 +233,15 @@ Event FactorizedEncoder::decode_inner(std::span<const std::string_view> t, const
     if (data.size() != 2)
       throw InvalidTokenError(fmt::format("Expected 2 keyboard tokens after the timestamp, got {}", data.size()));
     unsigned vk = 0;
-    if (!parse_numbered(data[0], "VK_", vk)) throw InvalidTokenError(fmt::format("Invalid VK token format: {}", data[0]));
+    if (!parse_numbered(data[0], "VK_", vk))
+      throw InvalidTokenError(fmt::format("Invalid VK token format: {}", data[0]));
     if (vk > kMaxVk) throw InvalidTokenError(fmt::format("VK token {} outside <VK_0>..<VK_255>", data[0]));
     e.vk = vk;
-    if (data[1] == "<press>")
-      e.action = KeyAction::Press;
-    else if (data[1] == "<release>")
-      e.action = KeyAction::Release;
+    if (data[1] == "<press>") e.action = KeyAction::Press;
+    else if (data[1] == "<release>") e.action = KeyAction::Release;
     else
-      throw UnsupportedTokenError(fmt::format("Unsupported keyboard event type {} (expected <press> or <release>)", data[1]));
+      throw UnsupportedTokenError(
+          fmt::format("Unsupported keyboard event type {} (expected <press> or <release>)", data[1]));
   } else if (t[0] == "<MOUSE>") {
     e.kind = EventKind::MouseRaw;
     if (data.size() != 13 && data.size() != 15)
@@ -266,7 +269,8 @@ Event FactorizedEncoder::decode_inner(std::span<const std::string_view> t, const
   } else if (t[0] == "<SCREEN>") {
     e.kind = EventKind::Screen;
     if (data.size() != 1 || data[0] != image_.placeholder)
-      throw InvalidTokenError(fmt::format("Expected exactly one {} (or image block) in a screen event", image_.placeholder));
+      throw InvalidTokenError(
+          fmt::format("Expected exactly one {} (or image block) in a screen event", image_.placeholder));
     if (frame) e.uri_index = frame->uri_index, e.pts_ns = frame->pts_ns;
   } else {
     throw UnsupportedTokenError(fmt::format("Unknown event type {}", t[0]));
@@ -461,10 +465,8 @@ std::string FactorizedIds::to_text(std::span<const int32_t> ids, bool collapse_i
       continue;
     }
     const std::string* t = vocab_.token(ids[i]);
-    if (t)
-      s += *t;
-    else
-      s += fmt::format("<id:{}>", ids[i]);
+    if (t) s += *t;
+    else s += fmt::format("<id:{}>", ids[i]);
   }
   return s;
 }

@@ -97,8 +97,8 @@ class FactorizedEncoder {
 };
 
 struct SequenceDecodeOptions {
-  bool skip_invalid = false;     // skip undecodable events (counted) instead of throwing
-  bool unwrap_timestamps = true; // undo the 10 s wrap (a step of more than 5 s either way is a wrap)
+  bool skip_invalid = false;      // skip undecodable events (counted) instead of throwing
+  bool unwrap_timestamps = true;  // undo the 10 s wrap (a step of more than 5 s either way is a wrap)
 };
 
 struct DecodedSequence {

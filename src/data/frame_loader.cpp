@@ -23,7 +23,8 @@ FrameLoader::FrameLoader(const FslDataset& ds, FrameLoaderOptions options, std::
     std::iota(order_.begin(), order_.end(), size_t{0});
   }
   for (size_t r : order_)
-    if (r >= ds.size()) throw Error(fmt::format("frame loader: row {} outside the dataset ({} sequences)", r, ds.size()));
+    if (r >= ds.size())
+      throw Error(fmt::format("frame loader: row {} outside the dataset ({} sequences)", r, ds.size()));
   std::string root = opt_.media_root ? *opt_.media_root : ds.meta().value("media_root", std::string());
   for (const auto& e : ds.episodes()) {
     fs::path p = fs::path(root) / fs::path(e.value("path", std::string())).parent_path();
@@ -75,10 +76,11 @@ FrameBatch FrameLoader::load(size_t b, void* decoder_ptr) {
       if (res[j].ok() && res[j].image->data.size() == out.frame_bytes()) {
         std::memcpy(dst, res[j].image->data.data(), out.frame_bytes());
       } else {
-        std::string why = res[j].ok() ? fmt::format("decoded frame has {} bytes, expected {}", res[j].image->data.size(),
-                                                    out.frame_bytes())
+        std::string why = res[j].ok() ? fmt::format("decoded frame has {} bytes, expected {}",
+                                                    res[j].image->data.size(), out.frame_bytes())
                                       : res[j].error;
-        std::string msg = fmt::format("sequence {} frame {} ({} @ pts_ns {}): {}", row, j, reqs[j].uri, reqs[j].pts_ns, why);
+        std::string msg = fmt::format("sequence {} frame {} ({} @ pts_ns {}): {}", row, j, reqs[j].uri, reqs[j].pts_ns,
+                                      why);
         if (opt_.on_missing == BadEventPolicy::Error) throw Error("frame loader: " + msg);
         std::memset(dst, 0, out.frame_bytes());
         out.missing_frames++;
@@ -100,7 +102,9 @@ void FrameLoader::work() {
     size_t b;
     {
       std::unique_lock lk(mu_);
-      cv_.wait(lk, [&] { return stop_ || next_claim_ >= num_batches_ || next_claim_ < next_out_ + std::max<size_t>(1, opt_.prefetch); });
+      cv_.wait(lk, [&] {
+        return stop_ || next_claim_ >= num_batches_ || next_claim_ < next_out_ + std::max<size_t>(1, opt_.prefetch);
+      });
       if (stop_ || next_claim_ >= num_batches_) return;
       b = next_claim_++;
     }
@@ -113,10 +117,8 @@ void FrameLoader::work() {
     }
     {
       std::lock_guard lk(mu_);
-      if (err.empty())
-        ready_.emplace(b, std::move(fb));
-      else
-        failed_.emplace(b, err);
+      if (err.empty()) ready_.emplace(b, std::move(fb));
+      else failed_.emplace(b, err);
     }
     cv_.notify_all();
   }

@@ -44,21 +44,21 @@ struct FrameLoaderOptions {
   d2e::media::PixelFormat format = d2e::media::PixelFormat::RGB24;
   size_t batch_size = 8;
   unsigned workers = 2;
-  size_t prefetch = 4;                         // batches decoded ahead
-  std::optional<std::string> media_root;       // default: the dataset's meta.json media_root
+  size_t prefetch = 4;                    // batches decoded ahead
+  std::optional<std::string> media_root;  // default: the dataset's meta.json media_root
   BadEventPolicy on_missing = BadEventPolicy::Error;
-  int decoder_threads = 1;                     // libavcodec threads per open file
+  int decoder_threads = 1;  // libavcodec threads per open file
   double gap_threshold_s = 2.0;
 };
 
 struct FrameBatch {
-  size_t index = 0;                     // batch number
-  std::vector<size_t> sequences;        // dataset rows
+  size_t index = 0;               // batch number
+  std::vector<size_t> sequences;  // dataset rows
   int width = 0, height = 0, channels = 3;
-  std::vector<uint32_t> frame_offset;   // per sequence, first frame; size sequences+1
-  d2e::media::PixelBuffer pixels;       // [frames, height, width, channels] (pooled memory)
+  std::vector<uint32_t> frame_offset;  // per sequence, first frame; size sequences+1
+  d2e::media::PixelBuffer pixels;      // [frames, height, width, channels] (pooled memory)
   uint64_t missing_frames = 0;
-  std::vector<std::string> errors;      // one per missing frame
+  std::vector<std::string> errors;  // one per missing frame
   size_t num_frames() const { return frame_offset.empty() ? 0 : frame_offset.back(); }
   size_t num_frames(size_t s) const { return frame_offset[s + 1] - frame_offset[s]; }
   size_t frame_bytes() const { return static_cast<size_t>(width) * height * channels; }

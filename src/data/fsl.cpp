@@ -41,7 +41,7 @@ namespace {
 inline int64_t shifted(const Event& e, int64_t tau) {
   if (!e.is_action()) return e.timestamp_ns;
   return e.timestamp_ns > std::numeric_limits<int64_t>::max() - tau ? std::numeric_limits<int64_t>::max()
-                                                                     : e.timestamp_ns + tau;
+                                                                    : e.timestamp_ns + tau;
 }
 
 // The events of the sequence being built, split into screens and actions with their NEP-tau
@@ -160,8 +160,9 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
       const Event& e = events[i];
       if (auto p = FactorizedEncoder::check(e); p != EncodeProblem::None) [[unlikely]] {
         if (config.on_bad == BadEventPolicy::Error)
-          throw InvalidInputError(fmt::format("episode {}: event {} (t={} ns): {}: {} (use --on-bad skip to skip and count)",
-                                              ep.path, i, e.timestamp_ns, describe(p), to_string(e)));
+          throw InvalidInputError(
+              fmt::format("episode {}: event {} (t={} ns): {}: {} (use --on-bad skip to skip and count)", ep.path, i,
+                          e.timestamp_ns, describe(p), to_string(e)));
         ++st.skipped_bad[static_cast<int>(p)];
         continue;
       }
@@ -194,7 +195,8 @@ void stream_copy(void* dst, const void* src, size_t bytes) {
   d += head, s += head, bytes -= head;
   size_t blocks = bytes / 16;
   for (size_t i = 0; i < blocks; ++i)
-    _mm_stream_si128(reinterpret_cast<__m128i*>(d + 16 * i), _mm_loadu_si128(reinterpret_cast<const __m128i*>(s + 16 * i)));
+    _mm_stream_si128(reinterpret_cast<__m128i*>(d + 16 * i),
+                     _mm_loadu_si128(reinterpret_cast<const __m128i*>(s + 16 * i)));
   std::memcpy(d + 16 * blocks, s + 16 * blocks, bytes - 16 * blocks);
 #else
   std::memcpy(dst, src, bytes);
@@ -276,14 +278,10 @@ json problems_json(const std::array<uint64_t, kEncodeProblems>& a) {
 }
 
 json stats_json(const EpisodeStats& s) {
-  return {{"events", kinds_json(s.events)},
-          {"skipped_bad", problems_json(s.skipped_bad)},
-          {"skipped_too_long", s.skipped_too_long},
-          {"clamped_values", s.clamped_values},
-          {"clamped_events", s.clamped_events},
-          {"sequences", s.sequences},
-          {"dropped_imageless", s.dropped_imageless},
-          {"tokens", s.tokens}};
+  return {{"events", kinds_json(s.events)},           {"skipped_bad", problems_json(s.skipped_bad)},
+          {"skipped_too_long", s.skipped_too_long},   {"clamped_values", s.clamped_values},
+          {"clamped_events", s.clamped_events},       {"sequences", s.sequences},
+          {"dropped_imageless", s.dropped_imageless}, {"tokens", s.tokens}};
 }
 
 }  // namespace

@@ -35,20 +35,20 @@ enum class BadEventPolicy : uint8_t { Error, Skip };
 
 struct FslConfig {
   int32_t seq_len = 8192;
-  int64_t tau_ns = 100'000'000;   // NEP-tau shift of action events; 0 = no reordering
-  bool drop_imageless = false;    // drop sequences without any screen event (see docs/data-quirks.md)
+  int64_t tau_ns = 100'000'000;  // NEP-tau shift of action events; 0 = no reordering
+  bool drop_imageless = false;   // drop sequences without any screen event (see docs/data-quirks.md)
   BadEventPolicy on_bad = BadEventPolicy::Error;
   unsigned threads = 1;
-  std::string media_root;         // written to meta.json: the folder episode paths are relative to (frame loader)
+  std::string media_root;  // written to meta.json: the folder episode paths are relative to (frame loader)
 };
 
 struct EpisodeStats {
-  std::array<uint64_t, kEventKinds> events{};          // packed events per kind
-  std::array<uint64_t, kEncodeProblems> skipped_bad{}; // events that cannot be encoded, per problem
-  uint64_t skipped_too_long = 0;                       // events longer than seq_len
-  uint64_t clamped_events = 0, clamped_values = 0;     // mouse deltas clamped to +-1999
+  std::array<uint64_t, kEventKinds> events{};           // packed events per kind
+  std::array<uint64_t, kEncodeProblems> skipped_bad{};  // events that cannot be encoded, per problem
+  uint64_t skipped_too_long = 0;                        // events longer than seq_len
+  uint64_t clamped_events = 0, clamped_values = 0;      // mouse deltas clamped to +-1999
   uint64_t sequences = 0, dropped_imageless = 0;
-  uint64_t tokens = 0;                                 // real (unpadded) tokens
+  uint64_t tokens = 0;  // real (unpadded) tokens
   void operator+=(const EpisodeStats& o);
 };
 
@@ -62,9 +62,9 @@ struct PackedSequence {
 struct FslPlan {
   int32_t seq_len = 0;
   std::vector<PackedSequence> sequences;
-  std::vector<uint32_t> order;          // event indices (into the episode's events), NEP-tau order
-  std::vector<EpisodeStats> episodes;   // one per input episode
-  std::vector<uint32_t> first_sequence; // per episode: index of its first sequence
+  std::vector<uint32_t> order;           // event indices (into the episode's events), NEP-tau order
+  std::vector<EpisodeStats> episodes;    // one per input episode
+  std::vector<uint32_t> first_sequence;  // per episode: index of its first sequence
   EpisodeStats total;
   std::span<const uint32_t> events_of(const PackedSequence& s) const { return {order.data() + s.first, s.count}; }
 };

@@ -79,7 +79,8 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
       s.episode = l.at("episode").get<uint32_t>();
       s.num_tokens = l.at("num_tokens").get<uint32_t>();
       s.num_events = l.at("num_events").get<uint32_t>();
-      for (const auto& f : l.at("frames")) s.frames.push_back({f.at("uri").get<std::string>(), f.at("pts_ns").get<int64_t>()});
+      for (const auto& f : l.at("frames"))
+        s.frames.push_back({f.at("uri").get<std::string>(), f.at("pts_ns").get<int64_t>()});
     } catch (const json::exception& e) {
       throw Error(fmt::format("{}/sequences.jsonl:{}: {}", dir, i + 1, e.what()));
     }

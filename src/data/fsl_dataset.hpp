@@ -74,12 +74,12 @@ class FslDataset {
 // the clamping and skip counts which only the build can know.
 struct FslInspectStats {
   size_t sequences = 0;
-  uint64_t tokens = 0, padding = 0;          // real tokens, padding tokens
+  uint64_t tokens = 0, padding = 0;  // real tokens, padding tokens
   uint32_t min_tokens = 0, max_tokens = 0;
-  uint64_t events[kEventKinds]{};            // counted from <EVENT_START><TYPE> in the tokens
+  uint64_t events[kEventKinds]{};  // counted from <EVENT_START><TYPE> in the tokens
   uint64_t frames = 0;
   uint32_t min_frames = 0, max_frames = 0;
-  uint64_t mismatches = 0;                   // sequences whose frame list, mask or token count disagree
+  uint64_t mismatches = 0;  // sequences whose frame list, mask or token count disagree
   uint64_t clamped_values = 0, clamped_events = 0, skipped_bad = 0, skipped_too_long = 0;
 };
 FslInspectStats inspect_fsl(const FslDataset& ds);

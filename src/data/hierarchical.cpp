@@ -60,7 +60,8 @@ unsigned number_token(std::string_view tok, unsigned base) {
 }  // namespace
 
 std::vector<std::string> HierarchicalEncoder::event_tokens() {
-  std::vector<std::string> t = {"<EVENT_START>", "<EVENT_END>", "<KEYBOARD>", "<MOUSE>", "<SCREEN>", "<press>", "<release>"};
+  std::vector<std::string> t = {"<EVENT_START>", "<EVENT_END>", "<KEYBOARD>", "<MOUSE>",
+                                "<SCREEN>",      "<press>",     "<release>"};
   for (int i = 0; i < 256; ++i) t.push_back(fmt::format("<{}>", i));
   return t;
 }
@@ -106,7 +107,8 @@ std::string HierarchicalEncoder::encode_text(const Event& e, EncodeStats* stats)
       if (e.button_data != 0) {
         int64_t sc = scroll_units(e.button_data);
         if (sc < kMinScroll || sc > kMaxScroll)
-          throw InvalidInputError(fmt::format("Mouse scroll value {} is outside valid range [{}, {}]", sc, kMinScroll, kMaxScroll));
+          throw InvalidInputError(
+              fmt::format("Mouse scroll value {} is outside valid range [{}, {}]", sc, kMinScroll, kMaxScroll));
         for (unsigned d : to_digits(sc, {2, 10})) s += fmt::format("<{}>", d);
       }
       break;
@@ -130,7 +132,8 @@ Event HierarchicalEncoder::decode_text(std::string_view text, const Event* frame
     size_t a = body.find(image_.prefix);
     size_t b = a == std::string_view::npos ? a : body.find(image_.suffix, a + image_.prefix.size());
     if (b != std::string_view::npos) {
-      collapsed = std::string(body.substr(0, a)) + image_.placeholder + std::string(body.substr(b + image_.suffix.size()));
+      collapsed = std::string(body.substr(0, a)) + image_.placeholder +
+                  std::string(body.substr(b + image_.suffix.size()));
       body = collapsed;
     }
   }
@@ -150,12 +153,9 @@ Event HierarchicalEncoder::decode_text(std::string_view text, const Event* frame
     e.kind = EventKind::Keyboard;
     if (data.size() != 2) throw InvalidTokenError(fmt::format("Expected 2 keyboard tokens, got {}", data.size()));
     e.vk = number_token(data[0], 256);
-    if (data[1] == "<press>")
-      e.action = KeyAction::Press;
-    else if (data[1] == "<release>")
-      e.action = KeyAction::Release;
-    else
-      throw UnsupportedTokenError(fmt::format("Unsupported event type {}", data[1]));
+    if (data[1] == "<press>") e.action = KeyAction::Press;
+    else if (data[1] == "<release>") e.action = KeyAction::Release;
+    else throw UnsupportedTokenError(fmt::format("Unsupported event type {}", data[1]));
   } else if (t[0] == "<MOUSE>") {
     e.kind = EventKind::MouseRaw;
     if (data.size() != 11 && data.size() != 13)

@@ -3,21 +3,22 @@
 #include "data/errors.hpp"
 
 #include <fmt/format.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 namespace d2e::data::npy {
 
 std::string make_header(const std::string& descr, const std::vector<int64_t>& shape) {
   std::string sh = "(";
-  for (size_t i = 0; i < shape.size(); ++i) sh += fmt::format("{}{}", shape[i], shape.size() == 1 ? "," : (i + 1 < shape.size() ? ", " : ""));
+  for (size_t i = 0; i < shape.size(); ++i)
+    sh += fmt::format("{}{}", shape[i], shape.size() == 1 ? "," : (i + 1 < shape.size() ? ", " : ""));
   sh += ")";
   std::string dict = fmt::format("{{'descr': '{}', 'fortran_order': False, 'shape': {}, }}", descr, sh);
   size_t total = 10 + dict.size() + 1;  // magic(6) + version(2) + len(2) + dict + '\n'

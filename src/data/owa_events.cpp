@@ -51,16 +51,15 @@ Intervals normalize(Intervals v) {
   std::sort(v.begin(), v.end());
   Intervals out;
   for (auto& iv : v) {
-    if (!out.empty() && out.back().second >= iv.first)
-      out.back().second = std::max(out.back().second, iv.second);
-    else
-      out.push_back(iv);
+    if (!out.empty() && out.back().second >= iv.first) out.back().second = std::max(out.back().second, iv.second);
+    else out.push_back(iv);
   }
   return out;
 }
 
 int32_t clamp32(int64_t v) {
-  return static_cast<int32_t>(std::clamp<int64_t>(v, std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::max()));
+  return static_cast<int32_t>(
+      std::clamp<int64_t>(v, std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::max()));
 }
 
 // Sums relative movement into one event per interval_ns; buttons/wheel pass through.
@@ -145,18 +144,19 @@ class Converter {
         if (!k) throw wrong_type(m, "desktop/KeyboardEvent");
         if (k->vk < 0 || k->vk > 255)
           throw BadInputSignal{BadInput::OutOfRange, fmt::format("vk {} outside 0..255", k->vk)};
-        res_.episode.events.push_back(Event::keyboard(
-            ts, static_cast<uint32_t>(k->vk), k->event_type == owa::KeyEventType::Press ? KeyAction::Press : KeyAction::Release));
+        res_.episode.events.push_back(
+            Event::keyboard(ts, static_cast<uint32_t>(k->vk),
+                            k->event_type == owa::KeyEventType::Press ? KeyAction::Press : KeyAction::Release));
       } else if (topic == "mouse/raw") {
         auto* r = std::get_if<owa::RawMouseEvent>(&*msg);
         if (!r) throw wrong_type(m, "desktop/RawMouseEvent");
         if (r->us_flags != 0)
-          throw BadInputSignal{BadInput::Unsupported,
-                               "raw mouse us_flags " + owa::us_flags_string(r->us_flags) + " (only relative movement is supported)"};
-        if (r->button_flags == 0)
-          agg_.move(ts, r->last_x, r->last_y);
+          throw BadInputSignal{BadInput::Unsupported, "raw mouse us_flags " + owa::us_flags_string(r->us_flags) +
+                                                          " (only relative movement is supported)"};
+        if (r->button_flags == 0) agg_.move(ts, r->last_x, r->last_y);
         else
-          agg_.button(ts, r->last_x, r->last_y, static_cast<uint32_t>(r->button_flags), static_cast<int32_t>(r->button_data));
+          agg_.button(ts, r->last_x, r->last_y, static_cast<uint32_t>(r->button_flags),
+                      static_cast<int32_t>(r->button_data));
       } else if (topic == "mouse") {
         auto* a = std::get_if<owa::MouseEvent>(&*msg);
         if (!a) throw wrong_type(m, "desktop/MouseEvent");
@@ -186,7 +186,8 @@ class Converter {
     if (!s.media_ref) throw BadInputSignal{BadInput::Unsupported, "screen message without media_ref"};
     const owa::MediaRef& ref = *s.media_ref;
     if (!ref.is_video()) throw BadInputSignal{BadInput::Unsupported, "media_ref is a still image, not a video frame"};
-    if (ref.is_embedded() || ref.is_cloud()) throw BadInputSignal{BadInput::Unsupported, "media_ref uri is not a local file: " + ref.uri};
+    if (ref.is_embedded() || ref.is_cloud())
+      throw BadInputSignal{BadInput::Unsupported, "media_ref uri is not a local file: " + ref.uri};
     if (cfg_.check_media) check_media(ref);
     if (has_screen_ && screen_interval_ > 0 && ts - last_screen_ < screen_interval_) return;  // dropped
     has_screen_ = true, last_screen_ = ts;
@@ -219,8 +220,8 @@ class Converter {
     if (!mi.error.empty()) throw BadInputSignal{BadInput::MissingMedia, mi.error};
     int64_t pts = *ref.pts_ns;
     if (pts < mi.begin || pts >= mi.end)
-      throw BadInputSignal{BadInput::OutOfRange,
-                           fmt::format("frame pts_ns {} outside the video's [{}, {}) ({})", pts, mi.begin, mi.end, ref.uri)};
+      throw BadInputSignal{BadInput::OutOfRange, fmt::format("frame pts_ns {} outside the video's [{}, {}) ({})", pts,
+                                                             mi.begin, mi.end, ref.uri)};
   }
 
   void absolute(int64_t ts, const owa::MouseEvent& a) {
@@ -240,8 +241,12 @@ class Converter {
       case owa::MouseEventType::Scroll: {
         moved_to(a.x, a.y);
         int64_t dy = a.dy.value_or(0), dx = a.dx.value_or(0);
-        if (dy) agg_.button(ts, 0, 0, static_cast<uint32_t>(owa::raw_mouse::kWheel), static_cast<int32_t>((dy * 120) & 0xFFFF));
-        if (dx) agg_.button(ts, 0, 0, static_cast<uint32_t>(owa::raw_mouse::kHWheel), static_cast<int32_t>((dx * 120) & 0xFFFF));
+        if (dy)
+          agg_.button(ts, 0, 0, static_cast<uint32_t>(owa::raw_mouse::kWheel),
+                      static_cast<int32_t>((dy * 120) & 0xFFFF));
+        if (dx)
+          agg_.button(ts, 0, 0, static_cast<uint32_t>(owa::raw_mouse::kHWheel),
+                      static_cast<int32_t>((dx * 120) & 0xFFFF));
         break;
       }
     }
@@ -276,8 +281,10 @@ const char* bad_input_name(BadInput b) {
 
 Stage1Result convert_recording(const std::string& mcap_path, const std::string& episode_path, const Stage1Config& cfg) {
   for (const auto& t : cfg.topics)
-    if (std::find(stage1_supported_topics().begin(), stage1_supported_topics().end(), t) == stage1_supported_topics().end())
-      throw InvalidInputError(fmt::format("topic '{}' is not supported by Stage 1 (supported: screen, keyboard, mouse/raw)", t));
+    if (std::find(stage1_supported_topics().begin(), stage1_supported_topics().end(), t) ==
+        stage1_supported_topics().end())
+      throw InvalidInputError(
+          fmt::format("topic '{}' is not supported by Stage 1 (supported: screen, keyboard, mouse/raw)", t));
   const std::string mouse_topic = cfg.mouse_from_absolute ? "mouse" : "mouse/raw";
 
   Stage1Result res;

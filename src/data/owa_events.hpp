@@ -55,7 +55,7 @@ struct Stage1Config {
   std::vector<std::pair<double, double>> given;  // [start, end] seconds after the first message
   double screen_hz = 20.0, mouse_hz = 20.0;      // 0 = pass-through
   BadEventPolicy on_bad = BadEventPolicy::Error;
-  bool check_media = true;                       // open each video once: existence and pts range
+  bool check_media = true;  // open each video once: existence and pts range
 };
 
 // Topics Stage 1 can convert.
@@ -70,9 +70,9 @@ struct Stage1Stats {
   std::map<std::string, uint64_t> ignored_topics;  // messages of topics not kept (whole file)
   std::array<uint64_t, kEventKinds> events{};      // output events per kind
   std::array<uint64_t, kBadInputKinds> bad{};
-  std::vector<std::string> bad_examples;           // first few, "topic @ log_time: reason"
+  std::vector<std::string> bad_examples;               // first few, "topic @ log_time: reason"
   std::vector<std::pair<int64_t, int64_t>> intervals;  // selected, log-time ns, closed
-  int64_t kept_ns = 0;                             // total length of the intervals
+  int64_t kept_ns = 0;                                 // total length of the intervals
   uint64_t bad_total() const { return bad[0] + bad[1] + bad[2]; }
 };
 

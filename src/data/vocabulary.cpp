@@ -93,9 +93,10 @@ Vocabulary::Vocabulary(std::vector<std::string> tokens, const HostTokenizer& hos
   // Padding must not be an event token: padded positions would decode as events.
   for (size_t i = 0; i < sorted_.size(); ++i)
     if (ids_[i] == pad_id_ && sorted_[i] != "<pad>")
-      throw Error(fmt::format("vocabulary: pad id {} is the id of event token {} (event tokens have ids {}..{}); "
-                              "choose another --pad-id",
-                              pad_id_, sorted_[i], host_size_, size_after_ - 1));
+      throw Error(
+          fmt::format("vocabulary: pad id {} is the id of event token {} (event tokens have ids {}..{}); "
+                      "choose another --pad-id",
+                      pad_id_, sorted_[i], host_size_, size_after_ - 1));
 }
 
 void Vocabulary::index() {
@@ -130,9 +131,8 @@ json Vocabulary::to_json() const {
   json toks = json::array();
   for (size_t i = 0; i < sorted_.size(); ++i)
     toks.push_back({{"token", sorted_[i]}, {"id", ids_[i]}, {"added", ids_[i] >= host_size_}});
-  return {{"format", "d2e-vocab/1"},   {"host", host_name_},          {"host_size", host_size_},
-          {"size", size_after_},       {"pad_token_id", pad_id_},     {"added_count", added_},
-          {"tokens", std::move(toks)}};
+  return {{"format", "d2e-vocab/1"}, {"host", host_name_},    {"host_size", host_size_},  {"size", size_after_},
+          {"pad_token_id", pad_id_}, {"added_count", added_}, {"tokens", std::move(toks)}};
 }
 
 Vocabulary Vocabulary::from_json(const json& j) {
@@ -151,7 +151,8 @@ Vocabulary Vocabulary::from_json(const json& j) {
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("vocabulary file: ") + e.what());
   }
-  if (!std::is_sorted(v.sorted_.begin(), v.sorted_.end())) throw Error("vocabulary file: tokens not in code-point order");
+  if (!std::is_sorted(v.sorted_.begin(), v.sorted_.end()))
+    throw Error("vocabulary file: tokens not in code-point order");
   v.index();
   return v;
 }

@@ -140,7 +140,7 @@ int64_t ModelConfig::parameter_count() const {
 double ModelConfig::lm_flops_per_token(int context) const {
   double D = lm.hidden, kv = double(lm.kv_heads) * lm.head_dim();
   double mm = D * D * 2 + 2 * D * kv + 3 * D * lm.ffn;  // q, o, k, v, gate/up/down MACs
-  double attn = 2.0 * D * context / 2.0;               // QK^T and AV, causal average
+  double attn = 2.0 * D * context / 2.0;                // QK^T and AV, causal average
   return 2.0 * (lm.layers * (mm + attn) + D * vocab_size);
 }
 
@@ -153,10 +153,18 @@ double ModelConfig::vision_flops_per_frame() const {
 }
 
 json TrainConfig::to_json() const {
-  return {{"micro_batch", micro_batch}, {"grad_accum", grad_accum}, {"lr", lr},
-          {"min_lr_ratio", min_lr_ratio}, {"warmup_ratio", warmup_ratio}, {"warmup_steps", warmup_steps},
-          {"weight_decay", weight_decay}, {"beta1", beta1}, {"beta2", beta2}, {"eps", eps},
-          {"grad_clip", grad_clip}, {"seed", seed}};
+  return {{"micro_batch", micro_batch},
+          {"grad_accum", grad_accum},
+          {"lr", lr},
+          {"min_lr_ratio", min_lr_ratio},
+          {"warmup_ratio", warmup_ratio},
+          {"warmup_steps", warmup_steps},
+          {"weight_decay", weight_decay},
+          {"beta1", beta1},
+          {"beta2", beta2},
+          {"eps", eps},
+          {"grad_clip", grad_clip},
+          {"seed", seed}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {

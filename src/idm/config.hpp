@@ -12,13 +12,13 @@
 namespace d2e::idm {
 
 struct VisionConfig {
-  int image_size = 64;       // square input side (frames are resized to it)
+  int image_size = 64;  // square input side (frames are resized to it)
   int patch_size = 8;
   int hidden = 128;
   int layers = 2;
   int heads = 4;
   int mlp = 512;
-  int downsample = 2;        // pixel shuffle factor (InternVL: ratio 0.5 -> 2x2 patches per token)
+  int downsample = 2;  // pixel shuffle factor (InternVL: ratio 0.5 -> 2x2 patches per token)
   double ln_eps = 1e-6;
   int grid() const { return image_size / patch_size; }
   int tokens_per_frame() const { return (grid() / downsample) * (grid() / downsample); }
@@ -41,7 +41,7 @@ struct ModelConfig {
   std::string name = "tiny";
   VisionConfig vision;
   LmConfig lm;
-  int vocab_size = 0;        // from the dataset's vocab.json (0 until bound)
+  int vocab_size = 0;  // from the dataset's vocab.json (0 until bound)
   int32_t pad_id = 0;
   int32_t image_token_id = -1;  // id of the image-context token (<IMG_CONTEXT>)
   int image_tokens() const { return vision.tokens_per_frame(); }
@@ -61,15 +61,15 @@ struct ModelConfig {
 
 // Training hyper-parameters (the run's config.json "train" section).
 struct TrainConfig {
-  int micro_batch = 2;        // sequences per forward/backward on one rank
-  int grad_accum = 1;         // micro-batches per optimizer step on one rank
+  int micro_batch = 2;  // sequences per forward/backward on one rank
+  int grad_accum = 1;   // micro-batches per optimizer step on one rank
   double lr = 1e-3;
   double min_lr_ratio = 0.1;  // cosine decays to lr * min_lr_ratio
   double warmup_ratio = 0.03;
-  int warmup_steps = -1;      // overrides warmup_ratio when >= 0
+  int warmup_steps = -1;  // overrides warmup_ratio when >= 0
   double weight_decay = 0.1;
   double beta1 = 0.9, beta2 = 0.95, eps = 1e-8;
-  double grad_clip = 1.0;     // 0 = off
+  double grad_clip = 1.0;  // 0 = off
   uint64_t seed = 42;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);

@@ -27,14 +27,15 @@ EvalTrack load_track(const std::string& path) {
       if (cur.next(m)) {
         auto s = m.as<owa::ScreenCaptured>();
         if (!s.media_ref || !s.media_ref->pts_ns)
-          throw EvalError(fmt::format("{}: the first screen message (log_time {}) has no media_ref.pts_ns", path,
-                                      m.log_time));
+          throw EvalError(
+              fmt::format("{}: the first screen message (log_time {}) has no media_ref.pts_ns", path, m.log_time));
         first_log = static_cast<int64_t>(m.log_time);
         tr.first_pts = *s.media_ref->pts_ns;
         have_screen = true;
       }
     }
-    if (!have_screen) throw EvalError(fmt::format("{}: no 'screen' messages (a screen topic is needed for alignment)", path));
+    if (!have_screen)
+      throw EvalError(fmt::format("{}: no 'screen' messages (a screen topic is needed for alignment)", path));
     const int64_t offset = first_log - tr.first_pts;
     tr.end_aligned = tr.first_pts + (static_cast<int64_t>(r.end_time()) - first_log);
     auto cur = r.messages(owa::ReadFilter::only({"screen", "keyboard", "mouse/raw"}));
@@ -55,9 +56,10 @@ EvalTrack load_track(const std::string& path) {
         e.button_flags = k.button_flags;
         if (k.button_flags == 0) {
           if (!k.is_relative())
-            throw EvalError(fmt::format("{}: mouse/raw at log_time {} has us_flags {} (absolute movement; only relative "
-                                        "raw mouse movement can be scored)",
-                                        path, m.log_time, k.us_flags));
+            throw EvalError(
+                fmt::format("{}: mouse/raw at log_time {} has us_flags {} (absolute movement; only relative "
+                            "raw mouse movement can be scored)",
+                            path, m.log_time, k.us_flags));
           e.dx = k.last_x;
           e.dy = k.last_y;
         }
@@ -84,8 +86,8 @@ BinnedTrack bin_track(const EvalTrack& tr, int64_t start, int64_t end, int64_t b
   b.sx.assign(n, 0), b.sy.assign(n, 0), b.moved.assign(n, 0);
   b.keys.resize(n), b.buttons.resize(n);
   b.wheel_v.assign(n, 0), b.wheel_h.assign(n, 0), b.wheeled.assign(n, 0);
-  static const std::pair<int64_t, const char*> kButtons[] = {{0x001, "LEFT_DOWN"},  {0x002, "LEFT_UP"},
-                                                             {0x004, "RIGHT_DOWN"}, {0x008, "RIGHT_UP"},
+  static const std::pair<int64_t, const char*> kButtons[] = {{0x001, "LEFT_DOWN"},   {0x002, "LEFT_UP"},
+                                                             {0x004, "RIGHT_DOWN"},  {0x008, "RIGHT_UP"},
                                                              {0x010, "MIDDLE_DOWN"}, {0x020, "MIDDLE_UP"}};
   size_t bin = 0;
   for (auto& e : tr.events) {
@@ -199,10 +201,10 @@ PairResult evaluate_pair(const EvalTrack& gt, const EvalTrack& pred, const EvalO
   res.start = std::max(gt.first_pts, pred.first_pts);
   res.end = std::min(gt.end_aligned, pred.end_aligned);
   if (res.end <= res.start)
-    throw EvalError(fmt::format("{} and {}: no temporal overlap (ground truth covers [{:.3f}, {:.3f}] s, prediction "
-                                "[{:.3f}, {:.3f}] s on the video pts axis)",
-                                gt.path, pred.path, gt.first_pts / 1e9, gt.end_aligned / 1e9, pred.first_pts / 1e9,
-                                pred.end_aligned / 1e9));
+    throw EvalError(fmt::format(
+        "{} and {}: no temporal overlap (ground truth covers [{:.3f}, {:.3f}] s, prediction "
+        "[{:.3f}, {:.3f}] s on the video pts axis)",
+        gt.path, pred.path, gt.first_pts / 1e9, gt.end_aligned / 1e9, pred.first_pts / 1e9, pred.end_aligned / 1e9));
   const int64_t bin_ns = static_cast<int64_t>(opt.bin_ms) * 1'000'000;
   const size_t n = static_cast<size_t>((res.end - res.start + bin_ns - 1) / bin_ns);
   auto g = bin_track(gt, res.start, res.end, bin_ns, n);
@@ -295,7 +297,8 @@ std::string quote(const std::string& s) {
 
 std::string render(const Obj& o, int indent, int level) {
   if (o.items.empty()) return "{}";
-  const std::string pad(static_cast<size_t>(indent * (level + 1)), ' '), end_pad(static_cast<size_t>(indent * level), ' ');
+  const std::string pad(static_cast<size_t>(indent * (level + 1)), ' '),
+      end_pad(static_cast<size_t>(indent * level), ' ');
   std::string s = "{\n";
   for (size_t i = 0; i < o.items.size(); ++i) {
     s += pad + quote(o.items[i].first) + ": " + o.items[i].second;
@@ -306,7 +309,8 @@ std::string render(const Obj& o, int indent, int level) {
 
 std::string render_list(const std::vector<std::string>& v, int indent, int level) {
   if (v.empty()) return "[]";
-  const std::string pad(static_cast<size_t>(indent * (level + 1)), ' '), end_pad(static_cast<size_t>(indent * level), ' ');
+  const std::string pad(static_cast<size_t>(indent * (level + 1)), ' '),
+      end_pad(static_cast<size_t>(indent * level), ' ');
   std::string s = "[\n";
   for (size_t i = 0; i < v.size(); ++i) s += pad + v[i] + (i + 1 < v.size() ? ",\n" : "\n");
   return s + end_pad + "]";
@@ -380,9 +384,16 @@ BatchSummary summarize(const std::vector<const EpisodeResult*>& episodes, const 
     const auto& m = e->result->metrics;
     duration += m.duration_sec;
     dur_sum += m.duration_sec, bins_sum += static_cast<double>(m.num_bins);
-    const std::optional<double> vals[11] = {m.pearson_x, m.pearson_y, m.scale_ratio_x, m.scale_ratio_y,
-                                            m.button_accuracy, m.key_accuracy, m.pearson_all_x, m.pearson_all_y,
-                                            m.scroll_accuracy, static_cast<double>(m.move_samples),
+    const std::optional<double> vals[11] = {m.pearson_x,
+                                            m.pearson_y,
+                                            m.scale_ratio_x,
+                                            m.scale_ratio_y,
+                                            m.button_accuracy,
+                                            m.key_accuracy,
+                                            m.pearson_all_x,
+                                            m.pearson_all_y,
+                                            m.scroll_accuracy,
+                                            static_cast<double>(m.move_samples),
                                             static_cast<double>(m.key_samples)};
     for (int i = 0; i < 11; ++i) v[i].push_back(vals[i]);
   }
@@ -458,8 +469,9 @@ std::string games_table(const std::vector<EpisodeResult>& eps, const EvalOptions
     return v ? (std::isinf(*v) ? std::string("inf") : fmt::format("{:.{}f}", *v, prec)) : std::string("-");
   };
   std::string out;
-  const char* header[] = {"game", "aggregate", "episodes", "failed", "pearson_x", "pearson_y", "scale_ratio_x",
-                          "scale_ratio_y", "key_accuracy", "button_accuracy", "scroll_accuracy", "pearson_all_x",
+  const char* header[] = {"game",         "aggregate",       "episodes",        "failed",
+                          "pearson_x",    "pearson_y",       "scale_ratio_x",   "scale_ratio_y",
+                          "key_accuracy", "button_accuracy", "scroll_accuracy", "pearson_all_x",
                           "pearson_all_y"};
   auto row = [&](const std::vector<std::string>& cells) {
     if (csv) {

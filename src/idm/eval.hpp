@@ -70,8 +70,8 @@ struct BinnedTrack {
 
 // Everything the metrics are computed from; concatenating two of these pools their bins.
 struct EvalSamples {
-  std::vector<double> px_gt, px_pred, py_gt, py_pred;  // Pearson lists (moved bins)
-  std::vector<double> ax_gt, ax_pred, ay_gt, ay_pred;  // all bins
+  std::vector<double> px_gt, px_pred, py_gt, py_pred;                 // Pearson lists (moved bins)
+  std::vector<double> ax_gt, ax_pred, ay_gt, ay_pred;                 // all bins
   double abs_gt_x = 0, abs_gt_y = 0, abs_pred_x = 0, abs_pred_y = 0;  // sums of |S|, |P| over all bins
   uint64_t bins = 0;
   uint64_t key_hits = 0, key_count = 0, button_hits = 0, button_count = 0, scroll_hits = 0, scroll_count = 0;

@@ -1,6 +1,5 @@
 // InferenceModel (src/idm/inference_model.hpp) over the libtorch IDM, with a KV cache.
 #include "idm/inference_model.hpp"
-
 #include "idm/model.hpp"
 
 #include <fmt/format.h>
@@ -32,9 +31,7 @@ class TorchInferenceModel : public InferenceModel {
   int64_t tau_ns() const override { return tau_; }
   bool true_timestamps() const override { return true_ts_; }
   size_t max_positions() const override { return size_t(cfg_.lm.max_positions); }
-  std::string description() const override {
-    return fmt::format("d2e-idm {} ({})", cfg_.name, run_.weights.string());
-  }
+  std::string description() const override { return fmt::format("d2e-idm {} ({})", cfg_.name, run_.weights.string()); }
   std::string config_hash() const override { return fnv1a_hex(run_.run_config.at("model").dump()); }
 
   std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override {
@@ -57,7 +54,8 @@ class TorchInferenceModel : public InferenceModel {
   }
   void truncate(size_t n) override {
     const int64_t len = cache_.length();
-    if (int64_t(n) > len) throw std::invalid_argument(fmt::format("truncate({}) but the context holds {} tokens", n, len));
+    if (int64_t(n) > len)
+      throw std::invalid_argument(fmt::format("truncate({}) but the context holds {} tokens", n, len));
     if (int64_t(n) == len) return;
     for (size_t i = 0; i < cache_.k.size(); ++i) {
       cache_.k[i] = cache_.k[i].narrow(2, 0, int64_t(n)).contiguous();
@@ -68,7 +66,8 @@ class TorchInferenceModel : public InferenceModel {
   void evict_front(size_t n) override {
     if (n == 0) return;
     const int64_t len = cache_.length();
-    if (int64_t(n) > len) throw std::invalid_argument(fmt::format("evict_front({}) but the context holds {} tokens", n, len));
+    if (int64_t(n) > len)
+      throw std::invalid_argument(fmt::format("evict_front({}) but the context holds {} tokens", n, len));
     for (size_t i = 0; i < cache_.k.size(); ++i) {
       cache_.k[i] = cache_.k[i].narrow(2, int64_t(n), len - int64_t(n)).contiguous();
       cache_.v[i] = cache_.v[i].narrow(2, int64_t(n), len - int64_t(n)).contiguous();
@@ -76,15 +75,16 @@ class TorchInferenceModel : public InferenceModel {
   }
 
  private:
-  std::vector<float> run(std::span<const int32_t> tokens, std::span<const std::shared_ptr<const FrameFeatures>> frames) {
+  std::vector<float> run(std::span<const int32_t> tokens,
+                         std::span<const std::shared_ptr<const FrameFeatures>> frames) {
     if (tokens.empty()) throw std::invalid_argument("no tokens to run");
     torch::NoGradGuard ng;
     auto tok = torch::empty({1, int64_t(tokens.size())}, torch::kLong);
     auto* tp = tok.data_ptr<int64_t>();
     for (size_t i = 0; i < tokens.size(); ++i) {
       if (tokens[i] < 0 || tokens[i] >= cfg_.vocab_size)
-        throw std::invalid_argument(fmt::format("token {} at {} is outside the vocabulary ({} ids)", tokens[i], i,
-                                                cfg_.vocab_size));
+        throw std::invalid_argument(
+            fmt::format("token {} at {} is outside the vocabulary ({} ids)", tokens[i], i, cfg_.vocab_size));
       tp[i] = tokens[i];
     }
     torch::Tensor feats;

@@ -26,7 +26,7 @@ class InferenceModel {
   virtual int image_size() const = 0;    // square input side in pixels (frames are resized by the caller)
   virtual int vocab_size() const = 0;
   virtual const std::filesystem::path& vocab_path() const = 0;  // the vocab.json the model was trained with
-  virtual int64_t tau_ns() const = 0;      // NEP-τ the model was trained with
+  virtual int64_t tau_ns() const = 0;                           // NEP-τ the model was trained with
   virtual bool true_timestamps() const = 0;  // d2e datasets: true (reference "format 3"): the loop adds τ back
   // RGB24, image_size x image_size, row-major.
   virtual std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) = 0;

@@ -53,7 +53,8 @@ bool shard_from_env(unsigned& index, unsigned& count, unsigned count_hint) {
   if (const char* id = get("JOB_COMPLETION_INDEX")) {
     unsigned c = count_hint;
     if (const char* n = get("D2E_SHARD_COUNT")) c = num("D2E_SHARD_COUNT", n);
-    if (!c) throw std::invalid_argument("JOB_COMPLETION_INDEX is set: give the job count (--shard-count or D2E_SHARD_COUNT)");
+    if (!c)
+      throw std::invalid_argument("JOB_COMPLETION_INDEX is set: give the job count (--shard-count or D2E_SHARD_COUNT)");
     const unsigned i = num("JOB_COMPLETION_INDEX", id);
     if (i >= c) throw std::invalid_argument(fmt::format("JOB_COMPLETION_INDEX {} >= count {}", i, c));
     index = i, count = c;
@@ -128,10 +129,10 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
   m["max_new_tokens"] = std::to_string(cfg.reference_compat ? 20 : cfg.max_new_tokens);
   m["cache_mode"] = to_string(cfg.mode);
   if (cfg.mode == CacheMode::Chunked) m["trim_chunk"] = std::to_string(cfg.trim_chunk);
-  m["decoding"] = cfg.decoding.temperature <= 0 ? "greedy"
-                                                 : fmt::format("sample temperature={} top_p={} seed={}",
-                                                               cfg.decoding.temperature, cfg.decoding.top_p,
-                                                               cfg.decoding.seed);
+  m["decoding"] = cfg.decoding.temperature <= 0
+                      ? "greedy"
+                      : fmt::format("sample temperature={} top_p={} seed={}", cfg.decoding.temperature,
+                                    cfg.decoding.top_p, cfg.decoding.seed);
   m["reference_compat"] = cfg.reference_compat ? "true" : "false";
   m["screen_hz"] = fmt::format("{}", cfg.screen_hz);
   if (cfg.max_duration_s > 0) m["max_duration_s"] = fmt::format("{}", cfg.max_duration_s);

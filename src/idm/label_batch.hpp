@@ -54,8 +54,8 @@ std::vector<std::pair<std::string, std::string>> plan_outputs(const std::vector<
 // True when `path` is a finished pseudo-label file (footer, summary, d2e/idm_label metadata).
 bool output_complete(const std::string& path);
 // Metadata recorded in every output.
-std::map<std::string, std::string> label_metadata(const InferenceModel& model, const LabelConfig& cfg,
-                                                  int64_t tau_ns, const std::string& model_path,
-                                                  const std::string& input, const std::string& prefix);
+std::map<std::string, std::string> label_metadata(const InferenceModel& model, const LabelConfig& cfg, int64_t tau_ns,
+                                                  const std::string& model_path, const std::string& input,
+                                                  const std::string& prefix);
 
 }  // namespace d2e::idm

@@ -163,8 +163,8 @@ LabelInput open_mcap_input(const std::string& path, int image_size, const LabelC
       const int64_t ts = static_cast<int64_t>(m.log_time);
       if (have_last && ts - last < step) continue;
       if (!sc.media_ref || !sc.media_ref->pts_ns)
-        throw std::runtime_error(fmt::format("{}: screen at log_time {} is not a video frame (no media_ref.pts_ns)",
-                                             path, m.log_time));
+        throw std::runtime_error(
+            fmt::format("{}: screen at log_time {} is not a video frame (no media_ref.pts_ns)", path, m.log_time));
       auto ref = sc.media_ref->resolved(base);
       auto local = ref.local_path();
       if (local.empty())
@@ -178,7 +178,8 @@ LabelInput open_mcap_input(const std::string& path, int image_size, const LabelC
       }
       in.screens.push_back({ts, *ref.pts_ns, it->second});
       have_last = true, last = ts;
-      if (cfg.max_duration_s > 0 && static_cast<double>(ts - in.screens.front().timestamp_ns) / 1e9 >= cfg.max_duration_s) {
+      if (cfg.max_duration_s > 0 &&
+          static_cast<double>(ts - in.screens.front().timestamp_ns) / 1e9 >= cfg.max_duration_s) {
         in.screens.pop_back();
         break;
       }
@@ -257,7 +258,7 @@ ConsistencyReport check_consistency(std::vector<data::Event>& actions, int64_t e
   std::vector<data::Event> out;
   out.reserve(actions.size());
   std::map<uint32_t, bool> down;  // vk -> held
-  uint32_t buttons = 0;           // held mouse buttons as DOWN bits (LEFT 0x1, RIGHT 0x4, MIDDLE 0x10, X1 0x40, X2 0x100)
+  uint32_t buttons = 0;  // held mouse buttons as DOWN bits (LEFT 0x1, RIGHT 0x4, MIDDLE 0x10, X1 0x40, X2 0x100)
   for (auto e : actions) {
     if (e.kind == data::EventKind::Keyboard) {
       if (e.vk == 0 || e.vk >= 255) {
@@ -350,7 +351,8 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   }
   if (vocab.size_after_expansion() > model.vocab_size())
     throw std::runtime_error(fmt::format("model/config mismatch: {} needs {} token ids but the model has {} logits",
-                                         model.vocab_path().string(), vocab.size_after_expansion(), model.vocab_size()));
+                                         model.vocab_path().string(), vocab.size_after_expansion(),
+                                         model.vocab_size()));
   if (model.image_tokens() <= 0 || model.image_size() <= 0)
     throw std::runtime_error("model/config mismatch: image_tokens and image_size must be positive");
   data::FactorizedEncoder enc(image_config(vocab, model.image_tokens()));
@@ -595,8 +597,7 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
     ++st.screens;
     if (hooks.on_screen) hooks.on_screen(i, input.screens.size());
   }
-  std::stable_sort(actions.begin(), actions.end(),
-                   [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
+  std::stable_sort(actions.begin(), actions.end(), [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
   out.checks = check_consistency(actions, out.screens.empty() ? 0 : out.screens.back().timestamp_ns);
   out.actions = std::move(actions);
   st.frames_failed = input.frames->failed();

@@ -41,15 +41,15 @@ struct DecodeSettings {
 
 struct LabelConfig {
   size_t max_context_tokens = 2048;
-  int max_new_tokens = 21;       // >= 21 so that a scroll event (21 tokens) fits
-  bool reference_compat = false; // 20 new tokens and the first frame (t = 0) dropped, as inference.py
+  int max_new_tokens = 21;        // >= 21 so that a scroll event (21 tokens) fits
+  bool reference_compat = false;  // 20 new tokens and the first frame (t = 0) dropped, as inference.py
   CacheMode mode = CacheMode::Exact;
-  size_t trim_chunk = 512;       // Chunked mode
+  size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;
   double screen_hz = 20;
-  double max_duration_s = 0;     // 0: whole input
-  std::optional<int64_t> tau_ns; // override of the model's tau (only for experiments)
-  size_t prefix_tokens = 2048;   // few-shot prefix budget
+  double max_duration_s = 0;      // 0: whole input
+  std::optional<int64_t> tau_ns;  // override of the model's tau (only for experiments)
+  size_t prefix_tokens = 2048;    // few-shot prefix budget
 };
 
 // One screen event of the input: its timestamp (ns, on the output's time axis) and the frame.
@@ -74,7 +74,7 @@ struct LabelInput {
   std::vector<std::string> uris;  // absolute video paths the screens refer to
   std::vector<ScreenInput> screens;
   std::unique_ptr<FrameSource> frames;
-  double duration_s = 0;          // media time covered
+  double duration_s = 0;  // media time covered
 };
 
 // Screens on a screen_hz grid from a video file (any container/codec FFmpeg reads): frame i at
@@ -90,7 +90,7 @@ LabelInput open_input(const std::string& path, int image_size, const LabelConfig
 
 // A few-shot prefix: ground-truth events (screens with frames, actions) to fill the window with.
 struct PrefixInput {
-  std::vector<data::Event> events;  // NEP-tau order, timestamps in the model's token convention
+  std::vector<data::Event> events;           // NEP-tau order, timestamps in the model's token convention
   std::vector<std::vector<uint8_t>> frames;  // one per screen event, in order
 };
 // Reads GT.mcap (Stage 1 at 20 Hz, whole file), keeps the first events up to `tokens` tokens (whole
@@ -99,13 +99,13 @@ PrefixInput load_prefix(const std::string& mcap_path, InferenceModel& model, con
                         size_t tokens);
 
 struct ConsistencyReport {
-  uint64_t release_without_press = 0;  // dropped
-  uint64_t keys_never_released = 0;    // release added at the end
-  uint64_t button_up_without_down = 0; // bit cleared (event dropped when nothing is left)
-  uint64_t buttons_never_released = 0; // release added at the end
-  uint64_t bad_vk = 0;                 // vk 0 or 255: dropped
-  uint64_t scroll_fixed = 0;           // wheel data without a wheel flag or a flag without data: fixed
-  uint64_t emptied_dropped = 0;        // mouse events with nothing left after a fix: dropped
+  uint64_t release_without_press = 0;   // dropped
+  uint64_t keys_never_released = 0;     // release added at the end
+  uint64_t button_up_without_down = 0;  // bit cleared (event dropped when nothing is left)
+  uint64_t buttons_never_released = 0;  // release added at the end
+  uint64_t bad_vk = 0;                  // vk 0 or 255: dropped
+  uint64_t scroll_fixed = 0;            // wheel data without a wheel flag or a flag without data: fixed
+  uint64_t emptied_dropped = 0;         // mouse events with nothing left after a fix: dropped
   uint64_t total() const {
     return release_without_press + keys_never_released + button_up_without_down + buttons_never_released + bad_vk +
            scroll_fixed + emptied_dropped;
@@ -127,8 +127,8 @@ struct LabelStats {
 };
 
 struct LabelOutput {
-  std::vector<data::Event> screens;  // as appended (uri_index/pts_ns from the input)
-  std::vector<data::Event> actions;  // output time (tau subtracted), sorted, after checks
+  std::vector<data::Event> screens;              // as appended (uri_index/pts_ns from the input)
+  std::vector<data::Event> actions;              // output time (tau subtracted), sorted, after checks
   std::vector<std::vector<int32_t>> gap_tokens;  // optional trace: raw generated tokens per step
   ConsistencyReport checks;
   LabelStats stats;
@@ -162,9 +162,9 @@ class Labeler {
   bool add_tau_back_ = false;
   std::vector<WindowEvent> window_;  // FIFO (front erased on trim)
   size_t window_tokens_ = 0;
-  size_t model_len_ = 0;             // tokens in the model's context
-  size_t model_positions_ = 0;       // next position (fast mode)
-  bool model_synced_ = false;        // model context == window
+  size_t model_len_ = 0;        // tokens in the model's context
+  size_t model_positions_ = 0;  // next position (fast mode)
+  bool model_synced_ = false;   // model context == window
   LabelStats* stats_ = nullptr;
   std::mt19937_64 rng_;
 

@@ -150,12 +150,9 @@ void IdmModelImpl::init_weights() {
     const auto& name = p.key();
     auto& t = p.value();
     const bool norm_w = name.find("norm") != std::string::npos;
-    if (norm_w && name.ends_with(".weight"))
-      t.fill_(1.0);
-    else if (name.ends_with(".bias"))
-      t.zero_();
-    else
-      t.normal_(0.0, 0.02);
+    if (norm_w && name.ends_with(".weight")) t.fill_(1.0);
+    else if (name.ends_with(".bias")) t.zero_();
+    else t.normal_(0.0, 0.02);
   }
 }
 

@@ -74,7 +74,8 @@ const Rgb kGt{31, 119, 180}, kPred{255, 127, 14}, kAxis{80, 80, 80}, kGrid{225, 
 }  // namespace
 
 Canvas::Canvas(int width, int height, Rgb bg) : w_(width), h_(height), rgba_(static_cast<size_t>(width) * height * 4) {
-  for (size_t i = 0; i < rgba_.size(); i += 4) rgba_[i] = bg.r, rgba_[i + 1] = bg.g, rgba_[i + 2] = bg.b, rgba_[i + 3] = 255;
+  for (size_t i = 0; i < rgba_.size(); i += 4)
+    rgba_[i] = bg.r, rgba_[i + 1] = bg.g, rgba_[i + 2] = bg.b, rgba_[i + 3] = 255;
 }
 
 void Canvas::pixel(int x, int y, Rgb c) {
@@ -113,7 +114,8 @@ void Canvas::text(int x, int y, const std::string& s, Rgb c, int scale) {
     const char* g = glyph(ch);
     for (int r = 0; r < 5; ++r)
       for (int col = 0; col < 3; ++col)
-        if (g[r * 3 + col] == '#') fill_rect(x + col * scale, y + r * scale, x + col * scale + scale - 1, y + r * scale + scale - 1, c);
+        if (g[r * 3 + col] == '#')
+          fill_rect(x + col * scale, y + r * scale, x + col * scale + scale - 1, y + r * scale + scale - 1, c);
     x += 4 * scale;
   }
 }
@@ -247,7 +249,8 @@ void plot_pair(const EvalTrack& gt, const EvalTrack& pred, const PairResult& r, 
     if (lab.size() > 10) lab.resize(10);
     c.text(left - 6 - Canvas::text_width(lab, 1), y0 + 5, lab, kText, 1);
     c.line(pk.x0, y0 + row_h - 1, pk.x1, y0 + row_h - 1, kGrid);
-    for (auto& h : hg[keys[k]]) c.fill_rect(pk.px(h.a), y0 + 1, std::max(pk.px(h.b), pk.px(h.a) + 1), y0 + row_h / 2 - 1, kGt);
+    for (auto& h : hg[keys[k]])
+      c.fill_rect(pk.px(h.a), y0 + 1, std::max(pk.px(h.b), pk.px(h.a) + 1), y0 + row_h / 2 - 1, kGt);
     for (auto& h : hp[keys[k]])
       c.fill_rect(pk.px(h.a), y0 + row_h / 2, std::max(pk.px(h.b), pk.px(h.a) + 1), y0 + row_h - 2, kPred);
   }

@@ -2,13 +2,12 @@
 
 #include <fmt/format.h>
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <cerrno>
 #include <cstring>
+#include <fcntl.h>
 #include <fstream>
 #include <stdexcept>
+#include <unistd.h>
 
 namespace d2e::idm {
 
@@ -47,8 +46,8 @@ void replace_file_atomically(const fs::path& path, const std::function<void(cons
   } catch (const std::exception& e) {
     std::error_code ec;
     fs::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("writing {} failed ({}); the previous file is unchanged", path.string(),
-                                         e.what()));
+    throw std::runtime_error(
+        fmt::format("writing {} failed ({}); the previous file is unchanged", path.string(), e.what()));
   }
 }
 
@@ -72,8 +71,8 @@ void write_safetensors(const fs::path& path, const std::vector<SafeTensorView>& 
     int64_t n = 1;
     for (auto s : t->shape) n *= s;
     if (dtype_size(t->dtype) == 0 || size_t(n) * dtype_size(t->dtype) != t->bytes)
-      throw std::invalid_argument(fmt::format("safetensors: tensor {} has {} bytes, not {} x {}", t->name, t->bytes,
-                                              n, t->dtype));
+      throw std::invalid_argument(
+          fmt::format("safetensors: tensor {} has {} bytes, not {} x {}", t->name, t->bytes, n, t->dtype));
     h[t->name] = {{"dtype", t->dtype}, {"shape", t->shape}, {"data_offsets", {off, off + t->bytes}}};
     off += t->bytes;
   }
@@ -104,7 +103,8 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path) {
   if (size < 8 || !in.read(reinterpret_cast<char*>(len), 8)) throw fail("shorter than the 8-byte header length");
   uint64_t n = 0;
   for (int i = 0; i < 8; ++i) n |= uint64_t(len[i]) << (8 * i);
-  if (n > size - 8 || n > (100u << 20)) throw fail(fmt::format("header length {} exceeds the file ({} bytes)", n, size));
+  if (n > size - 8 || n > (100u << 20))
+    throw fail(fmt::format("header length {} exceeds the file ({} bytes)", n, size));
   std::string hs(n, '\0');
   in.read(hs.data(), static_cast<std::streamsize>(n));
   json h;

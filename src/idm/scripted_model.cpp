@@ -1,8 +1,7 @@
 #include "idm/scripted_model.hpp"
 
-#include <nlohmann/json.hpp>
-
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <fstream>
@@ -64,7 +63,8 @@ static void check_frames(std::span<const int32_t> tokens, size_t frames, int32_t
   size_t n = 0;
   for (auto t : tokens) n += t == img;
   if (n % static_cast<size_t>(k) != 0 || n / static_cast<size_t>(k) != frames)
-    throw std::logic_error(fmt::format("scripted model: {} got {} image tokens (K = {}) but {} frames", what, n, k, frames));
+    throw std::logic_error(
+        fmt::format("scripted model: {} got {} image tokens (K = {}) but {} frames", what, n, k, frames));
 }
 
 std::vector<float> ScriptedModel::prefill(std::span<const int32_t> tokens,
@@ -177,7 +177,7 @@ int32_t ScriptedModel::hash_token() const {
   if (last_start + 1 < ctx_.size() && ctx_[last_start + 1] != screen) u += tau_units;
   const uint64_t r = h % 100;
   std::vector<int32_t> seq;
-  const int64_t step = static_cast<int64_t>((h >> 20) % 4);          // 0..3 x 10 ms later
+  const int64_t step = static_cast<int64_t>((h >> 20) % 4);        // 0..3 x 10 ms later
   const int64_t eff = u + step + ((h >> 30) % 23 == 0 ? 997 : 0);  // rarely a step back
   const int64_t ts = (((eff - tau_units) % 1000 + 1000) % 1000) * data::kTimestampUnitNs;
   auto sd = [&](int shift, int range) { return static_cast<int32_t>((h >> shift) % (2 * range + 1)) - range; };

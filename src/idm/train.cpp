@@ -1,11 +1,10 @@
 // owl idm train: data mixing, the training loop, checkpoints, safetensors, c10d data parallelism.
 // libtorch first: a header included by data/ (a macro) breaks c10/util/variant.h otherwise.
-#include "idm/model.hpp"
-
 #include "idm/train.hpp"
 
 #include "data/frame_loader.hpp"
 #include "data/fsl_dataset.hpp"
+#include "idm/model.hpp"
 #include "idm/safetensors.hpp"
 #include "idm/tokens.hpp"
 
@@ -20,20 +19,19 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #endif
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 #include <atomic>
-#include <cmath>
+#include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <csignal>
-#include <cstring>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <random>
 #include <sstream>
 #include <thread>
+#include <unistd.h>
 
 namespace d2e::idm {
 
@@ -63,7 +61,8 @@ void import_safetensors(IdmModelImpl& model, const fs::path& path) {
   auto params = model.named_parameters();
   for (const auto& p : params) {
     auto it = f.tensors.find(p.key());
-    if (it == f.tensors.end()) throw std::runtime_error(fmt::format("{}: tensor {} is missing", path.string(), p.key()));
+    if (it == f.tensors.end())
+      throw std::runtime_error(fmt::format("{}: tensor {} is missing", path.string(), p.key()));
     const auto& e = it->second;
     if (e.dtype != "F32" || e.shape != p.value().sizes().vec())
       throw std::runtime_error(fmt::format("{}: tensor {} is {} [{}], the model expects F32 [{}]", path.string(),
@@ -112,10 +111,8 @@ LoadedRun load_run(const fs::path& p, const std::string& device) {
   if (!fs::exists(r.weights)) throw std::runtime_error(fmt::format("{}: no weights file", r.weights.string()));
   ModelConfig mc = ModelConfig::from_json(r.run_config.at("model"));
   r.model = IdmModel(mc);
-  if (r.weights.extension() == ".safetensors")
-    import_safetensors(*r.model, r.weights);
-  else
-    load_checkpoint_weights(*r.model, r.weights);
+  if (r.weights.extension() == ".safetensors") import_safetensors(*r.model, r.weights);
+  else load_checkpoint_weights(*r.model, r.weights);
   r.model->to(torch::Device(device));
   r.model->eval();
   return r;
@@ -216,8 +213,8 @@ Source open_source(const std::string& dir, double weight) {
   const json& m = s.ds->meta();
   const json& c = m.contains("config") ? m.at("config") : json::object();
   if (c.value("encoder", std::string("factorized")) != "factorized")
-    throw std::invalid_argument(fmt::format("{}: encoder {} is not supported (factorized only)", dir,
-                                            c.value("encoder", std::string())));
+    throw std::invalid_argument(
+        fmt::format("{}: encoder {} is not supported (factorized only)", dir, c.value("encoder", std::string())));
   s.image_tokens = c.contains("image") ? c.at("image").value("length", 0) : 0;
   s.tau_ns = c.value("tau_ns", int64_t(0));
   return s;
@@ -425,7 +422,8 @@ void write_plot(const fs::path& path, const Curve& c, const std::string& title) 
     s += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n", color, d);
     if (dots)
       for (auto& [x, y] : pts)
-        if (std::isfinite(y)) s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3\" fill=\"{}\"/>\n", X(double(x)), Y(y), color);
+        if (std::isfinite(y))
+          s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3\" fill=\"{}\"/>\n", X(double(x)), Y(y), color);
   };
   line(c.train, "#1f77b4", false);
   line(c.val, "#d62728", true);
@@ -438,7 +436,8 @@ void write_plot(const fs::path& path, const Curve& c, const std::string& title) 
 std::string hms(double s) {
   if (!std::isfinite(s) || s < 0) return "--:--";
   int64_t x = std::llround(s);
-  return x >= 3600 ? fmt::format("{}:{:02}:{:02}", x / 3600, x / 60 % 60, x % 60) : fmt::format("{:02}:{:02}", x / 60, x % 60);
+  return x >= 3600 ? fmt::format("{}:{:02}:{:02}", x / 3600, x / 60 % 60, x % 60)
+                   : fmt::format("{:02}:{:02}", x / 60, x % 60);
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -530,11 +529,11 @@ int train(const TrainOptions& o) {
     for (const auto& s : *list) {
       const std::string h = fnv1a_hex(s.ds->vocabulary().to_json().dump());
       if (h != vocab_hash)
-        throw std::invalid_argument(fmt::format("{}: vocabulary {} differs from {}'s vocabulary {}", s.dir, h,
-                                                srcs[0].dir, vocab_hash));
+        throw std::invalid_argument(
+            fmt::format("{}: vocabulary {} differs from {}'s vocabulary {}", s.dir, h, srcs[0].dir, vocab_hash));
       if (s.tau_ns != srcs[0].tau_ns)
-        throw std::invalid_argument(fmt::format("{}: tau {} ns differs from {}'s tau {} ns", s.dir, s.tau_ns,
-                                                srcs[0].dir, srcs[0].tau_ns));
+        throw std::invalid_argument(
+            fmt::format("{}: tau {} ns differs from {}'s tau {} ns", s.dir, s.tau_ns, srcs[0].dir, srcs[0].tau_ns));
       if (s.image_tokens != mc.image_tokens())
         throw std::invalid_argument(fmt::format(
             "{}: the dataset has {} image tokens per frame (owl data fsl --image-tokens) but model '{}' produces {} "
@@ -555,8 +554,8 @@ int train(const TrainOptions& o) {
     mc.image_token_id = ids.image_context;
   }
   if (mc.vocab_size != max_id + 1)
-    throw std::invalid_argument(fmt::format("the datasets' vocabulary has {} ids but the model has {}", max_id + 1,
-                                            mc.vocab_size));
+    throw std::invalid_argument(
+        fmt::format("the datasets' vocabulary has {} ids but the model has {}", max_id + 1, mc.vocab_size));
 
   // ---- schedule
   const int64_t G = int64_t(tc.micro_batch) * tc.grad_accum * dist.world;
@@ -566,8 +565,9 @@ int train(const TrainOptions& o) {
   if (o.resume) {
     total = run_cfg.at("total_steps").get<int64_t>();
     if (run_cfg.at("global_batch").get<int64_t>() != G)
-      throw std::invalid_argument(fmt::format("--resume: global batch {} (micro x accum x world) differs from the run's {}",
-                                              G, run_cfg["global_batch"].get<int64_t>()));
+      throw std::invalid_argument(
+          fmt::format("--resume: global batch {} (micro x accum x world) differs from the run's {}", G,
+                      run_cfg["global_batch"].get<int64_t>()));
   } else if (o.steps > 0) {
     total = o.steps;
   } else {
@@ -576,8 +576,9 @@ int train(const TrainOptions& o) {
   }
 
   // ---- torch setup
-  const int threads = o.threads > 0 ? o.threads
-                                    : std::max(1, int(std::thread::hardware_concurrency()) / std::max(1, dist.local_world));
+  const int threads = o.threads > 0
+                          ? o.threads
+                          : std::max(1, int(std::thread::hardware_concurrency()) / std::max(1, dist.local_world));
   at::set_num_threads(threads);
   try {
     at::set_num_interop_threads(1);
@@ -619,29 +620,32 @@ int train(const TrainOptions& o) {
   if (lead) {
     fs::create_directories(run);
     if (!o.resume) {
-      run_cfg = {{"format", "d2e-idm-run/1"},
-                 {"model", mc.to_json()},
-                 {"train", tc.to_json()},
-                 {"parameters", mc.parameter_count()},
-                 {"total_steps", total},
-                 {"limit", limit},
-                 {"global_batch", G},
-                 {"world_size", dist.world},
-                 {"image_size", mc.vision.image_size},
-                 {"image_tokens", mc.image_tokens()},
-                 {"image_token", img_token},
-                 {"tau_ns", srcs[0].tau_ns},
-                 {"true_timestamps", true},
-                 {"timestamp_format", 3},
-                 {"timestamp_note",
-                  "d2e FSL datasets keep each action's true timestamp in its tokens and only reorder by t+tau "
-                  "(the reference's format 3): inference adds tau back to decoded action times"},
-                 {"vocab", {{"file", "vocab.json"}, {"hash", vocab_hash}, {"size", mc.vocab_size}, {"pad_id", ids.pad}}},
-                 {"datasets", json::array()},
-                 {"val_datasets", json::array()}};
+      run_cfg = {
+          {"format", "d2e-idm-run/1"},
+          {"model", mc.to_json()},
+          {"train", tc.to_json()},
+          {"parameters", mc.parameter_count()},
+          {"total_steps", total},
+          {"limit", limit},
+          {"global_batch", G},
+          {"world_size", dist.world},
+          {"image_size", mc.vision.image_size},
+          {"image_tokens", mc.image_tokens()},
+          {"image_token", img_token},
+          {"tau_ns", srcs[0].tau_ns},
+          {"true_timestamps", true},
+          {"timestamp_format", 3},
+          {"timestamp_note",
+           "d2e FSL datasets keep each action's true timestamp in its tokens and only reorder by t+tau "
+           "(the reference's format 3): inference adds tau back to decoded action times"},
+          {"vocab", {{"file", "vocab.json"}, {"hash", vocab_hash}, {"size", mc.vocab_size}, {"pad_id", ids.pad}}},
+          {"datasets", json::array()},
+          {"val_datasets", json::array()}};
       for (const auto& s : srcs)
-        run_cfg["datasets"].push_back({{"dir", fs::absolute(s.dir).string()}, {"weight", s.weight},
-                                       {"sequences", s.ds->size()}, {"seq_len", s.ds->seq_len()}});
+        run_cfg["datasets"].push_back({{"dir", fs::absolute(s.dir).string()},
+                                       {"weight", s.weight},
+                                       {"sequences", s.ds->size()},
+                                       {"seq_len", s.ds->seq_len()}});
       for (const auto& s : vals)
         run_cfg["val_datasets"].push_back({{"dir", fs::absolute(s.dir).string()}, {"sequences", s.ds->size()}});
       write_text_atomically(run / "config.json", run_cfg.dump(2) + "\n");
@@ -658,8 +662,7 @@ int train(const TrainOptions& o) {
         kept += line + "\n";
         if (j.value("split", std::string()) == "val")
           curve.val.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
-        else
-          curve.train.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
+        else curve.train.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
       }
       write_text_atomically(run / "metrics.jsonl", kept);
     }
@@ -791,7 +794,8 @@ int train(const TrainOptions& o) {
       auto g = grads_of(params);
       std::vector<torch::Tensor> flat_parts;
       for (size_t i = 0; i < g.size(); ++i)
-        flat_parts.push_back(g[i].defined() ? g[i].reshape({-1}) : torch::zeros({params[i].numel()}, params[i].options()));
+        flat_parts.push_back(g[i].defined() ? g[i].reshape({-1})
+                                            : torch::zeros({params[i].numel()}, params[i].options()));
       auto flat = torch::cat(flat_parts).to(torch::kCPU);
       dist.allreduce(flat);
       int64_t off = 0;
@@ -799,10 +803,8 @@ int train(const TrainOptions& o) {
       for (size_t i = 0; i < params.size(); ++i) {
         const int64_t n = params[i].numel();
         auto part = flat.narrow(0, off, n).view(params[i].sizes()).to(params[i].device());
-        if (params[i].grad().defined())
-          params[i].mutable_grad().copy_(part);
-        else
-          params[i].mutable_grad() = part.clone();
+        if (params[i].grad().defined()) params[i].mutable_grad().copy_(part);
+        else params[i].mutable_grad() = part.clone();
         off += n;
       }
       dist.allreduce(stats);
@@ -812,7 +814,8 @@ int train(const TrainOptions& o) {
     if (!std::isfinite(loss)) {
       if (lead)
         fmt::print(stderr, "\nerror: the loss is {} at step {}; stopping. The last good checkpoint is {}\n", loss,
-                   step + 1, fs::exists(ckpt) ? ckpt.string() + " (not overwritten)" : std::string("(none written yet)"));
+                   step + 1,
+                   fs::exists(ckpt) ? ckpt.string() + " (not overwritten)" : std::string("(none written yet)"));
       rc = 1;
       break;
     }
@@ -850,9 +853,11 @@ int train(const TrainOptions& o) {
       curve.train.emplace_back(step, loss);
       const bool last = step == total;
       if (o.plot_every > 0 && (step % o.plot_every == 0 || last))
-        write_plot(run / "loss.svg", curve, fmt::format("{} ({}), global batch {}", mc.name, run.filename().string(), G));
+        write_plot(run / "loss.svg", curve,
+                   fmt::format("{} ({}), global batch {}", mc.name, run.filename().string(), G));
       auto now = Clock::now();
-      if (o.progress && (tty ? now - last_print > std::chrono::milliseconds(200) : now - last_print > std::chrono::seconds(10) || last)) {
+      if (o.progress && (tty ? now - last_print > std::chrono::milliseconds(200)
+                             : now - last_print > std::chrono::seconds(10) || last)) {
         last_print = now;
         const double per = sum_step_time / double(step - first_step);
         const int width = 24;

@@ -17,27 +17,27 @@ struct TrainOptions {
   std::vector<std::string> val_dirs;    // FSL datasets (test split) for validation
   std::string run_dir;
   std::string preset = "tiny";
-  std::string config_file;              // JSON {"model": {...}, "train": {...}} (overrides the preset)
+  std::string config_file;  // JSON {"model": {...}, "train": {...}} (overrides the preset)
   int epochs = 0;
-  int64_t steps = 0;                    // optimizer steps (wins over epochs)
+  int64_t steps = 0;  // optimizer steps (wins over epochs)
   // Overrides of the train config (negative / empty = keep).
   int micro_batch = -1, grad_accum = -1, global_batch = -1;
   double lr = -1, weight_decay = -1, grad_clip = -1, warmup_ratio = -1;
   int warmup_steps = -2;
   std::optional<uint64_t> seed;
-  int threads = 0;                      // torch intra-op threads (0 = all cores / local world size)
+  int threads = 0;  // torch intra-op threads (0 = all cores / local world size)
   std::string device = "cpu";
-  unsigned workers = 1;                 // frame decoding threads per dataset
-  size_t prefetch = 4;                  // sequences decoded ahead, per dataset
-  std::string media_root;               // default: each dataset's meta.json media_root
-  int64_t checkpoint_every = 0;         // steps; 0 = only at the end (and on Ctrl-C)
-  int64_t eval_every = 0;               // steps; 0 = only at the end
-  size_t limit = 0;                     // use only the first N sequences of each training dataset (0 = all)
-  int val_sequences = 32;               // per validation dataset
-  int64_t plot_every = 10;              // steps between loss-plot refreshes
+  unsigned workers = 1;          // frame decoding threads per dataset
+  size_t prefetch = 4;           // sequences decoded ahead, per dataset
+  std::string media_root;        // default: each dataset's meta.json media_root
+  int64_t checkpoint_every = 0;  // steps; 0 = only at the end (and on Ctrl-C)
+  int64_t eval_every = 0;        // steps; 0 = only at the end
+  size_t limit = 0;              // use only the first N sequences of each training dataset (0 = all)
+  int val_sequences = 32;        // per validation dataset
+  int64_t plot_every = 10;       // steps between loss-plot refreshes
   bool resume = false;
   bool progress = true;
-  int64_t stop_after = 0;               // stop (with a checkpoint) after this many steps of this run
+  int64_t stop_after = 0;  // stop (with a checkpoint) after this many steps of this run
   bool export_safetensors = true;
 };
 

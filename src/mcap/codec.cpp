@@ -60,10 +60,31 @@ class Cursor {
  public:
   Cursor(ByteView body, const char* record) : b_(body), record_(record) {}
 
-  uint8_t u8() { need(1, "uint8"); return b_[p_++]; }
-  uint16_t u16() { need(2, "uint16"); uint16_t v; std::memcpy(&v, b_.data() + p_, 2); p_ += 2; return v; }
-  uint32_t u32() { need(4, "uint32"); uint32_t v; std::memcpy(&v, b_.data() + p_, 4); p_ += 4; return v; }
-  uint64_t u64() { need(8, "uint64"); uint64_t v; std::memcpy(&v, b_.data() + p_, 8); p_ += 8; return v; }
+  uint8_t u8() {
+    need(1, "uint8");
+    return b_[p_++];
+  }
+  uint16_t u16() {
+    need(2, "uint16");
+    uint16_t v;
+    std::memcpy(&v, b_.data() + p_, 2);
+    p_ += 2;
+    return v;
+  }
+  uint32_t u32() {
+    need(4, "uint32");
+    uint32_t v;
+    std::memcpy(&v, b_.data() + p_, 4);
+    p_ += 4;
+    return v;
+  }
+  uint64_t u64() {
+    need(8, "uint64");
+    uint64_t v;
+    std::memcpy(&v, b_.data() + p_, 8);
+    p_ += 8;
+    return v;
+  }
 
   std::string str(const char* field) {
     uint64_t n = u32();
@@ -90,7 +111,11 @@ class Cursor {
     p_ += n;
     return v;
   }
-  ByteView rest() { ByteView v = b_.subspan(p_); p_ = b_.size(); return v; }
+  ByteView rest() {
+    ByteView v = b_.subspan(p_);
+    p_ = b_.size();
+    return v;
+  }
 
   // A map or array prefixed with its uint32 byte length: returns a cursor over it.
   Cursor sub(const char* field) {
@@ -104,7 +129,9 @@ class Cursor {
   bool done() const { return p_ >= b_.size(); }
   size_t pos() const { return p_; }
 
-  [[noreturn]] void fail(const std::string& what) const { throw Error(std::string(record_) + ": " + what, {}, base_ + p_); }
+  [[noreturn]] void fail(const std::string& what) const {
+    throw Error(std::string(record_) + ": " + what, {}, base_ + p_);
+  }
 
  private:
   void need(uint64_t n, const char* what) const {
@@ -150,8 +177,14 @@ inline void u8(ByteBuffer& o, uint8_t v) { o.push_back(v); }
 inline void u16(ByteBuffer& o, uint16_t v) { put(o, &v, 2); }
 inline void u32(ByteBuffer& o, uint32_t v) { put(o, &v, 4); }
 inline void u64(ByteBuffer& o, uint64_t v) { put(o, &v, 8); }
-inline void str(ByteBuffer& o, std::string_view s) { u32(o, static_cast<uint32_t>(s.size())); put(o, s.data(), s.size()); }
-inline void bytes32(ByteBuffer& o, ByteView b) { u32(o, static_cast<uint32_t>(b.size())); put(o, b.data(), b.size()); }
+inline void str(ByteBuffer& o, std::string_view s) {
+  u32(o, static_cast<uint32_t>(s.size()));
+  put(o, s.data(), s.size());
+}
+inline void bytes32(ByteBuffer& o, ByteView b) {
+  u32(o, static_cast<uint32_t>(b.size()));
+  put(o, b.data(), b.size());
+}
 
 // Opens a record: opcode and a length placeholder; returns where the body starts.
 inline size_t open_record(ByteBuffer& o, Opcode op) {
@@ -164,14 +197,20 @@ inline void close_record(ByteBuffer& o, size_t body_start) {
   std::memcpy(o.data() + body_start - 8, &len, 8);
 }
 // Writes a uint32 byte-length prefix placeholder; returns its position.
-inline size_t open_len32(ByteBuffer& o) { u32(o, 0); return o.size(); }
+inline size_t open_len32(ByteBuffer& o) {
+  u32(o, 0);
+  return o.size();
+}
 inline void close_len32(ByteBuffer& o, size_t start) {
   uint32_t len = static_cast<uint32_t>(o.size() - start);
   std::memcpy(o.data() + start - 4, &len, 4);
 }
 void string_map(ByteBuffer& o, const StringMap& m) {
   size_t s = open_len32(o);
-  for (auto& [k, v] : m) { str(o, k); str(o, v); }
+  for (auto& [k, v] : m) {
+    str(o, k);
+    str(o, v);
+  }
   close_len32(o, s);
 }
 
@@ -219,7 +258,8 @@ Channel decode_channel(ByteView body) {
 }
 
 Message decode_message(ByteView body) {
-  if (body.size() < 22) Cursor(body, "Message").fail("record is " + std::to_string(body.size()) + " bytes, needs at least 22");
+  if (body.size() < 22)
+    Cursor(body, "Message").fail("record is " + std::to_string(body.size()) + " bytes, needs at least 22");
   Message r;
   std::memcpy(&r.channel_id, body.data(), 2);
   std::memcpy(&r.sequence, body.data() + 2, 4);
@@ -446,7 +486,10 @@ void append_record(ByteBuffer& o, const ChunkIndex& r) {
   u64(o, r.chunk_start_offset);
   u64(o, r.chunk_length);
   u32(o, static_cast<uint32_t>(r.message_index_offsets.size() * 10));
-  for (auto& [id, off] : r.message_index_offsets) { u16(o, id); u64(o, off); }
+  for (auto& [id, off] : r.message_index_offsets) {
+    u16(o, id);
+    u64(o, off);
+  }
   u64(o, r.message_index_length);
   str(o, r.compression);
   u64(o, r.compressed_size);
@@ -489,7 +532,10 @@ void append_record(ByteBuffer& o, const Statistics& r) {
   u64(o, r.message_start_time);
   u64(o, r.message_end_time);
   u32(o, static_cast<uint32_t>(r.channel_message_counts.size() * 10));
-  for (auto& [id, n] : r.channel_message_counts) { u16(o, id); u64(o, n); }
+  for (auto& [id, n] : r.channel_message_counts) {
+    u16(o, id);
+    u64(o, n);
+  }
   close_record(o, s);
 }
 

@@ -40,8 +40,7 @@ ByteView Compressor::compress(ByteView in) {
     }
   };
   switch (kind_) {
-    case Compression::None:
-      return in;
+    case Compression::None: return in;
     case Compression::Zstd: {
       reserve(ZSTD_compressBound(in.size()));
       size_t n = ZSTD_compressCCtx(impl_->zstd, buf_.get(), capacity_, in.data(), in.size(), level_);
@@ -93,7 +92,8 @@ void Decompressor::decompress(std::string_view compression, ByteView in, uint64_
     if (ZSTD_isError(n)) throw Error(std::string("zstd decompression failed: ") + ZSTD_getErrorName(n), {}, 0);
     if (n != uncompressed_size)
       throw Error("zstd data decompressed to " + std::to_string(n) + " bytes, chunk header says " +
-                  std::to_string(uncompressed_size), {}, 0);
+                      std::to_string(uncompressed_size),
+                  {}, 0);
     return;
   }
   if (compression == "lz4") {
@@ -115,13 +115,15 @@ void Decompressor::decompress(std::string_view compression, ByteView in, uint64_
       if (src_n == 0 && dst_n == 0) {
         if (dst_pos == out.size())
           throw Error("lz4 data decompresses to more than the " + std::to_string(uncompressed_size) +
-                      " bytes the chunk header says", {}, src_pos);
+                          " bytes the chunk header says",
+                      {}, src_pos);
         throw Error("lz4 data is truncated", {}, src_pos);
       }
     }
     if (dst_pos != uncompressed_size)
       throw Error("lz4 data decompressed to " + std::to_string(dst_pos) + " bytes, chunk header says " +
-                  std::to_string(uncompressed_size), {}, 0);
+                      std::to_string(uncompressed_size),
+                  {}, 0);
     return;
   }
   throw Error("unsupported chunk compression '" + std::string(compression) + "' (supported: none, zstd, lz4)");

@@ -10,6 +10,9 @@ static std::string describe(const std::string& what, const std::string& file, ui
 }
 
 Error::Error(std::string what, std::string file, uint64_t offset)
-    : std::runtime_error(describe(what, file, offset)), reason_(std::move(what)), file_(std::move(file)), offset_(offset) {}
+    : std::runtime_error(describe(what, file, offset)),
+      reason_(std::move(what)),
+      file_(std::move(file)),
+      offset_(offset) {}
 
 }  // namespace d2e::mcap

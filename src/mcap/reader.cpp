@@ -26,7 +26,8 @@ SummaryCrcCheck check_summary_crc(Source& source) {
   source.read(footer_at, sizeof tail, tail);
   uint64_t flen;
   std::memcpy(&flen, tail + 1, 8);
-  if (tail[0] != static_cast<uint8_t>(Opcode::Footer) || flen != 20 || std::memcmp(tail + kFooterRecordSize, kMagic, 8) != 0)
+  if (tail[0] != static_cast<uint8_t>(Opcode::Footer) || flen != 20 ||
+      std::memcmp(tail + kFooterRecordSize, kMagic, 8) != 0)
     return c;
   Footer f = decode_footer(ByteView(tail + 9, 20));
   if (f.summary_start == 0 || f.summary_crc == 0 || f.summary_start < 8 || f.summary_start > footer_at) return c;
@@ -50,8 +51,7 @@ SummaryCrcCheck check_summary_crc(Source& source) {
 
 Reader::Reader(const std::string& path, ReaderOptions options) : Reader(open_file(path), options) {}
 
-Reader::Reader(std::unique_ptr<Source> source, ReaderOptions options)
-    : source_(std::move(source)), options_(options) {
+Reader::Reader(std::unique_ptr<Source> source, ReaderOptions options) : source_(std::move(source)), options_(options) {
   open();
 }
 
@@ -139,9 +139,10 @@ void Reader::open() {
       if (ch.schema_id != 0 && !schemas_.count(ch.schema_id)) need_scan = true;  // schemas only inside chunks
   }
   if (!footer_ && !options_.recover) {
-    throw error("no Footer at the end of the file: it is truncated or still being written "
-                "(read it in recover mode, or repair it with `owl mcap recover`)",
-                size);
+    throw error(
+        "no Footer at the end of the file: it is truncated or still being written "
+        "(read it in recover mode, or repair it with `owl mcap recover`)",
+        size);
   }
   if (need_scan) {
     scan();
@@ -200,8 +201,7 @@ bool Reader::read_summary() {
     uint8_t op = summary[p];
     uint64_t len;
     std::memcpy(&len, summary.data() + p + 1, 8);
-    if (len > end - p - 9)
-      throw error("summary record " + opcode_name(op) + " runs past the Footer", start + p);
+    if (len > end - p - 9) throw error("summary record " + opcode_name(op) + " runs past the Footer", start + p);
     ByteView body(summary.data() + p + 9, len);
     try {
       switch (static_cast<Opcode>(op)) {
@@ -353,11 +353,8 @@ void Reader::scan() {
           in_summary = true;
           region = nullptr;
           break;
-        case Opcode::Footer:
-          footer_ = decode_footer(r.body);
-          break;
-        default:
-          break;
+        case Opcode::Footer: footer_ = decode_footer(r.body); break;
+        default: break;
       }
     } catch (const Error& e) {
       uint64_t at = r.in_chunk ? r.offset : r.offset + 9 + (e.offset() == Error::kNoOffset ? 0 : e.offset());
@@ -454,10 +451,10 @@ struct MessageCursor::Impl {
   bool all_channels = true;
   std::vector<size_t> order;  // candidate blocks in loading order
   size_t next_block = 0;
-  std::vector<std::unique_ptr<Loaded>> heap;  // loaded blocks with messages left
-  std::unique_ptr<Loaded> current;           // file order: the block being read
-  std::unique_ptr<Loaded> best;              // log-time orders: the block to read next
-  std::unique_ptr<Loaded> retired;           // keeps the last yielded message's bytes alive
+  std::vector<std::unique_ptr<Loaded>> heap;   // loaded blocks with messages left
+  std::unique_ptr<Loaded> current;             // file order: the block being read
+  std::unique_ptr<Loaded> best;                // log-time orders: the block to read next
+  std::unique_ptr<Loaded> retired;             // keeps the last yielded message's bytes alive
   std::vector<std::unique_ptr<Loaded>> spare;  // finished blocks whose buffers are reused (no page faults)
   std::vector<const Channel*> channel_by_id;
   std::vector<const Schema*> schema_by_channel;
@@ -511,56 +508,56 @@ struct MessageCursor::Impl {
     src.read(b.offset, b.length, L->raw.data());
     if (b.is_chunk) {
       try {
-      if (b.length < 9 || L->raw[0] != static_cast<uint8_t>(Opcode::Chunk))
-        throw reader.error("chunk index does not point at a Chunk record", b.offset);
-      uint64_t len;
-      std::memcpy(&len, L->raw.data() + 1, 8);
-      if (len > b.length - 9) throw reader.error("Chunk record is longer than its index says", b.offset);
-      ByteView body(L->raw.data() + 9, len);
-      ChunkHeader h;
-      try {
-        h = decode_chunk_header(body, body.size());
-      } catch (const Error& e) {
-        throw reader.error(e.reason(), b.offset + 9 + e.offset());
-      }
-      const uint64_t limit =
-          chunk_size_limit(reader.options_.max_chunk_size, reader.options_.max_chunk_ratio, src.size());
-      if (h.uncompressed_size > limit)
-        throw reader.error("Chunk declares " + std::to_string(h.uncompressed_size) +
-                               " decompressed bytes, more than the " + std::to_string(limit) + " accepted for a " +
-                               std::to_string(src.size()) +
-                               "-byte file (a decompression bomb or a damaged header; raise the bound with "
-                               "--max-chunk-size / --max-chunk-ratio or D2E_MCAP_MAX_CHUNK_SIZE / "
-                               "D2E_MCAP_MAX_CHUNK_RATIO)",
-                           b.offset);
-      if (h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
-        throw reader.error("Chunk claims an implausible uncompressed size " + std::to_string(h.uncompressed_size),
-                           b.offset);
-      ByteView comp = body.subspan(h.records_offset, h.records_size);
-      if (h.compression.empty()) {
-        if (h.uncompressed_size != comp.size())
-          throw reader.error("uncompressed chunk size does not match its header", b.offset);
-        L->bytes = comp;
-      } else {
+        if (b.length < 9 || L->raw[0] != static_cast<uint8_t>(Opcode::Chunk))
+          throw reader.error("chunk index does not point at a Chunk record", b.offset);
+        uint64_t len;
+        std::memcpy(&len, L->raw.data() + 1, 8);
+        if (len > b.length - 9) throw reader.error("Chunk record is longer than its index says", b.offset);
+        ByteView body(L->raw.data() + 9, len);
+        ChunkHeader h;
         try {
-          decompressor.decompress(h.compression, comp, h.uncompressed_size, L->data);
+          h = decode_chunk_header(body, body.size());
         } catch (const Error& e) {
-          throw reader.error("Chunk: " + e.reason(), b.offset);
+          throw reader.error(e.reason(), b.offset + 9 + e.offset());
         }
-        L->bytes = L->data;
+        const uint64_t limit = chunk_size_limit(reader.options_.max_chunk_size, reader.options_.max_chunk_ratio,
+                                                src.size());
+        if (h.uncompressed_size > limit)
+          throw reader.error("Chunk declares " + std::to_string(h.uncompressed_size) +
+                                 " decompressed bytes, more than the " + std::to_string(limit) + " accepted for a " +
+                                 std::to_string(src.size()) +
+                                 "-byte file (a decompression bomb or a damaged header; raise the bound with "
+                                 "--max-chunk-size / --max-chunk-ratio or D2E_MCAP_MAX_CHUNK_SIZE / "
+                                 "D2E_MCAP_MAX_CHUNK_RATIO)",
+                             b.offset);
+        if (h.uncompressed_size > max_plausible_uncompressed(h.compression, h.records_size))
+          throw reader.error("Chunk claims an implausible uncompressed size " + std::to_string(h.uncompressed_size),
+                             b.offset);
+        ByteView comp = body.subspan(h.records_offset, h.records_size);
+        if (h.compression.empty()) {
+          if (h.uncompressed_size != comp.size())
+            throw reader.error("uncompressed chunk size does not match its header", b.offset);
+          L->bytes = comp;
+        } else {
+          try {
+            decompressor.decompress(h.compression, comp, h.uncompressed_size, L->data);
+          } catch (const Error& e) {
+            throw reader.error("Chunk: " + e.reason(), b.offset);
+          }
+          L->bytes = L->data;
+        }
+        if (reader.options_.verify_crcs && h.uncompressed_crc != 0) {
+          uint32_t crc = crc32(L->bytes.data(), L->bytes.size());
+          if (crc != h.uncompressed_crc) throw reader.error(chunk_crc_mismatch(h.uncompressed_crc, crc), b.offset);
+        }
+      } catch (const Error& e) {
+        // Recover mode: a chunk whose framing is intact but whose content is damaged is
+        // skipped and reported; reading goes on with the next one.
+        if (!reader.options_.recover) throw;
+        reader.note_damage(Damage{b.offset, e.reason()});
+        L->bytes = {};
+        return L;
       }
-      if (reader.options_.verify_crcs && h.uncompressed_crc != 0) {
-        uint32_t crc = crc32(L->bytes.data(), L->bytes.size());
-        if (crc != h.uncompressed_crc) throw reader.error(chunk_crc_mismatch(h.uncompressed_crc, crc), b.offset);
-      }
-    } catch (const Error& e) {
-      // Recover mode: a chunk whose framing is intact but whose content is damaged is
-      // skipped and reported; reading goes on with the next one.
-      if (!reader.options_.recover) throw;
-      reader.note_damage(Damage{b.offset, e.reason()});
-      L->bytes = {};
-      return L;
-    }
     } else {
       L->bytes = L->raw;
     }
@@ -641,9 +638,9 @@ struct MessageCursor::Impl {
     out.chunk_offset = reader.blocks_[L.block].offset;
     out.channel = channel_by_id[out.message.channel_id];
     if (!out.channel)
-      throw reader.error("message refers to channel id " + std::to_string(out.message.channel_id) +
-                             ", which the file never defines",
-                         out.chunk_offset);
+      throw reader.error(
+          "message refers to channel id " + std::to_string(out.message.channel_id) + ", which the file never defines",
+          out.chunk_offset);
     out.schema = schema_by_channel[out.message.channel_id];
     return true;
   }
@@ -669,10 +666,8 @@ struct MessageCursor::Impl {
         if (fwd ? b.start_time > t : b.end_time < t) break;
       }
       auto L = load(order[next_block++]);
-      if (!L->entries.empty())
-        push(std::move(L));
-      else
-        recycle(std::move(L));
+      if (!L->entries.empty()) push(std::move(L));
+      else recycle(std::move(L));
     }
     if (!best) {
       if (heap.empty()) return false;

@@ -26,8 +26,8 @@ namespace d2e::mcap {
 enum class ReadOrder { File, LogTime, ReverseLogTime };
 
 struct ReadOptions {
-  std::vector<std::string> topics;  // empty: all topics
-  uint64_t start_time = 0;          // inclusive
+  std::vector<std::string> topics;                           // empty: all topics
+  uint64_t start_time = 0;                                   // inclusive
   uint64_t end_time = std::numeric_limits<uint64_t>::max();  // exclusive
   ReadOrder order = ReadOrder::LogTime;
 };
@@ -87,7 +87,7 @@ class Reader {
   const Header& header() const { return header_; }
   const std::optional<Footer>& footer() const { return footer_; }
   bool has_summary() const { return has_summary_; }
-  bool scanned() const { return scanned_; }  // true when indexed by a linear scan
+  bool scanned() const { return scanned_; }                        // true when indexed by a linear scan
   const std::optional<Damage>& damage() const { return damage_; }  // recover mode only
   // Recover mode: every damage found, including chunks skipped while reading messages
   // (CRC mismatch, undecodable data); grows as messages are read.

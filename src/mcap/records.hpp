@@ -43,7 +43,7 @@ enum class Opcode : uint8_t {
 std::string opcode_name(uint8_t opcode);
 
 enum class Compression { None, Zstd, Lz4 };
-std::string_view compression_name(Compression c);         // "", "zstd", "lz4"
+std::string_view compression_name(Compression c);                     // "", "zstd", "lz4"
 std::optional<Compression> parse_compression(std::string_view name);  // "" / "none" -> None
 
 struct Header {

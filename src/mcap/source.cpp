@@ -2,12 +2,12 @@
 
 #include "mcap/errors.hpp"
 
-#include <fcntl.h>
 #include <sys/stat.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <fcntl.h>
+#include <unistd.h>
 
 namespace d2e::mcap {
 
@@ -33,8 +33,9 @@ FileSource::~FileSource() {
 
 void FileSource::read(uint64_t offset, size_t n, uint8_t* dst) {
   if (offset > size_ || n > size_ - offset)
-    throw Error("read of " + std::to_string(n) + " bytes runs past the end of the file (" + std::to_string(size_) +
-                    " bytes)", path_, offset);
+    throw Error(
+        "read of " + std::to_string(n) + " bytes runs past the end of the file (" + std::to_string(size_) + " bytes)",
+        path_, offset);
   size_t done = 0;
   while (done < n) {
     ssize_t r = ::pread(fd_, dst + done, n - done, static_cast<off_t>(offset + done));
@@ -54,8 +55,9 @@ MemorySource::MemorySource(ByteBuffer bytes, std::string name)
 
 void MemorySource::read(uint64_t offset, size_t n, uint8_t* dst) {
   if (offset > view_.size() || n > view_.size() - offset)
-    throw Error("read of " + std::to_string(n) + " bytes runs past the end (" + std::to_string(view_.size()) +
-                    " bytes)", name_, offset);
+    throw Error(
+        "read of " + std::to_string(n) + " bytes runs past the end (" + std::to_string(view_.size()) + " bytes)", name_,
+        offset);
   if (n) std::memcpy(dst, view_.data() + offset, n);
   bytes_read_ += n;
 }

@@ -152,8 +152,7 @@ bool StreamReader::expand_chunk(uint64_t offset, ByteView body) {
   }
   if (opt_.verify_crcs && h.uncompressed_crc != 0) {
     uint32_t crc = crc32(chunk_data_.data(), chunk_data_.size());
-    if (crc != h.uncompressed_crc)
-      return bad(chunk_crc_mismatch(h.uncompressed_crc, crc));
+    if (crc != h.uncompressed_crc) return bad(chunk_crc_mismatch(h.uncompressed_crc, crc));
   }
   chunk_pos_ = 0;
   chunk_offset_ = offset;
@@ -165,7 +164,8 @@ bool StreamReader::expand_chunk(uint64_t offset, ByteView body) {
 bool StreamReader::next_top(RecordRef& record) {
   if (!started_) {
     started_ = true;
-    if (file_size_ < 8) return fail(0, "not an MCAP file: " + std::to_string(file_size_) + " bytes, too short for the magic");
+    if (file_size_ < 8)
+      return fail(0, "not an MCAP file: " + std::to_string(file_size_) + " bytes, too short for the magic");
     fill(0, 8);
     if (std::memcmp(window_.data(), kMagic, 8) != 0) return fail(0, "not an MCAP file: magic bytes missing");
     pos_ = good_end_ = 8;
@@ -190,8 +190,7 @@ bool StreamReader::next_top(RecordRef& record) {
   if (len > file_size_ - pos_ - 9)
     return fail(pos_, "record " + opcode_name(op) + " has length " + std::to_string(len) + " but only " +
                           std::to_string(file_size_ - pos_ - 9) + " bytes remain in the file");
-  if (op == static_cast<uint8_t>(Opcode::Header) && pos_ != 8)
-    return fail(pos_, "unexpected second Header record");
+  if (op == static_cast<uint8_t>(Opcode::Header) && pos_ != 8) return fail(pos_, "unexpected second Header record");
   if (pos_ == 8 && op != static_cast<uint8_t>(Opcode::Header))
     return fail(pos_, "expected a Header record after the magic, found " + opcode_name(op));
   fill(pos_, 9 + len);

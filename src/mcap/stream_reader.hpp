@@ -24,9 +24,9 @@ namespace d2e::mcap {
 // D2E_MCAP_MAX_CHUNK_RATIO=N; programs may change them (owl's --no-crc-check,
 // --max-chunk-size, --max-chunk-ratio) before they open any file.
 struct ReadDefaults {
-  bool verify_crcs = true;                       // chunk CRCs and the summary CRC
-  uint64_t max_chunk_size = uint64_t{1} << 30;   // absolute bound on a chunk's decompressed size
-  uint64_t max_chunk_ratio = 64;                 // bound relative to the file size (0: none)
+  bool verify_crcs = true;                      // chunk CRCs and the summary CRC
+  uint64_t max_chunk_size = uint64_t{1} << 30;  // absolute bound on a chunk's decompressed size
+  uint64_t max_chunk_ratio = 64;                // bound relative to the file size (0: none)
 };
 ReadDefaults& read_defaults();
 
@@ -40,7 +40,7 @@ uint64_t chunk_size_limit(uint64_t max_chunk_size, uint64_t max_chunk_ratio, uin
 std::string chunk_crc_mismatch(uint32_t expected, uint32_t found);
 
 struct StreamOptions {
-  bool expand_chunks = true;  // false: yield Chunk records themselves
+  bool expand_chunks = true;                       // false: yield Chunk records themselves
   bool verify_crcs = read_defaults().verify_crcs;  // chunk CRCs (data section CRC: see computed_data_crc)
   bool recover = false;
   size_t read_block = 1 << 20;  // file read granularity
@@ -52,8 +52,8 @@ struct StreamOptions {
 
 struct RecordRef {
   uint8_t opcode = 0;
-  ByteView body;              // valid until the next call of next()
-  uint64_t offset = 0;        // file offset of the record; for records inside a chunk, of the chunk
+  ByteView body;        // valid until the next call of next()
+  uint64_t offset = 0;  // file offset of the record; for records inside a chunk, of the chunk
   bool in_chunk = false;
   uint64_t offset_in_chunk = 0;  // offset within the decompressed chunk (in_chunk only)
   uint64_t chunk_length = 0;     // whole length of the enclosing Chunk record (in_chunk only)
@@ -61,7 +61,7 @@ struct RecordRef {
 };
 
 struct Damage {
-  uint64_t offset = 0;   // file offset where the damage starts (no complete record from here on)
+  uint64_t offset = 0;  // file offset where the damage starts (no complete record from here on)
   std::string reason;
 };
 
@@ -89,7 +89,7 @@ class StreamReader {
   bool fail(uint64_t offset, const std::string& reason);  // stops reading (recover) or throws
   void note_damage(uint64_t offset, const std::string& reason);
   bool expand_chunk(uint64_t offset, ByteView body);  // false: chunk skipped (recover)
-  void fill(uint64_t offset, size_t n);  // makes [offset, offset+n) available in window_
+  void fill(uint64_t offset, size_t n);               // makes [offset, offset+n) available in window_
 
   Source& src_;
   StreamOptions opt_;

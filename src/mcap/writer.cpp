@@ -4,14 +4,13 @@
 #include "mcap/crc32.hpp"
 #include "mcap/errors.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cstring>
+#include <fcntl.h>
 #include <limits>
 #include <type_traits>
+#include <unistd.h>
 
 namespace d2e::mcap {
 
@@ -63,8 +62,8 @@ struct Writer::Impl {
   std::unique_ptr<Sink> sink;
   bool open = true;
 
-  ByteBuffer out;          // top-level bytes not yet handed to the sink
-  uint64_t flushed = 0;    // bytes handed to the sink
+  ByteBuffer out;        // top-level bytes not yet handed to the sink
+  uint64_t flushed = 0;  // bytes handed to the sink
   uint32_t data_crc = 0;
   bool data_end_written = false;
 
@@ -128,8 +127,7 @@ struct Writer::Impl {
   }
 
   bool interval_passed() const {
-    return pending_since_set &&
-           Clock::now() - chunk_opened >= std::chrono::milliseconds(opt.flush_interval_ms);
+    return pending_since_set && Clock::now() - chunk_opened >= std::chrono::milliseconds(opt.flush_interval_ms);
   }
 
   void start() {
@@ -425,10 +423,8 @@ void Writer::write_metadata(const Metadata& m) {
 
 void Writer::poll() {
   if (!impl_->open || !impl_->interval_passed()) return;
-  if (impl_->opt.chunked)
-    impl_->close_chunk();
-  else
-    impl_->flush_top_level_if_due();
+  if (impl_->opt.chunked) impl_->close_chunk();
+  else impl_->flush_top_level_if_due();
 }
 
 void Writer::flush() {

@@ -3,11 +3,10 @@
 #include "mcap_tools/info.hpp"
 #include "util/json_text.hpp"
 
-#include <simdjson.h>
-
 #include <charconv>
 #include <cstring>
 #include <set>
+#include <simdjson.h>
 
 namespace d2e::mcap_tools {
 
@@ -59,7 +58,8 @@ bool MessageFormatter::append_json_payload(const mcap::MessageView& m, std::stri
   auto doc = impl_->parser.parse(buf.data(), n, false);
   if (doc.error()) {
     if (impl_->warned.insert(m.message.channel_id).second)
-      std::fprintf(stderr, "owl: warning: topic '%s': payload at log_time %llu is not valid JSON (%s); written as base64\n",
+      std::fprintf(stderr,
+                   "owl: warning: topic '%s': payload at log_time %llu is not valid JSON (%s); written as base64\n",
                    m.channel->topic.c_str(), static_cast<unsigned long long>(m.message.log_time),
                    simdjson::error_message(doc.error()));
     invalid_++;
@@ -140,10 +140,8 @@ uint64_t cat(mcap::Reader& reader, const CatOptions& options, std::FILE* out) {
   auto cursor = reader.messages(options.read);
   mcap::MessageView m;
   while ((options.limit == 0 || n < options.limit) && cursor.next(m)) {
-    if (options.format == CatFormat::JsonLines)
-      f.json_line(m, buf);
-    else
-      f.text(m, buf);
+    if (options.format == CatFormat::JsonLines) f.json_line(m, buf);
+    else f.text(m, buf);
     n++;
     if (buf.size() >= (1 << 20)) {
       if (std::fwrite(buf.data(), 1, buf.size(), out) != buf.size()) throw std::runtime_error("write to output failed");

@@ -55,14 +55,16 @@ class Doctor {
   void define_schema(const mcap::Schema& s, uint64_t at) {
     auto it = schemas_.find(s.id);
     if (s.id == 0) return problem(at, "Schema with id 0 (reserved for 'no schema')");
-    if (it != schemas_.end() && (it->second.name != s.name || it->second.encoding != s.encoding || it->second.data != s.data))
+    if (it != schemas_.end() &&
+        (it->second.name != s.name || it->second.encoding != s.encoding || it->second.data != s.data))
       return problem(at, "Schema {} redefined with different content", s.id);
     schemas_[s.id] = s;
   }
   void define_channel(const mcap::Channel& c, uint64_t at) {
     auto it = channels_.find(c.id);
-    if (it != channels_.end() && (it->second.topic != c.topic || it->second.schema_id != c.schema_id ||
-                                  it->second.message_encoding != c.message_encoding || it->second.metadata != c.metadata))
+    if (it != channels_.end() &&
+        (it->second.topic != c.topic || it->second.schema_id != c.schema_id ||
+         it->second.message_encoding != c.message_encoding || it->second.metadata != c.metadata))
       return problem(at, "Channel {} redefined with different content", c.id);
     if (c.schema_id != 0 && !schemas_.count(c.schema_id))
       problem(at, "Channel {} ('{}') refers to schema {}, not defined before it", c.id, c.topic, c.schema_id);
@@ -134,7 +136,8 @@ class Doctor {
             if (a.crc != 0) {
               size_t n = 8 + 8 + 4 + a.name.size() + 4 + a.media_type.size() + 8 + a.data.size();
               uint32_t crc = mcap::crc32(r.body.data(), n);
-              if (crc != a.crc) problem(r.offset, "Attachment '{}' CRC mismatch: computed {}, record says {}", a.name, crc, a.crc);
+              if (crc != a.crc)
+                problem(r.offset, "Attachment '{}' CRC mismatch: computed {}, record says {}", a.name, crc, a.crc);
             }
             last_chunk = nullptr;
             break;
@@ -166,13 +169,14 @@ class Doctor {
             statistics_ = mcap::decode_statistics(r.body);
             statistics_at_ = r.offset;
             break;
-          case mcap::Opcode::SummaryOffset: summary_offsets_.push_back({r.offset, mcap::decode_summary_offset(r.body)}); break;
+          case mcap::Opcode::SummaryOffset:
+            summary_offsets_.push_back({r.offset, mcap::decode_summary_offset(r.body)});
+            break;
           case mcap::Opcode::Footer:
             footer_ = mcap::decode_footer(r.body);
             footer_at_ = r.offset;
             break;
-          default:
-            break;  // unknown records are allowed
+          default: break;  // unknown records are allowed
         }
       } catch (const mcap::Error& e) {
         problem(r.offset, "{} record: {}", mcap::opcode_name(r.opcode), e.reason());
@@ -243,9 +247,7 @@ class Doctor {
           case mcap::Opcode::Header:
           case mcap::Opcode::Footer:
           case mcap::Opcode::Chunk:
-          case mcap::Opcode::DataEnd:
-            problem(r.offset, "{} record inside a chunk", mcap::opcode_name(op));
-            break;
+          case mcap::Opcode::DataEnd: problem(r.offset, "{} record inside a chunk", mcap::opcode_name(op)); break;
           default: break;
         }
       } catch (const mcap::Error& e) {
@@ -282,7 +284,8 @@ class Doctor {
         mcap::ByteBuffer b(footer_at_ + 25 - f.summary_start);
         src.read(f.summary_start, b.size(), b.data());
         uint32_t crc = mcap::crc32(b.data(), b.size());
-        if (crc != f.summary_crc) problem(footer_at_, "summary CRC mismatch: computed {}, Footer says {}", crc, f.summary_crc);
+        if (crc != f.summary_crc)
+          problem(footer_at_, "summary CRC mismatch: computed {}, Footer says {}", crc, f.summary_crc);
       }
     } else if (footer_at_ != summary_begin_) {
       problem(footer_at_, "Footer says there is no summary, but records follow DataEnd");
@@ -292,7 +295,8 @@ class Doctor {
 
     for (auto& [at, s] : summary_schemas_) {
       auto it = schemas_.find(s.id);
-      if (it == schemas_.end() || it->second.name != s.name || it->second.data != s.data || it->second.encoding != s.encoding)
+      if (it == schemas_.end() || it->second.name != s.name || it->second.data != s.data ||
+          it->second.encoding != s.encoding)
         problem(at, "summary Schema {} does not match a schema in the data section", s.id);
     }
     for (auto& [at, c] : summary_channels_) {
@@ -314,11 +318,13 @@ class Doctor {
       }
       const ChunkSeen& c = *it->second;
       indexed.insert(c.offset);
-      if (ci.chunk_length != c.length) problem(at, "ChunkIndex length {} != chunk length {}", ci.chunk_length, c.length);
+      if (ci.chunk_length != c.length)
+        problem(at, "ChunkIndex length {} != chunk length {}", ci.chunk_length, c.length);
       if (ci.message_start_time != c.start || ci.message_end_time != c.end)
         problem(at, "ChunkIndex time range [{}, {}] != chunk's [{}, {}]", ci.message_start_time, ci.message_end_time,
                 c.start, c.end);
-      if (ci.compression != c.compression || ci.compressed_size != c.compressed || ci.uncompressed_size != c.uncompressed)
+      if (ci.compression != c.compression || ci.compressed_size != c.compressed ||
+          ci.uncompressed_size != c.uncompressed)
         problem(at, "ChunkIndex compression/sizes do not match the chunk at {}", c.offset);
       if (ci.message_index_offsets != c.index_offsets)
         problem(at, "ChunkIndex message_index_offsets do not match the MessageIndex records after the chunk at {}",
@@ -330,26 +336,37 @@ class Doctor {
 
     for (auto& [at, ai] : attachment_indexes_) {
       auto it = attachments_.find(ai.offset);
-      if (it == attachments_.end()) problem(at, "AttachmentIndex '{}' points at {}, where no Attachment starts", ai.name, ai.offset);
-      else if (it->second != ai.length) problem(at, "AttachmentIndex '{}' length {} != record length {}", ai.name, ai.length, it->second);
+      if (it == attachments_.end())
+        problem(at, "AttachmentIndex '{}' points at {}, where no Attachment starts", ai.name, ai.offset);
+      else if (it->second != ai.length)
+        problem(at, "AttachmentIndex '{}' length {} != record length {}", ai.name, ai.length, it->second);
     }
     for (auto& [at, mi] : metadata_indexes_) {
       auto it = metadata_.find(mi.offset);
-      if (it == metadata_.end()) problem(at, "MetadataIndex '{}' points at {}, where no Metadata starts", mi.name, mi.offset);
-      else if (it->second != mi.length) problem(at, "MetadataIndex '{}' length {} != record length {}", mi.name, mi.length, it->second);
+      if (it == metadata_.end())
+        problem(at, "MetadataIndex '{}' points at {}, where no Metadata starts", mi.name, mi.offset);
+      else if (it->second != mi.length)
+        problem(at, "MetadataIndex '{}' length {} != record length {}", mi.name, mi.length, it->second);
     }
 
     if (statistics_) {
       const auto& s = *statistics_;
       auto at = statistics_at_;
-      if (s.message_count != report_.messages) problem(at, "Statistics message_count {} != {} messages in the file", s.message_count, report_.messages);
-      if (s.chunk_count != report_.chunks) problem(at, "Statistics chunk_count {} != {} chunks", s.chunk_count, report_.chunks);
-      if (s.schema_count != schemas_.size()) problem(at, "Statistics schema_count {} != {} schemas", s.schema_count, schemas_.size());
-      if (s.channel_count != channels_.size()) problem(at, "Statistics channel_count {} != {} channels", s.channel_count, channels_.size());
-      if (s.attachment_count != attachments_.size()) problem(at, "Statistics attachment_count {} != {} attachments", s.attachment_count, attachments_.size());
-      if (s.metadata_count != metadata_.size()) problem(at, "Statistics metadata_count {} != {} metadata records", s.metadata_count, metadata_.size());
+      if (s.message_count != report_.messages)
+        problem(at, "Statistics message_count {} != {} messages in the file", s.message_count, report_.messages);
+      if (s.chunk_count != report_.chunks)
+        problem(at, "Statistics chunk_count {} != {} chunks", s.chunk_count, report_.chunks);
+      if (s.schema_count != schemas_.size())
+        problem(at, "Statistics schema_count {} != {} schemas", s.schema_count, schemas_.size());
+      if (s.channel_count != channels_.size())
+        problem(at, "Statistics channel_count {} != {} channels", s.channel_count, channels_.size());
+      if (s.attachment_count != attachments_.size())
+        problem(at, "Statistics attachment_count {} != {} attachments", s.attachment_count, attachments_.size());
+      if (s.metadata_count != metadata_.size())
+        problem(at, "Statistics metadata_count {} != {} metadata records", s.metadata_count, metadata_.size());
       if (report_.messages && (s.message_start_time != start_ || s.message_end_time != end_))
-        problem(at, "Statistics time range [{}, {}] != messages' [{}, {}]", s.message_start_time, s.message_end_time, start_, end_);
+        problem(at, "Statistics time range [{}, {}] != messages' [{}, {}]", s.message_start_time, s.message_end_time,
+                start_, end_);
       if (!s.channel_message_counts.empty() && s.channel_message_counts != counts_)
         problem(at, "Statistics channel_message_counts do not match the messages per channel");
     }
@@ -363,8 +380,8 @@ class Doctor {
         uint8_t op;
         src.read(so.group_start, 1, &op);
         if (op != so.group_opcode)
-          problem(at, "SummaryOffset says a {} group starts at {}, found a {} record", mcap::opcode_name(so.group_opcode),
-                  so.group_start, mcap::opcode_name(op));
+          problem(at, "SummaryOffset says a {} group starts at {}, found a {} record",
+                  mcap::opcode_name(so.group_opcode), so.group_start, mcap::opcode_name(op));
       }
     }
   }
@@ -375,7 +392,7 @@ class Doctor {
   std::map<uint16_t, mcap::Channel> channels_;
   std::map<uint16_t, uint64_t> counts_;
   uint64_t start_ = 0, end_ = 0;
-  std::deque<ChunkSeen> chunks_;  // stable addresses: last_chunk points into it
+  std::deque<ChunkSeen> chunks_;                         // stable addresses: last_chunk points into it
   std::map<uint64_t, uint64_t> attachments_, metadata_;  // offset -> length
   std::vector<std::pair<uint64_t, mcap::Schema>> summary_schemas_;
   std::vector<std::pair<uint64_t, mcap::Channel>> summary_channels_;

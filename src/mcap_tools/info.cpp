@@ -130,10 +130,12 @@ std::string format_info(const FileInfo& info) {
     line("compression:");
     for (auto& c : info.compression) {
       double ratio = c.uncompressed_bytes ? 100.0 * (1.0 - static_cast<double>(c.compressed_bytes) /
-                                                              static_cast<double>(c.uncompressed_bytes))
+                                                               static_cast<double>(c.uncompressed_bytes))
                                           : 0.0;
       double factor = c.compressed_bytes ? static_cast<double>(c.uncompressed_bytes) / c.compressed_bytes : 0.0;
-      std::string rate = secs > 0 ? fmt::format(" [{}/sec]", format_bytes(static_cast<uint64_t>(c.compressed_bytes / secs))) : "";
+      std::string rate = secs > 0
+                             ? fmt::format(" [{}/sec]", format_bytes(static_cast<uint64_t>(c.compressed_bytes / secs)))
+                             : "";
       line(fmt::format("\t{}: [{}/{} chunks] [{}/{} ({:.2f}% smaller, ratio {:.2f})]{}", c.name, c.chunks,
                        info.chunk_count, format_bytes(c.uncompressed_bytes), format_bytes(c.compressed_bytes), ratio,
                        factor, rate));
@@ -144,7 +146,8 @@ std::string format_info(const FileInfo& info) {
   for (auto& c : info.channels) topic_w = std::max(topic_w, c.topic.size());
   for (auto& c : info.channels) {
     std::string hz = secs > 0 ? fmt::format("({:.2f} Hz)", c.messages / secs) : "";
-    std::string schema = c.schema_name.empty() ? "<no schema>" : fmt::format("{} [{}]", c.schema_name, c.schema_encoding);
+    std::string schema = c.schema_name.empty() ? "<no schema>"
+                                               : fmt::format("{} [{}]", c.schema_name, c.schema_encoding);
     line(fmt::format("\t({}) {:<{}} {:>8} msgs {:<14}: {} {{{}}}", c.id, c.topic, topic_w, c.messages, hz, schema,
                      c.message_encoding));
   }
@@ -152,12 +155,12 @@ std::string format_info(const FileInfo& info) {
   line(fmt::format("schemas:     {}", info.schema_count));
   line(fmt::format("attachments: {}", info.attachments.size()));
   for (auto& a : info.attachments)
-    line(fmt::format("\t{} ({}, {}) at {}", a.name, a.media_type, format_bytes(a.data_size), format_utc_ns(a.log_time)));
+    line(
+        fmt::format("\t{} ({}, {}) at {}", a.name, a.media_type, format_bytes(a.data_size), format_utc_ns(a.log_time)));
   line(fmt::format("metadata:    {}", info.metadata.size()));
   for (auto& m : info.metadata) line(fmt::format("\t{}", m.name));
   if (!info.has_summary) line("summary:     none (indexed by a linear scan; `owl mcap recover` writes one)");
-  if (info.damage)
-    line(fmt::format("damage:      at byte {}: {}", info.damage->offset, info.damage->reason));
+  if (info.damage) line(fmt::format("damage:      at byte {}: {}", info.damage->offset, info.damage->reason));
   return o;
 }
 

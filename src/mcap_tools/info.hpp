@@ -46,7 +46,7 @@ std::string format_info(const FileInfo& info);
 
 // "1.234567891s", "2m3.5s" style helpers shared by the commands.
 std::string format_duration_ns(uint64_t ns);
-std::string format_bytes(uint64_t bytes);   // 1024-based: "12.3 KiB"
-std::string format_utc_ns(uint64_t ns);     // "2025-06-27T09:49:52.129876000Z"
+std::string format_bytes(uint64_t bytes);  // 1024-based: "12.3 KiB"
+std::string format_utc_ns(uint64_t ns);    // "2025-06-27T09:49:52.129876000Z"
 
 }  // namespace d2e::mcap_tools

@@ -59,7 +59,8 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
             case mcap::Opcode::Channel: {
               auto c = mcap::decode_channel(r.body);
               if (c.schema_id != 0 && !schemas.count(c.schema_id)) {
-                rep.damages.push_back({r.offset, "channel '" + c.topic + "' refers to a schema that was lost; channel dropped"});
+                rep.damages.push_back(
+                    {r.offset, "channel '" + c.topic + "' refers to a schema that was lost; channel dropped"});
                 break;
               }
               if (channels.insert(c.id).second) {
@@ -71,7 +72,8 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
             case mcap::Opcode::Message: {
               auto m = mcap::decode_message(r.body);
               if (!channels.count(m.channel_id)) {
-                rep.damages.push_back({r.offset, "message on unknown channel " + std::to_string(m.channel_id) + " dropped"});
+                rep.damages.push_back(
+                    {r.offset, "message on unknown channel " + std::to_string(m.channel_id) + " dropped"});
                 break;
               }
               w.write(m);
@@ -86,8 +88,7 @@ RecoverReport recover_file(const std::string& in, const std::string& out, mcap::
               w.write_metadata(mcap::decode_metadata(r.body));
               rep.metadata++;
               break;
-            default:
-              break;
+            default: break;
           }
         } catch (const mcap::Error& e) {
           rep.damages.push_back({r.offset, mcap::opcode_name(r.opcode) + " record: " + e.reason()});

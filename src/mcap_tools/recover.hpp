@@ -12,7 +12,7 @@ namespace d2e::mcap_tools {
 
 struct RecoverReport {
   uint64_t messages = 0, schemas = 0, channels = 0, attachments = 0, metadata = 0;
-  std::vector<mcap::Damage> damages;  // what could not be read (empty: the input was intact)
+  std::vector<mcap::Damage> damages;         // what could not be read (empty: the input was intact)
   uint64_t input_bytes = 0, good_bytes = 0;  // good_bytes: input bytes up to the last complete record
 };
 

@@ -2,13 +2,13 @@
 
 #include "media/errors.hpp"
 
-#include <fcntl.h>
 #include <sys/stat.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <fcntl.h>
+#include <unistd.h>
 
 namespace d2e::media::detail {
 
@@ -36,7 +36,7 @@ Input::Input(const std::string& path, int io_buffer) : path_(path) {
   quiet_ffmpeg_logs();
   fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd_ < 0) throw MediaError(path, std::string("cannot open file: ") + std::strerror(errno));
-  struct stat stbuf{};
+  struct stat stbuf {};
   if (fstat(fd_, &stbuf) != 0 || !S_ISREG(stbuf.st_mode)) {
     ::close(fd_);
     throw MediaError(path, "not a regular file");

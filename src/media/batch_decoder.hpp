@@ -34,17 +34,17 @@ struct FrameRequest {
 };
 
 struct BatchOptions {
-  FrameFormat format;            // RGB24 or BGRA; width/height 0 = native size
+  FrameFormat format;  // RGB24 or BGRA; width/height 0 = native size
   double gap_threshold_s = 2.0;
   bool adaptive_seek = true;
   bool stop_at_exact_time = true;  // see PlaybackOptions
-  int threads = 1;               // decoder threads per file (0 = libavcodec's choice)
-  size_t cache_size = 10;        // open files kept
+  int threads = 1;                 // decoder threads per file (0 = libavcodec's choice)
+  size_t cache_size = 10;          // open files kept
   int io_buffer = 32768;
 };
 
 struct BatchStats {
-  uint64_t bytes_read = 0;       // over all files, including evicted ones
+  uint64_t bytes_read = 0;  // over all files, including evicted ones
   uint64_t frames_decoded = 0;
   uint64_t seeks = 0;
   uint64_t opens = 0;

@@ -12,17 +12,21 @@ Image FrameConverter::convert(const AVFrame* f, const FrameFormat& format, int64
   if (!sws_ || f->width != src_w_ || f->height != src_h_ || f->format != src_fmt_ || w != dst_w_ || h != dst_h_ ||
       dst != dst_fmt_ || f->colorspace != colorspace_ || f->color_range != range_) {
     int flags = (w == f->width && h == f->height) ? SWS_POINT : SWS_BILINEAR;
-    sws_.reset(sws_getContext(f->width, f->height, static_cast<AVPixelFormat>(f->format), w, h, dst,
-                              flags, nullptr, nullptr, nullptr));
+    sws_.reset(sws_getContext(f->width, f->height, static_cast<AVPixelFormat>(f->format), w, h, dst, flags, nullptr,
+                              nullptr, nullptr));
     if (!sws_) throw std::runtime_error("libswscale cannot convert this frame format");
     int cs = f->colorspace == AVCOL_SPC_UNSPECIFIED || f->colorspace == AVCOL_SPC_RGB ? SWS_CS_DEFAULT : f->colorspace;
     const int* coef = sws_getCoefficients(cs);
     int src_range = f->color_range == AVCOL_RANGE_JPEG ? 1 : 0;
-    sws_setColorspaceDetails(sws_.get(), coef, src_range, sws_getCoefficients(SWS_CS_DEFAULT), 1, 0, 1 << 16,
-                             1 << 16);
-    src_w_ = f->width; src_h_ = f->height; src_fmt_ = f->format;
-    dst_w_ = w; dst_h_ = h; dst_fmt_ = dst;
-    colorspace_ = f->colorspace; range_ = f->color_range;
+    sws_setColorspaceDetails(sws_.get(), coef, src_range, sws_getCoefficients(SWS_CS_DEFAULT), 1, 0, 1 << 16, 1 << 16);
+    src_w_ = f->width;
+    src_h_ = f->height;
+    src_fmt_ = f->format;
+    dst_w_ = w;
+    dst_h_ = h;
+    dst_fmt_ = dst;
+    colorspace_ = f->colorspace;
+    range_ = f->color_range;
   }
   Image img;
   img.width = w;

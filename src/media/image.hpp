@@ -19,8 +19,8 @@ struct Image {
   int width = 0;
   int height = 0;
   PixelFormat format = PixelFormat::RGB24;
-  int64_t pts_ns = 0;          // presentation time of the decoded frame (container PTS in ns)
-  PixelBuffer data;            // width * height * bytes_per_pixel(format) bytes (pooled memory)
+  int64_t pts_ns = 0;  // presentation time of the decoded frame (container PTS in ns)
+  PixelBuffer data;    // width * height * bytes_per_pixel(format) bytes (pooled memory)
 };
 
 // Output of decoding: pixel format and size (0 = native width/height of the video).

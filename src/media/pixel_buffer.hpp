@@ -23,9 +23,9 @@ void pool_deallocate(void* p, size_t bytes) noexcept;
 }  // namespace detail
 
 struct PixelPoolStats {
-  uint64_t allocations = 0;  // large blocks handed out
-  uint64_t reused = 0;       // ... of which came from the pool
-  uint64_t cached_bytes = 0; // held by the pool now
+  uint64_t allocations = 0;   // large blocks handed out
+  uint64_t reused = 0;        // ... of which came from the pool
+  uint64_t cached_bytes = 0;  // held by the pool now
 };
 PixelPoolStats pixel_pool_stats();
 // Bytes of freed blocks the pool keeps for reuse (default 256 MiB); 0 disables pooling.

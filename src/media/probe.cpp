@@ -243,10 +243,9 @@ std::string to_text(const VideoProbe& p) {
                   p.header_duration_s > p.duration_s ? ": the file is cut short" : "");
     header_note = hb;
   }
-  std::snprintf(b, sizeof b, "Duration:    %.3f s%s\nFrames:      %lld (%lld video bytes, %.1f KB/frame)\n", p.duration_s,
-                header_note.c_str(),
-                static_cast<long long>(p.frame_count), static_cast<long long>(p.video_bytes),
-                p.frame_count ? p.video_bytes / 1024.0 / p.frame_count : 0.0);
+  std::snprintf(b, sizeof b, "Duration:    %.3f s%s\nFrames:      %lld (%lld video bytes, %.1f KB/frame)\n",
+                p.duration_s, header_note.c_str(), static_cast<long long>(p.frame_count),
+                static_cast<long long>(p.video_bytes), p.frame_count ? p.video_bytes / 1024.0 / p.frame_count : 0.0);
   s += b;
   std::snprintf(b, sizeof b, "Frame types: I %lld (%.1f%%), P %lld (%.1f%%), B %lld (%.1f%%)%s\n",
                 static_cast<long long>(p.i_frames), pct(p.i_frames), static_cast<long long>(p.p_frames),

@@ -19,31 +19,31 @@ struct IntervalStats {
 
 struct ProbedFrame {
   int64_t pts_ns = 0;
-  char type = '?';      // 'I', 'P', 'B' (or '?' for other picture types)
-  bool key = false;     // decoder says keyframe
-  int64_t size = 0;     // compressed packet bytes
+  char type = '?';   // 'I', 'P', 'B' (or '?' for other picture types)
+  bool key = false;  // decoder says keyframe
+  int64_t size = 0;  // compressed packet bytes
 };
 
 struct VideoProbe {
   std::string path;
-  std::string container;       // demuxer name
-  std::string codec;           // codec name, e.g. "h264"
-  std::string profile;         // e.g. "High", "Main"
-  std::string pixel_format;    // e.g. "yuv420p"
+  std::string container;     // demuxer name
+  std::string codec;         // codec name, e.g. "h264"
+  std::string profile;       // e.g. "High", "Main"
+  std::string pixel_format;  // e.g. "yuv420p"
   int width = 0, height = 0;
-  double nominal_fps = 0;      // container's frame rate (r_frame_rate)
-  double average_fps = 0;      // measured: (frames-1) / (last pts - first pts)
+  double nominal_fps = 0;            // container's frame rate (r_frame_rate)
+  double average_fps = 0;            // measured: (frames-1) / (last pts - first pts)
   bool constant_frame_rate = false;  // every frame step within one tick/1% of the median step
-  double duration_s = 0;       // real duration: end of the last packet (pts + duration) - stream start
-  double header_duration_s = 0;  // what the container's header says (0 if nothing; may be wrong)
+  double duration_s = 0;             // real duration: end of the last packet (pts + duration) - stream start
+  double header_duration_s = 0;      // what the container's header says (0 if nothing; may be wrong)
   int64_t frame_count = 0;
   int64_t i_frames = 0, p_frames = 0, b_frames = 0, other_frames = 0;
-  int has_b_frames = 0;        // codec's reorder depth
+  int has_b_frames = 0;                     // codec's reorder depth
   IntervalStats keyframe_interval_frames;   // distance between consecutive I-frames, in frames
   IntervalStats keyframe_interval_seconds;  // the same in seconds
-  int64_t video_bytes = 0;     // sum of compressed video packet sizes
+  int64_t video_bytes = 0;                  // sum of compressed video packet sizes
   int64_t file_size = 0;
-  bool pts_monotonic = true;   // presentation times strictly increasing in presentation order
+  bool pts_monotonic = true;        // presentation times strictly increasing in presentation order
   std::vector<ProbedFrame> frames;  // in decode output order
 };
 

@@ -42,9 +42,12 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
   if (o.crf < 0 || o.crf > 51) throw MediaError(output, "CRF must be in 0..51");
   if (o.fps < 0 || !std::isfinite(o.fps)) throw MediaError(output, "fps must be positive");
   for (auto [v, name] : {std::pair{o.width, "width"}, std::pair{o.height, "height"}}) {
-    if (v < -1) throw MediaError(output, std::string(name) + " " + std::to_string(v) + ": must be positive, 0 (keep) or -1 (keep aspect ratio)");
+    if (v < -1)
+      throw MediaError(output, std::string(name) + " " + std::to_string(v) +
+                                   ": must be positive, 0 (keep) or -1 (keep aspect ratio)");
     if (v > 0 && (v % 2 != 0 || v > 16384))
-      throw MediaError(output, std::string(name) + " " + std::to_string(v) + ": must be even (4:2:0 video) and at most 16384");
+      throw MediaError(output,
+                       std::string(name) + " " + std::to_string(v) + ": must be even (4:2:0 video) and at most 16384");
   }
   if (o.width < 0 && o.height < 0) throw MediaError(output, "width and height cannot both be -1");
   d2e::ensure_output_distinct(output, {input}, "output");
@@ -61,7 +64,8 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
   OutputFile out;
   out.path = output;
   err = avformat_alloc_output_context2(&out.fmt, nullptr, nullptr, output.c_str());
-  if (err < 0 || !out.fmt) throw MediaError(output, "cannot choose an output container from the file name: " + av_error(err));
+  if (err < 0 || !out.fmt)
+    throw MediaError(output, "cannot choose an output container from the file name: " + av_error(err));
 
   const AVCodec* codec = avcodec_find_encoder_by_name(o.codec.c_str());
   if (!codec) throw MediaError(output, "encoder '" + o.codec + "' is not available in this FFmpeg build");
@@ -158,10 +162,10 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
   yuv->height = h;
   std::unique_ptr<SwsContext, SwsFree> sws;
   int sws_w = 0, sws_h = 0, sws_f = -1;
-  int64_t last_pts = INT64_MIN;   // last output pts (encoder time base)
+  int64_t last_pts = INT64_MIN;  // last output pts (encoder time base)
   bool have_held = false;
-  int64_t held_pts = 0;            // held frame's input pts
-  int64_t slot = 0;                // next CFR output slot (in 1/fps units)
+  int64_t held_pts = 0;  // held frame's input pts
+  int64_t slot = 0;      // next CFR output slot (in 1/fps units)
   bool slot_started = false;
 
   double total_s = ifmt->duration > 0 ? ifmt->duration / double(AV_TIME_BASE) : 0;
@@ -186,7 +190,9 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
       sws.reset(sws_getContext(src->width, src->height, static_cast<AVPixelFormat>(src->format), w, h,
                                AV_PIX_FMT_YUV420P, SWS_BICUBIC, nullptr, nullptr, nullptr));
       if (!sws) throw MediaError(input, "cannot convert the decoded pixel format");
-      sws_w = src->width; sws_h = src->height; sws_f = src->format;
+      sws_w = src->width;
+      sws_h = src->height;
+      sws_f = src->format;
     }
     if (av_frame_make_writable(yuv.get()) < 0 && av_frame_get_buffer(yuv.get(), 0) < 0) throw std::bad_alloc();
     if (!yuv->data[0] && av_frame_get_buffer(yuv.get(), 0) < 0) throw std::bad_alloc();
@@ -241,8 +247,8 @@ TranscodeResult transcode(const std::string& input, const std::string& output, c
       err = av_read_frame(ifmt, pkt.get());
       if (err < 0) {
         if (err != AVERROR_EOF && !avio_feof(ifmt->pb))
-          throw MediaError(input, "read error at byte offset " + std::to_string(avio_tell(ifmt->pb)) + ": " +
-                                      av_error(err));
+          throw MediaError(input,
+                           "read error at byte offset " + std::to_string(avio_tell(ifmt->pb)) + ": " + av_error(err));
         break;
       }
       if (pkt->stream_index == vi) {

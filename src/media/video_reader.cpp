@@ -152,12 +152,18 @@ struct VideoReader::Impl {
     for (;;) {
       int err = avcodec_receive_frame(dec.get(), frame.get());
       if (err == 0) {
-        if (frame_pts() == AV_NOPTS_VALUE) { av_frame_unref(frame.get()); continue; }
+        if (frame_pts() == AV_NOPTS_VALUE) {
+          av_frame_unref(frame.get());
+          continue;
+        }
         ++frames_decoded;
         ++frames_since_seek;
         return true;
       }
-      if (err == AVERROR_EOF) { eof = true; return false; }
+      if (err == AVERROR_EOF) {
+        eof = true;
+        return false;
+      }
       if (err != AVERROR(EAGAIN)) {  // a broken frame: skip it, unless the decoder is stuck
         if (++decoder_errors > 1000) {
           read_error = "decoder keeps failing: " + av_error(err);
@@ -166,7 +172,10 @@ struct VideoReader::Impl {
         }
         continue;
       }
-      if (draining) { eof = true; return false; }
+      if (draining) {
+        eof = true;
+        return false;
+      }
       err = av_read_frame(input->fmt(), pkt.get());
       if (err < 0) {
         if (err != AVERROR_EOF && !(input->fmt()->pb && avio_feof(input->fmt()->pb)))
@@ -179,8 +188,8 @@ struct VideoReader::Impl {
       if (pkt->stream_index == si) {
         // Without frame reordering, a packet later than every wanted time ends the stretch:
         // drain the decoder instead of reading and decoding one more frame.
-        if (stop_after != INT64_MAX && frames_since_seek > 0 && pkt->pts != AV_NOPTS_VALUE &&
-            pkt->pts > stop_after && st->codecpar->video_delay == 0 && dec->has_b_frames == 0) {
+        if (stop_after != INT64_MAX && frames_since_seek > 0 && pkt->pts != AV_NOPTS_VALUE && pkt->pts > stop_after &&
+            st->codecpar->video_delay == 0 && dec->has_b_frames == 0) {
           stopped_early = true;
           draining = true;
           av_packet_unref(pkt.get());
@@ -281,8 +290,8 @@ struct VideoReader::Impl {
       have_prev = true;
       // A frame exactly at the last wanted time ends the stretch: without frame reordering no
       // later frame can come before it, so the packet after it is neither read nor decoded.
-      if (pb.stop_at_exact_time && k < group.size() && group.back().ticks == p &&
-          st->codecpar->video_delay == 0 && dec->has_b_frames == 0) {
+      if (pb.stop_at_exact_time && k < group.size() && group.back().ticks == p && st->codecpar->video_delay == 0 &&
+          dec->has_b_frames == 0) {
         assign_run(k, group.size());
         break;
       }
@@ -389,9 +398,7 @@ int64_t VideoReader::decode_all(const FrameFormat& format, const std::function<v
   return n;
 }
 
-DecodeStats VideoReader::stats() const {
-  return {impl_->input->bytes_read(), impl_->frames_decoded, impl_->seeks};
-}
+DecodeStats VideoReader::stats() const { return {impl_->input->bytes_read(), impl_->frames_decoded, impl_->seeks}; }
 
 Image decode_frame(const std::string& path, int64_t pts_ns, const FrameFormat& format) {
   VideoReader r(path);

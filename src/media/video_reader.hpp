@@ -49,8 +49,8 @@ struct VideoInfo {
 };
 
 struct ReaderOptions {
-  int threads = 1;          // decoder threads; 0 = let libavcodec choose
-  int io_buffer = 32768;    // AVIOContext buffer (bytes per read from the file)
+  int threads = 1;        // decoder threads; 0 = let libavcodec choose
+  int io_buffer = 32768;  // AVIOContext buffer (bytes per read from the file)
 };
 
 struct PlaybackOptions {
@@ -71,7 +71,7 @@ struct FrameResult {
 };
 
 struct DecodeStats {
-  uint64_t bytes_read = 0;       // bytes read from the file so far (counting AVIOContext)
+  uint64_t bytes_read = 0;  // bytes read from the file so far (counting AVIOContext)
   uint64_t frames_decoded = 0;
   uint64_t seeks = 0;
 };

@@ -102,7 +102,8 @@ std::map<std::string, std::vector<std::string>> validate_registry() {
     try {
       ojson s = ojson::parse(t.schema);
       if (!s.is_object()) problems.push_back("schema is not a JSON object");
-      else if (!s.contains("properties") || !s["properties"].is_object()) problems.push_back("schema has no properties");
+      else if (!s.contains("properties") || !s["properties"].is_object())
+        problems.push_back("schema has no properties");
       else if (s.value("title", "") != t.class_name) problems.push_back("schema title is not the class name");
     } catch (const std::exception& e) {
       problems.push_back(std::string("schema is not valid JSON: ") + e.what());

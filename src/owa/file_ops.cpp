@@ -69,7 +69,8 @@ void require_intact_summary(const std::string& path, const std::string& operatio
   throw Error(path + ": at byte " + std::to_string(c.summary_start) + ": summary CRC mismatch (" + crcs +
               "): refusing to " + operation +
               " from a damaged summary (nothing was changed); rebuild the summary from the data section first with "
-              "`owl mcap recover " + path + " OUT`");
+              "`owl mcap recover " +
+              path + " OUT`");
 }
 
 RewriteStats rewrite_mcap(const std::string& in, const std::string& out, const MessageEditor& edit, bool copy_metadata,
@@ -145,10 +146,12 @@ void verify_rewrite(const std::string& a_path, const std::string& b_path, const 
   uint64_t n = 0;
   std::vector<Item> ga, gb;
   while (ha || hb) {
-    if (!ha) throw Error("verification of " + b_path + " failed: it has an extra message on '" + std::string(mb.topic) +
-                         "' at log_time " + std::to_string(mb.log_time));
-    if (!hb) throw Error("verification of " + b_path + " failed: message " + std::to_string(n) + " on '" +
-                         std::string(ma.topic) + "' at log_time " + std::to_string(ma.log_time) + " is missing");
+    if (!ha)
+      throw Error("verification of " + b_path + " failed: it has an extra message on '" + std::string(mb.topic) +
+                  "' at log_time " + std::to_string(mb.log_time));
+    if (!hb)
+      throw Error("verification of " + b_path + " failed: message " + std::to_string(n) + " on '" +
+                  std::string(ma.topic) + "' at log_time " + std::to_string(ma.log_time) + " is missing");
     if (ma.log_time != mb.log_time)
       throw Error("verification of " + b_path + " failed: message " + std::to_string(n) + " has log_time " +
                   std::to_string(mb.log_time) + ", expected " + std::to_string(ma.log_time) + " (topic '" +
@@ -180,12 +183,12 @@ void verify_rewrite(const std::string& a_path, const std::string& b_path, const 
   if (check_metadata) {
     auto na = a.metadata(), nb = b.metadata();
     if (na.size() != nb.size())
-      throw Error("verification of " + b_path + " failed: " + std::to_string(nb.size()) + " metadata records, expected " +
-                  std::to_string(na.size()));
+      throw Error("verification of " + b_path + " failed: " + std::to_string(nb.size()) +
+                  " metadata records, expected " + std::to_string(na.size()));
     for (size_t i = 0; i < na.size(); ++i)
       if (na[i].name != nb[i].name)
-        throw Error("verification of " + b_path + " failed: metadata record " + std::to_string(i) + " is '" + nb[i].name +
-                    "', expected '" + na[i].name + "'");
+        throw Error("verification of " + b_path + " failed: metadata record " + std::to_string(i) + " is '" +
+                    nb[i].name + "', expected '" + na[i].name + "'");
   }
 }
 

@@ -270,7 +270,8 @@ int64_t Cursor::int64() {
       acc = acc * 10 + (s_[p] - '0');
       ++p;
     }
-    if (p > d0 && (p >= s_.size() || (s_[p] != '.' && s_[p] != 'e' && s_[p] != 'E' && !(s_[p] >= '0' && s_[p] <= '9')))) {
+    if (p > d0 &&
+        (p >= s_.size() || (s_[p] != '.' && s_[p] != 'e' && s_[p] != 'E' && !(s_[p] >= '0' && s_[p] <= '9')))) {
       if (s_[d0] == '0' && p - d0 > 1) fail_at(start, "invalid number (leading zero)");
       pos_ = p;
       return neg ? -static_cast<int64_t>(acc) : static_cast<int64_t>(acc);

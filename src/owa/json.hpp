@@ -57,7 +57,7 @@ class Cursor {
   void begin_array();
   bool next_element();
 
-  bool is_null();  // consumes a `null` if present
+  bool is_null();             // consumes a `null` if present
   std::string_view string();  // view valid until the next string() call
   std::string string_copy() { return std::string(string()); }
   int64_t int64();  // lax

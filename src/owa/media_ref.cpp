@@ -5,9 +5,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <mutex>
-
 #include <jpeglib.h>
+#include <mutex>
 #include <png.h>
 
 namespace d2e::owa {
@@ -140,7 +139,8 @@ std::vector<uint8_t> base64_decode(std::string_view s) {
     if (c == '\n' || c == '\r' || c == ' ' || c == '\t') continue;
     if (pad) throw DecodeError("base64: data after '=' padding at character " + std::to_string(i), i);
     int v = val(c);
-    if (v < 0) throw DecodeError(std::string("base64: invalid character '") + c + "' at character " + std::to_string(i), i);
+    if (v < 0)
+      throw DecodeError(std::string("base64: invalid character '") + c + "' at character " + std::to_string(i), i);
     acc = (acc << 6) | static_cast<uint32_t>(v);
     bits += 6;
     if (bits >= 8) {
@@ -192,7 +192,8 @@ Image decode_png(const uint8_t* data, size_t size, const std::string& what) {
   img.format = PNG_FORMAT_RGBA;
   if (img.width == 0 || img.height == 0 || img.width > 65536 || img.height > 65536) {
     png_image_free(&img);
-    throw DecodeError(what + ": PNG size " + std::to_string(img.width) + "x" + std::to_string(img.height) + " is out of range");
+    throw DecodeError(what + ": PNG size " + std::to_string(img.width) + "x" + std::to_string(img.height) +
+                      " is out of range");
   }
   Image out;
   out.width = static_cast<int>(img.width);
@@ -363,7 +364,8 @@ std::vector<uint8_t> read_file(const std::string& path) {
   if (!fs::exists(path, ec)) throw Error("media file not found: " + path);
   auto size = fs::file_size(path, ec);
   if (ec) throw Error("cannot read media file " + path + ": " + ec.message());
-  if (size > (uint64_t{1} << 31)) throw Error("media file " + path + " is too large for an image (" + std::to_string(size) + " bytes)");
+  if (size > (uint64_t{1} << 31))
+    throw Error("media file " + path + " is too large for an image (" + std::to_string(size) + " bytes)");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("cannot open media file " + path);
   std::vector<uint8_t> data(size);
@@ -390,7 +392,8 @@ Image load_image(const MediaRef& ref, const std::string& base_dir) {
     return decode_image(d.data.data(), d.data.size(), "data: URI (" + d.media_type + ")");
   }
   if (ref.is_cloud())
-    throw NotSupportedError("MediaRef: remote URI '" + ref.uri + "' is not fetched by d2e; download it and use a local path");
+    throw NotSupportedError("MediaRef: remote URI '" + ref.uri +
+                            "' is not fetched by d2e; download it and use a local path");
   MediaRef r = ref.resolved(base_dir);
   std::string path = r.local_path();
   if (r.is_video()) {
@@ -400,8 +403,9 @@ Image load_image(const MediaRef& ref, const std::string& base_dir) {
       dec = g_decoder;
     }
     if (!dec)
-      throw NotSupportedError("MediaRef: video frames (" + path + " at pts_ns " + std::to_string(*r.pts_ns) +
-                              ") are not yet supported: no video frame decoder is installed (the media library provides it)");
+      throw NotSupportedError(
+          "MediaRef: video frames (" + path + " at pts_ns " + std::to_string(*r.pts_ns) +
+          ") are not yet supported: no video frame decoder is installed (the media library provides it)");
     return dec(path, *r.pts_ns);
   }
   auto data = read_file(path);

@@ -30,11 +30,11 @@ struct MediaRef {
   std::optional<int64_t> pts_ns;
 
   bool is_video() const { return pts_ns.has_value(); }
-  bool is_embedded() const;         // data: URI
-  bool is_remote() const;           // http:// or https://
-  bool is_cloud() const;            // any scheme "x://" other than file:// (includes http(s))
-  bool is_file_uri() const;         // file://...
-  bool is_relative_path() const;    // a plain relative path
+  bool is_embedded() const;       // data: URI
+  bool is_remote() const;         // http:// or https://
+  bool is_cloud() const;          // any scheme "x://" other than file:// (includes http(s))
+  bool is_file_uri() const;       // file://...
+  bool is_relative_path() const;  // a plain relative path
   // Local file path of a file:// URI or plain path (not resolved); empty for others.
   std::string local_path() const;
   // A copy whose relative path is made absolute against base_dir (posix join).

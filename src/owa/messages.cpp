@@ -126,11 +126,15 @@ std::optional<MouseButton> parse_mouse_button(std::string_view s) {
 // RawMouseEvent helpers
 
 int64_t RawMouseEvent::dx() const {
-  if (us_flags != 0) throw ValidationError("RawMouseEvent.dx: only relative movement (us_flags 0) has a delta, us_flags is " + us_flags_string(us_flags));
+  if (us_flags != 0)
+    throw ValidationError("RawMouseEvent.dx: only relative movement (us_flags 0) has a delta, us_flags is " +
+                          us_flags_string(us_flags));
   return last_x;
 }
 int64_t RawMouseEvent::dy() const {
-  if (us_flags != 0) throw ValidationError("RawMouseEvent.dy: only relative movement (us_flags 0) has a delta, us_flags is " + us_flags_string(us_flags));
+  if (us_flags != 0)
+    throw ValidationError("RawMouseEvent.dy: only relative movement (us_flags 0) has a delta, us_flags is " +
+                          us_flags_string(us_flags));
   return last_y;
 }
 int RawMouseEvent::wheel_delta() const {
@@ -199,8 +203,8 @@ void validate(const KeyboardEvent& m) {
 void validate(const KeyboardState& m) {
   for (size_t i = 0; i < m.buttons.size(); ++i)
     if (m.buttons[i] < 0 || m.buttons[i] > 255)
-      throw ValidationError("KeyboardState.buttons[" + std::to_string(i) + "] must be a virtual-key code in 0..255, got " +
-                            std::to_string(m.buttons[i]));
+      throw ValidationError("KeyboardState.buttons[" + std::to_string(i) +
+                            "] must be a virtual-key code in 0..255, got " + std::to_string(m.buttons[i]));
   for (size_t i = 0; i < m.buttons.size(); ++i)
     for (size_t j = i + 1; j < m.buttons.size(); ++j)
       if (m.buttons[i] == m.buttons[j])
@@ -211,18 +215,21 @@ void validate(const MouseState& m) {
   for (size_t i = 0; i < m.buttons.size(); ++i)
     for (size_t j = i + 1; j < m.buttons.size(); ++j)
       if (m.buttons[i] == m.buttons[j])
-        throw ValidationError("MouseState.buttons is a set but holds '" + std::string(to_string(m.buttons[i])) + "' twice");
+        throw ValidationError("MouseState.buttons is a set but holds '" + std::string(to_string(m.buttons[i])) +
+                              "' twice");
 }
 void validate(const RawMouseEvent& m) {
   if (m.button_flags < 0 || m.button_flags > raw_mouse::kMaxButtonFlags)
     throw ValidationError("RawMouseEvent.button_flags must be in 0..0xFFF, got " + std::to_string(m.button_flags));
 }
 void validate(const ScreenCaptured& m) {
-  if (!m.media_ref) throw ValidationError("ScreenCaptured: media_ref must be provided (Cannot serialize without media_ref)");
+  if (!m.media_ref)
+    throw ValidationError("ScreenCaptured: media_ref must be provided (Cannot serialize without media_ref)");
   auto check_shape = [](const std::optional<Shape>& s, const char* name) {
     if (s && (s->width < 0 || s->height < 0))
-      throw ValidationError(std::string("ScreenCaptured.") + name + " must be (width, height) with non-negative values, got (" +
-                            std::to_string(s->width) + ", " + std::to_string(s->height) + ")");
+      throw ValidationError(std::string("ScreenCaptured.") + name +
+                            " must be (width, height) with non-negative values, got (" + std::to_string(s->width) +
+                            ", " + std::to_string(s->height) + ")");
   };
   check_shape(m.source_shape, "source_shape");
   check_shape(m.shape, "shape");
@@ -442,10 +449,12 @@ std::optional<Shape> opt_shape(Cursor& c, std::string_view type, std::string_vie
   int64_t v[2];
   int n = 0;
   while (c.next_element()) {
-    if (n >= 2) c.fail_at(at, std::string(type) + "." + std::string(key) + ": expected exactly 2 integers (width, height)");
+    if (n >= 2)
+      c.fail_at(at, std::string(type) + "." + std::string(key) + ": expected exactly 2 integers (width, height)");
     v[n++] = c.int64();
   }
-  if (n != 2) c.fail_at(at, std::string(type) + "." + std::string(key) + ": expected exactly 2 integers (width, height)");
+  if (n != 2)
+    c.fail_at(at, std::string(type) + "." + std::string(key) + ": expected exactly 2 integers (width, height)");
   return Shape{v[0], v[1]};
 }
 
@@ -686,7 +695,8 @@ MouseEvent from_json<MouseEvent>(std::string_view text) {
       size_t at = c.pos();
       auto s = req_string(c, "MouseEvent", k);
       auto t = parse_mouse_event_type(s);
-      if (!t) c.fail_at(at, "MouseEvent.event_type: expected 'move', 'click' or 'scroll', got '" + std::string(s) + "'");
+      if (!t)
+        c.fail_at(at, "MouseEvent.event_type: expected 'move', 'click' or 'scroll', got '" + std::string(s) + "'");
       m.event_type = *t;
       has_type = true;
     } else if (k == "x") {
@@ -704,7 +714,8 @@ MouseEvent from_json<MouseEvent>(std::string_view text) {
       auto s = req_string(c, "MouseEvent", k);
       auto b = parse_mouse_button(s);
       if (!b)
-        c.fail_at(at, "MouseEvent.button: expected one of unknown, left, middle, right, x1, x2, got '" + std::string(s) + "'");
+        c.fail_at(at, "MouseEvent.button: expected one of unknown, left, middle, right, x1, x2, got '" +
+                          std::string(s) + "'");
       m.button = *b;
     } else if (k == "pressed") {
       if (c.is_null()) m.pressed.reset();
@@ -748,7 +759,8 @@ MouseState from_json<MouseState>(std::string_view text) {
         auto s = req_string(c, "MouseState", "buttons");
         auto b = parse_mouse_button(s);
         if (!b)
-          c.fail_at(at, "MouseState.buttons: expected one of unknown, left, middle, right, x1, x2, got '" + std::string(s) + "'");
+          c.fail_at(at, "MouseState.buttons: expected one of unknown, left, middle, right, x1, x2, got '" +
+                            std::string(s) + "'");
         if (std::find(m.buttons.begin(), m.buttons.end(), *b) == m.buttons.end()) m.buttons.push_back(*b);
       }
       has_buttons = true;
@@ -857,7 +869,8 @@ ScreenCaptured from_json<ScreenCaptured>(std::string_view text) {
   }
   c.end();
   if (!m.media_ref && legacy_path) m.media_ref = MediaRef{*legacy_path, legacy_pts};
-  if (!m.media_ref) throw DecodeError("ScreenCaptured: media_ref is missing (Either frame_arr or media_ref must be provided)");
+  if (!m.media_ref)
+    throw DecodeError("ScreenCaptured: media_ref is missing (Either frame_arr or media_ref must be provided)");
   validate(m);
   return m;
 }
@@ -882,7 +895,9 @@ WindowInfo from_json<WindowInfo>(std::string_view text) {
         if (n >= 4) c.fail_at(at, "WindowInfo.rect: expected exactly 4 integers (left, top, right, bottom)");
         m.rect[n++] = c.int64();
       }
-      if (n != 4) c.fail_at(at, "WindowInfo.rect: expected exactly 4 integers (left, top, right, bottom), got " + std::to_string(n));
+      if (n != 4)
+        c.fail_at(at,
+                  "WindowInfo.rect: expected exactly 4 integers (left, top, right, bottom), got " + std::to_string(n));
       has_rect = true;
     } else if (k == "hWnd") {
       m.hWnd = req_int64(c, "WindowInfo", k);
@@ -904,12 +919,17 @@ PointerBallisticsConfig from_json<PointerBallisticsConfig>(std::string_view text
   c.begin_object();
   std::string_view k;
   while (c.next_key(k)) {
-    if (k == "mouse_threshold1" || k == "MouseThreshold1") m.mouse_threshold1 = req_int64(c, "PointerBallisticsConfig", k);
-    else if (k == "mouse_threshold2" || k == "MouseThreshold2") m.mouse_threshold2 = req_int64(c, "PointerBallisticsConfig", k);
+    if (k == "mouse_threshold1" || k == "MouseThreshold1")
+      m.mouse_threshold1 = req_int64(c, "PointerBallisticsConfig", k);
+    else if (k == "mouse_threshold2" || k == "MouseThreshold2")
+      m.mouse_threshold2 = req_int64(c, "PointerBallisticsConfig", k);
     else if (k == "mouse_speed" || k == "MouseSpeed") m.mouse_speed = req_int64(c, "PointerBallisticsConfig", k);
-    else if (k == "mouse_sensitivity" || k == "MouseSensitivity") m.mouse_sensitivity = req_int64(c, "PointerBallisticsConfig", k);
-    else if (k == "smooth_mouse_x_curve" || k == "SmoothMouseXCurve") m.smooth_mouse_x_curve = std::string(req_string(c, "PointerBallisticsConfig", k));
-    else if (k == "smooth_mouse_y_curve" || k == "SmoothMouseYCurve") m.smooth_mouse_y_curve = std::string(req_string(c, "PointerBallisticsConfig", k));
+    else if (k == "mouse_sensitivity" || k == "MouseSensitivity")
+      m.mouse_sensitivity = req_int64(c, "PointerBallisticsConfig", k);
+    else if (k == "smooth_mouse_x_curve" || k == "SmoothMouseXCurve")
+      m.smooth_mouse_x_curve = std::string(req_string(c, "PointerBallisticsConfig", k));
+    else if (k == "smooth_mouse_y_curve" || k == "SmoothMouseYCurve")
+      m.smooth_mouse_y_curve = std::string(req_string(c, "PointerBallisticsConfig", k));
     else unknown_key(c, "PointerBallisticsConfig", k);
   }
   return finish(c, m);
@@ -949,7 +969,8 @@ int64_t parse_metadata_int(const std::map<std::string, std::string>& md, const s
     c.end();
     return v;
   } catch (const DecodeError&) {
-    throw ValidationError("metadata '" + std::string(record) + "': " + name + " must be an integer, got '" + it->second + "'");
+    throw ValidationError("metadata '" + std::string(record) + "': " + name + " must be an integer, got '" +
+                          it->second + "'");
   }
 }
 
@@ -985,12 +1006,10 @@ bool PointerBallisticsConfig::is_legacy_curve(std::string_view v) {
 }
 
 std::map<std::string, std::string> PointerBallisticsConfig::to_metadata() const {
-  return {{"MouseThreshold1", std::to_string(mouse_threshold1)},
-          {"MouseThreshold2", std::to_string(mouse_threshold2)},
-          {"MouseSpeed", std::to_string(mouse_speed)},
-          {"MouseSensitivity", std::to_string(mouse_sensitivity)},
-          {"SmoothMouseXCurve", smooth_mouse_x_curve},
-          {"SmoothMouseYCurve", smooth_mouse_y_curve}};
+  return {
+      {"MouseThreshold1", std::to_string(mouse_threshold1)}, {"MouseThreshold2", std::to_string(mouse_threshold2)},
+      {"MouseSpeed", std::to_string(mouse_speed)},           {"MouseSensitivity", std::to_string(mouse_sensitivity)},
+      {"SmoothMouseXCurve", smooth_mouse_x_curve},           {"SmoothMouseYCurve", smooth_mouse_y_curve}};
 }
 
 PointerBallisticsConfig PointerBallisticsConfig::from_metadata(const std::map<std::string, std::string>& md) {
@@ -1018,9 +1037,11 @@ KeyboardRepeatTiming KeyboardRepeatTiming::from_metadata(const std::map<std::str
   t.keyboard_delay = static_cast<int>(parse_metadata_int(md, "keyboard_delay", "keyboard_delay", 1, kMetadataName));
   t.keyboard_speed = static_cast<int>(parse_metadata_int(md, "keyboard_speed", "keyboard_speed", 31, kMetadataName));
   if (t.keyboard_delay < 0 || t.keyboard_delay > 3)
-    throw ValidationError("metadata 'keyboard_repeat_timing': keyboard_delay must be in 0..3, got " + std::to_string(t.keyboard_delay));
+    throw ValidationError("metadata 'keyboard_repeat_timing': keyboard_delay must be in 0..3, got " +
+                          std::to_string(t.keyboard_delay));
   if (t.keyboard_speed < 0 || t.keyboard_speed > 31)
-    throw ValidationError("metadata 'keyboard_repeat_timing': keyboard_speed must be in 0..31, got " + std::to_string(t.keyboard_speed));
+    throw ValidationError("metadata 'keyboard_repeat_timing': keyboard_speed must be in 0..31, got " +
+                          std::to_string(t.keyboard_speed));
   return t;
 }
 

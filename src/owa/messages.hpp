@@ -234,15 +234,24 @@ std::string to_json(const T& m) {
 // keys; with the byte offset) or ValidationError.
 template <class T>
 T from_json(std::string_view json);
-template <> KeyboardEvent from_json<KeyboardEvent>(std::string_view json);
-template <> KeyboardState from_json<KeyboardState>(std::string_view json);
-template <> MouseEvent from_json<MouseEvent>(std::string_view json);
-template <> MouseState from_json<MouseState>(std::string_view json);
-template <> RawMouseEvent from_json<RawMouseEvent>(std::string_view json);
-template <> ScreenCaptured from_json<ScreenCaptured>(std::string_view json);
-template <> WindowInfo from_json<WindowInfo>(std::string_view json);
-template <> PointerBallisticsConfig from_json<PointerBallisticsConfig>(std::string_view json);
-template <> MediaRef from_json<MediaRef>(std::string_view json);
+template <>
+KeyboardEvent from_json<KeyboardEvent>(std::string_view json);
+template <>
+KeyboardState from_json<KeyboardState>(std::string_view json);
+template <>
+MouseEvent from_json<MouseEvent>(std::string_view json);
+template <>
+MouseState from_json<MouseState>(std::string_view json);
+template <>
+RawMouseEvent from_json<RawMouseEvent>(std::string_view json);
+template <>
+ScreenCaptured from_json<ScreenCaptured>(std::string_view json);
+template <>
+WindowInfo from_json<WindowInfo>(std::string_view json);
+template <>
+PointerBallisticsConfig from_json<PointerBallisticsConfig>(std::string_view json);
+template <>
+MediaRef from_json<MediaRef>(std::string_view json);
 
 AnyMessage decode(MessageType type, std::string_view json);
 MessageType type_of(const AnyMessage& m);

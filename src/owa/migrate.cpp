@@ -103,7 +103,8 @@ MigrateResult write_migrated(const std::string& in, const std::string& out, bool
   std::map<uint16_t, uint16_t> channel_map;
   for (const auto& [id, ch] : r.mcap().channels()) {
     const mcap::Schema* s = r.mcap().schema(ch.schema_id);
-    const TypeInfo* t = (s && ch.message_encoding == "json" && s->encoding == "jsonschema") ? find_type(s->name) : nullptr;
+    const TypeInfo* t = (s && ch.message_encoding == "json" && s->encoding == "jsonschema") ? find_type(s->name)
+                                                                                            : nullptr;
     if (t) {
       if (s->name != t->name) ++res.renamed_schemas;
       channel_map[id] = w.ensure_channel(ch.topic, t->name);
@@ -154,7 +155,8 @@ MigrateResult migrate_file(const std::string& path, const MigrateOptions& option
   res.dry_run = options.dry_run;
   if (!check.needed && !options.force) return res;
   if (options.backup && !options.dry_run && fs::exists(backup_path_for(path)))
-    throw Error("backup " + backup_path_for(path) + " already exists; remove it or pass --no-backup (nothing was changed)");
+    throw Error("backup " + backup_path_for(path) +
+                " already exists; remove it or pass --no-backup (nothing was changed)");
 
   TempFile tmp(temp_path_for(path));
   MigrateResult w = write_migrated(path, tmp.path(), options.progress);
@@ -165,10 +167,11 @@ MigrateResult migrate_file(const std::string& path, const MigrateOptions& option
   {
     Reader check_new(tmp.path());
     for (const auto& name : check_new.schema_names())
-      if (is_legacy_type_name(name)) throw Error("verification of migrated " + path + " failed: legacy schema " + name + " remains");
+      if (is_legacy_type_name(name))
+        throw Error("verification of migrated " + path + " failed: legacy schema " + name + " remains");
     if (check_new.message_count() != w.messages)
-      throw Error("verification of migrated " + path + " failed: summary counts " + std::to_string(check_new.message_count()) +
-                  " messages, expected " + std::to_string(w.messages));
+      throw Error("verification of migrated " + path + " failed: summary counts " +
+                  std::to_string(check_new.message_count()) + " messages, expected " + std::to_string(w.messages));
   }
   if (options.dry_run) return w;
   fs::permissions(tmp.path(), fs::status(path).permissions());

@@ -46,8 +46,9 @@ int Version::compare(const Version& o) const {
 
 std::string McapMessage::context() const {
   std::string s = (reader ? reader->path() : std::string("<mcap>")) + ": channel " + std::to_string(channel_id) + " '" +
-                  std::string(topic) + "' (" + (schema_name.empty() ? std::string("no schema") : std::string(schema_name)) +
-                  "), log_time " + std::to_string(log_time) + ", chunk/record at file offset " + std::to_string(offset);
+                  std::string(topic) + "' (" +
+                  (schema_name.empty() ? std::string("no schema") : std::string(schema_name)) + "), log_time " +
+                  std::to_string(log_time) + ", chunk/record at file offset " + std::to_string(offset);
   return s;
 }
 
@@ -82,7 +83,9 @@ mcap::ReaderOptions mcap_reader_options(const ReaderOptions& o) {
 }  // namespace
 
 Reader::Reader(const std::string& path, ReaderOptions options)
-    : path_(path), options_(std::move(options)), mcap_(std::make_unique<mcap::Reader>(path, mcap_reader_options(options_))) {
+    : path_(path),
+      options_(std::move(options)),
+      mcap_(std::make_unique<mcap::Reader>(path, mcap_reader_options(options_))) {
   const auto& h = mcap_->header();
   if (h.profile != "owa" && !options_.allow_non_owa)
     throw Error(path + ": not an OWAMcap file (MCAP profile is '" + h.profile +
@@ -196,7 +199,9 @@ Reader::Cursor Reader::messages(const ReadFilter& f) {
   mcap::ReadOptions o;
   o.start_time = f.start_time;
   o.end_time = f.end_time;
-  o.order = f.file_order ? mcap::ReadOrder::File : f.reverse ? mcap::ReadOrder::ReverseLogTime : mcap::ReadOrder::LogTime;
+  o.order = f.file_order ? mcap::ReadOrder::File
+            : f.reverse  ? mcap::ReadOrder::ReverseLogTime
+                         : mcap::ReadOrder::LogTime;
   if (!f.topics.empty() || !f.exclude.empty()) {
     std::vector<std::string> wanted = f.topics.empty() ? topic_names() : f.topics;
     for (const auto& t : wanted)

@@ -27,17 +27,17 @@
 namespace d2e::owa {
 
 struct ReaderOptions {
-  bool allow_non_owa = false;  // read files whose profile is not "owa"
-  bool recover = false;        // read a damaged file up to its damage
+  bool allow_non_owa = false;                            // read files whose profile is not "owa"
+  bool recover = false;                                  // read a damaged file up to its damage
   bool verify_crcs = mcap::read_defaults().verify_crcs;  // chunk and summary CRCs (see mcap::ReaderOptions)
   // Where the one-per-type warnings for unknown types go (default: stderr).
   std::function<void(const std::string&)> warn;
 };
 
 struct ReadFilter {
-  std::vector<std::string> topics;   // empty: all
-  std::vector<std::string> exclude;  // removed from topics
-  uint64_t start_time = 0;           // inclusive
+  std::vector<std::string> topics;                           // empty: all
+  std::vector<std::string> exclude;                          // removed from topics
+  uint64_t start_time = 0;                                   // inclusive
   uint64_t end_time = std::numeric_limits<uint64_t>::max();  // exclusive
   bool reverse = false;
   bool file_order = false;
@@ -60,7 +60,7 @@ struct McapMessage {
   std::string_view topic;
   uint64_t log_time = 0;
   uint64_t publish_time = 0;
-  std::string_view schema_name;  // as stored ("" for schemaless channels)
+  std::string_view schema_name;    // as stored ("" for schemaless channels)
   const TypeInfo* type = nullptr;  // known type, or null
   std::string_view json;           // raw payload, valid until the cursor moves
   uint16_t channel_id = 0;

@@ -5,13 +5,13 @@
 
 namespace d2e::owa {
 
-extern const std::string_view kKeyboardEventSchema;  // desktop/KeyboardEvent, 711 bytes
-extern const std::string_view kKeyboardStateSchema;  // desktop/KeyboardState, 651 bytes
-extern const std::string_view kMouseEventSchema;  // desktop/MouseEvent, 1398 bytes
-extern const std::string_view kMouseStateSchema;  // desktop/MouseState, 806 bytes
-extern const std::string_view kRawMouseEventSchema;  // desktop/RawMouseEvent, 1811 bytes
+extern const std::string_view kKeyboardEventSchema;            // desktop/KeyboardEvent, 711 bytes
+extern const std::string_view kKeyboardStateSchema;            // desktop/KeyboardState, 651 bytes
+extern const std::string_view kMouseEventSchema;               // desktop/MouseEvent, 1398 bytes
+extern const std::string_view kMouseStateSchema;               // desktop/MouseState, 806 bytes
+extern const std::string_view kRawMouseEventSchema;            // desktop/RawMouseEvent, 1811 bytes
 extern const std::string_view kPointerBallisticsConfigSchema;  // desktop/PointerBallisticsConfig, 1153 bytes
-extern const std::string_view kWindowInfoSchema;  // desktop/WindowInfo, 725 bytes
-extern const std::string_view kScreenCapturedSchema;  // desktop/ScreenCaptured, 3061 bytes
+extern const std::string_view kWindowInfoSchema;               // desktop/WindowInfo, 725 bytes
+extern const std::string_view kScreenCapturedSchema;           // desktop/ScreenCaptured, 3061 bytes
 
 }  // namespace d2e::owa

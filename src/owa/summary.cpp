@@ -227,12 +227,13 @@ std::string format_owa_table(const std::vector<OwaSummary>& files, const std::ve
     }
     std::snprintf(buf, sizeof buf, "%-25s %-10s %-12s %-12s %-12s %s %zu\n", name.c_str(),
                   thousands(f.messages).c_str(), format_duration_short(static_cast<double>(f.duration()) / 1e9).c_str(),
-                  format_size(f.mcap_size).c_str(), format_size(f.mcap_size + mkv).c_str(), has ? "\xE2\x9C\x93    " : "-    ",
-                  f.topics.size());
+                  format_size(f.mcap_size).c_str(), format_size(f.mcap_size + mkv).c_str(),
+                  has ? "\xE2\x9C\x93    " : "-    ", f.topics.size());
     out += buf;
   }
   if (files.size() > kMaxRows)
-    out += "... and " + std::to_string(files.size() - kMaxRows) + " more files (use individual file info command for details)\n";
+    out += "... and " + std::to_string(files.size() - kMaxRows) +
+           " more files (use individual file info command for details)\n";
   if (!errors.empty()) {
     out += "\nErrors encountered:\n";
     for (const auto& e : errors) out += "  " + e + "\n";

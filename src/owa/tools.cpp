@@ -29,7 +29,8 @@ std::string lower(std::string s) {
 std::string safe_rewrite(const std::string& path, const RewriteCommon& options, const MessageEditor& edit,
                          const ExpectedJson& expected, const std::function<bool(const McapMessage&)>& keep) {
   if (options.backup && fs::exists(backup_path_for(path)))
-    throw Error("backup " + backup_path_for(path) + " already exists; remove it or pass --no-backup (nothing was changed)");
+    throw Error("backup " + backup_path_for(path) +
+                " already exists; remove it or pass --no-backup (nothing was changed)");
   TempFile tmp(temp_path_for(path));
   rewrite_mcap(path, tmp.path(), edit, true, options.progress);
   verify_rewrite(path, tmp.path(), expected, keep);
@@ -188,7 +189,8 @@ SubtitleResult make_subtitles(const std::string& mcap_path, const SubtitleOption
   // Time origin: first screen message's log_time minus its pts_ns (video PTS 0).
   std::vector<std::string> screen_topics;
   for (const auto& t : r.topics())
-    if (const TypeInfo* ti = find_type(t.type); ti && ti->type == MessageType::ScreenCaptured) screen_topics.push_back(t.topic);
+    if (const TypeInfo* ti = find_type(t.type); ti && ti->type == MessageType::ScreenCaptured)
+      screen_topics.push_back(t.topic);
   bool found = false;
   if (!screen_topics.empty()) {
     r.for_each(ReadFilter::only(screen_topics), [&](const McapMessage& m) {
@@ -303,14 +305,16 @@ SubtitleResult make_subtitles(const std::string& mcap_path, const SubtitleOption
   // ASS
   char buf[512];
   out += "[Script Info]\nTitle: OWA Keyboard/Mouse Overlay\nScriptType: v4.00+\n";
-  std::snprintf(buf, sizeof buf, "PlayResX: %d\nPlayResY: %d\nWrapStyle: 0\nScaledBorderAndShadow: yes\n\n", o.width, o.height);
+  std::snprintf(buf, sizeof buf, "PlayResX: %d\nPlayResY: %d\nWrapStyle: 0\nScaledBorderAndShadow: yes\n\n", o.width,
+                o.height);
   out += buf;
-  out += "[V4+ Styles]\n"
-         "Format: Name, Fontname, Fontsize, PrimaryColour, SecondaryColour, OutlineColour, BackColour, Bold, Italic, "
-         "Underline, StrikeOut, ScaleX, ScaleY, Spacing, Angle, BorderStyle, Outline, Shadow, Alignment, MarginL, "
-         "MarginR, MarginV, Encoding\n"
-         "Style: KeyPressed,Arial,36,&H00FFFFFF,&H000000FF,&H00000000,&H80000000,1,0,0,0,100,100,0,0,3,2,0,1,20,20,20,1\n"
-         "Style: Cursor,Arial,28,&H0000FFFF,&H000000FF,&H00000000,&H00000000,1,0,0,0,100,100,0,0,1,2,0,5,0,0,0,1\n\n";
+  out +=
+      "[V4+ Styles]\n"
+      "Format: Name, Fontname, Fontsize, PrimaryColour, SecondaryColour, OutlineColour, BackColour, Bold, Italic, "
+      "Underline, StrikeOut, ScaleX, ScaleY, Spacing, Angle, BorderStyle, Outline, Shadow, Alignment, MarginL, "
+      "MarginR, MarginV, Encoding\n"
+      "Style: KeyPressed,Arial,36,&H00FFFFFF,&H000000FF,&H00000000,&H80000000,1,0,0,0,100,100,0,0,3,2,0,1,20,20,20,1\n"
+      "Style: Cursor,Arial,28,&H0000FFFF,&H000000FF,&H00000000,&H00000000,1,0,0,0,100,100,0,0,1,2,0,5,0,0,0,1\n\n";
   out += "[Events]\nFormat: Layer, Start, End, Style, Name, MarginL, MarginR, MarginV, Effect, Text\n";
   // Timeline of starts and ends; at equal times ends come before starts.
   struct Ev {

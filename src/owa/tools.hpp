@@ -26,9 +26,9 @@ RenameUriResult rename_uri(const std::string& path, const std::string& uri, cons
 // message (window messages included) is kept only while keep is true; messages
 // before the first window message are dropped.
 struct SanitizeOptions : RewriteCommon {
-  std::string keep_window;  // title to match
-  bool auto_detect = false;  // use the most frequent non-empty title
-  bool exact = false;        // exact title match (default: case-insensitive substring)
+  std::string keep_window;         // title to match
+  bool auto_detect = false;        // use the most frequent non-empty title
+  bool exact = false;              // exact title match (default: case-insensitive substring)
   double max_removal_ratio = 0.2;  // refuse to drop more than this fraction
 };
 struct SanitizeResult {

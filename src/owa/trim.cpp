@@ -1,11 +1,12 @@
 #include "owa/trim.hpp"
 
-#include "util/same_file.hpp"
-
 #include "owa/file_ops.hpp"
 #include "owa/reader.hpp"
 #include "owa/writer.hpp"
+#include "util/same_file.hpp"
 #include "util/time.hpp"
+
+#include <sys/wait.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -15,7 +16,6 @@
 #include <filesystem>
 #include <set>
 #include <sstream>
-#include <sys/wait.h>
 #include <unistd.h>
 #include <vector>
 
@@ -62,7 +62,8 @@ std::string fmt_seconds(double s) {
 // UTC (ns) at video PTS 0 from the first all-digit cue of the first subtitle track.
 std::optional<int64_t> utc_from_subtitles(const std::string& video) {
   std::string srt;
-  if (run({"ffmpeg", "-nostdin", "-v", "error", "-i", video, "-map", "0:s:0", "-f", "srt", "-"}, &srt) != 0) return std::nullopt;
+  if (run({"ffmpeg", "-nostdin", "-v", "error", "-i", video, "-map", "0:s:0", "-f", "srt", "-"}, &srt) != 0)
+    return std::nullopt;
   std::istringstream in(srt);
   std::string line, times;
   while (std::getline(in, line)) {
@@ -71,7 +72,8 @@ std::optional<int64_t> utc_from_subtitles(const std::string& video) {
       times = line;
       continue;
     }
-    if (!times.empty() && !line.empty() && std::all_of(line.begin(), line.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+    if (!times.empty() && !line.empty() &&
+        std::all_of(line.begin(), line.end(), [](char c) { return c >= '0' && c <= '9'; })) {
       int h, m, s, ms;
       if (std::sscanf(times.c_str(), "%d:%d:%d,%d", &h, &m, &s, &ms) != 4) return std::nullopt;
       int64_t cue = ((static_cast<int64_t>(h) * 60 + m) * 60 + s) * 1000000000LL + static_cast<int64_t>(ms) * 1000000LL;
@@ -84,7 +86,7 @@ std::optional<int64_t> utc_from_subtitles(const std::string& video) {
 
 struct Packets {
   double first = 0, last = 0, last_end = 0;  // first and last pts, last pts + duration
-  std::vector<double> pts;                    // sorted
+  std::vector<double> pts;                   // sorted
   bool any = false;
 };
 Packets video_packets(const std::string& video) {
@@ -147,7 +149,8 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
     return true;
   });
   if (videos.empty()) throw Error(in + ": No MKV files found (no screen message references a video)");
-  if (videos.size() > 1) throw Error(in + ": the screen messages reference " + std::to_string(videos.size()) + " videos; trim supports one");
+  if (videos.size() > 1)
+    throw Error(in + ": the screen messages reference " + std::to_string(videos.size()) + " videos; trim supports one");
   res.input_video = *videos.begin();
   if (!fs::exists(res.input_video)) throw Error("video " + res.input_video + " not found");
   int64_t utc0;
@@ -169,7 +172,8 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
   double v0 = static_cast<double>(t0 - utc0) / 1e9, v1 = static_cast<double>(t1 - utc0) / 1e9;
   if (v0 < src.first - 1e-6)
     throw Error("trim: the range starts " + fmt_seconds(src.first - v0) + " s before the video does");
-  if (v1 > src.last_end + 1e-6) throw Error("trim: the range ends after the video (" + fmt_seconds(src.last_end) + " s)");
+  if (v1 > src.last_end + 1e-6)
+    throw Error("trim: the range ends after the video (" + fmt_seconds(src.last_end) + " s)");
 
   fs::path out_video_path = fs::path(out_mcap).replace_extension(".mkv");
   res.output_video = out_video_path.string();
@@ -202,7 +206,8 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
   if (std::max(res.extra_before, res.extra_after) > o.max_margin) {
     char buf[256];
     std::snprintf(buf, sizeof buf,
-                  "Privacy violation: output contains %.3f s of extra content (max allowed: %.3f s). Before: %.3f s, After: %.3f s",
+                  "Privacy violation: output contains %.3f s of extra content (max allowed: %.3f s). Before: %.3f s, "
+                  "After: %.3f s",
                   std::max(res.extra_before, res.extra_after), o.max_margin, res.extra_before, res.extra_after);
     throw Error(buf);
   }
@@ -218,7 +223,8 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
     std::map<uint16_t, uint16_t> channel_map;
     for (const auto& [id, ch] : r.mcap().channels()) {
       const mcap::Schema* sc = r.mcap().schema(ch.schema_id);
-      std::string_view data = sc ? std::string_view(reinterpret_cast<const char*>(sc->data.data()), sc->data.size()) : "";
+      std::string_view data = sc ? std::string_view(reinterpret_cast<const char*>(sc->data.data()), sc->data.size())
+                                 : "";
       channel_map[id] = w.ensure_channel_raw(ch.topic, ch.message_encoding, sc ? std::string_view(sc->name) : "",
                                              sc ? std::string_view(sc->encoding) : "", data);
     }
@@ -247,7 +253,10 @@ TrimResult trim(const std::string& in, const std::string& out_mcap, const TrimOp
     });
     w.close();
   }
-  { Reader check(tmp_mcap.path()); if (check.message_count() != res.messages) throw Error("trim: verification of the output failed"); }
+  {
+    Reader check(tmp_mcap.path());
+    if (check.message_count() != res.messages) throw Error("trim: verification of the output failed");
+  }
   std::error_code ec;
   const auto perms = fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read;
   fs::permissions(tmp_video.path(), perms, ec);

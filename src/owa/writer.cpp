@@ -47,8 +47,9 @@ uint16_t Writer::ensure_channel(std::string_view topic, std::string_view type_na
   auto it = channels_.find(topic);
   if (it != channels_.end()) {
     if (it->second.type != type_name)
-      throw Error("OWAMcap writer (" + path_ + "): topic '" + std::string(topic) + "' already carries " + it->second.type +
-                  ", cannot write " + std::string(type_name) + " to it (one topic holds one message type)");
+      throw Error("OWAMcap writer (" + path_ + "): topic '" + std::string(topic) + "' already carries " +
+                  it->second.type + ", cannot write " + std::string(type_name) +
+                  " to it (one topic holds one message type)");
     return it->second.id;
   }
   uint16_t schema_id = ensure_schema(type_name);
@@ -66,13 +67,15 @@ void Writer::write_json(std::string_view topic, std::string_view type_name, uint
   write_to_channel(ch, log_time, publish_time, json);
 }
 
-uint16_t Writer::ensure_channel_raw(std::string_view topic, std::string_view message_encoding, std::string_view schema_name,
-                                    std::string_view schema_encoding, std::string_view schema_data) {
+uint16_t Writer::ensure_channel_raw(std::string_view topic, std::string_view message_encoding,
+                                    std::string_view schema_name, std::string_view schema_encoding,
+                                    std::string_view schema_data) {
   auto it = channels_.find(topic);
   if (it != channels_.end()) {
     if (it->second.type != schema_name)
-      throw Error("OWAMcap writer (" + path_ + "): topic '" + std::string(topic) + "' already carries " + it->second.type +
-                  ", cannot write " + std::string(schema_name) + " to it (one topic holds one message type)");
+      throw Error("OWAMcap writer (" + path_ + "): topic '" + std::string(topic) + "' already carries " +
+                  it->second.type + ", cannot write " + std::string(schema_name) +
+                  " to it (one topic holds one message type)");
     return it->second.id;
   }
   uint16_t schema_id = 0;

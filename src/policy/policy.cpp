@@ -17,8 +17,8 @@ using sim::SimError;
 
 namespace {
 
-constexpr int kAmax = 4;   // widest action (the arm's); narrower ones are zero-padded and masked
-constexpr int kPmax = 4;   // widest proprio
+constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
+constexpr int kPmax = 4;  // widest proprio
 constexpr int kPatch = 8;
 
 // ------------------------------------------------------------------ .npy reading (C order, v1/v2)
@@ -80,7 +80,9 @@ struct Bounds {
   }
   float denorm(int i, float v) const { return lo[i] + (std::clamp(v, -1.0f, 1.0f) + 1) / 2 * (hi[i] - lo[i]); }
   nlohmann::json to_json() const { return {{"q01", lo}, {"q99", hi}}; }
-  static Bounds from_json(const nlohmann::json& j) { return {j.at("q01").get<std::vector<float>>(), j.at("q99").get<std::vector<float>>()}; }
+  static Bounds from_json(const nlohmann::json& j) {
+    return {j.at("q01").get<std::vector<float>>(), j.at("q99").get<std::vector<float>>()};
+  }
   static Bounds of(const std::vector<float>& rows, int dim) {
     Bounds b;
     size_t n = rows.size() / dim;
@@ -144,7 +146,8 @@ struct Config {
   int patches() const { return (image_size / kPatch) * (image_size / kPatch); }
   int tokens() const { return 2 + patches() + chunk * kAmax; }
   nlohmann::json to_json() const {
-    return {{"image_size", image_size}, {"chunk", chunk}, {"dim", dim}, {"layers", layers}, {"heads", heads}, {"tasks", tasks}};
+    return {{"image_size", image_size}, {"chunk", chunk}, {"dim", dim},
+            {"layers", layers},         {"heads", heads}, {"tasks", tasks}};
   }
   static Config from_json(const nlohmann::json& j) {
     Config c;
@@ -173,15 +176,16 @@ struct NetImpl : torch::nn::Module {
     const int64_t d = c.dim;
     backbone = register_module("backbone", Backbone(d, c.layers, c.heads, c.tokens()));
     task_embed = register_module("task_embed", torch::nn::Embedding(c.tasks, d));
-    proprio = register_module("proprio", torch::nn::Sequential(torch::nn::Linear(kPmax, d), torch::nn::GELU(),
-                                                                torch::nn::Linear(d, d)));
+    proprio = register_module(
+        "proprio", torch::nn::Sequential(torch::nn::Linear(kPmax, d), torch::nn::GELU(), torch::nn::Linear(d, d)));
     placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, 1, d}) * 0.02);
-    head_in = register_module("head_in", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
-                                                                torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
+    head_in = register_module("head_in",
+                              torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
+                                                    torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
     res1 = register_module("res1", ResBlock(d));
     res2 = register_module("res2", ResBlock(d));
     head_out = register_module("head_out", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})),
-                                                                  torch::nn::Linear(d, kAmax)));
+                                                                 torch::nn::Linear(d, kAmax)));
   }
   // pixels [B,S,S,3] u8, proprio [B,4], task [B] i64 -> normalised chunk [B, K, 4]
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task) {
@@ -250,10 +254,10 @@ void load_backbone(Net& net, const std::string& path) {
 // ------------------------------------------------------------------ the demos in memory
 struct Demos {
   int image_size = 0;
-  std::vector<std::string> task_ids;        // tasks present
+  std::vector<std::string> task_ids;  // tasks present
   std::map<std::string, Bounds> act_bounds, prop_bounds;
-  torch::Tensor images;                     // [N, S, S, 3] u8
-  std::vector<float> proprio, actions;      // normalised, padded to 4 per step
+  torch::Tensor images;                              // [N, S, S, 3] u8
+  std::vector<float> proprio, actions;               // normalised, padded to 4 per step
   std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
   int episodes = 0;
 };
@@ -267,8 +271,12 @@ Demos load_demos(const std::string& dir) {
     throw SimError(meta_path.string() + ": not a d2e-sim-demos dataset");
   Demos d;
   d.image_size = meta.at("image_size");
-  if (d.image_size % kPatch) throw SimError(fmt::format("{}: image size {} is not a multiple of {}", meta_path.string(), d.image_size, kPatch));
-  struct Ep { std::string task; Npy img, pro, act; };
+  if (d.image_size % kPatch)
+    throw SimError(fmt::format("{}: image size {} is not a multiple of {}", meta_path.string(), d.image_size, kPatch));
+  struct Ep {
+    std::string task;
+    Npy img, pro, act;
+  };
   std::vector<Ep> eps;
   for (auto& [id, info] : meta.at("tasks").items()) {
     sim::find_task(id);
@@ -418,8 +426,7 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
-    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, kPmax}).clone(),
-                            torch::tensor(task));
+    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, kPmax}).clone(), torch::tensor(task));
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
@@ -440,16 +447,25 @@ TrainSummary train(const TrainOptions& o) {
     }
   }
   torch::save(net, (fs::path(o.out) / "policy.pt").string());
-  nlohmann::json cfgj = {{"format", "d2e-sim-policy"}, {"version", 1}, {"model", cfg.to_json()},
-                         {"demos", o.demos}, {"init", o.init.empty() ? "scratch" : o.init},
-                         {"steps", o.steps}, {"batch", o.batch}, {"lr", o.lr}, {"seed", o.seed},
-                         {"first_loss", sum.first_loss}, {"final_loss", sum.final_loss}};
+  nlohmann::json cfgj = {{"format", "d2e-sim-policy"},
+                         {"version", 1},
+                         {"model", cfg.to_json()},
+                         {"demos", o.demos},
+                         {"init", o.init.empty() ? "scratch" : o.init},
+                         {"steps", o.steps},
+                         {"batch", o.batch},
+                         {"lr", o.lr},
+                         {"seed", o.seed},
+                         {"first_loss", sum.first_loss},
+                         {"final_loss", sum.final_loss}};
   for (auto& [id, b] : d.act_bounds) cfgj["actions"][id] = b.to_json();
   for (auto& [id, b] : d.prop_bounds) cfgj["proprio"][id] = b.to_json();
   std::ofstream(fs::path(o.out) / "config.json") << cfgj.dump(1) << "\n";
   return sum;
 }
 
-std::unique_ptr<sim::Policy> load_policy(const std::string& run_dir) { return std::make_unique<LearnedPolicy>(run_dir); }
+std::unique_ptr<sim::Policy> load_policy(const std::string& run_dir) {
+  return std::make_unique<LearnedPolicy>(run_dir);
+}
 
 }  // namespace d2e::policy

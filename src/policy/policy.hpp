@@ -30,7 +30,7 @@ struct TrainOptions {
   int steps = 2000, batch = 32, chunk = 8, dim = 128, layers = 3, heads = 4;
   double lr = 3e-4;
   uint64_t seed = 0;
-  int threads = 0;  // 0: libtorch's default
+  int threads = 0;                                    // 0: libtorch's default
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
 

@@ -12,8 +12,8 @@ namespace d2e::sim {
 
 namespace fs = std::filesystem;
 
-void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape,
-               const void* data, size_t bytes) {
+void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, const void* data,
+               size_t bytes) {
   std::string dims;
   for (size_t i = 0; i < shape.size(); ++i) dims += fmt::format("{}{}", i ? ", " : "", shape[i]);
   if (shape.size() == 1) dims += ",";
@@ -61,8 +61,11 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
 
   // dataset.json describes every task in the folder; a run adds its tasks to what is there.
   const fs::path meta_path = fs::path(dir) / "dataset.json";
-  nlohmann::json meta = {{"format", "d2e-sim-demos"}, {"version", 1}, {"image_size", options.image_size},
-                         {"control_hz", 20}, {"tasks", nlohmann::json::object()}};
+  nlohmann::json meta = {{"format", "d2e-sim-demos"},
+                         {"version", 1},
+                         {"image_size", options.image_size},
+                         {"control_hz", 20},
+                         {"tasks", nlohmann::json::object()}};
   if (fs::exists(meta_path)) {
     std::ifstream f(meta_path);
     nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
@@ -75,9 +78,9 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
   }
   for (const auto& id : ids) {
     const TaskInfo& t = find_task(id);
-    meta["tasks"][id] = {{"index", task_index(id)},       {"family", t.family},
-                         {"instruction", t.instruction},  {"camera", t.camera},
-                         {"step_limit", t.step_limit},    {"action_names", t.action_names},
+    meta["tasks"][id] = {{"index", task_index(id)},          {"family", t.family},
+                         {"instruction", t.instruction},     {"camera", t.camera},
+                         {"step_limit", t.step_limit},       {"action_names", t.action_names},
                          {"proprio_names", t.proprio_names}, {"seed", options.seed},
                          {"episodes", options.episodes}};
   }
@@ -102,11 +105,12 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
       std::vector<uint8_t> images;
       std::vector<float> proprio, actions;
       uint64_t seed = episode_seed(options.seed, task_index(id), k);
-      EpisodeResult r = run_episode(*env, *policy, seed, &renderer, [&](const Observation& o, const std::vector<float>& a) {
-        images.insert(images.end(), o.image->rgb.begin(), o.image->rgb.end());
-        proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
-        actions.insert(actions.end(), a.begin(), a.end());
-      });
+      EpisodeResult r = run_episode(*env, *policy, seed, &renderer,
+                                    [&](const Observation& o, const std::vector<float>& a) {
+                                      images.insert(images.end(), o.image->rgb.begin(), o.image->rgb.end());
+                                      proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
+                                      actions.insert(actions.end(), a.begin(), a.end());
+                                    });
       ++done;
       if (options.on_episode) options.on_episode(id, done, total, r.success);
       if (!r.success) ++sum.failed;
@@ -120,9 +124,9 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                 proprio.size() * sizeof(float));
       write_npy((ep / "actions.npy").string(), "<f4", {T, t.action_dim()}, actions.data(),
                 actions.size() * sizeof(float));
-      nlohmann::json info = {{"task", id},      {"task_index", task_index(id)}, {"instruction", t.instruction},
-                             {"episode", k},    {"seed", seed},                 {"steps", T},
-                             {"success", r.success}, {"unstable", r.unstable},   {"path", rel}};
+      nlohmann::json info = {
+          {"task", id}, {"task_index", task_index(id)}, {"instruction", t.instruction}, {"episode", k}, {"seed", seed},
+          {"steps", T}, {"success", r.success},         {"unstable", r.unstable},       {"path", rel}};
       write_text(ep / "episode.json", info.dump(1) + "\n");
       index << info.dump() << "\n";
       ++sum.written;

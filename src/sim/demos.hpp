@@ -20,8 +20,8 @@ struct DemoOptions {
   int episodes = 10;               // per task, before sharding
   uint64_t seed = 0;
   int image_size = 64;
-  int shard = 0, shards = 1;       // this process writes episodes k with k % shards == shard
-  bool keep_failed = false;        // also write episodes whose expert failed
+  int shard = 0, shards = 1;  // this process writes episodes k with k % shards == shard
+  bool keep_failed = false;   // also write episodes whose expert failed
   std::string scenes;
   std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
 };
@@ -33,7 +33,7 @@ struct DemoSummary {
 DemoSummary write_demos(const std::string& dir, const DemoOptions& options);
 
 // Writes a C-order .npy file (format 1.0). descr: "|u1", "<f4", ...
-void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape,
-               const void* data, size_t bytes);
+void write_npy(const std::string& path, const std::string& descr, const std::vector<int64_t>& shape, const void* data,
+               size_t bytes);
 
 }  // namespace d2e::sim

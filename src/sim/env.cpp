@@ -26,7 +26,13 @@ const std::vector<TaskInfo>& tasks() {
        kArmActions, kArmProprio},
       {"stack", "manipulation", "stack the red block on the blue block", "stack.xml", "agentview", 200, kArmActions,
        kArmProprio},
-      {"nav", "navigation", "go to the red ball", "nav.xml", "ego", 400, {"forward", "turn"},
+      {"nav",
+       "navigation",
+       "go to the red ball",
+       "nav.xml",
+       "ego",
+       400,
+       {"forward", "turn"},
        {"x", "y", "cos_yaw", "sin_yaw"}},
   };
   return all;
@@ -90,8 +96,8 @@ void Env::reset(uint64_t seed) {
 
 StepResult Env::step(std::span<const float> action) {
   if (static_cast<int>(action.size()) != task_->action_dim())
-    throw SimError(fmt::format("task {}: action has {} values, expected {}", task_->id, action.size(),
-                               task_->action_dim()));
+    throw SimError(
+        fmt::format("task {}: action has {} values, expected {}", task_->id, action.size(), task_->action_dim()));
   StepResult r;
   if (done()) {
     r.done = true;

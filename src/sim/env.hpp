@@ -67,7 +67,7 @@ class Expert {
 };
 
 struct StepResult {
-  bool done = false;      // success, step limit or unstable
+  bool done = false;  // success, step limit or unstable
   bool success = false;
   bool unstable = false;  // NaN / diverged state: the episode ends as a failure
 };
@@ -105,7 +105,7 @@ class Env {
 
  protected:
   Env(const TaskInfo& task, ModelPtr model);
-  virtual void randomize(uint64_t seed) = 0;       // place objects; called after mj_resetData
+  virtual void randomize(uint64_t seed) = 0;  // place objects; called after mj_resetData
   virtual void apply_action(std::span<const float> a) = 0;
   virtual void before_substep() {}
   virtual bool check_success() const = 0;

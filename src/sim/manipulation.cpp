@@ -12,9 +12,9 @@ namespace {
 
 using Vec3 = std::array<double, 3>;
 
-constexpr double kStep = 0.02;        // metres per unit action per control step
-constexpr double kFingerMax = 0.04;   // opening of each finger
-constexpr double kHandZ = 0.2;        // world z of the grip site when arm_z = 0
+constexpr double kStep = 0.02;       // metres per unit action per control step
+constexpr double kFingerMax = 0.04;  // opening of each finger
+constexpr double kHandZ = 0.2;       // world z of the grip site when arm_z = 0
 
 double dist(const Vec3& a, const Vec3& b) {
   return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) + (a[2] - b[2]) * (a[2] - b[2]));
@@ -37,7 +37,9 @@ class ArmEnv : public Env {
     if (model_->nu != 5) throw SimError(task.scene + ": expected the arm's 5 actuators (act_x/y/z, act_fl/fr)");
   }
 
-  Vec3 grip() const { return {data_->site_xpos[3 * grip_], data_->site_xpos[3 * grip_ + 1], data_->site_xpos[3 * grip_ + 2]}; }
+  Vec3 grip() const {
+    return {data_->site_xpos[3 * grip_], data_->site_xpos[3 * grip_ + 1], data_->site_xpos[3 * grip_ + 2]};
+  }
   double opening() const { return data_->qpos[finger_q_[0]] + data_->qpos[finger_q_[1]]; }
 
   Vec3 body_pos(int body) const {
@@ -264,8 +266,7 @@ class StackEnv : public PlaceEnv {
   bool check_success() const override {
     Vec3 b = block(), c = body_pos(base_);
     double dz = b[2] - c[2];
-    return dist_xy(b, c) < 0.02 && dz > 0.035 && dz < 0.045 && opening() > 0.05 &&
-           body_speed(block_joint_) < 0.05;
+    return dist_xy(b, c) < 0.02 && dz > 0.035 && dz < 0.045 && opening() > 0.05 && body_speed(block_joint_) < 0.05;
   }
   int base_ = 0, base_joint_ = 0;
 };
@@ -315,8 +316,7 @@ struct PlaceExpert : Expert {
       case kOpen:
         if (++wait >= 6) phase = kRetreat;
         return move_to(g, g, -1.0f);
-      case kRetreat:
-        return move_to(g, {g[0], g[1], carry_z}, -1.0f, 0.5);
+      case kRetreat: return move_to(g, {g[0], g[1], carry_z}, -1.0f, 0.5);
     }
     return move_to(g, g, -1.0f);
   }

@@ -11,9 +11,9 @@ namespace d2e::sim {
 
 namespace {
 
-constexpr double kMaxSpeed = 0.5;    // m/s per unit action
-constexpr double kMaxTurn = 1.5;     // rad/s per unit action
-constexpr double kRoom = 2.0;        // half-size of the room (inner walls)
+constexpr double kMaxSpeed = 0.5;  // m/s per unit action
+constexpr double kMaxTurn = 1.5;   // rad/s per unit action
+constexpr double kRoom = 2.0;      // half-size of the room (inner walls)
 constexpr double kRobotRadius = 0.15;
 constexpr double kGoalRadius = 0.12;  // the ball (its stand is thinner)
 constexpr double kSuccessDist = 0.5;  // base centre to goal centre
@@ -201,8 +201,8 @@ struct NavExpert : Expert {
     const auto& e = static_cast<const NavEnv&>(env);
     auto g = e.goal();
     double x = e.x(), y = e.y();
-    if (path.empty() || std::hypot(path[std::min(next, path.size() - 1)][0] - x,
-                                   path[std::min(next, path.size() - 1)][1] - y) > 0.5) {
+    if (path.empty() ||
+        std::hypot(path[std::min(next, path.size() - 1)][0] - x, path[std::min(next, path.size() - 1)][1] - y) > 0.5) {
       path = Grid(e).plan(x, y, g[0], g[1], kSuccessDist - 0.15);
       next = 0;
       if (path.empty()) return {0.0f, 0.0f};

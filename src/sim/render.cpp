@@ -4,11 +4,11 @@
 
 #include <GL/osmesa.h>
 #include <fmt/format.h>
-#include <png.h>
 
 #include <cstdio>
 #include <cstring>
 #include <mutex>
+#include <png.h>
 
 namespace d2e::sim {
 
@@ -20,8 +20,15 @@ struct GlContext {
   OSMesaContext ctx = nullptr;
   std::vector<unsigned char> buffer = std::vector<unsigned char>(16 * 16 * 4);
   GlContext() {
-    const int attribs[] = {OSMESA_FORMAT, OSMESA_RGBA, OSMESA_DEPTH_BITS, 24, OSMESA_STENCIL_BITS, 8,
-                           OSMESA_PROFILE, OSMESA_COMPAT_PROFILE, 0};
+    const int attribs[] = {OSMESA_FORMAT,
+                           OSMESA_RGBA,
+                           OSMESA_DEPTH_BITS,
+                           24,
+                           OSMESA_STENCIL_BITS,
+                           8,
+                           OSMESA_PROFILE,
+                           OSMESA_COMPAT_PROFILE,
+                           0};
     ctx = OSMesaCreateContextAttribs(attribs, nullptr);
     if (!ctx) ctx = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
     if (!ctx) throw SimError("OSMesa: cannot create an off-screen OpenGL context");

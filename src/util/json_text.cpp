@@ -15,9 +15,9 @@ size_t utf8_sequence_length(std::string_view s, size_t i) {
   if (n == 0 || c > 0xF4 || i + n > s.size()) return 0;
   for (size_t k = 1; k < n; ++k)
     if ((b(i + k) & 0xC0) != 0x80) return 0;
-  if (c == 0xE0 && b(i + 1) < 0xA0) return 0;  // overlong
+  if (c == 0xE0 && b(i + 1) < 0xA0) return 0;   // overlong
   if (c == 0xED && b(i + 1) >= 0xA0) return 0;  // surrogates
-  if (c == 0xF0 && b(i + 1) < 0x90) return 0;  // overlong
+  if (c == 0xF0 && b(i + 1) < 0x90) return 0;   // overlong
   if (c == 0xF4 && b(i + 1) >= 0x90) return 0;  // > U+10FFFF
   return n;
 }

@@ -1,9 +1,8 @@
 #include "util/progress.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cinttypes>
+#include <unistd.h>
 
 namespace d2e {
 
@@ -51,8 +50,7 @@ void Progress::draw(bool final) {
   if (total_ > 0)
     std::fprintf(out_, "%s [%s] %s %" PRIu64 "/%" PRIu64 " %s %.1fs (%.1f %s/s)", label_.c_str(), bar, pct.c_str(),
                  done_, total_, unit, secs, rate, unit);
-  else
-    std::fprintf(out_, "%s %" PRIu64 " %s %.1fs (%.1f %s/s)", label_.c_str(), done_, unit, secs, rate, unit);
+  else std::fprintf(out_, "%s %" PRIu64 " %s %.1fs (%.1f %s/s)", label_.c_str(), done_, unit, secs, rate, unit);
   if (tty_) std::fputs("\x1b[K", out_);
   if (final || !tty_) std::fputc('\n', out_);
   std::fflush(out_);

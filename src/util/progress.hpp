@@ -18,9 +18,9 @@ class Progress {
   Progress& operator=(const Progress&) = delete;
 
   void set_total(uint64_t total) { total_ = total; }
-  void update(uint64_t done);       // absolute position
+  void update(uint64_t done);  // absolute position
   void advance(uint64_t n = 1) { update(done_ + n); }
-  void finish();                    // final line; called by the destructor if needed
+  void finish();  // final line; called by the destructor if needed
   void set_enabled(bool enabled) { enabled_ = enabled; }
 
  private:

@@ -3,7 +3,6 @@
 // symlinks, shard sets, and `messages validate` over several files. Real recordings from
 // the shared test data, copied to temporary folders and damaged there.
 #include "../mcap/test_files.hpp"
-
 #include "mcap/codec.hpp"
 #include "mcap/compression.hpp"
 #include "mcap/crc32.hpp"

@@ -1,16 +1,15 @@
 // The owl program itself: --help everywhere, exit codes (0 ok, 1 bad input,
 // 2 bad usage), errors on stderr naming the file, and the commands' output.
 #include "../mcap/test_files.hpp"
-
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <sstream>
-#include <sys/wait.h>
 
 using namespace d2e;
 

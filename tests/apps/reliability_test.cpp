@@ -7,12 +7,12 @@
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <tuple>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 
@@ -166,8 +166,8 @@ TEST_F(Reliability, ExitCodesOfEverySubcommand) {
   cases.push_back({"--version", 0});
   std::string script = "cd '" + dir_.string() + "'\n";
   for (size_t i = 0; i < cases.size(); ++i)
-    script += "(" + d2e_test::owl_program() + " " + cases[i].cmd + " > out" + std::to_string(i) + " 2>&1; echo $? > rc" +
-              std::to_string(i) + ") &\n";
+    script += "(" + d2e_test::owl_program() + " " + cases[i].cmd + " > out" + std::to_string(i) +
+              " 2>&1; echo $? > rc" + std::to_string(i) + ") &\n";
   script += "wait\n";
   std::ofstream(dir_ / "run.sh") << script;
   ASSERT_EQ(d2e_test::run_program("bash '" + (dir_ / "run.sh").string() + "'").rc, 0);

@@ -2,11 +2,11 @@
 // byte-exact forms of owamcap.md section 2) and the ordering guarantee of EventQueue.
 #include "capture/events.hpp"
 
+#include "capture/owamcap_sink.hpp"
+
 #include <gtest/gtest.h>
 
 #include <thread>
-
-#include "capture/owamcap_sink.hpp"
 
 using namespace d2e;
 using namespace d2e::capture;
@@ -27,8 +27,9 @@ TEST(Events, OwaJsonPayloads) {
   r.button_data = 120;
   r.device_handle = 65539;
   r.timestamp = 1751017792129876000;
-  EXPECT_EQ(to_owa_json(r),
-            R"({"last_x":3,"last_y":-2,"us_flags":0,"button_flags":1025,"button_data":120,"device_handle":65539,"timestamp":1751017792129876000})");
+  EXPECT_EQ(
+      to_owa_json(r),
+      R"({"last_x":3,"last_y":-2,"us_flags":0,"button_flags":1025,"button_data":120,"device_handle":65539,"timestamp":1751017792129876000})");
   EXPECT_EQ(to_owa_json(MouseEvent{MouseEvent::Type::Move, 852, 613, {}, false, 0, 0}),
             R"({"event_type":"move","x":852,"y":613})");
   EXPECT_EQ(to_owa_json(MouseEvent{MouseEvent::Type::Click, 872, 579, "left", true, 0, 0}),
@@ -43,8 +44,9 @@ TEST(Events, OwaJsonPayloads) {
             R"({"title":"ZType – Chromium","rect":[642,264,1242,1064],"hWnd":7800890})");
   EXPECT_EQ(to_owa_json(WindowInfo{}), R"({"title":"","rect":[0,0,0,0],"hWnd":-1})");
   ScreenFrame f{1751017792293127800, 0, 584, 792, 584, 792, "example.mkv"};
-  EXPECT_EQ(to_owa_json(f),
-            R"({"utc_ns":1751017792293127800,"source_shape":[584,792],"shape":[584,792],"media_ref":{"uri":"example.mkv","pts_ns":0}})");
+  EXPECT_EQ(
+      to_owa_json(f),
+      R"({"utc_ns":1751017792293127800,"source_shape":[584,792],"shape":[584,792],"media_ref":{"uri":"example.mkv","pts_ns":0}})");
   // invalid UTF-8 in a window title must not throw
   EXPECT_NO_THROW(to_owa_json(WindowInfo{"bad \xff title", {0, 0, 1, 1}, 1}));
 }

@@ -1,24 +1,23 @@
 // slow: a 20 s ocap recording of a real game (Freedoom demo in chocolate-doom) under Xvfb; the
 // .mcap opens with `owl mcap info`, and every screen message's MediaRef resolves (owa MediaRef +
 // d2e_media) to a decodable frame of the .mkv.
-#include <gtest/gtest.h>
-
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <chrono>
-#include <filesystem>
-#include <fstream>
-#include <set>
-#include <thread>
-
 #include "mkv_probe.hpp"
 #include "owa/media_video.hpp"
 #include "owa/screen.hpp"
 #include "owamcap_read.hpp"
 #include "xvfb.hpp"
+
+#include <gtest/gtest.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <signal.h>
+#include <thread>
+#include <unistd.h>
 
 using namespace d2e;
 
@@ -53,8 +52,9 @@ TEST(GameRecording, TwentySecondsOfFreedoomEveryScreenMessageResolves) {
   Xvfb x(640, 480);
   const fs::path dir = fs::temp_directory_path() / ("d2e_game_test_" + std::to_string(getpid()));
   fs::create_directories(dir);
-  pid_t game = spawn({doom, "-iwad", wad, "-nosound", "-nomusic", "-window", "-geometry", "640x480", "-playdemo", "demo1"},
-                     x.display(), dir.string());
+  pid_t game = spawn(
+      {doom, "-iwad", wad, "-nosound", "-nomusic", "-window", "-geometry", "640x480", "-playdemo", "demo1"},
+      x.display(), dir.string());
   std::this_thread::sleep_for(std::chrono::seconds(2));
   pid_t rec = spawn({D2E_BINARY_DIR "/apps/ocap/ocap", (dir / "game").string(), "--fps", "30", "--encoder", "libx264",
                      "--no-audio", "-q", "--stop-after", "20"},

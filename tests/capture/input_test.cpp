@@ -2,18 +2,18 @@
 // events also goes through an OWAMcap file (OwaMcapSink) and back (owa reader), where each message
 // must equal to_owa_message() of its event, so the checks below hold for the OWAMcap messages too.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <thread>
+#include <unistd.h>
 
 // owa/mcap headers before the X11 ones (Xlib defines None, which mcap uses as a name)
-#include "owamcap_read.hpp"
-#include "capture/owamcap_sink.hpp"
 #include "capture/input_listener.hpp"
+#include "capture/owamcap_sink.hpp"
 #include "capture/x11.hpp"
+#include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
 #include <X11/XKBlib.h>
@@ -62,9 +62,8 @@ class InputTest : public ::testing::Test {
     return ev;
   }
   static void check_owamcap_round_trip(const std::vector<Event>& ev) {
-    const std::string path = (std::filesystem::temp_directory_path() /
-                              ("d2e_input_test_" + std::to_string(getpid()) + ".mcap"))
-                                 .string();
+    const std::string path =
+        (std::filesystem::temp_directory_path() / ("d2e_input_test_" + std::to_string(getpid()) + ".mcap")).string();
     {
       OwaMcapSink sink(path);
       for (const auto& e : ev) sink.write(e);
@@ -101,17 +100,27 @@ TEST_F(InputTest, KeyGroupsGiveWindowsVirtualKeys) {
     int vk;
   };
   const std::vector<K> keys = {
-      {"a", 'A'}, {"q", 'Q'}, {"z", 'Z'}, {"m", 'M'},                       // letters
-      {"1", '1'}, {"0", '0'},                                               // digits
-      {"F1", 0x70}, {"F10", 0x79}, {"F11", 0x7A}, {"F12", 0x7B},            // F-keys
-      {"Left", 0x25}, {"Up", 0x26}, {"Right", 0x27}, {"Down", 0x28},        // arrows
-      {"semicolon", 0xBA}, {"equal", 0xBB}, {"comma", 0xBC}, {"minus", 0xBD},
-      {"period", 0xBE}, {"slash", 0xBF}, {"grave", 0xC0}, {"bracketleft", 0xDB},
-      {"backslash", 0xDC}, {"bracketright", 0xDD}, {"apostrophe", 0xDE},   // punctuation
-      {"Home", 0x24}, {"End", 0x23}, {"Prior", 0x21}, {"Next", 0x22}, {"Insert", 0x2D},
-      {"Delete", 0x2E}, {"Escape", 0x1B}, {"Tab", 0x09}, {"Return", 0x0D}, {"BackSpace", 0x08},
-      {"space", 0x20},                                                      // navigation/editing
-      {"KP_Add", 0x6B}, {"KP_Multiply", 0x6A}, {"KP_End", 0x23}, {"KP_Begin", 0x0C},  // numpad, NumLock off
+      {"a", 'A'},           {"q", 'Q'},
+      {"z", 'Z'},           {"m", 'M'},  // letters
+      {"1", '1'},           {"0", '0'},  // digits
+      {"F1", 0x70},         {"F10", 0x79},
+      {"F11", 0x7A},        {"F12", 0x7B},  // F-keys
+      {"Left", 0x25},       {"Up", 0x26},
+      {"Right", 0x27},      {"Down", 0x28},  // arrows
+      {"semicolon", 0xBA},  {"equal", 0xBB},
+      {"comma", 0xBC},      {"minus", 0xBD},
+      {"period", 0xBE},     {"slash", 0xBF},
+      {"grave", 0xC0},      {"bracketleft", 0xDB},
+      {"backslash", 0xDC},  {"bracketright", 0xDD},
+      {"apostrophe", 0xDE},  // punctuation
+      {"Home", 0x24},       {"End", 0x23},
+      {"Prior", 0x21},      {"Next", 0x22},
+      {"Insert", 0x2D},     {"Delete", 0x2E},
+      {"Escape", 0x1B},     {"Tab", 0x09},
+      {"Return", 0x0D},     {"BackSpace", 0x08},
+      {"space", 0x20},  // navigation/editing
+      {"KP_Add", 0x6B},     {"KP_Multiply", 0x6A},
+      {"KP_End", 0x23},     {"KP_Begin", 0x0C},  // numpad, NumLock off
   };
   std::string args = "key --delay 5";
   for (const auto& k : keys) args += std::string(" ") + k.keysym;
@@ -156,9 +165,8 @@ TEST_F(InputTest, LeftAndRightModifiersAreDistinct) {
     int vk;
     unsigned keycode;
   };
-  const K mods[] = {{"Shift_L", 0xA0, 50},   {"Shift_R", 0xA1, 62}, {"Control_L", 0xA2, 37},
-                    {"Control_R", 0xA3, 105}, {"Alt_L", 0xA4, 64},   {"Super_L", 0x5B, 133},
-                    {"Super_R", 0x5C, 134}};
+  const K mods[] = {{"Shift_L", 0xA0, 50}, {"Shift_R", 0xA1, 62},  {"Control_L", 0xA2, 37}, {"Control_R", 0xA3, 105},
+                    {"Alt_L", 0xA4, 64},   {"Super_L", 0x5B, 133}, {"Super_R", 0x5C, 134}};
   for (const auto& m : mods) {
     auto kb = only<KeyboardEvent>(run_and_collect(std::string("key ") + m.keysym, 150));
     bool pressed = false, released = false;
@@ -167,8 +175,8 @@ TEST_F(InputTest, LeftAndRightModifiersAreDistinct) {
         EXPECT_EQ(k.vk, m.vk) << m.keysym;
         (k.press ? pressed : released) = true;
       } else {
-        EXPECT_TRUE(k.vk == 0xA0 || k.vk == 0xA1 || k.vk == 0xA2 || k.vk == 0xA3 || k.vk == 0xA4 ||
-                    k.vk == 0xA5 || k.vk == 0x5B || k.vk == 0x5C)
+        EXPECT_TRUE(k.vk == 0xA0 || k.vk == 0xA1 || k.vk == 0xA2 || k.vk == 0xA3 || k.vk == 0xA4 || k.vk == 0xA5 ||
+                    k.vk == 0x5B || k.vk == 0x5C)
             << m.keysym << ": " << describe(kb);
       }
     }
@@ -237,8 +245,11 @@ TEST_F(InputTest, ButtonsGiveRawFlagsAndClicks) {
     uint16_t down, up;
     const char* name;
   };
-  const B buttons[] = {{1, 0x1, 0x2, "left"},    {3, 0x4, 0x8, "right"}, {2, 0x10, 0x20, "middle"},
-                       {8, 0x40, 0x80, "x1"},    {9, 0x100, 0x200, "x2"}};
+  const B buttons[] = {{1, 0x1, 0x2, "left"},
+                       {3, 0x4, 0x8, "right"},
+                       {2, 0x10, 0x20, "middle"},
+                       {8, 0x40, 0x80, "x1"},
+                       {9, 0x100, 0x200, "x2"}};
   for (const auto& b : buttons) {
     auto ev = run_and_collect("click " + std::to_string(b.button), 120);
     auto raw = only<RawMouseEvent>(ev);
@@ -269,8 +280,7 @@ TEST_F(InputTest, WheelGivesButtonDataInUnitsOf120) {
     uint16_t flag, data;
     int dx, dy;
   };
-  const W wheels[] = {{4, 0x400, 120, 0, 1}, {5, 0x400, 65416, 0, -1}, {6, 0x800, 65416, -1, 0},
-                      {7, 0x800, 120, 1, 0}};
+  const W wheels[] = {{4, 0x400, 120, 0, 1}, {5, 0x400, 65416, 0, -1}, {6, 0x800, 65416, -1, 0}, {7, 0x800, 120, 1, 0}};
   for (const auto& w : wheels) {
     auto ev = run_and_collect("click " + std::to_string(w.button), 120);
     auto raw = only<RawMouseEvent>(ev);
@@ -299,9 +309,8 @@ TEST_F(InputTest, ActiveWindowFollowsEwmhProperty) {
   Window root = DefaultRootWindow(d);
   Window w = XCreateSimpleWindow(d, root, 50, 60, 200, 100, 0, 0, 0);
   const std::string title = "d2e test window \xc3\xbc";
-  XChangeProperty(d, w, XInternAtom(d, "_NET_WM_NAME", False), XInternAtom(d, "UTF8_STRING", False), 8,
-                  PropModeReplace, reinterpret_cast<const unsigned char*>(title.data()),
-                  static_cast<int>(title.size()));
+  XChangeProperty(d, w, XInternAtom(d, "_NET_WM_NAME", False), XInternAtom(d, "UTF8_STRING", False), 8, PropModeReplace,
+                  reinterpret_cast<const unsigned char*>(title.data()), static_cast<int>(title.size()));
   XMapWindow(d, w);
   XSync(d, False);
   q_.drain();

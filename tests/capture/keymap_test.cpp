@@ -41,27 +41,56 @@ TEST(Keymap, FunctionKeys) {
 }
 
 TEST(Keymap, ArrowsAndNavigation) {
-  expect_rows({{113, 0x25, "Left"}, {111, 0x26, "Up"}, {114, 0x27, "Right"}, {116, 0x28, "Down"},
-               {110, 0x24, "Home"}, {115, 0x23, "End"}, {112, 0x21, "Prior"}, {117, 0x22, "Next"},
-               {118, 0x2D, "Insert"}, {119, 0x2E, "Delete"}});
+  expect_rows({{113, 0x25, "Left"},
+               {111, 0x26, "Up"},
+               {114, 0x27, "Right"},
+               {116, 0x28, "Down"},
+               {110, 0x24, "Home"},
+               {115, 0x23, "End"},
+               {112, 0x21, "Prior"},
+               {117, 0x22, "Next"},
+               {118, 0x2D, "Insert"},
+               {119, 0x2E, "Delete"}});
 }
 
 TEST(Keymap, LeftRightModifiers) {
-  expect_rows({{50, 0xA0, "Shift_L"}, {62, 0xA1, "Shift_R"}, {37, 0xA2, "Control_L"},
-               {105, 0xA3, "Control_R"}, {64, 0xA4, "Alt_L"}, {108, 0xA5, "Alt_R"},
-               {133, 0x5B, "Super_L"}, {134, 0x5C, "Super_R"}, {135, 0x5D, "Menu"},
-               {66, 0x14, "Caps_Lock"}, {77, 0x90, "Num_Lock"}, {78, 0x91, "Scroll_Lock"}});
+  expect_rows({{50, 0xA0, "Shift_L"},
+               {62, 0xA1, "Shift_R"},
+               {37, 0xA2, "Control_L"},
+               {105, 0xA3, "Control_R"},
+               {64, 0xA4, "Alt_L"},
+               {108, 0xA5, "Alt_R"},
+               {133, 0x5B, "Super_L"},
+               {134, 0x5C, "Super_R"},
+               {135, 0x5D, "Menu"},
+               {66, 0x14, "Caps_Lock"},
+               {77, 0x90, "Num_Lock"},
+               {78, 0x91, "Scroll_Lock"}});
 }
 
 TEST(Keymap, EditingAndSystemKeys) {
-  expect_rows({{9, 0x1B, "Escape"}, {23, 0x09, "Tab"}, {22, 0x08, "BackSpace"}, {36, 0x0D, "Return"},
-               {104, 0x0D, "KP_Enter"}, {65, 0x20, "space"}, {107, 0x2C, "Print"}, {127, 0x13, "Pause"}});
+  expect_rows({{9, 0x1B, "Escape"},
+               {23, 0x09, "Tab"},
+               {22, 0x08, "BackSpace"},
+               {36, 0x0D, "Return"},
+               {104, 0x0D, "KP_Enter"},
+               {65, 0x20, "space"},
+               {107, 0x2C, "Print"},
+               {127, 0x13, "Pause"}});
 }
 
 TEST(Keymap, Punctuation) {
-  expect_rows({{47, 0xBA, "semicolon"}, {21, 0xBB, "equal"}, {59, 0xBC, "comma"}, {20, 0xBD, "minus"},
-               {60, 0xBE, "period"}, {61, 0xBF, "slash"}, {49, 0xC0, "grave"}, {34, 0xDB, "bracketleft"},
-               {51, 0xDC, "backslash"}, {35, 0xDD, "bracketright"}, {48, 0xDE, "apostrophe"},
+  expect_rows({{47, 0xBA, "semicolon"},
+               {21, 0xBB, "equal"},
+               {59, 0xBC, "comma"},
+               {20, 0xBD, "minus"},
+               {60, 0xBE, "period"},
+               {61, 0xBF, "slash"},
+               {49, 0xC0, "grave"},
+               {34, 0xDB, "bracketleft"},
+               {51, 0xDC, "backslash"},
+               {35, 0xDD, "bracketright"},
+               {48, 0xDE, "apostrophe"},
                {94, 0xE2, "less (ISO 102nd key)"}});
 }
 
@@ -69,9 +98,17 @@ TEST(Keymap, NumpadDependsOnNumLock) {
   const unsigned kp[10] = {90, 87, 88, 89, 83, 84, 85, 79, 80, 81};  // KP0..KP9
   for (int i = 0; i < 10; ++i) EXPECT_EQ(vk_from_keycode(kp[i], true), 0x60 + i) << "KP" << i;
   EXPECT_EQ(vk_from_keycode(91, true), 0x6E);  // KP_Decimal
-  expect_rows({{90, 0x2D, "KP_Insert"}, {87, 0x23, "KP_End"}, {88, 0x28, "KP_Down"}, {89, 0x22, "KP_Next"},
-               {83, 0x25, "KP_Left"}, {84, 0x0C, "KP_Begin -> VK_CLEAR"}, {85, 0x27, "KP_Right"},
-               {79, 0x24, "KP_Home"}, {80, 0x26, "KP_Up"}, {81, 0x21, "KP_Prior"}, {91, 0x2E, "KP_Delete"}},
+  expect_rows({{90, 0x2D, "KP_Insert"},
+               {87, 0x23, "KP_End"},
+               {88, 0x28, "KP_Down"},
+               {89, 0x22, "KP_Next"},
+               {83, 0x25, "KP_Left"},
+               {84, 0x0C, "KP_Begin -> VK_CLEAR"},
+               {85, 0x27, "KP_Right"},
+               {79, 0x24, "KP_Home"},
+               {80, 0x26, "KP_Up"},
+               {81, 0x21, "KP_Prior"},
+               {91, 0x2E, "KP_Delete"}},
               false);
   for (bool nl : {false, true}) {
     EXPECT_EQ(vk_from_keycode(63, nl), 0x6A);
@@ -82,8 +119,13 @@ TEST(Keymap, NumpadDependsOnNumLock) {
 }
 
 TEST(Keymap, MediaKeys) {
-  expect_rows({{121, 0xAD, "Mute"}, {122, 0xAE, "VolDown"}, {123, 0xAF, "VolUp"}, {171, 0xB0, "Next"},
-               {173, 0xB1, "Prev"}, {174, 0xB2, "Stop"}, {172, 0xB3, "Play"}});
+  expect_rows({{121, 0xAD, "Mute"},
+               {122, 0xAE, "VolDown"},
+               {123, 0xAF, "VolUp"},
+               {171, 0xB0, "Next"},
+               {173, 0xB1, "Prev"},
+               {174, 0xB2, "Stop"},
+               {172, 0xB3, "Play"}});
 }
 
 TEST(Keymap, WholeTableIsInjectiveExceptKnownDuplicatesAndInRange) {

@@ -16,7 +16,7 @@ namespace d2e::testing {
 struct ProbedVideo {
   bool opened = false;
   std::string error;
-  std::vector<int64_t> video_pts_ns;      // packet pts of the video stream, in ns
+  std::vector<int64_t> video_pts_ns;  // packet pts of the video stream, in ns
   int decoded_frames = 0;
   int width = 0, height = 0;
   std::string codec;
@@ -26,7 +26,7 @@ struct ProbedVideo {
   int64_t audio_first_pts_ns = -1;
   std::vector<uint8_t> first_frame_rgb;  // luma+chroma-free check: Y/U/V at the centre of frame 0
   int centre_y = -1, centre_u = -1, centre_v = -1;
-  int first_frame_max_y = -1;  // brightest luma sample of frame 0
+  int first_frame_max_y = -1;                           // brightest luma sample of frame 0
   std::vector<std::pair<int64_t, int>> frame_centre_y;  // (frame pts ns, luma at the centre), every frame
 };
 

@@ -2,28 +2,26 @@
 // NAME.mkv and with what xdotool did; clean stop on SIGTERM; kill -9 loses at most about a second
 // (`owl mcap recover` restores the file, the .mkv stays decodable); full disk and a vanishing X
 // server stop cleanly.
-#include <gtest/gtest.h>
+#include "mkv_probe.hpp"
+#include "owa/media_video.hpp"
+#include "owa/screen.hpp"
+#include "owamcap_read.hpp"
+#include "xvfb.hpp"
 
-#include <signal.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <signal.h>
 #include <thread>
-
-#include <nlohmann/json.hpp>
-
-#include "mkv_probe.hpp"
-#include "owa/media_video.hpp"
-#include "owa/screen.hpp"
-#include "owamcap_read.hpp"
-#include "xvfb.hpp"
+#include <unistd.h>
 
 using namespace d2e;
 
@@ -75,7 +73,9 @@ Proc spawn(const std::vector<std::string>& args, const std::string& log, long fi
   if (p.pid == 0) {
     prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (file_size_limit > 0) {  // stands in for a full disk: writes past the limit fail with EFBIG
-      struct rlimit rl {static_cast<rlim_t>(file_size_limit), static_cast<rlim_t>(file_size_limit)};
+      struct rlimit rl {
+        static_cast<rlim_t>(file_size_limit), static_cast<rlim_t>(file_size_limit)
+      };
       setrlimit(RLIMIT_FSIZE, &rl);
       signal(SIGXFSZ, SIG_IGN);
     }
@@ -130,8 +130,8 @@ class OcapTest : public ::testing::Test {
 TEST_F(OcapTest, SigtermStopsCleanlyAndMcapMatchesInputAndVideo) {
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
-  auto p = spawn({kOcap, (dir_ / "rec.mcap").string(), "--display", x.display(), "--fps", "20", "--encoder",
-                  "libx264", "--no-audio"},
+  auto p = spawn({kOcap, (dir_ / "rec.mcap").string(), "--display", x.display(), "--fps", "20", "--encoder", "libx264",
+                  "--no-audio"},
                  log);
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
   // one key of each group, relative motion, each button, each wheel direction
@@ -242,8 +242,8 @@ TEST_F(OcapTest, SigtermStopsCleanlyAndMcapMatchesInputAndVideo) {
 TEST_F(OcapTest, Kill9LosesAtMostASecondAndRecovers) {
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
-  auto p = spawn({kOcap, (dir_ / "crash").string(), "--display", x.display(), "--fps", "20", "--encoder",
-                  "libx264", "--no-audio", "-q"},
+  auto p = spawn({kOcap, (dir_ / "crash").string(), "--display", x.display(), "--fps", "20", "--encoder", "libx264",
+                  "--no-audio", "-q"},
                  log);
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
   // a letter every ~100 ms, with the time xdotool had delivered it
@@ -305,7 +305,8 @@ TEST_F(OcapTest, Kill9LosesAtMostASecondAndRecovers) {
                 " --on-bad skip --intervals all -j 1 2>/dev/null");
   ASSERT_EQ(ev.rc, 0) << ev.out;
   EXPECT_NE(ev.out.find("out of range " + std::to_string(past_end) + ","), std::string::npos)
-      << past_end << " screen messages past the last frame\n" << ev.out;
+      << past_end << " screen messages past the last frame\n"
+      << ev.out;
 }
 
 TEST_F(OcapTest, CtrlCClosesTheMcapWithEverythingInIt) {
@@ -342,7 +343,9 @@ TEST_F(OcapTest, UsageAndSetupErrors) {
   EXPECT_NE(slurp(log).find("outside"), std::string::npos) << slurp(log);
   EXPECT_FALSE(fs::exists(dir_ / "a.mcap")) << "a failed setup leaves no files behind";
   EXPECT_FALSE(fs::exists(dir_ / "a.mkv"));
-  p = spawn({kOcap, (dir_ / "b").string(), "--display", x.display(), "--stop-after", "0.5", "--fps", "10", "--encoder", "libx264"}, log);
+  p = spawn({kOcap, (dir_ / "b").string(), "--display", x.display(), "--stop-after", "0.5", "--fps", "10", "--encoder",
+             "libx264"},
+            log);
   EXPECT_EQ(p.wait_exit(20), 0) << slurp(log);
   const std::string out = slurp(log);
   // no audio server here: said once, recording goes on
@@ -360,12 +363,13 @@ TEST_F(OcapTest, FullDiskStopsCleanlyWithWhatWasWrittenValid) {
   // limit, long before the .mkv of a still screen does.
   Xvfb x(320, 240);
   const std::string log = (dir_ / "log.txt").string();
-  auto p = spawn({kOcap, (dir_ / "full").string(), "--display", x.display(), "--fps", "30", "--encoder",
-                  "libx264", "--no-audio", "-q", "--stop-after", "15"},
+  auto p = spawn({kOcap, (dir_ / "full").string(), "--display", x.display(), "--fps", "30", "--encoder", "libx264",
+                  "--no-audio", "-q", "--stop-after", "15"},
                  log, 16 * 1024);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the first chunk is on disk
-  x.run("sh -c 'for i in $(seq 1500); do echo \"mousemove_relative -- 5 1\"; echo \"mousemove_relative -- -5 -1\"; "
-        "done | xdotool - >/dev/null 2>&1' &");
+  x.run(
+      "sh -c 'for i in $(seq 1500); do echo \"mousemove_relative -- 5 1\"; echo \"mousemove_relative -- -5 -1\"; "
+      "done | xdotool - >/dev/null 2>&1' &");
   ASSERT_EQ(p.wait_exit(30), 1) << slurp(log);
   const std::string out = slurp(log);
   EXPECT_NE(out.find("recording stopped early: writing events"), std::string::npos) << out;
@@ -463,12 +467,11 @@ TEST_F(OcapTest, SecondOcapOnTheSameNameRefusesAndSymlinksAreRefused) {
   Xvfb x(160, 120);
   const std::string log = (dir_ / "log.txt").string(), log2 = (dir_ / "log2.txt").string();
   const std::string name = (dir_ / "same").string();
-  auto first = spawn({kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio", "-q",
-                      "-y"},
-                     log);
+  auto first = spawn(
+      {kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio", "-q", "-y"}, log);
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
-  auto second = spawn({kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio",
-                       "-q", "-y", "--stop-after", "1"},
+  auto second = spawn({kOcap, name, "--display", x.display(), "--fps", "10", "--encoder", "libx264", "--no-audio", "-q",
+                       "-y", "--stop-after", "1"},
                       log2);
   EXPECT_EQ(second.wait_exit(20), 1) << slurp(log2);
   EXPECT_NE(slurp(log2).find("being written by another ocap"), std::string::npos) << slurp(log2);
@@ -487,18 +490,16 @@ TEST_F(OcapTest, SecondOcapOnTheSameNameRefusesAndSymlinksAreRefused) {
   EXPECT_EQ(v.video_pts_ns.size(), screens.size());
 
   // NAME.mcap a symlink: refused (even with -y), the target untouched; --follow-symlinks writes through
-  {
-    std::ofstream(dir_ / "target.bin") << "keep me";
-  }
+  { std::ofstream(dir_ / "target.bin") << "keep me"; }
   fs::create_symlink(dir_ / "target.bin", dir_ / "link.mcap");
-  auto p = spawn({kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y",
-                  "--stop-after", "0.3"},
-                 log2);
+  auto p = spawn(
+      {kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y", "--stop-after", "0.3"},
+      log2);
   EXPECT_EQ(p.wait_exit(20), 1) << slurp(log2);
   EXPECT_NE(slurp(log2).find("symbolic link"), std::string::npos) << slurp(log2);
   EXPECT_EQ(slurp((dir_ / "target.bin").string()), "keep me");
-  p = spawn({kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y", "--stop-after",
-             "0.3", "--follow-symlinks"},
+  p = spawn({kOcap, (dir_ / "link").string(), "--display", x.display(), "--no-video", "-q", "-y", "--stop-after", "0.3",
+             "--follow-symlinks"},
             log2);
   EXPECT_EQ(p.wait_exit(20), 0) << slurp(log2);
   EXPECT_TRUE(read_owamcap((dir_ / "target.bin").string()).has_summary);
@@ -535,7 +536,8 @@ TEST_F(OcapTest, FollowedWindowClosedStopsTheVideo) {
   waitpid(win, nullptr, 0);
   const auto killed = std::chrono::steady_clock::now();
   ASSERT_EQ(p.wait_exit(20), 0) << slurp(log);
-  EXPECT_LT(std::chrono::steady_clock::now() - killed, std::chrono::seconds(8)) << "stopped by itself, not by --stop-after";
+  EXPECT_LT(std::chrono::steady_clock::now() - killed, std::chrono::seconds(8))
+      << "stopped by itself, not by --stop-after";
   const std::string out = slurp(log);
   EXPECT_NE(out.find("warning: the followed window 'follow-me'"), std::string::npos) << out;
   EXPECT_NE(out.find("recording stopped"), std::string::npos) << out;

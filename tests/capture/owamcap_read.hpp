@@ -1,11 +1,11 @@
 // Test helper: everything in an OWAMcap file, read back with the owa library's reader.
 #pragma once
 
+#include "owa/reader.hpp"
+
 #include <map>
 #include <string>
 #include <vector>
-
-#include "owa/reader.hpp"
 
 namespace d2e::testing {
 

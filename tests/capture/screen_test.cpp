@@ -1,24 +1,23 @@
 // Real Xvfb + XShm + libx264 + Matroska: a short capture decodes, and every ScreenFrame's pts_ns
 // is exactly a video packet timestamp of the file.
-#include <gtest/gtest.h>
-
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <algorithm>
-#include <atomic>
-#include <map>
-#include <chrono>
-#include <filesystem>
-#include <thread>
-
 #include "capture/input_listener.hpp"
 #include "capture/screen_recorder.hpp"
 #include "capture/x11.hpp"
 #include "mkv_probe.hpp"
 #include "xvfb.hpp"
+
+#include <gtest/gtest.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <signal.h>
+#include <thread>
+#include <unistd.h>
 
 using namespace d2e::capture;
 using d2e::testing::probe_mkv;
@@ -46,7 +45,8 @@ struct ColourWindow {
   Window w;
   ColourWindow(const std::string& display, int x, int y, int w_, int h, unsigned long rgb, const char* title) {
     d = XOpenDisplay(display.c_str());
-    w = XCreateSimpleWindow(d, DefaultRootWindow(d), x, y, static_cast<unsigned>(w_), static_cast<unsigned>(h), 0, 0, rgb);
+    w = XCreateSimpleWindow(d, DefaultRootWindow(d), x, y, static_cast<unsigned>(w_), static_cast<unsigned>(h), 0, 0,
+                            rgb);
     XStoreName(d, w, title);
     XMapWindow(d, w);
     XSync(d, False);
@@ -337,13 +337,13 @@ struct PulseServer {
       freopen("/dev/null", "w", stderr);
       const std::string sock = "--load=module-native-protocol-unix socket=" + socket + " auth-anonymous=1";
       execlp("pulseaudio", "pulseaudio", "-n", "--daemonize=no", "--exit-idle-time=-1", "--use-pid-file=no",
-             sock.c_str(), "--load=module-sine-source source_name=d2e_sine frequency=440",
-             static_cast<char*>(nullptr));
+             sock.c_str(), "--load=module-sine-source source_name=d2e_sine frequency=440", static_cast<char*>(nullptr));
       _exit(127);
     }
     for (int i = 0; i < 300 && !fs::exists(socket); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     // the socket appears before every module is loaded; wait until the source answers
-    const std::string check = "PULSE_SERVER=unix:" + socket + " pactl list short sources 2>/dev/null | grep -q d2e_sine";
+    const std::string check = "PULSE_SERVER=unix:" + socket +
+                              " pactl list short sources 2>/dev/null | grep -q d2e_sine";
     for (int i = 0; i < 200 && std::system(check.c_str()) != 0; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
@@ -387,7 +387,8 @@ TEST(ScreenAudio, PulseSourceIsRecordedAsOpusOnTheVideoTimeline) {
   EXPECT_EQ(p.audio_codec, "opus");
   EXPECT_EQ(p.audio_sample_rate, 48000);
   EXPECT_GE(p.audio_packets, 40) << "20 ms packets over 3 s";
-  std::printf("audio: %d packets, first at %.1f ms\n", p.audio_packets, static_cast<double>(p.audio_first_pts_ns) / 1e6);
+  std::printf("audio: %d packets, first at %.1f ms\n", p.audio_packets,
+              static_cast<double>(p.audio_first_pts_ns) / 1e6);
   EXPECT_GT(p.audio_first_pts_ns, -20'000'000) << "Opus pre-skip (6.5 ms) is the only negative part";
   EXPECT_LT(p.audio_first_pts_ns, 200'000'000) << "audio starts with the video";
   EXPECT_GE(p.decoded_frames, 10);

@@ -3,19 +3,19 @@
 #pragma once
 
 #include <X11/Xlib.h>
-#include <signal.h>
 #include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <signal.h>
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <unistd.h>
 
 namespace d2e::testing {
 
@@ -64,8 +64,8 @@ class Xvfb {
     if (pid < 0) return;
     if (pid == 0) {
       prctl(PR_SET_PDEATHSIG, SIGKILL);
-      const char* argv[] = {"Xvfb", disp.c_str(), "-screen", "0", screen.c_str(), "-nolisten", "tcp",
-                            "-noreset", nullptr};
+      const char* argv[] = {"Xvfb",      disp.c_str(), "-screen",  "0",    screen.c_str(),
+                            "-nolisten", "tcp",        "-noreset", nullptr};
       freopen("/dev/null", "w", stderr);
       execvp("Xvfb", const_cast<char* const*>(argv));
       _exit(127);

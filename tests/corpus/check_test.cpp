@@ -1,16 +1,17 @@
 // The episode check on real recordings of a private Xvfb: a frozen screen and a black screen are
 // rejected; a screen that changes passes the rendered/repeated checks.
+#include "corpus/check.hpp"
+
+#include "capture/owamcap_sink.hpp"
+#include "capture/recording.hpp"
+#include "media/errors.hpp"
+
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <thread>
-
-#include "capture/owamcap_sink.hpp"
-#include "capture/recording.hpp"
-#include "corpus/check.hpp"
-#include "media/errors.hpp"
+#include <unistd.h>
 // Xlib (through the helper) last.
 #include "capture/xvfb.hpp"
 

@@ -2,21 +2,21 @@
 // library in process, read back from the OWAMcap file: every injected key appears as the right
 // VK with press/release order kept, the sum of injected relative motion equals the sum of the
 // recorded mouse/raw deltas, and absolute moves end where the script ends.
-#include <gtest/gtest.h>
-#include <unistd.h>
-
-#include <atomic>
-#include <chrono>
-#include <filesystem>
-#include <map>
-#include <thread>
-
 #include "capture/owamcap_sink.hpp"
 #include "capture/recording.hpp"
 #include "corpus/player.hpp"
 #include "corpus/profile.hpp"
 #include "owa/messages.hpp"
 #include "owa/reader.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <thread>
+#include <unistd.h>
 // Xlib (through the helper) last.
 #include "capture/xvfb.hpp"
 
@@ -26,10 +26,10 @@ using T = corpus::Action::Type;
 
 namespace {
 
-const std::map<std::string, int> kVk = {{"Up", 0x26},     {"Down", 0x28},      {"Left", 0x25},  {"Right", 0x27},
-                                        {"comma", 0xBC},  {"period", 0xBE},    {"space", 0x20}, {"Control_L", 0xA2},
-                                        {"2", 0x32},      {"3", 0x33},         {"w", 0x57},     {"a", 0x41},
-                                        {"s", 0x53},      {"d", 0x44},         {"Shift_L", 0xA0}, {"1", 0x31}};
+const std::map<std::string, int> kVk = {{"Up", 0x26},    {"Down", 0x28},   {"Left", 0x25},    {"Right", 0x27},
+                                        {"comma", 0xBC}, {"period", 0xBE}, {"space", 0x20},   {"Control_L", 0xA2},
+                                        {"2", 0x32},     {"3", 0x33},      {"w", 0x57},       {"a", 0x41},
+                                        {"s", 0x53},     {"d", 0x44},      {"Shift_L", 0xA0}, {"1", 0x31}};
 
 struct Recorded {
   std::vector<std::pair<bool, int>> keys;

@@ -1,11 +1,12 @@
 // The scripted player's action scripts: same seed -> same script; the temporal structure the
 // profile asks for (hold ranges, chords, max held keys, idle spells, region, smooth motion).
+#include "corpus/player.hpp"
+
+#include "corpus/profile.hpp"
+
 #include <gtest/gtest.h>
 
 #include <map>
-
-#include "corpus/player.hpp"
-#include "corpus/profile.hpp"
 
 using namespace d2e;
 using T = corpus::Action::Type;

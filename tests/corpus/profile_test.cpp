@@ -1,13 +1,14 @@
 // Profile validation: every shipped profile is valid; bad ones are rejected with the file and the
 // field named; presets, shards and the train/test split are deterministic.
+#include "corpus/profile.hpp"
+
+#include "corpus/corpus.hpp"
+
 #include <gtest/gtest.h>
-#include <stdlib.h>
 
 #include <filesystem>
 #include <fstream>
-
-#include "corpus/corpus.hpp"
-#include "corpus/profile.hpp"
+#include <stdlib.h>
 
 using namespace d2e;
 namespace fs = std::filesystem;
@@ -69,13 +70,17 @@ TEST(CorpusProfile, ErrorsNameFileAndField) {
       {replace(kGood, R"("window": [640, 480])", R"("window": [641, 480])"), "toy.json: window: 641x480"},
       {replace(kGood, R"("hold_s": [0.05, 1.0])", R"("hold_s": [0.5, 0.2])"),
        "toy.json: actions.keys[0].hold_s: min 0.5 > max 0.2"},
-      {replace(kGood, R"({"key": "space"})", R"({"key": "spaec"})"), "toy.json: actions.keys[1].key: 'spaec' is not an X keysym"},
-      {replace(kGood, R"("kind": "keyboard")", R"("kind": "keyboard", "colour": 1)"), "toy.json: colour: unknown field"},
-      {replace(kGood, R"("kind": "keyboard")", R"("kind": "mouse_look")"), "toy.json: mouse.mode: kind mouse_look needs"},
+      {replace(kGood, R"({"key": "space"})", R"({"key": "spaec"})"),
+       "toy.json: actions.keys[1].key: 'spaec' is not an X keysym"},
+      {replace(kGood, R"("kind": "keyboard")", R"("kind": "keyboard", "colour": 1)"),
+       "toy.json: colour: unknown field"},
+      {replace(kGood, R"("kind": "keyboard")", R"("kind": "mouse_look")"),
+       "toy.json: mouse.mode: kind mouse_look needs"},
       {replace(kGood, R"("kind": "keyboard")", R"("kind": "racing")"), "toy.json: kind: 'racing'"},
       {replace(kGood, R"(["Left", "space"])", R"(["Left"])"), "toy.json: actions.chords[0].keys: a chord needs"},
       {replace(kGood, R"("command": ["toy"])", R"("command": [])"), "toy.json: command: missing or empty"},
-      {replace(kGood, R"("window": [640, 480])", R"("window": [640, 480], "mouse": {"mode": "absolute", "region": [0, 0, 700, 10]})"),
+      {replace(kGood, R"("window": [640, 480])",
+               R"("window": [640, 480], "mouse": {"mode": "absolute", "region": [0, 0, 700, 10]})"),
        "toy.json: mouse.region"},
   };
   for (const auto& c : cases) {

@@ -2,19 +2,19 @@
 // different kinds (SuperTux: keyboard, OpenTTD: cursor) as two shards, merged, checked and
 // turned into an event dataset; a game that crashes mid-episode; Ctrl-C; bad profiles and
 // missing games rejected before anything starts.
+#include "owa/reader.hpp"
+#include "run_program.hpp"
+
 #include <gtest/gtest.h>
-#include <signal.h>
+#include <nlohmann/json.hpp>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
+#include <signal.h>
 #include <thread>
-
-#include "owa/reader.hpp"
-#include "run_program.hpp"
+#include <unistd.h>
 
 namespace d2e {}
 using namespace d2e;
@@ -72,7 +72,8 @@ TEST(CorpusRecord, TwoGamesTwoShardsMergedCheckedAndConverted) {
   EXPECT_GT(paint["events"]["mouse"].get<int>(), 20);
   EXPECT_GT(paint["cpu_s"]["recorder"].get<double>(), 0);
 
-  auto merged = run_owl("corpus merge " + (d / "s0").string() + " " + (d / "s1").string() + " -o " + (d / "all").string());
+  auto merged = run_owl("corpus merge " + (d / "s0").string() + " " + (d / "s1").string() + " -o " +
+                        (d / "all").string());
   ASSERT_EQ(merged.rc, 0) << merged.out;
   auto m = manifest(d / "all");
   ASSERT_EQ(m["episodes"].size(), 2u);
@@ -98,7 +99,8 @@ TEST(CorpusRecord, CrashMidEpisodeLeavesAFinalizedRecordingMarkedFailed) {
     "window": [640, 480], "ready": {"settle_s": 0.5},
     "actions": {"keys": [{"key": "Up"}, {"key": "Left"}]}})";
   std::ofstream(d / "crashdoom.json") << prof;
-  auto r = run_owl("corpus record " + (d / "crashdoom.json").string() + " --seconds 30 -o " + (d / "out").string() + kLenient);
+  auto r = run_owl("corpus record " + (d / "crashdoom.json").string() + " --seconds 30 -o " + (d / "out").string() +
+                   kLenient);
   EXPECT_EQ(r.rc, 1) << r.out;
   auto m = manifest(d / "out");
   ASSERT_EQ(m["episodes"].size(), 1u);
@@ -126,7 +128,8 @@ TEST(CorpusRecord, CtrlCStopsCleanly) {
   if (pid == 0) {
     const std::string owl = d2e_test::owl_program();
     freopen("/dev/null", "w", stderr);
-    execl(owl.c_str(), owl.c_str(), "corpus", "record", "supertux", "--seconds", "60", "-o", out.c_str(), "-q", nullptr);
+    execl(owl.c_str(), owl.c_str(), "corpus", "record", "supertux", "--seconds", "60", "-o", out.c_str(), "-q",
+          nullptr);
     _exit(127);
   }
   const fs::path mcap = d / "out" / "supertux-000" / "supertux-000.mcap";

@@ -3,13 +3,13 @@
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <sys/wait.h>
 
 namespace fs = std::filesystem;
 
@@ -48,8 +48,9 @@ TEST(OwlData, SynthFslInspectIsDeterministicAcrossThreads) {
     EXPECT_EQ(slurp(fs::path(d) / "a" / f), slurp(fs::path(d) / "b" / f)) << f;
   r = run("data inspect " + d + "/a -n 1 --chars 200 --decode");
   ASSERT_EQ(r.rc, 0) << r.out;
-  for (const char* want : {"tokens/sequence: mean", "padding ratio", "events: ", "frames/sequence", "clamped mouse deltas",
-                           "--- sequence 0", "<EVENT_START><SCREEN>", "<IMG_CONTEXT>x256", "screen t="})
+  for (const char* want :
+       {"tokens/sequence: mean", "padding ratio", "events: ", "frames/sequence", "clamped mouse deltas",
+        "--- sequence 0", "<EVENT_START><SCREEN>", "<IMG_CONTEXT>x256", "screen t="})
     EXPECT_NE(r.out.find(want), std::string::npos) << want << "\n" << r.out;
   EXPECT_EQ(r.out.find("WARNING"), std::string::npos) << r.out;
   // tau 0 and a small image budget give a different, still valid dataset.

@@ -4,8 +4,8 @@
 //  - 8 parallel runs with the same -o all succeed, leave no temporaries, and the result equals
 //    a single run's output;
 //  - the reader's fast path gives the same events and errors as the general JSON parser.
-#include "data/event.hpp"
 #include "data/errors.hpp"
+#include "data/event.hpp"
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
@@ -44,7 +44,8 @@ std::vector<std::string> temporaries(const fs::path& dir) {
   return out;
 }
 
-const char* kFiles[] = {"tokens.npy", "attention_mask.npy", "sequences.jsonl", "episodes.jsonl", "vocab.json", "meta.json"};
+const char* kFiles[] = {"tokens.npy",     "attention_mask.npy", "sequences.jsonl",
+                        "episodes.jsonl", "vocab.json",         "meta.json"};
 
 std::vector<data::Episode> parse(const std::string& text) {
   std::istringstream in(text);
@@ -105,8 +106,9 @@ TEST(FslOutput, ParallelRunsWithTheSameOutputDoNotCollide) {
   // 8 at once into one directory; each writes its exit status to its own file.
   std::string cmd;
   for (int i = 0; i < 8; ++i)
-    cmd += "( " + d2e_test::owl_program() + " " + args + (d / "shared").string() + " >" + (d / ("log" + std::to_string(i))).string() +
-           " 2>&1; echo $? >" + (d / ("rc" + std::to_string(i))).string() + " ) & ";
+    cmd += "( " + d2e_test::owl_program() + " " + args + (d / "shared").string() + " >" +
+           (d / ("log" + std::to_string(i))).string() + " 2>&1; echo $? >" + (d / ("rc" + std::to_string(i))).string() +
+           " ) & ";
   cmd += "wait";
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   for (int i = 0; i < 8; ++i) {
@@ -147,23 +149,30 @@ TEST(FslOutput, FastReaderMatchesTheGeneralParser) {
   EXPECT_EQ(eps[1].uris, std::vector<std::string>{"v\"1.mkv"});
 
   // Errors name the line, whichever path saw it first.
-  const std::string ok = "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"press\"}\n";
-  auto err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":4294967296,\"event_type\":\"press\"}\n");
+  const std::string ok =
+      "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"press\"}\n";
+  auto err = parse_error(
+      ok +
+      "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":4294967296,\"event_type\":\"press\"}\n");
   EXPECT_NE(err.find("t.jsonl:2: field \"vk\" = 4294967296 is out of range"), std::string::npos) << err;
   err = parse_error(ok + ok + "{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":5,\"dx\":1.5,\"dy\":0}\n");
   EXPECT_NE(err.find("t.jsonl:3: field \"dx\" must be an integer"), std::string::npos) << err;
-  err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"press\"} x");
+  err = parse_error(
+      ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"press\"} x");
   EXPECT_NE(err.find("t.jsonl:2: not valid JSON"), std::string::npos) << err;
-  err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"tap\"}\n");
+  err = parse_error(ok +
+                    "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"event_type\":\"tap\"}\n");
   EXPECT_NE(err.find("t.jsonl:2: keyboard field \"event_type\""), std::string::npos) << err;
   err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":5,\"dx\":1}\n");
   EXPECT_NE(err.find("t.jsonl:2: missing integer field \"dy\""), std::string::npos) << err;
   err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"gamepad\",\"timestamp_ns\":5}\n");
   EXPECT_NE(err.find("t.jsonl:2: unsupported topic \"gamepad\""), std::string::npos) << err;
-  err = parse_error(ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":05,\"vk\":65,\"event_type\":\"press\"}\n");
+  err = parse_error(
+      ok + "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":05,\"vk\":65,\"event_type\":\"press\"}\n");
   EXPECT_NE(err.find("t.jsonl:2: not valid JSON"), std::string::npos) << err;
   // A duplicate key is the general parser's business (last one wins there).
-  auto dup = parse("{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"vk\":70,\"event_type\":\"press\"}\n");
+  auto dup = parse(
+      "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":5,\"vk\":65,\"vk\":70,\"event_type\":\"press\"}\n");
   ASSERT_EQ(dup.size(), 1u);
   EXPECT_EQ(dup[0].events.at(0).vk, 70u);
 }

@@ -1,5 +1,6 @@
 // FSL packing, NEP-tau ordering and the on-disk dataset (owa-data.md §4).
 #include "data/fsl.hpp"
+
 #include "data/fsl_dataset.hpp"
 #include "data/synthetic.hpp"
 
@@ -19,7 +20,9 @@ namespace fs = std::filesystem;
 namespace {
 
 // Small image blocks keep the sequences readable: screen = 6 + 4 tokens.
-FactorizedEncoder small_encoder() { return FactorizedEncoder(ImageTokenConfig{"<img>", "<IMG_CONTEXT>", 4, "</img>", "<fake_image_placeholder>"}); }
+FactorizedEncoder small_encoder() {
+  return FactorizedEncoder(ImageTokenConfig{"<img>", "<IMG_CONTEXT>", 4, "</img>", "<fake_image_placeholder>"});
+}
 
 int64_t ms(double v) { return static_cast<int64_t>(v * 1'000'000 + 0.5); }
 
@@ -44,10 +47,10 @@ TEST(NepTau, WorkedExampleOfTheSpec) {
   Episode ep;
   ep.path = "e";
   uint32_t u = ep.intern_uri("e.mkv");
-  ep.events = {Event::screen(ms(1000), u, 0),    Event::mouse(ms(1010), 1, 2),
-               Event::screen(ms(1050), u, 1),    Event::keyboard(ms(1060), 65, KeyAction::Press),
-               Event::screen(ms(1100), u, 2),    Event::screen(ms(1150), u, 3),
-               Event::mouse(ms(1160), -1, 0),    Event::screen(ms(1200), u, 4)};
+  ep.events = {Event::screen(ms(1000), u, 0), Event::mouse(ms(1010), 1, 2),
+               Event::screen(ms(1050), u, 1), Event::keyboard(ms(1060), 65, KeyAction::Press),
+               Event::screen(ms(1100), u, 2), Event::screen(ms(1150), u, 3),
+               Event::mouse(ms(1160), -1, 0), Event::screen(ms(1200), u, 4)};
   std::vector<Episode> eps = {ep};
   FslConfig cfg;
   cfg.seq_len = 4096;
@@ -146,7 +149,8 @@ TEST(FslPacking, GreedyNeverSplitsPadsRightAndKeepsEpisodesApart) {
     events += s.count;
     // Greedy: the next event of the same episode did not fit.
     if (r + 1 < plan.sequences.size() && plan.sequences[r + 1].episode == s.episode) {
-      auto first_next = *std::min_element(plan.events_of(plan.sequences[r + 1]).begin(), plan.events_of(plan.sequences[r + 1]).end());
+      auto first_next = *std::min_element(plan.events_of(plan.sequences[r + 1]).begin(),
+                                          plan.events_of(plan.sequences[r + 1]).end());
       ASSERT_GT(sum + enc.token_count(eps[s.episode].events[first_next]), 2048u);
     }
     // Row: events back to back, then pad; mask 1...1 0...0.
@@ -190,8 +194,9 @@ TEST(FslPacking, SkipsTooLongEventsAndAppliesTheBadEventPolicy) {
   Episode ep;
   ep.path = "rec/a.mcap";
   ep.uris = {"a.mkv"};
-  ep.events = {Event::screen(0, 0, 0), Event::mouse(10'000'000, 3, 4), Event::keyboard(20'000'000, 300, KeyAction::Press),
-               Event::mouse(30'000'000, 0, 0, 0x400, 20 * 120), Event::mouse(40'000'000, 0, 0, 0x1000)};
+  ep.events = {Event::screen(0, 0, 0), Event::mouse(10'000'000, 3, 4),
+               Event::keyboard(20'000'000, 300, KeyAction::Press), Event::mouse(30'000'000, 0, 0, 0x400, 20 * 120),
+               Event::mouse(40'000'000, 0, 0, 0x1000)};
   std::vector<Episode> eps = {ep};
   FactorizedEncoder enc;
   FslConfig cfg;
@@ -316,13 +321,17 @@ TEST(EventsJsonl, ParsesWritesAndReportsErrorsWithLineNumbers) {
   };
   EXPECT_NE(err("{}\n{\"episode\":\"a\"").find("x.jsonl:1"), std::string::npos);
   EXPECT_NE(err("\n\n{not json").find("x.jsonl:3"), std::string::npos);
-  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"window\",\"timestamp_ns\":1}").find("unsupported topic"), std::string::npos);
-  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":1,\"vk\":1,\"event_type\":\"hold\"}").find("event_type"),
+  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"window\",\"timestamp_ns\":1}").find("unsupported topic"),
             std::string::npos);
-  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":1}").find("\"dy\""), std::string::npos);
+  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":1,\"vk\":1,\"event_type\":\"hold\"}")
+                .find("event_type"),
+            std::string::npos);
+  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":1}").find("\"dy\""),
+            std::string::npos);
   EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":1e3,\"dy\":0}").find("integer"),
             std::string::npos);
-  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":99999999999,\"dy\":0}").find("out of range"),
+  EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":99999999999,\"dy\":0}")
+                .find("out of range"),
             std::string::npos);
 }
 

@@ -8,13 +8,13 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <sys/wait.h>
 
 using namespace d2e;
 
@@ -149,7 +149,8 @@ TEST_F(Pipeline, EventsToTokensToFslToFrames) {
         auto img = r->frame_at(seq.frames[j].pts_ns, {d2e::media::PixelFormat::RGB24, 224, 224});
         auto got = b.frame(s, j);
         ASSERT_EQ(img.data.size(), got.size());
-        EXPECT_TRUE(std::equal(got.begin(), got.end(), img.data.begin())) << "sequence " << b.sequences[s] << " frame " << j;
+        EXPECT_TRUE(std::equal(got.begin(), got.end(), img.data.begin()))
+            << "sequence " << b.sequences[s] << " frame " << j;
         ++checked;
       }
     }

@@ -186,7 +186,8 @@ TEST(Stage1, BadInputPolicy) {
     owa::Writer w((dir / "bad.mcap").string());
     w.write_json("keyboard", "desktop/KeyboardEvent", kT0, R"({"event_type":"press","vk":300})");
     w.write_json("keyboard", "desktop/KeyboardEvent", kT0 + 1, R"({"event_type":"press","vk":65})");
-    w.write_json("mouse/raw", "desktop/RawMouseEvent", kT0 + 2, R"({"last_x":5,"last_y":5,"us_flags":1,"button_flags":0,"button_data":0})");
+    w.write_json("mouse/raw", "desktop/RawMouseEvent", kT0 + 2,
+                 R"({"last_x":5,"last_y":5,"us_flags":1,"button_flags":0,"button_data":0})");
     owa::ScreenCaptured s;
     s.media_ref = owa::MediaRef{"missing.mkv", 0};
     w.write("screen", kT0 + 4, s);

@@ -41,7 +41,9 @@ Event random_event(std::mt19937_64& rng, bool canonical) {
       e = Event::mouse(ts, d(rng), d(rng), static_cast<uint32_t>(rng() % 0x1000), data);
       break;
     }
-    default: e = Event::screen(ts, static_cast<uint32_t>(rng() % 5), static_cast<int64_t>(rng() % 1000000000000)); break;
+    default:
+      e = Event::screen(ts, static_cast<uint32_t>(rng() % 5), static_cast<int64_t>(rng() % 1000000000000));
+      break;
   }
   return e;
 }
@@ -53,9 +55,10 @@ TEST(FactorizedVocabulary, Has291TokensInAppendixAOrder) {
   ASSERT_EQ(toks.size(), 291u);
   std::sort(toks.begin(), toks.end());
   // Appendix A: digits, then structure tokens in code-point order, MB_10..15 before MB_1, ...
-  std::vector<std::string> head = {"<0>", "<1>", "<2>", "<3>", "<4>", "<5>", "<6>", "<7>", "<8>", "<9>",
-                                   "<EVENT_END>", "<EVENT_START>", "<KEYBOARD>", "<MB_0>", "<MB_10>", "<MB_11>",
-                                   "<MB_12>", "<MB_13>", "<MB_14>", "<MB_15>", "<MB_1>", "<MB_2>"};
+  std::vector<std::string> head = {"<0>",        "<1>",     "<2>",     "<3>",     "<4>",         "<5>",
+                                   "<6>",        "<7>",     "<8>",     "<9>",     "<EVENT_END>", "<EVENT_START>",
+                                   "<KEYBOARD>", "<MB_0>",  "<MB_10>", "<MB_11>", "<MB_12>",     "<MB_13>",
+                                   "<MB_14>",    "<MB_15>", "<MB_1>",  "<MB_2>"};
   for (size_t i = 0; i < head.size(); ++i) EXPECT_EQ(toks[i], head[i]) << i;
   EXPECT_EQ(toks[29], "<MOUSE>");
   EXPECT_EQ(toks[30], "<SCREEN>");
@@ -149,11 +152,12 @@ TEST(FactorizedEncoder, TokenCountsAndImageExpansion) {
   FactorizedEncoder small(ImageTokenConfig{"<img>", "<IMG_CONTEXT>", 16, "</img>", "<fake_image_placeholder>"});
   EXPECT_EQ(small.token_count(Event::screen(0, 0, 0)), 24u);
   std::string text = small.expand_images(small.encode_text(Event::screen(0, 0, 0)));
-  EXPECT_EQ(text, "<EVENT_START><SCREEN><0><0><0><img>" + [] {
-    std::string s;
-    for (int i = 0; i < 16; ++i) s += "<IMG_CONTEXT>";
-    return s;
-  }() + "</img><EVENT_END>");
+  EXPECT_EQ(
+      text, "<EVENT_START><SCREEN><0><0><0><img>" + [] {
+        std::string s;
+        for (int i = 0; i < 16; ++i) s += "<IMG_CONTEXT>";
+        return s;
+      }() + "</img><EVENT_END>");
   // The expanded text decodes too (the image block collapses to the placeholder).
   Event frame = Event::screen(0, 3, 77);
   EXPECT_EQ(small.decode_text(text, &frame), frame);
@@ -254,12 +258,15 @@ TEST(FactorizedEncoder, DecodeErrors) {
   EXPECT_THROW(bad("<EVENT_START><KEYBOARD><1><2><3><VK_256><press><EVENT_END>")(), InvalidTokenError);
   EXPECT_THROW(bad("<EVENT_START><MOUSE><0><0><0><0><EVENT_END>")(), InvalidTokenError);
   // first magnitude digit is base 2
-  EXPECT_THROW(bad("<EVENT_START><MOUSE><0><0><0><SIGN_PLUS><2><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_0><MB_0><EVENT_END>")(),
+  EXPECT_THROW(
+      bad("<EVENT_START><MOUSE><0><0><0><SIGN_PLUS><2><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_0><MB_0><EVENT_END>")(),
+      InvalidTokenError);
+  EXPECT_THROW(bad("<EVENT_START><MOUSE><0><0><0><SIGN_PLUS><0><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_16><MB_0><"
+                   "EVENT_END>")(),
                InvalidTokenError);
-  EXPECT_THROW(bad("<EVENT_START><MOUSE><0><0><0><SIGN_PLUS><0><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_16><MB_0><EVENT_END>")(),
-               InvalidTokenError);
-  EXPECT_THROW(bad("<EVENT_START><MOUSE><0><0><0><5><0><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_0><MB_0><EVENT_END>")(),
-               InvalidTokenError);
+  EXPECT_THROW(
+      bad("<EVENT_START><MOUSE><0><0><0><5><0><0><0><0><SIGN_PLUS><0><0><0><0><MB_0><MB_0><MB_0><EVENT_END>")(),
+      InvalidTokenError);
   EXPECT_THROW(bad("<EVENT_START><SCREEN><0><0><0><EVENT_END>")(), InvalidTokenError);
   // Whitespace and text outside brackets are ignored, as in the reference.
   EXPECT_EQ(enc().decode_text("  <EVENT_START> <KEYBOARD><1><2><3>x<VK_65><press><EVENT_END>\n"),

@@ -1,14 +1,14 @@
 // owl idm eval's metrics: idm.md §4.6's worked example, self-comparison, shifted copies, null and
 // infinite cases, bad inputs, batches, plots.
 #include "idm/eval.hpp"
+
 #include "idm/plot.hpp"
 #include "idm_test_util.hpp"
 #include "owa/media_ref.hpp"
 #include "run_program.hpp"
 
-#include <nlohmann/json.hpp>
-
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <fstream>
 
@@ -31,7 +31,7 @@ void worked_example(const std::string& gt, const std::string& pred) {
     g.key(kEpoch + 30 * ms, true, 87);
     g.key(kEpoch + 70 * ms, false, 87);
     g.mouse(kEpoch + 105 * ms, -1, 2);
-    g.mouse(kEpoch + 110 * ms, -1, 3);  // bin 2 sums to (-2, 5)
+    g.mouse(kEpoch + 110 * ms, -1, 3);      // bin 2 sums to (-2, 5)
     g.mouse(kEpoch + 120 * ms, 9, 9, 0x1);  // a click with movement: movement ignored, LEFT_DOWN counted
     g.key(kEpoch + 160 * ms, true, 87);
     g.key(kEpoch + 170 * ms, true, 87);
@@ -78,11 +78,24 @@ TEST(IdmEval, WorkedExampleGivesExactlyItsNumbers) {
 
   // The JSON has evaluate.py's keys in its order, Python float forms, then the extra object.
   auto text = idm::metrics_json(m, true);
-  const char* order[] = {"\"config\"", "\"bin_size_ms\": 50.0", "\"empty_bins_as_correct\": false", "\"summary\"",
-                         "\"duration_sec\": 0.2", "\"num_bins\": 4", "\"mouse_move\"", "\"pearson_x\": 0.88",
-                         "\"pearson_y\": 0.91", "\"scale_ratio_x\": 1.4", "\"scale_ratio_y\": 1.2",
-                         "\"sample_count\": 3", "\"mouse_button\"", "\"button_accuracy\": 1.0", "\"sample_count\": 1",
-                         "\"keyboard\"", "\"key_accuracy\": 0.2", "\"sample_count\": 5"};
+  const char* order[] = {"\"config\"",
+                         "\"bin_size_ms\": 50.0",
+                         "\"empty_bins_as_correct\": false",
+                         "\"summary\"",
+                         "\"duration_sec\": 0.2",
+                         "\"num_bins\": 4",
+                         "\"mouse_move\"",
+                         "\"pearson_x\": 0.88",
+                         "\"pearson_y\": 0.91",
+                         "\"scale_ratio_x\": 1.4",
+                         "\"scale_ratio_y\": 1.2",
+                         "\"sample_count\": 3",
+                         "\"mouse_button\"",
+                         "\"button_accuracy\": 1.0",
+                         "\"sample_count\": 1",
+                         "\"keyboard\"",
+                         "\"key_accuracy\": 0.2",
+                         "\"sample_count\": 5"};
   size_t pos = 0;
   for (auto* k : order) {
     auto p = text.find(k, pos);
@@ -278,7 +291,8 @@ TEST(IdmEvalCli, BatchOfDirectoriesWithABadPair) {
   synthetic(d.file("gt/gameB/ep3.mcap"), kEpoch, 0);
   std::ofstream(d.file("pred/gameB/ep3.mcap")) << "broken";
   auto r = d2e_test::run_owl("idm eval " + d.file("gt") + " " + d.file("pred") + " --json " + d.file("out.json") +
-                             " --csv " + d.file("t.csv") + " --markdown " + d.file("t.md") + " --plot " + d.file("plots"));
+                             " --csv " + d.file("t.csv") + " --markdown " + d.file("t.md") + " --plot " +
+                             d.file("plots"));
   EXPECT_EQ(r.rc, 1) << r.out;  // one pair failed
   EXPECT_NE(r.out.find("ep3.mcap"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("| gameA | mean_of_episodes | 2 | 0 |"), std::string::npos) << r.out;
@@ -312,7 +326,8 @@ TEST(IdmEvalCli, SinglePairPrintsReferenceJsonAndPlots) {
   std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(f)), {});
   auto img = owa::decode_image(bytes.data(), bytes.size());
   EXPECT_EQ(img.width, 1400);
-  if (const char* keep = std::getenv("D2E_IDM_KEEP_PLOT")) fs::copy_file(png, keep, fs::copy_options::overwrite_existing);
+  if (const char* keep = std::getenv("D2E_IDM_KEEP_PLOT"))
+    fs::copy_file(png, keep, fs::copy_options::overwrite_existing);
   auto bad = d2e_test::run_owl("idm eval " + d.file("gt.mcap") + " " + d.file("nothing.mcap"));
   EXPECT_EQ(bad.rc, 1);
   EXPECT_NE(bad.out.find("nothing.mcap"), std::string::npos) << bad.out;

@@ -4,16 +4,14 @@
 #include "data/factorized.hpp"
 #include "owa/writer.hpp"
 
-#include <nlohmann/json.hpp>
-
 #include <gtest/gtest.h>
-
-#include <unistd.h>
+#include <nlohmann/json.hpp>
 
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <unistd.h>
 
 namespace idm_test {
 

@@ -3,6 +3,7 @@
 // consistency checks, few-shot prefix, real video input, and the OWAMcap output (owl mcap doctor,
 // @mcap/core).
 #include "idm/labeler.hpp"
+
 #include "idm/scripted_model.hpp"
 #include "idm_test_util.hpp"
 #include "mcap_tools/doctor.hpp"
@@ -24,7 +25,9 @@ namespace {
 struct BlackFrames : idm::FrameSource {
   int size;
   explicit BlackFrames(int s) : size(s) {}
-  std::vector<uint8_t> next_frame(size_t) override { return std::vector<uint8_t>(static_cast<size_t>(size) * size * 3, 0); }
+  std::vector<uint8_t> next_frame(size_t) override {
+    return std::vector<uint8_t>(static_cast<size_t>(size) * size * 3, 0);
+  }
 };
 
 idm::LabelInput screens_at(std::vector<int64_t> ts, int size = 32) {
@@ -248,16 +251,16 @@ TEST(IdmLoop, ConsistencyChecks) {
   std::vector<Event> a = {
       Event::keyboard(1, 65, KeyAction::Release),  // without press: dropped
       Event::keyboard(2, 65, KeyAction::Press),
-      Event::keyboard(3, 65, KeyAction::Press),    // repeat: kept
-      Event::keyboard(4, 0, KeyAction::Press),     // vk 0: dropped
-      Event::keyboard(5, 66, KeyAction::Press),    // never released: release added
+      Event::keyboard(3, 65, KeyAction::Press),  // repeat: kept
+      Event::keyboard(4, 0, KeyAction::Press),   // vk 0: dropped
+      Event::keyboard(5, 66, KeyAction::Press),  // never released: release added
       Event::keyboard(6, 65, KeyAction::Release),
-      Event::mouse(7, 0, 0, 0x2),                  // LEFT_UP without DOWN: nothing left, dropped
-      Event::mouse(8, 5, 0, 0x2),                  // LEFT_UP cleared, movement kept
-      Event::mouse(9, 0, 0, 0x4),                  // RIGHT_DOWN never released: RIGHT_UP added
-      Event::mouse(10, 0, 0, 0, 120),              // wheel data without a wheel flag: data cleared -> empty, dropped
-      Event::mouse(11, 0, 0, 0x400, 0),            // wheel flag without data: flag cleared -> empty, dropped
-      Event::mouse(12, 0, 0, 0x400, -240),         // a real scroll: kept
+      Event::mouse(7, 0, 0, 0x2),           // LEFT_UP without DOWN: nothing left, dropped
+      Event::mouse(8, 5, 0, 0x2),           // LEFT_UP cleared, movement kept
+      Event::mouse(9, 0, 0, 0x4),           // RIGHT_DOWN never released: RIGHT_UP added
+      Event::mouse(10, 0, 0, 0, 120),       // wheel data without a wheel flag: data cleared -> empty, dropped
+      Event::mouse(11, 0, 0, 0x400, 0),     // wheel flag without data: flag cleared -> empty, dropped
+      Event::mouse(12, 0, 0, 0x400, -240),  // a real scroll: kept
   };
   auto rep = idm::check_consistency(a, 100);
   EXPECT_EQ(rep.release_without_press, 1u);
@@ -344,8 +347,8 @@ TEST(IdmLabel, RealVideoToOwaMcapThatReadersAccept) {
   EXPECT_EQ(doc.rc, 0) << doc.out;
   const std::string nm = std::string(D2E_SOURCE_DIR) + "/tests/interop/node_modules";
   if (std::system("node --version > /dev/null 2>&1") == 0 && fs::exists(nm + "/@mcap/core")) {
-    auto js = d2e_test::run_program("node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + nm +
-                                    " " + path + " 2>&1");
+    auto js = d2e_test::run_program("node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + nm + " " +
+                                    path + " 2>&1");
     EXPECT_EQ(js.rc, 0) << js.out;
   } else {
     std::fprintf(stderr, "note: node/@mcap/core missing: TypeScript check skipped\n");

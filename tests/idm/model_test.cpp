@@ -130,7 +130,9 @@ TEST(IdmModel, DISABLED_InternVL3_1B_ForwardBackward) {
   int64_t n = 0;
   for (const auto& p : model->parameters()) n += p.numel();
   EXPECT_EQ(n, c.parameter_count());
-  EXPECT_GT(n, 600'000'000);  // ~0.67B with the 296-token vocabulary (InternViT-300M + Qwen2.5-0.5B without its 151k embeddings)
+  EXPECT_GT(
+      n,
+      600'000'000);  // ~0.67B with the 296-token vocabulary (InternViT-300M + Qwen2.5-0.5B without its 151k embeddings)
   std::vector<int32_t> one(s.tokens.begin(), s.tokens.begin() + 264 + 19 + 8);  // a screen, a mouse, a key
   auto px = torch::randint(0, 256, {1, 448, 448, 3}, torch::kByte);
   auto lg = model->forward(as_tensor(one), model->encode_frames(px));
@@ -163,7 +165,7 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   EXPECT_EQ(ti.mask[0], 1);  // target <SCREEN>
   EXPECT_EQ(ti.kind[0], uint8_t(idm::TargetKind::Screen));
   EXPECT_EQ(ti.role[1], uint8_t(idm::TargetRole::Timestamp));
-  EXPECT_EQ(ti.mask[5], 0);  // first <IMG_CONTEXT>
+  EXPECT_EQ(ti.mask[5], 0);          // first <IMG_CONTEXT>
   EXPECT_EQ(ti.mask[4 + k + 1], 1);  // </img>
   // the mouse event starts at 8 + k: roles of its targets
   const size_t m0 = 8 + k;
@@ -190,7 +192,9 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   auto tok = as_tensor(s.tokens);
   auto px = torch::randint(0, 256, {s.frames, 32, 32, 3}, torch::kByte);
   auto lg = model->forward(tok, model->encode_frames(px));
-  auto u8 = [](const std::vector<uint8_t>& v) { return torch::tensor(std::vector<int64_t>(v.begin(), v.end())).to(torch::kByte).unsqueeze(0); };
+  auto u8 = [](const std::vector<uint8_t>& v) {
+    return torch::tensor(std::vector<int64_t>(v.begin(), v.end())).to(torch::kByte).unsqueeze(0);
+  };
   auto l = idm::next_token_loss(lg, tok, u8(ti.mask), u8(ti.kind), u8(ti.role));
   auto logp = torch::log_softmax(lg[0], -1);
   double manual = 0;
@@ -217,8 +221,8 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_infer";
   fs::remove_all(run);
   fs::create_directories(run);
-  json cfg = {{"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true},
-              {"vocab", {{"file", "vocab.json"}}}};
+  json cfg = {
+      {"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true}, {"vocab", {{"file", "vocab.json"}}}};
   std::ofstream(run / "config.json") << cfg.dump();
   std::ofstream(run / "vocab.json") << s.vocab.to_json().dump();
   idm::export_safetensors(*model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
@@ -232,7 +236,8 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   EXPECT_EQ(im->vocab_path(), run / "vocab.json");
   std::vector<uint8_t> rgb0(32 * 32 * 3), rgb1(32 * 32 * 3);
   for (size_t i = 0; i < rgb0.size(); ++i) rgb0[i] = uint8_t(i * 7), rgb1[i] = uint8_t(255 - i * 3);
-  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()), im->encode_frame(rgb1.data())};
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()),
+                                                            im->encode_frame(rgb1.data())};
   auto full = im->prefill(s.tokens, fr);
   ASSERT_EQ(full.size(), size_t(c.vocab_size));
   // the same from the training forward pass

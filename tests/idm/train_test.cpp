@@ -2,8 +2,9 @@
 // the model learns (overfits a few sequences), resume equals an uninterrupted run, 2 processes
 // over c10d Gloo equal 1 process with the same global batch, safetensors load with numpy and
 // re-import, and bad input / NaN / Ctrl-C behave as documented.
-#include "idm/safetensors.hpp"
 #include "idm/train.hpp"
+
+#include "idm/safetensors.hpp"
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
@@ -103,14 +104,15 @@ TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   auto m = read_metrics(run);
   ASSERT_EQ(m.size(), 100u);
   const double first = m.front()["loss"], last = m.back()["loss"];
-  EXPECT_GT(first, 4.0);   // ~ln(vocab) at random init
+  EXPECT_GT(first, 4.0);  // ~ln(vocab) at random init
   EXPECT_LT(last, 0.15) << "first " << first;
-  for (const char* k : {"lr", "grad_norm", "tokens_per_s", "frames_per_s", "data_wait_s", "loss_by_kind", "loss_by_role"})
+  for (const char* k :
+       {"lr", "grad_norm", "tokens_per_s", "frames_per_s", "data_wait_s", "loss_by_kind", "loss_by_role"})
     EXPECT_TRUE(m.back().contains(k)) << k;
   EXPECT_TRUE(m.back()["loss_by_kind"]["screen"].is_number());
   EXPECT_TRUE(m.back()["loss_by_role"]["timestamp"].is_number());
   auto v = read_metrics(run, "val");
-  ASSERT_EQ(v.size(), 2u);  // step 50 and the end
+  ASSERT_EQ(v.size(), 2u);                         // step 50 and the end
   EXPECT_LT(v.back()["loss"].get<double>(), 0.5);  // the validation rows are the trained ones here
   json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
   EXPECT_EQ(cfg["image_tokens"], 4);
@@ -182,16 +184,17 @@ TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
     for (float x : v) sum += x, ++count;
   // numpy alone: header length, JSON header, raw little-endian float32 bytes
   const std::string py = run + "/load.py";
-  std::ofstream(py) << "import json, sys, numpy as np\n"
-                       "b = open(sys.argv[1], 'rb').read()\n"
-                       "n = int.from_bytes(b[:8], 'little'); h = json.loads(b[8:8 + n]); base = 8 + n\n"
-                       "meta = h.pop('__metadata__'); cfg = json.loads(meta['config'])\n"
-                       "tot = 0.0; cnt = 0\n"
-                       "for k, e in h.items():\n"
-                       "    s, t = e['data_offsets']; assert e['dtype'] == 'F32'\n"
-                       "    a = np.frombuffer(b, np.float32, count=(t - s) // 4, offset=base + s).reshape(e['shape'])\n"
-                       "    tot += float(a.astype(np.float64).sum()); cnt += a.size\n"
-                       "print(len(h), cnt, repr(tot), cfg['model']['lm']['hidden'], h['lm.embed_tokens.weight']['shape'])\n";
+  std::ofstream(py)
+      << "import json, sys, numpy as np\n"
+         "b = open(sys.argv[1], 'rb').read()\n"
+         "n = int.from_bytes(b[:8], 'little'); h = json.loads(b[8:8 + n]); base = 8 + n\n"
+         "meta = h.pop('__metadata__'); cfg = json.loads(meta['config'])\n"
+         "tot = 0.0; cnt = 0\n"
+         "for k, e in h.items():\n"
+         "    s, t = e['data_offsets']; assert e['dtype'] == 'F32'\n"
+         "    a = np.frombuffer(b, np.float32, count=(t - s) // 4, offset=base + s).reshape(e['shape'])\n"
+         "    tot += float(a.astype(np.float64).sum()); cnt += a.size\n"
+         "print(len(h), cnt, repr(tot), cfg['model']['lm']['hidden'], h['lm.embed_tokens.weight']['shape'])\n";
   r = d2e_test::run_program("/usr/bin/python3 " + py + " " + st + " 2>&1");
   ASSERT_EQ(r.rc, 0) << r.out;
   std::istringstream is(r.out);
@@ -214,8 +217,8 @@ TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
 
 TEST_F(IdmTrain, BadInputIsNamed) {
   // K mismatch: the dataset has 16 image tokens per frame, the micro model produces 4
-  auto r = owl(
-      "idm train " + (root() / "fsl16").string() + " -o " + fresh("bad_k") + " --config " + micro_config() + " --steps 1");
+  auto r = owl("idm train " + (root() / "fsl16").string() + " -o " + fresh("bad_k") + " --config " + micro_config() +
+               " --steps 1");
   EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find("16 image tokens per frame"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("produces 4"), std::string::npos) << r.out;
@@ -256,8 +259,11 @@ TEST_F(IdmTrain, CtrlCWritesACheckpointAndResumes) {
   const std::string run = fresh("sigint");
   const std::string cmd = d2e_test::owl_program() + " " + train_cmd(run, "--steps 100000 --micro-batch 1");
   // start, wait for two logged steps, Ctrl-C, report the exit code
-  auto r = d2e_test::run_program("(" + cmd + " > " + run + ".log 2>&1 & pid=$!; for i in $(seq 600); do "
-                                 "[ $(cat " + run + "/metrics.jsonl 2>/dev/null | wc -l) -ge 2 ] && break; sleep 0.1; done; "
+  auto r = d2e_test::run_program("(" + cmd + " > " + run +
+                                 ".log 2>&1 & pid=$!; for i in $(seq 600); do "
+                                 "[ $(cat " +
+                                 run +
+                                 "/metrics.jsonl 2>/dev/null | wc -l) -ge 2 ] && break; sleep 0.1; done; "
                                  "kill -INT $pid; wait $pid; echo rc=$?)");
   EXPECT_NE(r.out.find("rc=130"), std::string::npos) << r.out;
   ASSERT_TRUE(fs::exists(fs::path(run) / "checkpoint.pt"));

@@ -52,9 +52,7 @@ std::string hex(mcap::ByteView b) {
   return s;
 }
 
-mcap::ByteView bytes_of(const std::string& s) {
-  return {reinterpret_cast<const uint8_t*>(s.data()), s.size()};
-}
+mcap::ByteView bytes_of(const std::string& s) { return {reinterpret_cast<const uint8_t*>(s.data()), s.size()}; }
 
 json string_map(const mcap::StringMap& m) {
   json j = json::object();
@@ -166,8 +164,7 @@ int write_file(const std::string& path, const std::string& compression, bool unc
     w.add_channel(ch);
     expect.channel(ch);
   };
-  std::string key_schema =
-      R"({"type":"object","properties":{"event_type":{"type":"string"},"vk":{"type":"integer"}}})";
+  std::string key_schema = R"({"type":"object","properties":{"event_type":{"type":"string"},"vk":{"type":"integer"}}})";
   mcap::ByteBuffer all_bytes;
   for (int i = 0; i < 512; ++i) all_bytes.push_back(static_cast<uint8_t>(i));
   add_schema(1, "desktop/KeyboardEvent", "jsonschema", mcap::ByteBuffer(key_schema.begin(), key_schema.end()));
@@ -175,7 +172,10 @@ int write_file(const std::string& path, const std::string& compression, bool unc
   add_schema(7, "ros/Empty", "ros2msg", {});
   add_channel(1, 1, "keyboard", "json", {{"unit", "ns"}, {"source", "xinput2"}});
   add_channel(2, 2, "screen", "protobuf", {});
-  add_channel(3, 7, "/\xc3\xbcnic\xc3\xb6" "de/topic", "cdr", {{"k\xc3\xa9y", "v\xc3\xa0lue"}, {"empty", ""}});
+  add_channel(3, 7,
+              "/\xc3\xbcnic\xc3\xb6"
+              "de/topic",
+              "cdr", {{"k\xc3\xa9y", "v\xc3\xa0lue"}, {"empty", ""}});
   add_channel(9, 0, "raw", "application/octet-stream", {});
 
   const uint64_t base = 1'700'000'000'123'456'789ull;  // nanoseconds: well beyond 2^53
@@ -316,16 +316,11 @@ int main(int argc, char** argv) {
       std::string compression = "zstd", expect;
       bool unchunked = false, small = false;
       for (size_t i = 2; i < args.size(); ++i) {
-        if (args[i] == "--compression" && i + 1 < args.size())
-          compression = args[++i];
-        else if (args[i] == "--expect" && i + 1 < args.size())
-          expect = args[++i];
-        else if (args[i] == "--unchunked")
-          unchunked = true;
-        else if (args[i] == "--small")
-          small = true;
-        else
-          return usage();
+        if (args[i] == "--compression" && i + 1 < args.size()) compression = args[++i];
+        else if (args[i] == "--expect" && i + 1 < args.size()) expect = args[++i];
+        else if (args[i] == "--unchunked") unchunked = true;
+        else if (args[i] == "--small") small = true;
+        else return usage();
       }
       return write_file(args[1], compression, unchunked, small, expect);
     }

@@ -163,7 +163,8 @@ mcap::ByteBuffer write_variant(const Variant& v) {
                             num(f["log_time"]), num(f["publish_time"]), data});
     } else if (type == "Attachment") {
       mcap::ByteBuffer data = bytes(f["data"]);
-      w.write_attachment(mcap::Attachment{num(f["log_time"]), num(f["create_time"]), f["name"], f["media_type"], data, 0});
+      w.write_attachment(
+          mcap::Attachment{num(f["log_time"]), num(f["create_time"]), f["name"], f["media_type"], data, 0});
     } else if (type == "Metadata") {
       w.write_metadata(mcap::Metadata{f["name"], string_map(f["metadata"])});
     }
@@ -265,8 +266,7 @@ json to_json(uint8_t opcode, mcap::ByteView body) {
       auto r = mcap::decode_data_end(body);
       return record("DataEnd", {{"data_section_crc", s(r.data_section_crc)}});
     }
-    default:
-      return nullptr;  // Chunk, MessageIndex and unknown records are not listed by the suite
+    default: return nullptr;  // Chunk, MessageIndex and unknown records are not listed by the suite
   }
 }
 

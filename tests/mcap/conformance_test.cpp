@@ -7,7 +7,6 @@
 //            order) and statistics.
 // Every variant is checked, "pad" ones (records with extra bytes) included.
 #include "conformance_support.hpp"
-
 #include "mcap/codec.hpp"
 #include "mcap/reader.hpp"
 #include "mcap/stream_reader.hpp"
@@ -124,7 +123,8 @@ TEST_F(Conformance, IndexedReaderReturnsSchemasChannelsMessagesStatistics) {
       if (t == "Statistics") statistics = r;
     }
     std::stable_sort(messages.begin(), messages.end(), [](const json& a, const json& b) {
-      return std::stoull(field(a, "log_time").get<std::string>()) < std::stoull(field(b, "log_time").get<std::string>());
+      return std::stoull(field(a, "log_time").get<std::string>()) <
+             std::stoull(field(b, "log_time").get<std::string>());
     });
 
     mcap::Reader reader(std::make_unique<mcap::MemorySource>(bytes, v.name), mcap::ReaderOptions{true, false});

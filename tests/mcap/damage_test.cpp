@@ -1,11 +1,10 @@
 // Damaged, truncated and hostile files: the readers never crash, report the file
 // and byte offset, and in recovery mode yield every complete record before the
 // damage. The writer's flush policy bounds what a killed writer loses.
-#include "test_files.hpp"
-
 #include "mcap/codec.hpp"
 #include "mcap/errors.hpp"
 #include "mcap/stream_reader.hpp"
+#include "test_files.hpp"
 
 #include <gtest/gtest.h>
 

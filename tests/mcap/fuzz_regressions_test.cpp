@@ -3,9 +3,8 @@
 // a set of byte corruptions of a small valid file. The harness lets only
 // mcap::Error escape from the library; anything else fails the test (an escaping
 // exception) or crashes it.
-#include "mcap_reader_harness.hpp"
-
 #include "mcap/writer.hpp"
+#include "mcap_reader_harness.hpp"
 
 #include <gtest/gtest.h>
 
@@ -32,7 +31,8 @@ mcap::ByteBuffer small_file(mcap::Compression c) {
   uint16_t b = w.add_channel("b", "raw", 0);
   std::string text = R"({"event_type":"press","vk":65})";
   for (int i = 0; i < 12; ++i)
-    w.write(i % 2 ? a : b, 1000 + 10 * (i % 5), mcap::ByteView(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
+    w.write(i % 2 ? a : b, 1000 + 10 * (i % 5),
+            mcap::ByteView(reinterpret_cast<const uint8_t*>(text.data()), text.size()));
   mcap::ByteBuffer att = {1, 2, 3};
   w.write_attachment({5, 6, "att", "application/octet-stream", att, 0});
   w.write_metadata({"meta", {{"x", "y"}}});

@@ -1,9 +1,8 @@
 // Writer and indexed reader: round trips for every compression and layout,
 // read orders, topic and time filters, lazy chunk loading, attachments and metadata.
-#include "test_files.hpp"
-
 #include "mcap/errors.hpp"
 #include "mcap/stream_reader.hpp"
+#include "test_files.hpp"
 
 #include <gtest/gtest.h>
 
@@ -142,7 +141,7 @@ TEST(Writer, RejectsMessagesOnUnknownChannelsAndConflictingIds) {
   EXPECT_NO_THROW(w.add_schema(mcap::Schema{1, "a", "jsonschema", {}}));  // same again: fine
   EXPECT_THROW(w.add_schema(mcap::Schema{1, "b", "jsonschema", {}}), mcap::Error);
   EXPECT_THROW(w.add_channel(mcap::Channel{1, 9, "t", "json", {}}), mcap::Error);  // unknown schema
-  EXPECT_EQ(w.add_schema("a", "jsonschema", {}), 1);  // dedupe by content
+  EXPECT_EQ(w.add_schema("a", "jsonschema", {}), 1);                               // dedupe by content
   EXPECT_EQ(w.add_schema("c", "jsonschema", {}), 2);
 }
 
@@ -152,7 +151,10 @@ TEST(Writer, LibraryAndProfileAreTheCallers) {
   mcap::WriterOptions o;
   o.profile = "owa";
   o.library = "mcap-owa-support 0.6.6; d2e";
-  { mcap::Writer w(path, o); w.close(); }
+  {
+    mcap::Writer w(path, o);
+    w.close();
+  }
   mcap::Reader r(path);
   EXPECT_EQ(r.header().profile, "owa");
   EXPECT_EQ(r.header().library, "mcap-owa-support 0.6.6; d2e");

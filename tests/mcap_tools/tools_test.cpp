@@ -1,6 +1,5 @@
 // info, cat, doctor and recover on files written here and on the real OWA recordings.
 #include "../mcap/test_files.hpp"
-
 #include "mcap/codec.hpp"
 #include "mcap/stream_reader.hpp"
 #include "mcap_tools/cat.hpp"

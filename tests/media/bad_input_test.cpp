@@ -58,13 +58,16 @@ void expect_error(const FrameResult& r, const std::string& file_part, int64_t t,
 }  // namespace
 
 TEST(MediaBadInput, OpenErrorsNameTheFile) {
-  struct Case { std::string path, reason; };
+  struct Case {
+    std::string path, reason;
+  };
   std::string garbage = write_file("bad_garbage.mkv", std::vector<char>(5000, 'x'));
   std::string empty = write_file("bad_empty.mkv", {});
   std::string audio = media_test::lavfi_video("bad_audio_only.mka", "sine=duration=1", "-c:a pcm_s16le");
-  for (const Case& c : {Case{media_test::dir() + "/missing.mkv", "No such file"}, Case{garbage, "not a readable media file"},
-                        Case{empty, "not a readable media file"}, Case{media_test::dir(), "not a regular file"},
-                        Case{audio, "no video stream"}, Case{unsupported_codec(), "unsupported codec"}}) {
+  for (const Case& c :
+       {Case{media_test::dir() + "/missing.mkv", "No such file"}, Case{garbage, "not a readable media file"},
+        Case{empty, "not a readable media file"}, Case{media_test::dir(), "not a regular file"},
+        Case{audio, "no video stream"}, Case{unsupported_codec(), "unsupported codec"}}) {
     SCOPED_TRACE(c.path);
     try {
       VideoReader r(c.path);
@@ -124,16 +127,16 @@ TEST(MediaBadInput, BadRequestsInABatchGetTheirOwnErrors) {
   std::string codec = unsupported_codec();
   std::string trunc = truncated();
   std::vector<FrameRequest> reqs = {
-      {v, 1'000'000'000},            // ok
-      {missing, 5},                   // missing file
-      {v, -1'000'000},                 // before the first frame (0)
-      {v, 30'000'000'000},            // at the end: outside
-      {codec, 0},                     // unsupported codec
-      {v, 1'050'000'000},             // ok
-      {trunc, 26'000'000'000},        // data missing
-      {trunc, 1'000'000'000},         // ok, from the truncated file
-      {"s3://bucket/x.mkv", 0},       // not a local file
-      {v, 29'950'000'000},            // ok, last frame
+      {v, 1'000'000'000},        // ok
+      {missing, 5},              // missing file
+      {v, -1'000'000},           // before the first frame (0)
+      {v, 30'000'000'000},       // at the end: outside
+      {codec, 0},                // unsupported codec
+      {v, 1'050'000'000},        // ok
+      {trunc, 26'000'000'000},   // data missing
+      {trunc, 1'000'000'000},    // ok, from the truncated file
+      {"s3://bucket/x.mkv", 0},  // not a local file
+      {v, 29'950'000'000},       // ok, last frame
   };
   BatchDecoder dec;
   auto r = dec.decode(reqs);

@@ -42,8 +42,8 @@ void expect_same_as_one_by_one(const std::vector<FrameRequest>& reqs, const std:
     EXPECT_EQ(got[i].image->pts_ns, want.pts_ns) << "request " << i;
     EXPECT_EQ(got[i].image->width, want.width);
     EXPECT_EQ(got[i].image->height, want.height);
-    EXPECT_TRUE(got[i].image->data == want.data) << "pixels differ for request " << i << " (" << reqs[i].uri << " @ "
-                                                 << reqs[i].pts_ns << ")";
+    EXPECT_TRUE(got[i].image->data == want.data)
+        << "pixels differ for request " << i << " (" << reqs[i].uri << " @ " << reqs[i].pts_ns << ")";
   }
 }
 
@@ -89,8 +89,8 @@ TEST(MediaBatch, DecodesEachStretchOnceAndSeeksOverGaps) {
   auto after = dec.stats();
   for (size_t i = 0; i < window.size(); ++i) ASSERT_EQ(got[i].image->pts_ns, window[i].pts_ns);
   uint64_t decoded = after.frames_decoded - before.frames_decoded;
-  EXPECT_GE(decoded, 74u);        // from the keyframe at 90 to frame 163
-  EXPECT_LE(decoded, 74u + 2u);   // ... and not more (at most a frame or two of read-ahead)
+  EXPECT_GE(decoded, 74u);       // from the keyframe at 90 to frame 163
+  EXPECT_LE(decoded, 74u + 2u);  // ... and not more (at most a frame or two of read-ahead)
 
   // Two frames 20 s apart in one batch: two stretches, the gap is not decoded.
   std::vector<FrameRequest> sparse = {{v, 1'000'000'000LL}, {v, 21'000'000'000LL}};

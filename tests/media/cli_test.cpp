@@ -1,14 +1,13 @@
 // The owl video commands, run as programs.
-#include "test_videos.hpp"
-
 #include "run_program.hpp"
+#include "test_videos.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
-#include <sys/wait.h>
 
 namespace {
 
@@ -29,8 +28,8 @@ TEST(MediaCli, ProbeJson) {
 
 TEST(MediaCli, TranscodeThenProbe) {
   std::string out = media_test::dir() + "/cli_out.mkv";
-  auto r = run("video transcode -q --preset ultrafast --keyint 25 -W 160 -H -1 " +
-               media_test::pattern_default_x264(4) + " " + out);
+  auto r = run("video transcode -q --preset ultrafast --keyint 25 -W 160 -H -1 " + media_test::pattern_default_x264(4) +
+               " " + out);
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("80 frames out"), std::string::npos) << r.out;
   r = run("video probe --json " + out);

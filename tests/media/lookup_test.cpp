@@ -2,9 +2,8 @@
 // VFR, 1/1000 time base, a trailing unreferenced frame (owamcap.md §1.7, §3.4).
 #include "media/probe.hpp"
 #include "media/video_reader.hpp"
-#include "test_videos.hpp"
-
 #include "run_program.hpp"
+#include "test_videos.hpp"
 
 #include <gtest/gtest.h>
 
@@ -45,9 +44,9 @@ TEST(MediaLookup, EveryFrameFindsItselfAndTimesBetweenFindThePrevious) {
 TEST(MediaLookup, PlaybackRuleAcrossGapsAndTheTrailingFrame) {
   VideoReader r(kDir + "0.4.2.mkv");
   EXPECT_EQ(r.frame_at(1'100 * ms).pts_ns, 1'000 * ms);
-  EXPECT_EQ(r.frame_at(5'000 * ms).pts_ns, 2'400 * ms);   // long gap before the trailing frame
-  EXPECT_EQ(r.frame_at(7'780 * ms).pts_ns, 7'780 * ms);   // the trailing frame itself
-  EXPECT_EQ(r.frame_at(7'796 * ms).pts_ns, 7'780 * ms);   // last frame until end of stream
+  EXPECT_EQ(r.frame_at(5'000 * ms).pts_ns, 2'400 * ms);  // long gap before the trailing frame
+  EXPECT_EQ(r.frame_at(7'780 * ms).pts_ns, 7'780 * ms);  // the trailing frame itself
+  EXPECT_EQ(r.frame_at(7'796 * ms).pts_ns, 7'780 * ms);  // last frame until end of stream
 }
 
 TEST(MediaLookup, MillisecondRoundingFindsTheRecordersFrame) {
@@ -55,7 +54,7 @@ TEST(MediaLookup, MillisecondRoundingFindsTheRecordersFrame) {
   VideoReader r(kDir + "0.5.1.mkv");
   EXPECT_EQ(r.frame_at(19'666'667).pts_ns, 20 * ms);  // rounds to 20 ms: its own frame
   EXPECT_EQ(r.frame_at(20'499'999).pts_ns, 20 * ms);
-  EXPECT_EQ(r.frame_at(19'400'000).pts_ns, 0);        // rounds to 19 ms: previous frame
+  EXPECT_EQ(r.frame_at(19'400'000).pts_ns, 0);  // rounds to 19 ms: previous frame
   VideoReader r2(kDir + "0.4.2.mkv");
   EXPECT_EQ(r2.frame_at(33'333'333).pts_ns, 33 * ms);  // the value the 0.4.2 MCAP holds
   EXPECT_EQ(r2.frame_at(19'500'000).pts_ns, 20 * ms);  // rounds onto the first frame
@@ -120,7 +119,11 @@ static std::vector<uint8_t> ffmpeg_frame(const std::string& path, int n) {
 }
 
 TEST(MediaLookup, PixelsMatchTheFfmpegProgram) {
-  struct Case { std::string path; int n; int64_t pts; };
+  struct Case {
+    std::string path;
+    int n;
+    int64_t pts;
+  };
   for (const Case& c : {Case{kDir + "0.4.2.mkv", 31, 2'380 * ms}, Case{kDir + "0.5.1.mkv", 5, 420 * ms},
                         Case{media_test::pattern_training(30), 100, 5'000 * ms}}) {
     SCOPED_TRACE(c.path);

@@ -1,6 +1,7 @@
 // Probe values of the real OCAP recordings in the shared test data (owamcap.md §4).
-#include "media/errors.hpp"
 #include "media/probe.hpp"
+
+#include "media/errors.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

@@ -1,6 +1,7 @@
 // Transcoding for training, verified by probing the output.
-#include "media/probe.hpp"
 #include "media/transcode.hpp"
+
+#include "media/probe.hpp"
 #include "media/video_reader.hpp"
 #include "test_videos.hpp"
 
@@ -140,7 +141,8 @@ TEST(MediaTranscode, BadArgumentsAndInputs) {
   o = fast();
   o.crf = 99;
   EXPECT_THROW(transcode(media_test::pattern_default_x264(4), out, o), MediaError);
-  EXPECT_THROW(transcode(media_test::pattern_default_x264(4), media_test::dir() + "/t_bad.unknownext", fast()), MediaError);
+  EXPECT_THROW(transcode(media_test::pattern_default_x264(4), media_test::dir() + "/t_bad.unknownext", fast()),
+               MediaError);
 }
 
 // x264 writes its settings as text ("x264 - core ... options: cabac=0 ref=1 ...") into an SEI of

@@ -4,9 +4,8 @@
 // them); skipped when they are missing.
 #include "owa/migrate.hpp"
 #include "owa/writer.hpp"
-#include "test_util.hpp"
-
 #include "run_program.hpp"
+#include "test_util.hpp"
 
 #include <gtest/gtest.h>
 
@@ -25,7 +24,8 @@ std::string node_modules() {
 }
 
 std::string run_check(const std::string& file, int* rc) {
-  std::string cmd = "node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + node_modules() + " " + file + " 2>&1";
+  std::string cmd = "node " + std::string(D2E_SOURCE_DIR) + "/tests/owa/owamcap_check.cjs " + node_modules() + " " +
+                    file + " 2>&1";
   auto r = d2e_test::run_program(cmd);
   *rc = r.rc;
   return r.out;

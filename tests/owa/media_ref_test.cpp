@@ -1,6 +1,7 @@
 // MediaRef: URI classification, path resolution against the .mcap folder,
 // data: URIs with real PNG/JPEG (libpng/libjpeg), image files, the video hook.
 #include "owa/media_ref.hpp"
+
 #include "owa/screen.hpp"
 
 #include <gtest/gtest.h>
@@ -110,7 +111,8 @@ TEST(MediaRef, ImageFilesRelativeAbsoluteAndFileUri) {
   Image im = test_image(8, 8);
   auto png = encode_png(im);
   {
-    std::ofstream(dir.path / "frame.png", std::ios::binary).write(reinterpret_cast<const char*>(png.data()), png.size());
+    std::ofstream(dir.path / "frame.png", std::ios::binary)
+        .write(reinterpret_cast<const char*>(png.data()), png.size());
   }
   std::string mcap = (dir.path / "rec.mcap").string();
   Image a = load_image(MediaRef{"frame.png", {}}, media_base_dir(mcap));
@@ -126,19 +128,19 @@ TEST(MediaRef, ImageFilesRelativeAbsoluteAndFileUri) {
     EXPECT_NE(std::string(e.what()).find("missing.png"), std::string::npos);
   }
   // not an image
-  {
-    std::ofstream(dir.path / "junk.png") << "hello";
-  }
+  { std::ofstream(dir.path / "junk.png") << "hello"; }
   EXPECT_THROW(load_image(MediaRef{"junk.png", {}}, dir.path.string()), DecodeError);
   // truncated PNG
   {
-    std::ofstream(dir.path / "cut.png", std::ios::binary).write(reinterpret_cast<const char*>(png.data()), png.size() / 2);
+    std::ofstream(dir.path / "cut.png", std::ios::binary)
+        .write(reinterpret_cast<const char*>(png.data()), png.size() / 2);
   }
   EXPECT_THROW(load_image(MediaRef{"cut.png", {}}, dir.path.string()), DecodeError);
   // truncated JPEG
   auto jpg = encode_jpeg(im);
   {
-    std::ofstream(dir.path / "cut.jpg", std::ios::binary).write(reinterpret_cast<const char*>(jpg.data()), jpg.size() - 30);
+    std::ofstream(dir.path / "cut.jpg", std::ios::binary)
+        .write(reinterpret_cast<const char*>(jpg.data()), jpg.size() - 30);
   }
   EXPECT_THROW(load_image(MediaRef{"cut.jpg", {}}, dir.path.string()), DecodeError);
 }
@@ -173,7 +175,9 @@ TEST(MediaRef, ScreenCapturedEmbedAndLoad) {
   ScreenCaptured s = embed_image(im, ImageFormat::Png, 85, 123);
   EXPECT_EQ(*s.shape, (Shape{6, 4}));
   std::string json = to_json(s);
-  EXPECT_EQ(json.rfind(R"({"utc_ns":123,"source_shape":[6,4],"shape":[6,4],"media_ref":{"uri":"data:image/png;base64,)", 0), 0u);
+  EXPECT_EQ(
+      json.rfind(R"({"utc_ns":123,"source_shape":[6,4],"shape":[6,4],"media_ref":{"uri":"data:image/png;base64,)", 0),
+      0u);
   ScreenCaptured back = from_json<ScreenCaptured>(json);
   back.shape.reset();
   back.source_shape.reset();

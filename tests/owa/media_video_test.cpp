@@ -1,7 +1,8 @@
 // MediaRef video frames through d2e_media (installed with install_media_video_decoder),
 // on the real 0.5.1 recording and its .mkv.
-#include "media/video_reader.hpp"
 #include "owa/media_video.hpp"
+
+#include "media/video_reader.hpp"
 #include "owa/reader.hpp"
 #include "owa/screen.hpp"
 #include "test_util.hpp"

@@ -1,7 +1,8 @@
 // Desktop message types: byte-exact JSON against the reference examples of the
 // compatibility spec, lax decoding, legacy forms, validation errors, helpers.
-#include "owa/json.hpp"
 #include "owa/messages.hpp"
+
+#include "owa/json.hpp"
 #include "owa/schemas.hpp"
 #include "owa/vk.hpp"
 
@@ -139,7 +140,8 @@ TEST(OwaMessages, ScreenCaptured) {
   expect_round_trip<ScreenCaptured>(R"({"media_ref":{"uri":"a.png"}})");
   expect_round_trip<ScreenCaptured>(R"({"media_ref":{"uri":"data:image/png;base64,iVBOR"}})");
   // int64 beyond 2^53 stays exact
-  auto s = from_json<ScreenCaptured>(R"({"utc_ns":9007199254740993,"media_ref":{"uri":"x.mkv","pts_ns":9007199254740995}})");
+  auto s = from_json<ScreenCaptured>(
+      R"({"utc_ns":9007199254740993,"media_ref":{"uri":"x.mkv","pts_ns":9007199254740995}})");
   EXPECT_EQ(*s.utc_ns, 9007199254740993LL);
   EXPECT_EQ(*s.media_ref->pts_ns, 9007199254740995LL);
   // media_ref ignores unknown keys and accepts an explicit null pts_ns
@@ -154,8 +156,9 @@ TEST(OwaMessages, ScreenCaptured) {
   // legacy 0.4.2 form
   auto l = from_json<ScreenCaptured>(
       R"({"utc_ns":1750433842697368400,"original_shape":[906,578],"shape":[906,578],"path":"0.4.2.mkv","pts":20000000})");
-  EXPECT_EQ(to_json(l),
-            R"({"utc_ns":1750433842697368400,"source_shape":[906,578],"shape":[906,578],"media_ref":{"uri":"0.4.2.mkv","pts_ns":20000000}})");
+  EXPECT_EQ(
+      to_json(l),
+      R"({"utc_ns":1750433842697368400,"source_shape":[906,578],"shape":[906,578],"media_ref":{"uri":"0.4.2.mkv","pts_ns":20000000}})");
   // legacy 0.3.x ScreenEmitted
   auto e = from_json<ScreenCaptured>(R"({"path":"a.mkv","pts":5,"utc_ns":7})");
   EXPECT_EQ(to_json(e), R"({"utc_ns":7,"media_ref":{"uri":"a.mkv","pts_ns":5}})");
@@ -169,7 +172,8 @@ TEST(OwaMessages, ScreenCaptured) {
 }
 
 TEST(OwaMessages, WindowInfoUtf8AndEscapes) {
-  expect_round_trip<WindowInfo>(R"({"title":"ZType – Typing Game - Type to Shoot - Chromium","rect":[642,264,1242,1064],"hWnd":7800890})");
+  expect_round_trip<WindowInfo>(
+      R"({"title":"ZType – Typing Game - Type to Shoot - Chromium","rect":[642,264,1242,1064],"hWnd":7800890})");
   expect_round_trip<WindowInfo>(R"({"title":"*test.txt - 메모장","rect":[360,307,1278,891],"hWnd":1052976})");
   expect_round_trip<WindowInfo>(R"({"title":"","rect":[0,0,0,0],"hWnd":-1})");
   WindowInfo w{"a\"b\\c\n\t\x01/\x7f", {1, 2, 3, 4}, 5};
@@ -187,13 +191,15 @@ TEST(OwaMessages, WindowInfoUtf8AndEscapes) {
   WindowInfo bad{"a\xff\xc3(b\xe2\x82", {0, 0, 1, 1}, 1};
   EXPECT_THROW(from_json<WindowInfo>("{\"title\":\"a\xff\",\"rect\":[0,0,1,2],\"hWnd\":1}"), DecodeError);
   EXPECT_THROW(from_json<WindowInfo>("{\"title\":\"\\n\xc3\",\"rect\":[0,0,1,2],\"hWnd\":1}"), DecodeError);
-  EXPECT_EQ(to_json(bad), "{\"title\":\"a\xEF\xBF\xBD\xEF\xBF\xBD(b\xEF\xBF\xBD\xEF\xBF\xBD\",\"rect\":[0,0,1,1],\"hWnd\":1}");
+  EXPECT_EQ(to_json(bad),
+            "{\"title\":\"a\xEF\xBF\xBD\xEF\xBF\xBD(b\xEF\xBF\xBD\xEF\xBF\xBD\",\"rect\":[0,0,1,1],\"hWnd\":1}");
 }
 
 TEST(OwaMessages, PointerBallisticsConfig) {
   PointerBallisticsConfig c;
-  EXPECT_EQ(to_json(c),
-            R"({"mouse_threshold1":6,"mouse_threshold2":10,"mouse_speed":1,"mouse_sensitivity":10,"smooth_mouse_x_curve":"0000000000000000156e000000000000004001000000000029dc0300000000000000280000000000","smooth_mouse_y_curve":"0000000000000000fd11010000000000002404000000000000fc12000000000000c0bb0100000000"})");
+  EXPECT_EQ(
+      to_json(c),
+      R"({"mouse_threshold1":6,"mouse_threshold2":10,"mouse_speed":1,"mouse_sensitivity":10,"smooth_mouse_x_curve":"0000000000000000156e000000000000004001000000000029dc0300000000000000280000000000","smooth_mouse_y_curve":"0000000000000000fd11010000000000002404000000000000fc12000000000000c0bb0100000000"})");
   auto p = from_json<PointerBallisticsConfig>(R"({"MouseThreshold1":"7","MouseSpeed":0})");
   EXPECT_EQ(p.mouse_threshold1, 7);
   EXPECT_EQ(p.mouse_speed, 0);
@@ -284,7 +290,8 @@ TEST(OwaMessages, FastPathAgreesWithGeneralParser) {
   EXPECT_EQ(from_json<KeyboardEvent>(R"({"event_type":"press","vk":-1})").vk, -1);
   EXPECT_EQ(*from_json<KeyboardEvent>(R"({"event_type":"release","vk":9,"timestamp":9223372036854775807})").timestamp,
             INT64_MAX);
-  EXPECT_EQ(*from_json<MouseEvent>(R"({"event_type":"move","x":-9223372036854775808,"y":0,"timestamp":1})").timestamp, 1);
+  EXPECT_EQ(*from_json<MouseEvent>(R"({"event_type":"move","x":-9223372036854775808,"y":0,"timestamp":1})").timestamp,
+            1);
   EXPECT_EQ(from_json<MouseEvent>(R"({"event_type":"move","x":-9223372036854775808,"y":0})").x, INT64_MIN);
   EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":9223372036854775808,"y":0})"), DecodeError);
   EXPECT_THROW(from_json<MouseEvent>(R"({"event_type":"move","x":01,"y":0})"), DecodeError);

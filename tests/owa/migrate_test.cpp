@@ -1,8 +1,9 @@
 // Migration of the real 0.4.2 and 0.5.1 recordings (copied to a temp folder):
 // every message survives with the same topic, log time and values; backups,
 // dry runs and already-current files.
-#include "owa/file_ops.hpp"
 #include "owa/migrate.hpp"
+
+#include "owa/file_ops.hpp"
 #include "owa/reader.hpp"
 #include "owa/writer.hpp"
 #include "test_util.hpp"
@@ -124,12 +125,13 @@ TEST(OwaMigrate, LegacyPayloadsAndMetadataAreConverted) {
     auto put = [&](const char* schema, const char* topic, uint64_t t, std::string json) {
       uint16_t s = w.add_schema(schema, "jsonschema", {});
       uint16_t c = w.add_channel(topic, "json", s);
-      w.write(mcap::Message{c, 0, t, t - 1, mcap::ByteView(reinterpret_cast<const uint8_t*>(json.data()), json.size())});
+      w.write(
+          mcap::Message{c, 0, t, t - 1, mcap::ByteView(reinterpret_cast<const uint8_t*>(json.data()), json.size())});
     };
     mcap::Metadata md;
     md.name = "pointer_ballistics_config";
-    md.metadata = {{"MouseThreshold1", "6"}, {"MouseThreshold2", "10"}, {"MouseSpeed", "1"}, {"MouseSensitivity", "10"},
-                   {"SmoothMouseXCurve", "AAECAw=="}, {"SmoothMouseYCurve", "None"}};
+    md.metadata = {{"MouseThreshold1", "6"},   {"MouseThreshold2", "10"},         {"MouseSpeed", "1"},
+                   {"MouseSensitivity", "10"}, {"SmoothMouseXCurve", "AAECAw=="}, {"SmoothMouseYCurve", "None"}};
     w.write_metadata(md);
     put("owa.env.gst.msg.ScreenEmitted", "screen", 10, R"({"path":"a.mkv","pts":5,"utc_ns":9})");
     put("owa.env.desktop.msg.KeyboardState", "keyboard/state", 11, R"({"pressed_vk_list":[32]})");

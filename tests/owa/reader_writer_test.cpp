@@ -62,7 +62,8 @@ TEST(OwaReaderWriter, WritesReferenceLayoutAndReadsBack) {
   EXPECT_EQ(r.start_time(), 1751017792129876000ULL);
   EXPECT_EQ(r.end_time(), 1751017792129876000ULL + 40 + 99 * 1000);
   auto topics = r.topic_names();
-  EXPECT_EQ(topics, (std::vector<std::string>{"window", "keyboard/state", "mouse/state", "screen", "mouse", "keyboard", "mouse/raw"}));
+  EXPECT_EQ(topics, (std::vector<std::string>{"window", "keyboard/state", "mouse/state", "screen", "mouse", "keyboard",
+                                              "mouse/raw"}));
   auto infos = r.topics();
   EXPECT_EQ(infos[3].type, "desktop/ScreenCaptured");
   EXPECT_EQ(infos[3].count, 100u);
@@ -261,7 +262,7 @@ TEST(OwaReaderWriter, SummaryLessFileFromAKilledWriter) {
   {
     Writer w(path);
     for (int i = 0; i < 50; ++i) w.write("keyboard", 100 + i, KeyboardEvent{KeyEventType::Press, 65, {}});
-    w.flush();  // the chunk reaches the file, as the flush policy does periodically
+    w.flush();                                 // the chunk reaches the file, as the flush policy does periodically
     std::filesystem::copy_file(path, killed);  // what a kill at this moment leaves
     for (int i = 0; i < 50; ++i) w.write("keyboard", 200 + i, KeyboardEvent{KeyEventType::Release, 65, {}});
     w.close();
@@ -291,8 +292,10 @@ TEST(OwaReaderWriter, RealRecording042) {
   EXPECT_EQ(r.end_time(), 1750433846298708100ULL);
   std::map<std::string, uint64_t> counts;
   for (const auto& t : r.topics()) counts[t.topic] = t.count;
-  EXPECT_EQ(counts, (std::map<std::string, uint64_t>{{"window", 4}, {"keyboard/state", 4}, {"mouse/state", 4},
-                                                     {"screen", 33}, {"keyboard", 24}, {"mouse", 550}}));
+  EXPECT_EQ(
+      counts,
+      (std::map<std::string, uint64_t>{
+          {"window", 4}, {"keyboard/state", 4}, {"mouse/state", 4}, {"screen", 33}, {"keyboard", 24}, {"mouse", 550}}));
   uint64_t n = 0;
   bool first_screen = true;
   r.for_each({}, [&](const McapMessage& m) {

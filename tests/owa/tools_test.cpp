@@ -1,14 +1,14 @@
 // sanitize, rename-uri, subtitles, summaries and the type catalog, on real and
 // written recordings; plus the owl commands run as a user would.
+#include "owa/tools.hpp"
+
 #include "owa/catalog.hpp"
 #include "owa/file_ops.hpp"
 #include "owa/summary.hpp"
-#include "owa/tools.hpp"
 #include "owa/trim.hpp"
 #include "owa/writer.hpp"
-#include "test_util.hpp"
-
 #include "run_program.hpp"
+#include "test_util.hpp"
 
 #include <gtest/gtest.h>
 
@@ -312,7 +312,8 @@ TEST(OwaTools, TrimRealRecordingWithVideo) {
   // The kept frames exist in the new video at the same pts.
   std::string probe;
   {
-    std::string cmd = "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 " + dir.file("cut.mkv");
+    std::string cmd = "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 " +
+                      dir.file("cut.mkv");
     FILE* p = popen(cmd.c_str(), "r");
     char buf[256];
     while (fgets(buf, sizeof buf, p)) probe += buf;

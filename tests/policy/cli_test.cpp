@@ -41,12 +41,12 @@ TEST(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromABackbone) {
   EXPECT_EQ(run_owl("sim eval --policy " + run + " -t nav -k 1 -q").rc, 1);
 
   // The backbone hook: the trained run's backbone starts a new run (lower first loss than scratch).
-  r = run_owl("sim train " + demos + " -o " + (dir / "init").string() + " --steps 25 --init " + run +
-              "/policy.pt" + small);
+  r = run_owl("sim train " + demos + " -o " + (dir / "init").string() + " --steps 25 --init " + run + "/policy.pt" +
+              small);
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_LT(losses(r.out).first, first) << r.out;
-  r = run_owl("sim train " + demos + " -o " + (dir / "bad").string() + " --steps 5 --dim 48 --layers 1 --chunk 4 --init " +
-              run + "/policy.pt");
+  r = run_owl("sim train " + demos + " -o " + (dir / "bad").string() +
+              " --steps 5 --dim 48 --layers 1 --chunk 4 --init " + run + "/policy.pt");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("has shape"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("the policy needs"), std::string::npos) << r.out;

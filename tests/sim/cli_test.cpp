@@ -22,7 +22,8 @@ fs::path temp_dir(const std::string& name) {
 TEST(SimCli, ListShowsEveryTask) {
   auto r = run_owl("sim list");
   ASSERT_EQ(r.rc, 0) << r.out;
-  for (const char* t : {"reach", "push", "pick_place", "stack", "nav"}) EXPECT_NE(r.out.find(t), std::string::npos) << t;
+  for (const char* t : {"reach", "push", "pick_place", "stack", "nav"})
+    EXPECT_NE(r.out.find(t), std::string::npos) << t;
   auto j = run_owl("sim list --json");
   EXPECT_NE(j.out.find("\"instruction\":\"go to the red ball\""), std::string::npos) << j.out;
 }

@@ -53,8 +53,10 @@ TEST(Error, BadInputExitsOneAndABugExitsThree) {
   // Bad input, whatever threw it (the area errors are std::runtime_errors).
   for (auto f : std::vector<std::function<void()>>{
            [] { throw std::runtime_error("r"); },
-           [] { throw std::filesystem::filesystem_error("f", std::make_error_code(std::errc::no_such_file_or_directory)); },
-           [] { (void)std::stoi("x"); },                   // std::invalid_argument
+           [] {
+             throw std::filesystem::filesystem_error("f", std::make_error_code(std::errc::no_such_file_or_directory));
+           },
+           [] { (void)std::stoi("x"); },                     // std::invalid_argument
            [] { (void)std::stoi("99999999999999999999"); },  // std::out_of_range
        })
     EXPECT_EQ(report(f).first, kExitBadInput);
@@ -65,13 +67,11 @@ TEST(Error, BadInputExitsOneAndABugExitsThree) {
   EXPECT_NE(err.find("prog: internal error: chunk index out of order"), std::string::npos) << err;
   EXPECT_NE(err.find("please report it"), std::string::npos) << err;
   for (auto f : std::vector<std::function<void()>>{
-           [] { throw std::logic_error("l"); },
-           [] { throw std::length_error("n"); },
-           [] { throw std::bad_alloc(); },
+           [] { throw std::logic_error("l"); }, [] { throw std::length_error("n"); }, [] { throw std::bad_alloc(); },
            [] { (void)std::get<int>(std::variant<int, double>(1.0)); },  // std::bad_variant_access
-           [] { (void)std::optional<int>().value(); },                  // std::bad_optional_access
-           [] { std::function<void()>()(); },                           // std::bad_function_call
-           [] { throw 42; },                                            // not a std::exception
+           [] { (void)std::optional<int>().value(); },                   // std::bad_optional_access
+           [] { std::function<void()>()(); },                            // std::bad_function_call
+           [] { throw 42; },                                             // not a std::exception
        })
     EXPECT_EQ(report(f).first, kExitInternal);
 }

@@ -42,13 +42,13 @@ inline uint64_t message_hash(uint64_t log_time, const uint8_t* data, size_t size
 
 namespace d2e_side {
 void write(const Workload& w, const std::string& path);
-ReadResult read_indexed(const std::string& path, bool verify_crcs);  // Reader, log-time order
-ReadResult read_streamed(const std::string& path, bool verify_crcs); // StreamReader, file order
+ReadResult read_indexed(const std::string& path, bool verify_crcs);   // Reader, log-time order
+ReadResult read_streamed(const std::string& path, bool verify_crcs);  // StreamReader, file order
 }  // namespace d2e_side
 
 namespace foxglove_side {
 void write(const Workload& w, const std::string& path);
-ReadResult read_indexed(const std::string& path);  // McapReader::readMessages, log-time order
+ReadResult read_indexed(const std::string& path);     // McapReader::readMessages, log-time order
 ReadResult read_file_order(const std::string& path);  // readMessages, file order (foxglove's reader checks no CRCs)
 }  // namespace foxglove_side
 

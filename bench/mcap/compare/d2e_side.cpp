@@ -1,6 +1,5 @@
 // mcap_vs_foxglove, d2e half: d2e's MCAP writer and readers (see common.hpp).
 #include "common.hpp"
-
 #include "mcap/codec.hpp"
 #include "mcap/reader.hpp"
 #include "mcap/source.hpp"
@@ -44,7 +43,8 @@ ReadResult read_indexed(const std::string& path, bool verify_crcs) {
   ReadResult res;
   while (cursor.next(v)) {
     ++res.messages;
-    res.checksum += message_hash(v.message.log_time, v.message.data.data(), v.message.data.size(), v.channel->topic.size());
+    res.checksum += message_hash(v.message.log_time, v.message.data.data(), v.message.data.size(),
+                                 v.channel->topic.size());
   }
   return res;
 }

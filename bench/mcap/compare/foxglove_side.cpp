@@ -5,10 +5,10 @@
 // members would otherwise be merged by the linker (one definition for two layouts).
 #define MCAP_IMPLEMENTATION
 #define mcap foxglove_mcap
+#include "common.hpp"
+
 #include <mcap/reader.hpp>
 #include <mcap/writer.hpp>
-
-#include "common.hpp"
 
 #include <stdexcept>
 #include <unordered_map>
@@ -71,7 +71,11 @@ ReadResult read(const std::string& path, mcap::ReadMessageOptions::ReadOrder ord
 
 }  // namespace
 
-ReadResult read_indexed(const std::string& path) { return read(path, mcap::ReadMessageOptions::ReadOrder::LogTimeOrder); }
-ReadResult read_file_order(const std::string& path) { return read(path, mcap::ReadMessageOptions::ReadOrder::FileOrder); }
+ReadResult read_indexed(const std::string& path) {
+  return read(path, mcap::ReadMessageOptions::ReadOrder::LogTimeOrder);
+}
+ReadResult read_file_order(const std::string& path) {
+  return read(path, mcap::ReadMessageOptions::ReadOrder::FileOrder);
+}
 
 }  // namespace mcap_compare::foxglove_side

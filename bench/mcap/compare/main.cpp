@@ -16,13 +16,12 @@
 //   build/bench/mcap/mcap_vs_foxglove [--messages N] [--runs R] [--dir DIR]
 #include "common.hpp"
 
-#include <ctime>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <functional>
 #include <map>
 #include <random>
@@ -58,15 +57,17 @@ Workload make_workload(size_t n, uint64_t seed) {
     if (r < 60) {
       int dx = int(rng() % 41) - 20, dy = int(rng() % 41) - 20;
       unsigned flags = rng() % 50 == 0 ? 1u << (rng() % 4) : 0;
-      len = std::snprintf(buf, sizeof buf,
-                          R"({"us_flags":0,"last_x":%d,"last_y":%d,"button_flags":%u,"button_data":%u,"device_handle":%llu,"timestamp":%llu})",
-                          dx, dy, flags, flags & 0x400 ? 120u : 0u, 65539ull + rng() % 3, (unsigned long long)t);
+      len = std::snprintf(
+          buf, sizeof buf,
+          R"({"us_flags":0,"last_x":%d,"last_y":%d,"button_flags":%u,"button_data":%u,"device_handle":%llu,"timestamp":%llu})",
+          dx, dy, flags, flags & 0x400 ? 120u : 0u, 65539ull + rng() % 3, (unsigned long long)t);
       ch = 0;
     } else if (r < 85) {
       x = std::clamp(x + int(rng() % 61) - 30, 0, 1919);
       y = std::clamp(y + int(rng() % 61) - 30, 0, 1079);
-      len = std::snprintf(buf, sizeof buf, R"({"event_type":"move","x":%d,"y":%d,"button":null,"pressed":null,"timestamp":%llu})",
-                          x, y, (unsigned long long)t);
+      len = std::snprintf(buf, sizeof buf,
+                          R"({"event_type":"move","x":%d,"y":%d,"button":null,"pressed":null,"timestamp":%llu})", x, y,
+                          (unsigned long long)t);
       ch = 1;
     } else {
       len = std::snprintf(buf, sizeof buf, R"({"event_type":"%s","vk":%u,"timestamp":%llu})",
@@ -106,16 +107,26 @@ int main(int argc, char** argv) {
   const std::string fd2e = dir + "/mcap_vs_foxglove_d2e.mcap", ffox = dir + "/mcap_vs_foxglove_foxglove.mcap";
   ReadResult want{};
   for (auto& m : w.messages)
-    want.messages++, want.checksum += message_hash(m.log_time, reinterpret_cast<const uint8_t*>(m.data.data()), m.data.size(),
-                                                   w.channels[m.channel].topic.size());
+    want.messages++, want.checksum += message_hash(m.log_time, reinterpret_cast<const uint8_t*>(m.data.data()),
+                                                   m.data.size(), w.channels[m.channel].topic.size());
   struct Config {
     std::string name;
     std::function<ReadResult()> run;  // returns what was read (writes: nothing)
     bool write;
   };
   std::vector<Config> configs = {
-      {"d2e      write", [&] { d2e_side::write(w, fd2e); return ReadResult{}; }, true},
-      {"foxglove write", [&] { foxglove_side::write(w, ffox); return ReadResult{}; }, true},
+      {"d2e      write",
+       [&] {
+         d2e_side::write(w, fd2e);
+         return ReadResult{};
+       },
+       true},
+      {"foxglove write",
+       [&] {
+         foxglove_side::write(w, ffox);
+         return ReadResult{};
+       },
+       true},
       {"d2e      indexed read, d2e file", [&] { return d2e_side::read_indexed(fd2e, false); }, false},
       {"d2e      indexed read + CRC checks, d2e file", [&] { return d2e_side::read_indexed(fd2e, true); }, false},
       {"foxglove indexed read, foxglove file", [&] { return foxglove_side::read_indexed(ffox); }, false},
@@ -123,8 +134,10 @@ int main(int argc, char** argv) {
       {"foxglove indexed read, d2e file", [&] { return foxglove_side::read_indexed(fd2e); }, false},
       {"d2e      streamed read + CRC checks, d2e file", [&] { return d2e_side::read_streamed(fd2e, true); }, false},
       {"d2e      streamed read, no CRC checks, d2e file", [&] { return d2e_side::read_streamed(fd2e, false); }, false},
-      {"foxglove file-order read (no CRC checks), foxglove file", [&] { return foxglove_side::read_file_order(ffox); }, false},
-      {"d2e      streamed read + CRC checks, foxglove file", [&] { return d2e_side::read_streamed(ffox, true); }, false},
+      {"foxglove file-order read (no CRC checks), foxglove file", [&] { return foxglove_side::read_file_order(ffox); },
+       false},
+      {"d2e      streamed read + CRC checks, foxglove file", [&] { return d2e_side::read_streamed(ffox, true); },
+       false},
       {"foxglove file-order read, d2e file", [&] { return foxglove_side::read_file_order(fd2e); }, false},
   };
   std::vector<Best> best(configs.size());
@@ -148,7 +161,8 @@ int main(int argc, char** argv) {
     if (std::fscanf(f, "%lf %lf %lf", &loads[0], &loads[1], &loads[2]) != 3) loads[0] = -1;
     std::fclose(f);
   }
-  std::printf("best of %d interleaved rounds (load average %.1f %.1f %.1f at the end)\n", runs, loads[0], loads[1], loads[2]);
+  std::printf("best of %d interleaved rounds (load average %.1f %.1f %.1f at the end)\n", runs, loads[0], loads[1],
+              loads[2]);
   std::printf("%-58s %11s %9s %9s\n", "", "M msg/s", "cpu ms", "wall ms");
   for (size_t c = 0; c < configs.size(); ++c)
     std::printf("%-58s %11.2f %9.1f %9.1f\n", configs[c].name.c_str(), n / best[c].cpu / 1e6, best[c].cpu * 1e3,
@@ -158,7 +172,8 @@ int main(int argc, char** argv) {
   std::printf("  write                                     %.2fx\n", ratio(0, 1));
   std::printf("  indexed read, own files                   %.2fx\n", ratio(2, 4));
   std::printf("  indexed read + CRC checks vs foxglove     %.2fx\n", ratio(3, 4));
-  std::printf("  indexed read of the other's file          %.2fx (d2e reads foxglove's vs foxglove reads d2e's)\n", ratio(5, 6));
+  std::printf("  indexed read of the other's file          %.2fx (d2e reads foxglove's vs foxglove reads d2e's)\n",
+              ratio(5, 6));
   std::printf("  streamed + CRC vs foxglove file order     %.2fx\n", ratio(7, 9));
   std::printf("  streamed, no CRC vs foxglove file order   %.2fx\n", ratio(8, 9));
   std::remove(fd2e.c_str());
