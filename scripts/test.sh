@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# d2e tests: the default ctest suite (everything not labelled slow), then the
+# d2e tests: the formatting check (scripts/format.sh --check), the default ctest suite (everything not labelled slow), then the
 # MCAP reader fuzzer for a bounded time. Exits non-zero on any failure.
 #   scripts/test.sh            default suite + 60 s fuzzing
 #   FUZZ_SECONDS=0 scripts/test.sh   skip fuzzing
@@ -8,6 +8,10 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 jobs="${JOBS:-$(nproc)}"
+# Formatting first: cheap, and a failure names the files (scripts/format.sh fixes them).
+if [ "$#" -eq 0 ]; then
+  scripts/format.sh --check
+fi
 if [ "$#" -gt 0 ]; then
   ctest --test-dir build --output-on-failure -j "$jobs" "$@"
 else

@@ -103,8 +103,8 @@ namespace {
 
 std::optional<std::vector<unsigned long>> get_cardinal_property(Display* dpy, Window w, const char* name, Atom type) {
   Atom prop = XInternAtom(dpy, name, True);
-  if (prop == None) return std::nullopt;
-  Atom actual = None;
+  if (prop == kXNone) return std::nullopt;
+  Atom actual = kXNone;
   int format = 0;
   unsigned long n = 0, after = 0;
   unsigned char* data = nullptr;
@@ -123,7 +123,7 @@ std::optional<std::vector<unsigned long>> get_cardinal_property(Display* dpy, Wi
 std::string window_title(Display* dpy, Window w) {
   Atom net_wm_name = XInternAtom(dpy, "_NET_WM_NAME", False);
   Atom utf8 = XInternAtom(dpy, "UTF8_STRING", False);
-  Atom actual = None;
+  Atom actual = kXNone;
   int format = 0;
   unsigned long n = 0, after = 0;
   unsigned char* data = nullptr;
@@ -156,7 +156,7 @@ WindowInfo query_active_window(Display* dpy) {
   WindowInfo info;
   Window root = DefaultRootWindow(dpy);
   auto active = get_cardinal_property(dpy, root, "_NET_ACTIVE_WINDOW", XA_WINDOW);
-  if (!active || active->empty() || (*active)[0] == None) return info;
+  if (!active || active->empty() || (*active)[0] == kXNone) return info;
   Window w = static_cast<Window>((*active)[0]);
   auto r = window_rect(dpy, w);
   if (!r) return info;  // vanished

@@ -1,5 +1,7 @@
-// Small X11 helpers shared by the input listener and the screen recorder (includes Xlib.h:
-// include it after other headers such as gtest, whose names clash with Xlib macros).
+// Small X11 helpers shared by the input listener and the screen recorder (includes Xlib.h).
+// Xlib's `None` macro would clash with names such as mcap::Compression::None and gtest's None, so
+// this header replaces it by d2e::capture::kXNone and undefines it. Xlib's `Bool` macro stays (Xlib's
+// own headers need it): files that also use gtest include <gtest/gtest.h> first.
 #pragma once
 
 #include "capture/events.hpp"
@@ -14,6 +16,9 @@
 #include <vector>
 
 namespace d2e::capture {
+
+inline constexpr long kXNone = None;  // Xlib's None (0L)
+#undef None
 
 struct DisplayCloser {
   void operator()(Display* d) const;

@@ -93,7 +93,7 @@ class BatchedFrames : public FrameSource {
     auto res = reader->try_frames_at(pts, {media::PixelFormat::RGB24, size_, size_});
     for (auto& r : res) {
       if (r.ok() && r.image->data.size() == bytes) {
-        batch_.push_back(std::move(r.image->data));
+        batch_.emplace_back(r.image->data.begin(), r.image->data.end());
       } else {
         if (failed_ < 5) std::fprintf(stderr, "warning: frame black: %s\n", r.error.c_str());
         ++failed_;
@@ -239,7 +239,7 @@ PrefixInput load_prefix(const std::string& mcap_path, InferenceModel& model, con
       const auto uri = owa::MediaRef{res.episode.uris[e.uri_index], {}}.resolved(base).local_path();
       if (!r) r = std::make_unique<media::VideoReader>(uri);
       auto img = r->frame_at(e.pts_ns, {media::PixelFormat::RGB24, size, size});
-      p.frames.push_back(std::move(img.data));
+      p.frames.emplace_back(img.data.begin(), img.data.end());
     } else if (!model.true_timestamps()) {
       e.timestamp_ns += tau;  // format 2: the tokens carry a + tau
     }

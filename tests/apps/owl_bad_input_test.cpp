@@ -18,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 
+using namespace d2e;
 namespace fs = std::filesystem;
 
 namespace {

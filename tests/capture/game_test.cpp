@@ -1,13 +1,17 @@
 // slow: a 20 s ocap recording of a real game (Freedoom demo in chocolate-doom) under Xvfb; the
 // .mcap opens with `owl mcap info`, and every screen message's MediaRef resolves (owa MediaRef +
 // d2e_media) to a decodable frame of the .mkv.
+// gtest before any X11 header: Xlib defines a Bool macro that gtest's Bool() would clash with.
+// clang-format off
+#include <gtest/gtest.h>
+// clang-format on
+
 #include "mkv_probe.hpp"
 #include "owa/media_video.hpp"
 #include "owa/screen.hpp"
 #include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
-#include <gtest/gtest.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 

@@ -330,7 +330,7 @@ TEST_F(InputTest, ActiveWindowFollowsEwmhProperty) {
   EXPECT_LT(std::chrono::steady_clock::now() - t_set, std::chrono::milliseconds(1100));
 
   // No active window any more -> the "none" form.
-  v = None;
+  v = d2e::capture::kXNone;
   XChangeProperty(d, root, active, XA_WINDOW, 32, PropModeReplace, reinterpret_cast<unsigned char*>(&v), 1);
   XSync(d, False);
   bool none = false;

@@ -2,13 +2,17 @@
 // NAME.mkv and with what xdotool did; clean stop on SIGTERM; kill -9 loses at most about a second
 // (`owl mcap recover` restores the file, the .mkv stays decodable); full disk and a vanishing X
 // server stop cleanly.
+// gtest before any X11 header: Xlib defines a Bool macro that gtest's Bool() would clash with.
+// clang-format off
+#include <gtest/gtest.h>
+// clang-format on
+
 #include "mkv_probe.hpp"
 #include "owa/media_video.hpp"
 #include "owa/screen.hpp"
 #include "owamcap_read.hpp"
 #include "xvfb.hpp"
 
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <sys/prctl.h>
 #include <sys/resource.h>

@@ -1,12 +1,16 @@
 // Real Xvfb + XShm + libx264 + Matroska: a short capture decodes, and every ScreenFrame's pts_ns
 // is exactly a video packet timestamp of the file.
+// gtest before any X11 header: Xlib defines a Bool macro that gtest's Bool() would clash with.
+// clang-format off
+#include <gtest/gtest.h>
+// clang-format on
+
 #include "capture/input_listener.hpp"
 #include "capture/screen_recorder.hpp"
 #include "capture/x11.hpp"
 #include "mkv_probe.hpp"
 #include "xvfb.hpp"
 
-#include <gtest/gtest.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 

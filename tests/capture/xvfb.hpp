@@ -2,7 +2,8 @@
 // scope and, through PR_SET_PDEATHSIG, also when the test process dies.
 #pragma once
 
-#include <X11/Xlib.h>
+#include "capture/x11.hpp"  // Xlib.h, with its None macro replaced by capture::kXNone
+
 #include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>

@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 namespace idm_test {
+using namespace d2e;
 
 struct TempDir {
   std::filesystem::path path;
