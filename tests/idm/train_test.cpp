@@ -304,5 +304,7 @@ TEST_F(IdmTrain, FullDiskKeepsThePreviousCheckpoint) {
   fs::remove(mnt / "fill");
   r = owl("idm train " + fsl4() + " -o " + run + " --resume --threads 1 --no-progress");
   EXPECT_EQ(r.rc, 0) << r.out;
-  d2e_test::run_program("umount " + mnt.string());
+  c0.close();  // open files on the tmpfs would keep it busy
+  c1.close();
+  EXPECT_EQ(d2e_test::run_program("umount " + mnt.string() + " 2>&1").rc, 0) << "the test's tmpfs stayed mounted";
 }
