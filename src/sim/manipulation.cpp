@@ -211,6 +211,20 @@ class PlaceEnv : public ArmEnv {
   int block_ = 0, block_joint_ = 0;
 };
 
+// Two table-plane points by rejection sampling: b in [-b_range, b_range]^2, c in [-c_range, c_range]^2,
+// at least min_gap apart (draws bx, by, cx, cy per try, in that order).
+struct PointPair {
+  double bx, by, cx, cy;
+};
+PointPair sample_apart(Rng& rng, double b_range, double c_range, double min_gap) {
+  PointPair p{};
+  do {
+    p.bx = rng.uniform(-b_range, b_range), p.by = rng.uniform(-b_range, b_range);
+    p.cx = rng.uniform(-c_range, c_range), p.cy = rng.uniform(-c_range, c_range);
+  } while (std::hypot(p.bx - p.cx, p.by - p.cy) < min_gap);
+  return p;
+}
+
 class PickPlaceEnv : public PlaceEnv {
  public:
   PickPlaceEnv(const TaskInfo& t, ModelPtr m) : PlaceEnv(t, std::move(m)) { bin_ = id(mjOBJ_BODY, "bin"); }
@@ -223,11 +237,7 @@ class PickPlaceEnv : public PlaceEnv {
   void randomize(uint64_t seed) override {
     Rng rng(seed);
     place_arm(rng);
-    double bx, by, cx, cy;
-    do {
-      bx = rng.uniform(-0.2, 0.2), by = rng.uniform(-0.2, 0.2);
-      cx = rng.uniform(-0.18, 0.18), cy = rng.uniform(-0.18, 0.18);
-    } while (std::hypot(bx - cx, by - cy) < 0.16);
+    const auto [bx, by, cx, cy] = sample_apart(rng, 0.2, 0.18, 0.16);
     place_free(block_joint_, bx, by, 0.02, rng.uniform(-0.3, 0.3));
     model_->body_pos[3 * bin_] = cx;
     model_->body_pos[3 * bin_ + 1] = cy;
@@ -255,11 +265,7 @@ class StackEnv : public PlaceEnv {
   void randomize(uint64_t seed) override {
     Rng rng(seed);
     place_arm(rng);
-    double bx, by, cx, cy;
-    do {
-      bx = rng.uniform(-0.2, 0.2), by = rng.uniform(-0.2, 0.2);
-      cx = rng.uniform(-0.2, 0.2), cy = rng.uniform(-0.2, 0.2);
-    } while (std::hypot(bx - cx, by - cy) < 0.12);
+    const auto [bx, by, cx, cy] = sample_apart(rng, 0.2, 0.2, 0.12);
     place_free(block_joint_, bx, by, 0.02, rng.uniform(-0.3, 0.3));
     place_free(base_joint_, cx, cy, 0.02, rng.uniform(-0.3, 0.3));
   }
