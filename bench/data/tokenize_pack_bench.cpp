@@ -7,6 +7,7 @@
 //   memcpy  - writing the same output bytes (tokens + mask) with memcpy/memset plus one scan
 //             over the events: a bandwidth bound no implementation can beat
 // Usage: data_tokenize_pack_bench [EVENTS] [SEQ_LEN] [REPS]
+#include "bench_clock.hpp"
 #include "data/factorized.hpp"
 #include "data/fsl.hpp"
 #include "data/synthetic.hpp"
@@ -23,14 +24,9 @@
 using namespace d2e;
 using namespace data;
 using Clock = std::chrono::steady_clock;
+using d2e::bench::thread_cpu_seconds;
 
 namespace {
-
-double thread_cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
-}
 
 // Best wall-clock time and best CPU time of this thread over `reps` runs. On a shared machine
 // the CPU time leaves out the time the thread waited for a core; memory-bandwidth contention

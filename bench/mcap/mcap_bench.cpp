@@ -15,6 +15,7 @@
 // ZSTD_decompressDCtx of its chunks, and for (c) pread + decompress of the chunks
 // that cover the second. --scale shrinks the message counts (for a quick run).
 // Files go to DIR (default /tmp) and are read back from the page cache.
+#include "bench_clock.hpp"
 #include "mcap/codec.hpp"
 #include "mcap/reader.hpp"
 #include "mcap/stream_reader.hpp"
@@ -40,28 +41,24 @@ using namespace d2e;
 
 namespace {
 
-// Rates are computed from the thread's CPU time (user + system), which stays
-// meaningful on a machine shared with other jobs; wall time is shown beside it.
-double cpu_now() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
-}
-double wall_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+using bench::thread_cpu_seconds;
+using bench::wall_seconds;
 long minor_faults() {
   rusage ru{};
   getrusage(RUSAGE_THREAD, &ru);
   return ru.ru_minflt;
 }
 struct Stamp {
-  double cpu = cpu_now(), wall = wall_now();
+  double cpu = thread_cpu_seconds(), wall = wall_seconds();
   long faults = minor_faults();
 };
 struct Span {
   double cpu, wall;
   long faults = 0;  // minor page faults (fresh memory touched)
 };
-Span since(const Stamp& t) { return {cpu_now() - t.cpu, wall_now() - t.wall, minor_faults() - t.faults}; }
+Span since(const Stamp& t) {
+  return {thread_cpu_seconds() - t.cpu, wall_seconds() - t.wall, minor_faults() - t.faults};
+}
 
 struct Rng {
   uint64_t s = 0x2545F4914F6CDD1Dull;

@@ -14,6 +14,7 @@
 //
 //   cmake -B build -DFOXGLOVE_MCAP_DIR=/path/to/foxglove-mcap-checkout && ninja -C build mcap_vs_foxglove
 //   build/bench/mcap/mcap_vs_foxglove [--messages N] [--runs R] [--dir DIR]
+#include "bench_clock.hpp"
 #include "common.hpp"
 
 #include <algorithm>
@@ -29,15 +30,10 @@
 #include <vector>
 
 using namespace mcap_compare;
+using d2e::bench::thread_cpu_seconds;
+using d2e::bench::wall_seconds;
 
 namespace {
-
-double cpu_now() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
-}
-double wall_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 Workload make_workload(size_t n, uint64_t seed) {
   Workload w;
@@ -143,9 +139,9 @@ int main(int argc, char** argv) {
   std::vector<Best> best(configs.size());
   for (int r = 0; r < runs; ++r) {
     for (size_t c = 0; c < configs.size(); ++c) {
-      double c0 = cpu_now(), w0 = wall_now();
+      double c0 = thread_cpu_seconds(), w0 = wall_seconds();
       ReadResult got = configs[c].run();
-      double cpu = cpu_now() - c0, wall = wall_now() - w0;
+      double cpu = thread_cpu_seconds() - c0, wall = wall_seconds() - w0;
       if (!configs[c].write && (got.messages != want.messages || got.checksum != want.checksum)) {
         std::fprintf(stderr, "%s: read %llu messages (checksum %llx), expected %llu (%llx)\n", configs[c].name.c_str(),
                      (unsigned long long)got.messages, (unsigned long long)got.checksum,
