@@ -3,9 +3,8 @@
 // shown beside it.
 #pragma once
 
-#include <time.h>
-
 #include <chrono>
+#include <time.h>
 
 namespace d2e::bench {
 
