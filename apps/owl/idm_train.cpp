@@ -168,6 +168,11 @@ static owl::Command idm_train_cmd{
       app.add_option("--device", o->device, "cpu or cuda (cuda needs a CUDA libtorch; untested here)")
           ->check(CLI::IsMember({"cpu", "cuda"}))
           ->capture_default_str();
+      app.add_option("--dist-backend", o->dist_backend,
+                     "c10d backend with several processes: auto (nccl for --device cuda when this libtorch has it, "
+                     "else gloo), gloo, nccl")
+          ->check(CLI::IsMember({"auto", "gloo", "nccl"}))
+          ->capture_default_str();
       app.add_option("--workers", o->workers, "frame decoding threads per dataset")->capture_default_str();
       app.add_option("--prefetch", o->prefetch, "sequences decoded ahead per dataset")->capture_default_str();
       app.add_option("--media-root", o->media_root, "resolve relative frame uris here (default: each dataset's)");
@@ -180,15 +185,20 @@ static owl::Command idm_train_cmd{
       app.add_option("--plot-every", o->plot_every, "steps between loss.svg refreshes")->capture_default_str();
       app.add_flag("--resume", o->resume, "continue the run in -o from its checkpoint (same datasets)");
       app.add_option("--stop-after", o->stop_after, "stop after this many steps of this invocation, with a checkpoint");
-      app.add_option("--nproc", *nproc, "start this many local data-parallel processes (c10d Gloo on loopback)")
+      app.add_option(
+             "--nproc", *nproc,
+             "start this many local data-parallel processes (c10d on loopback; one GPU each with --device cuda)")
           ->check(CLI::Range(1, 256))
           ->capture_default_str();
       app.add_flag("!--no-progress", o->progress, "no progress bar");
       return owl::Run([o, nproc, seed] {
         if (*seed >= 0) o->seed = uint64_t(*seed);
         if (*nproc > 1) {
-          if (!idm::have_gloo())
-            throw std::runtime_error("--nproc needs c10d ProcessGroupGloo, missing in this libtorch");
+          try {
+            idm::resolve_dist_backend(o->dist_backend, o->device);  // an unavailable backend fails before spawning
+          } catch (const std::invalid_argument& e) {
+            throw std::runtime_error(std::string("--nproc: ") + e.what());
+          }
           return spawn_local(*nproc);
         }
         try {

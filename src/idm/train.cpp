@@ -14,11 +14,18 @@
 #ifndef D2E_IDM_HAVE_GLOO
 #define D2E_IDM_HAVE_GLOO 0
 #endif
+#ifndef D2E_IDM_HAVE_NCCL
+#define D2E_IDM_HAVE_NCCL 0
+#endif
 #if D2E_IDM_HAVE_GLOO
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#endif
+#if D2E_IDM_HAVE_NCCL
+#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
+#endif
+#if D2E_IDM_HAVE_GLOO || D2E_IDM_HAVE_NCCL
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #endif
-
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
@@ -28,6 +35,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -40,6 +48,26 @@ using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
 bool have_gloo() { return D2E_IDM_HAVE_GLOO != 0; }
+bool have_nccl() { return D2E_IDM_HAVE_NCCL != 0; }
+
+std::string resolve_dist_backend(const std::string& requested, const std::string& device) {
+  const bool cuda = device.rfind("cuda", 0) == 0;
+  std::string b = requested.empty() ? "auto" : requested;
+  if (b == "auto") b = cuda && have_nccl() ? "nccl" : "gloo";
+  if (b == "gloo") {
+    if (!have_gloo()) throw std::invalid_argument("--dist-backend gloo: this libtorch has no c10d ProcessGroupGloo");
+    return b;
+  }
+  if (b == "nccl") {
+    if (!have_nccl())
+      throw std::invalid_argument(
+          "--dist-backend nccl: this libtorch has no c10d ProcessGroupNCCL (build d2e against a CUDA libtorch: "
+          "-DTorch_DIR=.../libtorch/share/cmake/Torch)");
+    if (!cuda) throw std::invalid_argument("--dist-backend nccl needs --device cuda (NCCL reduces GPU tensors)");
+    return b;
+  }
+  throw std::invalid_argument(fmt::format("--dist-backend {}: expected auto, gloo or nccl", b));
+}
 
 // ------------------------------------------------------------------------------------------------
 // safetensors <-> model
@@ -136,12 +164,15 @@ int env_int(const char* name, int def) {
   }
 }
 
+// The torchrun environment and one c10d process group (Gloo on CPU, NCCL on CUDA devices). The group
+// is held behind two functions so that the code does not depend on the class hierarchy of the
+// libtorch version (ProcessGroup in 1.x, Backend in 2.x).
 struct Dist {
   int rank = 0, world = 1, local_rank = 0, local_world = 1;
-#if D2E_IDM_HAVE_GLOO
-  c10::intrusive_ptr<c10d::ProcessGroupGloo> pg;
-#endif
-  void init() {
+  std::string backend = "gloo";
+  torch::Device comm_device{torch::kCPU};  // where collective operands live
+  std::function<void(std::vector<torch::Tensor>&)> allreduce_fn, broadcast_fn;
+  void init(const std::string& requested_backend, const std::string& device) {
     rank = env_int("RANK", 0);
     world = env_int("WORLD_SIZE", 1);
     local_rank = env_int("LOCAL_RANK", rank);
@@ -149,7 +180,8 @@ struct Dist {
     if (world < 1 || rank < 0 || rank >= world)
       throw std::invalid_argument(fmt::format("RANK {} / WORLD_SIZE {} are inconsistent", rank, world));
     if (world == 1) return;
-#if D2E_IDM_HAVE_GLOO
+    backend = resolve_dist_backend(requested_backend, device);
+#if D2E_IDM_HAVE_GLOO || D2E_IDM_HAVE_NCCL
     const char* addr = std::getenv("MASTER_ADDR");
     const int port = env_int("MASTER_PORT", 29500);
     std::string host = addr && *addr ? addr : "127.0.0.1";
@@ -159,38 +191,58 @@ struct Dist {
     so.numWorkers = world;
     so.timeout = std::chrono::seconds(300);
     auto store = c10::make_intrusive<c10d::TCPStore>(host, so);
+#endif
+#if D2E_IDM_HAVE_NCCL
+    if (backend == "nccl") {
+      comm_device = torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(local_rank));
+      auto opts = c10d::ProcessGroupNCCL::Options::create();
+      auto pg = c10::make_intrusive<c10d::ProcessGroupNCCL>(store, rank, world, opts);
+      allreduce_fn = [pg](std::vector<torch::Tensor>& v) { pg->allreduce(v)->wait(); };
+      broadcast_fn = [pg](std::vector<torch::Tensor>& v) { pg->broadcast(v)->wait(); };
+      return;
+    }
+#endif
+#if D2E_IDM_HAVE_GLOO
     auto opts = c10d::ProcessGroupGloo::Options::create(std::chrono::seconds(300));
     // Gloo binds to the interface that reaches MASTER_ADDR's name resolution of this host; on
     // loopback jobs (127.0.0.1) use loopback, otherwise the host's own name.
     const bool loop = host == "127.0.0.1" || host == "localhost";
     opts->devices.push_back(loop ? c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1")
                                  : c10d::ProcessGroupGloo::createDefaultDevice());
-    pg = c10::make_intrusive<c10d::ProcessGroupGloo>(store, rank, world, opts);
+    auto pg = c10::make_intrusive<c10d::ProcessGroupGloo>(store, rank, world, opts);
+    allreduce_fn = [pg](std::vector<torch::Tensor>& v) { pg->allreduce(v)->wait(); };
+    broadcast_fn = [pg](std::vector<torch::Tensor>& v) { pg->broadcast(v)->wait(); };
 #else
     throw std::runtime_error("WORLD_SIZE > 1 but this libtorch has no c10d ProcessGroupGloo");
 #endif
   }
-  void allreduce(torch::Tensor& t) {
-#if D2E_IDM_HAVE_GLOO
-    if (world == 1) return;
-    std::vector<torch::Tensor> v{t};
-    pg->allreduce(v)->wait();
-#else
-    (void)t;
-#endif
+  // The device a rank trains on: with several ranks, "cuda" means this rank's GPU (LOCAL_RANK).
+  torch::Device train_device(const std::string& device) const {
+    torch::Device d(device);
+    if (d.is_cuda() && !d.has_index() && world > 1)
+      return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(local_rank));
+    return d;
   }
-  void broadcast(torch::Tensor& t) {
-#if D2E_IDM_HAVE_GLOO
-    if (world == 1) return;
-    std::vector<torch::Tensor> v{t};
-    pg->broadcast(v)->wait();
-#else
-    (void)t;
-#endif
-  }
+  // In-place sum over ranks; the tensor is moved to the group's device and back if needed.
+  void allreduce(torch::Tensor& t) { collective(t, allreduce_fn); }
+  void broadcast(torch::Tensor& t) { collective(t, broadcast_fn); }
   void barrier() {
     torch::Tensor t = torch::zeros({1});
     allreduce(t);
+  }
+
+ private:
+  void collective(torch::Tensor& t, const std::function<void(std::vector<torch::Tensor>&)>& fn) {
+    if (world == 1 || !fn) return;
+    if (t.device() == comm_device) {
+      std::vector<torch::Tensor> v{t};
+      fn(v);
+      return;
+    }
+    std::vector<torch::Tensor> v{t.to(comm_device)};
+    fn(v);
+    torch::NoGradGuard ng;
+    t.copy_(v[0]);
   }
 };
 
@@ -452,7 +504,7 @@ std::vector<torch::Tensor> grads_of(const std::vector<torch::Tensor>& params) {
 
 int train(const TrainOptions& o) {
   Dist dist;
-  dist.init();
+  dist.init(o.dist_backend, o.device);
   const bool lead = dist.rank == 0;
   const fs::path run = o.run_dir;
   if (run.empty()) throw std::invalid_argument("no run directory (-o)");
@@ -584,7 +636,7 @@ int train(const TrainOptions& o) {
     at::set_num_interop_threads(1);
   } catch (...) {
   }
-  torch::Device device(o.device);
+  const torch::Device device = dist.train_device(o.device);
   torch::manual_seed(tc.seed);
   IdmModel model(mc);
   model->to(device);
@@ -796,7 +848,7 @@ int train(const TrainOptions& o) {
       for (size_t i = 0; i < g.size(); ++i)
         flat_parts.push_back(g[i].defined() ? g[i].reshape({-1})
                                             : torch::zeros({params[i].numel()}, params[i].options()));
-      auto flat = torch::cat(flat_parts).to(torch::kCPU);
+      auto flat = torch::cat(flat_parts).to(dist.comm_device);
       dist.allreduce(flat);
       int64_t off = 0;
       torch::NoGradGuard ng;

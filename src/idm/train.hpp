@@ -27,14 +27,15 @@ struct TrainOptions {
   std::optional<uint64_t> seed;
   int threads = 0;  // torch intra-op threads (0 = all cores / local world size)
   std::string device = "cpu";
-  unsigned workers = 1;          // frame decoding threads per dataset
-  size_t prefetch = 4;           // sequences decoded ahead, per dataset
-  std::string media_root;        // default: each dataset's meta.json media_root
-  int64_t checkpoint_every = 0;  // steps; 0 = only at the end (and on Ctrl-C)
-  int64_t eval_every = 0;        // steps; 0 = only at the end
-  size_t limit = 0;              // use only the first N sequences of each training dataset (0 = all)
-  int val_sequences = 32;        // per validation dataset
-  int64_t plot_every = 10;       // steps between loss-plot refreshes
+  std::string dist_backend = "auto";  // c10d backend with WORLD_SIZE > 1: auto (nccl on cuda if built), gloo, nccl
+  unsigned workers = 1;               // frame decoding threads per dataset
+  size_t prefetch = 4;                // sequences decoded ahead, per dataset
+  std::string media_root;             // default: each dataset's meta.json media_root
+  int64_t checkpoint_every = 0;       // steps; 0 = only at the end (and on Ctrl-C)
+  int64_t eval_every = 0;             // steps; 0 = only at the end
+  size_t limit = 0;                   // use only the first N sequences of each training dataset (0 = all)
+  int val_sequences = 32;             // per validation dataset
+  int64_t plot_every = 10;            // steps between loss-plot refreshes
   bool resume = false;
   bool progress = true;
   int64_t stop_after = 0;  // stop (with a checkpoint) after this many steps of this run
@@ -42,12 +43,18 @@ struct TrainOptions {
 };
 
 // Runs training in this process. Reads the torchrun environment (RANK, WORLD_SIZE, LOCAL_RANK,
-// MASTER_ADDR, MASTER_PORT); with WORLD_SIZE > 1 gradients are all-reduced over c10d Gloo.
+// MASTER_ADDR, MASTER_PORT); with WORLD_SIZE > 1 gradients are all-reduced over a c10d process
+// group: Gloo, or NCCL for --device cuda when libtorch was built with it (dist_backend "auto").
 // Returns the process exit code (0 done, 1 bad input / NaN loss, 130 interrupted after a checkpoint).
 int train(const TrainOptions& options);
 
 // True when this libtorch build has c10d's ProcessGroupGloo.
 bool have_gloo();
+// True when this libtorch build has c10d's ProcessGroupNCCL (a CUDA libtorch).
+bool have_nccl();
+// The backend a job uses: "auto" picks nccl for a cuda device when available, else gloo; an
+// unavailable or unsuitable choice is an std::invalid_argument naming what is missing.
+std::string resolve_dist_backend(const std::string& requested, const std::string& device);
 
 // Loads a run's weights from model.safetensors or a checkpoint.pt into a fresh model and re-exports
 // them (the round trip used by tests). Returns the number of tensors.

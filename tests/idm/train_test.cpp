@@ -172,6 +172,25 @@ TEST_F(IdmTrain, TwoGlooProcessesEqualOneWithTheSameGlobalBatch) {
   EXPECT_EQ(cfg["global_batch"], 2);
 }
 
+TEST(IdmDist, BackendChoiceFollowsTheDeviceAndWhatThisLibtorchHas) {
+  if (idm::have_gloo()) {
+    EXPECT_EQ(idm::resolve_dist_backend("auto", "cpu"), "gloo");
+    EXPECT_EQ(idm::resolve_dist_backend("gloo", "cuda"), "gloo");
+  }
+  EXPECT_EQ(idm::resolve_dist_backend("auto", "cuda:1"), idm::have_nccl() ? "nccl" : "gloo");
+  EXPECT_THROW(idm::resolve_dist_backend("nccl", "cpu"), std::invalid_argument);  // NCCL reduces GPU tensors only
+  EXPECT_THROW(idm::resolve_dist_backend("mpi", "cpu"), std::invalid_argument);
+}
+
+TEST_F(IdmTrain, UnavailableNcclIsAClearErrorBeforeAnyWork) {
+  if (idm::have_nccl()) GTEST_SKIP() << "this libtorch has NCCL";
+  const std::string run = fresh("nccl");
+  auto r = owl(train_cmd(run, "--steps 1 --nproc 2 --device cuda --dist-backend nccl"));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("no c10d ProcessGroupNCCL"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(fs::path(run) / "config.json"));
+}
+
 TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
   const std::string run = fresh("st");
   auto r = owl(train_cmd(run, "--steps 2"));
