@@ -62,7 +62,6 @@ static owl::Command fsl_cmd{
                      "worker threads (default: all cores); the output does not depend on it");
       o->vocab.add(app);
       return owl::Run([o] {
-        d2e::use_batch_allocator();  // util/allocator.hpp: no page-fault churn on large vectors
         namespace fs = std::filesystem;
         std::string in = o->input, media_root;
         if (data::is_event_dataset(in)) {
@@ -105,6 +104,13 @@ static owl::Command fsl_cmd{
         fs::create_directories(o->output);
         { data::OutputFile probe(o->output + "/.write-test"); }
         const unsigned threads = o->threads ? o->threads : std::max(1u, std::thread::hardware_concurrency());
+        {
+          // util/allocator.hpp: a reused, huge-page-advised heap for the events (56 bytes each from JSONL
+          // lines of ~140 bytes, in vectors that grow by doubling: the heap peaks near the input's size).
+          std::error_code ec;
+          const auto bytes = fs::file_size(in, ec);
+          d2e::use_batch_allocator(ec ? 0 : bytes);
+        }
         std::vector<data::Episode> episodes;
         {
           d2e::Progress reading("reading events", 0, "bytes");

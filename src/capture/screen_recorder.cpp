@@ -21,9 +21,9 @@
 #include <pulse/simple.h>
 #endif
 
+#include "media/ffmpeg.hpp"  // libavcodec, libavformat (loaded on first use)
+
 extern "C" {
-#include <libavcodec/avcodec.h>
-#include <libavformat/avformat.h>
 #include <libavutil/imgutils.h>
 #include <libavutil/opt.h>
 #include <libswscale/swscale.h>

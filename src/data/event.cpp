@@ -33,9 +33,18 @@ std::string_view topic_name(EventKind kind) {
 }
 
 bool kind_from_topic(std::string_view topic, EventKind& kind) {
-  if (topic == "keyboard") return kind = EventKind::Keyboard, true;
-  if (topic == "mouse/raw") return kind = EventKind::MouseRaw, true;
-  if (topic == "screen") return kind = EventKind::Screen, true;
+  // By length, then a memcmp of constant size (inlined; this runs for every JSONL line).
+  switch (topic.size()) {
+    case 8:
+      if (std::memcmp(topic.data(), "keyboard", 8) == 0) return kind = EventKind::Keyboard, true;
+      break;
+    case 9:
+      if (std::memcmp(topic.data(), "mouse/raw", 9) == 0) return kind = EventKind::MouseRaw, true;
+      break;
+    case 6:
+      if (std::memcmp(topic.data(), "screen", 6) == 0) return kind = EventKind::Screen, true;
+      break;
+  }
   return false;
 }
 
@@ -137,10 +146,20 @@ struct FastFields {
     kMediaRef,
     kNumKeys
   };
+  // Only `seen` and `is_int` are initialized: a value is read only when its bit is set (zeroing the
+  // arrays for every line cost a tenth of the parse).
   unsigned seen = 0, is_int = 0;
-  std::string_view str[kNumKeys];
+  const char* str_data[kNumKeys];
+  size_t str_size[kNumKeys];
   int64_t num[kNumKeys];
+  std::string_view str(unsigned k) const { return {str_data[k], str_size[k]}; }
 };
+
+// k equals the literal (whose length the caller has checked): a memcmp of constant size, inlined.
+template <size_t N>
+inline bool same(std::string_view k, const char (&lit)[N]) {
+  return std::memcmp(k.data(), lit, N - 1) == 0;
+}
 
 inline const char* skip_ws(const char* p, const char* end) {
   while (p < end && (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n')) ++p;
@@ -185,38 +204,38 @@ inline bool plain_int(const char*& p, const char* end, int64_t& out) {
 inline int key_index(std::string_view k) {
   switch (k.size()) {
     case 2:
-      if (k == "vk") return FastFields::kVk;
-      if (k == "dx") return FastFields::kDx;
-      if (k == "dy") return FastFields::kDy;
+      if (same(k, "vk")) return FastFields::kVk;
+      if (same(k, "dx")) return FastFields::kDx;
+      if (same(k, "dy")) return FastFields::kDy;
       break;
     case 3:
-      if (k == "uri") return FastFields::kUri;
+      if (same(k, "uri")) return FastFields::kUri;
       break;
     case 5:
-      if (k == "topic") return FastFields::kTopic;
+      if (same(k, "topic")) return FastFields::kTopic;
       break;
     case 6:
-      if (k == "pts_ns") return FastFields::kPtsNs;
-      if (k == "last_x") return FastFields::kLastX;
-      if (k == "last_y") return FastFields::kLastY;
+      if (same(k, "pts_ns")) return FastFields::kPtsNs;
+      if (same(k, "last_x")) return FastFields::kLastX;
+      if (same(k, "last_y")) return FastFields::kLastY;
       break;
     case 7:
-      if (k == "episode") return FastFields::kEpisode;
+      if (same(k, "episode")) return FastFields::kEpisode;
       break;
     case 9:
-      if (k == "timestamp") return FastFields::kTimestamp;
-      if (k == "media_ref") return FastFields::kMediaRef;
+      if (same(k, "timestamp")) return FastFields::kTimestamp;
+      if (same(k, "media_ref")) return FastFields::kMediaRef;
       break;
     case 10:
-      if (k == "event_type") return FastFields::kEventType;
+      if (same(k, "event_type")) return FastFields::kEventType;
       break;
     case 11:
-      if (k == "button_data") return FastFields::kButtonData;
+      if (same(k, "button_data")) return FastFields::kButtonData;
       break;
     case 12:
-      if (k == "timestamp_ns") return FastFields::kTimestampNs;
-      if (k == "episode_path") return FastFields::kEpisodePath;
-      if (k == "button_flags") return FastFields::kButtonFlags;
+      if (same(k, "timestamp_ns")) return FastFields::kTimestampNs;
+      if (same(k, "episode_path")) return FastFields::kEpisodePath;
+      if (same(k, "button_flags")) return FastFields::kButtonFlags;
       break;
   }
   return -1;
@@ -244,7 +263,7 @@ bool fast_fields(std::string_view line, FastFields& f) {
       ++p;
       std::string_view v;
       if (!plain_string(p, end, v)) return false;
-      if (k >= 0) f.str[k] = v, f.seen |= 1u << k;
+      if (k >= 0) f.str_data[k] = v.data(), f.str_size[k] = v.size(), f.seen |= 1u << k;
     } else {
       int64_t v;
       if (!plain_int(p, end, v)) return false;
@@ -350,7 +369,7 @@ class JsonlEventParser {
       use = static_cast<unsigned>(alias);
     }
     if (f.is_int >> use & 1u) return false;
-    out = f.str[use];
+    out = f.str(use);
     return true;
   }
 
@@ -369,8 +388,8 @@ class JsonlEventParser {
       case EventKind::Keyboard: {
         std::string_view t;
         if (!int_field<uint32_t>(f, F::kVk, -1, true, e.vk) || !str_field(f, F::kEventType, -1, t)) return false;
-        if (t == "press") e.action = KeyAction::Press;
-        else if (t == "release") e.action = KeyAction::Release;
+        if (t.size() == 5 && same(t, "press")) e.action = KeyAction::Press;
+        else if (t.size() == 7 && same(t, "release")) e.action = KeyAction::Release;
         else return false;
         break;
       }

@@ -3,9 +3,9 @@
 // AVIOContext, the start and real end of a stream.
 #pragma once
 
+#include "media/ffmpeg.hpp"  // libavcodec, libavformat (loaded on first use)
+
 extern "C" {
-#include <libavcodec/avcodec.h>
-#include <libavformat/avformat.h>
 #include <libavutil/avutil.h>
 #include <libswscale/swscale.h>
 }

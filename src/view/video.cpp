@@ -1,11 +1,10 @@
 #include "view/video.hpp"
 
 #include "media/errors.hpp"
+#include "media/ffmpeg.hpp"  // libavcodec, libavformat (loaded on first use)
 #include "util/error.hpp"
 
 extern "C" {
-#include <libavcodec/avcodec.h>
-#include <libavformat/avformat.h>
 #include <libavutil/opt.h>
 #include <libswscale/swscale.h>
 }

@@ -1,13 +1,10 @@
 // Transcoding for training, verified by probing the output.
 #include "media/transcode.hpp"
 
+#include "media/ffmpeg.hpp"
 #include "media/probe.hpp"
 #include "media/video_reader.hpp"
 #include "test_videos.hpp"
-
-extern "C" {
-#include <libavformat/avformat.h>
-}
 
 #include <gtest/gtest.h>
 
