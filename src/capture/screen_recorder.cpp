@@ -17,6 +17,8 @@
 #include <time.h>
 
 #ifdef D2E_HAVE_PULSE
+#include "util/shared_library.hpp"
+
 #include <pulse/error.h>
 #include <pulse/simple.h>
 #endif
@@ -32,6 +34,40 @@ extern "C" {
 namespace d2e::capture {
 
 namespace {
+
+#ifdef D2E_HAVE_PULSE
+// libpulse-simple and libpulse (~30 shared objects) are loaded when a recording first asks for
+// audio, not at every program's start (util/shared_library.hpp); without them ocap records no audio.
+struct PulseApi {
+  decltype(&::pa_simple_new) simple_new = nullptr;
+  decltype(&::pa_simple_free) simple_free = nullptr;
+  decltype(&::pa_simple_read) simple_read = nullptr;
+  decltype(&::pa_simple_get_latency) simple_get_latency = nullptr;
+  decltype(&::pa_strerror) strerror = nullptr;
+  std::string error;  // why it could not be loaded (then the pointers are null)
+};
+
+const PulseApi& pulse() {
+  static const PulseApi api = [] {
+    PulseApi a;
+    void* simple = open_shared_library("libpulse-simple.so.0", &a.error);
+    void* core = simple ? open_shared_library("libpulse.so.0", &a.error) : nullptr;
+    if (!core) return a;
+    a.simple_new = reinterpret_cast<decltype(a.simple_new)>(shared_library_symbol(simple, "pa_simple_new"));
+    a.simple_free = reinterpret_cast<decltype(a.simple_free)>(shared_library_symbol(simple, "pa_simple_free"));
+    a.simple_read = reinterpret_cast<decltype(a.simple_read)>(shared_library_symbol(simple, "pa_simple_read"));
+    a.simple_get_latency = reinterpret_cast<decltype(a.simple_get_latency)>(
+        shared_library_symbol(simple, "pa_simple_get_latency"));
+    a.strerror = reinterpret_cast<decltype(a.strerror)>(shared_library_symbol(core, "pa_strerror"));
+    if (!a.simple_new || !a.simple_free || !a.simple_read || !a.simple_get_latency || !a.strerror) {
+      a.error = "a pa_simple function is missing from libpulse-simple.so.0";
+      a.simple_new = nullptr;
+    }
+    return a;
+  }();
+  return api;
+}
+#endif
 
 std::string av_err(int e) {
   char buf[AV_ERROR_MAX_STRING_SIZE] = {};
@@ -347,10 +383,15 @@ struct ScreenRecorder::Impl {
     attr.maxlength = static_cast<uint32_t>(-1);
     attr.fragsize = kChunk * kChannels * 2;
     int err = 0;
-    pa_simple* s = pa_simple_new(nullptr, "ocap", PA_STREAM_RECORD, opt.audio_device.c_str(), "desktop audio", &spec,
-                                 nullptr, &attr, &err);
+    const PulseApi& pa_api = pulse();
+    if (!pa_api.simple_new) {
+      audio_note = "cannot load libpulse (" + pa_api.error + "): recording without audio";
+      return;
+    }
+    pa_simple* s = pa_api.simple_new(nullptr, "ocap", PA_STREAM_RECORD, opt.audio_device.c_str(), "desktop audio",
+                                     &spec, nullptr, &attr, &err);
     if (!s) {
-      audio_note = std::string("no audio server (") + pa_strerror(err) + "): recording without audio";
+      audio_note = std::string("no audio server (") + pa_api.strerror(err) + "): recording without audio";
       return;
     }
     AVCodecContext* c = avcodec_alloc_context3(codec);
@@ -367,7 +408,7 @@ struct ScreenRecorder::Impl {
     av_dict_free(&o);
     if (r < 0) {
       avcodec_free_context(&c);
-      pa_simple_free(s);
+      pa_api.simple_free(s);
       audio_note = "cannot open the Opus encoder (" + av_err(r) + "): recording without audio";
       return;
     }
@@ -408,15 +449,15 @@ struct ScreenRecorder::Impl {
     bool ok = true;
     while (!stopping && !failed && ok) {
       int err = 0;
-      if (pa_simple_read(s, buf.data(), buf.size() * sizeof(int16_t), &err) < 0) {
-        set_error(std::string("audio capture failed: ") + pa_strerror(err));
+      if (pulse().simple_read(s, buf.data(), buf.size() * sizeof(int16_t), &err) < 0) {
+        set_error(std::string("audio capture failed: ") + pulse().strerror(err));
         break;
       }
       const int64_t now = monotonic_ns();
       if (t0_mono == 0) continue;  // the timeline starts with the first video frame
       if (next_pts < 0) {
         // this chunk's first sample was captured ~chunk + server latency before now
-        const int64_t lat_us = static_cast<int64_t>(pa_simple_get_latency(s, &err));
+        const int64_t lat_us = static_cast<int64_t>(pulse().simple_get_latency(s, &err));
         const int64_t start_ns = now - t0_mono - int64_t{kChunk} * 1'000'000'000 / kRate - lat_us * 1000;
         next_pts = std::max<int64_t>(0, av_rescale(start_ns, kRate, 1'000'000'000));
       }
@@ -738,7 +779,7 @@ struct ScreenRecorder::Impl {
     if (enc) avcodec_free_context(&enc);
     if (aenc) avcodec_free_context(&aenc);
 #ifdef D2E_HAVE_PULSE
-    if (pa) pa_simple_free(static_cast<pa_simple*>(pa));
+    if (pa) pulse().simple_free(static_cast<pa_simple*>(pa));
     pa = nullptr;
 #endif
     if (fmt) {

@@ -1,6 +1,7 @@
 #include "convert/hdf5_file.hpp"
 
 #include "convert/errors.hpp"
+#include "util/shared_library.hpp"
 
 #include <filesystem>
 #include <hdf5.h>
@@ -8,6 +9,96 @@
 #include <system_error>
 
 namespace d2e::convert::hdf5 {
+
+// libhdf5 (~40 shared objects with its dependencies) is loaded when the first HDF5 file is opened,
+// not at the start of every program that links d2e_convert (util/shared_library.hpp). The functions
+// and the two type globals used here come from a table; the names below are macros over it, so a
+// function missing from the table is an undefined symbol at link time.
+namespace {
+
+#define D2E_HDF5_FUNCTIONS(X)     \
+  X(H5Dclose)                     \
+  X(H5Dget_space)                 \
+  X(H5Dget_type)                  \
+  X(H5Dopen2)                     \
+  X(H5Dread)                      \
+  X(H5Eclear2)                    \
+  X(H5Eset_auto2)                 \
+  X(H5Ewalk2)                     \
+  X(H5Fclose)                     \
+  X(H5Fis_hdf5)                   \
+  X(H5Fopen)                      \
+  X(H5Lexists)                    \
+  X(H5Literate)                   \
+  X(H5Sclose)                     \
+  X(H5Sget_simple_extent_dims)    \
+  X(H5Sget_simple_extent_ndims)   \
+  X(H5Sget_simple_extent_npoints) \
+  X(H5Tclose)                     \
+  X(H5Tget_class)                 \
+  X(H5Tget_sign)                  \
+  X(H5Tget_size)                  \
+  X(H5check_version)              \
+  X(H5open)
+
+struct Hdf5Api {
+#define D2E_HDF5_DECLARE(name) decltype(&::name) name = nullptr;
+  D2E_HDF5_FUNCTIONS(D2E_HDF5_DECLARE)
+#undef D2E_HDF5_DECLARE
+  hid_t* native_double = nullptr;
+  hid_t* native_uchar = nullptr;
+};
+
+const Hdf5Api& hdf5_api() {
+  static const Hdf5Api api = [] {
+    Hdf5Api a;
+    std::string why;
+    void* h = open_shared_library(D2E_HDF5_SONAME, &why);
+    if (!h)
+      throw Error(std::string("cannot load ") + D2E_HDF5_SONAME + " (" + why + "); install libhdf5 (scripts/setup.sh)",
+                  "");
+    auto sym = [&](const char* name) {
+      void* p = shared_library_symbol(h, name);
+      if (!p) throw Error(std::string("HDF5 symbol ") + name + " not found in " + D2E_HDF5_SONAME, "");
+      return p;
+    };
+#define D2E_HDF5_LOAD(name) a.name = reinterpret_cast<decltype(a.name)>(sym(#name));
+    D2E_HDF5_FUNCTIONS(D2E_HDF5_LOAD)
+#undef D2E_HDF5_LOAD
+    a.native_double = static_cast<hid_t*>(sym("H5T_NATIVE_DOUBLE_g"));
+    a.native_uchar = static_cast<hid_t*>(sym("H5T_NATIVE_UCHAR_g"));
+    return a;
+  }();
+  return api;
+}
+
+}  // namespace
+
+#define H5Dclose (hdf5_api().H5Dclose)
+#define H5Dget_space (hdf5_api().H5Dget_space)
+#define H5Dget_type (hdf5_api().H5Dget_type)
+#define H5Dopen2 (hdf5_api().H5Dopen2)
+#define H5Dread (hdf5_api().H5Dread)
+#define H5Eclear2 (hdf5_api().H5Eclear2)
+#define H5Eset_auto2 (hdf5_api().H5Eset_auto2)
+#define H5Ewalk2 (hdf5_api().H5Ewalk2)
+#define H5Fclose (hdf5_api().H5Fclose)
+#define H5Fis_hdf5 (hdf5_api().H5Fis_hdf5)
+#define H5Fopen (hdf5_api().H5Fopen)
+#define H5Lexists (hdf5_api().H5Lexists)
+#define H5Literate (hdf5_api().H5Literate)
+#define H5Sclose (hdf5_api().H5Sclose)
+#define H5Sget_simple_extent_dims (hdf5_api().H5Sget_simple_extent_dims)
+#define H5Sget_simple_extent_ndims (hdf5_api().H5Sget_simple_extent_ndims)
+#define H5Sget_simple_extent_npoints (hdf5_api().H5Sget_simple_extent_npoints)
+#define H5Tclose (hdf5_api().H5Tclose)
+#define H5Tget_class (hdf5_api().H5Tget_class)
+#define H5Tget_sign (hdf5_api().H5Tget_sign)
+#define H5Tget_size (hdf5_api().H5Tget_size)
+#define H5check_version (hdf5_api().H5check_version)
+#define H5open (hdf5_api().H5open)
+#define H5T_NATIVE_DOUBLE_g (*hdf5_api().native_double)
+#define H5T_NATIVE_UCHAR_g (*hdf5_api().native_uchar)
 
 static_assert(sizeof(hid_t) == sizeof(int64_t), "hid_t is int64_t from HDF5 1.10 on");
 

@@ -2,8 +2,8 @@
 #include "media/ffmpeg.hpp"
 
 #include "media/errors.hpp"
+#include "util/shared_library.hpp"
 
-#include <dlfcn.h>
 #include <string>
 
 namespace d2e::media {
@@ -18,9 +18,9 @@ constexpr const char* kAvcodec = "libavcodec.so." D2E_STR(LIBAVCODEC_VERSION_MAJ
 constexpr const char* kAvformat = "libavformat.so." D2E_STR(LIBAVFORMAT_VERSION_MAJOR);
 
 void* open_library(const char* soname) {
-  if (void* h = ::dlopen(soname, RTLD_NOW | RTLD_GLOBAL)) return h;
-  const char* why = ::dlerror();
-  throw MediaError(soname, std::string("cannot load FFmpeg's ") + soname + " (" + (why ? why : "unknown error") +
+  std::string why;
+  if (void* h = open_shared_library(soname, &why)) return h;
+  throw MediaError(soname, std::string("cannot load FFmpeg's ") + soname + " (" + why +
                                "); install the FFmpeg libraries d2e was built with (scripts/setup.sh)");
 }
 
@@ -30,7 +30,7 @@ FfmpegApi load() {
   void* format = open_library(kAvformat);
   auto sym = [&](const char* name) -> void* {
     for (void* h : {format, codec})
-      if (void* p = ::dlsym(h, name)) return p;
+      if (void* p = shared_library_symbol(h, name)) return p;
     throw MediaError(kAvformat,
                      std::string("FFmpeg function ") + name + " not found in " + kAvformat + " or " + kAvcodec);
   };

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # owl and owl-full (apps/owl/CMakeLists.txt): owl lists the same commands with the same help as owl-full, hands
-# the libtorch/MuJoCo commands to owl-full, does not load libtorch itself, and says so when owl-full is missing.
+# the libtorch/MuJoCo commands to owl-full, does not load libtorch itself, and says so when owl-full is missing;
+# neither program loads libavformat/libavcodec, libhdf5 or libpulse before a command needs them.
 #   owl_full_help.sh BUILD_DIR/apps/owl
 set -euo pipefail
 dir="$1"
@@ -20,6 +21,12 @@ diff <("$owl" sim list --json) <("$full" sim list --json) >/dev/null || fail "ow
 if ldd "$owl" | grep -E 'libtorch|libc10|libmujoco|libOSMesa'; then
   fail "owl links libtorch or MuJoCo (they belong to owl-full only)"
 fi
+# libavformat/libavcodec, libhdf5 and libpulse are loaded on first use (util/shared_library.hpp), not at start-up.
+for prog in "$owl" "$full"; do
+  if readelf -d "$prog" | grep NEEDED | grep -E 'libavformat|libavcodec|libhdf5|libpulse'; then
+    fail "$prog loads FFmpeg's libavformat/libavcodec, libhdf5 or libpulse at start-up"
+  fi
+done
 
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT

@@ -176,7 +176,7 @@ TEST(Csgo, MessagesAreTheOwaConvertersJson) {
   convert::CsgoOptions o = fast();
   o.container = "mp4";  // exact frame times: 62.5 ms
   auto r = convert::convert_csgo(d + "/a.hdf5", batch(d), o);
-  ASSERT_EQ(r.status, convert::Status::Complete);
+  ASSERT_EQ(r.status, convert::Status::Complete) << r.error;
   std::vector<std::string> lines;
   for (const auto& m : read_all(r.mcap)) lines.push_back(m.topic + " " + std::to_string(m.log_time) + " " + m.json);
   std::vector<std::string> want = {
