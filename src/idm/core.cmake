@@ -6,6 +6,7 @@ add_library(d2e_idm_core
   ${CMAKE_CURRENT_LIST_DIR}/labeler.cpp
   ${CMAKE_CURRENT_LIST_DIR}/scripted_model.cpp
   ${CMAKE_CURRENT_LIST_DIR}/label_batch.cpp
+  ${CMAKE_CURRENT_LIST_DIR}/baseline.cpp
 )
 target_include_directories(d2e_idm_core PUBLIC ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(d2e_idm_core PUBLIC d2e_data d2e_owa d2e_media d2e_util fmt::fmt nlohmann_json::nlohmann_json)
