@@ -34,7 +34,7 @@ static owl::Command baseline_cmd{
       app.require_subcommand(1);
       struct Opts {
         std::vector<std::string> inputs;
-        std::string output, params_path, save_params, dump_shifts;
+        std::string output, params_path, save_params, dump_shifts, region = "auto";
         std::vector<std::string> fit;
         double max_duration = 0;
         idm::MotionSettings settings;
@@ -67,11 +67,11 @@ static owl::Command baseline_cmd{
       auto* size = m->add_option("--size", motion->settings.size,
                                  "working resolution: frames are correlated at SIZE x SIZE (a power of two)")
                        ->capture_default_str();
-      auto* crop = m->add_option("--crop", motion->settings.crop,
-                                 "correlate only the centre of the frame: this fraction of each side (HUDs at the "
-                                 "edges stay out)")
-                       ->check(CLI::Range(0.1, 1.0))
-                       ->capture_default_str();
+      auto* region = m->add_option("--region", motion->region,
+                                   "the part of the frame correlated, X0,Y0,X1,Y1 as fractions (0,0,1,0.6: the upper "
+                                   "60 %, without a status bar); auto: the fit tries the whole frame, its centre and "
+                                   "its upper part and keeps the best")
+                         ->capture_default_str();
       auto* min_shift = m->add_option("--min-shift", motion->settings.min_shift_px,
                                       "no event when the shift is below this many source pixels")
                             ->check(CLI::NonNegativeNumber)
@@ -104,26 +104,34 @@ static owl::Command baseline_cmd{
         const int sz = o.settings.size;
         if (sz < 8 || sz > 2048 || (sz & (sz - 1)) != 0)
           throw owl::UsageError(fmt::format("--size {}: must be a power of two from 8 to 2048", sz));
+        std::vector<idm::MotionRegion> regions;  // the fit's candidates
+        try {
+          if (o.region == "auto") regions = idm::default_fit_regions();
+          else o.settings.region = idm::MotionRegion::parse(o.region);
+        } catch (const std::invalid_argument& e) {
+          throw owl::UsageError(std::string("--region: ") + e.what());
+        }
         idm::LabelConfig cfg;
         cfg.max_duration_s = o.max_duration;
         idm::MotionParams p;
         std::string source;
         if (!o.fit.empty()) {
-          p = idm::fit_motion(o.fit, o.settings, cfg, !o.quiet);
+          p = idm::fit_motion(o.fit, o.settings, cfg, !o.quiet, regions);
           source = "fit";
           for (auto& f : o.fit) source += " " + f;
           std::fprintf(stderr,
-                       "fit on %zu recording(s), %llu of %llu frame pairs above the thresholds: lag %.0f ms, "
-                       "dx = %.4g * sx + %.4g (pearson %s), dy = %.4g * sy + %.4g (pearson %s)\n",
-                       o.fit.size(), static_cast<unsigned long long>(p.fit->samples),
+                       "fit on %zu recording(s), region %s, %llu of %llu frame pairs above the thresholds: lag %.0f "
+                       "ms, dx = %.4g * sx + %.4g (pearson %s; of the predictions %s), dy = %.4g * sy + %.4g (pearson %s; %s)\n",
+                       o.fit.size(), p.settings.region.text().c_str(), static_cast<unsigned long long>(p.fit->samples),
                        static_cast<unsigned long long>(p.fit->intervals), p.lag_ms, p.a_x, p.b_x,
-                       fmt_opt(p.fit->pearson_x).c_str(), p.a_y, p.b_y, fmt_opt(p.fit->pearson_y).c_str());
+                       fmt_opt(p.fit->pearson_x).c_str(), fmt_opt(p.fit->predicted_pearson_x).c_str(), p.a_y, p.b_y,
+                       fmt_opt(p.fit->pearson_y).c_str(), fmt_opt(p.fit->predicted_pearson_y).c_str());
         } else {
           p = idm::MotionParams::load(o.params_path);
           source = o.params_path;
           // settings given on the command line win over the file's
           if (size->count()) p.settings.size = o.settings.size;
-          if (crop->count()) p.settings.crop = o.settings.crop;
+          if (region->count() && o.region != "auto") p.settings.region = o.settings.region;
           if (min_shift->count()) p.settings.min_shift_px = o.settings.min_shift_px;
           if (min_peak->count()) p.settings.min_peak = o.settings.min_peak;
         }

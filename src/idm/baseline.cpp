@@ -30,8 +30,6 @@ namespace d2e::idm {
 PhaseCorrelator::PhaseCorrelator(int n) : n_(n) {
   if (n < 8 || n > 2048 || (n & (n - 1)) != 0)
     throw std::invalid_argument(fmt::format("motion size {}: must be a power of two from 8 to 2048", n));
-  window_.resize(static_cast<size_t>(n));
-  for (int i = 0; i < n; ++i) window_[i] = 0.5 - 0.5 * std::cos(2 * std::numbers::pi * (i + 0.5) / n);
   twiddle_.resize(static_cast<size_t>(n / 2));
   for (int k = 0; k < n / 2; ++k) twiddle_[k] = std::polar(1.0, -2 * std::numbers::pi * k / n);
 }
@@ -69,28 +67,41 @@ void PhaseCorrelator::fft2(std::vector<std::complex<double>>& a, bool inverse) c
   }
 }
 
-PhaseCorrelator::Spectrum PhaseCorrelator::prepare_gray(const double* gray) const {
+PhaseCorrelator::Spectrum PhaseCorrelator::prepare_gray(const double* gray, const Rect& rr) const {
   const size_t n = static_cast<size_t>(n_), nn = n * n;
+  Rect r{std::clamp(rr.x0, 0, n_), std::clamp(rr.y0, 0, n_), std::clamp(rr.x1, 0, n_), std::clamp(rr.y1, 0, n_)};
+  const int w = r.x1 - r.x0, h = r.y1 - r.y0;
+  if (w < 4 || h < 4) return {};
   double mean = 0;
-  for (size_t i = 0; i < nn; ++i) mean += gray[i];
-  mean /= static_cast<double>(nn);
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x) mean += gray[static_cast<size_t>(y) * n + x];
+  mean /= static_cast<double>(w) * h;
   double var = 0;
-  for (size_t i = 0; i < nn; ++i) var += (gray[i] - mean) * (gray[i] - mean);
-  var /= static_cast<double>(nn);
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x) {
+      const double d = gray[static_cast<size_t>(y) * n + x] - mean;
+      var += d * d;
+    }
+  var /= static_cast<double>(w) * h;
   if (var < 1e-4) return {};  // flat (black, one colour): no motion can be seen
+  auto hann = [](int i, int len) { return 0.5 - 0.5 * std::cos(2 * std::numbers::pi * (i + 0.5) / len); };
+  std::vector<double> wx(static_cast<size_t>(w)), wy(static_cast<size_t>(h));
+  for (int i = 0; i < w; ++i) wx[i] = hann(i, w);
+  for (int i = 0; i < h; ++i) wy[i] = hann(i, h);
   Spectrum s(nn);
-  for (size_t y = 0; y < n; ++y)
-    for (size_t x = 0; x < n; ++x) s[y * n + x] = (gray[y * n + x] - mean) * window_[y] * window_[x];
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x)
+      s[static_cast<size_t>(y) * n + x] = (gray[static_cast<size_t>(y) * n + x] - mean) * wy[y - r.y0] * wx[x - r.x0];
   fft2(s, false);
   return s;
 }
 
-PhaseCorrelator::Spectrum PhaseCorrelator::prepare(const uint8_t* rgb) const {
+PhaseCorrelator::Spectrum PhaseCorrelator::prepare(const uint8_t* rgb, const Rect& r) const {
   const size_t nn = static_cast<size_t>(n_) * static_cast<size_t>(n_);
   std::vector<double> gray(nn);
   for (size_t i = 0; i < nn; ++i)
     gray[i] = 0.299 * rgb[3 * i] + 0.587 * rgb[3 * i + 1] + 0.114 * rgb[3 * i + 2];
-  return prepare_gray(gray.data());
+  return prepare_gray(gray.data(), r);
 }
 
 PhaseCorrelator::Shift PhaseCorrelator::shift(const Spectrum& prev, const Spectrum& cur) const {
@@ -131,8 +142,27 @@ PhaseCorrelator::Shift PhaseCorrelator::shift(const Spectrum& prev, const Spectr
 // ---------------------------------------------------------------------------------------------
 // Parameters
 
-int MotionSettings::decode_size() const {
-  return std::max(size, static_cast<int>(std::lround(size / std::clamp(crop, 0.05, 1.0))));
+std::string MotionRegion::text() const { return fmt::format("{},{},{},{}", x0, y0, x1, y1); }
+
+MotionRegion MotionRegion::parse(const std::string& s) {
+  MotionRegion r;
+  char c1 = 0, c2 = 0, c3 = 0, extra = 0;
+  if (std::sscanf(s.c_str(), "%lf%c%lf%c%lf%c%lf%c", &r.x0, &c1, &r.y0, &c2, &r.x1, &c3, &r.y1, &extra) != 7 ||
+      c1 != ',' || c2 != ',' || c3 != ',')
+    throw std::invalid_argument("region '" + s + "': expected X0,Y0,X1,Y1 (fractions of the frame, e.g. 0,0,1,0.6)");
+  if (!(r.x0 >= 0 && r.y0 >= 0 && r.x1 <= 1 && r.y1 <= 1 && r.x1 - r.x0 >= 0.1 && r.y1 - r.y0 >= 0.1))
+    throw std::invalid_argument("region '" + s +
+                                "': needs 0 <= X0 < X1 <= 1 and 0 <= Y0 < Y1 <= 1, at least 0.1 of the frame each way");
+  return r;
+}
+
+PhaseCorrelator::Rect MotionRegion::rect(int n) const {
+  auto px = [n](double f) { return static_cast<int>(std::lround(std::clamp(f, 0.0, 1.0) * n)); };
+  return {px(x0), px(y0), px(x1), px(y1)};
+}
+
+std::vector<MotionRegion> default_fit_regions() {
+  return {{0, 0, 1, 1}, {0.1, 0.1, 0.9, 0.9}, {0, 0, 1, 0.6}, {0.15, 0.05, 0.85, 0.6}};
 }
 
 namespace {
@@ -158,7 +188,7 @@ nlohmann::json MotionParams::to_json() const {
   j["d2e_idm_baseline"] = "motion";
   j["version"] = 1;
   j["size"] = settings.size;
-  j["crop"] = settings.crop;
+  j["region"] = settings.region.text();
   j["min_shift_px"] = settings.min_shift_px;
   j["min_peak"] = settings.min_peak;
   j["lag_ms"] = lag_ms;
@@ -173,10 +203,19 @@ nlohmann::json MotionParams::to_json() const {
     f["samples"] = fit->samples;
     f["pearson_x"] = opt_num(fit->pearson_x);
     f["pearson_y"] = opt_num(fit->pearson_y);
+    f["predicted_pearson_x"] = opt_num(fit->predicted_pearson_x);
+    f["predicted_pearson_y"] = opt_num(fit->predicted_pearson_y);
     auto lags = nlohmann::json::array();
     for (auto& l : fit->lags)
       lags.push_back({{"lag_ms", l.lag_ms}, {"pearson_x", opt_num(l.pearson_x)}, {"pearson_y", opt_num(l.pearson_y)}});
     f["lags"] = lags;
+    auto regs = nlohmann::json::array();
+    for (auto& r : fit->regions)
+      regs.push_back({{"region", r.region.text()},
+                      {"lag_ms", r.lag_ms},
+                      {"pearson_x", opt_num(r.pearson_x)},
+                      {"pearson_y", opt_num(r.pearson_y)}});
+    if (!fit->regions.empty()) f["regions"] = regs;
     j["fit"] = f;
   }
   return j;
@@ -193,9 +232,14 @@ MotionParams MotionParams::from_json(const nlohmann::json& j, const std::string&
   p.settings.size = static_cast<int>(size);
   if ((p.settings.size & (p.settings.size - 1)) != 0)
     throw d2e::Error(fmt::format("motion parameters: size {} is not a power of two", p.settings.size), source);
-  p.settings.crop = num_field(j, "crop", source, false, 1.0);
-  if (p.settings.crop <= 0.05 || p.settings.crop > 1)
-    throw d2e::Error(fmt::format("motion parameters: crop {} is not in (0.05, 1]", p.settings.crop), source);
+  if (j.contains("region")) {
+    if (!j["region"].is_string()) throw d2e::Error("motion parameters: 'region' must be a string X0,Y0,X1,Y1", source);
+    try {
+      p.settings.region = MotionRegion::parse(j["region"].get<std::string>());
+    } catch (const std::invalid_argument& e) {
+      throw d2e::Error(std::string("motion parameters: ") + e.what(), source);
+    }
+  }
   p.settings.min_shift_px = num_field(j, "min_shift_px", source, false, p.settings.min_shift_px);
   p.settings.min_peak = num_field(j, "min_peak", source, false, p.settings.min_peak);
   p.lag_ms = num_field(j, "lag_ms", source, false, 0);
@@ -249,51 +293,53 @@ void MotionParams::save(const std::string& path) const {
 // ---------------------------------------------------------------------------------------------
 // Shifts, ground truth
 
-std::vector<IntervalShift> estimate_shifts(LabelInput& input, const MotionSettings& settings,
-                                           const std::function<void(size_t, size_t)>& on_frame) {
-  PhaseCorrelator pc(settings.size);
-  const int full = settings.decode_size(), n0 = (full - settings.size) / 2;
+std::vector<std::vector<IntervalShift>> estimate_shifts(LabelInput& input, int size,
+                                                        const std::vector<MotionRegion>& regions,
+                                                        const std::function<void(size_t, size_t)>& on_frame) {
+  PhaseCorrelator pc(size);
   // source size of each video: shifts are reported in its pixels
   std::vector<std::pair<double, double>> scale(input.uris.size(), {0.0, 0.0});
   for (size_t u = 0; u < input.uris.size(); ++u) {
     try {
       media::VideoReader r(input.uris[u]);
-      scale[u] = {static_cast<double>(r.info().width) / full, static_cast<double>(r.info().height) / full};
+      scale[u] = {static_cast<double>(r.info().width) / size, static_cast<double>(r.info().height) / size};
     } catch (const std::exception&) {
       // its frames come back black (the frame source warns): no valid shift
     }
   }
-  const size_t n = input.screens.size();
-  const size_t bytes = static_cast<size_t>(full) * static_cast<size_t>(full) * 3;
-  const size_t w = static_cast<size_t>(settings.size);
-  std::vector<uint8_t> centre(w * w * 3);
-  std::vector<IntervalShift> out;
-  PhaseCorrelator::Spectrum prev;
+  const size_t n = input.screens.size(), nr = regions.size();
+  const size_t bytes = static_cast<size_t>(size) * static_cast<size_t>(size) * 3;
+  std::vector<PhaseCorrelator::Rect> rects;
+  for (auto& r : regions) rects.push_back(r.rect(size));
+  std::vector<std::vector<IntervalShift>> out(nr);
+  std::vector<PhaseCorrelator::Spectrum> prev(nr), cur(nr);
   for (size_t i = 0; i < n; ++i) {
     auto rgb = input.frames->next_frame(i);
-    PhaseCorrelator::Spectrum cur;
-    if (rgb.size() == bytes) {
-      for (size_t y = 0; y < w; ++y)
-        std::copy_n(rgb.data() + ((y + n0) * static_cast<size_t>(full) + n0) * 3, w * 3, centre.data() + y * w * 3);
-      cur = pc.prepare(centre.data());
-    }
+    for (size_t k = 0; k < nr; ++k) cur[k] = rgb.size() == bytes ? pc.prepare(rgb.data(), rects[k]) : PhaseCorrelator::Spectrum{};
     if (i > 0) {
-      IntervalShift s;
-      s.index = i;
       const uint32_t u = input.screens[i].uri_index;
-      if (u == input.screens[i - 1].uri_index && scale[u].first > 0 && !prev.empty() && !cur.empty()) {
-        auto sh = pc.shift(prev, cur);
-        s.valid = sh.valid;
-        s.sx = sh.dx * scale[u].first;
-        s.sy = sh.dy * scale[u].second;
-        s.peak = sh.peak;
+      for (size_t k = 0; k < nr; ++k) {
+        IntervalShift s;
+        s.index = i;
+        if (u == input.screens[i - 1].uri_index && scale[u].first > 0 && !prev[k].empty() && !cur[k].empty()) {
+          auto sh = pc.shift(prev[k], cur[k]);
+          s.valid = sh.valid;
+          s.sx = sh.dx * scale[u].first;
+          s.sy = sh.dy * scale[u].second;
+          s.peak = sh.peak;
+        }
+        out[k].push_back(s);
       }
-      out.push_back(s);
     }
-    prev = std::move(cur);
+    std::swap(prev, cur);
     if (on_frame) on_frame(i + 1, n);
   }
   return out;
+}
+
+std::vector<IntervalShift> estimate_shifts(LabelInput& input, const MotionSettings& settings,
+                                           const std::function<void(size_t, size_t)>& on_frame) {
+  return std::move(estimate_shifts(input, settings.size, {settings.region}, on_frame).front());
 }
 
 std::vector<MouseMove> read_mouse_moves(const std::string& mcap_path) {
@@ -406,7 +452,11 @@ MotionParams fit_motion(const std::vector<FitData>& data, const MotionSettings& 
   double best_score = -1;
   for (int lag = 0; lag <= 250; lag += 25) {
     const int64_t lag_ns = static_cast<int64_t>(lag) * 1'000'000;
-    std::vector<double> sx, sy, gx, gy;
+    struct Row {
+      bool above;
+      double sx, sy, gx, gy;
+    };
+    std::vector<Row> rows;  // every frame pair
     for (auto& d : data) {
       // prefix sums of the moves by time
       std::vector<int64_t> ts(d.moves.size());
@@ -417,30 +467,44 @@ MotionParams fit_motion(const std::vector<FitData>& data, const MotionSettings& 
         cy[k + 1] = cy[k] + d.moves[k].dy;
       }
       for (auto& s : d.shifts) {
-        if (!above(s, settings) || s.index == 0 || s.index >= d.screen_ts.size()) continue;
+        if (s.index == 0 || s.index >= d.screen_ts.size()) continue;
         // moves in (t_{i-1} - lag, t_i - lag]
         const int64_t lo = d.screen_ts[s.index - 1] - lag_ns, hi = d.screen_ts[s.index] - lag_ns;
         const size_t a = static_cast<size_t>(std::upper_bound(ts.begin(), ts.end(), lo) - ts.begin());
         const size_t b = static_cast<size_t>(std::upper_bound(ts.begin(), ts.end(), hi) - ts.begin());
-        sx.push_back(s.sx), sy.push_back(s.sy);
-        gx.push_back(static_cast<double>(cx[b] - cx[a]));
-        gy.push_back(static_cast<double>(cy[b] - cy[a]));
+        rows.push_back({above(s, settings), s.sx, s.sy, static_cast<double>(cx[b] - cx[a]),
+                        static_cast<double>(cy[b] - cy[a])});
       }
     }
+    std::vector<double> sx, sy, gx, gy;
+    for (auto& r : rows)
+      if (r.above) sx.push_back(r.sx), sy.push_back(r.sy), gx.push_back(r.gx), gy.push_back(r.gy);
     if (sx.size() < 10)
       throw d2e::Error(fmt::format(
           "only {} frame pairs with a global shift >= {} px (correlation peak >= {}) in {} training recording(s): "
           "too few to fit the motion baseline (needed: 10)",
           sx.size(), settings.min_shift_px, settings.min_peak, data.size()));
     const auto fx = least_squares(sx, gx), fy = least_squares(sy, gy);
-    fit.lags.push_back({static_cast<double>(lag), fx.r, fy.r});
-    const double score = (fx.r ? *fx.r * *fx.r : 0) + (fy.r ? *fy.r * *fy.r : 0);
+    // The predictions this line makes (nothing below the thresholds), against the ground truth over the
+    // frame pairs where either moved: what `owl idm eval`'s Pearson measures, so what lag and region
+    // are chosen by.
+    std::vector<double> px, py, tx, ty;
+    for (auto& r : rows) {
+      const double ex = r.above ? std::round(fx.a * r.sx + fx.b) : 0, ey = r.above ? std::round(fy.a * r.sy + fy.b) : 0;
+      if (ex == 0 && ey == 0 && r.gx == 0 && r.gy == 0) continue;
+      px.push_back(ex), py.push_back(ey), tx.push_back(r.gx), ty.push_back(r.gy);
+    }
+    const auto rx = least_squares_all(px, tx).r, ry = least_squares_all(py, ty).r;
+    fit.lags.push_back({static_cast<double>(lag), rx, ry});
+    auto sq = [](const std::optional<double>& r) { return r && *r > 0 ? *r * *r : 0.0; };
+    const double score = sq(rx) + sq(ry);
     if (score > best_score + 1e-12) {
       best_score = score;
       best.a_x = fx.a, best.b_x = fx.b, best.a_y = fy.a, best.b_y = fy.b;
       best.lag_ms = lag;
       fit.samples = sx.size();
       fit.pearson_x = fx.r, fit.pearson_y = fy.r;
+      fit.predicted_pearson_x = rx, fit.predicted_pearson_y = ry;
     }
   }
   best.fit = std::move(fit);
@@ -448,24 +512,50 @@ MotionParams fit_motion(const std::vector<FitData>& data, const MotionSettings& 
 }
 
 MotionParams fit_motion(const std::vector<std::string>& recordings, const MotionSettings& settings,
-                        const LabelConfig& config, bool progress) {
+                        const LabelConfig& config, bool progress, const std::vector<MotionRegion>& regions) {
   if (recordings.empty()) throw std::invalid_argument("no training recordings to fit on");
-  std::vector<FitData> data;
+  const std::vector<MotionRegion> tried = regions.empty() ? std::vector<MotionRegion>{settings.region} : regions;
+  std::vector<std::vector<FitData>> data(tried.size());  // per region, per recording
   for (auto& path : recordings) {
     FitData d;
     d.path = path;
     d.moves = read_mouse_moves(path);  // first: cheap, and names a file without mouse moves at once
-    auto in = open_mcap_input(path, settings.decode_size(), config);
+    auto in = open_mcap_input(path, settings.size, config);
     for (auto& s : in.screens) d.screen_ts.push_back(s.timestamp_ns);
     Progress bar("fit " + fs::path(path).filename().string(), in.screens.size(), "frames");
     bar.set_enabled(progress);
-    d.shifts = estimate_shifts(in, settings, [&](size_t k, size_t) { bar.update(k); });
+    auto shifts = estimate_shifts(in, settings.size, tried, [&](size_t k, size_t) { bar.update(k); });
     bar.finish();
     if (in.frames->failed() == in.screens.size())
       throw d2e::Error("none of its video frames could be decoded", path);
-    data.push_back(std::move(d));
+    for (size_t k = 0; k < tried.size(); ++k) {
+      FitData dk = d;
+      dk.shifts = std::move(shifts[k]);
+      data[k].push_back(std::move(dk));
+    }
   }
-  return fit_motion(data, settings, config.screen_hz);
+  std::optional<MotionParams> best;
+  double best_score = -1;
+  std::vector<MotionParams::Fit::RegionScore> scores;
+  std::string last_error;
+  for (size_t k = 0; k < tried.size(); ++k) {
+    MotionSettings st = settings;
+    st.region = tried[k];
+    MotionParams p;
+    try {
+      p = fit_motion(data[k], st, config.screen_hz);
+    } catch (const d2e::Error& e) {
+      last_error = e.what();
+      continue;
+    }
+    auto sq = [](const std::optional<double>& r) { return r && *r > 0 ? *r * *r : 0.0; };
+    const double score = sq(p.fit->predicted_pearson_x) + sq(p.fit->predicted_pearson_y);
+    scores.push_back({tried[k], p.lag_ms, p.fit->predicted_pearson_x, p.fit->predicted_pearson_y});
+    if (score > best_score + 1e-12) best_score = score, best = std::move(p);
+  }
+  if (!best) throw d2e::Error(last_error);
+  if (tried.size() > 1) best->fit->regions = std::move(scores);
+  return *best;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -533,7 +623,7 @@ BaselineBatchResult run_baseline_batch(const BaselineBatchOptions& opt) {
   for (auto& [input, output] : plan) {
     try {
       // noop decodes no frame: the frame size only matters to the motion baseline
-      auto in = open_input(input, motion ? opt.params.settings.decode_size() : 8, opt.config);
+      auto in = open_input(input, motion ? opt.params.settings.size : 8, opt.config);
       LabelOutput out;
       if (motion) {
         Progress bar(fs::path(input).filename().string(), in.screens.size(), "frames");

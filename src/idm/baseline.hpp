@@ -36,8 +36,16 @@ class PhaseCorrelator {
   int size() const { return n_; }
 
   using Spectrum = std::vector<std::complex<double>>;
-  Spectrum prepare(const uint8_t* rgb) const;            // n*n*3 bytes
-  Spectrum prepare_gray(const double* gray) const;       // n*n values
+  // The part of the frame that is correlated, in pixels of the n x n frame: [x0, x1) x [y0, y1). It is
+  // windowed on its own and the rest of the n x n transform is zero.
+  struct Rect {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  };
+  Rect full() const { return {0, 0, n_, n_}; }
+  Spectrum prepare(const uint8_t* rgb, const Rect& r) const;       // n*n*3 bytes
+  Spectrum prepare_gray(const double* gray, const Rect& r) const;  // n*n values
+  Spectrum prepare(const uint8_t* rgb) const { return prepare(rgb, full()); }
+  Spectrum prepare_gray(const double* gray) const { return prepare_gray(gray, full()); }
   bool is_blank(const Spectrum& s) const { return s.empty(); }  // a flat frame has no spectrum
 
   struct Shift {
@@ -49,7 +57,6 @@ class PhaseCorrelator {
 
  private:
   int n_;
-  std::vector<double> window_;                 // separable Hann window, n values
   std::vector<std::complex<double>> twiddle_;  // e^{-2 pi i k / n}, k < n/2
   void fft(std::complex<double>* data, size_t stride, bool inverse) const;  // in place, n values
   void fft2(std::vector<std::complex<double>>& a, bool inverse) const;
@@ -58,10 +65,21 @@ class PhaseCorrelator {
 // ---------------------------------------------------------------------------------------------
 // Motion baseline parameters
 
+// A part of the frame, as fractions of its width and height.
+struct MotionRegion {
+  double x0 = 0, y0 = 0, x1 = 1, y1 = 1;
+  std::string text() const;                        // "x0,y0,x1,y1"
+  static MotionRegion parse(const std::string& s);  // throws std::invalid_argument
+  PhaseCorrelator::Rect rect(int n) const;
+  bool operator==(const MotionRegion&) const = default;
+};
+// The regions the fit tries when none is given: the whole frame, its centre, and its upper part
+// without the bottom (where mouse-look games draw the weapon and the status bar).
+std::vector<MotionRegion> default_fit_regions();
+
 struct MotionSettings {
-  int size = 128;             // working resolution: size x size pixels are correlated
-  double crop = 1.0;          // the centre part of the frame correlated (1: all; 0.8: the middle 80 % of each side)
-  int decode_size() const;    // frames are decoded (stretched) at this square size, then the centre size x size kept
+  int size = 128;       // frames are decoded (stretched) at size x size, a power of two
+  MotionRegion region;  // the part of the frame that is correlated
   double min_shift_px = 1.0;  // |shift| below this (source pixels): no event
   double min_peak = 0.03;     // weaker correlation peak: no event
 };
@@ -76,12 +94,21 @@ struct MotionParams {
     std::vector<std::string> files;
     uint64_t intervals = 0;  // frame pairs with a valid shift
     uint64_t samples = 0;    // of them, above the thresholds (the least-squares samples)
-    std::optional<double> pearson_x, pearson_y;
+    std::optional<double> pearson_x, pearson_y;  // shift against mouse over the least-squares samples
+    // the fitted predictions (nothing below the thresholds) against the mouse, over the frame pairs
+    // where either moved: what lag and region are chosen by
+    std::optional<double> predicted_pearson_x, predicted_pearson_y;
     struct Lag {
+      double lag_ms = 0;
+      std::optional<double> pearson_x, pearson_y;  // predicted, as above
+    };
+    std::vector<Lag> lags;  // every lag tried (for the chosen region)
+    struct RegionScore {
+      MotionRegion region;
       double lag_ms = 0;
       std::optional<double> pearson_x, pearson_y;
     };
-    std::vector<Lag> lags;  // every lag tried
+    std::vector<RegionScore> regions;  // the best lag of every region tried
   };
   std::optional<Fit> fit;
 
@@ -101,9 +128,13 @@ struct IntervalShift {
 };
 
 // Decodes the input's frames (at settings.size, once each) and correlates consecutive ones. `on_frame`
-// is called after each frame (progress). The input must come from open_input(..., settings.decode_size(), ...).
+// is called after each frame (progress). The input must come from open_input(..., settings.size, ...).
 std::vector<IntervalShift> estimate_shifts(LabelInput& input, const MotionSettings& settings,
                                            const std::function<void(size_t done, size_t total)>& on_frame = {});
+// The same for several regions of the same frames (decoded once): one list per region.
+std::vector<std::vector<IntervalShift>> estimate_shifts(LabelInput& input, int size,
+                                                        const std::vector<MotionRegion>& regions,
+                                                        const std::function<void(size_t, size_t)>& on_frame = {});
 
 // Relative mouse movement (mouse/raw events with button_flags 0 and us_flags 0) of a recording, by
 // log_time, summed per time. Throws d2e::Error naming the file when it has none.
@@ -114,11 +145,13 @@ struct MouseMove {
 std::vector<MouseMove> read_mouse_moves(const std::string& mcap_path);
 
 // Least-squares fit on ground-truth OWAMcap recordings with video (each: open_mcap_input at settings.size,
-// estimate_shifts, read_mouse_moves). Tries lags 0, 25, ..., 250 ms and keeps the one with the highest
-// pearson_x^2 + pearson_y^2. Throws d2e::Error naming the file that has no video screens or no mouse
+// estimate_shifts, read_mouse_moves). Tries lags 0, 25, ..., 250 ms and, when `regions` is not empty,
+// each of those regions instead of settings.region; keeps the lag (and region) with the highest
+// predicted_pearson_x^2 + predicted_pearson_y^2 (negative correlations count 0). Throws d2e::Error naming the file that has no video screens or no mouse
 // moves, or when there are too few samples above the thresholds.
 MotionParams fit_motion(const std::vector<std::string>& recordings, const MotionSettings& settings,
-                        const LabelConfig& config = {}, bool progress = false);
+                        const LabelConfig& config = {}, bool progress = false,
+                        const std::vector<MotionRegion>& regions = {});
 // The same fit from already estimated data (one entry per recording).
 struct FitData {
   std::string path;

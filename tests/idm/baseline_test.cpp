@@ -49,9 +49,11 @@ std::vector<double> texture(int w, int h, uint32_t seed) {
 }
 
 // A 20 fps video of a 320x240 window panned over a large texture: between frame k-1 and k the
-// picture's content moves by shifts[k-1] (source pixels). Returns the pts of every frame.
+// picture's content moves by shifts[k-1] (source pixels); with `hud`, the rows from hud * height down
+// show a still picture (a game's status bar). Returns the pts of every frame.
 constexpr int kW = 320, kH = 240;
-std::vector<int64_t> pan_video(const std::string& path, const std::vector<std::pair<int, int>>& shifts) {
+std::vector<int64_t> pan_video(const std::string& path, const std::vector<std::pair<int, int>>& shifts,
+                               double hud = 1.0) {
   const int TW = 1400, TH = 1000;
   auto tex = texture(TW, TH, 7);
   media::VideoWriterOptions o;
@@ -65,7 +67,9 @@ std::vector<int64_t> pan_video(const std::string& path, const std::vector<std::p
     if (ox < 0 || oy < 0 || ox + kW > TW || oy + kH > TH) throw std::runtime_error("pan leaves the texture");
     for (int y = 0; y < kH; ++y)
       for (int x = 0; x < kW; ++x) {
-        const auto v = static_cast<uint8_t>(tex[static_cast<size_t>(y + oy) * TW + (x + ox)]);
+        const bool still = y >= hud * kH;
+        const auto v = static_cast<uint8_t>(still ? tex[static_cast<size_t>(y) * TW + x]
+                                                  : tex[static_cast<size_t>(y + oy) * TW + (x + ox)]);
         auto* p = &px[(static_cast<size_t>(y) * kW + x) * 3];
         p[0] = v, p[1] = static_cast<uint8_t>(255 - v), p[2] = v;
       }
@@ -144,7 +148,7 @@ TEST(IdmBaseline, ShiftOfARealPannedVideo) {
   std::vector<std::pair<int, int>> shifts(19, {6, -3});  // 20 frames, 1 s, content moves right and up
   pan_video(video, shifts);
   idm::MotionSettings st;
-  auto in = idm::open_input(video, st.decode_size(), {});
+  auto in = idm::open_input(video, st.size, {});
   ASSERT_EQ(in.screens.size(), 20u);
   auto est = idm::estimate_shifts(in, st);
   ASSERT_EQ(est.size(), 19u);
@@ -154,13 +158,17 @@ TEST(IdmBaseline, ShiftOfARealPannedVideo) {
     EXPECT_NEAR(s.sx, 6, 1.0);
     EXPECT_NEAR(s.sy, -3, 1.0);
   }
-  // the centre crop sees the same motion
-  st.crop = 0.7;
-  auto in2 = idm::open_input(video, st.decode_size(), {});
-  for (auto& s : idm::estimate_shifts(in2, st)) {
-    EXPECT_NEAR(s.sx, 6, 1.0);
-    EXPECT_NEAR(s.sy, -3, 1.0);
-  }
+  // parts of the frame see the same motion
+  auto in2 = idm::open_input(video, st.size, {});
+  auto regions = idm::default_fit_regions();
+  auto per_region = idm::estimate_shifts(in2, st.size, regions);
+  ASSERT_EQ(per_region.size(), regions.size());
+  for (size_t k = 0; k < regions.size(); ++k)
+    for (auto& s : per_region[k]) {
+      SCOPED_TRACE(regions[k].text());
+      EXPECT_NEAR(s.sx, 6, 1.0);
+      EXPECT_NEAR(s.sy, -3, 1.0);
+    }
 }
 
 TEST(IdmBaseline, FitRecoversALinearMouseModelAndItsLag) {
@@ -188,13 +196,36 @@ TEST(IdmBaseline, FitRecoversALinearMouseModelAndItsLag) {
   EXPECT_EQ(q.settings.size, p.settings.size);
 
   // predictions: each interval's move back, split over its screen steps, at the GT's time
-  auto in = idm::open_input(dir.file("rec.mcap"), p.settings.decode_size(), {});
+  auto in = idm::open_input(dir.file("rec.mcap"), p.settings.size, {});
   auto out = idm::predict_motion(in, idm::estimate_shifts(in, p.settings), p);
   int64_t sum_gt = 0, sum_pred = 0;
   for (auto& s : shifts) sum_gt += std::llabs(std::llround(-2.0 * s.first + 1.0));
   for (auto& e : out.actions) sum_pred += std::abs(e.dx);
   EXPECT_NEAR(static_cast<double>(sum_pred), static_cast<double>(sum_gt), 0.15 * static_cast<double>(sum_gt));
   EXPECT_EQ(out.screens.size(), 60u);
+}
+
+TEST(IdmBaseline, FitChoosesTheRegionWithoutTheStillStatusBar) {
+  TempDir dir;
+  auto shifts = random_shifts(59, 13);
+  const auto pts = pan_video(dir.file("hud.mkv"), shifts, 0.55);  // the lower 45 % never moves
+  pan_recording(dir.file("hud.mcap"), "hud.mkv", pts, shifts, -2.0, 0.0, -2.0, 0.0, 0);
+  const std::vector<std::string> rec{dir.file("hud.mcap")};
+  auto whole = idm::fit_motion(rec, idm::MotionSettings{});
+  auto best = idm::fit_motion(rec, idm::MotionSettings{}, {}, false, idm::default_fit_regions());
+  EXPECT_LE(best.settings.region.y1, 0.6) << best.settings.region.text();
+  ASSERT_TRUE(best.fit && best.fit->predicted_pearson_x && best.fit->regions.size() == 4);
+  EXPECT_GT(*best.fit->predicted_pearson_x, 0.95);
+  EXPECT_NEAR(best.a_x, -2.0, 0.2);
+  // the whole frame is worse (the still part pulls the correlation peak to zero shift)
+  ASSERT_TRUE(whole.fit && whole.fit->predicted_pearson_x);
+  EXPECT_LT(*whole.fit->predicted_pearson_x, *best.fit->predicted_pearson_x);
+  // the region is kept in the parameters
+  best.save(dir.file("p.json"));
+  EXPECT_EQ(idm::MotionParams::load(dir.file("p.json")).settings.region, best.settings.region);
+  EXPECT_THROW(idm::MotionRegion::parse("0,0,2,1"), std::invalid_argument);
+  EXPECT_THROW(idm::MotionRegion::parse("0,0,1"), std::invalid_argument);
+  EXPECT_EQ(idm::MotionRegion::parse("0,0,1,0.6").text(), "0,0,1,0.6");
 }
 
 TEST(IdmBaseline, CommandsWriteWhatEvalScores) {
@@ -286,6 +317,8 @@ TEST(IdmBaseline, BadInputIsAClearError) {
   expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --fit b.mcap", 2, "excludes");
   expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --size 100", 2, "power of two");
   expect("idm baseline motion " + d + "rec.mkv' --params a.json", 2, "-o");
+  expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --region 0,0,2,1", 2,
+         "--region");
   expect("idm baseline", 2, "");
   expect("idm baseline noop", 2, "INPUT");
   EXPECT_FALSE(fs::exists(dir.path / "o.mcap"));
