@@ -29,7 +29,8 @@ int finish(const idm::BaselineBatchResult& r) {
 }  // namespace
 
 static owl::Command baseline_cmd{
-    "idm", "baseline", "Non-learned baselines to score IDMs against: noop (no actions), motion (mouse from image shift)",
+    "idm", "baseline",
+    "Non-learned baselines to score IDMs against: noop (no actions), motion (mouse from image shift)",
     [](CLI::App& app) {
       app.require_subcommand(1);
       struct Opts {
@@ -97,8 +98,7 @@ static owl::Command baseline_cmd{
           throw owl::UsageError("idm baseline motion: give --fit TRAIN.mcap... or --params P.json");
         if (!o.inputs.empty() && o.output.empty())
           throw owl::UsageError("idm baseline motion: INPUT given without -o OUT");
-        if (o.inputs.empty() && !o.output.empty())
-          throw owl::UsageError("idm baseline motion: -o given without INPUT");
+        if (o.inputs.empty() && !o.output.empty()) throw owl::UsageError("idm baseline motion: -o given without INPUT");
         if (o.inputs.empty() && o.save_params.empty())
           throw owl::UsageError("idm baseline motion: nothing to do (give INPUT... -o OUT, or --save-params)");
         const int sz = o.settings.size;
@@ -119,13 +119,14 @@ static owl::Command baseline_cmd{
           p = idm::fit_motion(o.fit, o.settings, cfg, !o.quiet, regions);
           source = "fit";
           for (auto& f : o.fit) source += " " + f;
-          std::fprintf(stderr,
-                       "fit on %zu recording(s), region %s, %llu of %llu frame pairs above the thresholds: lag %.0f "
-                       "ms, dx = %.4g * sx + %.4g (pearson %s; of the predictions %s), dy = %.4g * sy + %.4g (pearson %s; %s)\n",
-                       o.fit.size(), p.settings.region.text().c_str(), static_cast<unsigned long long>(p.fit->samples),
-                       static_cast<unsigned long long>(p.fit->intervals), p.lag_ms, p.a_x, p.b_x,
-                       fmt_opt(p.fit->pearson_x).c_str(), fmt_opt(p.fit->predicted_pearson_x).c_str(), p.a_y, p.b_y,
-                       fmt_opt(p.fit->pearson_y).c_str(), fmt_opt(p.fit->predicted_pearson_y).c_str());
+          std::fprintf(
+              stderr,
+              "fit on %zu recording(s), region %s, %llu of %llu frame pairs above the thresholds: lag %.0f "
+              "ms, dx = %.4g * sx + %.4g (pearson %s; of the predictions %s), dy = %.4g * sy + %.4g (pearson %s; %s)\n",
+              o.fit.size(), p.settings.region.text().c_str(), static_cast<unsigned long long>(p.fit->samples),
+              static_cast<unsigned long long>(p.fit->intervals), p.lag_ms, p.a_x, p.b_x,
+              fmt_opt(p.fit->pearson_x).c_str(), fmt_opt(p.fit->predicted_pearson_x).c_str(), p.a_y, p.b_y,
+              fmt_opt(p.fit->pearson_y).c_str(), fmt_opt(p.fit->predicted_pearson_y).c_str());
         } else {
           p = idm::MotionParams::load(o.params_path);
           source = o.params_path;

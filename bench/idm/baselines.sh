@@ -5,7 +5,8 @@
 # test episode holds out its last train episode (said in the output). Prints one row per test episode
 # and predictor with `owl idm eval`'s mouse metrics, and the fitted parameters per game.
 #   bench/idm/baselines.sh CORPUS OUT [BUILD_DIR]
-# KINDS (default: mouse_look) selects the manifest's episode kinds; MOTION_OPTS are passed to
+# KINDS (default: mouse_look) selects the manifest's episode kinds; HOLDOUT=first holds out the first
+# train episode instead of the last (the other direction of a two-episode game); MOTION_OPTS are passed to
 # `owl idm baseline motion` (e.g. "--crop 0.8").
 set -euo pipefail
 CORPUS=${1:?usage: baselines.sh CORPUS OUT [BUILD_DIR]}
@@ -18,9 +19,9 @@ mkdir -p "$OUT"
 echo "machine: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); commit $(git -C "$(dirname "$0")" rev-parse --short HEAD); $(date -u +%FT%TZ)"
 t0=$(date +%s)
 # game train... | test... per line, from the manifest
-python3 - "$CORPUS/manifest.json" "$KINDS" >"$OUT/plan.txt" <<'EOF'
+python3 - "$CORPUS/manifest.json" "$KINDS" "${HOLDOUT:-last}" >"$OUT/plan.txt" <<'EOF'
 import json, sys
-m = json.load(open(sys.argv[1])); kinds = sys.argv[2].split()
+m = json.load(open(sys.argv[1])); kinds = sys.argv[2].split(); first = sys.argv[3] == "first"
 games = {}
 for e in m["episodes"]:
     if e.get("status", "ok") != "ok" or e.get("kind") not in kinds: continue
@@ -28,13 +29,13 @@ for e in m["episodes"]:
 for g, s in sorted(games.items()):
     note = ""
     if not s["test"] and len(s["train"]) >= 2:
-        s["test"] = [s["train"].pop()]; note = "held-out-train"
+        s["test"] = [s["train"].pop(0 if first else -1)]; note = "held-out-train"
     if s["train"] and s["test"]:
         print(g, note or "-", ",".join(s["train"]), ",".join(s["test"]))
 EOF
 printf '%-10s %-7s %-22s %9s %9s %9s %9s %7s\n' game pred episode pearson_x pearson_y scale_x scale_y samples
 while read -r game note train test; do
-  [ "$note" = "-" ] || echo "# $game: no test episode in the manifest; its last train episode is held out"
+  [ "$note" = "-" ] || echo "# $game: no test episode in the manifest; its ${HOLDOUT:-last} train episode is held out"
   IFS=, read -r -a tr <<<"$train"
   IFS=, read -r -a te <<<"$test"
   fit=()

@@ -99,8 +99,7 @@ PhaseCorrelator::Spectrum PhaseCorrelator::prepare_gray(const double* gray, cons
 PhaseCorrelator::Spectrum PhaseCorrelator::prepare(const uint8_t* rgb, const Rect& r) const {
   const size_t nn = static_cast<size_t>(n_) * static_cast<size_t>(n_);
   std::vector<double> gray(nn);
-  for (size_t i = 0; i < nn; ++i)
-    gray[i] = 0.299 * rgb[3 * i] + 0.587 * rgb[3 * i + 1] + 0.114 * rgb[3 * i + 2];
+  for (size_t i = 0; i < nn; ++i) gray[i] = 0.299 * rgb[3 * i] + 0.587 * rgb[3 * i + 1] + 0.114 * rgb[3 * i + 2];
   return prepare_gray(gray.data(), r);
 }
 
@@ -315,7 +314,8 @@ std::vector<std::vector<IntervalShift>> estimate_shifts(LabelInput& input, int s
   std::vector<PhaseCorrelator::Spectrum> prev(nr), cur(nr);
   for (size_t i = 0; i < n; ++i) {
     auto rgb = input.frames->next_frame(i);
-    for (size_t k = 0; k < nr; ++k) cur[k] = rgb.size() == bytes ? pc.prepare(rgb.data(), rects[k]) : PhaseCorrelator::Spectrum{};
+    for (size_t k = 0; k < nr; ++k)
+      cur[k] = rgb.size() == bytes ? pc.prepare(rgb.data(), rects[k]) : PhaseCorrelator::Spectrum{};
     if (i > 0) {
       const uint32_t u = input.screens[i].uri_index;
       for (size_t k = 0; k < nr; ++k) {
@@ -472,8 +472,8 @@ MotionParams fit_motion(const std::vector<FitData>& data, const MotionSettings& 
         const int64_t lo = d.screen_ts[s.index - 1] - lag_ns, hi = d.screen_ts[s.index] - lag_ns;
         const size_t a = static_cast<size_t>(std::upper_bound(ts.begin(), ts.end(), lo) - ts.begin());
         const size_t b = static_cast<size_t>(std::upper_bound(ts.begin(), ts.end(), hi) - ts.begin());
-        rows.push_back({above(s, settings), s.sx, s.sy, static_cast<double>(cx[b] - cx[a]),
-                        static_cast<double>(cy[b] - cy[a])});
+        rows.push_back(
+            {above(s, settings), s.sx, s.sy, static_cast<double>(cx[b] - cx[a]), static_cast<double>(cy[b] - cy[a])});
       }
     }
     std::vector<double> sx, sy, gx, gy;
@@ -526,8 +526,7 @@ MotionParams fit_motion(const std::vector<std::string>& recordings, const Motion
     bar.set_enabled(progress);
     auto shifts = estimate_shifts(in, settings.size, tried, [&](size_t k, size_t) { bar.update(k); });
     bar.finish();
-    if (in.frames->failed() == in.screens.size())
-      throw d2e::Error("none of its video frames could be decoded", path);
+    if (in.frames->failed() == in.screens.size()) throw d2e::Error("none of its video frames could be decoded", path);
     for (size_t k = 0; k < tried.size(); ++k) {
       FitData dk = d;
       dk.shifts = std::move(shifts[k]);
@@ -667,9 +666,7 @@ BaselineBatchResult run_baseline_batch(const BaselineBatchOptions& opt) {
       if (opt.progress)
         std::fprintf(stderr, "%s -> %s: %zu screens, %zu actions%s\n", input.c_str(), output.c_str(),
                      out.screens.size(), out.actions.size(),
-                     out.stats.frames_failed
-                         ? fmt::format(" ({} frames black)", out.stats.frames_failed).c_str()
-                         : "");
+                     out.stats.frames_failed ? fmt::format(" ({} frames black)", out.stats.frames_failed).c_str() : "");
     } catch (const std::exception& e) {
       ++res.failed;
       res.errors.push_back(e.what());

@@ -17,8 +17,8 @@
 #include <nlohmann/json.hpp>
 
 #include <complex>
-#include <functional>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -57,7 +57,7 @@ class PhaseCorrelator {
 
  private:
   int n_;
-  std::vector<std::complex<double>> twiddle_;  // e^{-2 pi i k / n}, k < n/2
+  std::vector<std::complex<double>> twiddle_;                               // e^{-2 pi i k / n}, k < n/2
   void fft(std::complex<double>* data, size_t stride, bool inverse) const;  // in place, n values
   void fft2(std::vector<std::complex<double>>& a, bool inverse) const;
 };
@@ -68,7 +68,7 @@ class PhaseCorrelator {
 // A part of the frame, as fractions of its width and height.
 struct MotionRegion {
   double x0 = 0, y0 = 0, x1 = 1, y1 = 1;
-  std::string text() const;                        // "x0,y0,x1,y1"
+  std::string text() const;                         // "x0,y0,x1,y1"
   static MotionRegion parse(const std::string& s);  // throws std::invalid_argument
   PhaseCorrelator::Rect rect(int n) const;
   bool operator==(const MotionRegion&) const = default;
@@ -78,8 +78,8 @@ struct MotionRegion {
 std::vector<MotionRegion> default_fit_regions();
 
 struct MotionSettings {
-  int size = 128;       // frames are decoded (stretched) at size x size, a power of two
-  MotionRegion region;  // the part of the frame that is correlated
+  int size = 128;             // frames are decoded (stretched) at size x size, a power of two
+  MotionRegion region;        // the part of the frame that is correlated
   double min_shift_px = 1.0;  // |shift| below this (source pixels): no event
   double min_peak = 0.03;     // weaker correlation peak: no event
 };
@@ -92,8 +92,8 @@ struct MotionParams {
   // What the fit saw (for the JSON; not needed to predict).
   struct Fit {
     std::vector<std::string> files;
-    uint64_t intervals = 0;  // frame pairs with a valid shift
-    uint64_t samples = 0;    // of them, above the thresholds (the least-squares samples)
+    uint64_t intervals = 0;                      // frame pairs with a valid shift
+    uint64_t samples = 0;                        // of them, above the thresholds (the least-squares samples)
     std::optional<double> pearson_x, pearson_y;  // shift against mouse over the least-squares samples
     // the fitted predictions (nothing below the thresholds) against the mouse, over the frame pairs
     // where either moved: what lag and region are chosen by
@@ -121,10 +121,10 @@ struct MotionParams {
 
 // The global shift between each screen and the one before it, in source pixels.
 struct IntervalShift {
-  size_t index = 0;         // into LabelInput::screens (the later frame); index >= 1
-  double sx = 0, sy = 0;    // source pixels
+  size_t index = 0;       // into LabelInput::screens (the later frame); index >= 1
+  double sx = 0, sy = 0;  // source pixels
   double peak = 0;
-  bool valid = false;       // both frames decoded, not flat, same video
+  bool valid = false;  // both frames decoded, not flat, same video
 };
 
 // Decodes the input's frames (at settings.size, once each) and correlates consecutive ones. `on_frame`
@@ -147,8 +147,8 @@ std::vector<MouseMove> read_mouse_moves(const std::string& mcap_path);
 // Least-squares fit on ground-truth OWAMcap recordings with video (each: open_mcap_input at settings.size,
 // estimate_shifts, read_mouse_moves). Tries lags 0, 25, ..., 250 ms and, when `regions` is not empty,
 // each of those regions instead of settings.region; keeps the lag (and region) with the highest
-// predicted_pearson_x^2 + predicted_pearson_y^2 (negative correlations count 0). Throws d2e::Error naming the file that has no video screens or no mouse
-// moves, or when there are too few samples above the thresholds.
+// predicted_pearson_x^2 + predicted_pearson_y^2 (negative correlations count 0). Throws d2e::Error naming the file that
+// has no video screens or no mouse moves, or when there are too few samples above the thresholds.
 MotionParams fit_motion(const std::vector<std::string>& recordings, const MotionSettings& settings,
                         const LabelConfig& config = {}, bool progress = false,
                         const std::vector<MotionRegion>& regions = {});

@@ -317,8 +317,7 @@ TEST(IdmBaseline, BadInputIsAClearError) {
   expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --fit b.mcap", 2, "excludes");
   expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --size 100", 2, "power of two");
   expect("idm baseline motion " + d + "rec.mkv' --params a.json", 2, "-o");
-  expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --region 0,0,2,1", 2,
-         "--region");
+  expect("idm baseline motion " + d + "rec.mkv' -o " + d + "o.mcap' --params a.json --region 0,0,2,1", 2, "--region");
   expect("idm baseline", 2, "");
   expect("idm baseline noop", 2, "INPUT");
   EXPECT_FALSE(fs::exists(dir.path / "o.mcap"));
