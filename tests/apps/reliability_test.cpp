@@ -154,6 +154,8 @@ TEST_F(Reliability, ExitCodesOfEverySubcommand) {
       {"data vocab", "", false},
       {"convert vpt", "/no/such/dir/a.jsonl -o out", true},
       {"convert csgo", "/no/such/dir/a.hdf5 -o out", true},
+      {"idm baseline noop", m + " -o out.mcap", true},
+      {"idm baseline motion", m + " -o out.mcap --fit " + m, true},
   };
   for (const auto& [cmd, missing, required] : commands) {
     cases.push_back({cmd + " --no-such-option", 2});
