@@ -11,6 +11,9 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 #include <fcntl.h>
 #include <filesystem>
 #include <fstream>
@@ -169,6 +172,25 @@ inline const char* skip_ws(const char* p, const char* end) {
 // A plain string starting after its opening quote; false if it has escapes, control or non-ASCII bytes.
 inline bool plain_string(const char*& p, const char* end, std::string_view& out) {
   const char* b = p;
+#ifdef __SSE2__
+  // 16 bytes at a time (never past the line's end): the first quote, backslash, control or non-ASCII
+  // byte decides, as in the byte loop below. Scanning strings was most of the parse.
+  const __m128i quote = _mm_set1_epi8('"'), backslash = _mm_set1_epi8('\\'), space = _mm_set1_epi8(0x20);
+  while (end - p >= 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+    // signed bytes: < 0x20 holds both the control bytes and every byte >= 0x80
+    const __m128i stop = _mm_or_si128(_mm_or_si128(_mm_cmpeq_epi8(v, quote), _mm_cmpeq_epi8(v, backslash)),
+                                      _mm_cmplt_epi8(v, space));
+    if (const unsigned m = static_cast<unsigned>(_mm_movemask_epi8(stop))) {
+      const char* hit = p + __builtin_ctz(m);
+      if (*hit != '"') return false;
+      out = {b, static_cast<size_t>(hit - b)};
+      p = hit + 1;
+      return true;
+    }
+    p += 16;
+  }
+#endif
   while (p < end) {
     auto c = static_cast<unsigned char>(*p);
     if (c == '"') {

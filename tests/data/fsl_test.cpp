@@ -5,6 +5,7 @@
 #include "data/synthetic.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cstdlib>
@@ -333,6 +334,30 @@ TEST(EventsJsonl, ParsesWritesAndReportsErrorsWithLineNumbers) {
   EXPECT_NE(err("{\"episode\":\"a\",\"topic\":\"mouse/raw\",\"timestamp_ns\":1,\"dx\":99999999999,\"dy\":0}")
                 .find("out of range"),
             std::string::npos);
+}
+
+// The hand parser scans strings 16 bytes at a time: an escape, a non-ASCII byte or the closing quote at
+// every position of a long string gives what the general JSON parser gives.
+TEST(EventsJsonl, LongStringsWithEscapesAndUnicodeAtEveryPosition) {
+  for (size_t at = 0; at < 40; ++at) {
+    for (const std::string& special :
+         {std::string("\\\""), std::string("\\u00e9"), std::string("\xc3\xa9"), std::string("\\\\"), std::string("")}) {
+      std::string name = std::string(at, 'x') + special + std::string(40 - at, 'y');
+      std::string uri = std::string(at, 'u') + special + ".mkv";
+      std::istringstream in("{\"episode\":\"" + name + "\",\"topic\":\"screen\",\"timestamp_ns\":1,\"uri\":\"" + uri +
+                            "\",\"pts_ns\":2}\n");
+      auto eps = parse_events_jsonl(in, "long.jsonl");
+      ASSERT_EQ(eps.size(), 1u);
+      EXPECT_EQ(eps[0].path, nlohmann::json::parse("\"" + name + "\"").get<std::string>()) << at << " " << special;
+      ASSERT_EQ(eps[0].uris.size(), 1u);
+      EXPECT_EQ(eps[0].uris[0], nlohmann::json::parse("\"" + uri + "\"").get<std::string>()) << at << " " << special;
+      EXPECT_EQ(eps[0].events.at(0), Event::screen(1, 0, 2));
+    }
+  }
+  // An unterminated long string is an error naming the line, not a read past the line.
+  std::istringstream bad("{\"episode\":\"a\",\"topic\":\"screen\",\"timestamp_ns\":1,\"uri\":\"" +
+                         std::string(50, 'z') + "\n{\"episode\":\"a\"}\n");
+  EXPECT_THROW(parse_events_jsonl(bad, "bad.jsonl"), InvalidInputError);
 }
 
 TEST(Npy, RejectsCorruptFiles) {
