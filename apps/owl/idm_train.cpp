@@ -178,7 +178,12 @@ static owl::Command idm_train_cmd{
       app.add_option("--limit", o->limit, "use only the first N sequences of each training dataset (0 = all)");
       app.add_option("--val-sequences", o->val_sequences, "sequences per validation dataset")->capture_default_str();
       app.add_option("--plot-every", o->plot_every, "steps between loss.svg refreshes")->capture_default_str();
-      app.add_flag("--resume", o->resume, "continue the run in -o from its checkpoint (same datasets)");
+      auto* resume = app.add_flag("--resume", o->resume, "continue the run in -o from its checkpoint (same datasets)");
+      app.add_option("--init", o->init,
+                     "start from these weights (RUN_DIR, model.safetensors or checkpoint.pt; its architecture, "
+                     "fresh optimizer and schedule; vocabulary, image tokens and tau must match the data)")
+          ->excludes(resume)
+          ->excludes(preset);
       app.add_option("--stop-after", o->stop_after, "stop after this many steps of this invocation, with a checkpoint");
       app.add_option("--nproc", *nproc, "start this many local data-parallel processes (c10d Gloo on loopback)")
           ->check(CLI::Range(1, 256))

@@ -220,6 +220,26 @@ Source open_source(const std::string& dir, double weight) {
   return s;
 }
 
+// --init: the initial run's config.json and its weights file (a run directory prefers model.safetensors).
+json read_init_config(const std::string& init, fs::path& weights) {
+  const fs::path p = init;
+  fs::path dir;
+  if (fs::is_directory(p)) {
+    dir = p;
+    weights = fs::exists(p / "model.safetensors") ? p / "model.safetensors" : p / "checkpoint.pt";
+  } else {
+    weights = p;
+    dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
+  }
+  if (!fs::exists(weights)) throw std::invalid_argument(fmt::format("--init: {} does not exist", weights.string()));
+  std::ifstream in(dir / "config.json");
+  if (!in) throw std::invalid_argument(fmt::format("--init: {} has no config.json", dir.string()));
+  json c = json::parse(in, nullptr, false);
+  if (c.is_discarded() || !c.contains("model") || !c.contains("vocab"))
+    throw std::invalid_argument(fmt::format("--init: {} is not a d2e-idm run config", (dir / "config.json").string()));
+  return c;
+}
+
 struct Sample {
   uint32_t src = 0;
   uint32_t row = 0;
@@ -461,7 +481,8 @@ int train(const TrainOptions& o) {
     throw std::invalid_argument(fmt::format("{} weights for {} datasets", o.weights.size(), o.train_dirs.size()));
 
   // ---- configuration (fresh, or the run's own on --resume)
-  json run_cfg;
+  json run_cfg, init_cfg;
+  fs::path init_weights;
   ModelConfig mc;
   TrainConfig tc;
   const fs::path ckpt = run / "checkpoint.pt";
@@ -492,6 +513,15 @@ int train(const TrainOptions& o) {
                                                                                            }())
                                 : ModelConfig::preset(preset);
     tc = TrainConfig::preset(preset);
+    if (!o.init.empty()) {
+      // --init: the architecture and the training defaults (lr, batch, ...) come from the initial run
+      if (file.contains("model"))
+        throw std::invalid_argument(fmt::format("--init: {} sets a model; the architecture comes from {}",
+                                                o.config_file, o.init));
+      init_cfg = read_init_config(o.init, init_weights);
+      mc = ModelConfig::from_json(init_cfg.at("model"));
+      if (init_cfg.contains("train")) tc = TrainConfig::from_json(init_cfg.at("train"));
+    }
     if (file.contains("train")) {
       json t = tc.to_json();
       t.update(file["train"]);
@@ -556,6 +586,21 @@ int train(const TrainOptions& o) {
   if (mc.vocab_size != max_id + 1)
     throw std::invalid_argument(
         fmt::format("the datasets' vocabulary has {} ids but the model has {}", max_id + 1, mc.vocab_size));
+  if (!init_cfg.is_null()) {
+    const std::string ih = init_cfg.at("vocab").at("hash").get<std::string>();
+    if (ih != vocab_hash)
+      throw std::invalid_argument(
+          fmt::format("--init {}: its vocabulary {} differs from the datasets' vocabulary {}", o.init, ih, vocab_hash));
+    const int it = init_cfg.value("image_tokens", mc.image_tokens());
+    if (it != srcs[0].image_tokens)
+      throw std::invalid_argument(fmt::format("--init {}: it was trained with {} image tokens per frame, the datasets "
+                                              "have {}",
+                                              o.init, it, srcs[0].image_tokens));
+    const int64_t itau = init_cfg.value("tau_ns", int64_t(0));
+    if (itau != srcs[0].tau_ns)
+      throw std::invalid_argument(fmt::format("--init {}: it was trained with tau {} ns, the datasets have tau {} ns",
+                                              o.init, itau, srcs[0].tau_ns));
+  }
 
   // ---- schedule
   const int64_t G = int64_t(tc.micro_batch) * tc.grad_accum * dist.world;
@@ -587,6 +632,10 @@ int train(const TrainOptions& o) {
   torch::Device device(o.device);
   torch::manual_seed(tc.seed);
   IdmModel model(mc);
+  if (!init_weights.empty()) {
+    if (init_weights.extension() == ".safetensors") import_safetensors(*model, init_weights);
+    else load_checkpoint_weights(*model, init_weights);
+  }
   model->to(device);
   std::vector<torch::Tensor> params = model->parameters(), decay, no_decay;
   for (const auto& p : model->named_parameters())
@@ -641,6 +690,9 @@ int train(const TrainOptions& o) {
           {"vocab", {{"file", "vocab.json"}, {"hash", vocab_hash}, {"size", mc.vocab_size}, {"pad_id", ids.pad}}},
           {"datasets", json::array()},
           {"val_datasets", json::array()}};
+      if (!init_cfg.is_null())
+        run_cfg["init"] = {{"weights", fs::absolute(init_weights).string()},
+                           {"step", init_cfg.value("total_steps", int64_t(0))}};
       for (const auto& s : srcs)
         run_cfg["datasets"].push_back({{"dir", fs::absolute(s.dir).string()},
                                        {"weight", s.weight},

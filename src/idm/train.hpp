@@ -36,6 +36,9 @@ struct TrainOptions {
   int val_sequences = 32;        // per validation dataset
   int64_t plot_every = 10;       // steps between loss-plot refreshes
   bool resume = false;
+  // Initial weights (a run directory, its model.safetensors or a checkpoint.pt): the architecture comes from
+  // that run, the optimizer and schedule start fresh. Its vocabulary, image tokens and tau must match the data.
+  std::string init;
   bool progress = true;
   int64_t stop_after = 0;  // stop (with a checkpoint) after this many steps of this run
   bool export_safetensors = true;

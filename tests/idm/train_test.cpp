@@ -215,6 +215,52 @@ TEST_F(IdmTrain, SafetensorsLoadWithNumpyAndReimport) {
   EXPECT_EQ(weights(run + "/from_ckpt.safetensors"), w);
 }
 
+TEST_F(IdmTrain, InitStartsFromAnotherRunsWeights) {
+  const std::string a = fresh("init_a"), b = fresh("init_b");
+  auto r = owl(train_cmd(a, "--steps 20 --micro-batch 2 --lr 0.004"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  // one step at a negligible learning rate: b starts from a's weights (and architecture, without --config)
+  r = owl("idm train " + fsl4() + " -o " + b + " --init " + a + " --steps 1 --micro-batch 2 --lr 1e-12 " +
+          "--threads 1 --no-progress");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto wa = weights(a + "/model.safetensors"), wb = weights(b + "/model.safetensors");
+  ASSERT_EQ(wa.size(), wb.size());
+  for (const auto& [name, va] : wa) {
+    ASSERT_TRUE(wb.count(name)) << name;
+    const auto& vb = wb[name];
+    ASSERT_EQ(va.size(), vb.size()) << name;
+    for (size_t i = 0; i < va.size(); ++i) ASSERT_NEAR(va[i], vb[i], 1e-5) << name << "[" << i << "]";
+  }
+  const double a_first = read_metrics(a).front()["loss"], b_first = read_metrics(b).front()["loss"];
+  EXPECT_LT(b_first, a_first - 1.0);  // a trained start, not a random one
+  json cfg = json::parse(std::ifstream(fs::path(b) / "config.json"));
+  EXPECT_EQ(cfg["model"]["name"], "micro");
+  EXPECT_EQ(cfg["total_steps"], 1);  // a fresh schedule
+  EXPECT_NE(cfg["init"]["weights"].get<std::string>().find("model.safetensors"), std::string::npos);
+  // a checkpoint works as well
+  r = owl("idm train " + fsl4() + " -o " + fresh("init_c") + " --init " + a + "/checkpoint.pt --steps 1 " +
+          "--threads 1 --no-progress");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  // mismatches are named: image tokens, tau, a model in --config, a missing file, --init with --resume
+  r = owl("idm train " + (root() / "fsl16").string() + " -o " + fresh("init_k") + " --init " + a + " --steps 1");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("image tokens"), std::string::npos) << r.out;
+  const std::string tau0 = (root() / "fsl4_tau0").string();
+  r = owl("data fsl " + (root() / "ev").string() + " -o " + tau0 + " --seq-len 256 --image-tokens 4 --tau 0");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = owl("idm train " + tau0 + " -o " + fresh("init_tau") + " --init " + a + " --steps 1");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("tau 100000000 ns, the datasets have tau 0 ns"), std::string::npos) << r.out;
+  r = owl(train_cmd(fresh("init_cfg"), "--init " + a + " --steps 1"));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("architecture comes from"), std::string::npos) << r.out;
+  r = owl("idm train " + fsl4() + " -o " + fresh("init_missing") + " --init " + a + "/nope.safetensors --steps 1");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("nope.safetensors does not exist"), std::string::npos) << r.out;
+  r = owl("idm train " + fsl4() + " -o " + b + " --init " + a + " --resume");
+  EXPECT_EQ(r.rc, 2) << r.out;
+}
+
 TEST_F(IdmTrain, BadInputIsNamed) {
   // K mismatch: the dataset has 16 image tokens per frame, the micro model produces 4
   auto r = owl("idm train " + (root() / "fsl16").string() + " -o " + fresh("bad_k") + " --config " + micro_config() +
