@@ -11,5 +11,14 @@ if(TARGET d2e_idm)
   if(TARGET owl)
     d2e_add_test(NAME idm_train_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/train_test.cpp LIBS d2e_idm LABELS idm)
     add_dependencies(idm_train_test owl)
+    # bench/idm/experiment.py --smoke end to end (records 2 short episodes of real games under Xvfb, trains,
+    # labels, scores, writes the report; then a cached rerun): a few minutes, so slow.
+    find_package(Python3 COMPONENTS Interpreter)
+    if(Python3_Interpreter_FOUND)
+      add_test(NAME idm.experiment_smoke
+        COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_LIST_DIR}/experiment_smoke.py ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}
+        WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+      set_tests_properties(idm.experiment_smoke PROPERTIES LABELS "idm;slow;xvfb" TIMEOUT 1200)
+    endif()
   endif()
 endif()
