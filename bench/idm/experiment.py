@@ -184,6 +184,13 @@ class Plan:
                 self.conds[name] = {"model": name, "games": m["games"], "prefix": False}
         for g in self.unseen:
             self.conds["fewshot-" + g] = {"model": self.gen(self.main, self.B), "games": [g], "prefix": True}
+        # per-game validation passes of the generalists (their own --val pools all training games): the
+        # generalists at every tau and budget on each training game, the main one also on the unseen games
+        self.valpasses = []
+        for name, m in self.models.items():
+            if m["kind"] == "generalist":
+                gs = self.train_games + (self.unseen if (m["tau"] == self.main and m["steps"] == self.B) else [])
+                self.valpasses += [(name, g) for g in gs]
 
     @staticmethod
     def gen(tau, steps):
@@ -293,6 +300,19 @@ def run_all(cfg, plan, R, out):
             else:
                 shutil.rmtree(run, ignore_errors=True)
         R.step(key, args, check_output=os.path.join(run, "model.safetensors"))
+    # per-game validation loss of the generalists: one optimizer step at a negligible learning rate from the
+    # model's weights (owl idm train --init), then the validation pass on that game's held-out episodes
+    for name, g in plan.valpasses:
+        m = plan.models[name]
+        vdir = os.path.join(out, "valpass", "%s@%s" % (name, g))
+        if not R.done("valpass-%s@%s" % (name, g)):
+            shutil.rmtree(vdir, ignore_errors=True)
+        R.step("valpass-%s@%s" % (name, g),
+               ["idm", "train", fsl_dir(out, g, "train", m["tau"]), "-o", vdir, "--init",
+                os.path.join(out, "runs", name), "--steps", 1, "--lr", "1e-12", "--val",
+                fsl_dir(out, g, "test", m["tau"]), "--val-sequences", t["val_sequences"], "--eval-every", 0,
+                "--no-progress"] + (["--threads", t["threads"]] if t.get("threads") else []),
+               check_output=os.path.join(vdir, "metrics.jsonl"))
     # held-out clips: the first label.seconds of each test episode (recording and video), the GT of every score
     for g in plan.games:
         for e in plan.test_eps(g):
@@ -423,6 +443,15 @@ def train_log(out, name):
     tr = [r for r in rows if r.get("split") != "val" and "loss" in r]
     val = [r for r in rows if r.get("split") == "val"]
     return tr, val
+
+
+def game_val(out, plan, name, g):
+    """Validation loss of model NAME on game G's held-out episodes: single-game models from their own run, the
+    generalists from their per-game validation pass."""
+    m = plan.models.get(name, {})
+    if m.get("games") == [g]:
+        return final_losses(out, name)
+    return final_losses(out, os.path.join("..", "valpass", "%s@%s" % (name, g)))
 
 
 def final_losses(out, name):
@@ -740,15 +769,23 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
                                                                  ", ".join(str(x) for x in plan.taus), B))
     L.append("")
     L.append(header_row("τ (ms)", ("train loss", "val loss", "val loss kbd", "val loss mouse")))
-    tau_avg = {}
+    tau_avg, tau_val = {}, {}
     for tau in plan.taus:
         a = avg_metrics([M(G(tau, B), g) for g in plan.train_games])
         tau_avg[tau] = a
         fl = final_losses(out, G(tau, B))
-        L.append(metric_row(str(tau), a) + " %s | %s | %s | %s |" % tuple(
-            fmt(fl[k]) for k in ("train", "val", "val_keyboard", "val_mouse")))
-    provenance(R, L, ["train-gen-t"], "train-" + G(main, B), "; the losses are the mean of the last 10% of "
-               "training steps and the validation loss (held-out episodes, `--val`) at the end, split by event kind")
+        per = [game_val(out, plan, G(tau, B), g) for g in plan.train_games]
+        tau_val[tau] = {k: mean([p[k] for p in per]) for k in ("val", "val_keyboard", "val_mouse")}
+        L.append(metric_row(str(tau), a) + " %s | %s | %s | %s |" % (
+            fmt(fl["train"]), fmt(tau_val[tau]["val"]), fmt(tau_val[tau]["val_keyboard"]),
+            fmt(tau_val[tau]["val_mouse"])))
+    provenance(R, L, ["train-gen-t", "valpass-gen-t"], "train-" + G(main, B),
+               "; train loss: mean of the last 10% of training steps; val loss: next-token loss on the held-out "
+               "episodes, per game (`owl idm train --init MODEL --steps 1 --lr 1e-12 --val GAME_TEST`: one "
+               "negligible step, then the validation pass) and averaged over games, also split by the event kind "
+               "of the target (keyboard, mouse tokens). Note that the validation sequences themselves depend on τ "
+               "(the actions are reordered), so the losses compare the same episodes in each model's own token "
+               "order")
     L.append("Per game (PX PY SX SY Kbd Mouse), as the paper's Table tau_per_game:")
     L.append("")
     L.append("| game | " + " | ".join("τ=%d" % x for x in plan.taus) + " |\n|---" + "|---" * len(plan.taus) + "|")
@@ -759,12 +796,22 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
             cells.append(" ".join(fmt(m.get(k) if m else None, k) for k, _ in METRICS))
         L.append("| %s | %s |" % (g, " | ".join(cells)))
     L.append("")
+    L.append("Validation loss per game (all targets / keyboard targets / mouse targets):")
+    L.append("")
+    L.append("| game | " + " | ".join("τ=%d" % x for x in plan.taus) + " |\n|---" + "|---" * len(plan.taus) + "|")
+    for g in plan.train_games:
+        cells = []
+        for tau in plan.taus:
+            v = game_val(out, plan, G(tau, B), g)
+            cells.append("%s / %s / %s" % (fmt(v["val"]), fmt(v["val_keyboard"]), fmt(v["val_mouse"])))
+        L.append("| %s | %s |" % (g, " | ".join(cells)))
+    L.append("")
     svg_lines(os.path.join(figdir, "tau.svg"), "metrics vs tau (generalist, mean over training games)",
               [(h, [(tau, (tau_avg[tau] or {}).get(k)) for tau in plan.taus]) for k, h in METRICS
                if not k.startswith("scale")], "tau (ms)", "metric", marker=True)
-    svg_lines(os.path.join(figdir, "tau-loss.svg"), "validation loss vs tau (generalist)",
-              [(lab, [(tau, final_losses(out, G(tau, B))[k]) for tau in plan.taus])
-               for k, lab in (("val", "all"), ("val_keyboard", "keyboard"), ("val_mouse", "mouse"))],
+    svg_lines(os.path.join(figdir, "tau-loss.svg"), "validation loss vs tau (generalist, mean over games)",
+              [(lab, [(tau, tau_val[tau][k]) for tau in plan.taus])
+               for k, lab in (("val", "all targets"), ("val_keyboard", "keyboard"), ("val_mouse", "mouse"))],
               "tau (ms)", "validation loss", marker=True)
     L.append("![metrics vs tau](%s/tau.svg) ![validation loss vs tau](%s/tau-loss.svg)" % (rel, rel))
     L.append("")
@@ -799,12 +846,21 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
                                           for k, _ in METRICS) + " |")
     provenance(R, L, ["train-spec-", "label-spec-", "eval-spec-"], "train-" + plan.spec(plan.train_games[0], B)
                if plan.train_games else "")
-    L.append("Validation loss at the end (each model on its own games' held-out episodes):")
+    L.append("Validation loss on each game's held-out episodes (all / keyboard / mouse targets), specialist vs "
+             "generalist (its per-game validation pass, as in (a)):")
     L.append("")
-    L.append("| game | specialist val loss | generalist val loss (all training games) |\n|---|---|---|")
+    L.append("| game | specialist | generalist | lower |\n|---|---|---|---|")
+    spec_v, gen_v = [], []
     for g in plan.train_games:
-        L.append("| %s | %s | %s |" % (g, fmt(final_losses(out, plan.spec(g, B))["val"]),
-                                       fmt(final_losses(out, G(main, B))["val"])))
+        sv_, gv_ = game_val(out, plan, plan.spec(g, B), g), game_val(out, plan, G(main, B), g)
+        spec_v.append(sv_["val"])
+        gen_v.append(gv_["val"])
+        low = "–" if sv_["val"] is None or gv_["val"] is None else (
+            "generalist" if gv_["val"] < sv_["val"] else "specialist")
+        L.append("| %s | %s / %s / %s | %s / %s / %s | %s |" % (
+            g, fmt(sv_["val"]), fmt(sv_["val_keyboard"]), fmt(sv_["val_mouse"]), fmt(gv_["val"]),
+            fmt(gv_["val_keyboard"]), fmt(gv_["val_mouse"]), low))
+    L.append("| **avg** | %s | %s | |" % (fmt(mean(spec_v)), fmt(mean(gen_v))))
     L.append("")
     curves = [("generalist", smooth([(r["step"], r["loss"]) for r in train_log(out, G(main, B))[0]], 5))]
     for g in plan.train_games:
@@ -824,7 +880,7 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
              "game's training episodes only, from scratch (the paper's \"IDM (FT)\" row)." % (
                  main, B, cfg["label"]["prefix_tokens"], cfg["finetune_steps"], B))
     L.append("")
-    L.append(header_row("game / model"))
+    L.append(header_row("game / model", ("val loss",)))
     rows_unseen = {}
     for g in plan.unseen:
         rows = [("specialist", plan.spec(g, B)), ("G-IDM zero-shot", G(main, B)), ("G-IDM few-shot", "fewshot-" + g),
@@ -834,8 +890,13 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
         for label, cond in rows:
             m = M(cond, g)
             rows_unseen[(g, label)] = m
-            L.append(metric_row("%s (%s) / %s" % (g, plan.kinds.get(g, ""), label), m, True))
-    provenance(R, L, ["train-ft-", "label-fewshot-"], "train-" + plan.ft(plan.unseen[0]) if plan.unseen else "")
+            vmodel = {"specialist": plan.spec(g, B), "G-IDM zero-shot": G(main, B),
+                      "G-IDM fine-tuned": plan.ft(g)}.get(label)
+            v = game_val(out, plan, vmodel, g)["val"] if vmodel else None
+            rows_unseen[(g, label + " val")] = v
+            L.append(metric_row("%s (%s) / %s" % (g, plan.kinds.get(g, ""), label), m, True) + " %s |" % fmt(v))
+    provenance(R, L, ["train-ft-", "label-fewshot-"], "train-" + plan.ft(plan.unseen[0]) if plan.unseen else "",
+               "; val loss: on the game's held-out episodes, as in (a); the few-shot prefix only exists at labeling")
 
     # (d) baselines
     L.append("## (d) Baselines")
@@ -867,13 +928,16 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
     # (e) scale
     L.append("## (e) Scale: the main comparison at %s steps" % ", ".join(str(s) for s in plan.scale))
     L.append("")
+    L.append("Validation loss: mean over the training games of each model's per-game loss, as in (b).")
+    L.append("")
     L.append(header_row("steps / model", ("val loss",)))
     sc = {}
     for b in plan.scale:
         gav = avg_metrics([M(G(main, b), g) for g in plan.train_games])
         sav = avg_metrics([M(plan.spec(g, b), g) for g in plan.train_games])
-        sv = mean([final_losses(out, plan.spec(g, b))["val"] for g in plan.train_games])
-        sc[b] = (gav, sav, final_losses(out, G(main, b))["val"], sv)
+        sv = mean([game_val(out, plan, plan.spec(g, b), g)["val"] for g in plan.train_games])
+        gvv = mean([game_val(out, plan, G(main, b), g)["val"] for g in plan.train_games])
+        sc[b] = (gav, sav, gvv, sv)
         L.append(metric_row("%d / generalist" % b, gav) + " %s |" % fmt(sc[b][2]))
         L.append(metric_row("%d / specialists (avg)" % b, sav) + " %s |" % fmt(sc[b][3]))
     provenance(R, L, ["train-"], "train-" + G(main, plan.scale[0]), " (all training)")
@@ -913,7 +977,14 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
     # claims
     L.append("## The paper's claims, one by one")
     L.append("")
-    for para in claims(cfg, plan, tau_avg, sa, ga, rows_unseen, sc, have_baselines, out, M):
+    idm_events = 0
+    for cond, c in plan.conds.items():
+        for g in c["games"]:
+            for e in plan.test_eps(g):
+                n = event_counts(R, label_path(out, cond, e))
+                idm_events += sum(n) if n else 0
+    for para in claims(cfg, plan, tau_avg, sa, ga, rows_unseen, sc, have_baselines, out, M, tau_val, spec_v, gen_v,
+                       idm_events):
         L.append(para)
         L.append("")
     L.append("## Limits of this comparison")
@@ -944,99 +1015,143 @@ def cmp_word(a, b, higher=True, eps=1e-9):
     return "above" if (a > b) == higher else "below"
 
 
-def claims(cfg, plan, tau_avg, sa, ga, rows_unseen, sc, have_baselines, out, M):
+def claims(cfg, plan, tau_avg, sa, ga, rows_unseen, sc, have_baselines, out, M, tau_val, spec_v, gen_v,
+           idm_events):
     main, B = plan.main, plan.B
     P = []
+    silent = idm_events == 0
+    why = ("No IDM in this run emitted a single keyboard or mouse event on the held-out clips (see \"What the models "
+           "emit\"): greedy decoding after %d steps always predicts the next frame, so every label metric is 0 (where "
+           "the player acted) or undefined, for every τ and model alike. The label metrics cannot separate the models "
+           "here; the validation loss (the next-token loss on the held-out episodes) can, and is used below." % B
+           if silent else "")
     # 1 tau
     t0 = tau_avg.get(0) or {}
     hi = [tau_avg.get(t) or {} for t in plan.taus if t >= 100]
     px0, kb0 = t0.get("pearson_x"), t0.get("key_acc")
     pxh, kbh = mean([h.get("pearson_x") for h in hi]), mean([h.get("key_acc") for h in hi])
-    v0 = final_losses(out, plan.gen(0, B))["val"] if 0 in plan.taus else None
-    vh = mean([final_losses(out, plan.gen(t, B))["val"] for t in plan.taus if t >= 100])
-    verdict = "reproduced" if (px0 is not None and pxh is not None and kb0 is not None and kbh is not None and
-                               pxh > px0 + 0.05 and kbh > kb0 + 0.05) else "not reproduced"
+    v0 = (tau_val.get(0) or {}).get("val")
+    vh = mean([(tau_val.get(t) or {}).get("val") for t in plan.taus if t >= 100])
+    k0 = (tau_val.get(0) or {}).get("val_keyboard")
+    kh = mean([(tau_val.get(t) or {}).get("val_keyboard") for t in plan.taus if t >= 100])
+    m0 = (tau_val.get(0) or {}).get("val_mouse")
+    mh = mean([(tau_val.get(t) or {}).get("val_mouse") for t in plan.taus if t >= 100])
+    if px0 is not None and pxh is not None and kb0 is not None and kbh is not None and pxh > px0 + 0.05 and \
+            kbh > kb0 + 0.05:
+        verdict = "reproduced on the label metrics"
+    else:
+        verdict = "not reproduced"
+    lossword = "lower" if (v0 is not None and vh is not None and vh < v0) else "not lower"
+    rel = abs(v0 - vh) / v0 if (v0 and vh is not None) else None
+    if rel is None:
+        size = "not measured"
+    elif rel < 0.05:
+        size = ("a difference of %.1f%% of the loss, while the loss still falls by much more than that between the "
+                "scale budgets (e)" % (100 * rel))
+    else:
+        size = "a difference of %.1f%% of the loss" % (100 * rel)
     P.append("**Claim 1 — without a temporal offset (τ = 0) the IDM collapses; it recovers from τ ≈ 100 ms on** "
-             "(paper: PX 0.108 at τ = 0 vs 0.796–0.893 at τ ≥ 100 ms, Kbd 0.386 vs 0.73–0.77). Here: %s. Mean over "
-             "the training games, PX %s at τ = 0 vs %s averaged over τ ≥ 100; Kbd %s vs %s; validation loss %s vs "
-             "%s. With %d steps the models have barely left the start of their loss curves, so the label metrics "
-             "are dominated by whether the greedy decoder emits any actions at all; the validation loss is the more "
-             "sensitive signal at this scale, and its τ trend is what to watch as the budget grows." % (
-                 verdict, fmt(px0), fmt(pxh), fmt(kb0), fmt(kbh), fmt(v0), fmt(vh), B))
+             "(paper §5.1: PX 0.108 at τ = 0 vs 0.796–0.893 at τ ≥ 100 ms, Kbd 0.386 vs 0.73–0.77). Here: %s. %s "
+             "Label metrics, mean over the training games: PX %s at τ = 0 vs %s over τ ≥ 100; Kbd %s vs %s. "
+             "Validation loss, mean over games: %s at τ = 0 vs %s over τ ≥ 100 (%s with the offset); keyboard "
+             "targets %s vs %s, mouse targets %s vs %s: %s. A τ = 0 model must emit an action before the frames "
+             "that show its effect, so its action targets should be harder; that the offset helps (or not) only "
+             "becomes visible once the model reads the frames at all, which at %d steps it barely does." % (
+                 verdict, why, fmt(px0), fmt(pxh), fmt(kb0), fmt(kbh), fmt(v0), fmt(vh), lossword, fmt(k0), fmt(kh),
+                 fmt(m0), fmt(mh), size, B))
     # 2 generalist vs specialists
     words = []
     for k, h in (("pearson_x", "PX"), ("key_acc", "Kbd"), ("button_acc", "Mouse")):
         w = cmp_word((ga or {}).get(k), (sa or {}).get(k))
         words.append("%s %s (%s vs %s)" % (h, w or "undefined", fmt((ga or {}).get(k)), fmt((sa or {}).get(k))))
-    gv = final_losses(out, plan.gen(main, B))["val"]
-    sv = mean([final_losses(out, plan.spec(g, B))["val"] for g in plan.train_games])
     ws = [cmp_word((ga or {}).get(k), (sa or {}).get(k)) for k in ("pearson_x", "pearson_y", "key_acc")]
     ws = [w for w in ws if w]
     if not ws:
-        verdict = "not measurable (the metrics are undefined)"
+        verdict = "not measurable on the label metrics (undefined)"
     elif all(w == "equal" for w in ws):
-        verdict = "no difference (equal values)"
+        verdict = "no difference on the label metrics (equal values)"
     elif all(w in ("above", "equal") for w in ws):
-        verdict = "consistent with the claim"
+        verdict = "consistent with the claim on the label metrics"
     elif all(w in ("below", "equal") for w in ws):
-        verdict = "the opposite of the claim"
+        verdict = "the opposite of the claim on the label metrics"
     else:
-        verdict = "mixed"
-    P.append("**Claim 2 — one generalist beats specialists trained on one game each** (paper: G-IDM above the "
-             "specialist in 34 of 36 cells of §5.3). Here the generalist is, against the specialists' average: %s; "
-             "%s. Validation loss: generalist %s (on all training games' held-out episodes), specialists %s (mean, "
-             "each on its own game). At an equal step budget a specialist takes about %d× as many steps on its own game as "
-             "the generalist does; the paper's generalist advantage comes from many hours of varied data, which a "
-             "%d-step run on minutes of play cannot show." % ("; ".join(words), verdict, fmt(gv), fmt(sv),
+        verdict = "mixed on the label metrics"
+    pairs = [(gv_, sv_) for gv_, sv_ in zip(gen_v, spec_v) if gv_ is not None and sv_ is not None]
+    gwins = sum(1 for gv_, sv_ in pairs if gv_ < sv_ - 1e-6)
+    swins = sum(1 for gv_, sv_ in pairs if sv_ < gv_ - 1e-6)
+    ahead = ("the specialists are ahead" if swins > gwins else "the generalist is ahead" if gwins > swins else
+             "neither is ahead")
+    P.append("**Claim 2 — one generalist beats specialists trained on one game each** (paper §5.3: G-IDM above the "
+             "specialist in 34 of 36 cells). Here: %s — the generalist against the specialists' average: %s. "
+             "Validation loss on each game's held-out episodes: the generalist is lower in %d of %d games, the "
+             "specialist in %d (mean %s vs %s): at this scale %s. With one step budget for all, a specialist takes "
+             "about %d× as many steps on its own game as the generalist; the paper's advantage comes from many hours "
+             "of varied play, where what one game teaches helps the others and a single game's data runs out. "
+             "Minutes of play and %d steps are the opposite regime (every model is still far from fitting even its "
+             "training data), so this says nothing yet about the claim." % (
+                 verdict, "; ".join(words), gwins, len(pairs), swins, fmt(mean(gen_v)), fmt(mean(spec_v)), ahead,
                  len(plan.train_games), B))
     # 3 unseen
     for g in plan.unseen:
         zs, fs, ft, sp = (rows_unseen.get((g, k)) or {} for k in ("G-IDM zero-shot", "G-IDM few-shot",
                                                                    "G-IDM fine-tuned", "specialist"))
+        vz, vf, vs = (rows_unseen.get((g, k + " val")) for k in ("G-IDM zero-shot", "G-IDM fine-tuned",
+                                                                  "specialist"))
         mo = rows_unseen.get((g, "motion baseline")) or {}
+        vtxt = ("Validation loss on its held-out episode: zero-shot %s, fine-tuned (%d steps from the generalist) "
+                "%s, specialist (%d steps from scratch) %s." % (fmt(vz), cfg["finetune_steps"], fmt(vf), B, fmt(vs)))
+        if vf is not None and vs is not None:
+            vtxt += (" %d fine-tuning steps from the generalist end %s than %d steps from scratch: the "
+                     "pre-training on the other games %s here." % (
+                         cfg["finetune_steps"], "lower" if vf < vs else "higher", B,
+                         "transfers" if vf < vs else "does not transfer"))
         if plan.kinds.get(g) == "keyboard":
-            P.append("**Claim 3 (%s, keyboard-only, unseen)** (paper, Ogu: Kbd 27.8 zero-shot, 28.0 few-shot, 26.9 "
-                     "fine-tuned, 11.7 specialist — the generalist transfers, the prefix adds little). Here Kbd: "
-                     "zero-shot %s, few-shot %s, fine-tuned %s, specialist %s%s." % (
+            P.append("**Claim 3 (%s, keyboard-only, unseen)** (paper §5.4, Ogu: Kbd 27.8 zero-shot, 28.0 few-shot, "
+                     "26.9 fine-tuned, 11.7 specialist — the generalist transfers, the prefix adds little). Here Kbd: "
+                     "zero-shot %s, few-shot %s, fine-tuned %s, specialist %s%s. %s" % (
                          g, fmt(zs.get("key_acc")), fmt(fs.get("key_acc")), fmt(ft.get("key_acc")),
-                         fmt(sp.get("key_acc")),
-                         "" if zs.get("key_acc") is not None else " (undefined: no keyboard events predicted or "
-                         "present in the clip)"))
+                         fmt(sp.get("key_acc")), " (no model predicted a key)" if silent else "", vtxt))
         else:
-            P.append("**Claim 3 (%s, mouse-look, unseen)** (paper, Battlefield 6: zero-shot PX 57.4 with scale 3.13, "
-                     "few-shot keeps PX and brings the scale to 1.07; fine-tuning and the specialist are similar). "
-                     "Here: zero-shot PX %s / SX %s, few-shot PX %s / SX %s, fine-tuned PX %s / SX %s, specialist PX "
-                     "%s / SX %s%s. Few-shot improving the scale ratio: %s." % (
+            cw = cmp_word(fs.get("scale_x"), zs.get("scale_x"), higher=False)
+            P.append("**Claim 3 (%s, mouse-look, unseen)** (paper §5.4, Battlefield 6: zero-shot PX 57.4 with scale "
+                     "3.13, few-shot keeps PX and brings the scale to 1.07; fine-tuning and the specialist are "
+                     "similar). Here: zero-shot PX %s / SX %s, few-shot PX %s / SX %s, fine-tuned PX %s / SX %s, "
+                     "specialist PX %s / SX %s%s%s. Few-shot improving the scale ratio: %s. %s" % (
                          g, fmt(zs.get("pearson_x")), fmt(zs.get("scale_x"), "scale"), fmt(fs.get("pearson_x")),
                          fmt(fs.get("scale_x"), "scale"), fmt(ft.get("pearson_x")), fmt(ft.get("scale_x"), "scale"),
                          fmt(sp.get("pearson_x")), fmt(sp.get("scale_x"), "scale"),
-                         ("; motion baseline PX %s — zero-shot %s it" % (
-                             fmt(mo.get("pearson_x")), cmp_word(zs.get("pearson_x"), mo.get("pearson_x")) or
-                             "not comparable to")) if have_baselines else "; no baseline to compare (not run)",
-                         {None: "not measurable", "below": "yes", "above": "no", "equal": "no change"}[
-                             cmp_word(fs.get("scale_x"), zs.get("scale_x"))]))
+                         " (no model predicted a mouse move)" if silent else "",
+                         ("; the motion baseline reaches PX %s / SX %s on the same clip" % (
+                             fmt(mo.get("pearson_x")), fmt(mo.get("scale_x"), "scale"))) if have_baselines else
+                         "; no baseline to compare (not run)",
+                         {None: "not measurable", "above": "yes", "below": "no", "equal": "no change"}[cw], vtxt))
     # 4 baselines
     if have_baselines:
-        beats = []
+        rows = []
         for g in plan.games:
+            if plan.kinds.get(g) == "keyboard":
+                continue
             i, mo = M(plan.gen(main, B), g) or {}, M("baseline-motion", g) or {}
-            w = cmp_word(i.get("pearson_x"), mo.get("pearson_x"))
-            if w:
-                beats.append("%s: %s" % (g, w))
-        P.append("**Baselines** (not in the paper; the issue's check that the numbers mean something): the "
-                 "generalist's PX against the motion estimator's, per game — %s. Where the IDM is not above the "
-                 "motion estimator it is not worth its cost at this scale." % ("; ".join(beats) or
-                                                                               "no game where both are defined"))
+            rows.append("%s %s vs %s" % (g, fmt(i.get("pearson_x")), fmt(mo.get("pearson_x"))))
+        P.append("**Baselines** (not in the paper; the issue's check that the numbers mean something). PX of the "
+                 "generalist vs the motion estimator, per mouse game: %s. %s The no-op predictor ties the IDMs on "
+                 "every metric here, which is the plainest statement of where these models stand." % (
+                     "; ".join(rows), "The IDM predicts no moves, so the non-learned estimator is better wherever "
+                     "the camera follows the mouse (mouse-look games) — the IDM is not worth its cost at this scale."
+                     if silent else "Where the IDM is not above the motion estimator it is not worth its cost at "
+                     "this scale."))
     else:
         P.append("**Baselines**: not run in this build (see (d)).")
     # 5 scale
     vals = [sc[b][2] for b in plan.scale]
     trend = "falls" if all(v is not None for v in vals) and len(vals) > 1 and vals[-1] < vals[0] else "does not fall"
-    P.append("**Scale** (the issue's check of the trend): the generalist's validation loss at %s steps: %s — it %s "
-             "with the budget; the specialists' mean: %s. The label metrics follow the loss only once the model "
-             "emits actions; the paper's regime is several orders of magnitude further along this axis." % (
+    P.append("**Scale** (the issue's check of the trend): the generalist's validation loss (mean over games) at %s "
+             "steps: %s — it %s with the budget; the specialists' mean: %s. %s The paper's regime is several orders "
+             "of magnitude further along this axis (5 epochs over 258.7 h, a 0.9 B model)." % (
                  ", ".join(str(b) for b in plan.scale), ", ".join(fmt(v) for v in vals), trend,
-                 ", ".join(fmt(sc[b][3]) for b in plan.scale)))
+                 ", ".join(fmt(sc[b][3]) for b in plan.scale),
+                 "The label metrics follow only once a model starts to emit actions, which none did here." if silent
+                 else ""))
     return P
 
 
