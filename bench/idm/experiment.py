@@ -615,9 +615,9 @@ def git_commit():
     try:
         c = subprocess.check_output(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], universal_newlines=True,
                                     stderr=subprocess.DEVNULL).strip()
-        dirty = subprocess.call(["git", "-C", ROOT, "diff", "--quiet", "HEAD", "--", "src", "apps", "bench"],
-                                stderr=subprocess.DEVNULL)
-        return c + (" (+ uncommitted changes)" if dirty else "")
+        st = subprocess.check_output(["git", "-C", ROOT, "status", "--porcelain", "--", "src", "apps", "bench"],
+                                     universal_newlines=True, stderr=subprocess.DEVNULL)
+        return c + (" (+ uncommitted changes)" if st.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -673,9 +673,10 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
     L.append("")
     L.append("| command | commit | started | finished | wall | load average start → end |\n|---|---|---|---|---|---|")
     for inv in meta["invocations"]:
-        L.append("| `%s` | %s | %s | %s | %.1f min | %s → %s |" % (
-            inv["command"], inv["commit"], inv["started"], inv["finished"], inv["wall_s"] / 60, inv["load_start"],
-            inv["load_end"]))
+        L.append("| `%s`%s | %s%s | %s | %s | %.1f min | %s → %s |" % (
+            inv["command"], " (`OWL_BASELINE=%s`)" % inv["owl_baseline"] if inv.get("owl_baseline") else "",
+            inv["commit"], " — " + inv["note"] if inv.get("note") else "", inv["started"], inv["finished"],
+            inv["wall_s"] / 60, inv["load_start"], inv["load_end"]))
     L.append("")
     L.append("| | |\n|---|---|")
     L.append("| machine | %s (shared with other engineers' builds and tests while this ran) |" % machine())
@@ -1234,6 +1235,8 @@ def main():
     have = os.path.isdir(os.path.join(out, "evals", "baseline-motion"))
     meta.update({"finished": now_utc(), "load_end": loadavg(), "wall_s": time.time() - t_start,
                  "recorded": recorded})
+    if os.environ.get("OWL_BASELINE"):
+        meta["owl_baseline"] = os.environ["OWL_BASELINE"]
     invp = os.path.join(out, "invocations.json")
     invs = load_json(invp)
     if invs is None:
