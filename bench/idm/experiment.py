@@ -632,7 +632,7 @@ def wall_of(R, prefix):
 
 def first_cmd(R, key):
     d = R.done(key)
-    return d["cmd"] if d else "(not run)"
+    return d["cmd"].replace(R.out + "/", "OUT/") if d else "(not run)"
 
 
 def metric_row(label, m, x100=False):
@@ -694,7 +694,8 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
     L.append("| labeling | first %g s of each held-out episode (`owl mcap trim`), `owl idm label --mode %s --window "
              "%d`, greedy; scored by `owl idm eval --bin-ms %d` |" % (cfg["label"]["seconds"], cfg["label"]["mode"],
                                                                        cfg["label"]["window"], cfg["eval"]["bin_ms"]))
-    L.append("| config | `%s` |" % meta["config"])
+    L.append("| config | `%s`; run directory `OUT` = `%s` |" % (meta["config"], os.path.relpath(out, ROOT)
+                                                               if out.startswith(ROOT) else out))
     L.append("")
     L.append("Metrics as the paper's evaluate.py (`../shared/reference/idm.md` §4): Pearson X/Y of the per-bin mouse "
              "deltas (PX, PY), scale ratio X/Y (SX, SY; ≥ 1, 1 is best; ∞ when the model moved the mouse where the "
@@ -887,7 +888,9 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
         rows = [("specialist", plan.spec(g, B)), ("G-IDM zero-shot", G(main, B)), ("G-IDM few-shot", "fewshot-" + g),
                 ("G-IDM fine-tuned", plan.ft(g))]
         if have_baselines:
-            rows += [("no-op baseline", "baseline-noop"), ("motion baseline", "baseline-motion")]
+            rows += [("no-op baseline", "baseline-noop")]
+            if plan.kinds.get(g) != "keyboard":
+                rows += [("motion baseline", "baseline-motion")]
         for label, cond in rows:
             m = M(cond, g)
             rows_unseen[(g, label)] = m
@@ -994,7 +997,8 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
              "(≈192 GPU-hours). Here: the `%s` model (%s parameters), %d steps of %d × %d tokens on %.1f minutes of "
              "scripted play, on a shared 2-core CPU. The scripted player's actions are pseudo-random, so the "
              "frames carry information about the mouse (the view moves) but only weakly about which key was pressed "
-             "when. The numbers below the paper's mean \"not reproduced at this scale\", not \"refuted\"." % (
+             "when. Where this report falls short of the paper, read \"not reproduced at this scale\", not "
+             "\"refuted\"." % (
                  t["preset"], meta.get("parameters") or "?", B, t["micro_batch"], cfg["data"]["seq_len"],
                  meta["gameplay_s"] / 60))
     L.append("")
@@ -1102,10 +1106,12 @@ def claims(cfg, plan, tau_avg, sa, ga, rows_unseen, sc, have_baselines, out, M, 
         vtxt = ("Validation loss on its held-out episode: zero-shot %s, fine-tuned (%d steps from the generalist) "
                 "%s, specialist (%d steps from scratch) %s." % (fmt(vz), cfg["finetune_steps"], fmt(vf), B, fmt(vs)))
         if vf is not None and vs is not None:
-            vtxt += (" %d fine-tuning steps from the generalist end %s than %d steps from scratch: the "
-                     "pre-training on the other games %s here." % (
-                         cfg["finetune_steps"], "lower" if vf < vs else "higher", B,
-                         "transfers" if vf < vs else "does not transfer"))
+            vtxt += (" %d fine-tuning steps from the generalist end %s than %d steps from scratch%s" % (
+                cfg["finetune_steps"], "lower" if vf < vs else "higher", B,
+                (", but the fine-tuned model has had %d + %d steps of training in all, and at this point the loss "
+                 "falls with any gameplay (see (e)); that it needs fewer steps on the game itself is consistent "
+                 "with transfer, not a demonstration of it." % (B, cfg["finetune_steps"])) if vf < vs else
+                "."))
         if plan.kinds.get(g) == "keyboard":
             P.append("**Claim 3 (%s, keyboard-only, unseen)** (paper §5.4, Ogu: Kbd 27.8 zero-shot, 28.0 few-shot, "
                      "26.9 fine-tuned, 11.7 specialist — the generalist transfers, the prefix adds little). Here Kbd: "
