@@ -516,8 +516,8 @@ int train(const TrainOptions& o) {
     if (!o.init.empty()) {
       // --init: the architecture and the training defaults (lr, batch, ...) come from the initial run
       if (file.contains("model"))
-        throw std::invalid_argument(fmt::format("--init: {} sets a model; the architecture comes from {}",
-                                                o.config_file, o.init));
+        throw std::invalid_argument(
+            fmt::format("--init: {} sets a model; the architecture comes from {}", o.config_file, o.init));
       init_cfg = read_init_config(o.init, init_weights);
       mc = ModelConfig::from_json(init_cfg.at("model"));
       if (init_cfg.contains("train")) tc = TrainConfig::from_json(init_cfg.at("train"));
@@ -593,9 +593,10 @@ int train(const TrainOptions& o) {
           fmt::format("--init {}: its vocabulary {} differs from the datasets' vocabulary {}", o.init, ih, vocab_hash));
     const int it = init_cfg.value("image_tokens", mc.image_tokens());
     if (it != srcs[0].image_tokens)
-      throw std::invalid_argument(fmt::format("--init {}: it was trained with {} image tokens per frame, the datasets "
-                                              "have {}",
-                                              o.init, it, srcs[0].image_tokens));
+      throw std::invalid_argument(
+          fmt::format("--init {}: it was trained with {} image tokens per frame, the datasets "
+                      "have {}",
+                      o.init, it, srcs[0].image_tokens));
     const int64_t itau = init_cfg.value("tau_ns", int64_t(0));
     if (itau != srcs[0].tau_ns)
       throw std::invalid_argument(fmt::format("--init {}: it was trained with tau {} ns, the datasets have tau {} ns",
