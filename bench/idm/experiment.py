@@ -1193,6 +1193,18 @@ def main():
         raise SystemExit("no owl at %s (build it: ninja -C build owl owl-full, or pass --build)" % owl)
     out = os.path.abspath(a.out or os.path.join(a.build, "experiments", cfg["name"]))
     report = a.report or os.path.join(ROOT, cfg["report"])
+    # the cache is only valid for the configuration that made it
+    cfg_key = {k: v for k, v in cfg.items() if k not in ("estimate", "report", "name")}
+    cfg_key["corpus"] = dict(cfg_key["corpus"], dir=None)
+    saved = load_json(os.path.join(out, "config.json"))
+    if saved is not None and saved != json.loads(json.dumps(cfg_key)) and not a.plan:
+        raise SystemExit("%s was made with another configuration (%s); use another --out or remove it" % (
+            out, ", ".join(sorted(k for k in set(saved) | set(cfg_key) if saved.get(k) != json.loads(json.dumps(
+                cfg_key)).get(k)))))
+    if not a.plan:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, "config.json"), "w") as f:
+            json.dump(cfg_key, f, indent=1)
     R = Runner(out, owl)
     # `owl idm baseline` may come from another build (OWL_BASELINE=path/to/owl) until it is merged
     R.baseline_owl = os.environ.get("OWL_BASELINE") or owl
