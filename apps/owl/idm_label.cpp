@@ -34,7 +34,15 @@ static owl::Command label_cmd{
       app.add_option("--model", o->model, "run directory or checkpoint of a trained IDM")->required();
       app.add_option("-o,--output", o->b.output, "output directory (or OUT.mcap for a single input)")->required();
       app.add_option("--device", o->device, "cpu or cuda[:N]")->capture_default_str();
-      app.add_option("--threads", o->threads, "CPU threads for the model (0: default)");
+      app.add_option("--threads", o->threads, "CPU threads for the model, split between --segments (0: default)");
+      app.add_option("--segments", c.segments,
+                     "label each input as S time segments in parallel threads, stitched into one output (1: one "
+                     "sequential run)")
+          ->check(CLI::Range(1u, 256u))
+          ->capture_default_str();
+      app.add_option("--segment-overlap", c.segment_overlap_s,
+                     "seconds of warm-up before each segment whose labels are discarded (default: the time a "
+                     "window of screens spans)");
       app.add_option("--window", c.max_context_tokens, "context window in tokens (whole events, FIFO)")
           ->capture_default_str();
       app.add_option("--max-new-tokens", c.max_new_tokens, "tokens generated per event at most (>= 21 fits scroll)")
@@ -65,6 +73,7 @@ static owl::Command label_cmd{
       return owl::Run([o] {
         auto& b = o->b;
         b.config.mode = idm::parse_cache_mode(o->mode);
+        b.config.threads = o->threads;
         if (o->tau_ms >= 0) b.config.tau_ns = static_cast<int64_t>(o->tau_ms * 1e6);
         if (!b.config.reference_compat && b.config.max_new_tokens < 21)
           std::fprintf(stderr, "warning: --max-new-tokens %d < 21: scroll events cannot be produced\n",

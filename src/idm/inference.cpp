@@ -4,6 +4,8 @@
 
 #include <fmt/format.h>
 
+#include <dlfcn.h>
+
 #include <stdexcept>
 
 namespace d2e::idm {
@@ -33,6 +35,22 @@ class TorchInferenceModel : public InferenceModel {
   size_t max_positions() const override { return size_t(cfg_.lm.max_positions); }
   std::string description() const override { return fmt::format("d2e-idm {} ({})", cfg_.name, run_.weights.string()); }
   std::string config_hash() const override { return fnv1a_hex(run_.run_config.at("model").dump()); }
+  // The module is only read during inference (no lazy state), so sessions share its weights and differ
+  // in their KV cache.
+  std::unique_ptr<InferenceModel> new_session() override {
+    auto s = std::make_unique<TorchInferenceModel>(*this);
+    s->cache_.clear();
+    return s;
+  }
+  void set_thread_budget(int threads) override {
+    if (threads <= 0) return;
+    at::set_num_threads(threads);  // OpenMP: the calling thread's parallel regions
+    // OpenBLAS keeps its own pool (one for the process): with several labeling threads, give it the
+    // same budget so that concurrent GEMMs do not oversubscribe the cores. Looked up at run time so
+    // that other BLAS builds need nothing.
+    using SetThreads = void (*)(int);
+    if (auto f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(threads);
+  }
 
   std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override {
     torch::NoGradGuard ng;

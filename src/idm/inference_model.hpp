@@ -56,6 +56,12 @@ class InferenceModel {
   // its config (any stable string; empty if unknown).
   virtual std::string description() const { return {}; }
   virtual std::string config_hash() const { return {}; }
+  // Another session over the same weights with its own, empty context (KV cache), so that segments of
+  // one video can be labeled concurrently (each thread uses one session). nullptr: not supported.
+  virtual std::unique_ptr<InferenceModel> new_session() { return nullptr; }
+  // Called on each labeling thread before it uses its session: how many intra-op threads that thread's
+  // model calls may use (segment-parallel labeling splits --threads between the segments).
+  virtual void set_thread_budget(int /*threads*/) {}
 };
 
 // Implemented by the model engineer in d2e_idm (libtorch): opens a run directory or a checkpoint file.

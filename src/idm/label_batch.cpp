@@ -141,6 +141,10 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
     m["prefix"] = prefix;
     m["prefix_tokens"] = std::to_string(cfg.prefix_tokens);
   }
+  if (cfg.segments > 1) {  // absent for one sequential run, so that output stays as it was
+    m["segments"] = std::to_string(cfg.segments);
+    m["segment_overlap_s"] = cfg.segment_overlap_s < 0 ? std::string("auto") : fmt::format("{}", cfg.segment_overlap_s);
+  }
   // a hash of everything above but the input: outputs made with the same settings share it
   uint64_t h = 1469598103934665603ULL;
   for (auto& [k, v] : m) {
@@ -177,10 +181,12 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
       progress.set_enabled(opt.progress);
       LabelHooks hooks;
       hooks.on_screen = [&](size_t k, size_t) { progress.update(k + 1); };
-      auto out = lab.run(in, prefix ? &*prefix : nullptr, hooks);
+      auto out = opt.config.segments > 1 ? label_segments(model, opt.config, in, prefix ? &*prefix : nullptr, hooks)
+                                         : lab.run(in, prefix ? &*prefix : nullptr, hooks);
       progress.finish();
       OutputMetadata meta;
       meta.values = label_metadata(model, opt.config, lab.tau_ns(), opt.model_path, item.input, opt.prefix_path);
+      if (out.stats.segments > 1) meta.values["segments_used"] = std::to_string(out.stats.segments);
       const auto& c = out.checks;
       meta.values["consistency"] = fmt::format(
           "release_without_press={} keys_never_released={} button_up_without_down={} buttons_never_released={} "
@@ -195,11 +201,16 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
       if (opt.progress)
         std::fprintf(stderr,
                      "%s -> %s: %llu screens, %llu actions, %.1f s of video in %.1f s (real-time factor %.2f); "
-                     "consistency fixes %llu; black frames %llu\n",
+                     "consistency fixes %llu; black frames %llu%s\n",
                      item.input.c_str(), item.output.c_str(), static_cast<unsigned long long>(out.stats.screens),
                      static_cast<unsigned long long>(out.actions.size()), out.stats.media_s, out.stats.wall_s,
                      out.stats.realtime_factor(), static_cast<unsigned long long>(c.total()),
-                     static_cast<unsigned long long>(out.stats.frames_failed));
+                     static_cast<unsigned long long>(out.stats.frames_failed),
+                     out.stats.segments > 1
+                         ? fmt::format("; {} segments, {} warm-up screens", out.stats.segments,
+                                       out.stats.warmup_screens)
+                               .c_str()
+                         : "");
     } catch (const std::exception& e) {
       item.status = BatchItem::Failed;
       item.error = e.what();

@@ -18,8 +18,10 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <numeric>
 #include <stdexcept>
+#include <thread>
 
 namespace fs = std::filesystem;
 
@@ -58,6 +60,9 @@ class BatchedFrames : public FrameSource {
     return std::move(batch_[i - base_]);
   }
   size_t failed() const override { return failed_; }
+  std::unique_ptr<FrameSource> clone() const override {
+    return std::make_unique<BatchedFrames>(uris_, screens_, size_);
+  }
 
  private:
   std::vector<std::string> uris_;
@@ -418,11 +423,34 @@ int32_t Labeler::pick(const std::vector<float>& logits) {
 }
 
 LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const LabelHooks& hooks) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::function<void(size_t)> on_screen;
+  if (hooks.on_screen) on_screen = [&](size_t i) { hooks.on_screen(i, input.screens.size()); };
+  auto r = run_range(input, *input.frames, 0, 0, input.screens.size(), prefix, on_screen, hooks.trace_tokens);
   LabelOutput out;
   out.tau_ns = tau_;
+  out.screens = std::move(r.screens);
+  out.gap_tokens = std::move(r.gap_tokens);
+  out.stats = r.stats;
+  auto& actions = r.actions;
+  std::stable_sort(actions.begin(), actions.end(), [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
+  out.checks = check_consistency(actions, out.screens.empty() ? 0 : out.screens.back().timestamp_ns);
+  out.actions = std::move(actions);
+  out.stats.frames_failed = input.frames->failed();
+  out.stats.media_s = input.duration_s;
+  out.stats.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& frames, size_t first, size_t keep_from,
+                                        size_t end, const PrefixInput* prefix,
+                                        const std::function<void(size_t)>& on_screen, bool trace_tokens) {
+  if (first > keep_from || keep_from > end || end > input.screens.size())
+    throw std::invalid_argument(fmt::format("bad screen range [{}, {}) keeping from {} of {} screens", first, end,
+                                            keep_from, input.screens.size()));
+  RangeOutput out;
   auto& st = out.stats;
   stats_ = &st;
-  const auto t0 = std::chrono::steady_clock::now();
   window_.clear();
   window_tokens_ = model_len_ = model_positions_ = 0;
   model_synced_ = false;
@@ -432,8 +460,8 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
 
   auto prefill = [&] {
     auto toks = window_token_list();
-    auto frames = window_frames();
-    logits = model_.prefill(toks, frames);
+    auto fr = window_frames();
+    logits = model_.prefill(toks, fr);
     ++st.prefills, st.prefill_tokens += toks.size();
     model_len_ = model_positions_ = toks.size();
     model_synced_ = true;
@@ -492,11 +520,11 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
   const int32_t screen_id = ids_->vocabulary().id("<SCREEN>");
 
   // Few-shot prefix: fed as input events, re-timed to end one frame before the first screen.
-  if (prefix && !prefix->events.empty() && !input.screens.empty()) {
+  if (prefix && !prefix->events.empty() && first < end) {
     int64_t last_screen = 0;
     for (auto& e : prefix->events)
       if (e.kind == data::EventKind::Screen) last_screen = e.timestamp_ns;
-    const int64_t shift = input.screens.front().timestamp_ns - step_ns(cfg_.screen_hz) - last_screen;
+    const int64_t shift = input.screens[first].timestamp_ns - step_ns(cfg_.screen_hz) - last_screen;
     size_t f = 0;
     for (auto e : prefix->events) {
       e.timestamp_ns = std::max<int64_t>(0, e.timestamp_ns + shift);
@@ -511,14 +539,15 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
   }
 
   Unwrapper uw;
-  std::vector<data::Event> actions;
+  auto& actions = out.actions;
   std::vector<int32_t> gen;
-  for (size_t i = 0; i < input.screens.size(); ++i) {
+  for (size_t i = first; i < end; ++i) {
     const auto& sc = input.screens[i];
-    auto rgb = input.frames->next_frame(i);
+    const bool keep = i >= keep_from;
+    auto rgb = frames.next_frame(i);
     auto feat = model_.encode_frame(rgb.data());
     ++st.frames_encoded;
-    if (i > 0) {
+    if (i > first) {
       ++st.gaps;
       for (;;) {
         if (recompute || !model_synced_ || !logits) prefill();
@@ -539,7 +568,7 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
         }
         logits.reset();
         st.generated_tokens += gen.size();
-        if (hooks.trace_tokens) out.gap_tokens.push_back(gen);
+        if (trace_tokens && keep) out.gap_tokens.push_back(gen);
         // the model now holds the window plus the generated tokens that were fed back
         const size_t fed = gen.size() - 1;  // every token but the last was fed back
         auto take_back = [&] {
@@ -576,8 +605,12 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
         uw.accept(d);
         data::Event out_ev = ev;
         out_ev.timestamp_ns = std::max<int64_t>(0, t_hat - tau_);
-        actions.push_back(out_ev);
-        ++st.actions;
+        if (keep) {
+          actions.push_back(out_ev);
+          ++st.actions;
+        } else {
+          ++st.warmup_actions;
+        }
         data::Event ctx_ev = ev;
         ctx_ev.timestamp_ns = add_tau_back_ ? t_hat - tau_ : t_hat;
         WindowEvent w;
@@ -598,17 +631,148 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
     w.tokens = ids_->encode(data::Event::screen(sc.timestamp_ns, sc.uri_index, sc.pts_ns));
     w.frame = std::move(feat);
     commit(std::move(w), 0);
-    out.screens.push_back(data::Event::screen(sc.timestamp_ns, sc.uri_index, sc.pts_ns));
-    ++st.screens;
-    if (hooks.on_screen) hooks.on_screen(i, input.screens.size());
+    if (keep) {
+      out.screens.push_back(data::Event::screen(sc.timestamp_ns, sc.uri_index, sc.pts_ns));
+      ++st.screens;
+    } else {
+      ++st.warmup_screens;
+    }
+    if (on_screen) on_screen(i);
   }
+  stats_ = nullptr;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Segments
+
+std::vector<Segment> plan_segments(const std::vector<ScreenInput>& screens, unsigned segments, int64_t warmup_ns) {
+  const size_t n = screens.size();
+  // every segment keeps at least 2 screens
+  const size_t count = std::max<size_t>(1, std::min<size_t>(segments, n / 2));
+  std::vector<Segment> plan;
+  for (size_t k = 0; k < count; ++k) {
+    Segment s;
+    s.begin = k * n / count;
+    s.end = (k + 1) * n / count;
+    s.warmup_begin = s.begin;
+    if (k > 0) {
+      // the first screen at or after begin's time - warmup_ns, and at least one screen before begin (the
+      // gap before screens[begin] is generated after screens[begin - 1])
+      const int64_t from = screens[s.begin].timestamp_ns - std::max<int64_t>(0, warmup_ns);
+      auto it = std::lower_bound(screens.begin(), screens.begin() + static_cast<std::ptrdiff_t>(s.begin), from,
+                                 [](const ScreenInput& a, int64_t t) { return a.timestamp_ns < t; });
+      s.warmup_begin = std::min(static_cast<size_t>(it - screens.begin()), s.begin - 1);
+    }
+    plan.push_back(s);
+  }
+  return plan;
+}
+
+int64_t auto_segment_overlap_ns(const data::FactorizedIds& ids, const LabelConfig& cfg) {
+  const size_t per_screen = std::max<size_t>(1, ids.token_count(data::Event::screen(0, 0, 0)));
+  const size_t frames = (cfg.max_context_tokens + per_screen - 1) / per_screen;
+  return static_cast<int64_t>(frames) * step_ns(cfg.screen_hz);
+}
+
+int64_t segment_overlap_ns(const data::FactorizedIds& ids, const LabelConfig& cfg) {
+  if (cfg.segment_overlap_s < 0) return auto_segment_overlap_ns(ids, cfg);
+  return static_cast<int64_t>(std::llround(cfg.segment_overlap_s * 1e9));
+}
+
+LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelInput& input,
+                           const PrefixInput* prefix, const LabelHooks& hooks) {
+  if (cfg.segments <= 1) {
+    Labeler lab(model, cfg);
+    return lab.run(input, prefix, hooks);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  // the plan needs the token count of a screen event: a Labeler for segment 0 knows it
+  std::vector<std::unique_ptr<InferenceModel>> sessions;
+  std::vector<InferenceModel*> models = {&model};
+  Labeler first_lab(model, cfg);
+  const auto plan = plan_segments(input.screens, cfg.segments, segment_overlap_ns(first_lab.ids(), cfg));
+  const size_t S = plan.size();
+  std::vector<std::unique_ptr<FrameSource>> sources;
+  std::vector<FrameSource*> frames = {input.frames.get()};
+  for (size_t k = 1; k < S; ++k) {
+    auto m = model.new_session();
+    if (!m) throw std::runtime_error("this model cannot open concurrent sessions: label with --segments 1");
+    models.push_back(m.get());
+    sessions.push_back(std::move(m));
+    auto f = input.frames->clone();
+    if (!f) throw std::runtime_error(input.path + ": this input's frames cannot be read concurrently (--segments 1)");
+    frames.push_back(f.get());
+    sources.push_back(std::move(f));
+  }
+  const int total_threads =
+      cfg.threads > 0 ? cfg.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int per_segment = std::max(1, total_threads / static_cast<int>(S));
+
+  // progress: screens processed (warm-ups included), scaled to the input's screen count
+  size_t work = 0;
+  for (auto& p : plan) work += p.end - p.warmup_begin;
+  std::mutex progress_mu;
+  size_t done = 0;
+  std::function<void(size_t)> on_screen;
+  if (hooks.on_screen)
+    on_screen = [&](size_t) {
+      std::lock_guard lk(progress_mu);
+      ++done;
+      const size_t n = input.screens.size();
+      hooks.on_screen(std::min(n, std::max<size_t>(1, done * n / work)) - 1, n);
+    };
+
+  std::vector<Labeler::RangeOutput> parts(S);
+  std::vector<std::exception_ptr> errors(S);
+  auto work_on = [&](size_t k) {
+    try {
+      models[k]->set_thread_budget(per_segment);
+      LabelConfig c = cfg;
+      if (k > 0) c.decoding.seed = cfg.decoding.seed ^ (0x9e3779b97f4a7c15ULL * k);  // own sampling stream
+      std::optional<Labeler> own;
+      Labeler* lab = &first_lab;
+      if (k > 0) lab = &own.emplace(*models[k], c);
+      parts[k] = lab->run_range(input, *frames[k], plan[k].warmup_begin, plan[k].begin, plan[k].end, prefix, on_screen,
+                                hooks.trace_tokens);
+    } catch (...) {
+      errors[k] = std::current_exception();
+    }
+  };
+  {
+    std::vector<std::thread> threads;
+    for (size_t k = 1; k < S; ++k) threads.emplace_back(work_on, k);
+    work_on(0);
+    for (auto& t : threads) t.join();
+  }
+  model.set_thread_budget(total_threads);
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+
+  // stitch: segments are consecutive in time, so concatenation keeps the order
+  LabelOutput out;
+  out.tau_ns = first_lab.tau_ns();
+  std::vector<data::Event> actions;
+  auto& st = out.stats;
+  for (auto& p : parts) {
+    out.screens.insert(out.screens.end(), p.screens.begin(), p.screens.end());
+    actions.insert(actions.end(), p.actions.begin(), p.actions.end());
+    for (auto& g : p.gap_tokens) out.gap_tokens.push_back(std::move(g));
+    const auto& s = p.stats;
+    st.screens += s.screens, st.actions += s.actions, st.gaps += s.gaps;
+    st.stop_decode += s.stop_decode, st.stop_time += s.stop_time, st.stop_token_limit += s.stop_token_limit;
+    st.reencoded_differs += s.reencoded_differs, st.generated_tokens += s.generated_tokens;
+    st.prefills += s.prefills, st.prefill_tokens += s.prefill_tokens, st.appended_tokens += s.appended_tokens;
+    st.evictions += s.evictions, st.frames_encoded += s.frames_encoded;
+    st.warmup_screens += s.warmup_screens, st.warmup_actions += s.warmup_actions;
+  }
+  st.segments = S;
   std::stable_sort(actions.begin(), actions.end(), [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
   out.checks = check_consistency(actions, out.screens.empty() ? 0 : out.screens.back().timestamp_ns);
   out.actions = std::move(actions);
-  st.frames_failed = input.frames->failed();
+  for (auto* f : frames) st.frames_failed += f->failed();
   st.media_s = input.duration_s;
   st.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  stats_ = nullptr;
   return out;
 }
 

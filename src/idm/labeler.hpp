@@ -50,6 +50,10 @@ struct LabelConfig {
   double max_duration_s = 0;      // 0: whole input
   std::optional<int64_t> tau_ns;  // override of the model's tau (only for experiments)
   size_t prefix_tokens = 2048;    // few-shot prefix budget
+  // Segment-parallel labeling of one input (label_segments; docs/idm-inference.md "Segments"):
+  unsigned segments = 1;          // 1: one sequential run (the output is exactly Labeler::run's)
+  double segment_overlap_s = -1;  // warm-up before each segment but the first; < 0: auto (the window's span)
+  int threads = 0;                // intra-op threads of all segments together (0: hardware concurrency)
 };
 
 // One screen event of the input: its timestamp (ns, on the output's time axis) and the frame.
@@ -67,6 +71,9 @@ class FrameSource {
   // (and is counted in failed()).
   virtual std::vector<uint8_t> next_frame(size_t i) = 0;
   virtual size_t failed() const { return 0; }
+  // An independent source over the same frames (its own decoders), for another labeling thread;
+  // nullptr when not supported.
+  virtual std::unique_ptr<FrameSource> clone() const { return nullptr; }
 };
 
 struct LabelInput {
@@ -122,6 +129,9 @@ struct LabelStats {
   uint64_t generated_tokens = 0;
   uint64_t prefills = 0, prefill_tokens = 0, appended_tokens = 0, evictions = 0;
   uint64_t frames_encoded = 0, frames_failed = 0;
+  // Segment-parallel runs: screens labeled only as warm-up, and the actions generated there (discarded).
+  // The other work counters (gaps, tokens, prefills, frames_encoded, ...) include the warm-ups.
+  uint64_t segments = 1, warmup_screens = 0, warmup_actions = 0;
   double wall_s = 0, media_s = 0;
   double realtime_factor() const { return wall_s > 0 ? media_s / wall_s : 0; }
 };
@@ -150,6 +160,19 @@ class Labeler {
   // Runs Algorithm 1 over the input's screens. `prefix` (optional) is fed into the window first.
   LabelOutput run(LabelInput& input, const PrefixInput* prefix = nullptr, const LabelHooks& hooks = {});
 
+  // One segment: Algorithm 1 over screens [first, end) read from `frames`, keeping the screens and the
+  // actions of the gaps before screens >= keep_from (the gap before screen i is generated after
+  // screen i - 1); what comes before keep_from is warm-up. Actions are in output time, in generation
+  // order, before the consistency checks. The prefix is re-timed before screens[first].
+  struct RangeOutput {
+    std::vector<data::Event> screens, actions;
+    std::vector<std::vector<int32_t>> gap_tokens;  // with trace: the steps of the kept gaps
+    LabelStats stats;
+  };
+  RangeOutput run_range(const LabelInput& input, FrameSource& frames, size_t first, size_t keep_from, size_t end,
+                        const PrefixInput* prefix, const std::function<void(size_t screen_index)>& on_screen,
+                        bool trace_tokens);
+
  private:
   struct WindowEvent {
     std::vector<int32_t> tokens;
@@ -174,6 +197,26 @@ class Labeler {
   std::vector<std::shared_ptr<const FrameFeatures>> window_frames() const;
   std::vector<int32_t> window_token_list() const;
 };
+
+// Segment-parallel labeling (docs/idm-inference.md "Segments").
+//
+// The screens are split into cfg.segments consecutive ranges of equal size; segment k > 0 starts its
+// loop at a warm-up screen before its range (cfg.segment_overlap_s earlier, at least one screen; auto:
+// as many screens as a window holds without actions), and only the gaps from its range on are kept.
+// Each segment runs on its own thread with its own model session (InferenceModel::new_session) and
+// frame source (FrameSource::clone), with cfg.threads / segments intra-op threads. The kept screens
+// and actions are concatenated in time order and the consistency checks run once over the whole, as
+// for one sequential run. segments <= 1 is exactly Labeler::run.
+struct Segment {
+  size_t warmup_begin = 0, begin = 0, end = 0;  // screen indices: loop from warmup_begin, keep [begin, end)
+};
+std::vector<Segment> plan_segments(const std::vector<ScreenInput>& screens, unsigned segments, int64_t warmup_ns);
+// The auto warm-up: the time a window of screen events only spans (ceil(window / screen tokens) frames).
+int64_t auto_segment_overlap_ns(const data::FactorizedIds& ids, const LabelConfig& cfg);
+// The warm-up used for cfg (explicit or auto), in ns.
+int64_t segment_overlap_ns(const data::FactorizedIds& ids, const LabelConfig& cfg);
+LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelInput& input,
+                           const PrefixInput* prefix = nullptr, const LabelHooks& hooks = {});
 
 // Unwrapping state of §3.6 (R = 10 s).
 struct Unwrapper {

@@ -32,6 +32,29 @@ ScriptedModel::ScriptedModel(ScriptedModelConfig cfg) : cfg_(std::move(cfg)) {
   vocab_size_ = static_cast<int>(vocab.size_after_expansion());
 }
 
+std::unique_ptr<InferenceModel> ScriptedModel::new_session() {
+  auto s = std::make_unique<ScriptedModel>(cfg_);
+  s->script_ = script_;
+  s->record_contexts = record_contexts;
+  return s;
+}
+
+void ScriptedModel::bind_frames(std::span<const int32_t> tokens,
+                                std::span<const std::shared_ptr<const FrameFeatures>> frames) {
+  const int32_t img = ids_->image_token_id();
+  size_t n = 0;
+  for (auto t : tokens) {
+    uint64_t c = 0;
+    if (t == img) {
+      const auto* f = dynamic_cast<const ScriptedFeatures*>(frames[n / static_cast<size_t>(cfg_.image_tokens)].get());
+      if (!f) throw std::logic_error("scripted model: frame features of another model");
+      c = f->checksum;
+      ++n;
+    }
+    ctx_frames_.push_back(c);
+  }
+}
+
 void ScriptedModel::script_gap(int64_t screen_ts_ns, std::vector<std::vector<int32_t>> outputs) {
   script_[data::wrap_timestamp(screen_ts_ns)] = std::move(outputs);
 }
@@ -71,6 +94,8 @@ std::vector<float> ScriptedModel::prefill(std::span<const int32_t> tokens,
                                           std::span<const std::shared_ptr<const FrameFeatures>> fr) {
   check_frames(tokens, fr.size(), ids_->image_token_id(), cfg_.image_tokens, "prefill");
   ctx_.assign(tokens.begin(), tokens.end());
+  ctx_frames_.clear();
+  bind_frames(tokens, fr);
   first_pos_ = 0;
   ++prefills;
   process(tokens.size());
@@ -83,6 +108,7 @@ std::vector<float> ScriptedModel::append(std::span<const int32_t> tokens,
   if (cfg_.max_positions && first_pos_ + ctx_.size() + tokens.size() > cfg_.max_positions)
     throw std::logic_error("scripted model: position beyond max_positions");
   ctx_.insert(ctx_.end(), tokens.begin(), tokens.end());
+  bind_frames(tokens, fr);
   ++appends;
   process(tokens.size());
   return next_logits();
@@ -91,12 +117,14 @@ std::vector<float> ScriptedModel::append(std::span<const int32_t> tokens,
 void ScriptedModel::truncate(size_t n) {
   if (n > ctx_.size()) throw std::logic_error("scripted model: truncate beyond the context");
   ctx_.resize(n);
+  ctx_frames_.resize(n);
 }
 
 void ScriptedModel::evict_front(size_t n) {
   if (!cfg_.supports_evict) throw std::runtime_error("scripted model: evict_front not supported");
   if (n > ctx_.size()) throw std::logic_error("scripted model: evict beyond the context");
   ctx_.erase(ctx_.begin(), ctx_.begin() + static_cast<std::ptrdiff_t>(n));
+  ctx_frames_.erase(ctx_frames_.begin(), ctx_frames_.begin() + static_cast<std::ptrdiff_t>(n));
   first_pos_ += n;
   ++evictions;
 }
@@ -168,7 +196,17 @@ int32_t ScriptedModel::hash_token() const {
       break;
     }
   uint64_t h = mix(cfg_.hash_seed, cfg_.hash_positions ? first_pos_ : 0);
-  for (size_t j = 0; j < partial_begin; ++j) h = mix(h, static_cast<uint64_t>(ctx_[j]));
+  size_t from = 0;
+  if (cfg_.frame_policy) {
+    // only the last screen event (its tokens and frame) and what follows it
+    for (size_t j = partial_begin; j-- > 1;)
+      if (ctx_[j] == screen && ctx_[j - 1] == start) {
+        from = j - 1;
+        break;
+      }
+    for (size_t j = from; j < partial_begin; ++j) h = mix(h, ctx_frames_[j]);
+  }
+  for (size_t j = from; j < partial_begin; ++j) h = mix(h, static_cast<uint64_t>(ctx_[j]));
   const size_t partial = ctx_.size() - partial_begin;
   // The last complete event's time on the screen axis (format 3 actions carry a = t - tau).
   const int64_t tau_units = cfg_.true_timestamps ? cfg_.tau_ns / data::kTimestampUnitNs : 0;

@@ -9,6 +9,9 @@
 //   Hash    events derived from a hash of the context tokens (and, with hash_positions, of the
 //           absolute position of the first held token, which fast mode changes): mouse moves,
 //           key presses/releases, clicks, scrolls, occasional invalid tokens and early <SCREEN>s.
+//           With frame_policy the hash covers only the last screen event, its frame's pixels and the
+//           events generated after it: a model without memory beyond the current gap, whose labels
+//           do not depend on the window (segment-parallel labeling must then equal sequential).
 // Cost emulation (benchmark): every token processed at context length L costs mlp_work + L *
 // attn_work multiply-adds, every encode_frame frame_work, so prefill ~ L^2/2 and append ~ L.
 #pragma once
@@ -35,6 +38,7 @@ struct ScriptedModelConfig {
   // Hash policy
   bool hash_policy = false;
   bool hash_positions = false;
+  bool frame_policy = false;
   uint64_t hash_seed = 1;
 };
 
@@ -62,6 +66,8 @@ class ScriptedModel : public InferenceModel {
   size_t max_positions() const override { return cfg_.max_positions; }
   std::string description() const override { return "scripted"; }
   std::string config_hash() const override { return "scripted-0"; }
+  // Same config and script, empty context, zero counters.
+  std::unique_ptr<InferenceModel> new_session() override;
 
   // Observations.
   const std::vector<int32_t>& context() const { return ctx_; }
@@ -76,11 +82,13 @@ class ScriptedModel : public InferenceModel {
   std::unique_ptr<data::FactorizedIds> ids_;
   int vocab_size_ = 0;
   std::vector<int32_t> ctx_;
+  std::vector<uint64_t> ctx_frames_;  // per context token: the bound frame's checksum (image tokens), else 0
   size_t first_pos_ = 0;  // absolute position of ctx_[0]
   std::map<int64_t, std::vector<std::vector<int32_t>>> script_;
   volatile float sink_ = 0;
 
   void work(uint64_t n);
+  void bind_frames(std::span<const int32_t> tokens, std::span<const std::shared_ptr<const FrameFeatures>> frames);
   void process(size_t count);  // cost of processing `count` new tokens at the end of the context
   std::vector<float> next_logits();
   int32_t next_token() const;
