@@ -13,6 +13,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -266,4 +267,24 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   auto after = im->append(all.subspan(0, 1), {});
   EXPECT_EQ(after.size(), size_t(c.vocab_size));
   EXPECT_THROW(im->evict_front(100000), std::invalid_argument);
+
+  // sessions for segment-parallel labeling: same weights, own caches, usable from two threads at once
+  auto s1 = im->new_session();
+  auto s2 = im->new_session();
+  ASSERT_TRUE(s1 && s2);
+  std::vector<float> r1, r2;
+  auto use = [&](idm::InferenceModel& m, std::vector<float>& out) {
+    m.set_thread_budget(1);
+    std::vector<std::shared_ptr<const idm::FrameFeatures>> f{m.encode_frame(rgb0.data()), m.encode_frame(rgb1.data())};
+    for (int rep = 0; rep < 20; ++rep) out = m.prefill(s.tokens, f);
+  };
+  std::thread t1(use, std::ref(*s1), std::ref(r1));
+  std::thread t2(use, std::ref(*s2), std::ref(r2));
+  t1.join(), t2.join();
+  ASSERT_EQ(r1.size(), full.size());
+  double w1 = 0, w2 = 0;
+  for (size_t i = 0; i < full.size(); ++i)
+    w1 = std::max(w1, double(std::fabs(r1[i] - full[i]))), w2 = std::max(w2, double(std::fabs(r2[i] - full[i])));
+  EXPECT_LT(w1, 1e-4);
+  EXPECT_LT(w2, 1e-4);
 }
