@@ -1,10 +1,14 @@
 // Labeling speed (real-time factor = seconds of video per second of wall time) of the Algorithm 1
 // loop in its cache modes, against recomputing the window for every generated event (the
 // reference's method), best of N interleaved runs. Also how far each mode's labels are from exact
-// mode's (owl idm eval metrics of MODE vs exact).
+// mode's (owl idm eval metrics of MODE vs exact), and with --segments S the same modes labeled as S
+// parallel segments (label_segments) against their sequential run: speed-up and label difference.
 //
 //   idm_label_bench [--video FILE] [--seconds 20] [--reps 3] [--window 2048]
+//                   [--modes recompute,exact,fast,chunked] [--segments S] [--segment-overlap SEC]
+//                   [--threads N] [--gt GT.mcap]
 //                   [--model RUN_DIR]   (only when built with d2e_idm: a real model)
+// --gt scores every row's labels against ground truth too (e.g. the recording the video comes from).
 // Without --model it drives the scripted token source with an emulated transformer cost (per
 // token: mlp_work + context_length x attn_work multiply-adds; per frame: frame_work), so the
 // ratios show the loop's bookkeeping; absolute speeds need a real model.
@@ -32,9 +36,10 @@ using namespace d2e;
 namespace fs = std::filesystem;
 
 int main(int argc, char** argv) {
-  std::string video, model_path;
-  double seconds = 20;
-  int reps = 3;
+  std::string video, model_path, gt, modes_arg = "recompute,exact,fast,chunked";
+  double seconds = 20, overlap = -1;
+  int reps = 3, threads = 0;
+  unsigned segments = 1;
   size_t window = 2048;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
@@ -47,8 +52,15 @@ int main(int argc, char** argv) {
     else if (a == "--reps") reps = std::stoi(val());
     else if (a == "--window") window = std::stoul(val());
     else if (a == "--model") model_path = val();
+    else if (a == "--modes") modes_arg = val();
+    else if (a == "--segments") segments = static_cast<unsigned>(std::stoul(val()));
+    else if (a == "--segment-overlap") overlap = std::stod(val());
+    else if (a == "--threads") threads = std::stoi(val());
+    else if (a == "--gt") gt = val();
     else {
-      std::fprintf(stderr, "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--model RUN_DIR]\n",
+      std::fprintf(stderr,
+                   "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--modes LIST] [--segments S] "
+                   "[--segment-overlap SEC] [--threads N] [--gt GT.mcap] [--model RUN_DIR]\n",
                    argv[0]);
       return 2;
     }
@@ -68,7 +80,7 @@ int main(int argc, char** argv) {
   std::string model_name;
   if (!model_path.empty()) {
 #ifdef D2E_HAVE_IDM_TORCH
-    model = idm::open_inference_model(model_path);
+    model = idm::open_inference_model(model_path, "cpu", threads);
     model_name = model_path;
 #else
     std::fprintf(stderr, "this build has no libtorch model library (d2e_idm): --model is not available\n");
@@ -90,49 +102,106 @@ int main(int argc, char** argv) {
     model = std::make_unique<idm::ScriptedModel>(c);
     model_name = "scripted (K=64, emulated cost mlp 4000 + 8/key per token, 400000 per frame)";
   }
-  const idm::CacheMode modes[] = {idm::CacheMode::Recompute, idm::CacheMode::Exact, idm::CacheMode::Fast,
-                                  idm::CacheMode::Chunked};
-  std::map<idm::CacheMode, double> best;
-  std::map<idm::CacheMode, idm::LabelStats> stats;
-  std::map<idm::CacheMode, std::string> outputs;
+  std::vector<idm::CacheMode> modes;
+  for (size_t pos = 0; pos <= modes_arg.size();) {
+    const size_t comma = std::min(modes_arg.find(',', pos), modes_arg.size());
+    modes.push_back(idm::parse_cache_mode(modes_arg.substr(pos, comma - pos)));
+    pos = comma + 1;
+  }
+  // rows: every mode sequentially, then (with --segments) every mode in segments
+  struct Row {
+    idm::CacheMode mode;
+    unsigned segments;
+    std::string name;
+    double best = 0;
+    idm::LabelStats stats;
+    std::string output;
+  };
+  std::vector<Row> rows;
+  auto add_row = [&](idm::CacheMode m, unsigned seg) {
+    Row r;
+    r.mode = m, r.segments = seg;
+    r.name = seg > 1 ? fmt::format("{}/s{}", idm::to_string(m), seg) : std::string(idm::to_string(m));
+    rows.push_back(std::move(r));
+  };
+  for (auto m : modes) add_row(m, 1);
+  if (segments > 1)
+    for (auto m : modes) add_row(m, segments);
+  const auto has = [&](idm::CacheMode m) { return std::find(modes.begin(), modes.end(), m) != modes.end(); };
+  const idm::CacheMode speed_base = has(idm::CacheMode::Recompute) ? idm::CacheMode::Recompute : modes.front();
+  const idm::CacheMode label_base = has(idm::CacheMode::Exact) ? idm::CacheMode::Exact : modes.front();
+  std::string load_before;
+  std::ifstream("/proc/loadavg") >> load_before;
   for (int r = 0; r < reps; ++r)
-    for (auto m : modes) {
+    for (auto& row : rows) {
       idm::LabelConfig cfg;
-      cfg.mode = m;
+      cfg.mode = row.mode;
       cfg.max_context_tokens = window;
       cfg.max_duration_s = seconds;
+      cfg.segments = row.segments;
+      cfg.segment_overlap_s = overlap;
+      cfg.threads = threads;
       idm::Labeler lab(*model, cfg);
       auto in = idm::open_input(video, model->image_size(), cfg);
-      auto out = lab.run(in);
+      auto out = row.segments > 1 ? idm::label_segments(*model, cfg, in) : lab.run(in);
       const double rtf = out.stats.realtime_factor();
-      if (rtf > best[m]) best[m] = rtf, stats[m] = out.stats;
+      if (rtf > row.best) row.best = rtf, row.stats = out.stats;
       if (r == 0 && out.stats.frames_failed)
         std::fprintf(stderr, "warning: %llu frames could not be decoded (black)\n",
                      static_cast<unsigned long long>(out.stats.frames_failed));
       if (r == 0) {
-        auto path = (tmp / (std::string(idm::to_string(m)) + ".mcap")).string();
+        auto path = (tmp / (row.name.substr(0, row.name.find('/')) + (row.segments > 1 ? "_seg" : "") + ".mcap")).string();
         idm::OutputMetadata meta;
         meta.values = idm::label_metadata(*model, cfg, lab.tau_ns(), model_name, video, "");
         idm::write_label_mcap(path, in, out, meta);
-        outputs[m] = path;
+        row.output = path;
       }
     }
-  std::printf("idm_label_bench: %s, %.0f s of video, window %zu tokens, best of %d interleaved runs\n",
-              model_name.c_str(), seconds, window, reps);
-  std::printf("%-10s %10s %12s %9s %9s %11s %9s %10s %10s %10s\n", "mode", "RTF", "vs recompute", "prefills",
-              "evictions", "tokens_in", "actions", "key_acc", "pearson_x", "scale_x");
-  for (auto m : modes) {
-    const auto& s = stats[m];
-    auto e = idm::evaluate_files(outputs[idm::CacheMode::Exact], outputs[m], {}).metrics;
-    auto f = [](const std::optional<double>& v) { return v ? fmt::format("{:.3f}", *v) : std::string("null"); };
-    std::printf("%-10s %10.2f %11.2fx %9llu %9llu %11llu %9llu %10s %10s %10s\n", idm::to_string(m), best[m],
-                best[m] / best[idm::CacheMode::Recompute], static_cast<unsigned long long>(s.prefills),
+  auto find_row = [&](idm::CacheMode m, unsigned seg) -> const Row& {
+    for (auto& r : rows)
+      if (r.mode == m && r.segments == seg) return r;
+    throw std::logic_error("no row");
+  };
+  std::string load_after;
+  std::ifstream("/proc/loadavg") >> load_after;
+  std::printf("idm_label_bench: %s, %.0f s of video, window %zu tokens, threads %d, best of %d interleaved runs; "
+              "load %s -> %s\n",
+              model_name.c_str(), seconds, window, threads, reps, load_before.c_str(), load_after.c_str());
+  if (segments > 1) {
+    idm::Labeler lab(*model, {});
+    idm::LabelConfig c;
+    c.max_context_tokens = window;
+    c.segment_overlap_s = overlap;
+    std::printf("segments: %u, warm-up %.2f s (%s)\n", segments, idm::segment_overlap_ns(lab.ids(), c) / 1e9,
+                overlap < 0 ? "auto: the span of a window of screens" : "--segment-overlap");
+  }
+  std::printf("%-12s %8s %9s %8s %9s %10s %8s %7s %8s %9s %8s", "row", "RTF", "speed-up", "prefills", "evictions",
+              "tokens_in", "warm-up", "actions", "key_acc", "pearson_x", "scale_x");
+  if (!gt.empty()) std::printf(" | %8s %8s %9s %9s %8s", "GT:key", "GT:btn", "GT:pear_x", "GT:pear_y", "GT:acts");
+  std::printf("\n");
+  auto f = [](const std::optional<double>& v) { return v ? fmt::format("{:.3f}", *v) : std::string("null"); };
+  for (auto& row : rows) {
+    const auto& s = row.stats;
+    const Row& speed_ref = row.segments > 1 ? find_row(row.mode, 1) : find_row(speed_base, 1);
+    const Row& label_ref = row.segments > 1 ? find_row(row.mode, 1) : find_row(label_base, 1);
+    auto e = idm::evaluate_files(label_ref.output, row.output, {}).metrics;
+    std::printf("%-12s %8.2f %8.2fx %8llu %9llu %10llu %8llu %7llu %8s %9s %8s", row.name.c_str(), row.best,
+                row.best / speed_ref.best, static_cast<unsigned long long>(s.prefills),
                 static_cast<unsigned long long>(s.evictions),
                 static_cast<unsigned long long>(s.prefill_tokens + s.appended_tokens),
-                static_cast<unsigned long long>(s.actions), f(e.key_accuracy).c_str(), f(e.pearson_x).c_str(),
-                f(e.scale_ratio_x).c_str());
+                static_cast<unsigned long long>(s.warmup_screens), static_cast<unsigned long long>(s.actions),
+                f(e.key_accuracy).c_str(), f(e.pearson_x).c_str(), f(e.scale_ratio_x).c_str());
+    if (!gt.empty()) {
+      auto g = idm::evaluate_files(gt, row.output, {}).metrics;
+      std::printf(" | %8s %8s %9s %9s %8llu", f(g.key_accuracy).c_str(), f(g.button_accuracy).c_str(),
+                  f(g.pearson_x).c_str(), f(g.pearson_y).c_str(), static_cast<unsigned long long>(s.actions));
+    }
+    std::printf("\n");
   }
-  std::printf("(key_acc, pearson_x, scale_x: owl idm eval of the mode's labels against exact mode's)\n");
+  std::printf("(speed-up: RTF over %s's, for a /sS row over the same mode's sequential run; key_acc, pearson_x, "
+              "scale_x: owl idm eval of the row's labels against %s's, for a /sS row against the same mode's "
+              "sequential labels; warm-up: screens labeled only as segment warm-up)\n",
+              idm::to_string(speed_base), idm::to_string(label_base));
   fs::remove_all(tmp);
   return 0;
 }
