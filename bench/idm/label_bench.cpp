@@ -150,7 +150,8 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "warning: %llu frames could not be decoded (black)\n",
                      static_cast<unsigned long long>(out.stats.frames_failed));
       if (r == 0) {
-        auto path = (tmp / (row.name.substr(0, row.name.find('/')) + (row.segments > 1 ? "_seg" : "") + ".mcap")).string();
+        auto path =
+            (tmp / (row.name.substr(0, row.name.find('/')) + (row.segments > 1 ? "_seg" : "") + ".mcap")).string();
         idm::OutputMetadata meta;
         meta.values = idm::label_metadata(*model, cfg, lab.tau_ns(), model_name, video, "");
         idm::write_label_mcap(path, in, out, meta);
@@ -164,9 +165,10 @@ int main(int argc, char** argv) {
   };
   std::string load_after;
   std::ifstream("/proc/loadavg") >> load_after;
-  std::printf("idm_label_bench: %s, %.0f s of video, window %zu tokens, threads %d, best of %d interleaved runs; "
-              "load %s -> %s\n",
-              model_name.c_str(), seconds, window, threads, reps, load_before.c_str(), load_after.c_str());
+  std::printf(
+      "idm_label_bench: %s, %.0f s of video, window %zu tokens, threads %d, best of %d interleaved runs; "
+      "load %s -> %s\n",
+      model_name.c_str(), seconds, window, threads, reps, load_before.c_str(), load_after.c_str());
   if (segments > 1) {
     idm::Labeler lab(*model, {});
     idm::LabelConfig c;
@@ -198,10 +200,11 @@ int main(int argc, char** argv) {
     }
     std::printf("\n");
   }
-  std::printf("(speed-up: RTF over %s's, for a /sS row over the same mode's sequential run; key_acc, pearson_x, "
-              "scale_x: owl idm eval of the row's labels against %s's, for a /sS row against the same mode's "
-              "sequential labels; warm-up: screens labeled only as segment warm-up)\n",
-              idm::to_string(speed_base), idm::to_string(label_base));
+  std::printf(
+      "(speed-up: RTF over %s's, for a /sS row over the same mode's sequential run; key_acc, pearson_x, "
+      "scale_x: owl idm eval of the row's labels against %s's, for a /sS row against the same mode's "
+      "sequential labels; warm-up: screens labeled only as segment warm-up)\n",
+      idm::to_string(speed_base), idm::to_string(label_base));
   fs::remove_all(tmp);
   return 0;
 }

@@ -199,18 +199,17 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
       ++res.labeled;
       res.media_s += out.stats.media_s;
       if (opt.progress)
-        std::fprintf(stderr,
-                     "%s -> %s: %llu screens, %llu actions, %.1f s of video in %.1f s (real-time factor %.2f); "
-                     "consistency fixes %llu; black frames %llu%s\n",
-                     item.input.c_str(), item.output.c_str(), static_cast<unsigned long long>(out.stats.screens),
-                     static_cast<unsigned long long>(out.actions.size()), out.stats.media_s, out.stats.wall_s,
-                     out.stats.realtime_factor(), static_cast<unsigned long long>(c.total()),
-                     static_cast<unsigned long long>(out.stats.frames_failed),
-                     out.stats.segments > 1
-                         ? fmt::format("; {} segments, {} warm-up screens", out.stats.segments,
-                                       out.stats.warmup_screens)
-                               .c_str()
-                         : "");
+        std::fprintf(
+            stderr,
+            "%s -> %s: %llu screens, %llu actions, %.1f s of video in %.1f s (real-time factor %.2f); "
+            "consistency fixes %llu; black frames %llu%s\n",
+            item.input.c_str(), item.output.c_str(), static_cast<unsigned long long>(out.stats.screens),
+            static_cast<unsigned long long>(out.actions.size()), out.stats.media_s, out.stats.wall_s,
+            out.stats.realtime_factor(), static_cast<unsigned long long>(c.total()),
+            static_cast<unsigned long long>(out.stats.frames_failed),
+            out.stats.segments > 1
+                ? fmt::format("; {} segments, {} warm-up screens", out.stats.segments, out.stats.warmup_screens).c_str()
+                : "");
     } catch (const std::exception& e) {
       item.status = BatchItem::Failed;
       item.error = e.what();

@@ -680,8 +680,8 @@ int64_t segment_overlap_ns(const data::FactorizedIds& ids, const LabelConfig& cf
   return static_cast<int64_t>(std::llround(cfg.segment_overlap_s * 1e9));
 }
 
-LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelInput& input,
-                           const PrefixInput* prefix, const LabelHooks& hooks) {
+LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelInput& input, const PrefixInput* prefix,
+                           const LabelHooks& hooks) {
   if (cfg.segments <= 1) {
     Labeler lab(model, cfg);
     return lab.run(input, prefix, hooks);
@@ -705,8 +705,8 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     frames.push_back(f.get());
     sources.push_back(std::move(f));
   }
-  const int total_threads =
-      cfg.threads > 0 ? cfg.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int total_threads = cfg.threads > 0 ? cfg.threads
+                                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   const int per_segment = std::max(1, total_threads / static_cast<int>(S));
 
   // progress: screens processed (warm-ups included), scaled to the input's screen count

@@ -83,7 +83,7 @@ class ScriptedModel : public InferenceModel {
   int vocab_size_ = 0;
   std::vector<int32_t> ctx_;
   std::vector<uint64_t> ctx_frames_;  // per context token: the bound frame's checksum (image tokens), else 0
-  size_t first_pos_ = 0;  // absolute position of ctx_[0]
+  size_t first_pos_ = 0;              // absolute position of ctx_[0]
   std::map<int64_t, std::vector<std::vector<int32_t>>> script_;
   volatile float sink_ = 0;
 

@@ -31,7 +31,8 @@ struct BlackFrames : idm::FrameSource {
 
 std::vector<idm::ScreenInput> grid(size_t n, int64_t t0 = 0) {
   std::vector<idm::ScreenInput> s;
-  for (size_t i = 0; i < n; ++i) s.push_back({t0 + static_cast<int64_t>(i) * 50 * ms, static_cast<int64_t>(i) * 50 * ms, 0});
+  for (size_t i = 0; i < n; ++i)
+    s.push_back({t0 + static_cast<int64_t>(i) * 50 * ms, static_cast<int64_t>(i) * 50 * ms, 0});
   return s;
 }
 
@@ -153,8 +154,8 @@ TEST(IdmSegments, OneSegmentIsTheSequentialRun) {
 TEST(IdmSegments, FrameOnlyModelGivesTheSequentialLabelsOnARealVideo) {
   Fixture f;
   // 8 s of 30 fps H.264 in Matroska with a keyframe every second: segments seek into the middle
-  auto video =
-      idm_test::test_video("pattern_8s_30fps_g30.mkv", 8, 30, "-c:v libx264 -preset veryfast -g 30 -pix_fmt yuv420p");
+  auto video = idm_test::test_video("pattern_8s_30fps_g30.mkv", 8, 30,
+                                    "-c:v libx264 -preset veryfast -g 30 -pix_fmt yuv420p");
   auto c = f.cfg(true);
   c.hash_policy = true;
   c.frame_policy = true;
@@ -197,7 +198,7 @@ TEST(IdmSegments, FrameOnlyModelGivesTheSequentialLabelsOnARealVideo) {
     EXPECT_EQ(last_progress, 159u);
     EXPECT_EQ(calls, 160u + seg.stats.warmup_screens);
     EXPECT_EQ(seg.screens, seq.screens);
-    EXPECT_EQ(seg.actions, seq.actions);      // nothing lost or duplicated at the boundaries
+    EXPECT_EQ(seg.actions, seq.actions);        // nothing lost or duplicated at the boundaries
     EXPECT_EQ(seg.gap_tokens, seq.gap_tokens);  // every kept generation step, once, in order
     EXPECT_EQ(seg.stats.actions, seq.stats.actions);
     EXPECT_EQ(seg.checks.total(), seq.checks.total());
@@ -235,11 +236,11 @@ TEST(IdmSegments, ConsistencyChecksSeeTheStitchedWhole) {
   using data::KeyAction;
   // 40 screens, 2 segments: segment 1 keeps screens 20.. (t >= 1.000 s), warm-up from screen 14 (0.700 s)
   auto script = [](idm::ScriptedModel& m) {
-    m.script_gap(950 * ms, {enc(m, Event::keyboard(960 * ms, 65, KeyAction::Press))});  // last gap of segment 0
+    m.script_gap(950 * ms, {enc(m, Event::keyboard(960 * ms, 65, KeyAction::Press))});        // last gap of segment 0
     m.script_gap(1'000 * ms, {enc(m, Event::keyboard(1'010 * ms, 65, KeyAction::Release))});  // first of 1
-    m.script_gap(800 * ms, {enc(m, Event::keyboard(810 * ms, 66, KeyAction::Press))});  // in 1's warm-up
+    m.script_gap(800 * ms, {enc(m, Event::keyboard(810 * ms, 66, KeyAction::Press))});        // in 1's warm-up
     m.script_gap(1'250 * ms, {enc(m, Event::keyboard(1'260 * ms, 66, KeyAction::Release))});
-    m.script_gap(500 * ms, {enc(m, Event::keyboard(510 * ms, 67, KeyAction::Press))});  // never released
+    m.script_gap(500 * ms, {enc(m, Event::keyboard(510 * ms, 67, KeyAction::Press))});        // never released
     m.script_gap(1'500 * ms, {enc(m, Event::keyboard(1'510 * ms, 68, KeyAction::Release))});  // no press
   };
   idm::ScriptedModel model(f.cfg(false));  // format 2: the tokens carry the screen-axis time
@@ -263,15 +264,17 @@ TEST(IdmSegments, ConsistencyChecksSeeTheStitchedWhole) {
   EXPECT_EQ(seg.checks.keys_never_released, 1u);    // only 67, released at the last screen
   ASSERT_EQ(seg.actions.size(), 6u);
   auto count = [&](uint32_t vk, KeyAction a) {
-    return std::count_if(seg.actions.begin(), seg.actions.end(),
-                         [&](const Event& e) { return e.kind == data::EventKind::Keyboard && e.vk == vk && e.action == a; });
+    return std::count_if(seg.actions.begin(), seg.actions.end(), [&](const Event& e) {
+      return e.kind == data::EventKind::Keyboard && e.vk == vk && e.action == a;
+    });
   };
   EXPECT_EQ(count(65, KeyAction::Press), 1);
   EXPECT_EQ(count(65, KeyAction::Release), 1);  // the press came from segment 0, the release from 1
   EXPECT_EQ(count(66, KeyAction::Press), 1);    // once, although two segments generated it
   EXPECT_EQ(count(66, KeyAction::Release), 1);
   EXPECT_EQ(seg.actions.back(), Event::keyboard(1'950 * ms, 67, KeyAction::Release));
-  for (size_t i = 1; i < seg.actions.size(); ++i) EXPECT_LE(seg.actions[i - 1].timestamp_ns, seg.actions[i].timestamp_ns);
+  for (size_t i = 1; i < seg.actions.size(); ++i)
+    EXPECT_LE(seg.actions[i - 1].timestamp_ns, seg.actions[i].timestamp_ns);
 }
 
 TEST(IdmSegments, ContextModelAgreesUpToTheFirstBoundary) {
@@ -300,7 +303,8 @@ TEST(IdmSegments, ContextModelAgreesUpToTheFirstBoundary) {
   };
   ASSERT_GT(before(seq.actions).size(), 50u);
   EXPECT_EQ(before(seg.actions), before(seq.actions));
-  for (size_t i = 1; i < seg.actions.size(); ++i) EXPECT_LE(seg.actions[i - 1].timestamp_ns, seg.actions[i].timestamp_ns);
+  for (size_t i = 1; i < seg.actions.size(); ++i)
+    EXPECT_LE(seg.actions[i - 1].timestamp_ns, seg.actions[i].timestamp_ns);
   // similar amounts after it
   const double n_seq = static_cast<double>(seq.actions.size()), n_seg = static_cast<double>(seg.actions.size());
   EXPECT_NEAR(n_seg / n_seq, 1.0, 0.25);
