@@ -50,6 +50,7 @@ class TorchInferenceModel : public InferenceModel {
     using SetThreads = void (*)(int);
     if (auto f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(threads);
   }
+  int thread_budget() const override { return at::get_num_threads(); }
 
   std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override {
     torch::NoGradGuard ng;

@@ -62,6 +62,8 @@ class InferenceModel {
   // Called on each labeling thread before it uses its session: how many intra-op threads that thread's
   // model calls may use (segment-parallel labeling splits --threads between the segments).
   virtual void set_thread_budget(int /*threads*/) {}
+  // The intra-op threads the calling thread's model calls use now (0: unknown).
+  virtual int thread_budget() const { return 0; }
 };
 
 // Implemented by the model engineer in d2e_idm (libtorch): opens a run directory or a checkpoint file.

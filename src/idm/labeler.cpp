@@ -705,8 +705,11 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     frames.push_back(f.get());
     sources.push_back(std::move(f));
   }
-  const int total_threads = cfg.threads > 0 ? cfg.threads
-                                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  // --threads, else what the model uses now (libtorch's default), else the machine's cores; restored after
+  const int before = model.thread_budget();
+  const int total_threads =
+      cfg.threads > 0 ? cfg.threads
+                      : (before > 0 ? before : std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
   const int per_segment = std::max(1, total_threads / static_cast<int>(S));
 
   // progress: screens processed (warm-ups included), scaled to the input's screen count
@@ -745,7 +748,7 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     work_on(0);
     for (auto& t : threads) t.join();
   }
-  model.set_thread_budget(total_threads);
+  model.set_thread_budget(before > 0 ? before : total_threads);
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
 
