@@ -707,9 +707,10 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
   }
   // --threads, else what the model uses now (libtorch's default), else the machine's cores; restored after
   const int before = model.thread_budget();
-  const int total_threads =
-      cfg.threads > 0 ? cfg.threads
-                      : (before > 0 ? before : std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
+  const int total_threads = cfg.threads > 0
+                                ? cfg.threads
+                                : (before > 0 ? before
+                                              : std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
   const int per_segment = std::max(1, total_threads / static_cast<int>(S));
 
   // progress: screens processed (warm-ups included), scaled to the input's screen count
