@@ -22,7 +22,7 @@ namespace {
 std::atomic<bool> g_huge_blocks{false};
 
 constexpr std::size_t kHugePage = std::size_t(2) << 20;
-constexpr std::size_t kHugeMin = 2 * kHugePage;  // below this a block spans at most one huge page
+[[maybe_unused]] constexpr std::size_t kHugeMin = 2 * kHugePage;  // below this a block spans at most one huge page
 
 // MADV_HUGEPAGE on the whole 2 MiB pages inside [p, p + n). Advice only: it changes no contents,
 // and a kernel with THP off ignores it.
