@@ -9,28 +9,24 @@
 #include "mcap_tools/doctor.hpp"
 #include "owa/reader.hpp"
 #include "run_program.hpp"
+#include "scripted_fixture.hpp"
 #include "util/error.hpp"
 
 #include <gtest/gtest.h>
 
 using namespace d2e;
 using idm::CacheMode;
+using idm_test::BlackFrames;
+using idm_test::enc;
 using idm_test::McapBuilder;
 using idm_test::ms;
 using idm_test::TempDir;
+using Fixture = idm_test::ScriptedFixture;
 namespace fs = std::filesystem;
 
 namespace {
 
 // Black frames for inputs built by hand.
-struct BlackFrames : idm::FrameSource {
-  int size;
-  explicit BlackFrames(int s) : size(s) {}
-  std::vector<uint8_t> next_frame(size_t) override {
-    return std::vector<uint8_t>(static_cast<size_t>(size) * size * 3, 0);
-  }
-};
-
 idm::LabelInput screens_at(std::vector<int64_t> ts, int size = 32) {
   idm::LabelInput in;
   in.path = "manual";
@@ -40,20 +36,6 @@ idm::LabelInput screens_at(std::vector<int64_t> ts, int size = 32) {
   in.duration_s = static_cast<double>(ts.back() - ts.front()) / 1e9 + 0.05;
   return in;
 }
-
-struct Fixture {
-  TempDir dir;
-  std::string vocab = idm_test::write_vocab(dir);
-  idm::ScriptedModelConfig cfg(bool true_ts, int k = 4) {
-    idm::ScriptedModelConfig c;
-    c.vocab_path = vocab;
-    c.image_tokens = k;
-    c.true_timestamps = true_ts;
-    return c;
-  }
-};
-
-std::vector<int32_t> enc(const idm::ScriptedModel& m, const data::Event& e) { return m.ids().encode(e); }
 
 }  // namespace
 

@@ -9,25 +9,20 @@
 #include "mcap_tools/doctor.hpp"
 #include "owa/reader.hpp"
 #include "run_program.hpp"
+#include "scripted_fixture.hpp"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
 using namespace d2e;
+using idm_test::BlackFrames;
+using idm_test::enc;
 using idm_test::ms;
 using idm_test::TempDir;
+using Fixture = idm_test::ScriptedFixture;
 namespace fs = std::filesystem;
 
 namespace {
-
-struct BlackFrames : idm::FrameSource {
-  int size;
-  explicit BlackFrames(int s) : size(s) {}
-  std::vector<uint8_t> next_frame(size_t) override {
-    return std::vector<uint8_t>(static_cast<size_t>(size) * size * 3, 0);
-  }
-  std::unique_ptr<FrameSource> clone() const override { return std::make_unique<BlackFrames>(size); }
-};
 
 std::vector<idm::ScreenInput> grid(size_t n, int64_t t0 = 0) {
   std::vector<idm::ScreenInput> s;
@@ -45,20 +40,6 @@ idm::LabelInput black_input(size_t n, int size = 32) {
   in.duration_s = static_cast<double>(n) * 0.05;
   return in;
 }
-
-struct Fixture {
-  TempDir dir;
-  std::string vocab = idm_test::write_vocab(dir);
-  idm::ScriptedModelConfig cfg(bool true_ts, int k = 4) {
-    idm::ScriptedModelConfig c;
-    c.vocab_path = vocab;
-    c.image_tokens = k;
-    c.true_timestamps = true_ts;
-    return c;
-  }
-};
-
-std::vector<int32_t> enc(const idm::ScriptedModel& m, const data::Event& e) { return m.ids().encode(e); }
 
 void expect_valid_owamcap(const std::string& path, size_t screens) {
   EXPECT_TRUE(mcap_tools::doctor(path).ok());
