@@ -50,8 +50,10 @@ static owl::Command label_cmd{
       app.add_flag("--reference-compat", c.reference_compat,
                    "reproduce inference.py's limits: 20 new tokens (no scroll) and the first frame dropped");
       app.add_option("--mode", o->mode,
-                     "KV-cache handling: exact (same tokens as recomputing the window), fast (evict trimmed tokens), "
-                     "chunked (trim --trim-chunk tokens at once), recompute (the reference's cost)")
+                     "KV-cache handling: exact (same tokens as recomputing the window; once the window is full it "
+                     "re-prefills it for every event, ~0.01x real time for tiny on 2 cores), fast (evict trimmed "
+                     "tokens; ~3x real time there), chunked (trim --trim-chunk tokens at once), recompute (the "
+                     "reference's cost); docs/idm-inference.md")
           ->check(CLI::IsMember({"exact", "fast", "chunked", "recompute"}))
           ->capture_default_str();
       app.add_option("--trim-chunk", c.trim_chunk, "chunked mode: tokens below the window a trim goes down to")
