@@ -3,13 +3,11 @@
 #include <sys/mman.h>
 
 #include <algorithm>
-#include <atomic>
 #include <climits>
 #include <cstdint>
 #include <cstdlib>
 #include <initializer_list>
 #include <malloc.h>
-#include <new>
 #include <unistd.h>
 #include <vector>
 
@@ -17,12 +15,7 @@ namespace d2e {
 
 namespace {
 
-// Set by use_batch_allocator(): large blocks from operator new are advised for transparent huge
-// pages (2 MiB), so growing a vector of millions of events faults 2 MiB at a time, not 4 KiB.
-std::atomic<bool> g_huge_blocks{false};
-
 constexpr std::size_t kHugePage = std::size_t(2) << 20;
-[[maybe_unused]] constexpr std::size_t kHugeMin = 2 * kHugePage;  // below this a block spans at most one huge page
 
 // MADV_HUGEPAGE on the whole 2 MiB pages inside [p, p + n). Advice only: it changes no contents,
 // and a kernel with THP off ignores it.
@@ -57,7 +50,6 @@ void use_batch_allocator(uint64_t expected_heap_bytes) {
   mallopt(M_TRIM_THRESHOLD, static_cast<int>(trim));
   mallopt(M_TOP_PAD, 64 << 20);  // grow the heap in large steps
   mallopt(M_ARENA_MAX, 1);       // worker threads allocate few, large blocks: from the one (advised) heap
-  g_huge_blocks.store(true, std::memory_order_relaxed);
   std::vector<void*> blocks;
   blocks.reserve(nblocks);
   for (uint64_t i = 0; i < nblocks; ++i) {
@@ -70,29 +62,3 @@ void use_batch_allocator(uint64_t expected_heap_bytes) {
 }
 
 }  // namespace d2e
-
-// The program's operator new (replaceable, [new.delete.single]): malloc, as libstdc++'s own, so its
-// operator delete (free) still matches; after use_batch_allocator(), blocks of 4 MiB and more are
-// advised for huge pages. Not under sanitizers, whose runtimes provide operator new themselves.
-#if defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || __has_feature(thread_sanitizer)
-#define D2E_SANITIZED_NEW 1
-#endif
-#endif
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define D2E_SANITIZED_NEW 1
-#endif
-#ifndef D2E_SANITIZED_NEW
-void* operator new(std::size_t n) {
-  if (n == 0) n = 1;
-  for (;;) {
-    if (void* p = std::malloc(n)) {
-      if (n >= d2e::kHugeMin && d2e::g_huge_blocks.load(std::memory_order_relaxed)) d2e::advise_huge(p, n);
-      return p;
-    }
-    std::new_handler h = std::get_new_handler();
-    if (!h) throw std::bad_alloc();
-    h();
-  }
-}
-#endif

@@ -9,9 +9,9 @@
 // memory that was already in use is kept.
 //
 // It also advises the next `expected_heap_bytes` of the heap (at least 192 MiB, at most half the RAM;
-// virtual memory, nothing is touched) for transparent huge pages, and blocks of 4 MiB and more that
-// operator new returns: page faults on this VM cost ~13 us each, and a 1 M-event fsl run took ~25 k
-// of them for its event vectors; with 2 MiB pages it takes ~2.5 k in all. Peak resident memory grows
+// virtual memory, nothing is touched) for transparent huge pages: page faults on this VM cost ~13 us
+// each, and a 1 M-event fsl run took ~25 k of them for its event vectors; with 2 MiB pages it takes
+// ~2.5 k in all. Peak resident memory grows
 // by up to one huge page per region touched (~20 MiB for that run). Call it first, before threads.
 #pragma once
 
