@@ -1,10 +1,10 @@
 // InferenceModel (src/idm/inference_model.hpp) over the libtorch IDM, with a KV cache.
 #include "idm/inference_model.hpp"
 #include "idm/model.hpp"
+#include "util/shared_library.hpp"
 
 #include <fmt/format.h>
 
-#include <dlfcn.h>
 #include <stdexcept>
 
 namespace d2e::idm {
@@ -48,7 +48,7 @@ class TorchInferenceModel : public InferenceModel {
     // same budget so that concurrent GEMMs do not oversubscribe the cores. Looked up at run time so
     // that other BLAS builds need nothing.
     using SetThreads = void (*)(int);
-    if (auto f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(threads);
+    if (auto f = reinterpret_cast<SetThreads>(d2e::global_symbol("openblas_set_num_threads"))) f(threads);
   }
   int thread_budget() const override { return at::get_num_threads(); }
 

@@ -18,8 +18,10 @@ void* shared_library_symbol(void* handle, const char* name) {
   // The global scope first: when the program itself also links the library and uses one of its
   // variables, the variable lives in the program (a copy relocation), and only the global lookup
   // finds that live copy; the library's own definition is then a stale one.
-  if (void* p = ::dlsym(RTLD_DEFAULT, name)) return p;
+  if (void* p = global_symbol(name)) return p;
   return ::dlsym(handle, name);
 }
+
+void* global_symbol(const char* name) { return ::dlsym(RTLD_DEFAULT, name); }
 
 }  // namespace d2e

@@ -14,4 +14,8 @@ void* open_shared_library(const std::string& soname, std::string* why);
 // definition (the program's own copy of a variable it also uses), else handle's; nullptr if missing.
 void* shared_library_symbol(void* handle, const char* name);
 
+// The address of `name` in the program's global scope (the program and what it has loaded); nullptr
+// when nothing defines it. For optional features of a library some builds have (openblas_set_num_threads).
+void* global_symbol(const char* name);
+
 }  // namespace d2e
