@@ -18,13 +18,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-convert::BatchOptions batch(const std::string& out) {
-  convert::BatchOptions b;
-  b.output_dir = out;
-  b.progress = false;
-  return b;
-}
-
 convert::CsgoOptions fast() {
   convert::CsgoOptions o;
   o.video.preset = "ultrafast";

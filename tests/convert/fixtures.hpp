@@ -29,6 +29,14 @@
 
 namespace d2e::convert_test {
 
+// Batch options for a test: outputs into `out`, no progress bar.
+inline convert::BatchOptions batch(const std::string& out) {
+  convert::BatchOptions b;
+  b.output_dir = out;
+  b.progress = false;
+  return b;
+}
+
 inline std::string dir(const std::string& name) {
   std::string d = std::string(D2E_BINARY_DIR) + "/tests/convert/" + name;
   std::filesystem::remove_all(d);

@@ -18,13 +18,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-convert::BatchOptions batch(const std::string& out) {
-  convert::BatchOptions b;
-  b.output_dir = out;
-  b.progress = false;
-  return b;
-}
-
 std::set<int64_t> mapped(const std::vector<std::string>& keys, convert::VptKeys set) {
   std::set<int64_t> out;
   for (const auto& k : keys)
