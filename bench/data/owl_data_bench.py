@@ -10,7 +10,7 @@ MALLOC_*/GLIBC_TUNABLES/LD_PRELOAD are removed from its environment) on generate
           `owl data events DIR -o OUT --no-check-media -j J`
 Runs are interleaved (round 1: every configuration, round 2: every configuration, ...) and the
 best of --runs is reported: wall time, events/s (input events / wall), CPU (user+sys) and peak
-resident memory (ru_maxrss from wait4). With --baseline OWL, the same runs are made with that
+resident memory (ru_maxrss from wait4), user and system time and minor page faults (ru_minflt). With --baseline OWL, the same runs are made with that
 program too and the ratio is printed (e.g. the owl of the previous commit). Outputs of every
 configuration are compared byte for byte with the first one's (1 M inputs; --no-compare skips).
 Then `owl --help` against `owl-full --help` (--startup rounds): the start-up cost of loading libtorch.
@@ -39,16 +39,20 @@ def clean_env():
     return env
 
 
-def run(cmd, quiet=True):
-    """Runs cmd as a fresh process; returns (wall s, user+sys s, peak RSS MiB, rc, output)."""
+def run(cmd, quiet=True, extra_env=None):
+    """Runs cmd as a fresh process; returns (wall s, user+sys s, peak RSS MiB, rc, output, (user s, sys s, minor page
+    faults))."""
     t0 = time.monotonic()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=clean_env())
+    env = clean_env()
+    env.update(extra_env or {})
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
     out = p.stdout.read()
     _, status, ru = os.wait4(p.pid, 0)
     wall = time.monotonic() - t0
     p.stdout.close()
     p.returncode = os.waitstatus_to_exitcode(status)
-    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, p.returncode, out.decode(errors="replace")
+    return (wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, p.returncode, out.decode(errors="replace"),
+            (ru.ru_utime, ru.ru_stime, ru.ru_minflt))
 
 
 def loadavg():
@@ -60,6 +64,9 @@ def main():
     ap.add_argument("--build", default=os.path.join(ROOT, "build"))
     ap.add_argument("--owl", help="owl program (default BUILD/apps/owl/owl)")
     ap.add_argument("--baseline", help="another owl program measured in the same rounds")
+    ap.add_argument("--glibc-baseline", action="store_true",
+                    help="also run this owl with glibc's allocator defaults (MALLOC_ARENA_MAX=8 x cores, glibc's own "
+                         "value, which makes owl leave its batch allocator settings off) in the same rounds")
     ap.add_argument("--sizes", default="1000000,10000000", help="input sizes in events")
     ap.add_argument("--jobs", default="1,2", help="-j values")
     ap.add_argument("--runs", type=int, default=3, help="rounds (best of)")
@@ -75,7 +82,9 @@ def main():
     ap.add_argument("--loader-args", default="", help="extra data_frame_loader_bench arguments")
     a = ap.parse_args()
     owl = a.owl or os.path.join(a.build, "apps", "owl", "owl")
-    programs = [("owl", owl)] + ([("baseline", a.baseline)] if a.baseline else [])
+    programs = [("owl", owl)] + ([("baseline", a.baseline)] if a.baseline else []) + \
+        ([("glibc", owl)] if a.glibc_baseline else [])
+    glibc_env = {"MALLOC_ARENA_MAX": str(8 * (os.cpu_count() or 1))}
     sizes = [int(s) for s in a.sizes.split(",") if s]
     jobs = [int(j) for j in a.jobs.split(",") if j]
     os.makedirs(a.work, exist_ok=True)
@@ -123,16 +132,16 @@ def main():
                 cmd = [prog, "data", "fsl", inputs[(c, n)], "-o", out, "-j", str(j)]
             else:
                 cmd = [prog, "data", "events", inputs[(c, n)], "-o", out, "--no-check-media", "-j", str(j)]
-            wall, cpu, rss, rc, text = run(cmd)
+            wall, cpu, rss, rc, text, (usr, sy, faults) = run(cmd, extra_env=glibc_env if name == "glibc" else None)
             if rc != 0:
                 sys.exit("%s failed (rc %d):\n%s" % (" ".join(cmd), rc, text[-2000:]))
             key = (c, n, j, name)
             if key not in best or wall < best[key][0]:
-                best[key] = (wall, cpu, rss)
+                best[key] = (wall, cpu, rss, usr, sy, faults)
             if c == "fsl" and n not in out_bytes:
                 out_bytes[n] = sum(os.path.getsize(os.path.join(out, f)) for f in ("tokens.npy", "attention_mask.npy"))
-            print("round %d: %-6s %9d events  %-8s -j %d: %7.2f s wall, %6.2f s cpu, %7.1f MiB peak, load %s"
-                  % (r + 1, c, n, name, j, wall, cpu, rss, loadavg()), flush=True)
+            print("round %d: %-6s %9d events  %-8s -j %d: %7.2f s wall, %6.2f s cpu (%.2f user, %.2f sys), %7.1f MiB peak, "
+                  "%d page faults, load %s" % (r + 1, c, n, name, j, wall, cpu, usr, sy, rss, faults, loadavg()), flush=True)
             if r == 0 and n <= 1000000 and not a.no_compare and c != "write":
                 files = ["tokens.npy", "attention_mask.npy", "sequences.jsonl", "episodes.jsonl", "meta.json"] if c == "fsl" \
                     else ["episodes.jsonl", "train/events.jsonl", "test/events.jsonl"]
@@ -146,19 +155,24 @@ def main():
             shutil.rmtree(out, ignore_errors=True)
 
     print("\nbest of %d (interleaved), load average %s at the end:" % (a.runs, loadavg()))
-    print("%-7s %10s %-9s %3s %9s %12s %9s %10s %s" % ("command", "events", "program", "-j", "wall s", "events/s", "cpu s",
-                                                       "peak MiB", "ratio"))
+    print("%-7s %10s %-9s %3s %9s %12s %9s %7s %7s %10s %8s %s" % (
+        "command", "events", "program", "-j", "wall s", "events/s", "cpu s", "user s", "sys s", "peak MiB", "faults",
+        "ratio"))
     for (c, n, j, name, prog) in configs:
-        wall, cpu, rss = best[(c, n, j, name)]
-        ratio = ""
+        wall, cpu, rss, usr, sy, faults = best[(c, n, j, name)]
+        notes = []
         if a.baseline and name == "owl":
-            ratio = "%.2fx baseline" % (best[(c, n, j, "baseline")][0] / wall)
-        elif c == "write":
-            ratio = "(%.0f MB written; fsl -j 1 at %.0f%% of this bound)" % (
-                out_bytes[n] / 1e6, 100.0 * wall / best[(c.replace("write", "fsl"), n, jobs[0], "owl")][0])
+            notes.append("%.2fx baseline" % (best[(c, n, j, "baseline")][0] / wall))
+        if a.glibc_baseline and name == "owl":
+            notes.append("%.2fx glibc defaults" % (best[(c, n, j, "glibc")][0] / wall))
+        if c == "write":
+            notes.append("(%.0f MB written; fsl -j 1 at %.0f%% of this bound)" % (
+                out_bytes[n] / 1e6, 100.0 * wall / best[(c.replace("write", "fsl"), n, jobs[0], "owl")][0]))
         elif j != jobs[0]:
-            ratio = "%.2fx -j %d" % (best[(c, n, jobs[0], name)][0] / wall, jobs[0])
-        print("%-7s %10d %-9s %3d %9.2f %10.2f M %9.2f %10.1f %s" % (c, n, name, j, wall, n / wall / 1e6, cpu, rss, ratio))
+            notes.append("%.2fx -j %d" % (best[(c, n, jobs[0], name)][0] / wall, jobs[0]))
+        ratio = ", ".join(notes)
+        print("%-7s %10d %-9s %3d %9.2f %10.2f M %9.2f %7.2f %7.2f %10.1f %8d %s" % (
+            c, n, name, j, wall, n / wall / 1e6, cpu, usr, sy, rss, faults, ratio))
     for key, out in first_out.items():
         shutil.rmtree(out, ignore_errors=True)
 
@@ -170,7 +184,7 @@ def main():
         times = {name: [] for name, _ in progs}
         for _ in range(a.startup):
             for name, prog in progs:
-                wall, cpu, rss, rc, text = run([prog, "--help"])
+                wall, cpu, rss, rc, text, _ = run([prog, "--help"])
                 if rc != 0:
                     sys.exit("%s --help failed (rc %d)" % (prog, rc))
                 times[name].append((wall, cpu, rss))
@@ -185,12 +199,12 @@ def main():
     if a.decode:
         cmd = [os.path.join(a.build, "bench", "media", "decode_bench"), "--dir", a.decode] + a.decode_args.split()
         print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
-        wall, cpu, rss, rc, text = run(cmd)
+        wall, cpu, rss, rc, text, _ = run(cmd)
         print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
     if a.loader:
         cmd = [os.path.join(a.build, "bench", "data", "data_frame_loader_bench"), "--videos", a.loader] + a.loader_args.split()
         print("\n$ " + " ".join(cmd) + "   (fresh process, default allocator)", flush=True)
-        wall, cpu, rss, rc, text = run(cmd)
+        wall, cpu, rss, rc, text, _ = run(cmd)
         print(text + "(peak %.1f MiB, load average %s)" % (rss, loadavg()))
 
 
