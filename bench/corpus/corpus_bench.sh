@@ -7,7 +7,7 @@
 #    and shutdown included), CPU seconds per gameplay second of the game, Xvfb, the recorder's
 #    threads (grabber + encoder + input listener + writer) and the player thread, dropped frames and
 #    repeated-frame fraction.
-# 2. Every game at once with -j 1 and then -j 2 (interleaved order): gameplay-min per wall-min,
+# 2. Every game at once with -j 1 and then -j 2 (JOBS="1 3" for others): gameplay-min per wall-min,
 #    as a ratio against -j 1 measured in this same run.
 # The machine's load (uptime) is printed before and after: on a shared machine it dominates.
 set -euo pipefail
@@ -43,7 +43,7 @@ echo
 echo "# every game, one episode each, ${SECONDS_PER} s: parallel episodes"
 printf "%-4s %8s %8s %12s %8s %6s\n" j play_min wall_min gp/wall_min ratio drops
 BASE=""
-for j in 1 2; do
+for j in ${JOBS:-1 2}; do
   "$OWL" corpus record --all --seconds "$SECONDS_PER" -j "$j" -o "$TMP/all$j" $LENIENT > /dev/null 2>&1 || true
   R=$(python3 - "$TMP/all$j/manifest.json" <<'PY'
 import json, sys
