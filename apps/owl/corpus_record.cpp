@@ -127,9 +127,11 @@ static owl::Command record_cmd{
         });
         fmt::print(
             "{}: {} ok, {} failed, {} interrupted ({} attempts); {:.1f} min of gameplay in {:.1f} min "
-            "({:.2f} gameplay-min per wall-min); parallelism at the end {}\n",
+            "({:.2f} gameplay-min per wall-min); at most {} at once\n",
             ro.out, sum.ok, sum.failed, sum.interrupted, sum.attempts, sum.gameplay_s / 60, sum.wall_s / 60,
             sum.wall_s > 0 ? sum.gameplay_s / sum.wall_s : 0.0, sum.final_parallel);
+        for (const auto& [g, n] : sum.parallel_by_game)
+          fmt::print("  {}: lowered to {} episode(s) at once (it starved beside others)\n", g, n);
         if (g_stop) return 130;
         return sum.failed > 0 ? 1 : 0;
       });

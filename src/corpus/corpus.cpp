@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <set>
 #include <stdexcept>
 #include <thread>
 
@@ -129,7 +130,8 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
 
   std::mutex mu;
   std::condition_variable cv;
-  int limit = std::max(1, o.parallel), active = 0;
+  const int limit = std::max(1, o.parallel);
+  int active = 0;
   size_t finished = 0;
   std::map<std::string, json> entries;  // id -> manifest entry
   RecordSummary sum;
@@ -164,17 +166,42 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
     write_json_atomic(fs::path(o.out) / "manifest.json", manifest);
   };
 
+  // Per-game parallelism, measured: a game's episode that failed starved (dropped or repeated frames) with c
+  // episodes running caps that game at c - 1, and one of its episodes starts only while fewer than its cap run
+  // (counting itself), nor does another episode start beside it beyond that cap. Light games keep running at -j.
+  std::map<std::string, int> game_limit;
+  std::map<std::string, std::string> running;  // episode id -> game
+  std::map<std::string, int> peak;             // episode id -> most episodes running at once during it
+  auto cap_of = [&](const std::string& game) {
+    auto it = game_limit.find(game);
+    return it == game_limit.end() ? limit : std::min(limit, it->second);
+  };
+  auto can_start = [&](const Job& j) {  // under mu
+    if (active + 1 > cap_of(j.profile->name)) return false;
+    for (const auto& [id, g] : running)
+      if (active + 1 > cap_of(g)) return false;
+    return true;
+  };
+  auto next_job = [&]() -> std::deque<Job>::iterator {  // under mu
+    for (auto it = queue.begin(); it != queue.end(); ++it)
+      if (can_start(*it)) return it;
+    return queue.end();
+  };
+
   auto worker = [&] {
     for (;;) {
       Job job;
       int running_with = 0;
       {
         std::unique_lock lk(mu);
-        cv.wait(lk, [&] { return stop || queue.empty() || active < limit; });
+        cv.wait(lk, [&] { return stop || queue.empty() || next_job() != queue.end(); });
         if (stop || queue.empty()) return;
-        job = queue.front();
-        queue.pop_front();
+        auto it = next_job();
+        job = *it;
+        queue.erase(it);
         ++active;
+        running[job.id] = job.profile->name;
+        for (const auto& [id, g] : running) peak[id] = std::max(peak[id], active);
         running_with = active;
         ++job.attempt;
         ++sum.attempts;
@@ -193,19 +220,24 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       EpisodeResult r = run_episode(spec, stop, log);
       std::unique_lock lk(mu);
       --active;
+      running.erase(job.id);
+      running_with = peak[job.id];  // "with c episodes running": the most at once while it recorded
+      peak.erase(job.id);
       const auto& s = r.check.stats;
       const bool starved = (s.drops > 0 && double(s.drops) > o.max_drop_fraction * double(s.drops + s.frames)) ||
                            s.repeated_fraction > spec.max_repeated;
-      if (r.status == "failed" && starved && limit > 1) {
-        --limit;
-        log(fmt::format("{}: {} dropped, {:.0f} % repeated frames with {} episodes running: parallelism lowered to {}",
-                        job.id, s.drops, 100 * s.repeated_fraction, running_with, limit));
+      const std::string& game = job.profile->name;
+      if (r.status == "failed" && starved && running_with > 1 && cap_of(game) > running_with - 1) {
+        game_limit[game] = running_with - 1;
+        manifest["parallel_by_game"][game] = running_with - 1;
+        log(fmt::format("{}: {} dropped, {:.0f} % repeated frames with {} episodes running: {} now runs with at most {}",
+                        job.id, s.drops, 100 * s.repeated_fraction, running_with, game, running_with - 1));
       }
       const bool retry = r.status == "failed" && job.attempt <= o.retries && !stop;
       json e = json::parse(episode_json(r, o.out));
       e["split"] = split_of(job.id, o.seed, o.test_fraction);
       e["attempt"] = job.attempt;
-      e["parallel"] = running_with;
+      e["parallel"] = running_with;  // most episodes at once during this one
       if (retry) {
         // Keep the failed attempt for inspection, out of the corpus proper.
         const fs::path dst = fs::path(o.out) / "failed" / fmt::format("{}.attempt{}", job.id, job.attempt);
@@ -254,6 +286,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       if (e.value("status", "") == "pending") e["status"] = "interrupted";
     sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     sum.final_parallel = limit;
+    for (const auto& [g, n] : game_limit) sum.parallel_by_game[g] = n;
     manifest["wall_s"] = sum.wall_s;
     manifest["gameplay_s"] = sum.gameplay_s;
     write_manifest();

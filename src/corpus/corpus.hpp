@@ -14,8 +14,10 @@
 // split is by episode: a seeded hash of the episode id, test when below test_fraction.
 //
 // Scheduler: up to `parallel` episodes at once; an episode that dropped frames or repeated too
-// many frames lowers the parallelism by one (down to 1) and is recorded again (attempt limit
-// `retries`), so the rate the machine sustains is measured, not guessed. Other failures are
+// many frames with c episodes running caps its game at c - 1 episodes running (its own included,
+// down to 1: alone) and is recorded again (attempt limit `retries`), so the rate the machine
+// sustains is measured per game, not guessed: a heavy game stops starving itself without
+// holding the light ones back. Other failures are
 // re-recorded once as well and then reported as failed in the manifest, never kept as ok.
 #pragma once
 
@@ -25,6 +27,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -60,6 +63,7 @@ struct RecordSummary {
   int ok = 0, failed = 0, interrupted = 0, attempts = 0;
   double gameplay_s = 0, wall_s = 0;
   int final_parallel = 1;
+  std::map<std::string, int> parallel_by_game;  // games whose parallelism was lowered
 };
 
 uint64_t episode_seed(uint64_t seed, const std::string& game, int index);

@@ -6,7 +6,9 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <netinet/in.h>
 #include <sys/prctl.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 
@@ -201,6 +203,7 @@ class XServer {
     g_displays.erase(num_);
   }
   const std::string& name() const { return name_; }
+  int number() const { return num_; }
   double cpu_s() const { return child_.cpu_s(); }
 
  private:
@@ -209,6 +212,34 @@ class XServer {
   int num_ = -1;
   bool ok_ = false;
 };
+
+// Whether nothing on this machine holds `port` for UDP or TCP on any address.
+bool port_free(int port) {
+  for (int type : {SOCK_DGRAM, SOCK_STREAM}) {
+    const int fd = socket(AF_INET, type, 0);
+    if (fd < 0) return false;
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_ANY);
+    a.sin_port = htons(static_cast<uint16_t>(port));
+    const bool ok = bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+    close(fd);
+    if (!ok) return false;
+  }
+  return true;
+}
+
+// The {port} placeholder: a network port for a game's own local server (minetest's singleplayer server binds one;
+// two episodes on the same port make the second game exit). Derived from the episode's X display, which is unique
+// among running episodes, and checked free; the next free one above it otherwise.
+int episode_port(int display) {
+  const int base = 20000 + 16 * (display % 1000);
+  for (int p = base; p < base + 16; ++p)
+    if (port_free(p)) return p;
+  for (int p = 40000; p < 60000; ++p)
+    if (port_free(p)) return p;
+  throw std::runtime_error("no free network port for the {port} placeholder");
+}
 
 // Largest viewable top-level window (the game's), or 0.
 Window game_window(Display* d, int min_area) {
@@ -292,7 +323,8 @@ EpisodeResult run_episode(const EpisodeSpec& spec, const std::atomic<bool>& stop
                                                      {"width", std::to_string(p.width)},
                                                      {"height", std::to_string(p.height)},
                                                      {"seed", std::to_string(spec.seed % 1000000007ull)},
-                                                     {"display", x.name()}};
+                                                     {"display", x.name()},
+                                                     {"port", std::to_string(episode_port(x.number()))}};
     for (const auto& [rel, content] : p.files) {
       const fs::path f = home / rel;
       fs::create_directories(f.parent_path());

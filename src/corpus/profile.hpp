@@ -4,7 +4,7 @@
 // Usage:
 //   auto p = d2e::corpus::load_profile("corpus/profiles/freedoom.json");  // throws ProfileError
 //   auto all = d2e::corpus::load_profiles("corpus/profiles");             // every *.json, sorted
-//   // p.command has placeholders expanded by expand(): {home} {width} {height} {seed} {display}
+//   // p.command has placeholders expanded by expand(): {home} {width} {height} {seed} {display} {port}
 //
 // Validation is strict: unknown fields, wrong types and out-of-range values are errors that name
 // the file and the field path ("freedoom.json: actions.keys[2].hold_s: min 0.3 > max 0.2"), so
@@ -137,7 +137,7 @@ std::string default_profile_dir();
 // Finds a profile by name (or path to a .json file).
 Profile find_profile(const std::string& name_or_path, const std::string& dir);
 
-// Replaces {home} {width} {height} {seed} {display} in s.
+// Replaces {home} {width} {height} {seed} {display} {port} in s.
 std::string expand(const std::string& s, const std::map<std::string, std::string>& vars);
 
 // Resolves a program name like execvp would (PATH, plus /usr/games); empty if not found.

@@ -12,6 +12,8 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <set>
 #include <signal.h>
 #include <thread>
 #include <unistd.h>
@@ -87,6 +89,46 @@ TEST(CorpusRecord, TwoGamesTwoShardsMergedCheckedAndConverted) {
   EXPECT_EQ(ev.rc, 0) << ev.out;
   EXPECT_NE(ev.out.find("2 usable episode(s)"), std::string::npos) << ev.out;
   EXPECT_NE(ev.out.find("2 episodes"), std::string::npos) << ev.out;
+  fs::remove_all(d);
+}
+
+TEST(CorpusRecord, AGameThatStarvesIsCappedAloneAndRecordedAgain) {
+  if (!have("/usr/games/supertux2") || !have("/usr/games/openttd")) GTEST_SKIP() << "needs supertux and openttd";
+  const fs::path d = temp_dir("cap");
+  // --max-repeated 0 makes every episode "starved"; both start together at -j 2, so each game is capped at 1
+  // episode at once and its second attempt runs alone.
+  auto r = run_owl("corpus record supertux openttd --seconds 3 -j 2 --max-repeated 0 --max-drops 1 --retries 1 -o " +
+                   (d / "out").string() + " -q");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("supertux: lowered to 1 episode(s) at once"), std::string::npos) << r.out;
+  auto m = manifest(d / "out");
+  EXPECT_EQ(m["parallel_by_game"], json({{"openttd", 1}, {"supertux", 1}})) << m.dump(1);
+  ASSERT_EQ(m["episodes"].size(), 2u);
+  for (const auto& e : m["episodes"]) {
+    EXPECT_EQ(e["attempt"], 2) << e.dump(1);
+    EXPECT_EQ(e["parallel"], 1) << "the retry ran alone: " << e.dump(1);
+    EXPECT_EQ(e["failed_attempts"].size(), 1u);
+  }
+  fs::remove_all(d);
+}
+
+TEST(CorpusRecord, TwoMinetestEpisodesAtOnceGetTheirOwnServerPorts) {
+  if (!have("/usr/games/minetest")) GTEST_SKIP() << "needs minetest";
+  const fs::path d = temp_dir("ports");
+  auto r = run_owl("corpus record minetest -n 2 -j 2 --seconds 4 -o " + (d / "out").string() + kLenient);
+  auto m = manifest(d / "out");
+  ASSERT_EQ(m["episodes"].size(), 2u) << r.out;
+  std::set<std::string> ports;
+  for (const auto& e : m["episodes"]) {
+    EXPECT_EQ(e["parallel"], 2) << e.dump(1);
+    EXPECT_EQ(e.value("error", "").find("exited"), std::string::npos) << e.dump(1);
+    std::ifstream log(d / "out" / e["files"]["log"].get<std::string>());
+    const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+    const size_t at = text.find("listening on 0.0.0.0:");
+    ASSERT_NE(at, std::string::npos) << text.substr(0, 2000);
+    ports.insert(text.substr(at + 21, 5));
+  }
+  EXPECT_EQ(ports.size(), 2u) << "each episode's singleplayer server has its own port";
   fs::remove_all(d);
 }
 
