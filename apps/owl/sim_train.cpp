@@ -26,18 +26,22 @@ static owl::Command train_cmd{
       auto o = std::make_shared<policy::TrainOptions>();
       app.add_option("demos", o->demos, "folder from owl sim demos")->required();
       app.add_option("-o,--output", o->out, "run folder (policy.pt, config.json, loss.csv)")->required();
-      app.add_option("--init", o->init, "scratch, or a torch archive with backbone.* tensors")->capture_default_str();
+      app.add_option("--init", o->init,
+                     "scratch; a Generalist-IDM run (owl idm train: folder, model.safetensors or checkpoint.pt) whose "
+                     "vision encoder and LM become the backbone (VAPT); or another policy run")
+          ->capture_default_str();
+      app.add_option("--backbone", o->backbone,
+                     "backbone architecture: a preset (tiny, small) or a model-config .json (default: --init's, tiny "
+                     "from scratch)");
       app.add_option("--steps", o->steps, "optimizer steps")->capture_default_str();
       app.add_option("--batch", o->batch, "batch size")->capture_default_str();
       app.add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str();
       app.add_option("--chunk", o->chunk, "actions per chunk (K)")->capture_default_str();
-      app.add_option("--dim", o->dim, "transformer width")->capture_default_str();
-      app.add_option("--layers", o->layers, "transformer blocks")->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       return owl::Run([o] {
-        if (o->steps < 1 || o->batch < 1 || o->chunk < 1 || o->dim < 8 || o->layers < 1)
-          throw owl::UsageError("--steps, --batch, --chunk, --layers must be >= 1 and --dim >= 8");
+        if (o->steps < 1 || o->batch < 1 || o->chunk < 1)
+          throw owl::UsageError("--steps, --batch and --chunk must be >= 1");
         o->on_log = [total = o->steps](int step, double loss) {
           fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
         };

@@ -651,6 +651,18 @@ def provenance(R, lines, keys_prefix, example_key, extra=""):
     lines.append("")
 
 
+def write_split(cfg, plan, out):
+    """OUT/split.json: the split, and where each episode's files are (bench/vapt/experiment.py reads it)."""
+    eps = {}
+    for g in plan.games:
+        for e in plan.split[g]["train"] + plan.split[g]["test"]:
+            files = plan.ep[e].get("files", {})
+            eps[e] = {k: os.path.join(plan.corpus_dir, files[k]) for k in ("mcap", "mkv") if files.get(k)}
+    with open(os.path.join(out, "split.json"), "w") as f:
+        json.dump({"seed": cfg["split"]["seed"], "unseen": plan.unseen, "train_games": plan.train_games,
+                   "games": plan.split, "corpus": plan.corpus_dir, "episodes": eps}, f, indent=2)
+
+
 def write_report(cfg, plan, R, out, report, meta, have_baselines):
     rdir = os.path.dirname(os.path.abspath(report))
     figdir = os.path.join(rdir, "idm")
@@ -719,8 +731,7 @@ def write_report(cfg, plan, R, out, report, meta, have_baselines):
         L.append("| %s | %s | %s | %s | %s%s |" % (g, plan.kinds.get(g, ""), role, ", ".join(s["train"]),
                                                  ", ".join(s["test"]), note))
     L.append("")
-    with open(os.path.join(out, "split.json"), "w") as f:
-        json.dump({"seed": cfg["split"]["seed"], "unseen": plan.unseen, "games": plan.split}, f, indent=2)
+    write_split(cfg, plan, out)
     L.append("The split is also written to `OUT/split.json`.")
     L.append("")
 
@@ -1247,6 +1258,7 @@ def main():
         return 0
     if len(plan.train_games) < 1:
         raise SystemExit("no training games left after holding out %s" % plan.unseen)
+    write_split(cfg, plan, out)
     if not a.report_only:
         run_all(cfg, plan, R, out)
     # baseline rows whenever their scores exist (also when only an earlier invocation could run them)

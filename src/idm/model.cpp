@@ -200,6 +200,26 @@ torch::Tensor IdmModelImpl::hidden(const torch::Tensor& tokens, const torch::Ten
   return lm->norm(x);
 }
 
+torch::Tensor IdmModelImpl::decode_embeddings(const torch::Tensor& embeds, const torch::Tensor& mask_in) {
+  const int64_t T = embeds.size(1);
+  auto dev = embeds.device();
+  auto pos = torch::arange(0, T, torch::TensorOptions().dtype(torch::kFloat).device(dev));
+  auto freqs = torch::outer(pos, lm->inv_freq.to(dev));
+  auto emb = torch::cat({freqs, freqs}, -1);
+  auto cos = emb.cos(), sin = emb.sin();
+  torch::Tensor mask = mask_in;
+  if (!mask.defined() && T > 1) {
+    auto i = torch::arange(0, T, torch::TensorOptions().dtype(torch::kLong).device(dev));
+    mask = torch::zeros({T, T}, embeds.options())
+               .masked_fill(i.unsqueeze(0) > i.unsqueeze(1), -std::numeric_limits<float>::infinity());
+  } else if (mask.defined()) {
+    mask = mask.to(dev, embeds.scalar_type());
+  }
+  auto x = embeds;
+  for (auto& l : *lm->layers) x = l->as<DecoderLayer>()->forward(x, cos, sin, mask, nullptr, nullptr);
+  return lm->norm(x);
+}
+
 torch::Tensor IdmModelImpl::logits(const torch::Tensor& h) {
   return lm->lm_head ? lm->lm_head(h) : torch::matmul(h, lm->embed_tokens->weight.t());
 }

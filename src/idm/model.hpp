@@ -107,6 +107,10 @@ class IdmModelImpl : public torch::nn::Module {
   // they continue at cache->next_position and the cache is extended. Returns hidden states [B, T, D].
   torch::Tensor hidden(const torch::Tensor& tokens, const torch::Tensor& features, KvCache* cache = nullptr);
   torch::Tensor logits(const torch::Tensor& hidden_states);
+  // The decoder over given input embeddings [B, T, D] (positions 0..T-1) with an additive attention mask [T, T]
+  // (undefined: causal); returns the final-normed hidden states [B, T, D]. The VAPT policy (src/policy) drives the
+  // backbone this way: its own prefix (image features, task, proprio) and bidirectional action placeholders.
+  torch::Tensor decode_embeddings(const torch::Tensor& embeds, const torch::Tensor& mask);
   torch::Tensor forward(const torch::Tensor& tokens, const torch::Tensor& features) {
     return logits(hidden(tokens, features));
   }

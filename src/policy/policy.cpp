@@ -1,5 +1,7 @@
 #include "policy/policy.hpp"
 
+#include "idm/model.hpp"
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
@@ -8,6 +10,7 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 namespace d2e::policy {
@@ -19,7 +22,6 @@ namespace {
 
 constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
 constexpr int kPmax = 4;  // widest proprio
-constexpr int kPatch = 8;
 
 // ------------------------------------------------------------------ .npy reading (C order, v1/v2)
 struct Npy {
@@ -98,65 +100,20 @@ struct Bounds {
 };
 
 // ------------------------------------------------------------------ the network
-struct BlockImpl : torch::nn::Module {
-  BlockImpl(int64_t d, int64_t heads)
-      : ln1(register_module("ln1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
-        ln2(register_module("ln2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
-        attn(register_module("attn", torch::nn::MultiheadAttention(d, heads))),
-        fc1(register_module("fc1", torch::nn::Linear(d, 2 * d))),
-        fc2(register_module("fc2", torch::nn::Linear(2 * d, d))) {}
-  torch::Tensor forward(torch::Tensor x) {  // [T, B, D], bidirectional
-    auto h = ln1(x);
-    x = x + std::get<0>(attn(h, h, h));
-    return x + fc2(torch::gelu(fc1(ln2(x))));
-  }
-  torch::nn::LayerNorm ln1, ln2;
-  torch::nn::MultiheadAttention attn;
-  torch::nn::Linear fc1, fc2;
-};
-TORCH_MODULE(Block);
-
-struct BackboneImpl : torch::nn::Module {
-  BackboneImpl(int64_t d, int64_t layers, int64_t heads, int64_t tokens) {
-    patch = register_module("patch", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, d, kPatch).stride(kPatch)));
-    pos = register_parameter("pos", torch::randn({tokens, 1, d}) * 0.02);
-    blocks = register_module("blocks", torch::nn::ModuleList());
-    for (int64_t i = 0; i < layers; ++i) blocks->push_back(Block(d, heads));
-    norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})));
-  }
-  // pixels [B, S, S, 3] uint8 -> patch tokens [N, B, D]
-  torch::Tensor embed(const torch::Tensor& pixels) {
-    auto x = pixels.permute({0, 3, 1, 2}).to(torch::kFloat32).div(127.5).sub(1.0);
-    return patch(x).flatten(2).permute({2, 0, 1});
-  }
-  torch::Tensor forward(torch::Tensor x) {  // [T, B, D]
-    x = x + pos;
-    for (auto& b : *blocks) x = b->as<Block>()->forward(x);
-    return norm(x);
-  }
-  torch::nn::Conv2d patch{nullptr};
-  torch::Tensor pos;
-  torch::nn::ModuleList blocks{nullptr};
-  torch::nn::LayerNorm norm{nullptr};
-};
-TORCH_MODULE(Backbone);
-
 struct Config {
-  int image_size = 64, chunk = 8, dim = 128, layers = 3, heads = 4, tasks = 0;
-  int patches() const { return (image_size / kPatch) * (image_size / kPatch); }
-  int tokens() const { return 2 + patches() + chunk * kAmax; }
+  int image_size = 64;  // the demos' image size (frames are resized to the backbone's vision.image_size)
+  int chunk = 8, tasks = 0;
+  nlohmann::json backbone;  // d2e::idm::ModelConfig (to_json) of the backbone
+  idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
-    return {{"image_size", image_size}, {"chunk", chunk}, {"dim", dim},
-            {"layers", layers},         {"heads", heads}, {"tasks", tasks}};
+    return {{"image_size", image_size}, {"chunk", chunk}, {"tasks", tasks}, {"backbone", backbone}};
   }
   static Config from_json(const nlohmann::json& j) {
     Config c;
     c.image_size = j.at("image_size");
     c.chunk = j.at("chunk");
-    c.dim = j.at("dim");
-    c.layers = j.at("layers");
-    c.heads = j.at("heads");
     c.tasks = j.at("tasks");
+    c.backbone = j.at("backbone");
     return c;
   }
 };
@@ -171,14 +128,26 @@ struct ResBlockImpl : torch::nn::Module {
 };
 TORCH_MODULE(ResBlock);
 
+// uint8 [B, S, S, 3] -> uint8 [B, size, size, 3] (bilinear; unchanged when S == size).
+torch::Tensor resize_u8(const torch::Tensor& img, int size) {
+  if (img.size(1) == size && img.size(2) == size) return img;
+  auto x = img.permute({0, 3, 1, 2}).to(torch::kFloat32);
+  x = torch::nn::functional::interpolate(
+      x, torch::nn::functional::InterpolateFuncOptions()
+             .size(std::vector<int64_t>{size, size})
+             .mode(torch::kBilinear)
+             .align_corners(false));
+  return x.round().clamp(0, 255).to(torch::kUInt8).permute({0, 2, 3, 1}).contiguous();
+}
+
 struct NetImpl : torch::nn::Module {
-  explicit NetImpl(const Config& c) : cfg(c) {
-    const int64_t d = c.dim;
-    backbone = register_module("backbone", Backbone(d, c.layers, c.heads, c.tokens()));
+  explicit NetImpl(const Config& c) : cfg(c), mc(c.model()) {
+    backbone = register_module("backbone", idm::IdmModel(mc));
+    const int64_t d = mc.lm.hidden;
     task_embed = register_module("task_embed", torch::nn::Embedding(c.tasks, d));
     proprio = register_module(
         "proprio", torch::nn::Sequential(torch::nn::Linear(kPmax, d), torch::nn::GELU(), torch::nn::Linear(d, d)));
-    placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, 1, d}) * 0.02);
+    placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, d}) * 0.02);
     head_in = register_module("head_in",
                               torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
                                                     torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
@@ -187,21 +156,31 @@ struct NetImpl : torch::nn::Module {
     head_out = register_module("head_out", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})),
                                                                  torch::nn::Linear(d, kAmax)));
   }
-  // pixels [B,S,S,3] u8, proprio [B,4], task [B] i64 -> normalised chunk [B, K, 4]
+  int prefix() const { return mc.image_tokens() + 2; }
+  // Causal over the prefix (as the backbone was pretrained), bidirectional among the placeholders, which see the
+  // whole prefix; the prefix does not see them.
+  torch::Tensor mask(torch::Device dev) const {
+    const int64_t n = prefix(), T = n + cfg.chunk * kAmax;
+    auto i = torch::arange(0, T, torch::TensorOptions().dtype(torch::kLong).device(dev));
+    auto blocked = (i.unsqueeze(0) > i.unsqueeze(1)) & (i.unsqueeze(1) < n);
+    return torch::zeros({T, T}, torch::TensorOptions().dtype(torch::kFloat).device(dev))
+        .masked_fill(blocked, -std::numeric_limits<float>::infinity());
+  }
+  // pixels [B,S,S,3] u8 at the backbone's size, proprio [B,4], task [B] i64 -> normalised chunk [B, K, 4]
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task) {
-    const int64_t B = pixels.size(0);
-    auto vision = backbone->embed(pixels);
-    auto t = task_embed(task).unsqueeze(0);
-    auto p = proprio->forward(prop).unsqueeze(0);
-    auto ph = placeholders.expand({-1, B, -1});
-    auto x = backbone->forward(torch::cat({t, p, vision, ph}, 0));
-    auto h = x.slice(0, x.size(0) - cfg.chunk * kAmax).permute({1, 0, 2});  // [B, K*4, D]
-    h = h.reshape({B, cfg.chunk, kAmax * cfg.dim});
+    const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
+    auto img = backbone->encode_frames(pixels);  // [B, image tokens, d]
+    auto t = task_embed(task).unsqueeze(1);
+    auto p = proprio->forward(prop).unsqueeze(1);
+    auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
+    auto x = backbone->decode_embeddings(torch::cat({img, t, p, ph}, 1), mask(pixels.device()));
+    auto h = x.slice(1, x.size(1) - KA).reshape({B, cfg.chunk, kAmax * d});
     h = res2(res1(head_in->forward(h)));
     return head_out->forward(h);
   }
   Config cfg;
-  Backbone backbone{nullptr};
+  idm::ModelConfig mc;
+  idm::IdmModel backbone{nullptr};
   torch::nn::Embedding task_embed{nullptr};
   torch::nn::Sequential proprio{nullptr}, head_in{nullptr}, head_out{nullptr};
   torch::Tensor placeholders;
@@ -209,9 +188,11 @@ struct NetImpl : torch::nn::Module {
 };
 TORCH_MODULE(Net);
 
-// Loads the "backbone.*" tensors of a torch archive into the net; every one the net has must be
-// present with the same shape.
-void load_backbone(Net& net, const std::string& path) {
+std::string shape(const torch::Tensor& t) { return fmt::format("{}", fmt::join(t.sizes(), "x")); }
+
+// Loads the "backbone.*" tensors of another policy run's archive (policy.pt) into the net; every one the net has
+// must be present with the same shape.
+void load_policy_backbone(Net& net, const std::string& path) {
   torch::serialize::InputArchive ar;
   try {
     ar.load_from(path);
@@ -220,8 +201,8 @@ void load_backbone(Net& net, const std::string& path) {
   }
   torch::NoGradGuard ng;
   int loaded = 0;
-  // torch::save nests one archive per submodule: "backbone.blocks.0.fc1.weight" is the tensor
-  // "weight" in archive backbone / blocks / 0 / fc1.
+  // torch::save nests one archive per submodule: "backbone.lm.layers.0.q_proj.weight" is the tensor
+  // "weight" in archive backbone / lm / layers / 0 / q_proj.
   auto load = [&](const std::string& name, torch::Tensor& dst, bool buffer) {
     if (name.rfind("backbone.", 0) != 0) return;
     std::vector<std::string> parts;
@@ -241,14 +222,30 @@ void load_backbone(Net& net, const std::string& path) {
     if (!found || !cur->try_read(parts.back(), src, buffer))
       throw SimError(fmt::format("{}: backbone tensor '{}' missing", path, name));
     if (src.sizes() != dst.sizes())
-      throw SimError(fmt::format("{}: backbone tensor '{}' has shape {}, the policy needs {}", path, name,
-                                 fmt::join(src.sizes(), "x"), fmt::join(dst.sizes(), "x")));
+      throw SimError(fmt::format("{}: backbone tensor '{}' has shape {}, the policy needs {}", path, name, shape(src),
+                                 shape(dst)));
     dst.copy_(src);
     ++loaded;
   };
   for (auto& p : net->named_parameters()) load(p.key(), p.value(), false);
   for (auto& b : net->named_buffers()) load(b.key(), b.value(), true);
   if (!loaded) throw SimError(path + ": no backbone tensors loaded");
+}
+
+// Copies a Generalist-IDM's weights (vision encoder, projector, LM) into the policy's backbone; every tensor must
+// exist with the same shape (the error names the tensor and both shapes).
+void load_idm_backbone(Net& net, idm::IdmModelImpl& idm_model, const std::string& path) {
+  torch::NoGradGuard ng;
+  auto src = idm_model.named_parameters();
+  for (auto& p : net->backbone->named_parameters()) {
+    const torch::Tensor* s = src.find(p.key());
+    if (!s) throw SimError(fmt::format("{}: the IDM has no tensor '{}' (the policy's backbone needs it)", path, p.key()));
+    if (s->sizes() != p.value().sizes())
+      throw SimError(fmt::format("{}: backbone tensor '{}' has shape {} in the IDM, the policy needs {} (model '{}' "
+                                 "vs the policy's '{}'; leave --backbone out to take the IDM's architecture)",
+                                 path, p.key(), shape(*s), shape(p.value()), idm_model.config().name, net->mc.name));
+    p.value().copy_(*s);
+  }
 }
 
 // ------------------------------------------------------------------ the demos in memory
@@ -271,8 +268,6 @@ Demos load_demos(const std::string& dir) {
     throw SimError(meta_path.string() + ": not a d2e-sim-demos dataset");
   Demos d;
   d.image_size = meta.at("image_size");
-  if (d.image_size % kPatch)
-    throw SimError(fmt::format("{}: image size {} is not a multiple of {}", meta_path.string(), d.image_size, kPatch));
   struct Ep {
     std::string task;
     Npy img, pro, act;
@@ -334,12 +329,41 @@ void check_run(const fs::path& dir) {
     throw SimError(dir.string() + ": not a policy run (needs config.json and policy.pt from owl sim train)");
 }
 
+nlohmann::json read_run_config(const fs::path& dir) {
+  check_run(dir);
+  std::ifstream f(dir / "config.json");
+  auto j = nlohmann::json::parse(f, nullptr, false);
+  if (j.is_discarded() || j.value("format", "") != "d2e-sim-policy")
+    throw SimError((dir / "config.json").string() + ": not a d2e-sim-policy config");
+  if (j.value("version", 0) != 2)
+    throw SimError(fmt::format("{}: policy run format {} (before the IDM backbone); train it again with owl sim train",
+                               dir.string(), j.value("version", 0)));
+  return j;
+}
+
+// The backbone architecture named by --backbone: a preset (tiny, small, internvl3-1b) or a JSON file holding an
+// idm::ModelConfig, or {"model": {...}} as `owl idm train --config` takes it.
+idm::ModelConfig backbone_config(const std::string& spec) {
+  if (spec.size() > 5 && spec.substr(spec.size() - 5) == ".json") {
+    std::ifstream f(spec);
+    if (!f) throw SimError(spec + ": cannot open the backbone config");
+    auto j = nlohmann::json::parse(f, nullptr, false);
+    if (j.is_discarded() || !j.is_object()) throw SimError(spec + ": not a JSON object");
+    nlohmann::json m = j.contains("model") ? j["model"] : j;
+    if (!m.contains("preset")) m["preset"] = j.value("preset", std::string("tiny"));
+    try {
+      return idm::ModelConfig::from_json(m);
+    } catch (const std::exception& e) {
+      throw SimError(spec + ": " + e.what());
+    }
+  }
+  return idm::ModelConfig::preset(spec);
+}
+
 class LearnedPolicy : public sim::Policy {
  public:
   explicit LearnedPolicy(const fs::path& dir) {
-    check_run(dir);
-    std::ifstream f(dir / "config.json");
-    auto j = nlohmann::json::parse(f);
+    auto j = read_run_config(dir);
     cfg_ = Config::from_json(j.at("model"));
     for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
     for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
@@ -358,7 +382,9 @@ class LearnedPolicy : public sim::Policy {
     if (queue_.empty()) {
       torch::NoGradGuard ng;
       const int S = cfg_.image_size;
-      auto img = torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8);
+      auto img = resize_u8(
+          torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8),
+          net_->mc.vision.image_size);
       std::vector<float> p(kPmax, 0.0f);
       for (int i = 0; i < obs.task->proprio_dim(); ++i) p[i] = prop_[id].norm(i, obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, kPmax}, torch::kFloat32);
@@ -390,15 +416,51 @@ TrainSummary train(const TrainOptions& o) {
   if (o.threads > 0) torch::set_num_threads(o.threads);
   torch::manual_seed(o.seed);
   Demos d = load_demos(o.demos);
+  // The backbone: --init's IDM architecture unless --backbone names one; a policy run's when starting from one.
+  enum class Init { Scratch, Idm, Policy } kind = Init::Scratch;
+  std::string policy_archive;
+  idm::LoadedRun idm_run;
+  if (!o.init.empty() && o.init != "scratch") {
+    const fs::path p(o.init);
+    if (fs::is_directory(p) && fs::exists(p / "policy.pt")) policy_archive = (p / "policy.pt").string();
+    else if (p.filename() == "policy.pt") policy_archive = p.string();
+    if (!policy_archive.empty()) {
+      kind = Init::Policy;
+    } else {
+      kind = Init::Idm;
+      try {
+        idm_run = idm::load_run(p);
+      } catch (const std::exception& e) {
+        throw SimError(fmt::format("--init {}: neither a policy run nor a Generalist-IDM run: {}", o.init, e.what()));
+      }
+    }
+  }
+  idm::ModelConfig mc;
+  if (!o.backbone.empty()) {
+    mc = backbone_config(o.backbone);
+  } else if (kind == Init::Idm) {
+    mc = idm_run.model->config();
+  } else if (kind == Init::Policy) {
+    mc = Config::from_json(read_run_config(fs::path(policy_archive).parent_path()).at("model")).model();
+  } else {
+    mc = idm::ModelConfig::preset("tiny");
+  }
+  if (mc.vocab_size <= 0) {  // a scratch backbone: the policy never reads token embeddings, one row suffices
+    mc.vocab_size = 1;
+    mc.pad_id = 0;
+    mc.image_token_id = -1;
+  }
+  mc.validate();
   Config cfg;
   cfg.image_size = d.image_size;
   cfg.chunk = o.chunk;
-  cfg.dim = o.dim;
-  cfg.layers = o.layers;
-  cfg.heads = o.heads;
   cfg.tasks = static_cast<int>(sim::tasks().size());
+  cfg.backbone = mc.to_json();
   Net net(cfg);
-  if (!o.init.empty() && o.init != "scratch") load_backbone(net, o.init);
+  if (kind == Init::Idm) load_idm_backbone(net, *idm_run.model, o.init);
+  if (kind == Init::Policy) load_policy_backbone(net, policy_archive);
+  idm_run = {};
+  d.images = resize_u8(d.images, mc.vision.image_size);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   fs::create_directories(o.out);
   std::ofstream loss_csv(fs::path(o.out) / "loss.csv");
@@ -448,10 +510,12 @@ TrainSummary train(const TrainOptions& o) {
   }
   torch::save(net, (fs::path(o.out) / "policy.pt").string());
   nlohmann::json cfgj = {{"format", "d2e-sim-policy"},
-                         {"version", 1},
+                         {"version", 2},
                          {"model", cfg.to_json()},
                          {"demos", o.demos},
                          {"init", o.init.empty() ? "scratch" : o.init},
+                         {"init_kind", kind == Init::Idm ? "idm" : kind == Init::Policy ? "policy" : "scratch"},
+                         {"backbone_parameters", mc.parameter_count()},
                          {"steps", o.steps},
                          {"batch", o.batch},
                          {"lr", o.lr},

@@ -1,18 +1,20 @@
 // d2e::policy — an openvla-oft style policy for the d2e sim tasks, trained from the expert demos
 // (docs/sim.md). libtorch stays inside policy.cpp; this header is torch-free.
 //
-// Network: the current camera image as vision tokens (8x8 patches of a 64 px image, linear patch
-// embedding + learned positions), the task as one token, proprio through a small MLP projector as
-// one token, and K x A_max action placeholder positions (K = 8 chunk steps, A_max = 4); a
-// bidirectional transformer over all of them predicts the whole chunk in one forward pass; the
-// placeholder states go through openvla-oft's L1 regression head (reshape to (K, A*D), LayerNorm,
-// Linear, ReLU, 2 residual MLP blocks, LayerNorm, Linear to A). Loss: mean L1 to the normalised
-// chunk. Actions and proprio are normalised per task with 1st/99th percentile bounds to [-1, 1].
-// The chunk is executed open-loop; the gripper action is binarised to +-1.
+// Network (idm.md section 6, Stage B): the backbone is a Generalist-IDM (d2e::idm::IdmModel): its vision encoder
+// and projector turn the current camera image (resized to the backbone's input size) into K image tokens, then its
+// decoder runs over [image tokens, task token (learned embedding of the task index), proprio token (2-layer MLP),
+// chunk x A_max action placeholders (chunk = 8, A_max = 4)], causal over the prefix as the backbone was pretrained
+// and bidirectional among the placeholders, which see the whole prefix: the whole chunk comes out of one forward
+// pass. The placeholder states go through openvla-oft's L1 regression head (reshape to (chunk, A*D), LayerNorm,
+// Linear, ReLU, 2 residual MLP blocks, LayerNorm, Linear to A). Loss: mean L1 to the normalised chunk. Actions and
+// proprio are normalised per task with 1st/99th percentile bounds to [-1, 1]. The chunk is executed open-loop; the
+// gripper action is binarised to +-1.
 //
-// The backbone (parameters named "backbone.*": patch embedding, positions, transformer blocks) is
-// the part a pretrained model replaces: TrainOptions::init loads a torch archive's matching
-// "backbone.*" tensors, and refuses one whose shapes differ (both shapes named).
+// The backbone's parameters are "backbone.*" under the IDM's own names (vision.*, projector.*, lm.*). Its
+// architecture is a preset or model config (TrainOptions::backbone), or, by default, that of TrainOptions::init:
+// a Generalist-IDM run (owl idm train: run folder, model.safetensors or checkpoint.pt), whose weights are copied in
+// (VAPT), or another policy run (policy.pt). A tensor missing or of another shape is refused, both shapes named.
 #pragma once
 
 #include "sim/policy.hpp"
@@ -26,8 +28,9 @@ namespace d2e::policy {
 struct TrainOptions {
   std::string demos;  // folder written by owl sim demos
   std::string out;    // run folder: policy.pt, config.json, loss.csv
-  std::string init;   // empty or "scratch": random init; else a torch archive holding backbone.* tensors
-  int steps = 2000, batch = 32, chunk = 8, dim = 128, layers = 3, heads = 4;
+  std::string init;   // empty or "scratch": random init; an IDM run / model.safetensors / checkpoint.pt; a policy run
+  std::string backbone;  // empty: --init's architecture (tiny from scratch); a preset or a model-config .json
+  int steps = 2000, batch = 32, chunk = 8;
   double lr = 3e-4;
   uint64_t seed = 0;
   int threads = 0;                                    // 0: libtorch's default

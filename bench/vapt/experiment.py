@@ -1,0 +1,354 @@
+#!/usr/bin/env python3
+"""VAPT transfer (issue 17, ../shared/reference/idm.md section 6): embodied policies in d2e's MuJoCo tasks fine-tuned
+from three starts with the same budget and seeds, scored on the same seeded episodes.
+
+  scratch   the policy's IDM-shaped backbone (vision encoder + LM) randomly initialised
+  vapt      the backbone = a Generalist-IDM trained on the desktop corpus with the event objective (VAPT without
+            pseudo-labels); by default issue 16's generalist (bench/idm/experiment.py's gen-t<main>-s<steps>)
+  vapt-pl   Stage A: an IDM trained on gameplay *video* pseudo-labeled by that IDM (owl idm label; the videos' input
+            logs are not used), then Stage B: trained on the corpus from those weights (VAPT with pseudo-labels)
+
+  owl sim demos (expert) -> per start: owl sim train --init START -> owl sim eval -> docs/results/vapt.md
+
+Every step's outputs are cached under the run directory (OUT/done/*.json markers), so an interrupted run continues
+where it stopped; --report-only rewrites the report from what is done.
+
+  bench/vapt/experiment.py [--config bench/vapt/experiment.json] [--idm-experiment DIR] [--plan] [--out DIR]
+  bench/vapt/experiment.py --smoke --idm-experiment DIR --out /tmp/v --report /tmp/v/vapt.md
+
+--idm-experiment names the run directory of bench/idm/experiment.py (default build/experiments/full): its generalist
+is the `vapt` backbone, its training games' FSL datasets are Stage B's data, and its unseen games' recorded videos
+are the unlabeled gameplay of Stage A. Python 3 standard library only.
+"""
+import argparse
+import glob
+import importlib.util
+import json
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+_spec = importlib.util.spec_from_file_location("idm_experiment", os.path.join(ROOT, "bench", "idm", "experiment.py"))
+X = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(X)
+
+DEFAULTS = {
+    "name": "full",
+    "demos": {"episodes": 50, "size": 64, "seed": 0},
+    "starts": ["scratch", "vapt", "vapt-pl"],
+    "pretrain": {"model": None, "pl_seconds": 30, "pl_mode": "fast", "stage_a_steps": 100, "stage_b_steps": 100,
+                 "micro_batch": 2, "seed": 42},
+    "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0},
+    "eval": {"episodes": 50, "seed": 1000000},
+    "report": "docs/results/vapt.md",
+    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 1.5, "eval_episode_s": 1.5, "idm_sequence_s": 0.75,
+                 "label_rtf": 1.0},
+}
+
+
+class Plan:
+    def __init__(self, cfg, idm_exp):
+        self.cfg = cfg
+        self.idm_exp = idm_exp
+        ex_cfg = X.load_json(os.path.join(idm_exp, "config.json")) if idm_exp else None
+        self.ex_cfg = ex_cfg
+        pre = cfg["pretrain"]
+        self.model = pre["model"]
+        if not self.model and ex_cfg:
+            self.model = "gen-t%d-s%d" % (ex_cfg["main_tau"], ex_cfg["train"]["steps"])
+        self.idm_run = os.path.join(idm_exp, "runs", self.model) if idm_exp and self.model else None
+        split = X.load_json(os.path.join(idm_exp, "split.json")) if idm_exp else None
+        self.split = split
+        tau = ex_cfg["main_tau"] if ex_cfg else 100
+        self.tau = tau
+        self.fsl = []
+        self.pl_videos = []
+        if split:
+            for g in split.get("train_games", []):
+                self.fsl.append(os.path.join(idm_exp, "data", "fsl", "%s-train-t%d" % (g, tau)))
+            eps = split.get("episodes", {})
+            for g in split.get("unseen", []):
+                for e in split["games"][g]["train"] + split["games"][g]["test"]:
+                    if eps.get(e, {}).get("mkv"):
+                        self.pl_videos.append(eps[e]["mkv"])
+        self.runs = {}  # policy run name -> (start, seed)
+        for s in cfg["starts"]:
+            for seed in cfg["finetune"]["seeds"]:
+                self.runs["%s-s%d" % (s, seed)] = (s, seed)
+
+    def estimate(self):
+        e, c = self.cfg["estimate"], self.cfg
+        n_tasks = 5
+        demos = n_tasks * c["demos"]["episodes"] * e["demo_episode_s"]
+        ft = len(self.runs) * c["finetune"]["steps"] * e["policy_step_s"] * c["finetune"]["batch"] / 32.0
+        ev = len(self.runs) * n_tasks * c["eval"]["episodes"] * e["eval_episode_s"]
+        pre = 0
+        if "vapt-pl" in c["starts"]:
+            p = c["pretrain"]
+            pre = len(self.pl_videos) * p["pl_seconds"] / e["label_rtf"]
+            pre += (p["stage_a_steps"] + p["stage_b_steps"]) * p["micro_batch"] * e["idm_sequence_s"]
+        return {"demos_s": demos, "finetune_s": ft, "eval_s": ev, "pretrain_s": pre,
+                "total_s": demos + ft + ev + pre + 30}
+
+
+def start_init(out, plan, start):
+    if start == "scratch":
+        return "scratch"
+    if start == "vapt":
+        return plan.idm_run
+    return os.path.join(out, "idm", "pl-b")
+
+
+def run_all(cfg, plan, R, out):
+    d, ft, pre = cfg["demos"], cfg["finetune"], cfg["pretrain"]
+    demos = os.path.join(out, "demos")
+    R.step("demos", ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q",
+                     "-o", demos], check_output=os.path.join(demos, "dataset.json"))
+    needs_idm = any(s != "scratch" for s in cfg["starts"])
+    if needs_idm and not (plan.idm_run and os.path.exists(os.path.join(plan.idm_run, "config.json"))):
+        raise SystemExit("the vapt starts need a trained IDM: run bench/idm/experiment.py first or give "
+                         "--idm-experiment DIR (looked for %s)" % plan.idm_run)
+    if "vapt-pl" in cfg["starts"]:
+        if not plan.pl_videos or not plan.fsl:
+            raise SystemExit("vapt-pl needs the IDM experiment's unseen-game videos and training-game FSL datasets "
+                             "(%s/split.json)" % plan.idm_exp)
+        labels = os.path.join(out, "pl", "labels")
+        R.step("pl-label", ["idm", "label"] + plan.pl_videos + ["--model", plan.idm_run, "-o", labels, "--mode",
+                                                                 pre["pl_mode"], "--max-duration", pre["pl_seconds"],
+                                                                 "-q"])
+        ev = os.path.join(out, "pl", "events")
+        # The pseudo-labels are what the IDM predicted: keep every interval (an IDM that predicts little input
+        # would otherwise have all of it cut as inactive), screen at 20 Hz as the corpus.
+        R.step("pl-events", ["data", "events", labels, "-o", ev, "--intervals", "all"])
+        ex_d = plan.ex_cfg["data"]
+        fsl = os.path.join(out, "pl", "fsl")
+        R.step("pl-fsl", ["data", "fsl", ev, "-o", fsl, "--tau", plan.tau, "--image-tokens", ex_d["image_tokens"],
+                          "--seq-len", ex_d["seq_len"]])
+        common = ["--micro-batch", pre["micro_batch"], "--seed", pre["seed"], "--eval-every", 0, "--no-progress"]
+        R.step("pl-a", ["idm", "train", fsl, "-o", os.path.join(out, "idm", "pl-a"), "--preset",
+                        plan.ex_cfg["train"]["preset"], "--steps", pre["stage_a_steps"]] + common)
+        R.step("pl-b", ["idm", "train"] + plan.fsl + ["-o", os.path.join(out, "idm", "pl-b"), "--init",
+                                                      os.path.join(out, "idm", "pl-a"), "--steps",
+                                                      pre["stage_b_steps"]] + common)
+    for name, (start, seed) in plan.runs.items():
+        run = os.path.join(out, "policy", name)
+        args = ["sim", "train", demos, "-o", run, "--init", start_init(out, plan, start), "--steps", ft["steps"],
+                "--batch", ft["batch"], "--lr", ft["lr"], "--chunk", ft["chunk"], "--seed", seed]
+        if ft.get("threads"):
+            args += ["--threads", ft["threads"]]
+        R.step("train-" + name, args, check_output=os.path.join(run, "policy.pt"))
+        R.step("eval-" + name, ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed",
+                                cfg["eval"]["seed"], "-q", "--json", os.path.join(out, "eval", name + ".json")],
+               check_output=os.path.join(out, "eval", name + ".json"))
+
+
+def wilson(k, n, z=1.96):
+    if n == 0:
+        return (0.0, 0.0)
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def loss_curve(run, k=25):
+    p = os.path.join(run, "loss.csv")
+    if not os.path.exists(p):
+        return []
+    rows = []
+    for line in open(p).read().splitlines()[1:]:
+        s, l = line.split(",")
+        rows.append((int(s), float(l)))
+    out = []
+    for i in range(0, len(rows), k):
+        blk = rows[i:i + k]
+        out.append((blk[-1][0], sum(r[1] for r in blk) / len(blk)))
+    return out
+
+
+def write_report(cfg, plan, R, out, report, meta):
+    L = []
+    L.append("# VAPT transfer to d2e's MuJoCo tasks (%s scale)" % cfg["name"])
+    L.append("")
+    L.append("Generated by `bench/vapt/experiment.py` — do not edit by hand; rerun it (cached steps are reused, "
+             "`--report-only` rewrites this file from what is done).")
+    L.append("")
+    L.append("| command | commit | started | finished | wall | load average start → end |")
+    L.append("|---|---|---|---|---|---|")
+    for m in meta.get("invocations", []):
+        L.append("| `%s` | %s | %s | %s | %.1f min | %s → %s |" % (m["cmd"], m["commit"], m["started"], m["finished"],
+                                                                  m["wall_s"] / 60, m["load_start"], m["load_end"]))
+    L.append("")
+    ft, ev = cfg["finetune"], cfg["eval"]
+    L.append("| | |")
+    L.append("|---|---|")
+    L.append("| machine | %s |" % X.machine())
+    L.append("| demos | `owl sim demos --all -n %d --seed %d --size %d` (scripted experts, successful episodes) |"
+             % (cfg["demos"]["episodes"], cfg["demos"]["seed"], cfg["demos"]["size"]))
+    L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d, seeds %s; the same for every start |"
+             % (ft["steps"], ft["batch"], ft["lr"], ft["chunk"], ft["seeds"]))
+    L.append("| evaluation | `owl sim eval -k %d --seed %d`: %d seeded episodes per task, the same for every start |"
+             % (ev["episodes"], ev["seed"], ev["episodes"]))
+    L.append("| vapt backbone | `%s` (IDM experiment `%s`) |" % (plan.idm_run, plan.idm_exp))
+    if "vapt-pl" in cfg["starts"]:
+        p = cfg["pretrain"]
+        L.append("| vapt-pl | Stage A: %d videos of the IDM experiment's unseen games (first %g s each), labeled by "
+                 "the vapt IDM (`owl idm label --mode %s`), `owl idm train` %d steps from scratch; Stage B: %d steps "
+                 "on the corpus's training-game FSL from Stage A (`--init`) |"
+                 % (len(plan.pl_videos), p["pl_seconds"], p["pl_mode"], p["stage_a_steps"], p["stage_b_steps"]))
+    L.append("")
+    # success table
+    tasks, rows = [], {}
+    for name in plan.runs:
+        j = X.load_json(os.path.join(out, "eval", name + ".json"))
+        if not j:
+            continue
+        rows[name] = {t["task"]: t for t in j["tasks"]}
+        for t in j["tasks"]:
+            if t["task"] not in tasks:
+                tasks.append(t["task"])
+    L.append("## Success rate (%), 95 % Wilson interval")
+    L.append("")
+    if not rows:
+        L.append("No evaluation has finished yet.")
+    else:
+        L.append("| start | " + " | ".join(tasks) + " | overall |")
+        L.append("|---|" + "---|" * (len(tasks) + 1))
+        for name in plan.runs:
+            if name not in rows:
+                L.append("| %s | " % name + " | ".join("–" for _ in tasks) + " | – |")
+                continue
+            cells, K, N = [], 0, 0
+            for t in tasks:
+                r = rows[name].get(t)
+                if not r:
+                    cells.append("–")
+                    continue
+                k, n = r["successes"], r["episodes"]
+                K, N = K + k, N + n
+                lo, hi = wilson(k, n)
+                cells.append("%.0f (%.0f–%.0f)" % (100.0 * k / n, 100 * lo, 100 * hi))
+            lo, hi = wilson(K, N)
+            L.append("| %s | %s | %.1f (%.0f–%.0f) |" % (name, " | ".join(cells), 100.0 * K / max(N, 1), 100 * lo,
+                                                       100 * hi))
+    L.append("")
+    # loss curves
+    series = [(name, loss_curve(os.path.join(out, "policy", name))) for name in plan.runs]
+    series = [(n, s) for n, s in series if s]
+    if series:
+        rel = os.path.splitext(os.path.basename(report))[0]
+        svg = os.path.join(os.path.dirname(report), rel, "finetune_loss.svg")
+        X.svg_lines(svg, "fine-tuning L1 loss (mean per 25 steps)", series, "step", "L1")
+        L.append("## Fine-tuning loss")
+        L.append("")
+        L.append("![fine-tuning loss](%s/finetune_loss.svg)" % rel)
+        L.append("")
+        L.append("| start | first 25 steps | last 25 steps |")
+        L.append("|---|---|---|")
+        for n, s in series:
+            L.append("| %s | %.4f | %.4f |" % (n, s[0][1], s[-1][1]))
+        L.append("")
+    # steps and their wall time
+    L.append("## Steps")
+    L.append("")
+    L.append("| step | wall | command |")
+    L.append("|---|---|---|")
+    for f in sorted(glob.glob(os.path.join(out, "done", "*.json"))):
+        m = X.load_json(f)
+        L.append("| %s | %.0f s | `%s` |" % (m["key"], m["wall_s"], m["cmd"].replace(out, "OUT")))
+    L.append("")
+    L.append("## The paper's claim, here")
+    L.append("")
+    L.append(claim(cfg, plan, rows, series))
+    os.makedirs(os.path.dirname(os.path.abspath(report)), exist_ok=True)
+    with open(report, "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def claim(cfg, plan, rows, series):
+    if len(rows) < 2 or "scratch-s%d" % cfg["finetune"]["seeds"][0] not in rows:
+        return "Not enough finished runs to compare yet."
+    def overall(name):
+        K = sum(t["successes"] for t in rows[name].values())
+        N = sum(t["episodes"] for t in rows[name].values())
+        return K, N
+    parts = []
+    base = "scratch-s%d" % cfg["finetune"]["seeds"][0]
+    kb, nb = overall(base)
+    for name in rows:
+        if name == base:
+            continue
+        k, n = overall(name)
+        lo, hi = wilson(k, n)
+        blo, bhi = wilson(kb, nb)
+        verdict = ("above scratch with non-overlapping intervals" if lo > bhi else
+                   "below scratch with non-overlapping intervals" if hi < blo else
+                   "not distinguishable from scratch (the 95 % intervals overlap)")
+        parts.append("%s: %d/%d successes against scratch's %d/%d, %s." % (name, k, n, kb, nb, verdict))
+    losses = {n: s for n, s in series}
+    if base in losses:
+        for n, s in losses.items():
+            if n != base and s and losses[base]:
+                parts.append("%s's fine-tuning loss starts at %.3f (scratch %.3f) and ends at %.3f (scratch %.3f)."
+                             % (n, s[0][1], losses[base][0][1], s[-1][1], losses[base][-1][1]))
+    return ("The paper reports that VAPT starts beat training from scratch on LIBERO and CANVAS (96.6 % and 83.3 %) "
+            "and skip the baseline's early plateau. Here, at this machine's scale: " + " ".join(parts) +
+            " The backbone is the `tiny` IDM pretrained for a few hundred CPU steps on about an hour of scripted "
+            "gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=os.path.join(HERE, "experiment.json"))
+    ap.add_argument("--smoke", action="store_true", help="bench/vapt/experiment-smoke.json (a few minutes)")
+    ap.add_argument("--idm-experiment", default=None, help="bench/idm/experiment.py's run directory "
+                    "(default build/experiments/full)")
+    ap.add_argument("--out", default=None, help="run directory (default build/experiments/vapt-NAME)")
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--report", default=None)
+    ap.add_argument("--plan", action="store_true", help="print the plan and its estimated time, run nothing")
+    ap.add_argument("--report-only", action="store_true")
+    a = ap.parse_args()
+    cfg_path = os.path.join(HERE, "experiment-smoke.json") if a.smoke else a.config
+    cfg = X.merge(DEFAULTS, X.load_json(cfg_path) or {})
+    out = os.path.abspath(a.out or os.path.join(a.build, "experiments", "vapt-" + cfg["name"]))
+    report = os.path.abspath(a.report or os.path.join(ROOT, cfg["report"]))
+    idm_exp = os.path.abspath(a.idm_experiment or os.path.join(a.build, "experiments", "full"))
+    if not os.path.exists(os.path.join(idm_exp, "split.json")):
+        print("note: %s has no split.json (run bench/idm/experiment.py first); only the scratch start can run"
+              % idm_exp)
+        if any(s != "scratch" for s in cfg["starts"]) and not a.plan:
+            raise SystemExit("the vapt starts need the IDM experiment's outputs")
+    plan = Plan(cfg, idm_exp if os.path.exists(os.path.join(idm_exp, "split.json")) else None)
+    est = plan.estimate()
+    print("plan (%s): %d policy runs (%s x seeds %s), %d x %d fine-tuning steps, %d eval episodes; vapt backbone %s; "
+          "estimated %.0f min (demos %.0f, pretraining %.0f, fine-tuning %.0f, eval %.0f)"
+          % (cfg["name"], len(plan.runs), ", ".join(cfg["starts"]), cfg["finetune"]["seeds"], len(plan.runs),
+             cfg["finetune"]["steps"], len(plan.runs) * 5 * cfg["eval"]["episodes"], plan.idm_run,
+             est["total_s"] / 60, est["demos_s"] / 60, est["pretrain_s"] / 60, est["finetune_s"] / 60,
+             est["eval_s"] / 60))
+    print("run directory %s, report %s" % (out, report), flush=True)
+    if a.plan:
+        return
+    owl = os.path.join(a.build, "apps", "owl", "owl")
+    R = X.Runner(out, owl)
+    meta_path = os.path.join(out, "meta.json")
+    meta = X.load_json(meta_path) or {"invocations": []}
+    t0, started, load0 = time.time(), X.now_utc(), X.loadavg()
+    if not a.report_only:
+        run_all(cfg, plan, R, out)
+        meta["invocations"].append({"cmd": "bench/vapt/experiment.py " + " ".join(sys.argv[1:]),
+                                    "commit": X.git_commit(), "started": started, "finished": X.now_utc(),
+                                    "wall_s": time.time() - t0, "load_start": load0, "load_end": X.loadavg()})
+        with open(meta_path, "w") as f:
+            json.dump(meta, f, indent=1)
+    write_report(cfg, plan, R, out, report, meta)
+    print("report: %s" % report)
+
+
+if __name__ == "__main__":
+    main()
