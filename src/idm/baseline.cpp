@@ -6,6 +6,7 @@
 #include "util/error.hpp"
 #include "util/progress.hpp"
 
+#include <fftw3.h>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -13,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <numbers>
 #include <stdexcept>
 
@@ -27,44 +29,36 @@ namespace d2e::idm {
 // ---------------------------------------------------------------------------------------------
 // Phase correlation
 
+namespace {
+std::mutex& fftw_planner_mutex() {  // FFTW's planner is not thread-safe; executing a plan is
+  static std::mutex m;
+  return m;
+}
+std::shared_ptr<void> make_plan(int n, int sign) {
+  std::lock_guard lk(fftw_planner_mutex());
+  std::vector<fftw_complex> scratch(static_cast<size_t>(n) * n);
+  // FFTW_ESTIMATE leaves the scratch untouched; FFTW_UNALIGNED lets fftw_execute_dft take any std::vector.
+  fftw_plan p = fftw_plan_dft_2d(n, n, scratch.data(), scratch.data(), sign, FFTW_ESTIMATE | FFTW_UNALIGNED);
+  if (!p) throw std::runtime_error(fmt::format("FFTW could not plan a {0} x {0} transform", n));
+  return std::shared_ptr<void>(p, [](void* q) {
+    std::lock_guard lk2(fftw_planner_mutex());
+    fftw_destroy_plan(static_cast<fftw_plan>(q));
+  });
+}
+}  // namespace
+
 PhaseCorrelator::PhaseCorrelator(int n) : n_(n) {
   if (n < 8 || n > 2048 || (n & (n - 1)) != 0)
     throw std::invalid_argument(fmt::format("motion size {}: must be a power of two from 8 to 2048", n));
-  twiddle_.resize(static_cast<size_t>(n / 2));
-  for (int k = 0; k < n / 2; ++k) twiddle_[k] = std::polar(1.0, -2 * std::numbers::pi * k / n);
-}
-
-void PhaseCorrelator::fft(std::complex<double>* a, size_t stride, bool inverse) const {
-  const size_t n = static_cast<size_t>(n_);
-  auto at = [&](size_t i) -> std::complex<double>& { return a[i * stride]; };
-  for (size_t i = 1, j = 0; i < n; ++i) {  // bit-reversal permutation
-    size_t bit = n >> 1;
-    for (; j & bit; bit >>= 1) j ^= bit;
-    j |= bit;
-    if (i < j) std::swap(at(i), at(j));
-  }
-  for (size_t len = 2; len <= n; len <<= 1) {
-    const size_t step = n / len;
-    for (size_t i = 0; i < n; i += len)
-      for (size_t k = 0; k < len / 2; ++k) {
-        auto w = twiddle_[k * step];
-        if (inverse) w = std::conj(w);
-        const auto u = at(i + k), v = at(i + k + len / 2) * w;
-        at(i + k) = u + v;
-        at(i + k + len / 2) = u - v;
-      }
-  }
+  forward_ = make_plan(n, FFTW_FORWARD);
+  inverse_ = make_plan(n, FFTW_BACKWARD);
 }
 
 void PhaseCorrelator::fft2(std::vector<std::complex<double>>& a, bool inverse) const {
-  const size_t n = static_cast<size_t>(n_);
-  for (size_t y = 0; y < n; ++y) fft(a.data() + y * n, 1, inverse);
-  std::vector<std::complex<double>> col(n);
-  for (size_t x = 0; x < n; ++x) {  // columns through a contiguous copy
-    for (size_t y = 0; y < n; ++y) col[y] = a[y * n + x];
-    fft(col.data(), 1, inverse);
-    for (size_t y = 0; y < n; ++y) a[y * n + x] = col[y];
-  }
+  // std::complex<double> and fftw_complex have the same layout (FFTW's documented guarantee). Unnormalised,
+  // as the inverse's scale is applied by shift().
+  auto* d = reinterpret_cast<fftw_complex*>(a.data());
+  fftw_execute_dft(static_cast<fftw_plan>((inverse ? inverse_ : forward_).get()), d, d);
 }
 
 PhaseCorrelator::Spectrum PhaseCorrelator::prepare_gray(const double* gray, const Rect& rr) const {

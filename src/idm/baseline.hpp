@@ -19,6 +19,7 @@
 #include <complex>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -29,7 +30,7 @@ namespace d2e::idm {
 // Global motion by phase correlation
 
 // The phase correlation of two n x n grayscale images (n a power of two). prepare() turns an RGB24
-// n x n frame into its spectrum (gray, mean removed, Hann window, 2D FFT); shift() correlates two.
+// n x n frame into its spectrum (gray, mean removed, Hann window, 2D FFT by FFTW); shift() correlates two.
 class PhaseCorrelator {
  public:
   explicit PhaseCorrelator(int n);  // throws std::invalid_argument unless n is a power of two in [8, 2048]
@@ -57,9 +58,8 @@ class PhaseCorrelator {
 
  private:
   int n_;
-  std::vector<std::complex<double>> twiddle_;                               // e^{-2 pi i k / n}, k < n/2
-  void fft(std::complex<double>* data, size_t stride, bool inverse) const;  // in place, n values
-  void fft2(std::vector<std::complex<double>>& a, bool inverse) const;
+  std::shared_ptr<void> forward_, inverse_;  // FFTW plans (fftw_plan) of the n x n 2-D transform, shared by copies
+  void fft2(std::vector<std::complex<double>>& a, bool inverse) const;  // in place, n x n values (FFTW)
 };
 
 // ---------------------------------------------------------------------------------------------
