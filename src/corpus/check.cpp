@@ -48,6 +48,10 @@ bool CheckResult::ok() const {
   return std::all_of(items.begin(), items.end(), [](const CheckItem& c) { return c.ok; });
 }
 
+bool CheckResult::passed(const std::string& item) const {
+  return std::all_of(items.begin(), items.end(), [&](const CheckItem& c) { return c.name != item || c.ok; });
+}
+
 std::string CheckResult::failures() const {
   std::string s;
   for (const auto& c : items)
@@ -160,9 +164,32 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
   add("rendered", st.black_fraction < 0.5 && !constant, 1 - st.black_fraction,
       constant ? "every frame is the same (frozen or blank screen)"
                : fmt::format("{:.0f} % of frames black", 100 * st.black_fraction));
-  add("repeated", st.repeated_fraction <= spec.max_repeated, st.repeated_fraction,
-      fmt::format("{:.1f} % of consecutive frames repeat (limit {:.0f} %)", 100 * st.repeated_fraction,
-                  100 * spec.max_repeated));
+  // Mouse-look games: a frame pair with the view turning in between (at least two raw motions of >= 3 px from
+  // 100 ms before the first frame to 10 ms before the second) must differ; a CPU-starved game repeats those too,
+  // while a still view (idle spells, the player against a wall) repeats legitimately. The bound applies to the
+  // turning pairs when there are enough of them, else to all pairs.
+  if (spec.kind == "mouse_look" && grey.size() == frame_utc.size()) {
+    uint64_t turning = 0, turning_same = 0;
+    for (size_t i = 1; i < grey.size(); ++i) {
+      auto lo = std::lower_bound(raw_times.begin(), raw_times.end(), frame_utc[i - 1] - 100'000'000);
+      auto hi = std::lower_bound(raw_times.begin(), raw_times.end(), frame_utc[i] - 10'000'000);
+      if (hi - lo < 2) continue;
+      ++turning;
+      if (same_frame(grey[i], grey[i - 1])) ++turning_same;
+    }
+    st.turning_pairs = turning;
+    if (turning >= 20) st.repeated_turning_fraction = double(turning_same) / double(turning);
+  }
+  if (st.repeated_turning_fraction >= 0)
+    add("repeated", st.repeated_turning_fraction <= spec.max_repeated, st.repeated_turning_fraction,
+        fmt::format("{:.1f} % of {} frame pairs with the view turning repeat (limit {:.0f} %); {:.1f} % of all "
+                    "consecutive frames",
+                    100 * st.repeated_turning_fraction, st.turning_pairs, 100 * spec.max_repeated,
+                    100 * st.repeated_fraction));
+  else
+    add("repeated", st.repeated_fraction <= spec.max_repeated, st.repeated_fraction,
+        fmt::format("{:.1f} % of consecutive frames repeat (limit {:.0f} %)", 100 * st.repeated_fraction,
+                    100 * spec.max_repeated));
 
   // Input delivered.
   const double dur = std::max(st.duration_s, 1e-9);

@@ -10,7 +10,9 @@
 //  frame_rate frames / duration >= 90 % of the capture rate
 //  drops      no dropped frames (video_stats metadata; max_drop_fraction allows a few)
 //  rendered   frames are not black (mean luma > 8 or spread > 4) and not constant
-//  repeated   fraction of consecutive frames that are the same (mean abs diff < 0.5 at 80x60) <= limit
+//  repeated   fraction of consecutive frames that are the same (mean abs diff < 0.5 at 80x60, no pixel off by
+//             16) <= limit; for mouse-look games, of the frame pairs with the view turning in between (a starved
+//             game repeats those too; a still view repeats legitimately), when there are >= 20 of them
 //  input      events per second by topic: keyboard / mouse/raw (or mouse for cursor games) > 0
 //  mouse_effect  (mouse_look) frames change within 300 ms after mouse/raw motion in >= 50 % of motions
 #pragma once
@@ -46,7 +48,9 @@ struct EpisodeStats {
   uint64_t decoded = 0;   // frames decoded from the .mkv
   uint64_t drops = 0;
   std::map<std::string, uint64_t> events;  // by topic
-  double repeated_fraction = 0;
+  double repeated_fraction = 0;           // of all consecutive frame pairs
+  double repeated_turning_fraction = -1;  // mouse_look: of the pairs with the view turning (-1: not judged)
+  uint64_t turning_pairs = 0;
   double black_fraction = 0;
   double mean_luma = 0;
   double motion_effect = -1;               // fraction of motion moments followed by a change (-1: not measured)
@@ -58,6 +62,7 @@ struct CheckResult {
   EpisodeStats stats;
   std::vector<CheckItem> items;
   bool ok() const;
+  bool passed(const std::string& item) const;  // that item is ok (or absent)
   std::string failures() const;  // "drops: 3 dropped frames; repeated: ..."
 };
 

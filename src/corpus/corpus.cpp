@@ -224,8 +224,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       running_with = peak[job.id];  // "with c episodes running": the most at once while it recorded
       peak.erase(job.id);
       const auto& s = r.check.stats;
-      const bool starved = (s.drops > 0 && double(s.drops) > o.max_drop_fraction * double(s.drops + s.frames)) ||
-                           s.repeated_fraction > spec.max_repeated;
+      const bool starved = !r.check.passed("drops") || !r.check.passed("repeated");
       const std::string& game = job.profile->name;
       if (r.status == "failed" && starved && running_with > 1 && cap_of(game) > running_with - 1) {
         game_limit[game] = running_with - 1;
@@ -294,7 +293,8 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
   return sum;
 }
 
-int check_corpus(const std::string& dir, bool update, const std::function<void(const std::string&)>& log) {
+int check_corpus(const std::string& dir, bool update, const std::function<void(const std::string&)>& log,
+                 bool recheck_failed) {
   const fs::path mpath = fs::path(dir) / "manifest.json";
   json m = read_json(mpath);
   if (!m.contains("d2e_corpus") || !m.contains("episodes"))
@@ -307,7 +307,9 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
   for (auto& e : m["episodes"]) {
     const std::string id = e.value("id", "?");
     const std::string status = e.value("status", "?");
-    if (status != "ok") {
+    const bool recheck = recheck_failed && status == "failed" && e.value("error", "").rfind("check failed:", 0) == 0 &&
+                         e.contains("files") && fs::exists(fs::path(dir) / e["files"].value("mcap", ""));
+    if (status != "ok" && !recheck) {
       ++bad;
       if (log)
         log(fmt::format("{}: {} (not part of the usable corpus): {}", id, status, e.value("error", "").substr(0, 300)));
@@ -332,14 +334,25 @@ int check_corpus(const std::string& dir, bool update, const std::function<void(c
     }
     if (!r.ok()) ++bad;
     if (log)
-      log(fmt::format("{}: {} | {:.1f} s, {} frames, {} dropped, {:.1f} % repeated{}", id, r.ok() ? "ok" : "FAILED",
-                      r.stats.duration_s, r.stats.frames, r.stats.drops, 100 * r.stats.repeated_fraction,
+      log(fmt::format("{}: {}{} | {:.1f} s, {} frames, {} dropped, {:.1f} % repeated{}{}", id, r.ok() ? "ok" : "FAILED",
+                      recheck ? " (rechecked; failed when recorded)" : "", r.stats.duration_s, r.stats.frames,
+                      r.stats.drops, 100 * r.stats.repeated_fraction,
+                      r.stats.repeated_turning_fraction >= 0
+                          ? fmt::format(" ({:.1f} % while turning)", 100 * r.stats.repeated_turning_fraction)
+                          : "",
                       r.ok() ? "" : " | " + r.failures()));
     if (update) {
       json checks = json::object();
       for (const auto& c : r.items) checks[c.name] = {{"ok", c.ok}, {"value", c.value}, {"detail", c.detail}};
       e["checks"] = checks;
-      if (!r.ok()) e["status"] = "failed", e["error"] = "check failed: " + r.failures();
+      if (r.stats.repeated_turning_fraction >= 0) e["repeated_turning_fraction"] = r.stats.repeated_turning_fraction;
+      if (!r.ok()) {
+        e["status"] = "failed", e["error"] = "check failed: " + r.failures();
+      } else if (recheck) {
+        e["status"] = "ok";
+        e["rechecked"] = {{"was", e.value("error", "")}};
+        e.erase("error");
+      }
     }
   }
   if (update) write_json_atomic(mpath, m);

@@ -79,7 +79,10 @@ RecordSummary record_corpus(const RecordOptions& options, const std::atomic<bool
 
 // Re-checks every episode of a corpus folder (manifest.json) from its files; rewrites the
 // manifest's check results when update is true. Returns the number of episodes that fail.
-int check_corpus(const std::string& dir, bool update, const std::function<void(const std::string&)>& log);
+// recheck_failed: episodes that failed a check when recorded are checked again from their files (after the
+// checks changed); with update, one that passes now becomes ok (marked "rechecked").
+int check_corpus(const std::string& dir, bool update, const std::function<void(const std::string&)>& log,
+                 bool recheck_failed = false);
 
 // Joins shard folders into one manifest in out (episodes stay where they are; paths are
 // rewritten relative to out). Throws on duplicate episode ids or differing profile hashes.

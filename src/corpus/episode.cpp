@@ -549,6 +549,7 @@ std::string episode_json(const EpisodeResult& r, const std::string& relative_to)
   for (const auto& [t, n] : s.events) rates[t] = s.duration_s > 0 ? double(n) / s.duration_s : 0.0;
   j["events_per_s"] = rates;
   j["repeated_fraction"] = s.repeated_fraction;
+  if (s.repeated_turning_fraction >= 0) j["repeated_turning_fraction"] = s.repeated_turning_fraction;
   j["black_fraction"] = s.black_fraction;
   if (s.motion_effect >= 0) j["mouse_effect"] = s.motion_effect;
   j["raw_delta"] = {s.raw_dx, s.raw_dy};

@@ -14,6 +14,7 @@
 #include <unistd.h>
 // Xlib (through the helper) last.
 #include "capture/xvfb.hpp"
+#include <X11/extensions/XTest.h>
 #include "temp_folder.hpp"
 
 using namespace d2e;
@@ -108,4 +109,45 @@ TEST(CorpusCheck, ChangingScreenPasses) {
   EXPECT_TRUE(item(r, "rendered").ok) << item(r, "rendered").detail;
   EXPECT_LT(r.stats.repeated_fraction, 0.8);
   EXPECT_GT(r.stats.frames, 40u);
+}
+
+// Mouse-look games: the bound is on frame pairs with the view turning (mouse/raw motion in between). A view that
+// stands still while the player does not move repeats legitimately; one that repeats while turning is starved.
+namespace {
+corpus::CheckResult turning_episode(const std::string& name, int change_every) {
+  d2e::testing::Xvfb x(640, 480);
+  Win w(x.display());
+  w.fill(0x404040);
+  Display* in = XOpenDisplay(x.display().c_str());
+  auto mcap = record(x, name, [&](int i) {
+    if (i < 12 || i >= 52) return;  // still: no motion, no change
+    // there and back: raw motion as a turning view makes, with the (drawn) cursor back where it was, as a game
+    // that grabs and hides it
+    for (int k = 0; k < 3; ++k) {
+      XTestFakeRelativeMotionEvent(in, 6, 0, CurrentTime);
+      XTestFakeRelativeMotionEvent(in, -6, 0, CurrentTime);
+    }
+    XFlush(in);
+    if (i % change_every == 0) w.fill(((i * 37) % 200 + 40) * 0x010101ul);
+  });
+  XCloseDisplay(in);
+  auto sp = spec(0.5);
+  sp.kind = "mouse_look";
+  return corpus::check_episode(mcap, sp);
+}
+}  // namespace
+
+TEST(CorpusCheck, AStillViewMayRepeatButATurningOneMustChange) {
+  auto still = turning_episode("still", 1);
+  EXPECT_GT(still.stats.repeated_fraction, 0.3) << "the still stretches repeat";
+  ASSERT_GE(still.stats.repeated_turning_fraction, 0) << item(still, "repeated").detail;
+  EXPECT_GE(still.stats.turning_pairs, 20u);
+  EXPECT_LT(still.stats.repeated_turning_fraction, 0.3) << item(still, "repeated").detail;
+  EXPECT_TRUE(item(still, "repeated").ok) << item(still, "repeated").detail;
+
+  auto starved = turning_episode("starved", 4);  // the picture moves on only every 4th step while turning
+  ASSERT_GE(starved.stats.repeated_turning_fraction, 0) << item(starved, "repeated").detail;
+  EXPECT_GT(starved.stats.repeated_turning_fraction, 0.5) << item(starved, "repeated").detail;
+  EXPECT_FALSE(item(starved, "repeated").ok) << item(starved, "repeated").detail;
+  EXPECT_NE(item(starved, "repeated").detail.find("with the view turning"), std::string::npos);
 }
