@@ -72,7 +72,7 @@ class Plan:
             eps = split.get("episodes", {})
             for g in split.get("unseen", []):
                 for e in split["games"][g]["train"] + split["games"][g]["test"]:
-                    if eps.get(e, {}).get("mkv"):
+                    if eps.get(e, {}).get("mkv") and eps[e]["mkv"] not in self.pl_videos:
                         self.pl_videos.append(eps[e]["mkv"])
         self.runs = {}  # policy run name -> (start, seed)
         for s in cfg["starts"]:

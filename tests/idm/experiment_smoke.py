@@ -2,7 +2,8 @@
 """idm.experiment_smoke (slow): bench/idm/experiment.py at its smoke scale, end to end on real games under Xvfb
 (2 games, 1 short episode each, a few training steps), then the checks that matter: the report has every section and
 table with numbers from real `owl idm eval` scores, the SVG plots parse, the split is written, and a second run
-reuses every cached step (resumable) and only rewrites the report.
+reuses every cached step (resumable) and only rewrites the report. Then bench/vapt/experiment.py --smoke on that IDM
+experiment (issue 17's comparison at a few steps): its success table and loss plot.
 
   experiment_smoke.py SOURCE_DIR BUILD_DIR
 """
@@ -80,7 +81,35 @@ def main():
     reran = [l for l in r2.stdout.splitlines() if l.startswith("+ owl")]
     if reran:
         fail("the second run repeated cached steps: %s" % reran[:3])
+    vapt(src, build, out)
     print("ok")
+
+
+def vapt(src, build, idm_out):
+    """bench/vapt/experiment.py --smoke on this IDM experiment: sim demos, the pseudo-labeled Stage A/B IDM, three
+    policies fine-tuned from scratch / the generalist / the pseudo-label IDM, evaluated; the report's table."""
+    out = os.path.join(build, "test-output", "vapt_experiment_smoke")
+    shutil.rmtree(out, ignore_errors=True)
+    report = os.path.join(out, "report", "vapt.md")
+    cmd = [sys.executable, os.path.join(src, "bench", "vapt", "experiment.py"), "--smoke", "--idm-experiment",
+           idm_out, "--out", out, "--build", build, "--report", report]
+    r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True)
+    print(r.stdout[-4000:])
+    if r.returncode != 0:
+        fail("vapt experiment.py --smoke exited %d" % r.returncode)
+    text = open(report).read()
+    for start in ("scratch-s0", "vapt-s0", "vapt-pl-s0"):
+        if not re.search(r"^\| %s \| [0-9]+ \(" % re.escape(start), text, re.M):
+            fail("the success table has no row for %s" % start)
+        cfg = json.load(open(os.path.join(out, "policy", start, "config.json")))
+        want = {"scratch-s0": "scratch", "vapt-s0": "idm", "vapt-pl-s0": "idm"}[start]
+        if cfg["init_kind"] != want:
+            fail("%s started from %s, not %s" % (start, cfg["init_kind"], want))
+    if "gen-t100-s3" not in json.load(open(os.path.join(out, "policy", "vapt-s0", "config.json")))["init"]:
+        fail("the vapt policy does not start from the generalist")
+    ET.parse(os.path.join(out, "report", "vapt", "finetune_loss.svg"))
+    if "## The paper's claim, here" not in text:
+        fail("the report lacks the claim paragraph")
 
 
 if __name__ == "__main__":
