@@ -48,8 +48,8 @@ struct EpisodeStats {
   uint64_t decoded = 0;   // frames decoded from the .mkv
   uint64_t drops = 0;
   std::map<std::string, uint64_t> events;  // by topic
-  double repeated_fraction = 0;           // of all consecutive frame pairs
-  double repeated_turning_fraction = -1;  // mouse_look: of the pairs with the view turning (-1: not judged)
+  double repeated_fraction = 0;            // of all consecutive frame pairs
+  double repeated_turning_fraction = -1;   // mouse_look: of the pairs with the view turning (-1: not judged)
   uint64_t turning_pairs = 0;
   double black_fraction = 0;
   double mean_luma = 0;
@@ -63,7 +63,7 @@ struct CheckResult {
   std::vector<CheckItem> items;
   bool ok() const;
   bool passed(const std::string& item) const;  // that item is ok (or absent)
-  std::string failures() const;  // "drops: 3 dropped frames; repeated: ..."
+  std::string failures() const;                // "drops: 3 dropped frames; repeated: ..."
 };
 
 // Throws std::runtime_error only for a missing file; everything else becomes a failed item.

@@ -229,8 +229,9 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       if (r.status == "failed" && starved && running_with > 1 && cap_of(game) > running_with - 1) {
         game_limit[game] = running_with - 1;
         manifest["parallel_by_game"][game] = running_with - 1;
-        log(fmt::format("{}: {} dropped, {:.0f} % repeated frames with {} episodes running: {} now runs with at most {}",
-                        job.id, s.drops, 100 * s.repeated_fraction, running_with, game, running_with - 1));
+        log(fmt::format(
+            "{}: {} dropped, {:.0f} % repeated frames with {} episodes running: {} now runs with at most {}", job.id,
+            s.drops, 100 * s.repeated_fraction, running_with, game, running_with - 1));
       }
       const bool retry = r.status == "failed" && job.attempt <= o.retries && !stop;
       json e = json::parse(episode_json(r, o.out));

@@ -5,8 +5,8 @@
 #include "capture/x11.hpp"
 
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <netinet/in.h>
+#include <nlohmann/json.hpp>
 #include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/stat.h>

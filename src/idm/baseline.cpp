@@ -6,12 +6,12 @@
 #include "util/error.hpp"
 #include "util/progress.hpp"
 
-#include <fftw3.h>
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fftw3.h>
 #include <filesystem>
 #include <fstream>
 #include <mutex>

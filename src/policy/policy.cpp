@@ -132,11 +132,10 @@ TORCH_MODULE(ResBlock);
 torch::Tensor resize_u8(const torch::Tensor& img, int size) {
   if (img.size(1) == size && img.size(2) == size) return img;
   auto x = img.permute({0, 3, 1, 2}).to(torch::kFloat32);
-  x = torch::nn::functional::interpolate(
-      x, torch::nn::functional::InterpolateFuncOptions()
-             .size(std::vector<int64_t>{size, size})
-             .mode(torch::kBilinear)
-             .align_corners(false));
+  x = torch::nn::functional::interpolate(x, torch::nn::functional::InterpolateFuncOptions()
+                                                .size(std::vector<int64_t>{size, size})
+                                                .mode(torch::kBilinear)
+                                                .align_corners(false));
   return x.round().clamp(0, 255).to(torch::kUInt8).permute({0, 2, 3, 1}).contiguous();
 }
 
@@ -239,11 +238,13 @@ void load_idm_backbone(Net& net, idm::IdmModelImpl& idm_model, const std::string
   auto src = idm_model.named_parameters();
   for (auto& p : net->backbone->named_parameters()) {
     const torch::Tensor* s = src.find(p.key());
-    if (!s) throw SimError(fmt::format("{}: the IDM has no tensor '{}' (the policy's backbone needs it)", path, p.key()));
+    if (!s)
+      throw SimError(fmt::format("{}: the IDM has no tensor '{}' (the policy's backbone needs it)", path, p.key()));
     if (s->sizes() != p.value().sizes())
-      throw SimError(fmt::format("{}: backbone tensor '{}' has shape {} in the IDM, the policy needs {} (model '{}' "
-                                 "vs the policy's '{}'; leave --backbone out to take the IDM's architecture)",
-                                 path, p.key(), shape(*s), shape(p.value()), idm_model.config().name, net->mc.name));
+      throw SimError(
+          fmt::format("{}: backbone tensor '{}' has shape {} in the IDM, the policy needs {} (model '{}' "
+                      "vs the policy's '{}'; leave --backbone out to take the IDM's architecture)",
+                      path, p.key(), shape(*s), shape(p.value()), idm_model.config().name, net->mc.name));
     p.value().copy_(*s);
   }
 }
@@ -382,9 +383,8 @@ class LearnedPolicy : public sim::Policy {
     if (queue_.empty()) {
       torch::NoGradGuard ng;
       const int S = cfg_.image_size;
-      auto img = resize_u8(
-          torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8),
-          net_->mc.vision.image_size);
+      auto img = resize_u8(torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8),
+                           net_->mc.vision.image_size);
       std::vector<float> p(kPmax, 0.0f);
       for (int i = 0; i < obs.task->proprio_dim(); ++i) p[i] = prop_[id].norm(i, obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, kPmax}, torch::kFloat32);
@@ -514,7 +514,9 @@ TrainSummary train(const TrainOptions& o) {
                          {"model", cfg.to_json()},
                          {"demos", o.demos},
                          {"init", o.init.empty() ? "scratch" : o.init},
-                         {"init_kind", kind == Init::Idm ? "idm" : kind == Init::Policy ? "policy" : "scratch"},
+                         {"init_kind", kind == Init::Idm      ? "idm"
+                                       : kind == Init::Policy ? "policy"
+                                                              : "scratch"},
                          {"backbone_parameters", mc.parameter_count()},
                          {"steps", o.steps},
                          {"batch", o.batch},

@@ -14,8 +14,9 @@
 #include <unistd.h>
 // Xlib (through the helper) last.
 #include "capture/xvfb.hpp"
-#include <X11/extensions/XTest.h>
 #include "temp_folder.hpp"
+
+#include <X11/extensions/XTest.h>
 
 using namespace d2e;
 namespace fs = std::filesystem;

@@ -32,10 +32,11 @@ nlohmann::json read_json(const fs::path& p) {
 // A backbone much smaller than `tiny` (16 px frames, 4 image tokens, LM 32 x 1), so the suite stays fast.
 std::string write_backbone(const fs::path& dir, const std::string& name, int lm_hidden) {
   const fs::path p = dir / (name + ".json");
-  std::ofstream(p) << R"({"preset": "tiny", "name": ")" << name
-                   << R"(", "vision": {"image_size": 16, "patch_size": 4, "hidden": 32, "layers": 1, "heads": 2, "mlp": 64},
+  std::ofstream(p)
+      << R"({"preset": "tiny", "name": ")" << name
+      << R"(", "vision": {"image_size": 16, "patch_size": 4, "hidden": 32, "layers": 1, "heads": 2, "mlp": 64},
                       "lm": {"hidden": )"
-                   << lm_hidden << R"(, "layers": 1, "heads": 2, "kv_heads": 1, "ffn": 64}})";
+      << lm_hidden << R"(, "layers": 1, "heads": 2, "kv_heads": 1, "ffn": 64}})";
   return p.string();
 }
 
@@ -56,7 +57,8 @@ class PolicyCli : public ::testing::Test {
 
 TEST_F(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromAnotherRun) {
   const std::string run = (dir / "run").string();
-  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 16 --chunk 4 --threads 1 --lr 1e-3";
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 16 --chunk 4 --threads 1 --lr 1e-3";
   auto r = run_owl("sim train " + demos + " -o " + run + " --steps 200" + small);
   ASSERT_EQ(r.rc, 0) << r.out;
   auto [first, last] = losses(r.out);
@@ -115,8 +117,8 @@ TEST_F(PolicyCli, AGeneralistIdmRunBecomesTheBackbone) {
   r = run_owl("sim eval --policy " + run + " -t reach -k 1 -q");
   EXPECT_EQ(r.rc, 0) << r.out;
   // The same from its weights file.
-  r = run_owl("sim train " + demos + " -o " + (dir / "vapt2").string() + " --steps 2 --batch 4 --chunk 4 --init " + idm +
-              "/model.safetensors");
+  r = run_owl("sim train " + demos + " -o " + (dir / "vapt2").string() + " --steps 2 --batch 4 --chunk 4 --init " +
+              idm + "/model.safetensors");
   EXPECT_EQ(r.rc, 0) << r.out;
 
   // A backbone of another shape than the IDM: refused, naming the tensor and both shapes.
