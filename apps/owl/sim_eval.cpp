@@ -27,6 +27,11 @@ static owl::Command eval_cmd{
       app.add_option("-k,--episodes", o->e.episodes, "episodes per task")->capture_default_str();
       app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")->capture_default_str();
       app.add_option("--json", o->json_out, "also write per-episode results and the summary as JSON");
+      app.add_option("--videos", o->e.video_dir,
+                     "write rollout videos (the policy camera, 20 fps) of the first --video-episodes episodes of each "
+                     "task here: TASK-KKK-success|failure|unstable.mp4");
+      app.add_option("--video-episodes", o->e.video_episodes, "episodes per task with a video")->capture_default_str();
+      app.add_option("--video-size", o->e.video_size, "video width and height (even)")->capture_default_str();
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
@@ -43,6 +48,7 @@ static owl::Command eval_cmd{
                               {"success", r.success},
                               {"unstable", r.unstable},
                               {"steps", r.steps}});
+          if (!r.video.empty()) episodes.back()["video"] = r.video;
         };
         auto results = sim::evaluate(*policy, o->e);
         progress.finish();

@@ -1,8 +1,11 @@
 #include "sim/policy.hpp"
 
+#include "media/video_writer.hpp"
+
 #include <fmt/format.h>
 
 #include <cmath>
+#include <filesystem>
 
 namespace d2e::sim {
 
@@ -137,8 +140,40 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
     TaskResult r;
     r.task = id;
     double steps = 0;
+    std::unique_ptr<Renderer> video_renderer;
+    if (!options.video_dir.empty() && options.video_episodes > 0) {
+      if (options.video_size < 16 || options.video_size % 2)
+        throw SimError(fmt::format("video size {}: must be even and at least 16", options.video_size));
+      std::filesystem::create_directories(options.video_dir);
+      video_renderer = std::make_unique<Renderer>(env->model(), options.video_size, options.video_size);
+    }
     for (int k = 0; k < options.episodes; ++k) {
-      EpisodeResult e = run_episode(*env, policy, episode_seed(options.seed, task_index(id), k), renderer.get());
+      const uint64_t seed = episode_seed(options.seed, task_index(id), k);
+      EpisodeResult e;
+      if (video_renderer && k < options.video_episodes) {
+        const int camera = env->id(mjOBJ_CAMERA, env->task().camera.c_str());
+        const std::string tmp =
+            (std::filesystem::path(options.video_dir) / fmt::format("{}-{:03}.partial.mp4", id, k)).string();
+        media::VideoWriterOptions vo;
+        vo.fps_num = 20;  // the control rate
+        vo.preset = "veryfast";
+        vo.format = "mp4";
+        media::VideoWriter writer(tmp, options.video_size, options.video_size, media::InputPixels::RGB24, vo);
+        std::vector<uint8_t> rgb(static_cast<size_t>(options.video_size) * options.video_size * 3);
+        auto frame = [&] {
+          video_renderer->render_into(env->data(), camera, rgb.data());
+          writer.write(rgb.data());
+        };
+        e = run_episode(*env, policy, seed, renderer.get(), [&](const Observation&, const std::vector<float>&) { frame(); });
+        frame();  // the state the episode ended in
+        writer.finish();
+        const std::string outcome = e.success ? "success" : e.unstable ? "unstable" : "failure";
+        const auto final_path = std::filesystem::path(options.video_dir) / fmt::format("{}-{:03}-{}.mp4", id, k, outcome);
+        std::filesystem::rename(tmp, final_path);
+        e.video = final_path.string();
+      } else {
+        e = run_episode(*env, policy, seed, renderer.get());
+      }
       ++r.episodes;
       r.successes += e.success;
       r.unstable += e.unstable;

@@ -57,6 +57,7 @@ struct EpisodeResult {
   uint64_t seed = 0;
   bool success = false, unstable = false;
   int steps = 0;
+  std::string video;  // the rollout video, when one was written
 };
 
 struct TaskResult {
@@ -73,6 +74,10 @@ struct EvalOptions {
   int episodes = 10;
   uint64_t seed = 1000000;
   std::string scenes;  // scene folder; empty: scene_dir()
+  // Rollout videos for viewing: the first `video_episodes` episodes of each task from the task's policy camera at
+  // video_size x video_size, 20 fps H.264, as VIDEO_DIR/TASK-KKK-success.mp4 (or -failure, -unstable).
+  std::string video_dir;
+  int video_episodes = 2, video_size = 128;
   // Called after each episode (for progress and logs).
   std::function<void(const EpisodeResult&, int done, int total)> on_episode;
 };

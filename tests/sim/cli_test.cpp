@@ -2,10 +2,12 @@
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 using namespace d2e_test;
 namespace fs = std::filesystem;
@@ -102,6 +104,22 @@ TEST(SimCli, EvalReportsSuccessPerTaskAndRejectsBadUsage) {
   r = run_owl("sim eval --policy noop -t stack -k 2 -q");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("stack           0.0%"), std::string::npos) << r.out;
+  // Rollout videos: the first 2 episodes of the task, named by outcome, one frame per step and the final state.
+  const auto vids = std::filesystem::temp_directory_path() / ("d2e_sim_videos_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(vids);
+  r = run_owl("sim eval --policy expert -t reach -k 3 -q --video-episodes 2 --video-size 64 --videos " + vids.string() +
+              " --json " + (vids / "e.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  for (const char* name : {"reach-000-success.mp4", "reach-001-success.mp4"}) {
+    auto probe = run_owl("video probe " + (vids / name).string());
+    EXPECT_EQ(probe.rc, 0) << probe.out;
+    EXPECT_NE(probe.out.find("Resolution:  64x64"), std::string::npos) << probe.out;
+  }
+  EXPECT_FALSE(std::filesystem::exists(vids / "reach-002-success.mp4"));
+  std::ifstream ej(vids / "e.json");
+  const std::string ejs((std::istreambuf_iterator<char>(ej)), std::istreambuf_iterator<char>());
+  EXPECT_NE(ejs.find("reach-000-success.mp4"), std::string::npos) << ejs;
+  std::filesystem::remove_all(vids);
   EXPECT_EQ(run_owl("sim eval --policy genius -k 1").rc, 1);
   EXPECT_EQ(run_owl("sim eval -t fly -k 1").rc, 1);
   EXPECT_EQ(run_owl("sim demos -o /tmp/x").rc, 2);
