@@ -164,11 +164,13 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
           video_renderer->render_into(env->data(), camera, rgb.data());
           writer.write(rgb.data());
         };
-        e = run_episode(*env, policy, seed, renderer.get(), [&](const Observation&, const std::vector<float>&) { frame(); });
+        e = run_episode(*env, policy, seed, renderer.get(),
+                        [&](const Observation&, const std::vector<float>&) { frame(); });
         frame();  // the state the episode ended in
         writer.finish();
         const std::string outcome = e.success ? "success" : e.unstable ? "unstable" : "failure";
-        const auto final_path = std::filesystem::path(options.video_dir) / fmt::format("{}-{:03}-{}.mp4", id, k, outcome);
+        const auto final_path = std::filesystem::path(options.video_dir) /
+                                fmt::format("{}-{:03}-{}.mp4", id, k, outcome);
         std::filesystem::rename(tmp, final_path);
         e.video = final_path.string();
       } else {

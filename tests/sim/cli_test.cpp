@@ -2,12 +2,12 @@
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <unistd.h>
 
 using namespace d2e_test;
 namespace fs = std::filesystem;
