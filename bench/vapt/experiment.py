@@ -44,7 +44,7 @@ DEFAULTS = {
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
-    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 1.5, "eval_episode_s": 1.5, "idm_sequence_s": 0.75,
+    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 1.5, "eval_episode_s": 1.5, "idm_sequence_s": 1.78,
                  "label_rtf": 1.0},
 }
 
