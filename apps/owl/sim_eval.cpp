@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -71,6 +72,8 @@ static owl::Command eval_cmd{
         }
         fmt::print("{:<11} {:>7.1f}%\n", "overall", n ? 100.0 * s / n : 0.0);
         if (!o->json_out.empty()) {
+          const auto parent = std::filesystem::path(o->json_out).parent_path();
+          if (!parent.empty()) std::filesystem::create_directories(parent);
           std::ofstream f(o->json_out);
           f << nlohmann::json{{"policy", o->policy}, {"seed", o->e.seed}, {"tasks", summary}, {"episodes", episodes}}
                    .dump(1)

@@ -26,6 +26,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import sys
 import time
 
@@ -133,6 +134,7 @@ def run_all(cfg, plan, R, out):
         R.step("pl-b", ["idm", "train"] + plan.fsl + ["-o", os.path.join(out, "idm", "pl-b"), "--init",
                                                       os.path.join(out, "idm", "pl-a"), "--steps",
                                                       pre["stage_b_steps"]] + common)
+    os.makedirs(os.path.join(out, "eval"), exist_ok=True)
     for name, (start, seed) in plan.runs.items():
         run = os.path.join(out, "policy", name)
         args = ["sim", "train", demos, "-o", run, "--init", start_init(out, plan, start), "--steps", ft["steps"],
@@ -143,6 +145,15 @@ def run_all(cfg, plan, R, out):
         R.step("eval-" + name, ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed",
                                 cfg["eval"]["seed"], "-q", "--json", os.path.join(out, "eval", name + ".json")],
                check_output=os.path.join(out, "eval", name + ".json"))
+
+
+def pl_counts(out):
+    """'N events (K keyboard, M mouse/raw, S screen)' from the pseudo-label event dataset's log, or None."""
+    p = os.path.join(out, "logs", "pl-events.log")
+    if not os.path.exists(p):
+        return None
+    m = re.search(r"([0-9]+ events \([0-9]+ keyboard, [0-9]+ mouse/raw, [0-9]+ screen\))", open(p, errors="replace").read())
+    return m.group(1) if m else None
 
 
 def wilson(k, n, z=1.96):
@@ -200,6 +211,11 @@ def write_report(cfg, plan, R, out, report, meta):
                  "the vapt IDM (`owl idm label --mode %s`), `owl idm train` %d steps from scratch; Stage B: %d steps "
                  "on the corpus's training-game FSL from Stage A (`--init`) |"
                  % (len(plan.pl_videos), p["pl_seconds"], p["pl_mode"], p["stage_a_steps"], p["stage_b_steps"]))
+        counts = pl_counts(out)
+        if counts:
+            L.append("| pseudo-labels | what the IDM predicted on those videos (`owl data events`): %s%s |" % (
+                counts, " — **no input events: Stage A saw only screens**"
+                if re.search(r"\(0 keyboard, 0 mouse/raw", counts) else ""))
     L.append("")
     # success table
     tasks, rows = [], {}
@@ -247,7 +263,7 @@ def write_report(cfg, plan, R, out, report, meta):
         L.append("")
         L.append("![fine-tuning loss](%s/finetune_loss.svg)" % rel)
         L.append("")
-        L.append("| start | first 25 steps | last 25 steps |")
+        L.append("| start | first 25 steps (mean) | last 25 steps (mean) |")
         L.append("|---|---|---|")
         for n, s in series:
             L.append("| %s | %.4f | %.4f |" % (n, s[0][1], s[-1][1]))
@@ -297,8 +313,8 @@ def claim(cfg, plan, rows, series):
                              % (n, s[0][1], losses[base][0][1], s[-1][1], losses[base][-1][1]))
     return ("The paper reports that VAPT starts beat training from scratch on LIBERO and CANVAS (96.6 % and 83.3 %) "
             "and skip the baseline's early plateau. Here, at this machine's scale: " + " ".join(parts) +
-            " The backbone is the `tiny` IDM pretrained for a few hundred CPU steps on about an hour of scripted "
-            "gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
+            " The backbone is a small IDM pretrained with this machine's CPU budget (see the IDM experiment) on "
+            "about an hour of scripted gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
 
 
 def main():
