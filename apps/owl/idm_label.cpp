@@ -25,7 +25,7 @@ static owl::Command label_cmd{
         std::string model, device = "cpu", shard, mode = "exact";
         unsigned shard_count = 0;
         int threads = 0;
-        bool quiet = false;
+        bool quiet = false, trace = false;
         double tau_ms = -1;
       };
       auto o = std::make_shared<Opts>();
@@ -71,6 +71,9 @@ static owl::Command label_cmd{
                      "JOB_COMPLETION_INDEX with --shard-count)");
       app.add_option("--shard-count", o->shard_count, "shard count for JOB_COMPLETION_INDEX (Kubernetes indexed jobs)");
       app.add_flag("--overwrite", o->b.overwrite, "relabel inputs whose output is already complete");
+      app.add_flag("--trace", o->trace,
+                   "also write OUTPUT.trace.txt: the tokens of every generation step (what the model predicts between "
+                   "frames, and why each gap stopped)");
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         auto& b = o->b;
@@ -87,6 +90,7 @@ static owl::Command label_cmd{
           throw owl::UsageError(e.what());
         }
         b.progress = !o->quiet;
+        b.trace = o->trace;
         b.model_path = o->model;
         auto model = idm::open_inference_model(o->model, o->device, o->threads);
         auto r = idm::label_batch(*model, b);

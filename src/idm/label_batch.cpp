@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <set>
 #include <stdexcept>
 
@@ -155,6 +156,27 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
   return m;
 }
 
+namespace {
+// OUTPUT.trace.txt: one line per generation step (the tokens it generated, by name), so that a user can see what
+// the model predicts between frames and why a gap stopped (a step that begins <EVENT_START> <SCREEN> is the model
+// saying "no more actions here").
+void write_trace(const std::string& output, const data::Vocabulary& vocab, const LabelOutput& out) {
+  const std::string path = fs::path(output).replace_extension(".trace.txt").string();
+  std::ofstream f(path);
+  f << "# d2e idm label trace: one line per generation step; " << out.stats.gaps << " gaps, " << out.stats.actions
+    << " actions, stops: " << out.stats.stop_decode << " decode/screen, " << out.stats.stop_time << " time, "
+    << out.stats.stop_token_limit << " token limit\n";
+  for (const auto& step : out.gap_tokens) {
+    for (size_t i = 0; i < step.size(); ++i) {
+      const std::string* t = vocab.token(step[i]);
+      f << (i ? " " : "") << (t ? *t : fmt::format("<id {}>", step[i]));
+    }
+    f << "\n";
+  }
+  if (!f) throw std::runtime_error(path + ": write failed");
+}
+}  // namespace
+
 BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
   BatchResult res;
   auto plan = plan_outputs(opt.inputs, opt.output);
@@ -181,6 +203,7 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
       progress.set_enabled(opt.progress);
       LabelHooks hooks;
       hooks.on_screen = [&](size_t k, size_t) { progress.update(k + 1); };
+      hooks.trace_tokens = opt.trace;
       auto out = opt.config.segments > 1 ? label_segments(model, opt.config, in, prefix ? &*prefix : nullptr, hooks)
                                          : lab.run(in, prefix ? &*prefix : nullptr, hooks);
       progress.finish();
@@ -194,6 +217,7 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
           c.release_without_press, c.keys_never_released, c.button_up_without_down, c.buttons_never_released, c.bad_vk,
           c.scroll_fixed, c.emptied_dropped);
       write_label_mcap(item.output, in, out, meta);
+      if (opt.trace) write_trace(item.output, lab.ids().vocabulary(), out);
       item.stats = out.stats, item.checks = out.checks;
       item.status = BatchItem::Labeled;
       ++res.labeled;
@@ -202,11 +226,15 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
         std::fprintf(
             stderr,
             "%s -> %s: %llu screens, %llu actions, %.1f s of video in %.1f s (real-time factor %.2f); "
-            "consistency fixes %llu; black frames %llu%s\n",
+            "consistency fixes %llu; black frames %llu; %llu gaps, stops: %llu decode/screen, %llu time, %llu token "
+            "limit%s\n",
             item.input.c_str(), item.output.c_str(), static_cast<unsigned long long>(out.stats.screens),
             static_cast<unsigned long long>(out.actions.size()), out.stats.media_s, out.stats.wall_s,
             out.stats.realtime_factor(), static_cast<unsigned long long>(c.total()),
-            static_cast<unsigned long long>(out.stats.frames_failed),
+            static_cast<unsigned long long>(out.stats.frames_failed), static_cast<unsigned long long>(out.stats.gaps),
+            static_cast<unsigned long long>(out.stats.stop_decode),
+            static_cast<unsigned long long>(out.stats.stop_time),
+            static_cast<unsigned long long>(out.stats.stop_token_limit),
             out.stats.segments > 1
                 ? fmt::format("; {} segments, {} warm-up screens", out.stats.segments, out.stats.warmup_screens).c_str()
                 : "");

@@ -457,6 +457,43 @@ TEST(IdmLabelBatch, ShardsSkipCompleteOutputsAndSurviveBadInputs) {
   EXPECT_TRUE(idm::output_complete(f.dir.file("out/a.mcap")));
 }
 
+TEST(IdmLabelBatch, TraceListsEveryGenerationStepByTokenName) {
+  Fixture f;
+  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto c = f.cfg(true);
+  c.hash_policy = true;
+  idm::ScriptedModel model(c);
+  idm::BatchOptions o;
+  o.inputs = {video};
+  o.output = f.dir.file("t.mcap");
+  o.progress = false;
+  o.trace = true;
+  o.config.max_duration_s = 1.0;
+  auto r = idm::label_batch(model, o);
+  ASSERT_EQ(r.labeled, 1u);
+  const auto& st = r.items[0].stats;
+  std::ifstream in(f.dir.file("t.trace.txt"));
+  ASSERT_TRUE(in) << "no trace file";
+  std::string line;
+  std::getline(in, line);
+  EXPECT_NE(line.find(std::to_string(st.gaps) + " gaps"), std::string::npos) << line;
+  size_t steps = 0, screens = 0;
+  while (std::getline(in, line)) {
+    ++steps;
+    EXPECT_EQ(line.rfind("<EVENT_START>", 0), 0u) << line;
+    if (line == "<EVENT_START> <SCREEN>") ++screens;
+  }
+  // every step either became an action or ended its gap
+  EXPECT_EQ(steps, st.actions + st.stop_decode + st.stop_time + st.stop_token_limit);
+  EXPECT_GT(st.actions, 0u);
+  EXPECT_GT(screens, 0u);
+  // without --trace there is none
+  o.trace = false;
+  o.output = f.dir.file("u.mcap");
+  idm::label_batch(model, o);
+  EXPECT_FALSE(fs::exists(f.dir.file("u.trace.txt")));
+}
+
 TEST(IdmLabelBatch, ShardFromEnvironment) {
   unsigned i = 9, n = 9;
   ::unsetenv("SLURM_ARRAY_TASK_ID"), ::unsetenv("JOB_COMPLETION_INDEX"), ::unsetenv("SLURM_ARRAY_TASK_MIN");
