@@ -22,7 +22,7 @@ static owl::Command label_cmd{
     [](CLI::App& app) {
       struct Opts {
         idm::BatchOptions b;
-        std::string model, device = "cpu", shard, mode = "exact";
+        std::string model, device = "cpu", shard, mode = "fast";
         unsigned shard_count = 0;
         int threads = 0;
         bool quiet = false, trace = false;
@@ -50,10 +50,11 @@ static owl::Command label_cmd{
       app.add_flag("--reference-compat", c.reference_compat,
                    "reproduce inference.py's limits: 20 new tokens (no scroll) and the first frame dropped");
       app.add_option("--mode", o->mode,
-                     "KV-cache handling: exact (same tokens as recomputing the window; once the window is full it "
-                     "re-prefills it for every event, ~0.01x real time for tiny on 2 cores), fast (evict trimmed "
-                     "tokens; ~3x real time there), chunked (trim --trim-chunk tokens at once), recompute (the "
-                     "reference's cost); docs/idm-inference.md")
+                     "KV-cache handling: fast (evict trimmed tokens, positions continue; ~3x real time for tiny on 2 "
+                     "cores, and the same labels as exact in bench/idm/cache_modes.sh), exact (the tokens of "
+                     "recomputing the window, the reference's semantics; once the window is full it re-prefills it "
+                     "for every event, ~0.01-0.3x real time), chunked (trim --trim-chunk tokens at once), recompute "
+                     "(the reference's cost); docs/idm-inference.md")
           ->check(CLI::IsMember({"exact", "fast", "chunked", "recompute"}))
           ->capture_default_str();
       app.add_option("--trim-chunk", c.trim_chunk, "chunked mode: tokens below the window a trim goes down to")
