@@ -82,4 +82,9 @@ inline std::string test_video(const std::string& name, double seconds, int fps, 
   return path;
 }
 
+// The 3 s, 30 fps H.264 test pattern most labeling tests read (made once per build).
+inline std::string pattern_video() {
+  return test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+}
+
 }  // namespace idm_test

@@ -278,7 +278,7 @@ TEST(IdmLoop, ModelConfigMismatchIsAnError) {
 TEST(IdmLabel, RealVideoToOwaMcapThatReadersAccept) {
   Fixture f;
   // 3 s of 30 fps video in an mkv: screens on the 20 Hz grid with played-at selection
-  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto video = idm_test::pattern_video();
   auto c = f.cfg(true);
   c.hash_policy = true;
   idm::ScriptedModel model(c);
@@ -376,7 +376,7 @@ TEST(IdmLabel, ReferenceCompatDropsTheFirstFrameAndBadVideosAreErrors) {
 
 TEST(IdmLabel, McapInputAndFewShotPrefix) {
   Fixture f;
-  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto video = idm_test::pattern_video();
   fs::copy_file(video, f.dir.file("rec.mkv"));
   const int64_t base = 1'750'000'000'000'000'000;
   {
@@ -416,7 +416,7 @@ TEST(IdmLabel, McapInputAndFewShotPrefix) {
 
 TEST(IdmLabelBatch, ShardsSkipCompleteOutputsAndSurviveBadInputs) {
   Fixture f;
-  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto video = idm_test::pattern_video();
   fs::create_directories(f.dir.path / "in/sub");
   fs::copy_file(video, f.dir.file("in/a.mkv"));
   fs::copy_file(video, f.dir.file("in/sub/b.mkv"));
@@ -459,7 +459,7 @@ TEST(IdmLabelBatch, ShardsSkipCompleteOutputsAndSurviveBadInputs) {
 
 TEST(IdmLabelBatch, TraceListsEveryGenerationStepByTokenName) {
   Fixture f;
-  auto video = idm_test::test_video("pattern_3s_30fps.mkv", 3, 30, "-c:v libx264 -preset veryfast -pix_fmt yuv420p");
+  auto video = idm_test::pattern_video();
   auto c = f.cfg(true);
   c.hash_policy = true;
   idm::ScriptedModel model(c);
