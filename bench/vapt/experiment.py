@@ -45,8 +45,10 @@ DEFAULTS = {
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
-    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 1.5, "eval_episode_s": 1.5, "idm_sequence_s": 1.78,
-                 "label_rtf": 1.0},
+    # measured on the 2-core VM (2026-12-16): owl sim train 10 vs 40 steps at batch 32 from gen-t100-s100 (0.67 s a
+    # step), owl sim eval -k 2 (0.6 s an episode), the smoke run's owl idm label (real-time factor 0.35 on 4 s clips)
+    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 0.67, "eval_episode_s": 0.6, "idm_sequence_s": 1.78,
+                 "label_rtf": 0.35},
 }
 
 
