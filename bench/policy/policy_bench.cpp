@@ -109,7 +109,8 @@ int main(int argc, char** argv) {
       if (!f) throw sim::SimError(run + "/config.json: cannot open (not an owl sim train run?)");
       auto j = nlohmann::json::parse(f, nullptr, false);
       if (j.is_object() && j.contains("chunk")) chunk = j["chunk"].get<int>();
-      else if (j.is_object() && j.contains("model") && j["model"].contains("chunk")) chunk = j["model"]["chunk"].get<int>();
+      else if (j.is_object() && j.contains("model") && j["model"].contains("chunk"))
+        chunk = j["model"]["chunk"].get<int>();
     }
     auto learned = policy::load_policy(run);
     auto expert = sim::make_builtin_policy("expert");
@@ -149,9 +150,9 @@ int main(int argc, char** argv) {
       all_chunks.insert(all_chunks.end(), best_chunks.begin(), best_chunks.end());
     }
     fmt::print("{:<11} {:>10.2f} {:>10.2f} {:>10.2f} {:>12.0f} {:>13.1f} {:>14.0f} {:>13.1f} {:>8.3f}x\n", "all",
-               median(all_chunks) * 1e3, percentile(all_chunks, 0.9) * 1e3, all_s / all_steps * 1e3,
-               all_steps / all_s, episodes * ids.size() / all_s * 60, all_ex_steps / all_ex_s,
-               episodes * ids.size() / all_ex_s * 60, (all_steps / all_s) / (all_ex_steps / all_ex_s));
+               median(all_chunks) * 1e3, percentile(all_chunks, 0.9) * 1e3, all_s / all_steps * 1e3, all_steps / all_s,
+               episodes * ids.size() / all_s * 60, all_ex_steps / all_ex_s, episodes * ids.size() / all_ex_s * 60,
+               (all_steps / all_s) / (all_ex_steps / all_ex_s));
     fmt::print("ratio: steps/s with the policy in the loop / with the expert in the same loop (rendering included)\n");
   } catch (const std::exception& e) {
     fmt::print(stderr, "policy_bench: {}\n", e.what());

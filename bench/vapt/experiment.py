@@ -147,6 +147,9 @@ def run_all(cfg, plan, R, out):
         R.step("eval-" + name, ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed",
                                 cfg["eval"]["seed"], "-q", "--json", os.path.join(out, "eval", name + ".json")],
                check_output=os.path.join(out, "eval", name + ".json"))
+        # Rollout videos for viewing (the policy camera): the first episode of each task, the same seeds as above.
+        R.step("videos-" + name, ["sim", "eval", "--policy", run, "-k", 1, "--seed", cfg["eval"]["seed"], "-q",
+                                  "--videos", os.path.join(out, "videos", name), "--video-episodes", 1])
 
 
 def pl_counts(out):
@@ -279,6 +282,11 @@ def write_report(cfg, plan, R, out, report, meta):
         m = X.load_json(f)
         L.append("| %s | %.0f s | `%s` |" % (m["key"], m["wall_s"], m["cmd"].replace(out, "OUT")))
     L.append("")
+    vids = sorted(glob.glob(os.path.join(out, "videos", "*", "*.mp4")))
+    if vids:
+        L.append("Rollout videos (the policy camera, first episode of each task per start): %d files under `%s`."
+                 % (len(vids), os.path.join(out, "videos")))
+        L.append("")
     L.append("## The paper's claim, here")
     L.append("")
     L.append(claim(cfg, plan, rows, series))

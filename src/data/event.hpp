@@ -39,18 +39,21 @@ bool kind_from_topic(std::string_view topic, EventKind& kind);
 enum class KeyAction : uint8_t { Press = 0, Release = 1 };
 
 struct Event {
-  EventKind kind = EventKind::Keyboard;
+  // 40 bytes: the fields of a kind first by size; vk (keyboard) and uri_index (screen) share their 4 bytes, as no
+  // event has both (large datasets hold tens of millions of events).
   int64_t timestamp_ns = 0;
-  // keyboard
-  uint32_t vk = 0;
-  KeyAction action = KeyAction::Press;
+  // screen: the frame at pts_ns in the video Episode::uris[uri_index]
+  int64_t pts_ns = 0;
   // mouse/raw (relative movement; RI_MOUSE_* flags; wheel delta, USHORT or signed)
   int32_t dx = 0, dy = 0;
   uint32_t button_flags = 0;
   int32_t button_data = 0;
-  // screen: the frame at pts_ns in the video Episode::uris[uri_index]
-  uint32_t uri_index = 0;
-  int64_t pts_ns = 0;
+  union {
+    uint32_t vk = 0;     // keyboard
+    uint32_t uri_index;  // screen
+  };
+  EventKind kind = EventKind::Keyboard;
+  KeyAction action = KeyAction::Press;  // keyboard
 
   static Event keyboard(int64_t ts, uint32_t vk, KeyAction action) {
     Event e;
@@ -72,6 +75,7 @@ struct Event {
   // Compares only the fields that matter for the event's kind.
   bool operator==(const Event& o) const;
 };
+static_assert(sizeof(Event) == 40, "Event's layout: see its first comment");
 
 // Human-readable one-line form, for test failures and `owl data inspect`.
 std::string to_string(const Event& e);
