@@ -46,9 +46,9 @@ DEFAULTS = {
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
     # measured on the 2-core VM (2026-12-16): owl sim train 10 vs 40 steps at batch 32 from gen-t100-s100 (0.67 s a
-    # step), owl sim eval -k 2 (0.6 s an episode), the smoke run's owl idm label (real-time factor 0.35 on 4 s clips)
+    # step), owl sim eval -k 2 (0.6 s an episode), the full run's owl idm label (600 s of video in 220 s)
     "estimate": {"demo_episode_s": 0.1, "policy_step_s": 0.67, "eval_episode_s": 0.6, "idm_sequence_s": 1.78,
-                 "label_rtf": 0.35},
+                 "label_rtf": 2.7},
 }
 
 
@@ -186,6 +186,22 @@ def loss_curve(run, k=25):
     return out
 
 
+def midpoint_loss(cfg, series):
+    """Halfway between scratch's first and last 25-step mean loss (None without a scratch curve)."""
+    base = dict(series).get("scratch-s%d" % cfg["finetune"]["seeds"][0])
+    return (base[0][1] + base[-1][1]) / 2 if base else None
+
+
+def steps_below(curve, level):
+    """The first step whose 25-step mean loss is below level, or 'never'."""
+    if level is None:
+        return "–"
+    for step, loss in curve:
+        if loss < level:
+            return str(step)
+    return "never"
+
+
 def write_report(cfg, plan, R, out, report, meta):
     L = []
     L.append("# VAPT transfer to d2e's MuJoCo tasks (%s scale)" % cfg["name"])
@@ -268,10 +284,12 @@ def write_report(cfg, plan, R, out, report, meta):
         L.append("")
         L.append("![fine-tuning loss](%s/finetune_loss.svg)" % rel)
         L.append("")
-        L.append("| start | first 25 steps (mean) | last 25 steps (mean) |")
-        L.append("|---|---|---|")
+        mid = midpoint_loss(cfg, series)
+        L.append("| start | first 25 steps (mean) | last 25 steps (mean) | first step below %s |"
+                 % ("%.4f (halfway down scratch's curve)" % mid if mid is not None else "the midpoint"))
+        L.append("|---|---|---|---|")
         for n, s in series:
-            L.append("| %s | %.4f | %.4f |" % (n, s[0][1], s[-1][1]))
+            L.append("| %s | %.4f | %.4f | %s |" % (n, s[0][1], s[-1][1], steps_below(s, mid)))
         L.append("")
     # steps and their wall time
     L.append("## Steps")
@@ -319,8 +337,11 @@ def claim(cfg, plan, rows, series):
     if base in losses:
         for n, s in losses.items():
             if n != base and s and losses[base]:
-                parts.append("%s's fine-tuning loss starts at %.3f (scratch %.3f) and ends at %.3f (scratch %.3f)."
-                             % (n, s[0][1], losses[base][0][1], s[-1][1], losses[base][-1][1]))
+                mid = midpoint_loss(cfg, series)
+                parts.append("%s's fine-tuning loss starts at %.3f (scratch %.3f), ends at %.3f (scratch %.3f) and "
+                             "first falls below %.3f, halfway down scratch's curve, at step %s (scratch %s)."
+                             % (n, s[0][1], losses[base][0][1], s[-1][1], losses[base][-1][1], mid,
+                                steps_below(s, mid), steps_below(losses[base], mid)))
     return ("The paper reports that VAPT starts beat training from scratch on LIBERO and CANVAS (96.6 % and 83.3 %) "
             "and skip the baseline's early plateau. Here, at this machine's scale: " + " ".join(parts) +
             " The backbone is a small IDM pretrained with this machine's CPU budget (see the IDM experiment) on "
