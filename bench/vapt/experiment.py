@@ -272,7 +272,24 @@ def write_report(cfg, plan, R, out, report, meta):
             lo, hi = wilson(K, N)
             L.append("| %s | %s | %.1f (%.0f–%.0f) |" % (name, " | ".join(cells), 100.0 * K / max(N, 1), 100 * lo,
                                                        100 * hi))
-    L.append("")
+    seeds = complete_seeds(cfg, rows) if rows else []
+    if len(seeds) > 1:
+        L.append("")
+        L.append("Per start, over seeds %s (every start evaluated on the same episodes):" % seeds)
+        L.append("")
+        L.append("| start | " + " | ".join(tasks) + " | overall |")
+        L.append("|---|" + "---|" * (len(tasks) + 1))
+        for st in cfg["starts"]:
+            cells = []
+            for t in tasks:
+                k, n = start_totals(cfg, rows, seeds, t)[st]
+                lo, hi = wilson(k, n)
+                cells.append("%.0f (%.0f–%.0f)" % (100.0 * k / max(n, 1), 100 * lo, 100 * hi))
+            k, n = start_totals(cfg, rows, seeds)[st]
+            lo, hi = wilson(k, n)
+            L.append("| %s | %s | %.1f (%.0f–%.0f) |" % (st, " | ".join(cells), 100.0 * k / max(n, 1), 100 * lo,
+                                                       100 * hi))
+        L.append("")
     # loss curves
     series = [(name, loss_curve(os.path.join(out, "policy", name))) for name in plan.runs]
     series = [(n, s) for n, s in series if s]
@@ -313,37 +330,59 @@ def write_report(cfg, plan, R, out, report, meta):
         f.write("\n".join(L) + "\n")
 
 
+def complete_seeds(cfg, rows):
+    """The fine-tuning seeds evaluated for every start: the comparison uses only those."""
+    return [sd for sd in cfg["finetune"]["seeds"] if all("%s-s%d" % (st, sd) in rows for st in cfg["starts"])]
+
+
+def start_totals(cfg, rows, seeds, task=None):
+    """start -> (successes, episodes) over the given seeds (and one task, or all)."""
+    out = {}
+    for st in cfg["starts"]:
+        K = N = 0
+        for sd in seeds:
+            for t in rows["%s-s%d" % (st, sd)].values():
+                if task is None or t["task"] == task:
+                    K, N = K + t["successes"], N + t["episodes"]
+        out[st] = (K, N)
+    return out
+
+
 def claim(cfg, plan, rows, series):
-    if len(rows) < 2 or "scratch-s%d" % cfg["finetune"]["seeds"][0] not in rows:
+    seeds = complete_seeds(cfg, rows)
+    if "scratch" not in cfg["starts"] or len(cfg["starts"]) < 2 or not seeds:
         return "Not enough finished runs to compare yet."
-    def overall(name):
-        K = sum(t["successes"] for t in rows[name].values())
-        N = sum(t["episodes"] for t in rows[name].values())
-        return K, N
+    tot = start_totals(cfg, rows, seeds)
+    kb, nb = tot["scratch"]
+    blo, bhi = wilson(kb, nb)
     parts = []
-    base = "scratch-s%d" % cfg["finetune"]["seeds"][0]
-    kb, nb = overall(base)
-    for name in rows:
-        if name == base:
+    for st in cfg["starts"]:
+        if st == "scratch":
             continue
-        k, n = overall(name)
+        k, n = tot[st]
         lo, hi = wilson(k, n)
-        blo, bhi = wilson(kb, nb)
         verdict = ("above scratch with non-overlapping intervals" if lo > bhi else
                    "below scratch with non-overlapping intervals" if hi < blo else
                    "not distinguishable from scratch (the 95 % intervals overlap)")
-        parts.append("%s: %d/%d successes against scratch's %d/%d, %s." % (name, k, n, kb, nb, verdict))
-    losses = {n: s for n, s in series}
-    if base in losses:
-        for n, s in losses.items():
-            if n != base and s and losses[base]:
-                mid = midpoint_loss(cfg, series)
-                parts.append("%s's fine-tuning loss starts at %.3f (scratch %.3f), ends at %.3f (scratch %.3f) and "
-                             "first falls below %.3f, halfway down scratch's curve, at step %s (scratch %s)."
-                             % (n, s[0][1], losses[base][0][1], s[-1][1], losses[base][-1][1], mid,
-                                steps_below(s, mid), steps_below(losses[base], mid)))
+        parts.append("%s: %d/%d successes (%.1f %%) against scratch's %d/%d (%.1f %%), %s."
+                     % (st, k, n, 100.0 * k / max(n, 1), kb, nb, 100.0 * kb / max(nb, 1), verdict))
+    losses = dict(series)
+    for sd in seeds:
+        base = losses.get("scratch-s%d" % sd)
+        if not base:
+            continue
+        mid = (base[0][1] + base[-1][1]) / 2
+        for st in cfg["starts"]:
+            c = losses.get("%s-s%d" % (st, sd))
+            if st == "scratch" or not c:
+                continue
+            parts.append("Seed %d, %s: fine-tuning loss %.3f → %.3f (scratch %.3f → %.3f); below %.3f, halfway down "
+                         "scratch's curve, from step %s (scratch %s)."
+                         % (sd, st, c[0][1], c[-1][1], base[0][1], base[-1][1], mid, steps_below(c, mid),
+                            steps_below(base, mid)))
     return ("The paper reports that VAPT starts beat training from scratch on LIBERO and CANVAS (96.6 % and 83.3 %) "
-            "and skip the baseline's early plateau. Here, at this machine's scale: " + " ".join(parts) +
+            "and skip the baseline's early plateau. Here, at this machine's scale, over fine-tuning seed(s) " +
+            ", ".join(str(x) for x in seeds) + ": " + " ".join(parts) +
             " The backbone is a small IDM pretrained with this machine's CPU budget (see the IDM experiment) on "
             "about an hour of scripted gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
 
