@@ -45,9 +45,9 @@ DEFAULTS = {
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
-    # measured on the 2-core VM (2026-12-16): owl sim train 10 vs 40 steps at batch 32 from gen-t100-s100 (0.67 s a
-    # step), owl sim eval -k 2 (0.6 s an episode), the full run's owl idm label (600 s of video in 220 s)
-    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 0.67, "eval_episode_s": 0.6, "idm_sequence_s": 1.78,
+    # measured on the 2-core VM (2026-12-16), the full run: owl sim train 1000 steps at batch 32 from gen-t100-s100 (0.72 s a
+    # step), owl sim eval -k 50 (0.37-0.47 s an episode), owl idm label (600 s of video in 220 s)
+    "estimate": {"demo_episode_s": 0.1, "policy_step_s": 0.72, "eval_episode_s": 0.45, "idm_sequence_s": 1.78,
                  "label_rtf": 2.7},
 }
 
