@@ -366,6 +366,13 @@ def claim(cfg, plan, rows, series):
                    "not distinguishable from scratch (the 95 % intervals overlap)")
         parts.append("%s: %d/%d successes (%.1f %%) against scratch's %d/%d (%.1f %%), %s."
                      % (st, k, n, 100.0 * k / max(n, 1), kb, nb, 100.0 * kb / max(nb, 1), verdict))
+    tasks = [t["task"] for t in next(iter(rows.values())).values()]
+    never = [t for t in tasks if all(start_totals(cfg, rows, seeds, t)[st][0] == 0 for st in cfg["starts"])]
+    if never:
+        ft = cfg["finetune"]
+        parts.append("No start succeeded in any episode of %s: at this fine-tuning budget (%d steps of batch %d) none "
+                     "of the policies masters %s, so the comparison rests on the other task(s)."
+                     % (", ".join(never), ft["steps"], ft["batch"], "them" if len(never) > 1 else "it"))
     losses = dict(series)
     for sd in seeds:
         base = losses.get("scratch-s%d" % sd)
