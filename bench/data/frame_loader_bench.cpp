@@ -14,6 +14,7 @@
 #include "data/fsl.hpp"
 #include "data/fsl_dataset.hpp"
 #include "media/batch_decoder.hpp"
+#include "media/pixel_buffer.hpp"
 #include "media/video_reader.hpp"
 
 #include <fmt/format.h>
@@ -142,6 +143,7 @@ int main(int argc, char** argv) {
     o.batch_size = batch;
     o.workers = w;
     o.prefetch = std::max<size_t>(2, 2 * w);
+    auto pool0 = d2e::media::pixel_pool_stats();
     auto t = Clock::now();
     size_t n = 0;
     {
@@ -152,6 +154,9 @@ int main(int argc, char** argv) {
     fmt::print("  frame loader ({} worker{}) : {:8.1f} frames/s {:7.2f} sequences/s   {:.2f}x baseline{}\n", w,
                w > 1 ? "s" : " ", n / s, order.size() / s, (n / s) / base_fps,
                n == n1 ? "" : "  (FRAME COUNT MISMATCH)");
+    auto pool1 = d2e::media::pixel_pool_stats();
+    fmt::print("    pixel memory: {} large blocks, {} of them reused from the pool\n",
+               pool1.allocations - pool0.allocations, pool1.reused - pool0.reused);
   }
   fs::remove_all(tmp);
   return 0;

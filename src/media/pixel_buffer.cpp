@@ -2,6 +2,7 @@
 
 #include <deque>
 #include <mutex>
+#include <unordered_map>
 
 namespace d2e::media {
 
@@ -13,7 +14,8 @@ constexpr std::align_val_t kAlign{64};
 
 struct Pool {
   std::mutex mu;
-  std::deque<std::pair<size_t, void*>> free;  // (rounded size, block), most recently freed at the back
+  std::deque<std::pair<size_t, void*>> free;  // (block size, block), most recently freed at the back
+  std::unordered_map<void*, size_t> live;     // block -> its size, for blocks handed out
   size_t cached = 0;
   size_t limit = size_t{256} << 20;
   uint64_t allocations = 0, reused = 0;
@@ -30,6 +32,9 @@ size_t rounded(size_t bytes) { return (bytes + kPage - 1) / kPage * kPage; }
 
 namespace detail {
 
+// A free block serves a request of n bytes when it is at least n and at most n + n/4 bytes (the smallest such):
+// buffers of nearby sizes (a frame loader's batches hold a varying number of frames) reuse each other's blocks.
+// A block keeps its own size through reuse (`live`), so it goes back to the pool as what it is.
 void* pool_allocate(size_t bytes) {
   if (bytes < kLarge) return ::operator new(bytes);
   size_t n = rounded(bytes);
@@ -37,17 +42,27 @@ void* pool_allocate(size_t bytes) {
   {
     std::lock_guard lk(p.mu);
     ++p.allocations;
-    for (auto it = p.free.rbegin(); it != p.free.rend(); ++it) {
-      if (it->first == n) {
-        void* b = it->second;
-        p.free.erase(std::next(it).base());
-        p.cached -= n;
-        ++p.reused;
-        return b;
-      }
+    auto best = p.free.end();
+    for (auto it = p.free.begin(); it != p.free.end(); ++it)
+      if (it->first >= n && it->first <= n + n / 4 && (best == p.free.end() || it->first < best->first)) best = it;
+    if (best != p.free.end()) {
+      auto [size, b] = *best;
+      p.live.emplace(b, size);  // may throw: the block is still in the pool then
+      p.free.erase(best);
+      p.cached -= size;
+      ++p.reused;
+      return b;
     }
   }
-  return ::operator new(n, kAlign);
+  void* b = ::operator new(n, kAlign);
+  try {
+    std::lock_guard lk(p.mu);
+    p.live.emplace(b, n);
+  } catch (...) {
+    ::operator delete(b, kAlign);
+    throw;
+  }
+  return b;
 }
 
 void pool_deallocate(void* b, size_t bytes) noexcept {
@@ -61,6 +76,10 @@ void pool_deallocate(void* b, size_t bytes) noexcept {
   std::deque<std::pair<size_t, void*>> drop;
   {
     std::lock_guard lk(p.mu);
+    if (auto it = p.live.find(b); it != p.live.end()) {
+      n = it->second;
+      p.live.erase(it);
+    }
     if (n <= p.limit) {
       try {
         p.free.emplace_back(n, b);

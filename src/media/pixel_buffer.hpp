@@ -4,8 +4,9 @@
 // mmap and back to the kernel on free, so every frame costs page faults (and the kernel's
 // zero-fill) before a single pixel is written, and std::vector's resize zero-fills it once
 // more. PixelBuffer is a std::vector<uint8_t> whose large blocks come from a pool of freed
-// blocks (sizes rounded up to 4 KiB, at most pool_limit() bytes kept, oldest dropped) and
-// whose resize() leaves new bytes uninitialized. Thread-safe.
+// blocks (a freed block serves any later request of 80-100 % of its size, so that nearby sizes
+// share blocks; at most pool_limit() bytes kept, oldest dropped) and whose resize() leaves new
+// bytes uninitialized. Thread-safe.
 #pragma once
 
 #include <cstddef>

@@ -192,6 +192,25 @@ TEST(MediaBatch, WindowEndingAtAFrameStopsThereWithTheSamePixels) {
   EXPECT_EQ(a.decode(between)[0].image->pts_ns, 100 * 50'000'000LL);
 }
 
+TEST(MediaBatch, BuffersOfNearbySizesShareThePoolsBlocks) {
+  // A frame loader's batches hold a varying number of frames: a batch a few frames larger or smaller than the one
+  // freed before it must reuse its block (an exact-size pool missed every time and page-faulted ~34 MB per batch).
+  const size_t frame = 224 * 224 * 3;
+  { PixelBuffer warm(230 * frame); }
+  auto before = pixel_pool_stats();
+  for (size_t frames : {224, 219, 227, 212, 230, 225}) {
+    PixelBuffer b(frames * frame);
+    b[0] = 1, b[b.size() - 1] = 2;  // the whole size is usable
+  }
+  auto after = pixel_pool_stats();
+  EXPECT_EQ(after.allocations - before.allocations, 6u);
+  EXPECT_EQ(after.reused - before.reused, 6u);
+  // Sizes far apart do not share a block (the pool does not hand out 8x the memory asked for).
+  auto b2 = pixel_pool_stats();
+  { PixelBuffer small(28 * frame); }
+  EXPECT_EQ(pixel_pool_stats().reused - b2.reused, 0u);
+}
+
 TEST(MediaBatch, FrameMemoryComesFromThePoolOnceWarm) {
   // Decoding sample after sample must not allocate fresh frame memory (and so page-fault)
   // each time: once the first sample's buffers are freed, the next samples reuse them.
