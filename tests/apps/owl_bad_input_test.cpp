@@ -266,7 +266,9 @@ TEST(DecompressionBomb, SmallFileCannotMakeReadersAllocateGigabytes) {
       EXPECT_LT(s, 10.0) << args;
       EXPECT_NE(res.all().find("decompression bomb"), std::string::npos) << args << "\n" << res.all();
       EXPECT_NE(res.all().find("1073741824 decompressed bytes"), std::string::npos) << args << "\n" << res.all();
-      if (cmd != "mcap recover") EXPECT_EQ(res.rc, 1) << args << "\n" << res.all();
+      if (cmd != "mcap recover") {
+        EXPECT_EQ(res.rc, 1) << args << "\n" << res.all();
+      }
       EXPECT_FALSE(fs::exists(d.path() / "out.mcap.tmp"));
     }
   }
@@ -296,7 +298,7 @@ TEST(DataEvents, OutputThatCannotBeCreatedIsAnErrorNotAnAbort) {
   mcap_test::TempDir d;
   auto f = copy_recording(d.path() / "in", "0.5.1", "rec");
   { std::ofstream(d.file("afile")) << "x"; }
-  for (const std::string out : {d.file("afile"), d.file("afile") + "/sub", std::string("/proc/d2e-no-such-place/x")}) {
+  for (const std::string& out : {d.file("afile"), d.file("afile") + "/sub", std::string("/proc/d2e-no-such-place/x")}) {
     auto res = owl("data events --no-check-media -j 2 " + q(f) + " -o " + q(out));
     EXPECT_EQ(res.rc, 1) << out << "\n" << res.all();
     EXPECT_EQ(res.all().find("terminate"), std::string::npos) << res.all();
