@@ -108,9 +108,7 @@ int main(int argc, char** argv) {
       std::ifstream f(run + "/config.json");
       if (!f) throw sim::SimError(run + "/config.json: cannot open (not an owl sim train run?)");
       auto j = nlohmann::json::parse(f, nullptr, false);
-      if (j.is_object() && j.contains("chunk")) chunk = j["chunk"].get<int>();
-      else if (j.is_object() && j.contains("model") && j["model"].contains("chunk"))
-        chunk = j["model"]["chunk"].get<int>();
+      if (j.is_object() && j.contains("model") && j["model"].contains("chunk")) chunk = j["model"]["chunk"].get<int>();
     }
     auto learned = policy::load_policy(run);
     auto expert = sim::make_builtin_policy("expert");

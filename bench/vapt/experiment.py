@@ -186,9 +186,10 @@ def loss_curve(run, k=25):
     return out
 
 
-def midpoint_loss(cfg, series):
-    """Halfway between scratch's first and last 25-step mean loss (None without a scratch curve)."""
-    base = dict(series).get("scratch-s%d" % cfg["finetune"]["seeds"][0])
+def midpoint_loss(cfg, series, seed=None):
+    """Halfway between scratch's first and last 25-step mean loss for a seed (default the first; None without a
+    scratch curve)."""
+    base = dict(series).get("scratch-s%d" % (cfg["finetune"]["seeds"][0] if seed is None else seed))
     return (base[0][1] + base[-1][1]) / 2 if base else None
 
 
@@ -378,7 +379,7 @@ def claim(cfg, plan, rows, series):
         base = losses.get("scratch-s%d" % sd)
         if not base:
             continue
-        mid = (base[0][1] + base[-1][1]) / 2
+        mid = midpoint_loss(cfg, series, sd)
         for st in cfg["starts"]:
             c = losses.get("%s-s%d" % (st, sd))
             if st == "scratch" or not c:
