@@ -186,6 +186,12 @@ void InputListener::handle_raw(int evtype, const void* data) {
     case XI_RawKeyRelease: {
       const unsigned kc = static_cast<unsigned>(re->detail) & 0xff;
       const bool press = evtype == XI_RawKeyPress;
+      // Transitions only: a second press of a held key or a second release of a released key is
+      // not a message (raw events carry no auto-repeat, so this never hides a real one). The first
+      // event of a key is always kept (it may have been held before the recording began).
+      const uint8_t now = press ? 1 : 2;
+      if (reported_[kc] == now) break;
+      reported_[kc] = now;
       // A release reports the VK of its press (NumLock may have changed in between), so that
       // consumers never see a key stuck down.
       int vk = press || press_vk_[kc] == 0 ? vk_of(kc) : press_vk_[kc];

@@ -76,8 +76,12 @@ class InputListener {
 
   // listener-thread state
   int last_x_ = -1, last_y_ = -1;
-  int press_vk_[256] = {};     // VK reported at each held key's press
-  bool key_down_[256] = {};    // tracked from raw key events, re-synced every state interval
+  int press_vk_[256] = {};   // VK reported at each held key's press
+  bool key_down_[256] = {};  // tracked from raw key events, re-synced every state interval
+  // The last transition reported per keycode (0 none yet, 1 press, 2 release), never re-synced: raw
+  // events also come for a key that does not change (xdotool releases Control_L twice, 0.13 ms
+  // apart), and keyboard messages are transitions only.
+  uint8_t reported_[256] = {};
   bool button_down_[10] = {};  // X buttons 1..9, same
   WindowInfo last_window_;
   bool have_window_ = false;

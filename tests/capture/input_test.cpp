@@ -209,6 +209,17 @@ TEST_F(InputTest, HeldKeyGivesOnePressAndShowsInKeyboardState) {
   run_and_collect("keyup Shift_L", 50);
 }
 
+TEST_F(InputTest, KeyboardEventsAreTransitionsOnly) {
+  // xdotool releases a modifier it typed twice (the server delivers both raw releases, 0.13 ms
+  // apart): one press and one release each, alternating, as in scripts/demo.sh.
+  auto kb = only<KeyboardEvent>(run_and_collect("key --delay 80 Control_L Control_L", 300));
+  ASSERT_EQ(kb.size(), 4u) << describe(kb);
+  for (size_t i = 0; i < kb.size(); ++i) {
+    EXPECT_EQ(kb[i].press, i % 2 == 0) << describe(kb);
+    EXPECT_EQ(kb[i].vk, 0xA2) << describe(kb);  // VK_LCONTROL
+  }
+}
+
 TEST_F(InputTest, RelativeMotionGivesRawDeltas) {
   auto ev = run_and_collect("mousemove 100 100", 150);
   auto moves = only<MouseEvent>(ev);
