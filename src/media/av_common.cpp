@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fcntl.h>
 #include <unistd.h>
@@ -120,6 +122,21 @@ CodecPtr open_decoder(const std::string& path, AVStream* st, int threads) {
   err = avcodec_open2(ctx.get(), codec, nullptr);
   if (err < 0) throw MediaError(path, std::string("cannot open ") + codec->name + " decoder: " + av_error(err));
   return ctx;
+}
+
+std::optional<int64_t> header_stream_duration(const AVStream* st) {
+  if (st->duration != AV_NOPTS_VALUE && st->duration > 0) return st->duration;
+  if (const AVDictionaryEntry* tag = av_dict_get(st->metadata, "DURATION", nullptr, 0)) {
+    // "HH:MM:SS.fffffffff"
+    unsigned h = 0, m = 0;
+    double sec = 0;
+    if (std::sscanf(tag->value, "%u:%u:%lf", &h, &m, &sec) == 3 && m < 60 && sec >= 0 && sec < 60) {
+      const double total = h * 3600.0 + m * 60.0 + sec;
+      if (total > 0 && total < 1e9)
+        return av_rescale_q(std::llround(total * 1e6), AVRational{1, 1'000'000}, st->time_base);
+    }
+  }
+  return std::nullopt;
 }
 
 std::optional<int64_t> last_packet_end(AVFormatContext* fmt, int si, int64_t file_size, int64_t frame_ticks,

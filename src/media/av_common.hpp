@@ -80,6 +80,13 @@ int64_t rescale_to_ns(int64_t ts, AVRational tb);
 // packet (the first index entry, else the stream's start time, else 0).
 int seek_to_start(AVFormatContext* fmt, int si);
 
+// The video stream's own length as the header claims it, in stream ticks: the stream's duration,
+// else the per-track DURATION tag that libavformat's Matroska muxer writes (ocap's files have
+// one); nullopt when neither is there (callers then take the container's duration). The
+// container's duration spans every stream: a subtitle cue that ends after the last frame (ocap's
+// UTC subtitles under --stop-after) is not the video's, so the per-track figure comes first.
+std::optional<int64_t> header_stream_duration(const AVStream* st);
+
 // Where the video really ends: the largest pts + duration (stream ticks) of stream `si`'s
 // packets, found by demuxing (no decoding) the last `tail_bytes` of the file, and the whole file
 // when the tail holds no packet of the stream. nullopt when no packet has a pts. Needed because

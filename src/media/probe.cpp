@@ -57,7 +57,8 @@ VideoProbe probe_video(const std::string& path, int threads) {
   p.nominal_fps = st->r_frame_rate.den > 0 ? av_q2d(st->r_frame_rate) : 0;
   // The stream's own duration where the container has one (as VideoReader does): an MP4 whose edit
   // list starts with an empty edit counts that delay in the container's duration.
-  if (st->duration != AV_NOPTS_VALUE && st->duration > 0) p.header_duration_s = st->duration * av_q2d(st->time_base);
+  // Matroska's per-track DURATION tag next (the container's spans the subtitle track too).
+  if (auto d = header_stream_duration(st)) p.header_duration_s = static_cast<double>(*d) * av_q2d(st->time_base);
   else p.header_duration_s = fmt->duration != AV_NOPTS_VALUE ? fmt->duration / double(AV_TIME_BASE) : 0;
   const int64_t frame_ticks = std::max<int64_t>(
       1, p.nominal_fps > 0 ? av_rescale_q(1, av_inv_q(av_d2q(p.nominal_fps, 100000)), st->time_base) : 1);

@@ -89,14 +89,15 @@ struct VideoReader::Impl {
                                                 : "no decodable video frame in file (" + read_error + ")");
     begin_ticks = frame_pts();
     int64_t start = st->start_time != AV_NOPTS_VALUE ? st->start_time : begin_ticks;
-    int64_t dur = AV_NOPTS_VALUE;
-    if (st->duration != AV_NOPTS_VALUE && st->duration > 0) dur = st->duration;
-    else if (fmt->duration != AV_NOPTS_VALUE && fmt->duration > 0)
+    // The stream's own duration, else Matroska's per-track tag, else the container's.
+    const std::optional<int64_t> own = header_stream_duration(st);
+    int64_t dur = own ? *own : AV_NOPTS_VALUE;
+    if (!own && fmt->duration != AV_NOPTS_VALUE && fmt->duration > 0)
       dur = av_rescale_q(fmt->duration, AVRational{1, AV_TIME_BASE}, st->time_base);
     end_ticks = dur == AV_NOPTS_VALUE ? INT64_MAX : start + dur;
     info.begin_ns = ticks_to_ns(begin_ticks);
     if (dur == AV_NOPTS_VALUE) info.end_ns = INT64_MAX;
-    else if (st->duration != AV_NOPTS_VALUE && st->duration > 0) info.end_ns = ticks_to_ns(end_ticks);
+    else if (own) info.end_ns = ticks_to_ns(end_ticks);
     else info.end_ns = ticks_to_ns(start) + fmt->duration * 1000;  // container duration is in microseconds
     // The header may claim more than the file holds (cut short) or nothing (unfinished): the
     // real end is that of the last packet. A header within two frames (at least 50 ms) of it is

@@ -2,9 +2,13 @@
 #include "media/probe.hpp"
 
 #include "media/errors.hpp"
+#include "media/video_reader.hpp"
+#include "test_videos.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+
+#include <fstream>
 
 using namespace d2e::media;
 
@@ -69,4 +73,26 @@ TEST(MediaProbe, MissingFileNamesTheFile) {
   } catch (const MediaError& e) {
     EXPECT_NE(std::string(e.what()).find("no-such.mkv"), std::string::npos);
   }
+}
+
+TEST(MediaProbe, ASubtitleCueEndingAfterTheVideoIsNotTheVideosLength) {
+  // As ocap writes under --stop-after: 2 s of video, a UTC subtitle cue that ends at 3.5 s. The
+  // container's duration (3.5 s) spans the subtitle track; the video's own length is its track's
+  // DURATION tag (2 s), and the file is not "cut short".
+  const std::string srt = media_test::dir() + "/late_cue.srt";
+  {
+    std::ofstream f(srt);
+    f << "1\n00:00:00,000 --> 00:00:03,500\n2026-12-23T00:00:00Z\n";
+  }
+  const std::string path = media_test::ffmpeg_video(
+      "late_subtitle.mkv", "-f lavfi -i testsrc=s=64x48:r=20:d=2 -i '" + srt + "'", "-c:v libx264 -c:s srt");
+  VideoProbe p = probe_video(path);
+  EXPECT_EQ(p.frame_count, 40);
+  EXPECT_NEAR(p.duration_s, 2.0, 1e-3);
+  EXPECT_NEAR(p.header_duration_s, 2.0, 1e-3);
+  const std::string text = to_text(p);
+  EXPECT_EQ(text.find("cut short"), std::string::npos) << text;
+  EXPECT_EQ(text.find("the header says"), std::string::npos) << text;
+  VideoReader r(path);
+  EXPECT_NEAR(r.info().end_ns / 1e9, 2.0, 1e-3);
 }
