@@ -102,6 +102,15 @@ uint32_t button_flags_of(owa::MouseButton b, bool pressed) {
   return static_cast<uint32_t>(pressed ? down : up);
 }
 
+}  // namespace
+
+int64_t screen_min_gap_ns(double screen_hz) {
+  if (!(screen_hz > 0)) return 0;
+  return static_cast<int64_t>(std::llround((1.0 - kScreenGapTolerance) * 1e9 / screen_hz));
+}
+
+namespace {
+
 struct BadInputSignal {
   BadInput kind;
   std::string reason;
@@ -113,7 +122,7 @@ class Converter {
       : path_(mcap_path), cfg_(cfg), res_(res), base_dir_(owa::media_base_dir(mcap_path)) {
     agg_.out = &res_.episode.events;
     agg_.interval_ns = cfg.mouse_hz > 0 ? static_cast<int64_t>(1e9 / cfg.mouse_hz) : 0;
-    screen_interval_ = cfg.screen_hz > 0 ? static_cast<int64_t>(1e9 / cfg.screen_hz) : 0;
+    screen_interval_ = screen_min_gap_ns(cfg.screen_hz);
   }
 
   void begin_interval() {

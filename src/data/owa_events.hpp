@@ -10,8 +10,10 @@
 //      an interval's end is kept (the reference drops it, docs/data-quirks.md #5).
 //   2. messages of the kept topics inside an interval are converted and resampled, with fresh
 //      resampler state per interval:
-//        screen     drop to screen_hz (greedy: a frame is kept when >= 1/screen_hz after the last
-//                   kept one; the first frame of an interval is always kept)
+//        screen     drop to screen_hz (greedy: a frame is kept when >= screen_min_gap_ns(screen_hz)
+//                   after the last kept one, i.e. 1/screen_hz less a 20 % tolerance, so a capture at
+//                   screen_hz whose frames arrive a little early keeps every frame; the first frame
+//                   of an interval is always kept)
 //        mouse/raw  relative movement summed into one event per 1/mouse_hz; button and wheel
 //                   events pass through (keeping their own delta). Pending movement is emitted
 //                   (at the time of its last move) before a button event and at the interval's
@@ -57,6 +59,16 @@ struct Stage1Config {
   BadEventPolicy on_bad = BadEventPolicy::Error;
   bool check_media = true;  // open each video once: existence and pts range
 };
+
+// The screen drop rule shared by Stage 1 and by `owl idm label` on a recording, so that training
+// and labeling see the same screen spacing. A frame is kept when it comes at least
+// screen_min_gap_ns(hz) = (1 - kScreenGapTolerance) / hz after the last kept one. The reference
+// keeps a frame only when >= 1/hz after the last (docs/data-quirks.md): a 20 fps capture whose
+// frames arrive 49.9 ms apart then keeps every other frame (12.5 Hz instead of 20 Hz). With the
+// tolerance a capture at hz keeps all its frames (up to 10 ms early at 20 Hz) and a faster one is
+// still dropped to about hz (60 fps -> every 3rd frame, 50 ms).
+inline constexpr double kScreenGapTolerance = 0.2;
+int64_t screen_min_gap_ns(double screen_hz);  // 0 (keep all) when screen_hz <= 0
 
 // Topics Stage 1 can convert.
 const std::vector<std::string>& stage1_supported_topics();

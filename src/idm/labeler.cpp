@@ -162,7 +162,8 @@ LabelInput open_mcap_input(const std::string& path, int image_size, const LabelC
     const std::string base = owa::media_base_dir(path);
     auto cur = r.messages(owa::ReadFilter::only({"screen"}));
     owa::McapMessage m;
-    const int64_t step = step_ns(cfg.screen_hz);
+    // Stage 1's drop rule (training saw the same spacing); the reference's exact 1/hz with reference_compat.
+    const int64_t step = cfg.reference_compat ? step_ns(cfg.screen_hz) : data::screen_min_gap_ns(cfg.screen_hz);
     bool have_last = cfg.reference_compat;  // the reference's resampler starts at "last = 0"
     int64_t last = 0;
     while (cur.next(m)) {

@@ -89,8 +89,10 @@ struct LabelInput {
 // drops i = 0. Throws with the file named for an unreadable or empty video.
 LabelInput open_video_input(const std::string& path, int image_size, const LabelConfig& cfg);
 // Screens of an OWAMcap recording's `screen` topic (input topics are ignored), dropped to screen_hz
-// (a frame is kept when >= 1/screen_hz after the previous kept one; the first is kept, or with
-// reference_compat only when >= 1/screen_hz after t = 0). Throws when there is no screen topic.
+// by Stage 1's rule (a frame is kept when >= data::screen_min_gap_ns(screen_hz) after the previous
+// kept one, so labeling sees the spacing training saw; the first is kept), or with reference_compat
+// the reference's (>= 1/screen_hz, and the first only when >= 1/screen_hz after t = 0). Throws when
+// there is no screen topic.
 LabelInput open_mcap_input(const std::string& path, int image_size, const LabelConfig& cfg);
 // Either of the above by file content (.mcap magic or extension).
 LabelInput open_input(const std::string& path, int image_size, const LabelConfig& cfg);

@@ -5,6 +5,8 @@ if(TARGET d2e_idm_core)
                LIBS d2e_idm_core d2e_mcap_tools LABELS idm)
   d2e_add_test(NAME idm_baseline_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/baseline_test.cpp
                LIBS d2e_idm_core LABELS idm)
+  d2e_add_test(NAME idm_screen_rate_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/screen_rate_test.cpp
+               LIBS d2e_idm_core LABELS idm)
   d2e_add_test(NAME idm_segments_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/segments_test.cpp
                LIBS d2e_idm_core d2e_mcap_tools LABELS idm)
   if(TARGET owl)
