@@ -161,6 +161,19 @@ static owl::Command fsl_cmd{
                        "tokens (%llu events kept); raise --seq-len\n",
                        static_cast<unsigned long long>(t.skipped_too_long), cfg.seq_len,
                        static_cast<unsigned long long>(t.events[0] + t.events[1] + t.events[2]));
+        if (res.sequences == 0) {
+          // Not an error (the files are valid and empty), but never a silent success: say why.
+          std::string why;
+          if (episodes.empty()) why = fmt::format("the input has no episodes ({})", in);
+          else if (t.dropped_imageless > 0)
+            why = fmt::format("all {} sequence(s) had no screen frame and were dropped (--drop-imageless)",
+                              t.dropped_imageless);
+          else if (t.events[0] + t.events[1] + t.events[2] == 0)
+            why = fmt::format("its {} episode(s) hold no encodable events", episodes.size());
+          else why = "no sequence was filled";
+          std::fprintf(stderr, "owl: warning: wrote 0 sequences to %s: %s; nothing to train on\n", o->output.c_str(),
+                       why.c_str());
+        }
         return 0;
       });
     }};

@@ -169,3 +169,27 @@ TEST(OwlData, BadInputAndUsage) {
   EXPECT_EQ(r.rc, 0);
   EXPECT_NE(r.out.find("--seq-len"), std::string::npos);
 }
+
+TEST(OwlData, FslWarnsWhenItWritesNoSequence) {
+  std::string d = dir("owl_data_fsl_empty");
+  {
+    std::ofstream f(d + "/keys.jsonl");
+    f << "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":1,\"vk\":65,\"event_type\":\"press\"}\n"
+         "{\"episode\":\"a\",\"topic\":\"keyboard\",\"timestamp_ns\":2,\"vk\":65,\"event_type\":\"release\"}\n";
+    std::ofstream e(d + "/empty.jsonl");
+  }
+  // keyboard only, image-less sequences dropped: 0 sequences, said on stderr with the reason
+  auto r = run("data fsl " + d + "/keys.jsonl -o " + d + "/out --drop-imageless");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("warning: wrote 0 sequences"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no screen frame"), std::string::npos) << r.out;
+  r = run("data fsl " + d + "/empty.jsonl -o " + d + "/out2");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("warning: wrote 0 sequences"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no episodes"), std::string::npos) << r.out;
+  // one sequence: no warning
+  r = run("data fsl " + d + "/keys.jsonl -o " + d + "/out3");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(r.out.find("warning"), std::string::npos) << r.out;
+  fs::remove_all(d);
+}
