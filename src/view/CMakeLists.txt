@@ -14,6 +14,7 @@ add_custom_command(
 add_library(d2e_view
   paths.cpp
   http_util.cpp
+  front.cpp
   recording.cpp
   video.cpp
   datasets.cpp

@@ -4,10 +4,13 @@
 #include "idm/eval.hpp"
 #include "owa/reader.hpp"
 #include "view/errors.hpp"
+#include "view/http_util.hpp"
 
 #include <nlohmann/json.hpp>
+#include <sys/stat.h>
 
 #include <algorithm>
+#include <cstring>
 #include <fcntl.h>
 #include <fstream>
 #include <unistd.h>
@@ -53,8 +56,11 @@ std::string list_json(const Root& root, const fs::path& dir) {
     // The path as the client names it: through the link (it resolves under the root).
     j["path"] = (out["path"].get<std::string>().empty() ? "" : out["path"].get<std::string>() + "/") +
                 e.path().filename().string();
-    if (fs::is_directory(c, ec)) {
+    const auto st = fs::status(c, ec);
+    if (fs::is_directory(st)) {
       j["kind"] = dir_kind(c);
+    } else if (!fs::is_regular_file(st)) {
+      j["kind"] = "other";  // a FIFO, socket or device: not opened (a FIFO would block its reader)
     } else {
       j["size"] = fs::file_size(c, ec);
       const std::string ext = c.extension().string();
@@ -104,8 +110,7 @@ std::string compare_json(const std::string& gt, const std::string& pred, int bin
 }
 
 std::string run_json(const std::string& path, uint64_t offset, uint64_t max_bytes) {
-  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw HttpError(404, "cannot open", path);
+  int fd = detail::open_regular(path, fs::path(path).filename().string());
   const uint64_t size = static_cast<uint64_t>(::lseek(fd, 0, SEEK_END));
   if (offset > size) offset = 0;  // the file was rewritten (a resumed run truncates it)
   std::string buf(std::min<uint64_t>(size - offset, max_bytes), '\0');
@@ -130,19 +135,72 @@ std::string run_json(const std::string& path, uint64_t offset, uint64_t max_byte
   return dump(out);
 }
 
+namespace {
+
+// The files of an FSL dataset (data/fsl_dataset.hpp).
+constexpr const char* kFslFiles[] = {"meta.json",          "vocab.json",      "tokens.npy",
+                                     "attention_mask.npy", "sequences.jsonl", "episodes.jsonl"};
+
+// Identity and version of the dataset's files (device, inode, size, mtime of each); also refuses
+// a dataset whose files are not regular (a FIFO would block the reader).
+std::string fsl_stamp(const std::string& dir) {
+  std::string stamp;
+  for (const char* name : kFslFiles) {
+    const std::string p = dir + "/" + name;
+    struct stat st {};
+    if (::stat(p.c_str(), &st) != 0) {
+      stamp += "-|";
+      continue;  // FslDataset names what is missing
+    }
+    if (!S_ISREG(st.st_mode)) throw HttpError(422, std::string("not a regular file: ") + name, dir);
+    stamp += std::to_string(st.st_dev) + ":" + std::to_string(st.st_ino) + ":" + std::to_string(st.st_size) + ":" +
+             std::to_string(st.st_mtim.tv_sec) + "." + std::to_string(st.st_mtim.tv_nsec) + "|";
+  }
+  return stamp;
+}
+
+}  // namespace
+
 std::shared_ptr<data::FslDataset> FslCache::open(const std::string& dir) {
+  const std::string stamp = fsl_stamp(dir);
   std::lock_guard<std::mutex> lock(mu_);
-  for (auto& [d, ds] : open_)
-    if (d == dir) return ds;
+  for (auto it = open_.begin(); it != open_.end(); ++it)
+    if (it->dir == dir) {
+      if (it->stamp == stamp) return it->ds;
+      open_.erase(it);  // changed since it was opened: open it again
+      break;
+    }
   std::shared_ptr<data::FslDataset> ds;
   try {
     ds = std::make_shared<data::FslDataset>(dir);
   } catch (const std::exception& e) {
     throw HttpError(422, e.what());
   }
-  open_.emplace_back(dir, ds);
+  open_.push_back({dir, stamp, ds});
   if (open_.size() > 4) open_.erase(open_.begin());
   return ds;
+}
+
+std::vector<int32_t> FslCache::read_tokens(const data::FslDataset& ds, size_t index) {
+  // Read with pread, never through FslDataset's mapping: a file cut short after it was mapped
+  // would raise SIGBUS on the first access past its new end.
+  const std::string path = ds.dir() + "/tokens.npy";
+  int fd = detail::open_regular(path, "tokens.npy");
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  unsigned char h[12] = {};
+  if (::pread(fd, h, sizeof h, 0) != static_cast<ssize_t>(sizeof h) || std::memcmp(h, "\x93NUMPY", 6) != 0)
+    throw HttpError(422, "tokens.npy: not a .npy file any more (changed while served?)", ds.dir());
+  const uint64_t data_offset = h[6] == 1 ? 10 + (h[8] | (h[9] << 8))
+                                         : 12 + (h[8] | (h[9] << 8) | (h[10] << 16) | (uint64_t(h[11]) << 24));
+  const uint64_t row = static_cast<uint64_t>(ds.seq_len()) * sizeof(int32_t);
+  std::vector<int32_t> out(static_cast<size_t>(ds.seq_len()));
+  const ssize_t n = ::pread(fd, out.data(), row, static_cast<off_t>(data_offset + index * row));
+  if (n != static_cast<ssize_t>(row))
+    throw HttpError(422, "tokens.npy: shorter than its header says (changed while served?)", ds.dir());
+  return out;
 }
 
 std::string FslCache::summary_json(const std::string& dir) {
@@ -169,7 +227,7 @@ std::string FslCache::sequence_json(const Root& root, const std::string& dir, si
   j["episode"] = info.episode;
   j["num_tokens"] = info.num_tokens;
   j["num_events"] = info.num_events;
-  auto toks = ds->tokens(index);
+  const auto toks = read_tokens(*ds, index);
   auto& tj = j["tokens"] = nlohmann::json::array();
   const auto& vocab = ds->vocabulary();
   for (size_t i = 0; i < info.num_tokens && i < toks.size(); ++i) {

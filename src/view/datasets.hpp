@@ -30,7 +30,9 @@ std::string compare_json(const std::string& gt, const std::string& pred, int bin
 // gives a live curve without reading the file again.
 std::string run_json(const std::string& path, uint64_t offset, uint64_t max_bytes = 4u << 20);
 
-// FSL datasets, opened once and kept (the arrays are memory-mapped).
+// FSL datasets, opened once and kept while their files stay the same (device, inode, size and
+// mtime; a changed dataset is opened again). Tokens are read from the file for each request,
+// never through the mapping, so a file cut short while served is an error answer, not SIGBUS.
 class FslCache {
  public:
   // {"meta", "num_sequences", "seq_len"} of the dataset.
@@ -40,9 +42,14 @@ class FslCache {
   std::string sequence_json(const Root& root, const std::string& dir, size_t index);
 
  private:
+  struct Entry {
+    std::string dir, stamp;
+    std::shared_ptr<data::FslDataset> ds;
+  };
   std::shared_ptr<data::FslDataset> open(const std::string& dir);
+  static std::vector<int32_t> read_tokens(const data::FslDataset& ds, size_t index);
   std::mutex mu_;
-  std::vector<std::pair<std::string, std::shared_ptr<data::FslDataset>>> open_;  // at most 4
+  std::vector<Entry> open_;  // at most 4
 };
 
 }  // namespace d2e::view

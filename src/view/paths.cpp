@@ -2,6 +2,8 @@
 
 #include "view/errors.hpp"
 
+#include <algorithm>
+
 namespace fs = std::filesystem;
 
 namespace d2e::view {
@@ -12,6 +14,7 @@ Root::Root(const fs::path& root) {
   if (ec) throw d2e::Error("cannot open: " + ec.message(), root.string());
   if (fs::is_regular_file(c)) {
     default_entry_ = c.filename().string();
+    allowed_.push_back(c);
     c = c.parent_path();
   } else if (!fs::is_directory(c)) {
     throw d2e::Error("not a folder or a regular file", root.string());
@@ -19,11 +22,20 @@ Root::Root(const fs::path& root) {
   dir_ = c;
 }
 
-bool Root::contains(const fs::path& canonical) const {
+void Root::allow(const fs::path& canonical) {
+  if (single_file() && under_dir(canonical)) allowed_.push_back(canonical);
+}
+
+bool Root::under_dir(const fs::path& canonical) const {
   auto r = dir_.begin(), p = canonical.begin();
   for (; r != dir_.end(); ++r, ++p)
     if (p == canonical.end() || *r != *p) return false;
   return true;
+}
+
+bool Root::contains(const fs::path& canonical) const {
+  if (!single_file()) return under_dir(canonical);
+  return canonical == dir_ || std::find(allowed_.begin(), allowed_.end(), canonical) != allowed_.end();
 }
 
 std::string Root::relative(const fs::path& canonical) const {
@@ -41,7 +53,12 @@ fs::path Root::resolve(std::string_view rel) const {
   std::error_code ec;
   fs::path c = fs::canonical(dir_ / p, ec);
   if (ec) throw HttpError(404, "no such file: " + std::string(rel));
-  if (!contains(c)) throw HttpError(403, "leads outside the served folder: " + std::string(rel));
+  if (!contains(c)) {
+    if (single_file() && under_dir(c))
+      throw HttpError(403, "not served: owl view was given one file (" + default_entry_ +
+                               "), and serves only it and its video: " + std::string(rel));
+    throw HttpError(403, "leads outside the served folder: " + std::string(rel));
+  }
   return c;
 }
 

@@ -6,16 +6,21 @@
 #include "view/assets.hpp"
 #include "view/datasets.hpp"
 #include "view/errors.hpp"
+#include "view/front.hpp"
 #include "view/http_util.hpp"
 #include "view/paths.hpp"
 #include "view/recording.hpp"
 #include "view/video.hpp"
 
 #include <nlohmann/json.hpp>
+#include <sys/socket.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <httplib.h>
 #include <sstream>
+#include <thread>
 
 namespace fs = std::filesystem;
 
@@ -28,16 +33,86 @@ namespace d2e::view {
 using detail::send_error;
 using detail::send_json;
 
+namespace {
+
+// httplib's server with its connection handling replaced by the Front (front.hpp): the accepting
+// thread hands each socket over at once, and the Front calls httplib's request processing.
+class HttpServer : public httplib::Server {
+ public:
+  detail::Front* front = nullptr;
+  bool process(httplib::Stream& s, bool close_connection, bool& connection_closed) {
+    return process_request(s, close_connection, connection_closed, nullptr);
+  }
+  // httplib listens with a backlog of 5: a burst of connections beyond it has its SYNs dropped,
+  // and each waits for a retransmission (1 s, then 3 s). Listening again widens it.
+  void widen_backlog() { ::listen(svr_sock_, SOMAXCONN); }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override {  // httplib's (private) virtual
+    front->adopt(sock);
+    return true;
+  }
+};
+
+// Runs each task at once on the accepting thread: the only task httplib queues is handing a
+// socket over, which the Front does without blocking.
+struct InlineQueue : httplib::TaskQueue {
+  void enqueue(std::function<void()> fn) override { fn(); }
+  void shutdown() override {}
+};
+
+constexpr int64_t kMaxBinMs = 3'600'000;
+constexpr int kMaxFrameSide = 1920;
+
+}  // namespace
+
 struct Server::Impl {
   ServerOptions opt;
   Root root;
-  httplib::Server http;
+  HttpServer http;
   RecordingCache recordings;
   VideoCache videos;
   FslCache fsl;
   int port = -1;
+  std::unique_ptr<detail::Front> front;
+  std::atomic<bool> running{false}, stop_requested{false};
 
-  explicit Impl(ServerOptions o) : opt(std::move(o)), root(opt.root), videos(opt.cache_dir) {}
+  explicit Impl(ServerOptions o) : opt(std::move(o)), root(opt.root), videos(opt.cache_dir) {
+    // One file as PATH: serve it and the video it references, nothing else of its folder.
+    if (root.single_file() && fs::path(root.default_entry()).extension() == ".mcap") {
+      try {
+        auto idx = recordings.get((root.dir() / root.default_entry()).string());
+        if (!idx->video_path.empty()) root.allow(fs::canonical(idx->video_path));
+      } catch (const std::exception&) {
+        // not a readable recording (the page says so): only the file itself is served
+      }
+    }
+    detail::FrontLimits limits;
+    limits.workers = std::max(2, opt.threads);
+    limits.head_timeout_ms = opt.head_timeout_ms;
+    limits.max_connections = opt.max_connections;
+    limits.keep_alive_ms = 2000;
+    front = std::make_unique<detail::Front>(
+        limits, [this](const detail::RequestHead& h) { return check(h); },
+        [this](httplib::Stream& s, bool close, bool& closed) { return http.process(s, close, closed); });
+    http.front = front.get();
+  }
+
+  // What the Front decides on a request head, before anything else happens: a foreign Host
+  // (DNS rebinding) is refused first, then any method but GET and HEAD, then any body.
+  detail::Refusal check(const detail::RequestHead& h) const {
+    size_t hosts = 0;
+    const std::string* host = h.find("Host", &hosts);
+    if (hosts > 1) return {400, "more than one Host header", {}};
+    if (!host || !detail::host_allowed(*host, opt.host, port)) return {403, "unexpected Host header", {}};
+    if (h.method != "GET" && h.method != "HEAD")
+      return {405, "the viewer is read-only: only GET and HEAD are served", "Allow: GET, HEAD\r\n"};
+    size_t lengths = 0;
+    const std::string* length = h.find("Content-Length", &lengths);
+    if (h.find("Transfer-Encoding") || lengths > 1 || (length && *length != "0"))
+      return {413, "requests with a body are not accepted (the viewer is read-only)", {}};
+    return {};
+  }
 
   using Handler = std::function<void(const httplib::Request&, httplib::Response&)>;
 
@@ -69,7 +144,7 @@ struct Server::Impl {
   }
   fs::path regular_file(const httplib::Request& req, const std::string& name = "path") {
     fs::path p = file_param(req, name);
-    if (!fs::is_regular_file(p)) throw HttpError(400, "not a file: " + req.get_param_value(name));
+    detail::require_regular(p, req.get_param_value(name));  // a FIFO would block its reader
     return p;
   }
 
@@ -78,28 +153,18 @@ struct Server::Impl {
     if (p.extension() != ".mcap") return p;
     auto idx = recordings.get(p.string());
     if (idx->video_path.empty()) throw HttpError(404, "the recording references no video: " + root.relative(p));
-    return root.resolve_reference(idx->video_path);
-  }
-
-  bool host_allowed(const httplib::Request& req) const {
-    const std::string& h = opt.host;
-    if (h != "127.0.0.1" && h != "localhost" && h != "::1") return true;
-    std::string host = req.get_header_value("Host");
-    const std::string p = ":" + std::to_string(port);
-    if (host.ends_with(p)) host.resize(host.size() - p.size());
-    return host == "127.0.0.1" || host == "localhost" || host == "[::1]";
+    fs::path v = root.resolve_reference(idx->video_path);
+    std::error_code ec;
+    if (!fs::is_regular_file(v, ec))
+      throw HttpError(422, "the recording's video is not a regular file: " + root.relative(v));
+    return v;
   }
 
   void routes() {
-    http.new_task_queue = [n = opt.threads] { return new httplib::ThreadPool(static_cast<size_t>(std::max(2, n))); };
-    http.set_keep_alive_timeout(2);
-    // A page on another site can make the browser send requests to 127.0.0.1 (DNS rebinding):
-    // refuse requests that do not name this host.
-    http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-      if (host_allowed(req)) return httplib::Server::HandlerResponse::Unhandled;
-      send_error(res, 403, "unexpected Host header");
-      return httplib::Server::HandlerResponse::Handled;
-    });
+    http.new_task_queue = [] { return new InlineQueue; };
+    http.set_keep_alive_timeout(2);  // only announced (Keep-Alive: timeout=2): the Front keeps the time
+    http.set_keep_alive_max_count(100);
+    http.set_payload_max_length(0);  // bodies never reach httplib (the Front refuses them)
     http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
       send_error(res, 500, "internal error");
     });
@@ -181,17 +246,29 @@ struct Server::Impl {
       media::VideoReader r(v.string());
       const auto& info = r.info();
       int64_t pts = detail::int_param(req, "pts_ns", info.begin_ns);
-      int w = static_cast<int>(std::clamp<int64_t>(detail::int_param(req, "width", 320), 16, 1920));
-      int h = info.width > 0 ? std::max(2, static_cast<int>(int64_t(w) * info.height / info.width) & ~1) : w;
-      media::Image img = r.frame_at(pts, {media::PixelFormat::RGB24, w, h});
+      // At most kMaxFrameSide on either side: the width asked for, and the height that keeps the
+      // aspect ratio, both scaled down together when that height is larger (a 2x8192 video at
+      // width 320 would be 1.3 M rows, 1.2 GB of RGB).
+      int64_t w = std::clamp<int64_t>(detail::int_param(req, "width", 320), 16, kMaxFrameSide);
+      int64_t h = info.width > 0 && info.height > 0 ? w * info.height / info.width : w;
+      if (h > kMaxFrameSide) {
+        w = std::max<int64_t>(2, w * kMaxFrameSide / h);
+        h = kMaxFrameSide;
+      }
+      w = std::max<int64_t>(2, w & ~int64_t(1));
+      h = std::max<int64_t>(2, h & ~int64_t(1));
+      media::Image img = r.frame_at(pts, {media::PixelFormat::RGB24, static_cast<int>(w), static_cast<int>(h)});
       owa::Image out{img.width, img.height, 3, std::vector<uint8_t>(img.data.begin(), img.data.end())};
       auto jpg = owa::encode_jpeg(out, 80);
       res.set_content(std::string(jpg.begin(), jpg.end()), "image/jpeg");
     });
     get("/api/compare", [this](const httplib::Request& req, httplib::Response& res) {
+      const int64_t bin_ms = detail::int_param(req, "bin_ms", 50);
+      if (bin_ms < 1 || bin_ms > kMaxBinMs)
+        throw HttpError(400, "bin_ms must be between 1 and " + std::to_string(kMaxBinMs) + " (one hour), not " +
+                                 std::to_string(bin_ms));
       fs::path gt = regular_file(req, "gt"), pred = regular_file(req, "pred");
-      auto j = nlohmann::json::parse(
-          compare_json(gt.string(), pred.string(), static_cast<int>(detail::int_param(req, "bin_ms", 50))));
+      auto j = nlohmann::json::parse(compare_json(gt.string(), pred.string(), static_cast<int>(bin_ms)));
       j["gt"] = root.relative(gt);
       j["pred"] = root.relative(pred);
       send_json(res, j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
@@ -199,6 +276,7 @@ struct Server::Impl {
     get("/api/run", [this](const httplib::Request& req, httplib::Response& res) {
       fs::path p = file_param(req);
       if (fs::is_directory(p)) p = root.resolve(root.relative(p / "metrics.jsonl"));
+      detail::require_regular(p, root.relative(p));
       int64_t off = detail::int_param(req, "offset", 0);
       send_json(res, run_json(p.string(), static_cast<uint64_t>(std::max<int64_t>(0, off))));
     });
@@ -212,7 +290,7 @@ struct Server::Impl {
     });
     get(R"(/files/(.+))", [this](const httplib::Request& req, httplib::Response& res) {
       fs::path p = root.resolve(std::string(req.matches[1]));
-      if (!fs::is_regular_file(p)) throw HttpError(400, "not a file");
+      detail::require_regular(p, root.relative(p));
       detail::serve_file(req, res, p.string(), detail::content_type_for(p.filename().string()));
     });
   }
@@ -229,16 +307,29 @@ int Server::bind() {
   if (i.port < 0)
     throw d2e::Error("cannot listen on " + i.opt.host + ":" + std::to_string(i.opt.port) +
                      " (in use, or not an address of this machine)");
+  i.http.widen_backlog();
   return i.port;
 }
 
 void Server::run() {
-  if (impl_->port < 0) bind();
-  impl_->http.listen_after_bind();
+  auto& i = *impl_;
+  if (i.port < 0) bind();
+  i.running = true;
+  if (!i.stop_requested) {
+    i.front->start();
+    i.http.listen_after_bind();
+    i.front->stop();  // every connection closed, the requests running finished
+  }
+  i.running = false;
 }
 
 void Server::stop() {
-  if (impl_) impl_->http.stop();
+  if (!impl_) return;
+  auto& i = *impl_;
+  i.stop_requested = true;
+  // httplib's stop() does nothing before its listening loop has begun: wait for it.
+  while (i.running && !i.http.is_running()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  i.http.stop();
 }
 
 int Server::port() const { return impl_->port; }

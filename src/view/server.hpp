@@ -19,10 +19,13 @@
 //   /api/run?path=metrics.jsonl[&offset=B] training-run records from byte B on
 //   /api/fsl?path=DIR, /api/fsl/sequence?path=DIR&index=I   an FSL dataset
 //   /files/REL               a file as it is (range requests)
-// Errors are JSON {"error","status"}: 400 bad parameter, 403 outside PATH, 404 missing, 416 bad
-// range, 422 a file that cannot be read as asked; the server keeps running.
+// Errors are JSON {"error","status"}: 400 bad parameter (or not a regular file), 403 outside PATH
+// (or a foreign Host header), 404 missing, 405 not GET/HEAD, 408 request head too slow, 413 a
+// request with a body, 416 bad range, 422 a file that cannot be read as asked, 431 request head
+// too large; the server keeps running. Connections are read by front.hpp's Front (limits there).
 #pragma once
 
+#include <cstddef>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -35,6 +38,8 @@ struct ServerOptions {
   int port = 8765;                  // 0: any free port
   std::filesystem::path cache_dir;  // playable videos (empty: a temporary folder, removed at exit)
   int threads = 32;                 // worker threads
+  int head_timeout_ms = 10000;      // a request head (request line and headers) must arrive within this
+  size_t max_connections = 512;     // open at once; beyond, the oldest waiting for a request is closed
 };
 
 class Server {

@@ -23,9 +23,13 @@ TempDir::~TempDir() {
   fs::remove_all(path, ec);
 }
 
-RunningServer::RunningServer(const fs::path& root) {
-  d2e::view::ServerOptions o;
-  o.root = root;
+RunningServer::RunningServer(const fs::path& root)
+    : RunningServer([&] {
+        d2e::view::ServerOptions o;
+        o.root = root;
+        return o;
+      }()) {}
+RunningServer::RunningServer(d2e::view::ServerOptions o) {
   o.port = 0;
   server = std::make_unique<d2e::view::Server>(o);
   port = server->bind();

@@ -25,6 +25,7 @@ struct RunningServer {
   std::thread thread;
   int port = 0;
   explicit RunningServer(const std::filesystem::path& root);
+  explicit RunningServer(d2e::view::ServerOptions options);  // options.port is replaced by 0 (a free port)
   ~RunningServer();
 };
 
