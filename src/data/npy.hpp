@@ -1,6 +1,7 @@
 // Internal to d2e_data: not part of its API.
-// Minimal NumPy .npy (format 1.0) files: C-order arrays written through a writable memory
-// map and read back through a read-only one, so neither side copies the data.
+// Also used by d2e_policy (it reads the sim demos' .npy files with Array) and fuzz/fuzz_npy_reader.cpp.
+// Minimal NumPy .npy files: C-order arrays written (format 1.0) through a writable memory map and
+// read back (formats 1.0, 2.0, 3.0) through a read-only one, so neither side copies the data.
 #pragma once
 
 #include "data/output_file.hpp"
@@ -53,7 +54,24 @@ class StreamWriter {
   uint64_t header_ = 0;
 };
 
-// A .npy file mapped read-only.
+// What a .npy file's header says, checked against the file: the magic, a version 1, 2 or 3, a
+// header length inside the file, the header a Python dict of exactly 'descr' (a plain dtype such
+// as '<f4', '|u1', '<i8': byte order, kind b/i/u/f/c, item size 1..16), 'fortran_order' (False)
+// and 'shape' (a tuple of at most 32 non-negative integers), and the data exactly
+// item size x product of the shape bytes long (no overflow). Throws data::Error naming `path`
+// and what is wrong; never reads outside `bytes`.
+struct Header {
+  int version = 1;
+  std::string descr;
+  size_t item_size = 0;
+  std::vector<int64_t> shape;
+  size_t count = 0;        // elements (product of the shape)
+  size_t data_offset = 0;  // where the data starts
+  size_t data_size = 0;    // = count * item_size = bytes.size() - data_offset
+};
+Header parse_header(std::span<const unsigned char> bytes, const std::string& path);
+
+// A .npy file mapped read-only (its header checked by parse_header).
 class Array {
  public:
   Array() = default;
@@ -69,7 +87,8 @@ class Array {
   const void* data() const { return data_; }
   size_t data_size() const { return data_size_; }
   size_t count() const { return count_; }
-  // Typed view; throws data::Error if the dtype is not `descr`.
+  size_t item_size() const { return item_size_; }
+  // Typed view; throws data::Error if the dtype is not `descr` (whose item size is sizeof(T)).
   template <class T>
   std::span<const T> as(const char* descr) const {
     check(descr, sizeof(T));
@@ -85,6 +104,7 @@ class Array {
   const void* data_ = nullptr;
   size_t data_size_ = 0;
   size_t count_ = 0;  // elements, from the shape
+  size_t item_size_ = 0;
 };
 
 }  // namespace d2e::data::npy

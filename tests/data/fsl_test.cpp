@@ -378,10 +378,9 @@ TEST(Npy, RejectsCorruptFiles) {
   EXPECT_EQ(b.shape(), (std::vector<int64_t>{2, 3}));
   EXPECT_EQ(b.as<int32_t>("<i4")[5], 50);
   EXPECT_THROW(b.as<uint8_t>("|u1"), data::Error);
-  // Truncate the data: the shape no longer fits.
+  // Truncate the data: the shape no longer fits (refused when the file is opened; tests/data/npy_test.cpp).
   fs::resize_file(dir + "/b.npy", fs::file_size(dir + "/b.npy") - 8);
-  npy::Array c(dir + "/b.npy");
-  EXPECT_THROW(c.as<int32_t>("<i4"), data::Error);
+  EXPECT_THROW(npy::Array{dir + "/b.npy"}, data::Error);
   EXPECT_THROW(FslDataset{dir}, data::Error);  // not a dataset directory
 }
 
