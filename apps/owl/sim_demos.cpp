@@ -11,6 +11,14 @@
 
 using namespace d2e;
 
+// A seed is a uint64_t, which CLI11 would fill from "-1" by wrapping it to 2^64 - 1.
+static const CLI::Validator kSeedRange(
+    [](std::string& v) {
+      const auto at = v.find_first_not_of(" \t");
+      return at != std::string::npos && v[at] == '-' ? std::string("must be 0 .. 2^64 - 1, got " + v) : std::string();
+    },
+    "0..2^64-1");
+
 static owl::Command demos_cmd{
     "sim", "demos", "Write scripted-expert demonstrations (layout: docs/sim.md)", [](CLI::App& app) {
       struct Opt {
@@ -23,7 +31,7 @@ static owl::Command demos_cmd{
       app.add_flag("--all", o->all, "every task");
       app.add_option("-n,--episodes", o->d.episodes, "episodes per task (seeds seed+1000*task+k)")
           ->capture_default_str();
-      app.add_option("--seed", o->d.seed, "base seed")->capture_default_str();
+      app.add_option("--seed", o->d.seed, "base seed")->check(kSeedRange)->capture_default_str();
       app.add_option("-o,--output", o->out, "output folder")->required();
       app.add_option("--size", o->d.image_size, "image width and height")->capture_default_str();
       app.add_option("--shard", o->shard, "I/N: write only episodes k with k % N == I");

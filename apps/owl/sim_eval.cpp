@@ -13,6 +13,14 @@
 
 using namespace d2e;
 
+// A seed is a uint64_t, which CLI11 would fill from "-1" by wrapping it to 2^64 - 1.
+static const CLI::Validator kSeedRange(
+    [](std::string& v) {
+      const auto at = v.find_first_not_of(" \t");
+      return at != std::string::npos && v[at] == '-' ? std::string("must be 0 .. 2^64 - 1, got " + v) : std::string();
+    },
+    "0..2^64-1");
+
 static owl::Command eval_cmd{
     "sim", "eval", "Evaluate a policy: success % per task over seeded episodes", [](CLI::App& app) {
       struct Opt {
@@ -26,7 +34,9 @@ static owl::Command eval_cmd{
           ->capture_default_str();
       app.add_option("-t,--task", o->tasks, "task id (repeatable; default: all)");
       app.add_option("-k,--episodes", o->e.episodes, "episodes per task")->capture_default_str();
-      app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")->capture_default_str();
+      app.add_option("--seed", o->e.seed, "base seed (episode seed = seed + 1000*task + k)")
+          ->check(kSeedRange)
+          ->capture_default_str();
       app.add_option("--json", o->json_out, "also write per-episode results and the summary as JSON");
       app.add_option("--videos", o->e.video_dir,
                      "write rollout videos (the policy camera, 20 fps) of the first --video-episodes episodes of each "
@@ -36,6 +46,9 @@ static owl::Command eval_cmd{
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
+        if (o->e.video_episodes < 0) throw owl::UsageError("--video-episodes must not be negative");
+        if (o->e.video_size < 16 || o->e.video_size > 4096 || o->e.video_size % 2)
+          throw owl::UsageError(fmt::format("--video-size {}: must be even, 16..4096", o->e.video_size));
         o->e.tasks = o->tasks;
         auto policy = sim::make_policy(o->policy);
         Progress progress("eval " + o->policy, 0, "episodes");

@@ -8,6 +8,14 @@
 
 using namespace d2e;
 
+// A seed is a uint64_t, which CLI11 would fill from "-1" by wrapping it to 2^64 - 1.
+static const CLI::Validator kSeedRange(
+    [](std::string& v) {
+      const auto at = v.find_first_not_of(" \t");
+      return at != std::string::npos && v[at] == '-' ? std::string("must be 0 .. 2^64 - 1, got " + v) : std::string();
+    },
+    "0..2^64-1");
+
 static owl::Command render_cmd{
     "sim", "render", "Render a task's camera image to PNG", [](CLI::App& app) {
       struct Opt {
@@ -17,7 +25,7 @@ static owl::Command render_cmd{
       };
       auto o = std::make_shared<Opt>();
       app.add_option("task", o->task, "task id (owl sim list)")->required();
-      app.add_option("--seed", o->seed, "initial-state seed")->capture_default_str();
+      app.add_option("--seed", o->seed, "initial-state seed")->check(kSeedRange)->capture_default_str();
       app.add_option("-o,--output", o->out, "PNG file")->required();
       app.add_option("--size", o->size, "image width and height in pixels")->capture_default_str();
       app.add_option("--camera", o->camera, "camera name (default: the policy camera; also topdown, overview)");

@@ -11,6 +11,14 @@
 
 using namespace d2e;
 
+// A seed is a uint64_t, which CLI11 would fill from "-1" by wrapping it to 2^64 - 1.
+static const CLI::Validator kSeedRange(
+    [](std::string& v) {
+      const auto at = v.find_first_not_of(" \t");
+      return at != std::string::npos && v[at] == '-' ? std::string("must be 0 .. 2^64 - 1, got " + v) : std::string();
+    },
+    "0..2^64-1");
+
 static const bool policy_loader_set = [] {
   sim::set_policy_loader([](const std::string& spec) -> std::unique_ptr<sim::Policy> {
     if (!std::filesystem::is_directory(spec))
@@ -34,14 +42,14 @@ static owl::Command train_cmd{
                      "backbone architecture: a preset (tiny, small) or a model-config .json (default: --init's, tiny "
                      "from scratch)");
       app.add_option("--steps", o->steps, "optimizer steps")->capture_default_str();
-      app.add_option("--batch", o->batch, "batch size")->capture_default_str();
-      app.add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str();
-      app.add_option("--chunk", o->chunk, "actions per chunk (K)")->capture_default_str();
-      app.add_option("--seed", o->seed, "initialisation and sampling seed")->capture_default_str();
+      app.add_option("--batch", o->batch, "batch size (1..4096)")->capture_default_str();
+      app.add_option("--lr", o->lr, "AdamW learning rate, in (0, 1]")->capture_default_str();
+      app.add_option("--chunk", o->chunk, "actions per chunk (K, 1..256)")->capture_default_str();
+      app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       return owl::Run([o] {
-        if (o->steps < 1 || o->batch < 1 || o->chunk < 1)
-          throw owl::UsageError("--steps, --batch and --chunk must be >= 1");
+        // Before any work or allocation (policy::train checks the same).
+        if (auto bad = policy::check_train_options(*o); !bad.empty()) throw owl::UsageError(bad);
         o->on_log = [total = o->steps](int step, double loss) {
           fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
         };

@@ -1,5 +1,6 @@
 #include "policy/policy.hpp"
 
+#include "data/npy.hpp"
 #include "idm/model.hpp"
 
 #include <fmt/format.h>
@@ -7,6 +8,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cmath>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -23,54 +25,18 @@ namespace {
 constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
 constexpr int kPmax = 4;  // widest proprio
 
-// ------------------------------------------------------------------ .npy reading (C order, v1/v2)
-struct Npy {
-  std::string descr;
-  std::vector<int64_t> shape;
-  std::vector<char> bytes;
-};
-
-Npy read_npy(const fs::path& path) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) throw SimError(path.string() + ": cannot open");
-  char magic[8];
-  f.read(magic, 8);
-  if (!f || std::string(magic + 1, 5) != "NUMPY") throw SimError(path.string() + ": not a .npy file");
-  uint32_t len = 0;
-  if (magic[6] == 1) {
-    unsigned char b[2];
-    f.read(reinterpret_cast<char*>(b), 2);
-    len = b[0] | (b[1] << 8);
-  } else {
-    unsigned char b[4];
-    f.read(reinterpret_cast<char*>(b), 4);
-    len = b[0] | (b[1] << 8) | (b[2] << 16) | (static_cast<uint32_t>(b[3]) << 24);
-  }
-  std::string h(len, '\0');
-  f.read(h.data(), len);
-  Npy n;
-  auto d = h.find("'descr': '");
-  auto s = h.find("'shape': (");
-  if (d == std::string::npos || s == std::string::npos || h.find("'fortran_order': False") == std::string::npos)
-    throw SimError(path.string() + ": unsupported .npy header: " + h);
-  n.descr = h.substr(d + 10, h.find('\'', d + 10) - d - 10);
-  std::string dims = h.substr(s + 10, h.find(')', s) - s - 10);
-  size_t count = 1;
-  for (size_t p = 0; p < dims.size();) {
-    while (p < dims.size() && (dims[p] == ' ' || dims[p] == ',')) ++p;
-    if (p >= dims.size()) break;
-    size_t q = p;
-    while (q < dims.size() && std::isdigit(static_cast<unsigned char>(dims[q]))) ++q;
-    n.shape.push_back(std::stoll(dims.substr(p, q - p)));
-    count *= n.shape.back();
-    p = q;
-  }
-  size_t item = n.descr == "|u1" ? 1 : n.descr == "<f4" ? 4 : 0;
-  if (!item) throw SimError(path.string() + ": unsupported dtype " + n.descr);
-  n.bytes.resize(count * item);
-  f.read(n.bytes.data(), static_cast<std::streamsize>(n.bytes.size()));
-  if (!f) throw SimError(path.string() + ": truncated data");
-  return n;
+// ------------------------------------------------------------------ .npy reading
+// data::npy::Array checks the header against the file (version, dtype, shape x item size = the data's size);
+// here the dtype and the number of dimensions the demos layout has (sim/demos.hpp).
+data::npy::Array read_npy(const fs::path& path, const char* descr, size_t dims) {
+  data::npy::Array a(path.string());
+  if (a.descr() != descr)
+    throw SimError(
+        fmt::format("{}: dtype {}, expected {} (the layout of owl sim demos)", path.string(), a.descr(), descr));
+  if (a.shape().size() != dims)
+    throw SimError(fmt::format("{}: shape ({}) has {} dimensions, expected {}", path.string(),
+                               fmt::join(a.shape(), ", "), a.shape().size(), dims));
+  return a;
 }
 
 // ------------------------------------------------------------------ normalisation (q01/q99 to [-1, 1])
@@ -114,6 +80,10 @@ struct Config {
     c.chunk = j.at("chunk");
     c.tasks = j.at("tasks");
     c.backbone = j.at("backbone");
+    if (c.image_size < 8 || c.image_size > 1024 || c.chunk < 1 || c.chunk > policy::kMaxChunk ||
+        c.tasks != static_cast<int>(sim::tasks().size()))
+      throw SimError(fmt::format("model: image_size {}, chunk {}, tasks {}: expected 8..1024, 1..{} and {}",
+                                 c.image_size, c.chunk, c.tasks, policy::kMaxChunk, sim::tasks().size()));
     return c;
   }
 };
@@ -189,6 +159,13 @@ TORCH_MODULE(Net);
 
 std::string shape(const torch::Tensor& t) { return fmt::format("{}", fmt::join(t.sizes(), "x")); }
 
+// A message on one line (libtorch's without its backtrace).
+std::string first_line(std::string m) {
+  if (auto nl = m.find('\n'); nl != std::string::npos) m.resize(nl);
+  return m;
+}
+std::string first_line(const c10::Error& e) { return first_line(e.what_without_backtrace()); }
+
 // Loads the "backbone.*" tensors of another policy run's archive (policy.pt) into the net; every one the net has
 // must be present with the same shape.
 void load_policy_backbone(Net& net, const std::string& path) {
@@ -196,7 +173,7 @@ void load_policy_backbone(Net& net, const std::string& path) {
   try {
     ar.load_from(path);
   } catch (const c10::Error& e) {
-    throw SimError(path + ": not a torch archive: " + e.what_without_backtrace());
+    throw SimError(path + ": not a torch archive: " + first_line(e));
   }
   torch::NoGradGuard ng;
   int loaded = 0;
@@ -265,21 +242,54 @@ Demos load_demos(const std::string& dir) {
   std::ifstream mf(meta_path);
   if (!mf) throw SimError(meta_path.string() + ": not found (write demos with owl sim demos)");
   auto meta = nlohmann::json::parse(mf, nullptr, false);
-  if (meta.is_discarded() || meta.value("format", "") != "d2e-sim-demos")
+  if (meta.is_discarded() || !meta.is_object() || meta.value("format", "") != "d2e-sim-demos")
     throw SimError(meta_path.string() + ": not a d2e-sim-demos dataset");
   Demos d;
-  d.image_size = meta.at("image_size");
+  const auto size_it = meta.find("image_size");
+  if (size_it == meta.end() || !size_it->is_number_integer() || size_it->get<int64_t>() < 8 ||
+      size_it->get<int64_t>() > 1024)
+    throw SimError(fmt::format("{}: image_size is {}, expected an integer 8..1024 (owl sim demos --size)",
+                               meta_path.string(), size_it == meta.end() ? "missing" : size_it->dump()));
+  d.image_size = size_it->get<int>();
+  if (!meta.contains("tasks") || !meta["tasks"].is_object())
+    throw SimError(meta_path.string() + ": tasks is missing or not an object");
   struct Ep {
     std::string task;
-    Npy img, pro, act;
+    fs::path dir;
+    data::npy::Array img, pro, act;
+    int64_t steps = 0;
   };
   std::vector<Ep> eps;
-  for (auto& [id, info] : meta.at("tasks").items()) {
-    sim::find_task(id);
+  const int64_t S = d.image_size;
+  for (auto& [id, info] : meta["tasks"].items()) {
+    const auto& task = sim::find_task(id);
     for (auto& entry : fs::directory_iterator(fs::path(dir) / id)) {
       if (!entry.is_directory() || !fs::exists(entry.path() / "actions.npy")) continue;
-      eps.push_back({id, read_npy(entry.path() / "images.npy"), read_npy(entry.path() / "proprio.npy"),
-                     read_npy(entry.path() / "actions.npy")});
+      Ep e{id, entry.path(), read_npy(entry.path() / "images.npy", "|u1", 4),
+           read_npy(entry.path() / "proprio.npy", "<f4", 2), read_npy(entry.path() / "actions.npy", "<f4", 2)};
+      // Every array has one row per step; images are S x S RGB, proprio and actions the task's widths.
+      const auto &is = e.img.shape(), &ps = e.pro.shape(), &as = e.act.shape();
+      e.steps = as[0];
+      auto bad = [&](const char* file, const std::vector<int64_t>& got, const std::string& want) {
+        throw SimError(fmt::format("{}: shape ({}), expected {} (the episode's actions.npy has {} steps; task {})",
+                                   (e.dir / file).string(), fmt::join(got, ", "), want, e.steps, id));
+      };
+      if (e.steps < 1)
+        throw SimError(fmt::format("{}: no steps (shape ({}))", (e.dir / "actions.npy").string(), fmt::join(as, ", ")));
+      if (as[1] != task.action_dim()) bad("actions.npy", as, fmt::format("(steps, {})", task.action_dim()));
+      if (ps[0] != e.steps || ps[1] != task.proprio_dim())
+        bad("proprio.npy", ps, fmt::format("({}, {})", e.steps, task.proprio_dim()));
+      if (is[0] != e.steps || is[1] != S || is[2] != S || is[3] != 3)
+        bad("images.npy", is, fmt::format("({}, {}, {}, 3) (image_size {} in dataset.json)", e.steps, S, S, S));
+      for (auto* arr : {&e.pro, &e.act}) {
+        auto v = arr->as<float>("<f4");
+        auto it = std::find_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+        if (it != v.end())
+          throw SimError(fmt::format("{}: value {} at index {} is not a finite number",
+                                     (e.dir / (arr == &e.act ? "actions.npy" : "proprio.npy")).string(), *it,
+                                     it - v.begin()));
+      }
+      eps.push_back(std::move(e));
     }
     d.task_ids.push_back(id);
   }
@@ -289,29 +299,25 @@ Demos load_demos(const std::string& dir) {
   std::map<std::string, std::vector<float>> raw_a, raw_p;
   size_t steps = 0;
   for (auto& e : eps) {
-    const auto& t = sim::find_task(e.task);
-    if (e.act.shape.size() != 2 || e.act.shape[1] != t.action_dim() || e.pro.shape[1] != t.proprio_dim() ||
-        e.img.shape[0] != e.act.shape[0] || e.img.shape[1] != d.image_size)
-      throw SimError(dir + ": episode of " + e.task + " has inconsistent array shapes");
-    auto* a = reinterpret_cast<const float*>(e.act.bytes.data());
-    auto* p = reinterpret_cast<const float*>(e.pro.bytes.data());
-    raw_a[e.task].insert(raw_a[e.task].end(), a, a + e.act.bytes.size() / 4);
-    raw_p[e.task].insert(raw_p[e.task].end(), p, p + e.pro.bytes.size() / 4);
-    steps += e.act.shape[0];
+    auto a = e.act.as<float>("<f4");
+    auto p = e.pro.as<float>("<f4");
+    raw_a[e.task].insert(raw_a[e.task].end(), a.begin(), a.end());
+    raw_p[e.task].insert(raw_p[e.task].end(), p.begin(), p.end());
+    steps += static_cast<size_t>(e.steps);
   }
   for (auto& [id, v] : raw_a) {
     d.act_bounds[id] = Bounds::of(v, sim::find_task(id).action_dim());
     d.prop_bounds[id] = Bounds::of(raw_p[id], sim::find_task(id).proprio_dim());
   }
-  const int S = d.image_size;
   d.images = torch::empty({static_cast<int64_t>(steps), S, S, 3}, torch::kUInt8);
   size_t at = 0;
   for (auto& e : eps) {
     const auto& t = sim::find_task(e.task);
-    const int T = static_cast<int>(e.act.shape[0]), A = t.action_dim(), P = t.proprio_dim();
-    std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, e.img.bytes.data(), e.img.bytes.size());
-    auto* a = reinterpret_cast<const float*>(e.act.bytes.data());
-    auto* p = reinterpret_cast<const float*>(e.pro.bytes.data());
+    const int T = static_cast<int>(e.steps), A = t.action_dim(), P = t.proprio_dim();
+    auto img = e.img.as<uint8_t>("|u1");
+    std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, img.data(), img.size());
+    const float* a = e.act.as<float>("<f4").data();
+    const float* p = e.pro.as<float>("<f4").data();
     for (int s = 0; s < T; ++s) {
       for (int i = 0; i < kAmax; ++i) d.actions.push_back(i < A ? d.act_bounds[e.task].norm(i, a[s * A + i]) : 0.0f);
       for (int i = 0; i < kPmax; ++i) d.proprio.push_back(i < P ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
@@ -342,6 +348,22 @@ nlohmann::json read_run_config(const fs::path& dir) {
   return j;
 }
 
+// The "model" of a run's config.json (read_run_config), its errors naming the file.
+Config run_model_config(const fs::path& dir, const nlohmann::json& j) {
+  const std::string path = (dir / "config.json").string();
+  try {
+    Config c = Config::from_json(j.at("model"));
+    c.model();  // the backbone's config parses
+    return c;
+  } catch (const nlohmann::json::exception& e) {
+    throw SimError(path + ": " + e.what());
+  } catch (const d2e::Error& e) {
+    throw SimError(path + ": " + e.what());
+  } catch (const std::invalid_argument& e) {
+    throw SimError(path + ": " + e.what());
+  }
+}
+
 // The backbone architecture named by --backbone: a preset (tiny, small, internvl3-1b) or a JSON file holding an
 // idm::ModelConfig, or {"model": {...}} as `owl idm train --config` takes it.
 idm::ModelConfig backbone_config(const std::string& spec) {
@@ -365,11 +387,46 @@ class LearnedPolicy : public sim::Policy {
  public:
   explicit LearnedPolicy(const fs::path& dir) {
     auto j = read_run_config(dir);
-    cfg_ = Config::from_json(j.at("model"));
-    for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
-    for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
-    net_ = Net(cfg_);
-    torch::load(net_, (dir / "policy.pt").string());
+    const std::string config_path = (dir / "config.json").string();
+    cfg_ = run_model_config(dir, j);
+    try {
+      for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
+      for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
+    } catch (const nlohmann::json::exception& e) {
+      throw SimError(config_path + ": " + e.what());
+    }
+    // act() indexes the bounds by the task's action and proprio widths.
+    for (auto* m : {&act_, &prop_})
+      for (auto& [id, b] : *m) {
+        const auto& t = sim::find_task(id);
+        const size_t n = m == &act_ ? t.action_dim() : t.proprio_dim();
+        if (b.lo.size() != n || b.hi.size() != n || !prop_.count(id) || !act_.count(id))
+          throw SimError(fmt::format("{}: {}.{}: expected q01 and q99 of {} values, in both actions and proprio",
+                                     config_path, m == &act_ ? "actions" : "proprio", id, n));
+      }
+    try {
+      net_ = Net(cfg_);
+    } catch (const c10::Error& e) {
+      throw SimError(config_path + ": the model it describes cannot be built: " + first_line(e));
+    }
+    const std::string archive = (dir / "policy.pt").string();
+    std::map<std::string, std::vector<int64_t>> want;  // torch::load replaces tensors without comparing shapes
+    for (const auto& p : net_->named_parameters()) want[p.key()] = p.value().sizes().vec();
+    for (const auto& b : net_->named_buffers()) want[b.key()] = b.value().sizes().vec();
+    try {
+      torch::load(net_, archive);
+    } catch (const c10::Error& e) {  // a damaged archive, or tensors other than config.json's model has
+      throw SimError(archive + ": not a readable policy archive of this run (" + first_line(e) + ")");
+    } catch (const std::exception& e) {
+      throw SimError(archive + ": not a readable policy archive of this run (" + first_line(e.what()) + ")");
+    }
+    auto same = [&](const std::string& name, const torch::Tensor& t) {
+      if (t.sizes().vec() != want[name])
+        throw SimError(fmt::format("{}: tensor '{}' has shape {}, {} needs {} (the archive is of another model)",
+                                   archive, name, shape(t), config_path, fmt::join(want[name], "x")));
+    };
+    for (const auto& p : net_->named_parameters()) same(p.key(), p.value());
+    for (const auto& b : net_->named_buffers()) same(b.key(), b.value());
     net_->eval();
   }
   std::string name() const override { return "learned"; }
@@ -412,7 +469,18 @@ class LearnedPolicy : public sim::Policy {
 
 }  // namespace
 
+std::string check_train_options(const TrainOptions& o) {
+  if (o.steps < 1) return fmt::format("--steps {}: must be at least 1", o.steps);
+  if (o.batch < 1 || o.batch > kMaxBatch) return fmt::format("--batch {}: must be 1..{}", o.batch, kMaxBatch);
+  if (o.chunk < 1 || o.chunk > kMaxChunk) return fmt::format("--chunk {}: must be 1..{}", o.chunk, kMaxChunk);
+  if (!(o.lr > 0 && o.lr <= 1)) return fmt::format("--lr {}: must be in (0, 1]", o.lr);
+  if (o.threads < 0 || o.threads > kMaxThreads)
+    return fmt::format("--threads {}: must be 0 (libtorch's default) .. {}", o.threads, kMaxThreads);
+  return "";
+}
+
 TrainSummary train(const TrainOptions& o) {
+  if (auto bad = check_train_options(o); !bad.empty()) throw std::invalid_argument(bad);
   if (o.threads > 0) torch::set_num_threads(o.threads);
   torch::manual_seed(o.seed);
   Demos d = load_demos(o.demos);
@@ -441,7 +509,8 @@ TrainSummary train(const TrainOptions& o) {
   } else if (kind == Init::Idm) {
     mc = idm_run.model->config();
   } else if (kind == Init::Policy) {
-    mc = Config::from_json(read_run_config(fs::path(policy_archive).parent_path()).at("model")).model();
+    const fs::path run = fs::path(policy_archive).parent_path();
+    mc = run_model_config(run, read_run_config(run)).model();
   } else {
     mc = idm::ModelConfig::preset("tiny");
   }

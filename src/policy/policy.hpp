@@ -25,6 +25,11 @@
 
 namespace d2e::policy {
 
+// Bounds of the training options (owl sim train's flags).
+inline constexpr int kMaxBatch = 4096;
+inline constexpr int kMaxChunk = 256;
+inline constexpr int kMaxThreads = 1024;
+
 struct TrainOptions {
   std::string demos;  // folder written by owl sim demos
   std::string out;    // run folder: policy.pt, config.json, loss.csv
@@ -42,6 +47,11 @@ struct TrainSummary {
   double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps
 };
 
+// What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
+// batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads.
+std::string check_train_options(const TrainOptions& options);
+
+// Throws std::invalid_argument (check_train_options) before any work when an option is out of range.
 TrainSummary train(const TrainOptions& options);
 
 // A trained run as a sim::Policy (throws sim::SimError when the folder is not a run).

@@ -1,15 +1,22 @@
 // The sim policy end to end through owl: demos -> train (overfits to near-zero L1) -> eval; the backbone is a
 // Generalist-IDM: a policy run's backbone starts another run, an IDM run (owl idm train on real recordings) is
 // copied into the backbone (VAPT), and a mismatched one is refused with both shapes.
+#include "data/npy.hpp"
 #include "run_program.hpp"
+#include "sim/env.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
 
 using namespace d2e_test;
 namespace fs = std::filesystem;
@@ -130,6 +137,144 @@ TEST_F(PolicyCli, AGeneralistIdmRunBecomesTheBackbone) {
   r = run_owl("sim train " + demos + " -o " + (dir / "bad2").string() + " --steps 2 --init " + ev);
   EXPECT_EQ(r.rc, 1) << r.out;
   EXPECT_NE(r.out.find("neither a policy run nor a Generalist-IDM run"), std::string::npos) << r.out;
+}
+
+// A .npy file (format 1.0) of this dtype, shape text and data, written as given: nothing checked.
+void write_npy(const fs::path& path, int major, const std::string& descr, const std::string& shape,
+               const std::string& data) {
+  const std::string dict = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': " + shape + ", }\n";
+  std::string b = "\x93NUMPY";
+  b += static_cast<char>(major);
+  b += '\0';
+  for (int i = 0; i < (major == 1 ? 2 : 4); ++i) b += static_cast<char>((dict.size() >> (8 * i)) & 0xFF);
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << b << dict << data;
+}
+
+// One line on stderr, "owl: error: ...", for bad input (no backtrace).
+::testing::AssertionResult one_error_line(const d2e_test::ProgramResult& r, const std::string& part) {
+  if (r.rc != 1) return ::testing::AssertionFailure() << "rc " << r.rc << ": " << r.out;
+  if (r.out.rfind("owl: error: ", 0) != 0 || std::count(r.out.begin(), r.out.end(), '\n') != 1)
+    return ::testing::AssertionFailure() << "not one error line: " << r.out;
+  if (r.out.find(part) == std::string::npos) return ::testing::AssertionFailure() << "no '" << part << "' in " << r.out;
+  return ::testing::AssertionSuccess();
+}
+
+// Issue 28 items 14 and 23: sim train checks every demo array (dtype, shape against the file's size and the
+// dataset, the .npy version) before using it; each damage is one line naming the file.
+TEST_F(PolicyCli, DamagedDemoArraysAreRefusedNamingTheFile) {
+  const fs::path ep0 = fs::path(demos) / "reach" / "episode_000000";
+  const int64_t T = d2e::data::npy::Array((ep0 / "actions.npy").string()).shape().at(0);
+  const auto& task = d2e::sim::find_task("reach");
+  const int64_t A = task.action_dim(), S = 16;
+  const std::string t = std::to_string(T);
+  struct Case {
+    std::string file;
+    std::function<void(const fs::path&)> write;
+    std::string expect;
+  };
+  const std::vector<Case> cases = {
+      // images as float32 with the right shape (heap corruption before)
+      {"images.npy",
+       [&](const fs::path& p) {
+         write_npy(p, 1, "<f4", fmt::format("({}, 16, 16, 3)", T), std::string(T * S * S * 3 * 4, '\1'));
+       },
+       "images.npy: dtype <f4, expected |u1"},
+      // images 16 x 4000 (SIGSEGV before)
+      {"images.npy",
+       [&](const fs::path& p) {
+         write_npy(p, 1, "|u1", fmt::format("({}, 16, 4000, 3)", T), std::string(T * 16 * 4000 * 3, '\1'));
+       },
+       "images.npy: shape (" + t + ", 16, 4000, 3), expected (" + t + ", 16, 16, 3)"},
+      // actions as uint8 (trained on out-of-bounds floats before)
+      {"actions.npy",
+       [&](const fs::path& p) { write_npy(p, 1, "|u1", fmt::format("({}, {})", T, A), std::string(T * A, '\1')); },
+       "actions.npy: dtype |u1, expected <f4"},
+      // a 12-byte file whose header claims 4 GB (allocated 4.4 GB before)
+      {"actions.npy",
+       [&](const fs::path& p) {
+         std::ofstream(p, std::ios::binary) << std::string("\x93NUMPY\x02\x00\xff\xff\xff\xff", 12);
+       },
+       "actions.npy: truncated .npy header: it claims 4294967295 bytes"},
+      // version byte 9 (6.5 GB before)
+      {"actions.npy",
+       [&](const fs::path& p) { write_npy(p, 9, "<f4", fmt::format("({}, {})", T, A), std::string(T * A * 4, '\0')); },
+       "actions.npy: unsupported .npy version 9.0"},
+      // (T, 500000000) with no data (8 GB before)
+      {"actions.npy", [&](const fs::path& p) { write_npy(p, 1, "<f4", fmt::format("({}, 500000000)", T), ""); },
+       "actions.npy: the file holds 0 data bytes, but shape (" + t + ", 500000000) of <f4 needs"},
+      // shape (4, x) ("owl: error: stoll" before)
+      {"proprio.npy", [&](const fs::path& p) { write_npy(p, 1, "<f4", "(4, x)", std::string(16, '\0')); },
+       "proprio.npy: .npy header: at byte"},
+      // an infinite action (the percentile bounds would sort it)
+      {"actions.npy",
+       [&](const fs::path& p) {
+         std::string inf;
+         for (int64_t k = 0; k < T * A; ++k) inf += std::string("\x00\x00\x80\x7f", 4);
+         write_npy(p, 1, "<f4", fmt::format("({}, {})", T, A), inf);
+       },
+       "actions.npy: value inf at index 0 is not a finite number"},
+  };
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const fs::path bad = dir / ("bad" + std::to_string(i));
+    fs::copy(demos, bad, fs::copy_options::recursive);
+    const fs::path file = bad / "reach" / "episode_000000" / cases[i].file;
+    cases[i].write(file);
+    auto r = run_owl("sim train " + bad.string() + " -o " + (dir / "run_bad").string() + " --steps 1 --threads 1");
+    EXPECT_TRUE(one_error_line(r, file.string() + ": ")) << "case " << i;
+    EXPECT_TRUE(one_error_line(r, cases[i].expect)) << "case " << i;
+    EXPECT_EQ(r.out.find("stoll"), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(dir / "run_bad" / "policy.pt")) << "case " << i;
+  }
+  // The dataset's image size is checked too.
+  const fs::path bad = dir / "bad_size";
+  fs::copy(demos, bad, fs::copy_options::recursive);
+  auto meta = read_json(bad / "dataset.json");
+  meta["image_size"] = 0;
+  std::ofstream(bad / "dataset.json") << meta.dump();
+  EXPECT_TRUE(one_error_line(run_owl("sim train " + bad.string() + " -o " + (dir / "run_bad").string() + " --steps 1"),
+                             "dataset.json: image_size is 0, expected an integer 8..1024"));
+}
+
+// Issue 28 items 20 and 21: out-of-range flags are bad usage (exit 2), found before any work: the demos folder
+// given does not exist, which would be exit 1 once the demos are read.
+TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
+  const std::string cmd = "sim train /nonexistent/demos -o /nonexistent/run ";
+  for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1"}) {
+    auto r = run_owl(cmd + flags);
+    EXPECT_EQ(r.rc, 2) << flags << ": " << r.out;
+    EXPECT_NE(r.out.find(std::string(flags).substr(0, std::string(flags).find(' '))), std::string::npos)
+        << flags << ": " << r.out;
+  }
+  EXPECT_EQ(run_owl(cmd + "--steps 1").rc, 1);  // in range: then the missing demos are the error
+}
+
+// Issue 28 item 22: a damaged policy.pt is one line naming the file (no libtorch backtrace), for sim eval and
+// for sim train --init; so is an archive of another architecture than the run's config.json.
+TEST_F(PolicyCli, DamagedPolicyArchiveIsOneLineNamingTheFile) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 2 --threads 1 --steps 1";
+  const std::string run = (dir / "run").string(), other = (dir / "other").string();
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + run + " --chunk 2" + small).rc, 0);
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + other + " --chunk 4" + small).rc, 0);
+  const fs::path pt = fs::path(run) / "policy.pt";
+  const auto good = fs::file_size(pt);
+  auto eval = [&] { return run_owl("sim eval --policy " + run + " -t reach -k 1 -q"); };
+  ASSERT_EQ(eval().rc, 0);
+  fs::copy_file(pt, dir / "good.pt");
+  // Cut in half; garbage; another run's archive (chunk 4: other placeholder shapes).
+  fs::resize_file(pt, good / 2);
+  auto r = eval();
+  EXPECT_TRUE(one_error_line(r, pt.string() + ": not a readable policy archive of this run (")) << r.out;
+  EXPECT_EQ(r.out.find("Exception raised from"), std::string::npos) << r.out;
+  std::ofstream(pt, std::ios::binary | std::ios::trunc) << "PK\x03\x04 not really a zip archive";
+  EXPECT_TRUE(one_error_line(eval(), pt.string() + ": not a readable policy archive of this run ("));
+  fs::copy_file(fs::path(other) / "policy.pt", pt, fs::copy_options::overwrite_existing);
+  EXPECT_TRUE(one_error_line(
+      eval(), pt.string() + ": tensor 'placeholders' has shape 16x32, " + run + "/config.json needs 8x32"));
+  // sim train --init with a damaged archive.
+  fs::resize_file(pt, 100);
+  EXPECT_TRUE(one_error_line(
+      run_owl("sim train " + demos + " -o " + (dir / "init").string() + " --steps 1 --init " + pt.string()),
+      pt.string() + ": not a torch archive: "));
 }
 
 }  // namespace

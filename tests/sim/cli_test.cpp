@@ -126,4 +126,24 @@ TEST(SimCli, EvalReportsSuccessPerTaskAndRejectsBadUsage) {
   EXPECT_EQ(run_owl("sim demos reach --shard 3/2 -o /tmp/x").rc, 2);
 }
 
+// Issue 28 item 20: a seed is a uint64_t, which CLI11 filled from "-1" by wrapping it to 2^64 - 1 (exit 0);
+// now a negative seed, like a video size out of range, is bad usage (exit 2) naming the flag.
+TEST(SimCli, NegativeSeedsAndOutOfRangeVideoSizesAreBadUsage) {
+  const auto dir = temp_dir("flags");
+  for (const std::string& cmd :
+       {"sim demos reach -n 1 --size 8 --seed -1 -o " + (dir / "d").string(),
+        std::string("sim eval -t reach -k 1 -q --seed -1"), "sim render reach --seed -1 -o " + (dir / "r.png").string(),
+        std::string("sim eval -t reach -k 1 -q --video-size 100000")}) {
+    auto r = run_owl(cmd);
+    EXPECT_EQ(r.rc, 2) << cmd << ": " << r.out;
+    EXPECT_NE(r.out.find(cmd.find("--seed") != std::string::npos ? "--seed" : "--video-size"), std::string::npos)
+        << r.out;
+  }
+  EXPECT_FALSE(fs::exists(dir / "d"));
+  EXPECT_FALSE(fs::exists(dir / "r.png"));
+  // The largest seed is fine.
+  EXPECT_EQ(run_owl("sim render reach --size 8 --seed 18446744073709551615 -o " + (dir / "r.png").string()).rc, 0);
+  fs::remove_all(dir);
+}
+
 }  // namespace
