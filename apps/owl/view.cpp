@@ -25,7 +25,9 @@ static owl::Command view_cmd{
         bool open = false;
       };
       auto o = std::make_shared<Opts>();
-      app.add_option("PATH", o->path, "folder (or one .mcap) to serve; nothing outside it is served")
+      app.add_option("PATH", o->path,
+                     "folder to serve (nothing outside it is served), or one file (only it and the video it "
+                     "references are served)")
           ->required()
           ->check(CLI::ExistingPath);
       app.add_option("--port", o->port, "TCP port (0: any free port)")
