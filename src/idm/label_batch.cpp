@@ -165,6 +165,7 @@ void write_trace(const std::string& output, const data::Vocabulary& vocab, const
   std::ofstream f(path);
   f << "# d2e idm label trace: one line per generation step; " << out.stats.gaps << " gaps, " << out.stats.actions
     << " actions, stops: " << out.stats.stop_decode << " decode/screen, " << out.stats.stop_time << " time, "
+    << out.stats.no_time_left << " no time left, "
     << out.stats.stop_token_limit << " token limit\n";
   for (const auto& step : out.gap_tokens) {
     for (size_t i = 0; i < step.size(); ++i) {
@@ -226,14 +227,15 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
         std::fprintf(
             stderr,
             "%s -> %s: %llu screens, %llu actions, %.1f s of video in %.1f s (real-time factor %.2f); "
-            "consistency fixes %llu; black frames %llu; %llu gaps, stops: %llu decode/screen, %llu time, %llu token "
-            "limit%s\n",
+            "consistency fixes %llu; black frames %llu; %llu gaps, stops: %llu decode/screen, %llu time, %llu no time "
+            "left, %llu token limit%s\n",
             item.input.c_str(), item.output.c_str(), static_cast<unsigned long long>(out.stats.screens),
             static_cast<unsigned long long>(out.actions.size()), out.stats.media_s, out.stats.wall_s,
             out.stats.realtime_factor(), static_cast<unsigned long long>(c.total()),
             static_cast<unsigned long long>(out.stats.frames_failed), static_cast<unsigned long long>(out.stats.gaps),
             static_cast<unsigned long long>(out.stats.stop_decode),
             static_cast<unsigned long long>(out.stats.stop_time),
+            static_cast<unsigned long long>(out.stats.no_time_left),
             static_cast<unsigned long long>(out.stats.stop_token_limit),
             out.stats.segments > 1
                 ? fmt::format("; {} segments, {} warm-up screens", out.stats.segments, out.stats.warmup_screens).c_str()

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -373,6 +374,80 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   if (cfg_.reference_compat) cfg_.max_new_tokens = 20;
   if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
   rng_.seed(cfg_.decoding.seed);
+  constrained_ = cfg_.constrained && !cfg_.reference_compat;
+  const auto& v = ids_->vocabulary();
+  g_.start = v.id("<EVENT_START>"), g_.end = v.id("<EVENT_END>"), g_.kbd = v.id("<KEYBOARD>");
+  g_.mouse = v.id("<MOUSE>"), g_.screen = v.id("<SCREEN>"), g_.press = v.id("<press>"), g_.release = v.id("<release>");
+  g_.plus = v.id("<SIGN_PLUS>"), g_.minus = v.id("<SIGN_MINUS>");
+  for (int i = 0; i < 10; ++i) g_.digit[i] = v.id(fmt::format("<{}>", i));
+  for (int i = 0; i < 16; ++i) g_.mb[i] = v.id(fmt::format("<MB_{}>", i));
+  for (int i = 0; i < 256; ++i) g_.vk[i] = v.id(fmt::format("<VK_{}>", i));
+}
+
+// The factorized grammar (data/factorized.hpp), position by position:
+//   0 <EVENT_START>  1 <KEYBOARD>|<MOUSE>|<SCREEN>  2..4 timestamp digits (hundreds first)
+//   keyboard  5 <VK_n>  6 <press>|<release>  7 <EVENT_END>
+//   mouse     5 sign  6 0|1  7..9 digits  10 sign  11 0|1  12..14 digits  15..17 <MB_h>
+//             18 <EVENT_END>|sign  19 digit (scroll)  20 <EVENT_END>
+void Labeler::allowed_next(const std::vector<int32_t>& gen, const std::vector<bool>& valid_time,
+                           std::vector<int32_t>& out) const {
+  out.clear();
+  const size_t pos = gen.size();
+  auto digits = [&](int from, int to) {
+    for (int d = from; d <= to; ++d) out.push_back(g_.digit[d]);
+  };
+  auto digit_of = [&](int32_t id) {
+    for (int d = 0; d < 10; ++d)
+      if (g_.digit[d] == id) return d;
+    return -1;
+  };
+  if (pos == 0) {
+    out.push_back(g_.start);
+    return;
+  }
+  if (pos == 1) {
+    out = {g_.kbd, g_.mouse, g_.screen};
+    return;
+  }
+  if (pos <= 4) {  // timestamp: the digits that still lead to a value inside the gap
+    int prefix = 0;
+    for (size_t i = 2; i < pos; ++i) prefix = prefix * 10 + digit_of(gen[i]);
+    const int span = pos == 2 ? 100 : pos == 3 ? 10 : 1;
+    const int base = prefix * span * 10;
+    for (int d = 0; d < 10; ++d) {
+      bool any = false;
+      for (int k = 0; k < span && !any; ++k) any = valid_time[static_cast<size_t>(base + d * span + k)];
+      if (any) out.push_back(g_.digit[d]);
+    }
+    return;
+  }
+  if (gen[1] == g_.kbd) {
+    if (pos == 5) out.assign(std::begin(g_.vk), std::end(g_.vk));
+    else if (pos == 6) out = {g_.press, g_.release};
+    else out.push_back(g_.end);
+    return;
+  }
+  // mouse
+  if (pos == 5 || pos == 10) out = {g_.plus, g_.minus};
+  else if (pos == 6 || pos == 11) digits(0, 1);
+  else if (pos <= 14) digits(0, 9);
+  else if (pos <= 17) out.assign(std::begin(g_.mb), std::end(g_.mb));
+  else if (pos == 18) out = {g_.end, g_.plus, g_.minus};
+  else if (pos == 19) digits(0, 9);
+  else out.push_back(g_.end);
+}
+
+int32_t Labeler::pick_among(const std::vector<float>& logits, const std::vector<int32_t>& allowed) {
+  if (allowed.size() == 1) return allowed[0];
+  if (cfg_.decoding.temperature <= 0) {
+    int32_t best = allowed[0];
+    for (int32_t id : allowed)
+      if (logits[static_cast<size_t>(id)] > logits[static_cast<size_t>(best)]) best = id;
+    return best;
+  }
+  std::vector<float> masked(logits.size(), -std::numeric_limits<float>::infinity());
+  for (int32_t id : allowed) masked[static_cast<size_t>(id)] = logits[static_cast<size_t>(id)];
+  return pick(masked);
 }
 
 std::vector<std::shared_ptr<const FrameFeatures>> Labeler::window_frames() const {
@@ -541,7 +616,8 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
 
   Unwrapper uw;
   auto& actions = out.actions;
-  std::vector<int32_t> gen;
+  std::vector<int32_t> gen, allowed;
+  std::vector<bool> valid_time(static_cast<size_t>(data::kTimestampUnits));
   for (size_t i = first; i < end; ++i) {
     const auto& sc = input.screens[i];
     const bool keep = i >= keep_from;
@@ -550,12 +626,51 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     ++st.frames_encoded;
     if (i > first) {
       ++st.gaps;
+      size_t gap_actions = 0;
       for (;;) {
+        if (cfg_.max_actions_per_gap > 0 && gap_actions >= cfg_.max_actions_per_gap) {
+          ++st.stop_action_limit;
+          break;
+        }
         if (recompute || !model_synced_ || !logits) prefill();
         gen.clear();
         bool eos = false, bad_token = false;
+        if (constrained_) {
+          // The 3-digit timestamp values whose time falls inside the gap: after the last event (the
+          // unwrapper's last), at or before the next screen.
+          bool any = false;
+          for (int64_t u = 0; u < data::kTimestampUnits; ++u) {
+            const int64_t d = u * data::kTimestampUnitNs + (add_tau_back_ ? tau_ : 0);
+            valid_time[static_cast<size_t>(u)] = uw.peek(d) <= sc.timestamp_ns;
+            any = any || valid_time[static_cast<size_t>(u)];
+          }
+          if (!any) {  // no time left in this gap for another action
+            ++st.no_time_left;
+            break;
+          }
+        }
         for (int k = 0; k < cfg_.max_new_tokens; ++k) {
-          const int32_t tok = pick(*logits);
+          int32_t tok;
+          if (!constrained_) {
+            tok = pick(*logits);
+          } else {
+            allowed_next(gen, valid_time, allowed);
+            if (gen.size() == 1 && cfg_.decoding.temperature <= 0) {
+              // "action or <SCREEN>" on p(any action): log(e^kbd + e^mouse) against the screen's logit
+              const auto& l = *logits;
+              const double a = l[static_cast<size_t>(g_.kbd)], m = l[static_cast<size_t>(g_.mouse)];
+              const double sc_l = l[static_cast<size_t>(g_.screen)];
+              const double any_action = std::max(a, m) + std::log1p(std::exp(-std::fabs(a - m)));
+              if (any_action > sc_l) {
+                tok = a >= m ? g_.kbd : g_.mouse;
+                if (std::max(a, m) <= sc_l) ++st.action_by_mass;
+              } else {
+                tok = g_.screen;
+              }
+            } else {
+              tok = pick_among(*logits, allowed);
+            }
+          }
           gen.push_back(tok);
           if (tok == end_id || tok == screen_id) {
             eos = true;
@@ -604,6 +719,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
           break;
         }
         uw.accept(d);
+        ++gap_actions;
         data::Event out_ev = ev;
         out_ev.timestamp_ns = std::max<int64_t>(0, t_hat - tau_);
         if (keep) {
@@ -766,6 +882,8 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     const auto& s = p.stats;
     st.screens += s.screens, st.actions += s.actions, st.gaps += s.gaps;
     st.stop_decode += s.stop_decode, st.stop_time += s.stop_time, st.stop_token_limit += s.stop_token_limit;
+    st.action_by_mass += s.action_by_mass, st.no_time_left += s.no_time_left;
+    st.stop_action_limit += s.stop_action_limit;
     st.reencoded_differs += s.reencoded_differs, st.generated_tokens += s.generated_tokens;
     st.prefills += s.prefills, st.prefill_tokens += s.prefill_tokens, st.appended_tokens += s.appended_tokens;
     st.evictions += s.evictions, st.frames_encoded += s.frames_encoded;

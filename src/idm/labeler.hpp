@@ -43,6 +43,15 @@ struct LabelConfig {
   size_t max_context_tokens = 2048;
   int max_new_tokens = 21;        // >= 21 so that a scroll event (21 tokens) fits
   bool reference_compat = false;  // 20 new tokens and the first frame (t = 0) dropped, as inference.py
+  // Constrained decoding (docs/idm-inference.md "Constrained decoding"): each generated token is
+  // chosen among those the event grammar allows next, a timestamp only among the values that fall
+  // inside the gap (after the last event, at or before the next screen), and "action or <SCREEN>"
+  // is decided on p(any action) = p(<KEYBOARD>) + p(<MOUSE>) against p(<SCREEN>). Off: the reference's
+  // plain argmax with the time stop (also with reference_compat).
+  bool constrained = true;
+  // At most this many actions per gap (a model that keeps emitting events at the same time would
+  // otherwise never leave a gap once the time stop cannot fire); 0: no limit.
+  size_t max_actions_per_gap = 64;
   CacheMode mode = CacheMode::Exact;
   size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;
@@ -128,6 +137,9 @@ ConsistencyReport check_consistency(std::vector<data::Event>& actions, int64_t e
 struct LabelStats {
   uint64_t screens = 0, actions = 0, gaps = 0;
   uint64_t stop_decode = 0, stop_time = 0, stop_token_limit = 0, reencoded_differs = 0;
+  // Constrained decoding: type steps where p(any action) chose an action over <SCREEN> although
+  // <SCREEN> alone was the argmax, and gaps where no timestamp fits (the gap is then closed).
+  uint64_t action_by_mass = 0, no_time_left = 0, stop_action_limit = 0;
   uint64_t generated_tokens = 0;
   uint64_t prefills = 0, prefill_tokens = 0, appended_tokens = 0, evictions = 0;
   uint64_t frames_encoded = 0, frames_failed = 0;
@@ -196,6 +208,17 @@ class Labeler {
   void push_event(WindowEvent ev);  // append + trim
   std::vector<float> sync_for_generation();
   int32_t pick(const std::vector<float>& logits);
+  // Constrained decoding: the ids the event grammar allows after `gen` (the tokens of the event so
+  // far), timestamps restricted to `valid_time` (by 3-digit value).
+  struct GrammarIds {
+    int32_t start = -1, end = -1, kbd = -1, mouse = -1, screen = -1, press = -1, release = -1, plus = -1, minus = -1;
+    int32_t digit[10] = {}, mb[16] = {}, vk[256] = {};
+  };
+  GrammarIds g_;
+  bool constrained_ = false;
+  void allowed_next(const std::vector<int32_t>& gen, const std::vector<bool>& valid_time,
+                    std::vector<int32_t>& out) const;
+  int32_t pick_among(const std::vector<float>& logits, const std::vector<int32_t>& allowed);
   std::vector<std::shared_ptr<const FrameFeatures>> window_frames() const;
   std::vector<int32_t> window_token_list() const;
 };

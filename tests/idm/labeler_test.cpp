@@ -26,6 +26,14 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// The reference's loop (plain argmax, the time stop ends a gap): the configuration of the tests of
+// Algorithm 1's stop rules (idm.md §3.6, §3.8). The default (constrained decoding) is tested below.
+idm::LabelConfig reference_loop() {
+  idm::LabelConfig c;
+  c.constrained = false;
+  return c;
+}
+
 // Black frames for inputs built by hand.
 idm::LabelInput screens_at(std::vector<int64_t> ts, int size = 32) {
   idm::LabelInput in;
@@ -46,7 +54,7 @@ TEST(IdmLoop, WorkedTimelineOfSection3_8) {
                              enc(model, data::Event::keyboard(100 * ms, 65, data::KeyAction::Press))});
   model.script_gap(100 * ms, {enc(model, data::Event::mouse(160 * ms, 1, 1))});
   auto in = screens_at({50 * ms, 100 * ms, 150 * ms});
-  idm::Labeler lab(model, {});
+  idm::Labeler lab(model, reference_loop());
   auto out = lab.run(in);
   ASSERT_EQ(out.actions.size(), 3u);  // mouse, press, and the release the checks add at the end
   EXPECT_EQ(out.actions[0].kind, data::EventKind::MouseRaw);
@@ -85,7 +93,7 @@ TEST(IdmLoop, WrapAcrossTenSecondsAndBackwardsStops) {
   model.script_gap(9'950 * ms, {enc(model, data::Event::mouse(10'000 * ms, 1, 0)),
                                 enc(model, data::Event::mouse(9'990 * ms, 2, 0))});
   auto in = screens_at({9'950 * ms, 10'000 * ms});
-  idm::Labeler lab(model, {});
+  idm::Labeler lab(model, reference_loop());
   auto out = lab.run(in);
   ASSERT_EQ(out.actions.size(), 1u);
   EXPECT_EQ(out.actions[0].timestamp_ns, 9'900 * ms);  // 10.000 - tau
@@ -99,7 +107,7 @@ TEST(IdmLoop, TrueTimestampModelsGetTauAddedBack) {
     // format 3: the action at a = 1.010 comes after the frame at 1.100 (a + tau = 1.110 <= 1.150)
     model.script_gap(1'100 * ms, {enc(model, data::Event::mouse(1'010 * ms, 7, 0))});
     auto in = screens_at({1'050 * ms, 1'100 * ms, 1'150 * ms});
-    idm::Labeler lab(model, {});
+    idm::Labeler lab(model, reference_loop());
     auto out = lab.run(in);
     if (true_ts) {
       ASSERT_EQ(out.actions.size(), 1u);
@@ -147,48 +155,179 @@ TEST(IdmLoop, DecodeFailuresEndTheGap) {
   model.script_gap(50 * ms, {{S, v.id("<IMG_CONTEXT>")}});  // an image token: quirk 6, no crash
   model.script_gap(100 * ms, {{S, v.id("<KEYBOARD>"), v.id("<0>"), v.id("<1>"), v.id("<2>"), v.id("<VK_65>"), E}});
   auto in = screens_at({0, 50 * ms, 100 * ms, 150 * ms});
-  idm::Labeler lab(model, {});
+  idm::Labeler lab(model, reference_loop());
   auto out = lab.run(in);
   ASSERT_EQ(out.actions.size(), 1u);
   EXPECT_EQ(out.stats.stop_decode, 3u);
   EXPECT_EQ(out.stats.gaps, 3u);
 }
 
-TEST(IdmLoop, ExactModeEqualsRecomputationTokenForToken) {
+// A scripted model whose logits at an event's type position, where it would say <SCREEN>, give
+// <SCREEN> 1.0 and <KEYBOARD> 0.8, <MOUSE> 0.85 (p(SCREEN) 0.41 > p(MOUSE) 0.31, but p(any action)
+// 0.59): only right after a screen (first_only), or at every type position.
+class MassModel : public idm::ScriptedModel {
+ public:
+  MassModel(idm::ScriptedModelConfig c, bool first_only) : ScriptedModel(std::move(c)), first_only_(first_only) {}
+  std::vector<float> prefill(std::span<const int32_t> t,
+                             std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
+    return shape(ScriptedModel::prefill(t, f));
+  }
+  std::vector<float> append(std::span<const int32_t> t,
+                            std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
+    return shape(ScriptedModel::append(t, f));
+  }
+
+ private:
+  bool first_only_;
+  std::vector<float> shape(std::vector<float> l) {
+    const auto& v = ids().vocabulary();
+    const int32_t S = v.id("<EVENT_START>"), screen = v.id("<SCREEN>");
+    const auto& ctx = context();
+    if (ctx.empty() || ctx.back() != S || l[static_cast<size_t>(screen)] < 1.0f) return l;
+    if (first_only_) {  // the event before this one must be a screen
+      size_t prev = ctx.size() - 1;
+      while (prev-- > 0 && ctx[prev] != S) {
+      }
+      if (prev >= ctx.size() || ctx[prev + 1] != screen) return l;
+    }
+    l[static_cast<size_t>(v.id("<KEYBOARD>"))] = 0.8f;
+    l[static_cast<size_t>(v.id("<MOUSE>"))] = 0.85f;
+    return l;
+  }
+};
+
+TEST(IdmLoop, ConstrainedDecodingKeepsAnActionWhoseDigitsMissTheGap) {
   Fixture f;
-  std::vector<std::vector<int32_t>> traces[3];
-  std::vector<data::Event> actions[3];
-  uint64_t prefills[3];
-  std::vector<int64_t> ts;
-  for (int i = 0; i < 400; ++i) ts.push_back(9'000 * ms + i * 50 * ms);  // crosses the 10 s wrap
-  const CacheMode modes[3] = {CacheMode::Recompute, CacheMode::Exact, CacheMode::Fast};
-  for (int m = 0; m < 3; ++m) {
-    auto c = f.cfg(true, 16);
-    c.hash_policy = true;
-    idm::ScriptedModel model(c);
+  for (bool constrained : {false, true}) {
+    idm::ScriptedModel model(f.cfg(true));
+    // format 3: the gap after 1.050 allows a + tau in [1.050, 1.100], i.e. a in [0.950, 1.000]; the
+    // model's digits say 1.200 (too late): the reference loop stops, constrained decoding keeps the
+    // action at the latest time that fits (hundreds '1' is allowed, then only 1.000 is left).
+    model.script_gap(1'050 * ms, {enc(model, data::Event::mouse(1'200 * ms, 7, -3))});
+    auto in = screens_at({1'000 * ms, 1'050 * ms, 1'100 * ms});
     idm::LabelConfig cfg;
-    cfg.mode = modes[m];
-    cfg.max_context_tokens = 256;  // trims all the time
+    cfg.constrained = constrained;
     idm::Labeler lab(model, cfg);
-    auto in = screens_at(ts);
-    idm::LabelHooks hooks;
-    hooks.trace_tokens = true;
-    auto out = lab.run(in, nullptr, hooks);
-    traces[m] = out.gap_tokens;
-    actions[m] = out.actions;
-    prefills[m] = model.prefills;
-    if (m == 0) {
-      EXPECT_GT(out.stats.actions, 300u);
-      EXPECT_GT(out.stats.stop_time, 10u);
-      EXPECT_GT(out.stats.stop_decode, 100u);
+    auto out = lab.run(in);
+    if (!constrained) {
+      EXPECT_TRUE(out.actions.empty());
+      EXPECT_EQ(out.stats.stop_time, 1u);
+    } else {
+      ASSERT_EQ(out.actions.size(), 1u);
+      EXPECT_EQ(out.actions[0].timestamp_ns, 1'000 * ms);
+      EXPECT_EQ(out.actions[0].dx, 7);
+      EXPECT_EQ(out.actions[0].dy, -3);
+      EXPECT_EQ(out.stats.stop_time, 0u);
     }
   }
-  EXPECT_EQ(traces[1], traces[0]);
-  EXPECT_EQ(actions[1], actions[0]);
-  EXPECT_LT(prefills[1], prefills[0]);
-  // a position-independent model sees the same window contents after evictions, so fast mode too
-  EXPECT_EQ(traces[2], traces[0]);
-  EXPECT_LT(prefills[2], 3u);
+}
+
+TEST(IdmLoop, ConstrainedDecodingWritesOnlyWellFormedEventsInsideTheirGaps) {
+  Fixture f;
+  auto c = f.cfg(true, 16);
+  c.hash_policy = true;  // mouse moves, keys, clicks, scrolls, invalid tokens, early <SCREEN>s
+  idm::ScriptedModel model(c);
+  std::vector<int64_t> ts;
+  for (int i = 0; i < 200; ++i) ts.push_back(9'000 * ms + i * 50 * ms);  // crosses the 10 s wrap
+  auto in = screens_at(ts);
+  idm::Labeler lab(model, {});
+  idm::LabelHooks hooks;
+  hooks.trace_tokens = true;
+  auto out = lab.run(in, nullptr, hooks);
+  const auto& v = model.ids().vocabulary();
+  const std::vector<int32_t> stop = {v.id("<EVENT_START>"), v.id("<SCREEN>")};
+  size_t decoded = 0;
+  for (const auto& step : out.gap_tokens) {
+    if (step == stop) continue;
+    EXPECT_NO_THROW(model.ids().decode(step)) << model.ids().to_text(step);
+    ++decoded;
+  }
+  EXPECT_GT(decoded, 100u);
+  EXPECT_EQ(out.stats.stop_time, 0u);
+  EXPECT_EQ(out.stats.stop_token_limit, 0u);
+  EXPECT_EQ(out.stats.stop_decode + out.stats.no_time_left + out.stats.stop_action_limit, out.stats.gaps);
+  // output times: tau before a time in [previous screen, next screen] (releases the consistency
+  // checks add for keys never released come at the last screen)
+  for (const auto& a : out.actions) {
+    EXPECT_GE(a.timestamp_ns, ts.front() - 100 * ms);
+    EXPECT_LE(a.timestamp_ns, ts.back());
+  }
+  EXPECT_GT(out.stats.actions, out.checks.keys_never_released + out.checks.buttons_never_released);
+}
+
+TEST(IdmLoop, ActionOrScreenIsDecidedOnTheMassOfAllActions) {
+  Fixture f;
+  for (bool constrained : {false, true}) {
+    MassModel model(f.cfg(true), /*first_only=*/true);
+    auto in = screens_at({0, 50 * ms, 100 * ms, 150 * ms});
+    idm::LabelConfig cfg;
+    cfg.constrained = constrained;
+    idm::Labeler lab(model, cfg);
+    auto out = lab.run(in);
+    if (!constrained) {  // argmax: <SCREEN> every time
+      EXPECT_EQ(out.stats.actions, 0u);
+    } else {  // one mouse event per gap, chosen on p(any action) > p(<SCREEN>)
+      EXPECT_EQ(out.stats.actions, 3u);
+      EXPECT_EQ(out.stats.action_by_mass, 3u);
+    }
+  }
+}
+
+TEST(IdmLoop, AGapEndsAfterMaxActionsPerGap) {
+  Fixture f;
+  MassModel model(f.cfg(true), /*first_only=*/false);  // an action at every step, all at the same time
+  auto in = screens_at({0, 50 * ms, 100 * ms});
+  idm::LabelConfig cfg;
+  cfg.max_actions_per_gap = 5;
+  idm::Labeler lab(model, cfg);
+  auto out = lab.run(in);
+  EXPECT_EQ(out.stats.actions, 10u);
+  EXPECT_EQ(out.stats.stop_action_limit, 2u);
+}
+
+TEST(IdmLoop, ExactModeEqualsRecomputationTokenForToken) {
+  Fixture f;
+  for (bool constrained : {false, true}) {
+    SCOPED_TRACE(constrained ? "constrained" : "reference loop");
+    std::vector<std::vector<int32_t>> traces[3];
+    std::vector<data::Event> actions[3];
+    uint64_t prefills[3];
+    std::vector<int64_t> ts;
+    for (int i = 0; i < 400; ++i) ts.push_back(9'000 * ms + i * 50 * ms);  // crosses the 10 s wrap
+    const CacheMode modes[3] = {CacheMode::Recompute, CacheMode::Exact, CacheMode::Fast};
+    for (int m = 0; m < 3; ++m) {
+      auto c = f.cfg(true, 16);
+      c.hash_policy = true;
+      idm::ScriptedModel model(c);
+      idm::LabelConfig cfg;
+      cfg.constrained = constrained;
+      cfg.mode = modes[m];
+      cfg.max_context_tokens = 256;  // trims all the time
+      idm::Labeler lab(model, cfg);
+      auto in = screens_at(ts);
+      idm::LabelHooks hooks;
+      hooks.trace_tokens = true;
+      auto out = lab.run(in, nullptr, hooks);
+      traces[m] = out.gap_tokens;
+      actions[m] = out.actions;
+      prefills[m] = model.prefills;
+      if (m == 0) {
+        EXPECT_GT(out.stats.actions, 300u);
+        if (constrained) {
+          EXPECT_EQ(out.stats.stop_time, 0u);  // every timestamp is chosen inside its gap
+        } else {
+          EXPECT_GT(out.stats.stop_time, 10u);
+        }
+        EXPECT_GT(out.stats.stop_decode, constrained ? 10u : 100u);
+      }
+    }
+    EXPECT_EQ(traces[1], traces[0]);
+    EXPECT_EQ(actions[1], actions[0]);
+    EXPECT_LT(prefills[1], prefills[0]);
+    // a position-independent model sees the same window contents after evictions, so fast mode too
+    EXPECT_EQ(traces[2], traces[0]);
+    EXPECT_LT(prefills[2], 3u);
+  }
 }
 
 TEST(IdmLoop, FastModeKeepsPositionsAndChunkedTrimsFewerTimes) {
