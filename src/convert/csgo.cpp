@@ -6,6 +6,7 @@
 #include "owa/file_ops.hpp"
 #include "owa/messages.hpp"
 #include "owa/writer.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 
@@ -77,6 +78,8 @@ EpisodeResult convert_csgo(const std::string& path, const BatchOptions& batch, c
   r.video = fs::path(r.mcap).replace_extension("." + o.container).string();
   const detail::SourceId source = detail::source_id(path);
   const std::string options = o.options_text();
+  d2e::ensure_output_distinct(r.mcap, {path});  // outputs that are the input under another name
+  d2e::ensure_output_distinct(r.video, {path}, "output video");
   if (!batch.overwrite && detail::up_to_date(r.mcap, "csgo", source, options, r)) return r;
 
   hdf5::File file(path);  // throws: missing, not HDF5, truncated

@@ -6,6 +6,7 @@
 #include "owa/file_ops.hpp"
 #include "owa/messages.hpp"
 #include "owa/writer.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -318,6 +319,9 @@ EpisodeResult convert_vpt(const std::string& jsonl, const BatchOptions& batch, c
     r.error = fmt::format("{}: no video {} next to it", jsonl, video_path.filename().string());
     return r;
   }
+  // The output must not be an input under another name (a video saved as NAME.mcap, converted with
+  // --video-ext .mcap into its own folder): it would be replaced by the file that references it.
+  d2e::ensure_output_distinct(r.mcap, {jsonl, video_path});
   if (!batch.overwrite && detail::up_to_date(r.mcap, "vpt", source, options, r)) return r;
 
   // 1. the action file, up to the first damaged line (read line by line: memory holds the ticks)

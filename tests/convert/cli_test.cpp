@@ -104,6 +104,31 @@ TEST(Cli, VptEpisodesGoThroughOwlsToolsAndTheDataPipeline) {
   EXPECT_TRUE(contains(progress.out, "3/3 episodes")) << progress.out;
 }
 
+// Issue 28 item 5: a source video saved as NAME.mcap, converted into its own folder with --video-ext .mcap, would
+// be replaced by the output that references it; the episode fails instead (exit 1) and the video is untouched.
+TEST(Cli, VptOutputThatIsTheSourceVideoIsRefused) {
+  const std::string d = dir("cli_vpt_same");
+  vpt_episode(d + "/v", "ep", vpt_script(10));
+  fs::rename(d + "/v/ep.mp4", d + "/v/ep.mcap");
+  const std::string before = slurp(d + "/v/ep.mcap");
+  auto r = run_owl("convert vpt '" + d + "/v' -o '" + d + "/v' --video-ext .mcap -q");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, "ep.jsonl: FAILED: ")) << r.out;
+  EXPECT_TRUE(contains(r.out, "is the same file as")) << r.out;
+  EXPECT_TRUE(slurp(d + "/v/ep.mcap") == before) << "the source video was changed";
+  // The same through a symlink: the output folder holds a link named like the output to the video.
+  fs::create_directories(d + "/out");
+  fs::create_symlink(d + "/v/ep.mcap", d + "/out/ep.mcap");
+  r = run_owl("convert vpt '" + d + "/v' -o '" + d + "/out' --video-ext .mcap -q");
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, "is the same file as")) << r.out;
+  EXPECT_TRUE(slurp(d + "/v/ep.mcap") == before) << "the source video was changed";
+  // Into another folder it converts, referencing the video.
+  r = run_owl("convert vpt '" + d + "/v' -o '" + d + "/mcap' --video-ext .mcap -q");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_TRUE(contains(r.out, "ep.mcap: complete, 10 ticks")) << r.out;
+}
+
 TEST(Cli, CsgoFilesGoThroughOwlsToolsAndTheDataPipeline) {
   const std::string d = dir("cli_csgo");
   fs::create_directories(d + "/dataset_dm_expert_othermaps");
