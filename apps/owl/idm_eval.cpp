@@ -3,6 +3,7 @@
 
 #include "idm/eval.hpp"
 #include "idm/plot.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 
@@ -89,6 +90,18 @@ static owl::Command eval_cmd{
         const bool lists = o->gt.ends_with(".txt"), pred_list = o->pred.ends_with(".txt");
         if (dirs != pred_dir || lists != pred_list)
           throw owl::UsageError("GT and PRED must both be files, both directories or both .txt lists");
+        // The reports (--json, --markdown, --csv) must not overwrite what is scored: checked before any work.
+        auto check_reports = [&](const std::vector<fs::path>& inputs) {
+          for (const auto* out : {&o->json, &o->markdown, &o->csv})
+            if (!out->empty()) d2e::ensure_output_distinct(*out, inputs, "report");
+          d2e::ensure_distinct_inputs([&] {
+            std::vector<fs::path> outs;
+            for (const auto* out : {&o->json, &o->markdown, &o->csv})
+              if (!out->empty()) outs.emplace_back(*out);
+            return outs;
+          }());
+        };
+        if (!dirs && !lists) check_reports({o->gt, o->pred});
         if (!o->plot.empty()) fs::create_directories(o->plot);
         if (!dirs && !lists) {
           auto gt = idm::load_track(o->gt);
@@ -133,6 +146,14 @@ static owl::Command eval_cmd{
           }
         }
         if (eps.empty()) throw std::runtime_error("no ground-truth .mcap files found in " + o->gt);
+        {
+          std::vector<fs::path> inputs{o->gt, o->pred};
+          for (const auto& e : eps) {
+            inputs.emplace_back(e.gt);
+            if (!e.pred.empty()) inputs.emplace_back(e.pred);
+          }
+          check_reports(inputs);
+        }
         size_t failed = 0;
         for (auto& e : eps) {
           if (e.error.empty()) {

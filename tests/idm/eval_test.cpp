@@ -332,3 +332,38 @@ TEST(IdmEvalCli, SinglePairPrintsReferenceJsonAndPlots) {
   EXPECT_EQ(bad.rc, 1);
   EXPECT_NE(bad.out.find("nothing.mcap"), std::string::npos) << bad.out;
 }
+
+// Issue 28 item 1: a report (--json, --markdown, --csv) that names an input is refused before any work.
+TEST(IdmEvalCli, ReportsNeverOverwriteWhatIsScored) {
+  TempDir d;
+  synthetic(d.file("gt.mcap"), kEpoch, 0, 6);
+  synthetic(d.file("pred.mcap"), 0, 60, 6);
+  auto bytes = [](const std::string& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(f)), {});
+  };
+  const std::string gt = bytes(d.file("gt.mcap")), pred = bytes(d.file("pred.mcap"));
+  for (const char* flag : {"--json", "--markdown", "--csv"}) {
+    // another name of the ground truth, and the prediction itself
+    for (const std::string& target : {d.path.string() + "/./gt.mcap", d.file("pred.mcap")}) {
+      auto r = d2e_test::run_owl("idm eval " + d.file("gt.mcap") + " " + d.file("pred.mcap") + " " + flag + " " +
+                                 target);
+      EXPECT_EQ(r.rc, 1) << flag << " " << target << ": " << r.out;
+      EXPECT_NE(r.out.find("is the same file as the input"), std::string::npos) << r.out;
+    }
+  }
+  EXPECT_TRUE(bytes(d.file("gt.mcap")) == gt);
+  EXPECT_TRUE(bytes(d.file("pred.mcap")) == pred);
+  // a batch of directories: a report over one of the scored files
+  for (auto* sub : {"g", "p"}) fs::create_directories(d.path / sub);
+  synthetic(d.file("g/ep.mcap"), kEpoch, 0);
+  synthetic(d.file("p/ep.mcap"), 0, 0);
+  const std::string ep = bytes(d.file("p/ep.mcap"));
+  auto r = d2e_test::run_owl("idm eval " + d.file("g") + " " + d.file("p") + " --csv " + d.file("p/ep.mcap"));
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_TRUE(bytes(d.file("p/ep.mcap")) == ep);
+  // distinct reports still work
+  r = d2e_test::run_owl("idm eval " + d.file("gt.mcap") + " " + d.file("pred.mcap") + " --json " + d.file("r.json"));
+  EXPECT_EQ(r.rc, 0) << r.out;
+  EXPECT_TRUE(fs::exists(d.file("r.json")));
+}
