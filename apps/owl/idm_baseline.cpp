@@ -9,6 +9,8 @@
 #include "command.hpp"
 
 #include "idm/baseline.hpp"
+#include "idm/label_batch.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 
@@ -101,6 +103,23 @@ static owl::Command baseline_cmd{
         if (o.inputs.empty() && !o.output.empty()) throw owl::UsageError("idm baseline motion: -o given without INPUT");
         if (o.inputs.empty() && o.save_params.empty())
           throw owl::UsageError("idm baseline motion: nothing to do (give INPUT... -o OUT, or --save-params)");
+        {
+          // what is read (inputs, --fit recordings, --params) is never written over: checked before any work
+          std::vector<std::filesystem::path> read_files(o.fit.begin(), o.fit.end());
+          if (!o.params_path.empty()) read_files.emplace_back(o.params_path);
+          std::vector<std::pair<std::string, std::string>> plan;
+          if (!o.inputs.empty()) plan = idm::plan_outputs(o.inputs, o.output);
+          for (const auto& [in, out] : plan) read_files.emplace_back(in);
+          if (!o.save_params.empty()) {
+            d2e::ensure_output_distinct(o.save_params, read_files, "--save-params file");
+            d2e::ensure_output_distinct(o.save_params + ".tmp", read_files, "temporary --save-params file");
+          }
+          if (!o.save_params.empty()) read_files.emplace_back(o.save_params);
+          for (const auto& [in, out] : plan) {
+            d2e::ensure_output_distinct(out, read_files, "output");
+            d2e::ensure_output_distinct(out + ".tmp", read_files, "temporary output");
+          }
+        }
         const int sz = o.settings.size;
         if (sz < 8 || sz > 2048 || (sz & (sz - 1)) != 0)
           throw owl::UsageError(fmt::format("--size {}: must be a power of two from 8 to 2048", sz));

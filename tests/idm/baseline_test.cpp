@@ -322,3 +322,32 @@ TEST(IdmBaseline, BadInputIsAClearError) {
   expect("idm baseline noop", 2, "INPUT");
   EXPECT_FALSE(fs::exists(dir.path / "o.mcap"));
 }
+
+// Issue 28 item 3: --save-params (or an output) that names an input, a --fit recording or the --params file is
+// refused before any work, and the file is left as it was.
+TEST(IdmBaseline, NeverWritesOverWhatItReads) {
+  TempDir dir;
+  auto shifts = random_shifts(19, 2);
+  const auto pts = pan_video(dir.file("rec.mkv"), shifts);
+  pan_recording(dir.file("rec.mcap"), "rec.mkv", pts, shifts, -2.0, 0.0, -2.0, 0.0, 0);
+  const std::string d = "'" + dir.path.string() + "/";
+  auto r = d2e_test::run_owl("idm baseline motion --fit " + d + "rec.mcap' --save-params " + d + "p.json' -q");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto bytes = [](const std::string& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(f)), {});
+  };
+  const std::string rec = bytes(dir.file("rec.mcap")), params = bytes(dir.file("p.json"));
+  for (const std::string& args : {
+           "rec.mcap' -o " + d + "out.mcap' --params " + d + "p.json' --save-params " + d + "rec.mcap'",
+           "rec.mcap' -o " + d + "out.mcap' --params " + d + "p.json' --save-params " + d + "./p.json'",
+           "rec.mkv' -o " + d + "rec.mcap' --fit " + d + "rec.mcap'",
+       }) {
+    r = d2e_test::run_owl("idm baseline motion " + d + args + " -q");
+    EXPECT_EQ(r.rc, 1) << args << ": " << r.out;
+    EXPECT_NE(r.out.find("is the same file as the input"), std::string::npos) << r.out;
+  }
+  EXPECT_TRUE(bytes(dir.file("rec.mcap")) == rec);
+  EXPECT_TRUE(bytes(dir.file("p.json")) == params);
+  EXPECT_FALSE(fs::exists(dir.path / "out.mcap"));
+}
