@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <filesystem>
 #include <stdexcept>
@@ -68,6 +69,7 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
   };
 
   std::vector<int64_t> raw_times;  // log time of raw motion of >= 3 px
+  std::vector<int64_t> ref_pts;    // the video pts each screen message references
   int64_t video_start_utc = 0;
   int64_t first_screen = -1, last_screen = -1;
   try {
@@ -82,6 +84,8 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
         const int64_t t = static_cast<int64_t>(m.log_time);
         if (first_screen < 0) first_screen = t;
         last_screen = t;
+        auto sc = m.as<owa::ScreenCaptured>();
+        if (sc.media_ref && sc.media_ref->pts_ns) ref_pts.push_back(*sc.media_ref->pts_ns);
       } else if (topic == "mouse/raw") {
         auto e = m.as<owa::RawMouseEvent>();
         if (e.is_relative()) {
@@ -112,6 +116,7 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
   std::vector<int64_t> frame_utc;
   const std::string mkv = fs::path(mcap_path).replace_extension(".mkv").string();
   std::string video_error;
+  int64_t last_pts = INT64_MIN;
   try {
     media::VideoReader vr(mkv);
     vr.decode_all({media::PixelFormat::RGB24, kW, kH}, [&](const media::Image& img) {
@@ -122,17 +127,30 @@ CheckResult check_episode(const std::string& mcap_path, const CheckSpec& spec) {
       }
       grey.push_back(std::move(g));
       frame_utc.push_back(video_start_utc + img.pts_ns);
+      last_pts = std::max(last_pts, img.pts_ns);
     });
   } catch (const std::exception& e) {
     video_error = e.what();
   }
   st.decoded = grey.size();
-  const bool readable = st.has_summary && video_error.empty() && !grey.empty();
+  // Every referenced frame must be in the video: a frame pts more than half a frame interval after the last
+  // decoded one is past the end of a cut-short (or damaged) .mkv, which decodes without error up to there.
+  const int64_t half_frame = static_cast<int64_t>(0.5e9 / std::max(spec.fps, 1.0));
+  int64_t first_missing = INT64_MAX;
+  if (!grey.empty())
+    for (int64_t p : ref_pts)
+      if (p > last_pts + half_frame) ++st.past_video_end, first_missing = std::min(first_missing, p);
+  const bool readable = st.has_summary && video_error.empty() && !grey.empty() && st.past_video_end == 0;
   add("readable", readable, readable ? 1 : 0,
       !st.has_summary        ? "the .mcap has no summary (not finalized; `owl mcap recover` restores it)"
       : !video_error.empty() ? mkv + ": " + video_error
       : grey.empty()         ? mkv + ": no frames"
-                             : "finalized .mcap, .mkv decodes");
+      : st.past_video_end
+          ? fmt::format("{}: {} frames decode, to {:.3f} s; {} of the {} screen messages reference frames after that "
+                        "(from {:.3f} s): the video is cut short or damaged",
+                        mkv, st.decoded, double(last_pts) / 1e9, st.past_video_end, ref_pts.size(),
+                        double(first_missing) / 1e9)
+          : "finalized .mcap, .mkv decodes");
 
   if (spec.seconds > 0)
     add("duration", st.duration_s >= 0.9 * spec.seconds, st.duration_s,

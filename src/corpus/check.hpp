@@ -5,7 +5,8 @@
 //   if (!r.ok()) for (auto& c : r.items) if (!c.ok) puts(c.detail.c_str());
 //
 // Checks (each a CheckItem with its value and limit):
-//  readable   the .mcap has its summary (finalized) and the .mkv decodes
+//  readable   the .mcap has its summary (finalized) and the .mkv decodes, up to the last frame the screen
+//             messages reference (a cut-short .mkv decodes without error, but fewer frames than referenced)
 //  duration   screen span >= 90 % of the asked seconds
 //  frame_rate frames / duration >= 90 % of the capture rate
 //  drops      no dropped frames (video_stats metadata; max_drop_fraction allows a few)
@@ -43,9 +44,10 @@ struct CheckItem {
 
 struct EpisodeStats {
   bool has_summary = false;
-  double duration_s = 0;  // first to last screen message
-  uint64_t frames = 0;    // screen messages
-  uint64_t decoded = 0;   // frames decoded from the .mkv
+  double duration_s = 0;        // first to last screen message
+  uint64_t frames = 0;          // screen messages
+  uint64_t decoded = 0;         // frames decoded from the .mkv
+  uint64_t past_video_end = 0;  // screen messages whose media_ref pts lies after the last decoded frame
   uint64_t drops = 0;
   std::map<std::string, uint64_t> events;  // by topic
   double repeated_fraction = 0;            // of all consecutive frame pairs

@@ -6,3 +6,7 @@ d2e_add_test(NAME corpus_record_test SOURCES record_test.cpp LIBS d2e_corpus LAB
 if(TARGET owl)
   add_dependencies(corpus_record_test owl)
 endif()
+if(TARGET owl)
+  d2e_add_test(NAME corpus_cli_test SOURCES cli_test.cpp LABELS corpus)
+  add_dependencies(corpus_cli_test owl)
+endif()
