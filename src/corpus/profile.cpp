@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +19,19 @@ using nlohmann::json;
 namespace d2e::corpus {
 
 namespace {
+
+// An integer JSON value as an int64_t (one above INT64_MAX as INT64_MAX, so range checks reject it and nothing
+// wraps); false when it is not an integer.
+bool int_value(const json& v, int64_t& out) {
+  if (v.is_number_unsigned()) {
+    const uint64_t u = v.get<uint64_t>();
+    out = u > static_cast<uint64_t>(INT64_MAX) ? INT64_MAX : static_cast<int64_t>(u);
+    return true;
+  }
+  if (!v.is_number_integer()) return false;
+  out = v.get<int64_t>();
+  return true;
+}
 
 // Reads the fields of one JSON object, remembering which were read so that unknown (misspelt)
 // fields are reported; every error names the file and the field path.
@@ -58,9 +72,9 @@ class Obj {
   int integer(const std::string& key, int def, int lo, int hi) {
     const json* v = get(key);
     if (!v) return def;
-    if (!v->is_number_integer()) fail(at(key), "expected an integer");
-    const int64_t d = v->get<int64_t>();
-    if (d < lo || d > hi) fail(at(key), fmt::format("{} is outside [{}, {}]", d, lo, hi));
+    int64_t d = 0;
+    if (!int_value(*v, d)) fail(at(key), "expected an integer");
+    if (d < lo || d > hi) fail(at(key), fmt::format("{} is outside [{}, {}]", v->dump(), lo, hi));
     return static_cast<int>(d);
   }
   Range range(const std::string& key, Range def, double lo, double hi) {
@@ -176,11 +190,12 @@ Profile parse_profile(const std::string& text, const std::string& file) {
   {
     const json* w = o.get("window");
     if (!w) o.fail("window", "missing (required): [width, height]");
-    if (!w->is_array() || w->size() != 2 || !(*w)[0].is_number_integer() || !(*w)[1].is_number_integer())
+    int64_t width = 0, height = 0;
+    if (!w->is_array() || w->size() != 2 || !int_value((*w)[0], width) || !int_value((*w)[1], height))
       o.fail("window", "expected [width, height] in pixels");
-    p.width = (*w)[0].get<int>(), p.height = (*w)[1].get<int>();
-    if (p.width < 160 || p.width > 1920 || p.height < 120 || p.height > 1080 || p.width % 2 || p.height % 2)
-      o.fail("window", fmt::format("{}x{}: need even sizes in 160x120 .. 1920x1080", p.width, p.height));
+    if (width < 160 || width > 1920 || height < 120 || height > 1080 || width % 2 || height % 2)
+      o.fail("window", fmt::format("{}x{}: need even sizes in 160x120 .. 1920x1080", (*w)[0].dump(), (*w)[1].dump()));
+    p.width = static_cast<int>(width), p.height = static_cast<int>(height);
   }
   p.fps = o.num("fps", 20, 5, 60);
   p.max_repeated = o.num("max_repeated", 0.5, 0, 1);
@@ -197,11 +212,13 @@ Profile parse_profile(const std::string& text, const std::string& file) {
     st.key = s.str("key", "");
     if (s.has("key")) check_key(s, s.at("key"), st.key);
     if (const json* c = s.get("click")) {
-      if (!c->is_array() || c->size() != 2 || !(*c)[0].is_number_integer() || !(*c)[1].is_number_integer())
+      int64_t x = 0, y = 0;
+      if (!c->is_array() || c->size() != 2 || !int_value((*c)[0], x) || !int_value((*c)[1], y))
         s.fail(s.at("click"), "expected [x, y]");
-      st.click = {(*c)[0].get<int>(), (*c)[1].get<int>()};
-      if (st.click[0] < 0 || st.click[0] >= p.width || st.click[1] < 0 || st.click[1] >= p.height)
-        s.fail(s.at("click"), "outside the window");
+      if (x < 0 || x >= p.width || y < 0 || y >= p.height)
+        s.fail(s.at("click"),
+               fmt::format("[{}, {}] is outside the {}x{} window", (*c)[0].dump(), (*c)[1].dump(), p.width, p.height));
+      st.click = {static_cast<int>(x), static_cast<int>(y)};
     }
     st.wait_s = s.num("wait_s", 0, 0, 60);
     if (!st.key.empty() + !st.click.empty() > 1) s.fail(s.at("key"), "a step is one key or one click");
@@ -263,13 +280,16 @@ Profile parse_profile(const std::string& text, const std::string& file) {
     }
     if (const json* r = m.get("region")) {
       if (!r->is_array() || r->size() != 4) m.fail(m.at("region"), "expected [x0, y0, x1, y1]");
+      std::vector<int64_t> g;
       for (auto& v : *r) {
-        if (!v.is_number_integer()) m.fail(m.at("region"), "expected integers");
-        p.mouse.region.push_back(v.get<int>());
+        int64_t x = 0;
+        if (!int_value(v, x)) m.fail(m.at("region"), "expected integers");
+        g.push_back(x);
       }
-      const auto& g = p.mouse.region;
       if (g[0] < 0 || g[1] < 0 || g[2] > p.width || g[3] > p.height || g[0] >= g[2] || g[1] >= g[3])
-        m.fail(m.at("region"), "must be a non-empty rectangle inside the window");
+        m.fail(m.at("region"),
+               fmt::format("{} must be a non-empty rectangle inside the {}x{} window", r->dump(), p.width, p.height));
+      for (int64_t x : g) p.mouse.region.push_back(static_cast<int>(x));
     }
     if (p.mouse.click_rate > 0 && p.mouse.buttons.empty() && p.mouse.mode != MouseMode::Off)
       p.mouse.buttons.push_back({});

@@ -82,6 +82,18 @@ TEST(CorpusProfile, ErrorsNameFileAndField) {
       {replace(kGood, R"("window": [640, 480])",
                R"("window": [640, 480], "mouse": {"mode": "absolute", "region": [0, 0, 700, 10]})"),
        "toy.json: mouse.region"},
+      // Issue 28 item 20: integers beyond int's range are out of range, not wrapped into it.
+      {replace(kGood, R"("window": [640, 480])", R"("window": [4294967936, 480])"),
+       "toy.json: window: 4294967936x480: need even sizes"},
+      {replace(kGood, R"("window": [640, 480])",
+               R"("window": [640, 480], "mouse": {"mode": "absolute", "region": [4294967296, 0, 100, 100]})"),
+       "toy.json: mouse.region: [4294967296,0,100,100] must be a non-empty rectangle"},
+      {replace(kGood, R"("window": [640, 480])", R"("window": [640, 480], "start": [{"click": [4294967396, 10]}])"),
+       "toy.json: start[0].click: [4294967396, 10] is outside the 640x480 window"},
+      {replace(kGood, R"("actions": {)", R"("actions": {"max_held": 18446744073709551615, )"),
+       "toy.json: actions.max_held: 18446744073709551615 is outside [1, 6]"},
+      {replace(kGood, R"("actions": {)", R"("actions": {"max_held": 4294967298, )"),
+       "toy.json: actions.max_held: 4294967298 is outside [1, 6]"},
   };
   for (const auto& c : cases) {
     const std::string e = error_of(c.text);
