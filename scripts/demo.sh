@@ -1,24 +1,37 @@
 #!/usr/bin/env bash
-# The main job, on a machine without a display: start Xvfb and a real game (Freedoom in
-# chocolate-doom), play it with xdotool for a while, record everything with ocap into OWAMcap
-# (NAME.mcap + NAME.mkv), then print `owl mcap info` and `owl mcap doctor` of the result.
+# The main job, on a machine without a display, in one command:
+#   1. start Xvfb and a real game (Freedoom in chocolate-doom), play it with xdotool for a while and
+#      record everything with ocap into OWAMcap (OUT.mcap + OUT.mkv); `owl mcap info` and
+#      `owl mcap doctor` of the result;
+#   2. label the recording's video as if it had no input log: with the shipped Generalist-IDM
+#      (models/generalist-idm/, `owl idm label --model`), or, while no model is shipped, with the
+#      motion baseline (`owl idm baseline motion`, parameters in models/motion-freedoom.json);
+#   3. score the labels against the recording's own keyboard and mouse (`owl idm eval`), print a
+#      short summary, write a comparison plot, and print the `owl view` command and the URL of the
+#      side-by-side page (no server is started).
 #
 # usage: scripts/demo.sh [OUT=d2e-demo/doom] [SECONDS=10]
+# writes: OUT.mcap, OUT.mkv, DIR/labels/NAME.mcap, DIR/eval/NAME.json, DIR/eval/NAME.png
+#         (DIR = OUT's folder, NAME = OUT's last part)
 # needs: a build (build/apps/ocap/ocap, build/apps/owl/owl) and the packages xvfb, xdotool,
-#        chocolate-doom and freedoom (scripts/setup.sh installs them).
+#        chocolate-doom and freedoom (scripts/setup.sh installs them), python3.
+# env:   D2E_MODEL=RUN_DIR labels with that model instead of models/generalist-idm.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 OUT=${1:-d2e-demo/doom}
 SECS=${2:-10}
+case $SECS in ''|*[!0-9.]*) echo "demo.sh: SECONDS must be a number of seconds, got '$SECS'" >&2; exit 2 ;; esac
 OCAP=${OCAP:-$root/build/apps/ocap/ocap}
 OWL=${OWL:-$root/build/apps/owl/owl}
+MODEL=${D2E_MODEL:-$root/models/generalist-idm}
+MOTION_PARAMS=$root/models/motion-freedoom.json
 DOOM=/usr/games/chocolate-doom
 WAD=/usr/share/games/doom/freedoom1.wad
 
 die() { echo "demo.sh: $*" >&2; exit 1; }
 [ -x "$OCAP" ] && [ -x "$OWL" ] || die "build first: cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release && cmake --build build"
-for tool in Xvfb xdotool xdpyinfo; do
-  command -v "$tool" >/dev/null || die "$tool is missing (sudo scripts/setup.sh installs it; Debian packages xvfb, xdotool, x11-utils)"
+for tool in Xvfb xdotool xdpyinfo python3; do
+  command -v "$tool" >/dev/null || die "$tool is missing (sudo scripts/setup.sh installs it; Debian packages xvfb, xdotool, x11-utils, python3)"
 done
 [ -x "$DOOM" ] || die "$DOOM is missing (sudo scripts/setup.sh installs it; Debian package chocolate-doom)"
 [ -f "$WAD" ] || die "$WAD is missing (sudo scripts/setup.sh installs it; Debian package freedoom)"
@@ -46,15 +59,18 @@ kill -0 "$GPID" 2>/dev/null || die "chocolate-doom exited at start"
 export DISPLAY=$DISP
 xdotool mousemove 640 360
 
-# the player: walk, turn, shoot, look around with the mouse, until stopped
+# the player: walk, look around with the mouse (small steps every 20 ms, as a hand moves it: what
+# the motion baseline can see), shoot, walk back, until stopped
+right=$(for _ in $(seq 20); do printf 'mousemove_relative -- 6 0 sleep 0.02 '; done)
+left=$(for _ in $(seq 20); do printf 'mousemove_relative -- -6 0 sleep 0.02 '; done)
 (
   while true; do
-    xdotool keydown Up; sleep 0.8; xdotool keyup Up
-    xdotool keydown Left; sleep 0.3; xdotool keyup Left
+    xdotool keydown Up; sleep 0.6; xdotool keyup Up
+    xdotool $right
     xdotool key --delay 80 Control_L Control_L
-    xdotool mousemove_relative -- 40 0; sleep 0.2; xdotool mousemove_relative -- -40 0
+    xdotool $left
     xdotool click 1; xdotool click 4
-    xdotool keydown Right; sleep 0.25; xdotool keyup Right
+    xdotool keydown Down; sleep 0.3; xdotool keyup Down
   done
 ) & DPID=$!
 
@@ -68,3 +84,73 @@ echo "== owl mcap info $OUT.mcap"
 "$OWL" mcap info "$OUT.mcap"
 echo "== owl mcap doctor $OUT.mcap"
 "$OWL" mcap doctor "$OUT.mcap"
+
+# Step 2: labels from the video alone (the .mkv; the recording's input log is not read).
+DIR=$(dirname "$OUT"); NAME=$(basename "$OUT")
+LABELS=$DIR/labels/$NAME.mcap
+EVAL=$DIR/eval
+mkdir -p "$DIR/labels" "$EVAL"
+rm -f "$LABELS"
+echo
+if [ -f "$MODEL/config.json" ]; then
+  WHO="the Generalist-IDM in $MODEL"
+  echo "== owl idm label $OUT.mkv --model $MODEL -o $LABELS"
+  "$OWL" idm label "$OUT.mkv" --model "$MODEL" -o "$LABELS" -q
+else
+  [ -f "$MOTION_PARAMS" ] || die "$MOTION_PARAMS is missing (it is part of the repository)"
+  WHO="the motion baseline"
+  echo "== no shipped model yet ($MODEL has no config.json): labels from the motion baseline instead"
+  echo "== owl idm baseline motion $OUT.mkv --params models/motion-freedoom.json -o $LABELS"
+  "$OWL" idm baseline motion "$OUT.mkv" --params "$MOTION_PARAMS" -o "$LABELS" -q
+fi
+
+# Step 3: score, summarise, plot, and say how to look at it.
+echo "== owl idm eval $OUT.mcap $LABELS --json $EVAL/$NAME.json --plot $EVAL"
+"$OWL" idm eval "$OUT.mcap" "$LABELS" --json "$EVAL/$NAME.json" --plot "$EVAL" >/dev/null 2>"$WORK/eval.err" ||
+  { cat "$WORK/eval.err" >&2; die "owl idm eval failed"; }
+PLOT=$EVAL/$NAME.png
+[ -f "$PLOT" ] || die "owl idm eval wrote no plot $PLOT"
+for f in "$OUT.mcap:gt" "$LABELS:pred"; do  # (a file without one of the topics makes owl warn: not shown)
+  "$OWL" mcap cat "${f%:*}" --json --topics keyboard --topics mouse/raw >"$WORK/${f##*:}.jsonl" 2>"$WORK/cat.err" ||
+    { cat "$WORK/cat.err" >&2; die "owl mcap cat ${f%:*} failed"; }
+done
+python3 - "$EVAL/$NAME.json" "$WORK/gt.jsonl" "$WORK/pred.jsonl" "$WHO" <<'PY'
+import json, sys
+metrics, gt, pred, who = sys.argv[1:5]
+m = json.load(open(metrics))
+
+def actions(path):
+    keys = moves = buttons = 0
+    for line in open(path):
+        msg = json.loads(line)
+        d = msg["data"]
+        if msg["topic"] == "keyboard":
+            keys += d.get("event_type") == "press"
+        else:
+            moves += bool(d.get("last_x") or d.get("last_y"))
+            buttons += bool(d.get("button_flags"))
+    return f"{keys} key presses, {moves} mouse moves, {buttons} mouse button/wheel events"
+
+def num(v):
+    return "n/a" if v is None else f"{v:.2f}"
+
+move, kb = m["mouse_move"], m["keyboard"]
+print()
+print(f"== summary: {who} against the player's own keyboard and mouse "
+      f"({m['summary']['duration_sec']:.1f} s, {m['summary']['num_bins']} bins of {m['config']['bin_size_ms']:g} ms)")
+print(f"   the player made:    {actions(gt)}")
+print(f"   labels predicted:   {actions(pred)}")
+print(f"   mouse Pearson X {num(move['pearson_x'])}, Y {num(move['pearson_y'])} "
+      f"(1 = same motion, 0 = unrelated; n/a: no motion on one side), over {move['sample_count']} bins")
+print(f"   key accuracy {num(kb['key_accuracy'])} over {kb['sample_count']} bins with keys held "
+      f"(n/a: no keys on either side)")
+PY
+VIEW_ROOT=$DIR
+OWL_SHOWN=$OWL
+case $OWL in "$PWD"/*) OWL_SHOWN=${OWL#"$PWD"/} ;; esac
+echo "   plot: $PLOT (dx, dy and the keys over time; ground truth blue, labels orange)"
+echo "   scores: $EVAL/$NAME.json"
+echo
+echo "== side by side in the browser (the video with both sets of keys and mouse moves):"
+echo "   $OWL_SHOWN view $VIEW_ROOT"
+echo "   then open http://127.0.0.1:8765/#/cmp?gt=$NAME.mcap&pred=labels/$NAME.mcap"
