@@ -7,7 +7,7 @@
 #                             keyint 250, 3 B-frames, scene-cut keyframes)
 #   DIR/optimized/ep_NNN.mkv  "optimized x264": owl video transcode $OPTIMIZED_ARGS (CRF 23, preset
 #                             medium, keyframe every 7 frames, tune fastdecode, no B-frames, no scene
-#                             cuts): the fastest setting of the sweep (README, Video section)
+#                             cuts): the fastest setting of the sweep (docs/performance.md, Video decoding)
 # Episodes already present are kept, so an interrupted run can be resumed.
 # Episodes are recorded one at a time (recording several at once on a small machine makes the
 # grabber repeat frames, and repeated frames are cheap to decode): after each recording the
@@ -27,7 +27,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 episodes=8 seconds=60 jobs=2 out="" sweep=0 sweep_episodes=0 sweep_only="" max_repeated=5
-# "optimized x264": the owl video transcode arguments of DIR/optimized (see the README's Video section).
+# "optimized x264": the owl video transcode arguments of DIR/optimized (see docs/performance.md, Video decoding).
 OPTIMIZED_ARGS="-k 7 --tune fastdecode"
 # The sweep: NAME=owl video transcode arguments (CRF 23, preset medium, no B-frames, no scene cuts in all).
 SWEEP=(

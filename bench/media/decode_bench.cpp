@@ -7,7 +7,7 @@
 //   2. optimized x264 + per-frame decoding
 //   3. optimized x264 + the batch decoder (one call per sample)
 // ("optimized x264" = DIR/optimized: keyframe every 7 frames, tune fastdecode, no B-frames; the
-// best images/s of the --sweep below, see the README's Video section)
+// best images/s of the --sweep below, see docs/performance.md, Video decoding)
 //   4. sequential whole-file decoding of the optimized files: the ceiling
 // The configurations run interleaved in short slices so that load from other processes hits
 // them alike. Bytes read are counted by d2e_media's counting AVIOContext (bytes the demuxer
