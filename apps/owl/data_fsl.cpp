@@ -33,6 +33,7 @@ static owl::Command fsl_cmd{
         bool drop_imageless = false;
         std::string on_bad = "error";
         std::string split = "train";
+        std::string nep_scope = "episode";
         unsigned threads = 0;
         owl::VocabOptions vocab;
       };
@@ -47,6 +48,12 @@ static owl::Command fsl_cmd{
           ->capture_default_str();
       app.add_option("--tau", o->tau_ms, "NEP-tau shift of action events in ms (0 = no reordering)")
           ->check(CLI::Range(0.0, 1e7))
+          ->capture_default_str();
+      app.add_option("--nep-scope", o->nep_scope,
+                     "where the NEP-tau order is taken: episode (then packed, so a sequence holds the actions of "
+                     "its first tau) or sequence (the reference: inside each packed sequence, which moves them "
+                     "into the previous one; docs/data-quirks.md)")
+          ->check(CLI::IsMember({"episode", "sequence"}))
           ->capture_default_str();
       app.add_flag("--drop-imageless", o->drop_imageless,
                    "drop sequences without any screen frame (the reference keeps them, see docs/data-quirks.md)");
@@ -122,6 +129,7 @@ static owl::Command fsl_cmd{
         data::FslConfig cfg;
         cfg.seq_len = o->seq_len;
         cfg.tau_ns = std::llround(o->tau_ms * 1e6);
+        cfg.nep_scope = data::parse_nep_scope(o->nep_scope);
         cfg.drop_imageless = o->drop_imageless;
         cfg.media_root = media_root;
         cfg.on_bad = o->on_bad == "skip" ? data::BadEventPolicy::Skip : data::BadEventPolicy::Error;

@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <numeric>
 #include <thread>
 
 #ifdef __SSE2__
@@ -111,7 +112,45 @@ struct SequenceBuilder {
   }
 };
 
+// The episode's NEP-tau order, sorted((shifted timestamp, index)): a linear merge of the screens
+// and the actions when each is key-sorted (input sorted by time), else a stable sort.
+void episode_nep_order(const Event* events, size_t n, int64_t tau, std::vector<uint32_t>& out) {
+  std::vector<uint32_t> screens, actions;
+  bool sorted = true;
+  int64_t last_s = std::numeric_limits<int64_t>::min(), last_a = last_s;
+  for (size_t i = 0; i < n; ++i) {
+    const int64_t k = shifted(events[i], tau);
+    int64_t& last = events[i].is_action() ? last_a : last_s;
+    if (k < last) sorted = false;
+    last = k;
+    (events[i].is_action() ? actions : screens).push_back(static_cast<uint32_t>(i));
+  }
+  out.resize(n);
+  if (!sorted) {
+    std::iota(out.begin(), out.end(), 0u);
+    std::stable_sort(out.begin(), out.end(),
+                     [&](uint32_t a, uint32_t b) { return shifted(events[a], tau) < shifted(events[b], tau); });
+    return;
+  }
+  size_t s = 0, a = 0, o = 0;
+  while (s < screens.size() && a < actions.size()) {
+    const uint32_t x = screens[s], y = actions[a];
+    const int64_t kx = shifted(events[x], tau), ky = shifted(events[y], tau);
+    out[o++] = (ky < kx || (ky == kx && y < x)) ? actions[a++] : screens[s++];
+  }
+  while (s < screens.size()) out[o++] = screens[s++];
+  while (a < actions.size()) out[o++] = actions[a++];
+}
+
 }  // namespace
+
+const char* to_string(NepScope s) { return s == NepScope::Episode ? "episode" : "sequence"; }
+
+NepScope parse_nep_scope(const std::string& s) {
+  if (s == "episode") return NepScope::Episode;
+  if (s == "sequence") return NepScope::Sequence;
+  throw Error(fmt::format("NEP-tau scope must be 'episode' or 'sequence', got '{}'", s));
+}
 
 FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& encoder, const FslConfig& config) {
   if (config.seq_len <= 0) throw Error(fmt::format("sequence length must be positive, got {}", config.seq_len));
@@ -127,6 +166,7 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
   const auto L = static_cast<uint32_t>(config.seq_len);
   const int64_t tau = config.tau_ns;
   SequenceBuilder cur;
+  std::vector<uint32_t> episode_order;
   for (size_t ei = 0; ei < episodes.size(); ++ei) {
     const auto& ep = episodes[ei];
     if (ep.events.size() > std::numeric_limits<uint32_t>::max()) throw Error(ep.path + ": too many events");
@@ -156,7 +196,11 @@ FslPlan plan_fsl(const std::vector<Episode>& episodes, const FactorizedEncoder& 
     };
     const Event* events = ep.events.data();
     const size_t n_events = ep.events.size();
-    for (size_t i = 0; i < n_events; ++i) {
+    // Episode scope: visit the events in the episode's NEP-tau order (stable by original index).
+    episode_order.clear();
+    if (config.nep_scope == NepScope::Episode) episode_nep_order(events, n_events, tau, episode_order);
+    for (size_t k = 0; k < n_events; ++k) {
+      const size_t i = episode_order.empty() ? k : episode_order[k];
       const Event& e = events[i];
       if (auto p = FactorizedEncoder::check(e); p != EncodeProblem::None) [[unlikely]] {
         if (config.on_bad == BadEventPolicy::Error)
@@ -490,6 +534,7 @@ FslBuildResult write_fsl_dataset(const std::vector<Episode>& episodes, const Fac
                {"config",
                 {{"encoder", "factorized"},
                  {"tau_ns", config.tau_ns},
+                 {"nep_scope", to_string(config.nep_scope)},
                  {"action_topics", {"keyboard", "mouse/raw"}},
                  {"drop_imageless", config.drop_imageless},
                  {"on_bad", config.on_bad == BadEventPolicy::Error ? "error" : "skip"},

@@ -5,11 +5,16 @@
 // next event does not fit, or the episode ends, the sequence is closed and right-padded. An
 // event longer than seq_len on its own is skipped and counted (as the reference does).
 //
-// NEP-tau (next-event prediction with a time shift): inside each packed sequence, action events
-// (keyboard, mouse/raw) are ordered as if they happened tau later: the sequence is sorted by
-// (timestamp + (action ? tau : 0), original position). Their tokens keep the true timestamp;
-// only their position moves, and never across sequences (reference fsl_processing.py). tau = 0
-// keeps the original order.
+// NEP-tau (next-event prediction with a time shift): action events (keyboard, mouse/raw) are
+// ordered as if they happened tau later, i.e. sorted by (timestamp + (action ? tau : 0), original
+// position). Their tokens keep the true timestamp; only their position moves. tau = 0 keeps the
+// original order. Where the order is taken (NepScope):
+//   Episode   (default) over the whole episode, then packed greedily in that order: a sequence is
+//             a contiguous run of the episode's NEP-tau order, so the actions of its first tau are
+//             in it, as the labeler's window has them.
+//   Sequence  inside each packed sequence (the reference fsl_processing.py): events never move
+//             across sequences, so the actions of a sequence's first tau move into the previous
+//             sequence and every sequence starts with action-free gaps (docs/data-quirks.md).
 //
 // The result is deterministic: the plan is computed sequentially, and the parallel fill step
 // writes each sequence into its own row, so the output does not depend on the thread count.
@@ -32,11 +37,15 @@ class Progress;
 namespace d2e::data {
 
 enum class BadEventPolicy : uint8_t { Error, Skip };
+enum class NepScope : uint8_t { Episode, Sequence };
+const char* to_string(NepScope s);               // "episode", "sequence"
+NepScope parse_nep_scope(const std::string& s);  // throws Error for anything else
 
 struct FslConfig {
   int32_t seq_len = 8192;
   int64_t tau_ns = 100'000'000;  // NEP-tau shift of action events; 0 = no reordering
-  bool drop_imageless = false;   // drop sequences without any screen event (see docs/data-quirks.md)
+  NepScope nep_scope = NepScope::Episode;
+  bool drop_imageless = false;  // drop sequences without any screen event (see docs/data-quirks.md)
   BadEventPolicy on_bad = BadEventPolicy::Error;
   unsigned threads = 1;
   std::string media_root;  // written to meta.json: the folder episode paths are relative to (frame loader)

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
 #include <random>
 #include <sstream>
 
@@ -106,6 +107,7 @@ TEST(NepTau, MatchesAStableSortByShiftedTimeIncludingTies) {
       FslConfig cfg;
       cfg.seq_len = 1 + static_cast<int32_t>(rng() % 600) + 30;
       cfg.tau_ns = tau;
+      cfg.nep_scope = NepScope::Sequence;  // the reference's
       FslPlan plan = plan_fsl(eps, enc, cfg);
       size_t next = 0;
       for (const auto& s : plan.sequences) {
@@ -124,6 +126,82 @@ TEST(NepTau, MatchesAStableSortByShiftedTimeIncludingTies) {
         ASSERT_EQ(members, want) << "tau " << tau << " trial " << trial;
       }
       ASSERT_EQ(next, ep.events.size());
+    }
+  }
+}
+
+TEST(NepTau, EpisodeScopePacksTheEpisodesOrderInContiguousRuns) {
+  std::mt19937_64 rng(7);
+  auto enc = small_encoder();
+  for (int64_t tau : {int64_t{0}, ms(50), ms(100), ms(200)}) {
+    for (int trial = 0; trial < 30; ++trial) {
+      Episode ep;
+      ep.path = "e";
+      ep.uris = {"x.mkv"};
+      int64_t t = 1'700'000'000'000'000'000;
+      for (int i = 0; i < 300; ++i) {
+        t += static_cast<int64_t>(rng() % 3) * 25'000'000;
+        switch (rng() % 3) {
+          case 0: ep.events.push_back(Event::screen(t, 0, t)); break;
+          case 1: ep.events.push_back(Event::mouse(t, 1, 1)); break;
+          default: ep.events.push_back(Event::keyboard(t, 1, KeyAction::Press)); break;
+        }
+      }
+      if (trial % 5 == 4) std::swap(ep.events[10], ep.events[200]);  // unsorted input: the stable-sort path
+      std::vector<uint32_t> want(ep.events.size());
+      std::iota(want.begin(), want.end(), 0u);
+      std::stable_sort(want.begin(), want.end(), [&](uint32_t a, uint32_t b) {
+        auto key = [&](uint32_t i) { return ep.events[i].timestamp_ns + (ep.events[i].is_action() ? tau : 0); };
+        return key(a) < key(b);
+      });
+      std::vector<Episode> eps = {ep};
+      FslConfig cfg;  // episode scope is the default
+      cfg.seq_len = 1 + static_cast<int32_t>(rng() % 600) + 30;
+      cfg.tau_ns = tau;
+      FslPlan plan = plan_fsl(eps, enc, cfg);
+      // the sequences, concatenated, are the episode's NEP-tau order, each a contiguous run of it
+      std::vector<uint32_t> got;
+      for (const auto& s : plan.sequences) got.insert(got.end(), plan.events_of(s).begin(), plan.events_of(s).end());
+      ASSERT_EQ(got, want) << "tau " << tau << " trial " << trial;
+    }
+  }
+}
+
+TEST(NepTau, EpisodeScopeKeepsActionsInTheFirstGapsOfEverySequence) {
+  // A mouse event in every 50 ms gap, sequences of a few hundred tokens: with the reference's
+  // per-sequence order every sequence but the first begins with tau of action-free gaps (their
+  // actions went to the previous sequence); with episode scope they are where the labeler's window
+  // has them.
+  Episode ep;
+  ep.path = "e";
+  ep.uris = {"x.mkv"};
+  const int64_t t0 = 1'700'000'000'000'000'000;
+  for (int i = 0; i < 400; ++i) {
+    ep.events.push_back(Event::screen(t0 + i * ms(50), 0, i * ms(50)));
+    ep.events.push_back(Event::mouse(t0 + i * ms(50) + ms(20), 3, -1));
+  }
+  std::vector<Episode> eps = {ep};
+  auto enc = small_encoder();
+  for (NepScope scope : {NepScope::Sequence, NepScope::Episode}) {
+    FslConfig cfg;
+    cfg.seq_len = 300;
+    cfg.tau_ns = ms(100);
+    cfg.nep_scope = scope;
+    FslPlan plan = plan_fsl(eps, enc, cfg);
+    ASSERT_GT(plan.sequences.size(), 5u);
+    size_t with_early_action = 0;
+    const size_t middle = plan.sequences.size() - 2;  // neither the first nor the last (the episode's tail)
+    for (size_t k = 1; k + 1 < plan.sequences.size(); ++k) {
+      // does an action follow the sequence's first screen (the first gap the model sees)?
+      auto ev = plan.events_of(plan.sequences[k]);
+      size_t j = 0;
+      while (j < ev.size() && eps[0].events[ev[j]].is_action()) ++j;
+      with_early_action += j + 1 < ev.size() && eps[0].events[ev[j + 1]].is_action();
+    }
+    if (scope == NepScope::Sequence) {
+      EXPECT_EQ(with_early_action, 0u);
+    } else {
+      EXPECT_EQ(with_early_action, middle);
     }
   }
 }
@@ -148,10 +226,10 @@ TEST(FslPacking, GreedyNeverSplitsPadsRightAndKeepsEpisodesApart) {
     ASSERT_EQ(sum, s.num_tokens);
     ASSERT_LE(sum, 2048u);
     events += s.count;
-    // Greedy: the next event of the same episode did not fit.
+    // Greedy: the next event of the same episode did not fit (episode scope: events are packed in
+    // the episode's NEP-tau order, so the next one is the next sequence's first).
     if (r + 1 < plan.sequences.size() && plan.sequences[r + 1].episode == s.episode) {
-      auto first_next = *std::min_element(plan.events_of(plan.sequences[r + 1]).begin(),
-                                          plan.events_of(plan.sequences[r + 1]).end());
+      auto first_next = plan.events_of(plan.sequences[r + 1])[0];
       ASSERT_GT(sum + enc.token_count(eps[s.episode].events[first_next]), 2048u);
     }
     // Row: events back to back, then pad; mask 1...1 0...0.
