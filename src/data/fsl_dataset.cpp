@@ -5,6 +5,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <climits>
+#include <cstdint>
 #include <fstream>
 
 namespace d2e::data {
@@ -68,26 +70,53 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
       throw Error(fmt::format("{}: array shape does not match meta.json ({} x {})", dir, n, seq_len_));
   tokens_ = tokens_file_.as<int32_t>("<i4");
   mask_ = mask_file_.as<uint8_t>("|u1");
-  auto lines = read_jsonl(dir + "/sequences.jsonl");
-  if (static_cast<int64_t>(lines.size()) != n)
-    throw Error(fmt::format("{}/sequences.jsonl: {} lines, meta.json says {} sequences", dir, lines.size(), n));
-  sequences_.reserve(lines.size());
-  for (size_t i = 0; i < lines.size(); ++i) {
-    const json& l = lines[i];
+  // sequences.jsonl: one line parsed at a time (its JSON form is several times the size of the result)
+  const std::string seq_path = dir + "/sequences.jsonl";
+  std::ifstream seq_in(seq_path);
+  if (!seq_in) throw Error(seq_path + ": cannot open");
+  auto u32 = [&](const json& l, const char* key, size_t line) {
+    const json& v = l.at(key);
+    if (!v.is_number_unsigned() || v.get<uint64_t>() > UINT32_MAX)
+      throw Error(fmt::format("{}:{}: {}: an integer from 0 to {} expected, got {}", seq_path, line, key, UINT32_MAX,
+                              v.dump()));
+    return v.get<uint32_t>();
+  };
+  std::string text;
+  size_t line_no = 0;
+  while (std::getline(seq_in, text)) {
+    ++line_no;
+    if (text.empty()) continue;
+    if (static_cast<int64_t>(sequences_.size()) >= n)
+      throw Error(fmt::format("{}: more lines than the {} sequences meta.json says", seq_path, n));
     FslSequenceInfo s;
     try {
-      s.episode = l.at("episode").get<uint32_t>();
-      s.num_tokens = l.at("num_tokens").get<uint32_t>();
-      s.num_events = l.at("num_events").get<uint32_t>();
-      for (const auto& f : l.at("frames"))
-        s.frames.push_back({f.at("uri").get<std::string>(), f.at("pts_ns").get<int64_t>()});
+      json l;
+      try {
+        l = json::parse(text);
+      } catch (const json::exception& e) {
+        throw Error(fmt::format("{}:{}: invalid JSON ({})", seq_path, line_no, e.what()));
+      }
+      s.episode = u32(l, "episode", line_no);
+      s.num_tokens = u32(l, "num_tokens", line_no);
+      s.num_events = u32(l, "num_events", line_no);
+      const json& frames = l.at("frames");
+      if (!frames.is_array())
+        throw Error(fmt::format("{}:{}: frames: an array expected, got {}", seq_path, line_no, frames.type_name()));
+      // every frame is at least one token of the sequence
+      if (frames.size() > s.num_tokens)
+        throw Error(fmt::format("{}:{}: {} frames for {} tokens (each frame takes tokens of the sequence)", seq_path,
+                                line_no, frames.size(), s.num_tokens));
+      s.frames.reserve(frames.size());
+      for (const auto& f : frames) s.frames.push_back({f.at("uri").get<std::string>(), f.at("pts_ns").get<int64_t>()});
     } catch (const json::exception& e) {
-      throw Error(fmt::format("{}/sequences.jsonl:{}: {}", dir, i + 1, e.what()));
+      throw Error(fmt::format("{}:{}: {}", seq_path, line_no, e.what()));
     }
     if (s.num_tokens > static_cast<uint32_t>(seq_len_))
-      throw Error(fmt::format("{}/sequences.jsonl:{}: num_tokens {} > seq_len {}", dir, i + 1, s.num_tokens, seq_len_));
+      throw Error(fmt::format("{}:{}: num_tokens {} > seq_len {}", seq_path, line_no, s.num_tokens, seq_len_));
     sequences_.push_back(std::move(s));
   }
+  if (static_cast<int64_t>(sequences_.size()) != n)
+    throw Error(fmt::format("{}: {} lines, meta.json says {} sequences", seq_path, sequences_.size(), n));
   episodes_ = read_jsonl(dir + "/episodes.jsonl");
 }
 
