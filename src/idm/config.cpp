@@ -5,18 +5,72 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
+#include <type_traits>
 
 namespace d2e::idm {
 
 using nlohmann::json;
 
 namespace {
-template <class T>
-void get_if(const json& j, const char* key, T& v) {
-  if (j.contains(key)) v = j.at(key).get<T>();
+// A value for the messages: the JSON text, cut short.
+std::string shown(const json& v) {
+  std::string s = v.dump();
+  if (s.size() > 40) s = s.substr(0, 37) + "...";
+  return s;
 }
+[[noreturn]] void bad_field(const std::string& field, const json& v, const std::string& expected) {
+  throw std::invalid_argument(fmt::format("{}: {} expected, got {}", field, expected, shown(v)));
+}
+// Typed, range-checked getters: a missing key keeps the default; a value of the wrong type or out of
+// the type's range names the field (a JSON 3e9 never becomes a negative int).
+template <class T>
+void get_if(const json& j, const std::string& prefix, const char* key, T& v) {
+  if (!j.contains(key)) return;
+  const json& x = j.at(key);
+  const std::string field = prefix + key;
+  if constexpr (std::is_same_v<T, bool>) {
+    if (!x.is_boolean()) bad_field(field, x, "true or false");
+    v = x.get<bool>();
+  } else if constexpr (std::is_same_v<T, std::string>) {
+    if (!x.is_string()) bad_field(field, x, "a string");
+    v = x.get<std::string>();
+  } else if constexpr (std::is_floating_point_v<T>) {
+    if (!x.is_number()) bad_field(field, x, "a number");
+    v = x.get<T>();
+  } else {
+    static_assert(std::is_integral_v<T>);
+    const auto lo = std::numeric_limits<T>::min();
+    const auto hi = std::numeric_limits<T>::max();
+    const std::string range = fmt::format("an integer from {} to {}", lo, hi);
+    if (x.is_number_unsigned()) {
+      if (x.get<uint64_t>() > static_cast<uint64_t>(hi)) bad_field(field, x, range);
+      v = static_cast<T>(x.get<uint64_t>());
+    } else if (x.is_number_integer()) {
+      const int64_t i = x.get<int64_t>();
+      if ((std::is_signed_v<T> && i < static_cast<int64_t>(lo)) || (!std::is_signed_v<T> && i < 0) ||
+          (static_cast<uint64_t>(std::max<int64_t>(i, 0)) > static_cast<uint64_t>(hi)))
+        bad_field(field, x, range);
+      v = static_cast<T>(i);
+    } else if (x.is_number_float()) {
+      const double d = x.get<double>();
+      // 2^63 and 2^64 are the first doubles past int64 / uint64
+      if (!std::isfinite(d) || d != std::floor(d) || d < static_cast<double>(lo) || d >= static_cast<double>(hi) + 1.0)
+        bad_field(field, x, range);
+      v = static_cast<T>(d);
+    } else {
+      bad_field(field, x, range);
+    }
+  }
+}
+const json& section(const json& j, const char* key, const std::string& what) {
+  const json& s = j.at(key);
+  if (!s.is_object()) bad_field(std::string("model.") + key, s, "an object (" + what + ")");
+  return s;
+}
+bool positive_finite(double x) { return std::isfinite(x) && x > 0; }
 void need(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument("model config: " + what);
 }
@@ -32,13 +86,26 @@ void ModelConfig::validate() const {
   need(v.hidden > 0 && v.heads > 0 && v.hidden % v.heads == 0,
        fmt::format("vision.hidden {} must be divisible by vision.heads {}", v.hidden, v.heads));
   need(v.layers >= 0 && v.mlp > 0, "vision.layers >= 0 and vision.mlp > 0");
+  need(positive_finite(v.ln_eps) && v.ln_eps <= 1,
+       fmt::format("vision.ln_eps {} must be a positive number of at most 1", v.ln_eps));
   need(lm.hidden > 0 && lm.heads > 0 && lm.hidden % lm.heads == 0,
        fmt::format("lm.hidden {} must be divisible by lm.heads {}", lm.hidden, lm.heads));
   need(lm.head_dim() % 2 == 0, fmt::format("lm head dim {} must be even (rotary)", lm.head_dim()));
   need(lm.kv_heads > 0 && lm.heads % lm.kv_heads == 0,
        fmt::format("lm.heads {} must be a multiple of lm.kv_heads {}", lm.heads, lm.kv_heads));
   need(lm.layers > 0 && lm.ffn > 0, "lm.layers > 0 and lm.ffn > 0");
-  need(vocab_size >= 0, "vocab_size >= 0");
+  need(positive_finite(lm.rms_eps) && lm.rms_eps <= 1,
+       fmt::format("lm.rms_eps {} must be a positive number of at most 1", lm.rms_eps));
+  need(positive_finite(lm.rope_theta), fmt::format("lm.rope_theta {} must be a positive number", lm.rope_theta));
+  need(lm.max_positions > 0, fmt::format("lm.max_positions {} must be positive", lm.max_positions));
+  need(vocab_size >= 0, fmt::format("vocab_size {} must be >= 0", vocab_size));
+  if (vocab_size > 0) {
+    need(pad_id >= 0 && pad_id < vocab_size,
+         fmt::format("pad_id {} must be a token id (0 to vocab_size - 1 = {})", pad_id, vocab_size - 1));
+    need(image_token_id == -1 || (image_token_id >= 0 && image_token_id < vocab_size),
+         fmt::format("image_token_id {} must be a token id (0 to vocab_size - 1 = {}) or -1 (none)", image_token_id,
+                     vocab_size - 1));
+  }
 }
 
 json ModelConfig::to_json() const {
@@ -69,35 +136,40 @@ json ModelConfig::to_json() const {
 }
 
 ModelConfig ModelConfig::from_json(const json& j) {
+  if (!j.is_object()) bad_field("model", j, "an object");
   ModelConfig c;
-  if (j.contains("preset")) c = preset(j.at("preset").get<std::string>());
-  get_if(j, "name", c.name);
+  if (j.contains("preset")) {
+    std::string p;
+    get_if(j, "model.", "preset", p);
+    c = preset(p);
+  }
+  get_if(j, "model.", "name", c.name);
   if (j.contains("vision")) {
-    const json& v = j.at("vision");
-    get_if(v, "image_size", c.vision.image_size);
-    get_if(v, "patch_size", c.vision.patch_size);
-    get_if(v, "hidden", c.vision.hidden);
-    get_if(v, "layers", c.vision.layers);
-    get_if(v, "heads", c.vision.heads);
-    get_if(v, "mlp", c.vision.mlp);
-    get_if(v, "downsample", c.vision.downsample);
-    get_if(v, "ln_eps", c.vision.ln_eps);
+    const json& v = section(j, "vision", "the vision encoder");
+    get_if(v, "model.vision.", "image_size", c.vision.image_size);
+    get_if(v, "model.vision.", "patch_size", c.vision.patch_size);
+    get_if(v, "model.vision.", "hidden", c.vision.hidden);
+    get_if(v, "model.vision.", "layers", c.vision.layers);
+    get_if(v, "model.vision.", "heads", c.vision.heads);
+    get_if(v, "model.vision.", "mlp", c.vision.mlp);
+    get_if(v, "model.vision.", "downsample", c.vision.downsample);
+    get_if(v, "model.vision.", "ln_eps", c.vision.ln_eps);
   }
   if (j.contains("lm")) {
-    const json& l = j.at("lm");
-    get_if(l, "hidden", c.lm.hidden);
-    get_if(l, "layers", c.lm.layers);
-    get_if(l, "heads", c.lm.heads);
-    get_if(l, "kv_heads", c.lm.kv_heads);
-    get_if(l, "ffn", c.lm.ffn);
-    get_if(l, "rms_eps", c.lm.rms_eps);
-    get_if(l, "rope_theta", c.lm.rope_theta);
-    get_if(l, "max_positions", c.lm.max_positions);
-    get_if(l, "tie_embeddings", c.lm.tie_embeddings);
+    const json& l = section(j, "lm", "the language model");
+    get_if(l, "model.lm.", "hidden", c.lm.hidden);
+    get_if(l, "model.lm.", "layers", c.lm.layers);
+    get_if(l, "model.lm.", "heads", c.lm.heads);
+    get_if(l, "model.lm.", "kv_heads", c.lm.kv_heads);
+    get_if(l, "model.lm.", "ffn", c.lm.ffn);
+    get_if(l, "model.lm.", "rms_eps", c.lm.rms_eps);
+    get_if(l, "model.lm.", "rope_theta", c.lm.rope_theta);
+    get_if(l, "model.lm.", "max_positions", c.lm.max_positions);
+    get_if(l, "model.lm.", "tie_embeddings", c.lm.tie_embeddings);
   }
-  get_if(j, "vocab_size", c.vocab_size);
-  get_if(j, "pad_id", c.pad_id);
-  get_if(j, "image_token_id", c.image_token_id);
+  get_if(j, "model.", "vocab_size", c.vocab_size);
+  get_if(j, "model.", "pad_id", c.pad_id);
+  get_if(j, "model.", "image_token_id", c.image_token_id);
   c.validate();
   return c;
 }
@@ -168,19 +240,20 @@ json TrainConfig::to_json() const {
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
+  if (!j.is_object()) bad_field("train", j, "an object");
   TrainConfig t;
-  get_if(j, "micro_batch", t.micro_batch);
-  get_if(j, "grad_accum", t.grad_accum);
-  get_if(j, "lr", t.lr);
-  get_if(j, "min_lr_ratio", t.min_lr_ratio);
-  get_if(j, "warmup_ratio", t.warmup_ratio);
-  get_if(j, "warmup_steps", t.warmup_steps);
-  get_if(j, "weight_decay", t.weight_decay);
-  get_if(j, "beta1", t.beta1);
-  get_if(j, "beta2", t.beta2);
-  get_if(j, "eps", t.eps);
-  get_if(j, "grad_clip", t.grad_clip);
-  get_if(j, "seed", t.seed);
+  get_if(j, "train.", "micro_batch", t.micro_batch);
+  get_if(j, "train.", "grad_accum", t.grad_accum);
+  get_if(j, "train.", "lr", t.lr);
+  get_if(j, "train.", "min_lr_ratio", t.min_lr_ratio);
+  get_if(j, "train.", "warmup_ratio", t.warmup_ratio);
+  get_if(j, "train.", "warmup_steps", t.warmup_steps);
+  get_if(j, "train.", "weight_decay", t.weight_decay);
+  get_if(j, "train.", "beta1", t.beta1);
+  get_if(j, "train.", "beta2", t.beta2);
+  get_if(j, "train.", "eps", t.eps);
+  get_if(j, "train.", "grad_clip", t.grad_clip);
+  get_if(j, "train.", "seed", t.seed);
   return t;
 }
 

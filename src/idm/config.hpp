@@ -11,6 +11,9 @@
 
 namespace d2e::idm {
 
+// The largest NEP-tau a run may have (owl data fsl --tau takes 0 to 1e7 ms).
+inline constexpr int64_t kMaxTauNs = 10'000'000'000'000;
+
 struct VisionConfig {
   int image_size = 64;  // square input side (frames are resized to it)
   int patch_size = 8;
