@@ -1,5 +1,7 @@
 #include "idm/safetensors.hpp"
 
+#include "mcap/crc32.hpp"
+
 #include <fmt/format.h>
 
 #include <cerrno>
@@ -8,6 +10,7 @@
 #include <fstream>
 #include <stdexcept>
 #include <unistd.h>
+#include <vector>
 
 namespace d2e::idm {
 
@@ -33,21 +36,132 @@ void fsync_path(const fs::path& p, bool dir) {
 }
 }  // namespace
 
-void replace_file_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write) {
+namespace {
+
+const char* kChecksumsFile = "checksums.json";
+const char* kChecksumsFormat = "d2e-idm-checksums/1";
+
+fs::path checksums_path(const fs::path& file) {
+  return (file.parent_path().empty() ? fs::path(".") : file.parent_path()) / kChecksumsFile;
+}
+
+// The recorded checksums; throws when the file exists but is not a checksums file.
+json read_checksums(const fs::path& sums) {
+  std::ifstream in(sums);
+  if (!in) return json::object();
+  json j = json::parse(in, nullptr, false);
+  if (j.is_discarded() || !j.is_object() || j.value("format", std::string()) != kChecksumsFormat ||
+      !j.contains("files") || !j["files"].is_object())
+    throw std::runtime_error(
+        fmt::format("{}: not a {} file (corrupt?); the run's weights cannot be verified (remove it to skip the check)",
+                    sums.string(), kChecksumsFormat));
+  return j;
+}
+
+json checksum_entry(const FileChecksum& c) { return {{"size", c.size}, {"crc32", fmt::format("{:08x}", c.crc32)}}; }
+
+void write_checksums(const fs::path& sums, json j) {
+  j["format"] = kChecksumsFormat;
+  j["note"] = "size and CRC-32 (zlib.crc32, hex) of each file when d2e wrote it; a file must match one entry";
+  write_text_atomically(sums, j.dump(2) + "\n");
+}
+
+}  // namespace
+
+FileChecksum file_checksum(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open: {}", path.string(), std::strerror(errno)));
+  FileChecksum c;
+  std::vector<char> buf(1 << 20);
+  while (in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const auto n = static_cast<size_t>(in.gcount());
+    c.crc32 = mcap::crc32_update(c.crc32, buf.data(), n);
+    c.size += n;
+  }
+  if (in.bad()) throw std::runtime_error(fmt::format("{}: read failed: {}", path.string(), std::strerror(errno)));
+  return c;
+}
+
+bool verify_checksum(const fs::path& path) {
+  const fs::path sums = checksums_path(path);
+  std::error_code ec;
+  if (!fs::exists(sums, ec)) return false;
+  const json j = read_checksums(sums);
+  const std::string name = path.filename().string();
+  const json& files = j.at("files");
+  if (!files.contains(name)) return false;
+  const json& entries = files.at(name);
+  const FileChecksum c = file_checksum(path);
+  std::vector<std::string> recorded;
+  if (entries.is_array())
+    for (const auto& e : entries) {
+      if (!e.is_object()) continue;
+      const uint64_t size = e.value("size", uint64_t(0));
+      const std::string crc = e.value("crc32", std::string());
+      if (size == c.size && crc == fmt::format("{:08x}", c.crc32)) return true;
+      recorded.push_back(fmt::format("{} bytes crc32 {}", size, crc));
+    }
+  throw std::runtime_error(
+      fmt::format("{}: corrupt: {} bytes with crc32 {:08x}, but {} records {} (the file changed after d2e wrote it; "
+                  "use an intact copy, or the run's other weights file)",
+                  path.string(), c.size, c.crc32, sums.string(),
+                  recorded.empty() ? std::string("no valid entry") : fmt::format("{}", fmt::join(recorded, " or "))));
+}
+
+void replace_file_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write,
+                             bool record_checksum) {
   fs::path tmp = path;
   tmp += ".tmp";
+  const fs::path sums = checksums_path(path);
+  const std::string name = path.filename().string();
+  json sums_json;
+  bool renamed = false;
   try {
     write(tmp);
     fsync_path(tmp, false);
+    if (record_checksum) {
+      // before the rename: the current file's entry (if it verifies) and the new one
+      try {
+        sums_json = read_checksums(sums);
+      } catch (const std::runtime_error&) {
+        sums_json = json::object();  // an unreadable record is replaced
+      }
+      if (!sums_json.contains("files") || !sums_json["files"].is_object()) sums_json["files"] = json::object();
+      json keep = json::array();
+      std::error_code ec;
+      if (fs::exists(path, ec) && sums_json["files"].contains(name) && sums_json["files"][name].is_array()) {
+        const FileChecksum cur = file_checksum(path);
+        for (const auto& e : sums_json["files"][name])
+          if (e == checksum_entry(cur)) keep.push_back(e);
+      }
+      keep.push_back(checksum_entry(file_checksum(tmp)));
+      sums_json["files"][name] = keep;
+      write_checksums(sums, sums_json);
+    }
     std::error_code ec;
     fs::rename(tmp, path, ec);
     if (ec) throw std::runtime_error(fmt::format("rename {} -> {}: {}", tmp.string(), path.string(), ec.message()));
+    renamed = true;
     fsync_path(path.parent_path().empty() ? fs::path(".") : path.parent_path(), true);
   } catch (const std::exception& e) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw std::runtime_error(
-        fmt::format("writing {} failed ({}); the previous file is unchanged", path.string(), e.what()));
+    if (!renamed) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw std::runtime_error(
+          fmt::format("writing {} failed ({}); the previous file is unchanged", path.string(), e.what()));
+    }
+  }
+  if (record_checksum) {
+    // after the rename: only the new file's entry (on failure the two-entry record stays, which verifies too)
+    json& entries = sums_json["files"][name];
+    if (entries.size() > 1) {
+      entries = json::array({entries.back()});
+      try {
+        write_checksums(sums, sums_json);
+      } catch (const std::exception&) {
+      }
+    }
   }
 }
 
@@ -61,7 +175,7 @@ void write_text_atomically(const fs::path& path, const std::string& text) {
 }
 
 void write_safetensors(const fs::path& path, const std::vector<SafeTensorView>& tensors,
-                       const std::map<std::string, std::string>& metadata) {
+                       const std::map<std::string, std::string>& metadata, bool record_checksum) {
   std::vector<const SafeTensorView*> order;
   for (const auto& t : tensors) order.push_back(&t);
   std::sort(order.begin(), order.end(), [](auto* a, auto* b) { return a->name < b->name; });
@@ -79,20 +193,24 @@ void write_safetensors(const fs::path& path, const std::vector<SafeTensorView>& 
   if (!metadata.empty()) h["__metadata__"] = metadata;
   std::string hs = h.dump();
   while (hs.size() % 8) hs.push_back(' ');
-  replace_file_atomically(path, [&](const fs::path& tmp) {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    uint64_t n = hs.size();
-    unsigned char len[8];
-    for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>(n >> (8 * i));
-    out.write(reinterpret_cast<const char*>(len), 8);
-    out.write(hs.data(), static_cast<std::streamsize>(hs.size()));
-    for (const auto* t : order) out.write(static_cast<const char*>(t->data), static_cast<std::streamsize>(t->bytes));
-    out.flush();
-    if (!out) throw std::runtime_error(fmt::format("{}: write failed: {}", tmp.string(), std::strerror(errno)));
-  });
+  replace_file_atomically(
+      path,
+      [&](const fs::path& tmp) {
+        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+        uint64_t n = hs.size();
+        unsigned char len[8];
+        for (int i = 0; i < 8; ++i) len[i] = static_cast<unsigned char>(n >> (8 * i));
+        out.write(reinterpret_cast<const char*>(len), 8);
+        out.write(hs.data(), static_cast<std::streamsize>(hs.size()));
+        for (const auto* t : order)
+          out.write(static_cast<const char*>(t->data), static_cast<std::streamsize>(t->bytes));
+        out.flush();
+        if (!out) throw std::runtime_error(fmt::format("{}: write failed: {}", tmp.string(), std::strerror(errno)));
+      },
+      record_checksum);
 }
 
-SafetensorsFile SafetensorsFile::read(const fs::path& path) {
+SafetensorsFile SafetensorsFile::read(const fs::path& path, bool with_data) {
   auto fail = [&](const std::string& what) {
     return std::runtime_error(fmt::format("{}: not a valid safetensors file: {}", path.string(), what));
   };
@@ -113,13 +231,18 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path) {
   } catch (const json::exception& e) {
     throw fail(fmt::format("header JSON at offset 8: {}", e.what()));
   }
+  if (!in) throw fail("truncated header");
   if (!h.is_object()) throw fail("header is not a JSON object");
   SafetensorsFile f;
-  f.data.resize(size - 8 - n);
-  in.read(reinterpret_cast<char*>(f.data.data()), static_cast<std::streamsize>(f.data.size()));
-  if (!in) throw fail("truncated data");
+  const uint64_t data_size = size - 8 - n;
+  if (with_data) {
+    f.data.resize(data_size);
+    in.read(reinterpret_cast<char*>(f.data.data()), static_cast<std::streamsize>(f.data.size()));
+    if (!in) throw fail("truncated data");
+  }
   for (auto it = h.begin(); it != h.end(); ++it) {
     if (it.key() == "__metadata__") {
+      if (!it->is_object()) throw fail(fmt::format("__metadata__ is {}, not an object of strings", it->type_name()));
       for (auto m = it->begin(); m != it->end(); ++m) {
         if (!m->is_string()) throw fail(fmt::format("metadata value {} is not a string", m.key()));
         f.metadata[m.key()] = m->get<std::string>();
@@ -127,17 +250,21 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path) {
       continue;
     }
     try {
+      if (!it->is_object())
+        throw fail(fmt::format("tensor {}: its entry is {}, not an object", it.key(), it->type_name()));
       SafeTensorEntry e;
       e.dtype = it->at("dtype").get<std::string>();
       e.shape = it->at("shape").get<std::vector<int64_t>>();
       auto o = it->at("data_offsets").get<std::vector<uint64_t>>();
-      if (o.size() != 2 || o[0] > o[1] || o[1] > f.data.size())
-        throw fail(fmt::format("tensor {}: data_offsets outside the data ({} bytes)", it.key(), f.data.size()));
+      if (o.size() != 2 || o[0] > o[1] || o[1] > data_size)
+        throw fail(fmt::format("tensor {}: data_offsets outside the data ({} bytes)", it.key(), data_size));
       e.begin = o[0];
       e.end = o[1];
       uint64_t cnt = 1;
       for (auto s : e.shape) {
         if (s < 0) throw fail(fmt::format("tensor {}: negative dimension", it.key()));
+        if (s > 0 && cnt > data_size / uint64_t(s) + 1)
+          throw fail(fmt::format("tensor {}: shape [{}] is larger than the file", it.key(), fmt::join(e.shape, ",")));
         cnt *= uint64_t(s);
       }
       if (dtype_size(e.dtype) == 0 || cnt * dtype_size(e.dtype) != e.end - e.begin)
