@@ -2,6 +2,7 @@
 
 #include "owa/reader.hpp"
 #include "util/progress.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 
@@ -102,6 +103,20 @@ std::vector<std::pair<std::string, std::string>> plan_outputs(const std::vector<
   return plan;
 }
 
+void check_outputs(const BatchOptions& opt) {
+  const auto plan = plan_outputs(opt.inputs, opt.output);
+  std::vector<fs::path> protected_files;
+  for (const auto& [in, out] : plan) protected_files.emplace_back(in);
+  if (!opt.prefix_path.empty()) protected_files.emplace_back(opt.prefix_path);
+  if (!opt.model_path.empty()) protected_files.emplace_back(opt.model_path);
+  for (const auto& [in, out] : plan) {
+    d2e::ensure_output_distinct(out, protected_files, "output");
+    d2e::ensure_output_distinct(out + ".tmp", protected_files, "temporary output");
+    if (opt.trace)
+      d2e::ensure_output_distinct(fs::path(out).replace_extension(".trace.txt"), protected_files, "trace output");
+  }
+}
+
 bool output_complete(const std::string& path) {
   if (!fs::is_regular_file(path)) return false;
   try {
@@ -165,8 +180,7 @@ void write_trace(const std::string& output, const data::Vocabulary& vocab, const
   std::ofstream f(path);
   f << "# d2e idm label trace: one line per generation step; " << out.stats.gaps << " gaps, " << out.stats.actions
     << " actions, stops: " << out.stats.stop_decode << " decode/screen, " << out.stats.stop_time << " time, "
-    << out.stats.no_time_left << " no time left, "
-    << out.stats.stop_token_limit << " token limit\n";
+    << out.stats.no_time_left << " no time left, " << out.stats.stop_token_limit << " token limit\n";
   for (const auto& step : out.gap_tokens) {
     for (size_t i = 0; i < step.size(); ++i) {
       const std::string* t = vocab.token(step[i]);
@@ -183,6 +197,7 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
   auto plan = plan_outputs(opt.inputs, opt.output);
   if (plan.empty()) throw std::invalid_argument("no inputs to label (videos or .mcap files)");
   if (opt.shard_count == 0 || opt.shard_index >= opt.shard_count) throw std::invalid_argument("bad shard");
+  check_outputs(opt);
   Labeler lab(model, opt.config);
   std::optional<PrefixInput> prefix;
   if (!opt.prefix_path.empty()) prefix = load_prefix(opt.prefix_path, model, lab.ids(), opt.config.prefix_tokens);

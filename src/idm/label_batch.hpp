@@ -52,6 +52,9 @@ void parse_shard(const std::string& text, unsigned& index, unsigned& count);
 // the output path of each.
 std::vector<std::pair<std::string, std::string>> plan_outputs(const std::vector<std::string>& inputs,
                                                               const std::string& output);
+// Throws d2e::SameFileError (bad input) when an output the batch would write (OUT, OUT.tmp, the trace)
+// is one of its inputs, the few-shot prefix recording or the model: before any work, nothing written.
+void check_outputs(const BatchOptions& opt);
 // True when `path` is a finished pseudo-label file (footer, summary, d2e/idm_label metadata).
 bool output_complete(const std::string& path);
 // Metadata recorded in every output.
