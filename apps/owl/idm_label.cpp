@@ -7,14 +7,21 @@
 #ifdef D2E_HAVE_IDM_TORCH
 #include "command.hpp"
 
+#include "idm/config.hpp"
 #include "idm/inference_model.hpp"
 #include "idm/label_batch.hpp"
+#include "idm_options.hpp"
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <cstdio>
 
 using namespace d2e;
+
+namespace {
+constexpr size_t kMaxTokens = size_t(1) << 24;  // --window, --trim-chunk, --prefix-tokens
+}
 
 static owl::Command label_cmd{
     "idm", "label",
@@ -34,7 +41,8 @@ static owl::Command label_cmd{
       app.add_option("--model", o->model, "run directory or checkpoint of a trained IDM")->required();
       app.add_option("-o,--output", o->b.output, "output directory (or OUT.mcap for a single input)")->required();
       app.add_option("--device", o->device, "cpu or cuda[:N]")->capture_default_str();
-      app.add_option("--threads", o->threads, "CPU threads for the model, split between --segments (0: default)");
+      app.add_option("--threads", o->threads, "CPU threads for the model, split between --segments (0: default)")
+          ->check(CLI::Range(0, 4096));
       app.add_option("--segments", c.segments,
                      "label each input as S time segments in parallel threads, stitched into one output (1: one "
                      "sequential run)")
@@ -42,10 +50,13 @@ static owl::Command label_cmd{
           ->capture_default_str();
       app.add_option("--segment-overlap", c.segment_overlap_s,
                      "seconds of warm-up before each segment whose labels are discarded (default: the time a "
-                     "window of screens spans)");
+                     "window of screens spans)")
+          ->check(owl::finite_range(0, 1e6));
       app.add_option("--window", c.max_context_tokens, "context window in tokens (whole events, FIFO)")
+          ->check(CLI::Range(size_t(1), kMaxTokens))
           ->capture_default_str();
       app.add_option("--max-new-tokens", c.max_new_tokens, "tokens generated per event at most (>= 21 fits scroll)")
+          ->check(CLI::Range(1, 4096))
           ->capture_default_str();
       app.add_flag("--reference-compat", c.reference_compat,
                    "reproduce inference.py's limits: 20 new tokens (no scroll) and the first frame dropped");
@@ -58,15 +69,23 @@ static owl::Command label_cmd{
           ->check(CLI::IsMember({"exact", "fast", "chunked", "recompute"}))
           ->capture_default_str();
       app.add_option("--trim-chunk", c.trim_chunk, "chunked mode: tokens below the window a trim goes down to")
+          ->check(CLI::Range(size_t(1), kMaxTokens))
           ->capture_default_str();
       app.add_option("--temperature", c.decoding.temperature, "sampling temperature (0: greedy)")
+          ->check(owl::finite_range(0, 100))
           ->capture_default_str();
-      app.add_option("--top-p", c.decoding.top_p, "nucleus sampling threshold")->capture_default_str();
+      app.add_option("--top-p", c.decoding.top_p, "nucleus sampling threshold")
+          ->check(owl::finite_above(0, 1))
+          ->capture_default_str();
       app.add_option("--seed", c.decoding.seed, "sampling seed")->capture_default_str();
-      app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input");
-      app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)");
+      app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input (0: all)")
+          ->check(owl::finite_range(0, 1e9));
+      app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)")
+          ->check(owl::finite_range(0, double(idm::kMaxTauNs) / 1e6));
       app.add_option("--prefix", o->b.prefix_path, "few-shot: ground-truth .mcap whose first events fill the window");
-      app.add_option("--prefix-tokens", c.prefix_tokens, "few-shot prefix size in tokens")->capture_default_str();
+      app.add_option("--prefix-tokens", c.prefix_tokens, "few-shot prefix size in tokens")
+          ->check(CLI::Range(size_t(0), kMaxTokens))
+          ->capture_default_str();
       app.add_option("--shard", o->shard,
                      "I/N: label only inputs with index % N == I (default: SLURM_ARRAY_TASK_ID/COUNT or "
                      "JOB_COMPLETION_INDEX with --shard-count)");
@@ -80,7 +99,7 @@ static owl::Command label_cmd{
         auto& b = o->b;
         b.config.mode = idm::parse_cache_mode(o->mode);
         b.config.threads = o->threads;
-        if (o->tau_ms >= 0) b.config.tau_ns = static_cast<int64_t>(o->tau_ms * 1e6);
+        if (o->tau_ms >= 0) b.config.tau_ns = std::llround(o->tau_ms * 1e6);
         if (!b.config.reference_compat && b.config.max_new_tokens < 21)
           std::fprintf(stderr, "warning: --max-new-tokens %d < 21: scroll events cannot be produced\n",
                        b.config.max_new_tokens);
@@ -93,6 +112,7 @@ static owl::Command label_cmd{
         b.progress = !o->quiet;
         b.trace = o->trace;
         b.model_path = o->model;
+        idm::check_outputs(b);  // before the model is loaded
         auto model = idm::open_inference_model(o->model, o->device, o->threads);
         auto r = idm::label_batch(*model, b);
         std::fprintf(
