@@ -3,6 +3,7 @@
 
 #include "idm/config.hpp"
 #include "idm/train.hpp"
+#include "idm_options.hpp"
 
 #include <arpa/inet.h>
 #include <fmt/format.h>
@@ -135,8 +136,11 @@ static owl::Command idm_train_cmd{
                      "run directory (config.json, metrics.jsonl, loss.svg, checkpoint.pt, "
                      "model.safetensors)")
           ->required();
-      app.add_option("-w,--weight", o->weights, "per dataset (in order): sequences per epoch = weight x its size")
-          ->expected(1, 1 << 20);
+      app.add_option("-w,--weight", o->weights,
+                     fmt::format("per dataset (in order): sequences per epoch = weight x its size (0 to {})",
+                                 idm::kMaxDatasetWeight))
+          ->expected(1, 1 << 20)
+          ->check(owl::finite_range(0, idm::kMaxDatasetWeight));
       app.add_option("--val", o->val_dirs, "validation datasets (owl data fsl --split test)")->expected(1, 1 << 20);
       auto* preset = app.add_option("--preset", o->preset, "model preset: tiny, small, internvl3-1b")
                          ->check(CLI::IsMember(idm::ModelConfig::preset_names()))
@@ -173,8 +177,12 @@ static owl::Command idm_train_cmd{
                      "else gloo), gloo, nccl")
           ->check(CLI::IsMember({"auto", "gloo", "nccl"}))
           ->capture_default_str();
-      app.add_option("--workers", o->workers, "frame decoding threads per dataset")->capture_default_str();
-      app.add_option("--prefetch", o->prefetch, "sequences decoded ahead per dataset")->capture_default_str();
+      app.add_option("--workers", o->workers, "frame decoding threads per dataset")
+          ->check(CLI::Range(1u, idm::kMaxWorkers))
+          ->capture_default_str();
+      app.add_option("--prefetch", o->prefetch, "sequences decoded ahead per dataset")
+          ->check(CLI::Range(size_t(1), idm::kMaxPrefetch))
+          ->capture_default_str();
       app.add_option("--media-root", o->media_root, "resolve relative frame uris here (default: each dataset's)");
       app.add_option("--checkpoint-every", o->checkpoint_every, "steps between checkpoints (0 = at the end only)")
           ->capture_default_str();

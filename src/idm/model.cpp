@@ -144,6 +144,50 @@ IdmModelImpl::IdmModelImpl(const ModelConfig& c) : cfg_(c) {
   init_weights();
 }
 
+std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const ModelConfig& c) {
+  c.validate();
+  std::map<std::string, std::vector<int64_t>> p;
+  const auto& v = c.vision;
+  const int64_t d = v.hidden, P = v.patch_size, G = int64_t(v.grid()) * v.grid();
+  p["vision.patch_embed.weight"] = {d, 3, P, P};
+  p["vision.patch_embed.bias"] = {d};
+  p["vision.pos_embed"] = {1, G, d};
+  for (int i = 0; i < v.layers; ++i) {
+    const std::string b = fmt::format("vision.blocks.{}.", i);
+    for (const char* n : {"norm1", "norm2"}) p[b + n + ".weight"] = p[b + n + ".bias"] = {d};
+    p[b + "qkv.weight"] = {3 * d, d};
+    p[b + "qkv.bias"] = {3 * d};
+    p[b + "proj.weight"] = {d, d};
+    p[b + "proj.bias"] = {d};
+    p[b + "fc1.weight"] = {v.mlp, d};
+    p[b + "fc1.bias"] = {v.mlp};
+    p[b + "fc2.weight"] = {d, v.mlp};
+    p[b + "fc2.bias"] = {d};
+  }
+  const int64_t in = d * v.downsample * v.downsample, D = c.lm.hidden;
+  p["projector.norm.weight"] = p["projector.norm.bias"] = {in};
+  p["projector.fc1.weight"] = {D, in};
+  p["projector.fc1.bias"] = {D};
+  p["projector.fc2.weight"] = {D, D};
+  p["projector.fc2.bias"] = {D};
+  const int64_t kv = int64_t(c.lm.kv_heads) * c.lm.head_dim(), V = c.vocab_size, ffn = c.lm.ffn;
+  p["lm.embed_tokens.weight"] = {V, D};
+  for (int i = 0; i < c.lm.layers; ++i) {
+    const std::string b = fmt::format("lm.layers.{}.", i);
+    p[b + "input_layernorm.weight"] = p[b + "post_attention_layernorm.weight"] = {D};
+    p[b + "q_proj.weight"] = {D, D};
+    p[b + "q_proj.bias"] = {D};
+    p[b + "k_proj.weight"] = p[b + "v_proj.weight"] = {kv, D};
+    p[b + "k_proj.bias"] = p[b + "v_proj.bias"] = {kv};
+    p[b + "o_proj.weight"] = {D, D};
+    p[b + "gate_proj.weight"] = p[b + "up_proj.weight"] = {ffn, D};
+    p[b + "down_proj.weight"] = {D, ffn};
+  }
+  p["lm.norm.weight"] = {D};
+  if (!c.lm.tie_embeddings) p["lm.lm_head.weight"] = {V, D};
+  return p;
+}
+
 void IdmModelImpl::init_weights() {
   torch::NoGradGuard ng;
   for (auto& p : named_parameters()) {

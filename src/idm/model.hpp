@@ -139,11 +139,26 @@ LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& token
 
 // Weights as safetensors (parameters only, F32, named as in named_parameters(): docs/idm.md).
 // Import checks that names and shapes match the model exactly (error names the first mismatch).
+// With record_checksum the file's CRC-32 goes into checksums.json beside it (safetensors.hpp).
 void export_safetensors(IdmModelImpl& model, const std::filesystem::path& path,
-                        const std::map<std::string, std::string>& metadata);
+                        const std::map<std::string, std::string>& metadata, bool record_checksum = false);
 void import_safetensors(IdmModelImpl& model, const std::filesystem::path& path);
 // Loads only the model part of a training checkpoint (checkpoint.pt).
 void load_checkpoint_weights(IdmModelImpl& model, const std::filesystem::path& path);
+
+// The parameters IdmModel(c) has (names as in named_parameters(), shapes), computed from the config
+// alone: weights files are checked against them before a model is built.
+std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const ModelConfig& c);
+// Throws std::runtime_error naming `weights` (and `config`, the file mc came from) when the weights
+// cannot be the model's: a safetensors header whose tensors differ from expected_parameter_shapes(mc), a
+// checkpoint smaller than the model's float32 parameters. Reads only a safetensors header.
+void check_weights_match(const ModelConfig& mc, const std::filesystem::path& weights,
+                         const std::filesystem::path& config);
+// A run's config.json: parsed (errors name the file), and its fields that loading and inference read
+// checked (model, vocab, tau_ns, true_timestamps, image_size, image_tokens): errors name the file and
+// the field. Returns the model config.
+nlohmann::json parse_run_config(const std::filesystem::path& path);
+ModelConfig check_run_config(const nlohmann::json& run_config, const std::filesystem::path& path);
 
 // A trained model with its run configuration, from a run directory or a weights file inside one
 // (model.safetensors or checkpoint.pt; a directory prefers model.safetensors).

@@ -7,6 +7,7 @@
 #include "idm/model.hpp"
 #include "idm/safetensors.hpp"
 #include "idm/tokens.hpp"
+#include "util/same_file.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -72,7 +73,8 @@ std::string resolve_dist_backend(const std::string& requested, const std::string
 // ------------------------------------------------------------------------------------------------
 // safetensors <-> model
 
-void export_safetensors(IdmModelImpl& model, const fs::path& path, const std::map<std::string, std::string>& meta) {
+void export_safetensors(IdmModelImpl& model, const fs::path& path, const std::map<std::string, std::string>& meta,
+                        bool record_checksum) {
   std::vector<torch::Tensor> keep;
   std::vector<SafeTensorView> views;
   for (const auto& p : model.named_parameters()) {
@@ -80,7 +82,7 @@ void export_safetensors(IdmModelImpl& model, const fs::path& path, const std::ma
     keep.push_back(t);
     views.push_back({p.key(), "F32", t.sizes().vec(), t.data_ptr(), size_t(t.numel()) * 4});
   }
-  write_safetensors(path, views, meta);
+  write_safetensors(path, views, meta, record_checksum);
 }
 
 void import_safetensors(IdmModelImpl& model, const fs::path& path) {
@@ -106,11 +108,143 @@ void import_safetensors(IdmModelImpl& model, const fs::path& path) {
   }
 }
 
+namespace {
+
+// libtorch's errors carry a C++ backtrace in what(): keep the first line of the message only.
+std::string torch_message(const c10::Error& e) {
+  std::string m = e.what_without_backtrace();
+  if (auto nl = m.find('\n'); nl != std::string::npos) m.resize(nl);
+  return m;
+}
+
+// Reads a checkpoint archive; a damaged or foreign file is bad input naming the file (no backtrace).
+void load_archive(torch::serialize::InputArchive& ar, const fs::path& path) {
+  try {
+    ar.load_from(path.string());
+  } catch (const c10::Error& e) {
+    throw std::runtime_error(
+        fmt::format("{}: not a readable d2e checkpoint (truncated or damaged?): {}", path.string(), torch_message(e)));
+  }
+}
+
+template <class F>
+void from_archive(const fs::path& path, const char* what, F&& f) {
+  try {
+    f();
+  } catch (const c10::Error& e) {
+    throw std::runtime_error(
+        fmt::format("{}: the checkpoint's {} cannot be read (damaged, or a checkpoint of another "
+                    "model): {}",
+                    path.string(), what, torch_message(e)));
+  }
+}
+
+void verify_weights_file(const fs::path& weights) {
+  if (!verify_checksum(weights))
+    fmt::print(stderr, "warning: {}: no checksum recorded in {}; the file is not verified\n", weights.string(),
+               ((weights.parent_path().empty() ? fs::path(".") : weights.parent_path()) / "checksums.json").string());
+}
+
+}  // namespace
+
 void load_checkpoint_weights(IdmModelImpl& model, const fs::path& path) {
   torch::serialize::InputArchive ar, m;
-  ar.load_from(path.string());
-  ar.read("model", m);
-  model.load(m);
+  load_archive(ar, path);
+  from_archive(path, "model weights", [&] {
+    ar.read("model", m);
+    model.load(m);
+  });
+}
+
+void check_weights_match(const ModelConfig& mc, const fs::path& weights, const fs::path& config) {
+  const auto expected = expected_parameter_shapes(mc);
+  if (weights.extension() == ".safetensors") {
+    const auto f = SafetensorsFile::read(weights, false);  // the header only
+    for (const auto& [name, shape] : expected) {
+      auto it = f.tensors.find(name);
+      if (it == f.tensors.end())
+        throw std::runtime_error(fmt::format("{}: tensor {} is missing (the model {} describes has it)",
+                                             weights.string(), name, config.string()));
+      if (it->second.dtype != "F32" || it->second.shape != shape)
+        throw std::runtime_error(fmt::format("{}: tensor {} is {} [{}], the model {} describes expects F32 [{}]",
+                                             weights.string(), name, it->second.dtype, fmt::join(it->second.shape, ","),
+                                             config.string(), fmt::join(shape, ",")));
+    }
+    for (const auto& [name, e] : f.tensors)
+      if (!expected.count(name))
+        throw std::runtime_error(fmt::format("{}: unexpected tensor {} (not in the model {} describes)",
+                                             weights.string(), name, config.string()));
+    return;
+  }
+  // a checkpoint holds at least the float32 parameters (and the optimizer's state)
+  double bytes = 0;
+  for (const auto& [name, shape] : expected) {
+    double n = 4;
+    for (auto d : shape) n *= double(d);
+    bytes += n;
+  }
+  std::error_code ec;
+  const auto size = fs::file_size(weights, ec);
+  if (ec) throw std::runtime_error(fmt::format("{}: cannot read: {}", weights.string(), ec.message()));
+  if (bytes > double(size))
+    throw std::runtime_error(fmt::format(
+        "{}: {} bytes cannot hold the model {} describes ({:.0f} bytes of float32 parameters): the config does not "
+        "match the weights",
+        weights.string(), size, config.string(), bytes));
+}
+
+ModelConfig check_run_config(const json& j, const fs::path& path) {
+  auto fail = [&](const std::string& what) { return std::runtime_error(fmt::format("{}: {}", path.string(), what)); };
+  if (!j.is_object()) throw fail("not a JSON object (a d2e-idm run config expected)");
+  if (!j.contains("model")) throw fail("no \"model\" (not a d2e-idm run config)");
+  ModelConfig mc;
+  try {
+    mc = ModelConfig::from_json(j.at("model"));
+  } catch (const std::exception& e) {
+    throw fail(e.what());
+  }
+  if (mc.vocab_size <= 0) throw fail(fmt::format("model.vocab_size {} must be positive", mc.vocab_size));
+  auto int_field = [&](const json& parent, const std::string& field, const char* key) -> std::optional<int64_t> {
+    if (!parent.contains(key)) return std::nullopt;
+    const json& v = parent.at(key);
+    if (!v.is_number_integer() || (v.is_number_unsigned() && v.get<uint64_t>() > uint64_t(INT64_MAX)))
+      throw fail(fmt::format("{}: an integer expected, got {}", field, v.dump()));
+    return v.get<int64_t>();
+  };
+  if (j.contains("vocab")) {
+    const json& v = j.at("vocab");
+    if (!v.is_object()) throw fail(fmt::format("vocab: an object expected, got {}", v.dump()));
+    if (v.contains("file") && (!v.at("file").is_string() || v.at("file").get<std::string>().empty()))
+      throw fail(fmt::format("vocab.file: a file name expected, got {}", v.at("file").dump()));
+    if (v.contains("hash") && !v.at("hash").is_string())
+      throw fail(fmt::format("vocab.hash: a string expected, got {}", v.at("hash").dump()));
+    if (auto n = int_field(v, "vocab.size", "size"); n && *n != mc.vocab_size)
+      throw fail(fmt::format("vocab.size {} differs from model.vocab_size {}", *n, mc.vocab_size));
+    if (auto n = int_field(v, "vocab.pad_id", "pad_id"); n && *n != mc.pad_id)
+      throw fail(fmt::format("vocab.pad_id {} differs from model.pad_id {}", *n, mc.pad_id));
+  } else {
+    throw fail("no \"vocab\" (not a d2e-idm run config)");
+  }
+  if (auto t = int_field(j, "tau_ns", "tau_ns"); t && (*t < 0 || *t > kMaxTauNs))
+    throw fail(fmt::format("tau_ns {} is outside 0 to {} (owl data fsl --tau takes 0 to 1e7 ms)", *t, kMaxTauNs));
+  if (j.contains("true_timestamps") && !j.at("true_timestamps").is_boolean())
+    throw fail(fmt::format("true_timestamps: true or false expected, got {}", j.at("true_timestamps").dump()));
+  if (auto n = int_field(j, "image_size", "image_size"); n && *n != mc.vision.image_size)
+    throw fail(fmt::format("image_size {} differs from model.vision.image_size {}", *n, mc.vision.image_size));
+  if (auto n = int_field(j, "image_tokens", "image_tokens"); n && *n != mc.image_tokens())
+    throw fail(
+        fmt::format("image_tokens {} differs from the {} tokens per frame model.vision makes", *n, mc.image_tokens()));
+  return mc;
+}
+
+json parse_run_config(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open the run's config.json", path.string()));
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw std::runtime_error(fmt::format("{}: not valid JSON (truncated?): {}", path.string(), e.what()));
+  }
 }
 
 size_t reexport_safetensors(const fs::path& in, const fs::path& out) {
@@ -129,15 +263,12 @@ LoadedRun load_run(const fs::path& p, const std::string& device) {
     r.dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
   }
   const fs::path cfg = r.dir / "config.json";
-  std::ifstream in(cfg);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot open the run's config.json", cfg.string()));
-  try {
-    r.run_config = json::parse(in);
-  } catch (const json::exception& e) {
-    throw std::runtime_error(fmt::format("{}: {}", cfg.string(), e.what()));
-  }
+  r.run_config = parse_run_config(cfg);
+  const ModelConfig mc = check_run_config(r.run_config, cfg);
   if (!fs::exists(r.weights)) throw std::runtime_error(fmt::format("{}: no weights file", r.weights.string()));
-  ModelConfig mc = ModelConfig::from_json(r.run_config.at("model"));
+  // everything that can be checked before the model is built (its memory is the config's to choose)
+  check_weights_match(mc, r.weights, cfg);
+  verify_weights_file(r.weights);
   r.model = IdmModel(mc);
   if (r.weights.extension() == ".safetensors") import_safetensors(*r.model, r.weights);
   else load_checkpoint_weights(*r.model, r.weights);
@@ -269,6 +400,20 @@ Source open_source(const std::string& dir, double weight) {
         fmt::format("{}: encoder {} is not supported (factorized only)", dir, c.value("encoder", std::string())));
   s.image_tokens = c.contains("image") ? c.at("image").value("length", 0) : 0;
   s.tau_ns = c.value("tau_ns", int64_t(0));
+  // Every frame is a run of image tokens in the sequence: a frame list longer than the tokens allow is a
+  // damaged sequences.jsonl (its frames would be decoded, and held in memory, for nothing).
+  const size_t per_frame = size_t(std::max(1, s.image_tokens));
+  const size_t episodes = s.ds->episodes().size();
+  for (size_t i = 0; i < s.ds->size(); ++i) {
+    const auto& q = s.ds->sequence(i);
+    if (q.frames.size() * per_frame > q.num_tokens)
+      throw std::invalid_argument(
+          fmt::format("{}/sequences.jsonl:{}: {} frames of {} image tokens do not fit the sequence's {} tokens", dir,
+                      i + 1, q.frames.size(), per_frame, q.num_tokens));
+    if (!q.frames.empty() && q.episode >= episodes)
+      throw std::invalid_argument(fmt::format(
+          "{}/sequences.jsonl:{}: episode {} is not in episodes.jsonl ({} episodes)", dir, i + 1, q.episode, episodes));
+  }
   return s;
 }
 
@@ -284,11 +429,16 @@ json read_init_config(const std::string& init, fs::path& weights) {
     dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
   }
   if (!fs::exists(weights)) throw std::invalid_argument(fmt::format("--init: {} does not exist", weights.string()));
-  std::ifstream in(dir / "config.json");
-  if (!in) throw std::invalid_argument(fmt::format("--init: {} has no config.json", dir.string()));
-  json c = json::parse(in, nullptr, false);
-  if (c.is_discarded() || !c.contains("model") || !c.contains("vocab"))
+  if (!fs::exists(dir / "config.json"))
+    throw std::invalid_argument(fmt::format("--init: {} has no config.json", dir.string()));
+  json c = parse_run_config(dir / "config.json");
+  if (!c.is_object() || !c.contains("model") || !c.contains("vocab"))
     throw std::invalid_argument(fmt::format("--init: {} is not a d2e-idm run config", (dir / "config.json").string()));
+  const ModelConfig mc = check_run_config(c, dir / "config.json");
+  if (!c.at("vocab").contains("hash"))
+    throw std::invalid_argument(fmt::format("--init: {}: vocab.hash is missing", (dir / "config.json").string()));
+  check_weights_match(mc, weights, dir / "config.json");
+  verify_weights_file(weights);
   return c;
 }
 
@@ -305,6 +455,9 @@ class Stream {
     epoch_len_ = 0;
     for (const auto& s : srcs_) epoch_len_ += share(s);
     if (epoch_len_ == 0) throw std::invalid_argument("the training datasets hold no sequences");
+    if (epoch_len_ > size_t(kMaxRunSequences))
+      throw std::invalid_argument(fmt::format("an epoch of {} sequences (weights x dataset sizes) is more than {}",
+                                              epoch_len_, kMaxRunSequences));
   }
   size_t epoch_len() const { return epoch_len_; }
   Sample at(uint64_t i) {
@@ -352,7 +505,7 @@ struct HostBatch {
 };
 
 HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std::vector<Sample>& samples,
-                     const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size) {
+                     const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size, int vocab_size) {
   HostBatch b;
   int64_t L = 0, F = 0;
   for (size_t i = 0; i < samples.size(); ++i) {
@@ -373,7 +526,14 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     auto tok = ds.tokens(samples[i].row);
     auto am = ds.mask(samples[i].row);
     int64_t* tp = b.tokens[i].data_ptr<int64_t>();
-    for (size_t t = 0; t < tok.size(); ++t) tp[t] = tok[t];
+    for (size_t t = 0; t < tok.size(); ++t) {
+      if (tok[t] < 0 || tok[t] >= vocab_size)
+        throw std::runtime_error(
+            fmt::format("{}/tokens.npy: row {} position {}: token id {} is outside the vocabulary "
+                        "(0 to {}, vocab.json)",
+                        ds.dir(), samples[i].row, t, tok[t], vocab_size - 1));
+      tp[t] = tok[t];
+    }
     for (auto m : am) b.real_tokens += m != 0;
     std::vector<int32_t> padded(tok.begin(), tok.end());
     std::vector<uint8_t> pm(am.begin(), am.end());
@@ -531,6 +691,32 @@ int train(const TrainOptions& o) {
   if (o.train_dirs.empty()) throw std::invalid_argument("no training datasets");
   if (!o.weights.empty() && o.weights.size() != o.train_dirs.size())
     throw std::invalid_argument(fmt::format("{} weights for {} datasets", o.weights.size(), o.train_dirs.size()));
+  for (size_t i = 0; i < o.weights.size(); ++i)
+    if (!std::isfinite(o.weights[i]) || o.weights[i] < 0 || o.weights[i] > kMaxDatasetWeight)
+      throw std::invalid_argument(fmt::format("weight {} of {}: must be a number from 0 to {}", o.weights[i],
+                                              o.train_dirs[i], kMaxDatasetWeight));
+  if (o.workers < 1 || o.workers > kMaxWorkers)
+    throw std::invalid_argument(fmt::format("workers {}: must be 1 to {}", o.workers, kMaxWorkers));
+  if (o.prefetch < 1 || o.prefetch > kMaxPrefetch)
+    throw std::invalid_argument(fmt::format("prefetch {}: must be 1 to {}", o.prefetch, kMaxPrefetch));
+  // The run directory is written (config.json, vocab.json, checkpoints): never a dataset or the --init run.
+  for (const auto* list : {&o.train_dirs, &o.val_dirs})
+    for (const auto& d : *list)
+      if (d2e::same_file(run, d))
+        throw std::invalid_argument(fmt::format(
+            "-o {} is the dataset {}: the run would overwrite its files (vocab.json); choose another run directory "
+            "(nothing was written)",
+            run.string(), d));
+  if (!o.init.empty()) {
+    const fs::path init_dir = fs::is_directory(o.init)                 ? fs::path(o.init)
+                              : fs::path(o.init).parent_path().empty() ? fs::path(".")
+                                                                       : fs::path(o.init).parent_path();
+    if (d2e::same_file(run, init_dir))
+      throw std::invalid_argument(fmt::format(
+          "-o {} is the --init run {}: training would overwrite the initial weights; choose another run directory "
+          "(nothing was written)",
+          run.string(), init_dir.string()));
+  }
 
   // ---- configuration (fresh, or the run's own on --resume)
   json run_cfg, init_cfg;
@@ -539,12 +725,29 @@ int train(const TrainOptions& o) {
   TrainConfig tc;
   const fs::path ckpt = run / "checkpoint.pt";
   if (o.resume) {
-    std::ifstream in(run / "config.json");
-    if (!in) throw std::invalid_argument(fmt::format("--resume: {} has no config.json", run.string()));
-    run_cfg = json::parse(in);
-    mc = ModelConfig::from_json(run_cfg.at("model"));
-    tc = TrainConfig::from_json(run_cfg.at("train"));
+    const fs::path cfg_path = run / "config.json";
+    if (!fs::exists(cfg_path))
+      throw std::invalid_argument(fmt::format("--resume: {} has no config.json", run.string()));
+    run_cfg = parse_run_config(cfg_path);
+    mc = check_run_config(run_cfg, cfg_path);
+    try {
+      if (!run_cfg.contains("train")) throw std::invalid_argument("no \"train\" section");
+      tc = TrainConfig::from_json(run_cfg.at("train"));
+      if (!run_cfg.at("vocab").contains("hash") || !run_cfg.at("vocab").at("hash").is_string())
+        throw std::invalid_argument("vocab.hash: a string expected");
+      for (const char* k : {"total_steps", "global_batch"})
+        if (!run_cfg.contains(k) || !run_cfg.at(k).is_number_integer() || run_cfg.at(k).get<int64_t>() < 1 ||
+            run_cfg.at(k).get<int64_t>() > kMaxRunSequences)
+          throw std::invalid_argument(fmt::format("{}: an integer from 1 to {} expected, got {}", k, kMaxRunSequences,
+                                                  run_cfg.value(k, json()).dump()));
+      if (run_cfg.contains("limit") && !run_cfg.at("limit").is_number_unsigned())
+        throw std::invalid_argument(fmt::format("limit: an integer >= 0 expected, got {}", run_cfg.at("limit").dump()));
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(fmt::format("{}: {}", cfg_path.string(), e.what()));
+    }
     if (!fs::exists(ckpt)) throw std::invalid_argument(fmt::format("--resume: {} does not exist", ckpt.string()));
+    check_weights_match(mc, ckpt, cfg_path);
+    verify_weights_file(ckpt);
   } else {
     json file = json::object();
     if (!o.config_file.empty()) {
@@ -673,6 +876,10 @@ int train(const TrainOptions& o) {
     total = std::max<int64_t>(1, int64_t(stream.epoch_len()) * epochs / G);
   }
 
+  if (total > kMaxRunSequences / G)
+    throw std::invalid_argument(
+        fmt::format("{} steps x global batch {} is more than {} sequences in one run", total, G, kMaxRunSequences));
+
   // ---- torch setup
   const int threads = o.threads > 0
                           ? o.threads
@@ -704,18 +911,27 @@ int train(const TrainOptions& o) {
   Curve curve;
   if (o.resume) {
     torch::serialize::InputArchive ar, m, op;
-    ar.load_from(ckpt.string());
-    ar.read("model", m);
-    model->load(m);
-    ar.read("optimizer", op);
-    opt.load(op);
-    c10::IValue sv;
-    ar.read("step", sv);
-    step = sv.toInt();
-    torch::Tensor gen;
-    ar.read("torch_rng", gen);
-    at::Generator cpu_gen = at::detail::getDefaultCPUGenerator();
-    cpu_gen.set_state(gen);
+    load_archive(ar, ckpt);
+    from_archive(ckpt, "model weights", [&] {
+      ar.read("model", m);
+      model->load(m);
+    });
+    from_archive(ckpt, "optimizer state", [&] {
+      ar.read("optimizer", op);
+      opt.load(op);
+    });
+    from_archive(ckpt, "step and random state", [&] {
+      c10::IValue sv;
+      ar.read("step", sv);
+      step = sv.toInt();
+      torch::Tensor gen;
+      ar.read("torch_rng", gen);
+      at::Generator cpu_gen = at::detail::getDefaultCPUGenerator();
+      cpu_gen.set_state(gen);
+    });
+    if (step < 0 || step > total)
+      throw std::runtime_error(
+          fmt::format("{}: its step {} is outside the run's 0 to {} steps", ckpt.string(), step, total));
   }
 
   // ---- run directory (rank 0 writes)
@@ -777,27 +993,31 @@ int train(const TrainOptions& o) {
 
   auto save_checkpoint = [&](int64_t at_step) {
     if (!lead) return;
-    replace_file_atomically(ckpt, [&](const fs::path& tmp) {
-      torch::serialize::OutputArchive ar, m, op;
-      model->save(m);
-      opt.save(op);
-      ar.write("model", m);
-      ar.write("optimizer", op);
-      ar.write("step", c10::IValue(at_step));
-      ar.write("torch_rng", at::detail::getDefaultCPUGenerator().get_state());
-      ar.write("config", c10::IValue(run_cfg.dump()));
-      // serialise in memory: libtorch's file writer aborts (throws from a destructor) on a full disk
-      std::ostringstream buf;
-      ar.save_to(buf);
-      const std::string bytes = std::move(buf).str();
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-      out.flush();
-      if (!out) throw std::runtime_error(fmt::format("{}: write failed: {}", tmp.string(), std::strerror(errno)));
-    });
+    replace_file_atomically(
+        ckpt,
+        [&](const fs::path& tmp) {
+          torch::serialize::OutputArchive ar, m, op;
+          model->save(m);
+          opt.save(op);
+          ar.write("model", m);
+          ar.write("optimizer", op);
+          ar.write("step", c10::IValue(at_step));
+          ar.write("torch_rng", at::detail::getDefaultCPUGenerator().get_state());
+          ar.write("config", c10::IValue(run_cfg.dump()));
+          // serialise in memory: libtorch's file writer aborts (throws from a destructor) on a full disk
+          std::ostringstream buf;
+          ar.save_to(buf);
+          const std::string bytes = std::move(buf).str();
+          std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+          out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+          out.flush();
+          if (!out) throw std::runtime_error(fmt::format("{}: write failed: {}", tmp.string(), std::strerror(errno)));
+        },
+        /*record_checksum=*/true);
     if (o.export_safetensors)
       export_safetensors(*model, run / "model.safetensors",
-                         {{"format", "d2e-idm/1"}, {"config", run_cfg.dump()}, {"step", std::to_string(at_step)}});
+                         {{"format", "d2e-idm/1"}, {"config", run_cfg.dump()}, {"step", std::to_string(at_step)}},
+                         /*record_checksum=*/true);
   };
 
   // ---- this rank's samples from `step` to the end
@@ -838,7 +1058,7 @@ int train(const TrainOptions& o) {
           x.pixels.assign(fb->pixels.begin() + fr0, fb->pixels.begin() + fr0 + fb->num_frames(s) * fb->frame_bytes());
           fbs.push_back(std::move(x));
         }
-        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size);
+        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
         auto feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
         auto lg = model->forward(hb.tokens.to(device), feats);
         add_loss(st, next_token_loss(lg, hb.tokens, hb.mask, hb.kind, hb.role));
@@ -877,7 +1097,7 @@ int train(const TrainOptions& o) {
         ss.push_back(order[size_t(consumed++)]);
         fbs.push_back(feeder.next(ss.back()));
       }
-      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size);
+      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
       torch::Tensor feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
       torch::Tensor lg;

@@ -11,6 +11,13 @@
 
 namespace d2e::idm {
 
+// Limits on what one run may ask for (bad usage beyond them; docs/idm.md "Limits"): they bound the
+// memory of the sample stream (8 bytes per sequence of an epoch and of a run) and of the frame loaders.
+inline constexpr double kMaxDatasetWeight = 1000;              // -w: sequences per epoch = weight x dataset size
+inline constexpr unsigned kMaxWorkers = 256;                   // --workers
+inline constexpr size_t kMaxPrefetch = 1024;                   // --prefetch
+inline constexpr int64_t kMaxRunSequences = int64_t(1) << 28;  // epoch length, and steps x global batch
+
 struct TrainOptions {
   std::vector<std::string> train_dirs;  // FSL datasets (train split)
   std::vector<double> weights;          // per train dir (empty = all 1): samples per epoch = weight x size

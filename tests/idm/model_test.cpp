@@ -288,3 +288,144 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   EXPECT_LT(w1, 1e-4);
   EXPECT_LT(w2, 1e-4);
 }
+
+// Issue 28 item 16: the shapes weights files are checked against before a model is built are the model's own.
+TEST(IdmModel, ExpectedParameterShapesAreTheModels) {
+  Seq s = make_seq(4);
+  auto tied = micro(s.vocab), untied = micro(s.vocab), tiny = idm::ModelConfig::preset("tiny");
+  untied.lm.tie_embeddings = false;
+  tiny.vocab_size = tied.vocab_size;
+  for (const auto& c : {tied, untied, tiny}) {
+    idm::IdmModel model(c);
+    std::map<std::string, std::vector<int64_t>> actual;
+    for (const auto& p : model->named_parameters()) actual[p.key()] = p.value().sizes().vec();
+    EXPECT_EQ(idm::expected_parameter_shapes(c), actual) << c.name << " tied " << c.lm.tie_embeddings;
+  }
+}
+
+// Issue 28 items 20 and 23: config fields are typed and range-checked, and errors name the field.
+TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
+  auto error_of = [](const json& j) -> std::string {
+    try {
+      idm::ModelConfig::from_json(j);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  auto has = [](const std::string& what, const std::string& needle) { return what.find(needle) != std::string::npos; };
+  EXPECT_PRED2(has, error_of({{"lm", {{"hidden", 3e9}}}}), "model.lm.hidden: an integer from -2147483648");
+  EXPECT_PRED2(has, error_of({{"lm", {{"hidden", 3000000000u}}}}), "model.lm.hidden: an integer");
+  EXPECT_PRED2(has, error_of({{"lm", {{"hidden", 64.5}}}}), "model.lm.hidden: an integer");
+  EXPECT_PRED2(has, error_of({{"lm", {{"hidden", "wide"}}}}), "model.lm.hidden");
+  EXPECT_PRED2(has, error_of({{"lm", {{"tie_embeddings", 1}}}}), "model.lm.tie_embeddings: true or false");
+  EXPECT_PRED2(has, error_of({{"vision", 5}}), "model.vision: an object");
+  EXPECT_PRED2(has, error_of(json::array()), "model: an object");
+  EXPECT_PRED2(has, error_of({{"lm", {{"max_positions", 0}}}}), "lm.max_positions 0 must be positive");
+  EXPECT_PRED2(has, error_of({{"lm", {{"rope_theta", 0}}}}), "lm.rope_theta 0");
+  EXPECT_PRED2(has, error_of({{"lm", {{"rms_eps", -1}}}}), "lm.rms_eps -1");
+  EXPECT_PRED2(has, error_of({{"vision", {{"ln_eps", 0}}}}), "vision.ln_eps 0");
+  EXPECT_PRED2(has, error_of({{"vocab_size", 10}, {"pad_id", 10}}), "pad_id 10 must be a token id");
+  EXPECT_PRED2(has, error_of({{"vocab_size", 10}, {"image_token_id", -7}}), "image_token_id -7");
+  EXPECT_PRED2(has, error_of({{"vocab_size", -1}}), "vocab_size -1");
+  // integral floats are integers; -1 is "no image token"; every preset and its JSON round trip load
+  EXPECT_EQ(idm::ModelConfig::from_json({{"lm", {{"hidden", 512.0}, {"heads", 8}}}}).lm.hidden, 512);
+  EXPECT_EQ(idm::ModelConfig::from_json({{"vocab_size", 10}, {"image_token_id", -1}}).image_token_id, -1);
+  for (const auto& name : idm::ModelConfig::preset_names()) {
+    auto c = idm::ModelConfig::preset(name);
+    c.vocab_size = 300, c.pad_id = 3, c.image_token_id = 299;
+    EXPECT_EQ(idm::ModelConfig::from_json(c.to_json()).to_json(), c.to_json()) << name;
+  }
+  try {
+    idm::TrainConfig::from_json({{"lr", "fast"}});
+    ADD_FAILURE() << "expected an error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_PRED2(has, e.what(), "train.lr: a number expected");
+  }
+  EXPECT_THROW(idm::TrainConfig::from_json({{"micro_batch", 1e10}}), std::invalid_argument);
+}
+
+// Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.
+TEST(IdmSafetensors, HeaderChecksAndHeaderOnlyRead) {
+  const fs::path dir = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_safetensors_header";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::vector<float> a(6, 1.5f);
+  idm::write_safetensors(dir / "ok.safetensors", {{"a", "F32", {2, 3}, a.data(), 24}}, {{"k", "v"}});
+  auto h = idm::SafetensorsFile::read(dir / "ok.safetensors", false);
+  EXPECT_TRUE(h.data.empty());
+  ASSERT_EQ(h.tensors.count("a"), 1u);
+  EXPECT_EQ(h.tensors["a"].shape, (std::vector<int64_t>{2, 3}));
+  EXPECT_EQ(h.metadata["k"], "v");
+  EXPECT_EQ(idm::SafetensorsFile::read(dir / "ok.safetensors").data.size(), 24u);
+  auto craft = [&](const std::string& name, const json& header) {
+    std::string hs = header.dump();
+    while (hs.size() % 8) hs.push_back(' ');
+    std::string out(8, '\0');
+    for (int i = 0; i < 8; ++i) out[size_t(i)] = char((hs.size() >> (8 * i)) & 0xff);
+    std::ofstream(dir / name, std::ios::binary) << out << hs << std::string(24, '\0');
+    return dir / name;
+  };
+  auto error_of = [](const fs::path& p) -> std::string {
+    try {
+      idm::SafetensorsFile::read(p, false);
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  const json entry = {{"dtype", "F32"}, {"shape", {2, 3}}, {"data_offsets", {0, 24}}};
+  EXPECT_NE(error_of(craft("m.safetensors", {{"a", entry}, {"__metadata__", "x"}})).find("__metadata__ is string"),
+            std::string::npos);
+  EXPECT_NE(error_of(craft("m2.safetensors", {{"a", entry}, {"__metadata__", {1, 2}}})).find("__metadata__ is array"),
+            std::string::npos);
+  EXPECT_NE(error_of(craft("e.safetensors", {{"a", "x"}})).find("tensor a: its entry is string"), std::string::npos);
+  EXPECT_NE(
+      error_of(
+          craft("big.safetensors",
+                {{"a",
+                  {{"dtype", "F32"}, {"shape", {int64_t(1) << 40, int64_t(1) << 40, 16}}, {"data_offsets", {0, 24}}}}}))
+          .find("larger than the file"),
+      std::string::npos);
+}
+
+// Issue 28 item 18: files replaced with record_checksum verify; a changed file does not, at any point of a
+// replacement.
+TEST(IdmChecksums, RecordedOnReplaceAndVerified) {
+  const fs::path dir = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_checksums";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path f = dir / "checkpoint.pt";
+  auto put = [&](const std::string& text) {
+    idm::replace_file_atomically(
+        f, [&](const fs::path& tmp) { std::ofstream(tmp, std::ios::binary) << text; }, true);
+  };
+  EXPECT_FALSE(idm::verify_checksum(f.string() + ".other"));  // nothing recorded
+  put("first version");
+  EXPECT_TRUE(idm::verify_checksum(f));
+  json sums = json::parse(std::ifstream(dir / "checksums.json"));
+  ASSERT_EQ(sums["files"]["checkpoint.pt"].size(), 1u);
+  EXPECT_EQ(sums["files"]["checkpoint.pt"][0]["size"], 13);
+  EXPECT_EQ(sums["files"]["checkpoint.pt"][0]["crc32"], "d9e03c03");  // zlib.crc32(b"first version")
+  put("second version");
+  EXPECT_TRUE(idm::verify_checksum(f));
+  // a write that fails leaves the previous file, which still verifies
+  EXPECT_THROW(idm::replace_file_atomically(
+                   f, [](const fs::path&) { throw std::runtime_error("disk full"); }, true),
+               std::runtime_error);
+  EXPECT_TRUE(idm::verify_checksum(f));
+  // changed after writing: refused, naming the file
+  std::ofstream(f, std::ios::binary) << "second versioN";
+  try {
+    idm::verify_checksum(f);
+    ADD_FAILURE() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(f.string() + ": corrupt"), std::string::npos) << e.what();
+  }
+  // a record that is not a checksums file cannot vouch for anything
+  std::ofstream(dir / "checksums.json") << "{";
+  EXPECT_THROW(idm::verify_checksum(f), std::runtime_error);
+  // ... and is replaced by the next write
+  put("third version");
+  EXPECT_TRUE(idm::verify_checksum(f));
+}

@@ -11,6 +11,10 @@ if(TARGET d2e_idm)
   if(TARGET owl)
     d2e_add_test(NAME idm_train_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/train_test.cpp LIBS d2e_idm LABELS idm)
     add_dependencies(idm_train_test owl)
+    # issue 28's idm train/label items against the real owl on a 2-step micro run
+    d2e_add_test(NAME idm_cli_reliability_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/cli_reliability_test.cpp
+                 LIBS nlohmann_json::nlohmann_json LABELS idm)
+    add_dependencies(idm_cli_reliability_test owl)
     # bench/idm/experiment.py --smoke end to end (records 2 short episodes of real games under Xvfb, trains,
     # labels, scores, writes the report; then a cached rerun): a few minutes, so slow.
     find_package(Python3 COMPONENTS Interpreter)
