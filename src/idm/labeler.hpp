@@ -50,8 +50,10 @@ struct LabelConfig {
   // plain argmax with the time stop (also with reference_compat).
   bool constrained = true;
   // At most this many actions per gap (a model that keeps emitting events at the same time would
-  // otherwise never leave a gap once the time stop cannot fire); 0: no limit.
-  size_t max_actions_per_gap = 64;
+  // otherwise never leave a gap once the time stop cannot fire); 0: no limit. Human play has 1-4
+  // events per 50 ms gap after Stage 1 (mouse moves aggregated at 20 Hz); an untrained model that
+  // always prefers actions costs up to 8 x 21 generated tokens per gap.
+  size_t max_actions_per_gap = 8;
   CacheMode mode = CacheMode::Exact;
   size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;
