@@ -1,0 +1,204 @@
+#include "data/synthetic_recording.hpp"
+
+#include "media/errors.hpp"
+#include "media/video_writer.hpp"
+#include "owa/errors.hpp"
+#include "owa/writer.hpp"
+#include "util/error.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <variant>
+
+namespace d2e::data {
+
+namespace {
+
+constexpr int kWorld = 1024;  // world side, pixels (toroidal)
+constexpr int64_t kFrameNs = 50'000'000;
+
+uint64_t splitmix(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+uint8_t clamp8(double v) { return static_cast<uint8_t>(std::clamp(std::lround(v), 0l, 255l)); }
+
+// The world: a periodic colour field (period 256 px in x for red, in y for green, 512 px along the
+// diagonal for blue), darker grid lines every 32 px, and coloured discs.
+std::vector<uint8_t> make_world(std::mt19937_64& rng) {
+  std::vector<uint8_t> w(static_cast<size_t>(kWorld) * kWorld * 3);
+  const double tau = 2 * M_PI;
+  for (int v = 0; v < kWorld; ++v)
+    for (int u = 0; u < kWorld; ++u) {
+      const double grid = (u % 32 == 0 || v % 32 == 0) ? 0.55 : 1.0;
+      uint8_t* p = &w[(static_cast<size_t>(v) * kWorld + u) * 3];
+      p[0] = clamp8(grid * (128 + 80 * std::sin(tau * u / 256.0)));
+      p[1] = clamp8(grid * (128 + 80 * std::sin(tau * v / 256.0)));
+      p[2] = clamp8(grid * (128 + 80 * std::cos(tau * (u + v) / 512.0)));
+    }
+  std::uniform_int_distribution<int> pos(0, kWorld - 1), rad(3, 12), col(0, 255);
+  for (int d = 0; d < 300; ++d) {
+    const int cx = pos(rng), cy = pos(rng), r = rad(rng);
+    const uint8_t c[3] = {static_cast<uint8_t>(col(rng)), static_cast<uint8_t>(col(rng)),
+                          static_cast<uint8_t>(col(rng))};
+    for (int dy = -r; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx) {
+        if (dx * dx + dy * dy > r * r) continue;
+        const int u = (cx + dx + kWorld) % kWorld, v = (cy + dy + kWorld) % kWorld;
+        std::copy(c, c + 3, &w[(static_cast<size_t>(v) * kWorld + u) * 3]);
+      }
+  }
+  return w;
+}
+
+struct TimedMessage {
+  int64_t t;
+  int order;  // screens first at equal times
+  std::variant<owa::ScreenCaptured, owa::RawMouseEvent, owa::KeyboardEvent> msg;
+};
+
+}  // namespace
+
+const std::vector<int>& pan_scene_keys() {
+  static const std::vector<int> k = {0x57, 0x41, 0x53, 0x44};  // W A S D
+  return k;
+}
+
+PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& name, const PanSceneOptions& o,
+                                  uint64_t episode_index) {
+  namespace fs = std::filesystem;
+  if (o.size < 32 || o.size % 2 || o.size > kWorld)
+    throw d2e::Error(fmt::format("pan scene: size must be even and in 32..{}, got {}", kWorld, o.size));
+  if (!(o.seconds > 0) || o.seconds > 24 * 3600)
+    throw d2e::Error(fmt::format("pan scene: seconds must be in (0, 86400], got {}", o.seconds));
+  if (o.max_delta < 1 || o.max_delta > o.size / 2)
+    throw d2e::Error(fmt::format("pan scene: max delta must be in 1..{}, got {}", o.size / 2, o.max_delta));
+  fs::create_directories(dir);
+  PanEpisodeStats st;
+  st.mcap = (fs::path(dir) / (name + ".mcap")).string();
+  st.mkv = (fs::path(dir) / (name + ".mkv")).string();
+
+  std::mt19937_64 rng(splitmix(splitmix(o.seed) ^ splitmix(episode_index + 0x51ED)));
+  const auto world = make_world(rng);
+  const int S = o.size;
+  const int64_t frames = std::max<int64_t>(2, std::llround(o.seconds * 20));
+  const auto& keys = pan_scene_keys();
+  const int nk = static_cast<int>(keys.size());
+  // key blocks: the bottom row, one block per key
+  const int block_h = std::max(4, S / 10), margin = 2, block_w = S / nk - 2 * margin;
+
+  std::vector<TimedMessage> msgs;
+  media::VideoWriterOptions vo;
+  vo.fps_num = 20, vo.fps_den = 1, vo.keyint = 20, vo.crf = o.crf, vo.preset = "veryfast", vo.threads = 1;
+  media::VideoWriter video(st.mkv, S, S, media::InputPixels::RGB24, vo);
+  std::vector<uint8_t> frame(static_cast<size_t>(S) * S * 3);
+
+  int64_t x = static_cast<int64_t>(rng() % kWorld), y = static_cast<int64_t>(rng() % kWorld);
+  double vx = 0, vy = 0;
+  bool moving = false;
+  int spell = 5;
+  std::vector<int64_t> release_frame(keys.size(), -1);  // key held until the screen before this frame
+  std::normal_distribution<double> noise(0.0, 3.0);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::uniform_int_distribution<int64_t> within(5'000'000, 45'000'000);
+
+  for (int64_t k = 0; k < frames; ++k) {
+    const int64_t t = o.t0_ns + k * kFrameNs;
+    // frame k: the view at (x, y), then the key blocks
+    for (int j = 0; j < S; ++j) {
+      const size_t wy = static_cast<size_t>(((y + j) % kWorld + kWorld) % kWorld);
+      for (int i = 0; i < S; ++i) {
+        const size_t wx = static_cast<size_t>(((x + i) % kWorld + kWorld) % kWorld);
+        std::copy_n(&world[(wy * kWorld + wx) * 3], 3, &frame[(static_cast<size_t>(j) * S + i) * 3]);
+      }
+    }
+    for (int b = 0; b < nk; ++b) {
+      const bool held = release_frame[static_cast<size_t>(b)] > k;
+      const uint8_t c = held ? 255 : 0;
+      for (int j = S - margin - block_h; j < S - margin; ++j)
+        for (int i = 0; i < block_w; ++i) {
+          uint8_t* p = &frame[(static_cast<size_t>(j) * S + (b * (S / nk) + margin + i)) * 3];
+          p[0] = p[1] = p[2] = c;
+        }
+    }
+    owa::ScreenCaptured sc;
+    sc.utc_ns = t;
+    sc.shape = owa::Shape{S, S};
+    sc.source_shape = owa::Shape{S, S};
+    sc.media_ref = owa::MediaRef{name + ".mkv", video.write(frame.data())};
+    msgs.push_back({t, 0, sc});
+    ++st.screens;
+    if (k + 1 == frames) break;
+
+    // the gap (t, t + 50 ms): at most one mouse move, which frame k+1 shows
+    if (--spell <= 0) {
+      moving = !moving;
+      spell = moving ? 20 + static_cast<int>(rng() % 61) : 10 + static_cast<int>(rng() % 31);
+    }
+    if (moving) {
+      const double m = o.max_delta;
+      vx = std::clamp(0.85 * vx + noise(rng), -m, m);
+      vy = std::clamp(0.85 * vy + noise(rng), -m, m);
+      const auto dx = static_cast<int64_t>(std::lround(vx)), dy = static_cast<int64_t>(std::lround(vy));
+      if (dx != 0 || dy != 0) {
+        owa::RawMouseEvent me;
+        me.last_x = dx, me.last_y = dy;
+        msgs.push_back({t + 25'000'000, 1, me});
+        ++st.mouse_events;
+        x += dx, y += dy;
+      }
+    } else {
+      vx = vy = 0;
+    }
+    // keys: a press (held 4-16 frames) or the release of a held key, inside the gap
+    for (int b = 0; b < nk; ++b) {
+      auto& rel = release_frame[static_cast<size_t>(b)];
+      if (rel == k + 1) {  // released before frame k+1
+        owa::KeyboardEvent ke;
+        ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Release;
+        msgs.push_back({t + within(rng), 2, ke});
+        ++st.key_events;
+      } else if (rel <= k && uni(rng) < 0.25 / 20) {
+        owa::KeyboardEvent ke;
+        ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Press;
+        msgs.push_back({t + within(rng), 2, ke});
+        ++st.key_events;
+        rel = std::min<int64_t>(frames, k + 1 + 4 + static_cast<int64_t>(rng() % 13));
+      }
+    }
+  }
+  video.finish();
+  // Keys still held at the end are released after the last screen (no key stays down).
+  for (int b = 0; b < nk; ++b)
+    if (release_frame[static_cast<size_t>(b)] >= frames) {
+      owa::KeyboardEvent ke;
+      ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Release;
+      msgs.push_back({o.t0_ns + (frames - 1) * kFrameNs + 1'000'000, 2, ke});
+      ++st.key_events;
+    }
+  std::stable_sort(msgs.begin(), msgs.end(), [](const TimedMessage& a, const TimedMessage& b) {
+    return a.t != b.t ? a.t < b.t : a.order < b.order;
+  });
+  try {
+    owa::Writer w(st.mcap);
+    for (const auto& m : msgs) {
+      const auto lt = static_cast<uint64_t>(m.t);
+      if (auto* s = std::get_if<owa::ScreenCaptured>(&m.msg)) w.write("screen", lt, *s);
+      else if (auto* r = std::get_if<owa::RawMouseEvent>(&m.msg)) w.write("mouse/raw", lt, *r);
+      else w.write("keyboard", lt, std::get<owa::KeyboardEvent>(m.msg));
+    }
+    w.close();
+  } catch (const std::exception& e) {
+    throw d2e::Error(e.what(), st.mcap);
+  }
+  return st;
+}
+
+}  // namespace d2e::data
