@@ -21,18 +21,21 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (fd < 0) return 0;
   if (ftruncate(fd, 0) != 0 || pwrite(fd, data, size, 0) != static_cast<ssize_t>(size)) return 0;
   const std::string path = "/proc/self/fd/" + std::to_string(fd);
-  try {
-    auto f = idm::SafetensorsFile::read(path);
-    if (f.data.size() > size) std::abort();
-    for (const auto& [name, t] : f.tensors) {
-      uint64_t count = 1, bytes = 0;
-      for (int64_t d : t.shape)
-        if (d < 0 || __builtin_mul_overflow(count, static_cast<uint64_t>(d), &count)) std::abort();
-      const size_t item = idm::dtype_size(t.dtype);
-      if (item == 0 || __builtin_mul_overflow(count, item, &bytes)) std::abort();
-      if (t.begin > t.end || t.end - t.begin != bytes || t.end > f.data.size()) std::abort();
+  for (bool with_data : {true, false}) {  // the whole file, and the header-only read
+    try {
+      auto f = idm::SafetensorsFile::read(path, with_data);
+      if (f.data.size() > size) std::abort();
+      for (const auto& [name, t] : f.tensors) {
+        uint64_t count = 1, bytes = 0;
+        for (int64_t d : t.shape)
+          if (d < 0 || __builtin_mul_overflow(count, static_cast<uint64_t>(d), &count)) std::abort();
+        const size_t item = idm::dtype_size(t.dtype);
+        if (item == 0 || __builtin_mul_overflow(count, item, &bytes)) std::abort();
+        if (t.begin > t.end || t.end - t.begin != bytes || t.end > size) std::abort();
+        if (with_data && t.end > f.data.size()) std::abort();
+      }
+    } catch (const std::runtime_error&) {
     }
-  } catch (const std::runtime_error&) {
   }
   return 0;
 }
