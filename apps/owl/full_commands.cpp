@@ -4,7 +4,7 @@
 // equal to those in idm_train.cpp, idm_label.cpp and sim_*.cpp.
 #include "command.hpp"
 
-static owl::Group sim_group{"sim", "MuJoCo tasks: render, scripted-expert demos, policy evaluation"};
+static owl::Group sim_group{"sim", "MuJoCo tasks: list, render, scripted-expert demos, policy training and evaluation"};
 
 #ifndef D2E_OWL_FULL
 #ifdef D2E_FULL_IDM

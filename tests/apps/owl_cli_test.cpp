@@ -43,6 +43,16 @@ TEST(OwlCli, HelpOnEveryCommand) {
   }
 }
 
+TEST(OwlCli, EachGroupsDescriptionNamesWhatItsSubcommandsDo) {
+  // `owl sim --help` described the group as "render, scripted-expert demos, policy evaluation"
+  // while it also trains (issue 27 item 5).
+  auto r = owl("--help");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  const auto line = r.out.substr(r.out.find("\n  sim "), 120);
+  for (auto word : {"list", "render", "demos", "training", "evaluation"})
+    EXPECT_NE(line.find(word), std::string::npos) << word << " in: " << line;
+}
+
 TEST(OwlCli, ExitCodes) {
   EXPECT_EQ(owl("").rc, 2);
   EXPECT_EQ(owl("mcap info").rc, 2);             // missing FILE
