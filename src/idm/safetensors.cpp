@@ -128,12 +128,13 @@ void replace_file_atomically(const fs::path& path, const std::function<void(cons
         sums_json = json::object();  // an unreadable record is replaced
       }
       if (!sums_json.contains("files") || !sums_json["files"].is_object()) sums_json["files"] = json::object();
+      // the current file matches one of the recorded entries (normally one; more after a crash between the
+      // two writes of the record): keep the last few, so that it still verifies until the rename
       json keep = json::array();
       std::error_code ec;
       if (fs::exists(path, ec) && sums_json["files"].contains(name) && sums_json["files"][name].is_array()) {
-        const FileChecksum cur = file_checksum(path);
-        for (const auto& e : sums_json["files"][name])
-          if (e == checksum_entry(cur)) keep.push_back(e);
+        const json& old = sums_json["files"][name];
+        for (size_t i = old.size() > 3 ? old.size() - 3 : 0; i < old.size(); ++i) keep.push_back(old[i]);
       }
       keep.push_back(checksum_entry(file_checksum(tmp)));
       sums_json["files"][name] = keep;

@@ -409,6 +409,17 @@ TEST(IdmChecksums, RecordedOnReplaceAndVerified) {
   EXPECT_EQ(sums["files"]["checkpoint.pt"][0]["crc32"], "d9e03c03");  // zlib.crc32(b"first version")
   put("second version");
   EXPECT_TRUE(idm::verify_checksum(f));
+  EXPECT_EQ(json::parse(std::ifstream(dir / "checksums.json"))["files"]["checkpoint.pt"].size(), 1u);
+  // a crash between the record's two writes leaves both entries: either file verifies, and the next write goes on
+  {
+    json two = json::parse(std::ifstream(dir / "checksums.json"));
+    two["files"]["checkpoint.pt"].push_back({{"size", 11}, {"crc32", "00000000"}});
+    std::ofstream(dir / "checksums.json") << two.dump();
+  }
+  EXPECT_TRUE(idm::verify_checksum(f));
+  put("second version");
+  EXPECT_TRUE(idm::verify_checksum(f));
+  EXPECT_EQ(json::parse(std::ifstream(dir / "checksums.json"))["files"]["checkpoint.pt"].size(), 1u);
   // a write that fails leaves the previous file, which still verifies
   EXPECT_THROW(idm::replace_file_atomically(
                    f, [](const fs::path&) { throw std::runtime_error("disk full"); }, true),
