@@ -91,7 +91,10 @@ for t in "${targets[@]}"; do
         '\x00\x00\x80\x3f\x00\x00\x00\x40\x00\x00\x40\x40\x00\x00\x80\x40'
       safetensors_seed "$seeds/two.safetensors" \
         '{"b":{"dtype":"I64","shape":[1],"data_offsets":[0,8]},"c":{"dtype":"U8","shape":[3],"data_offsets":[8,11]}}' \
-        '\x01\x00\x00\x00\x00\x00\x00\x00\x01\x02\x03' ;;
+        '\x01\x00\x00\x00\x00\x00\x00\x00\x01\x02\x03'
+      # once accepted: an element count x dtype size that wraps to 0 bytes (fixed with overflow checks)
+      safetensors_seed "$seeds/wrap-f64.safetensors" \
+        '{"a":{"dtype":"F64","shape":[2305843009213693952],"data_offsets":[0,0]}}' '' ;;
   esac
   secs=$((total * $(weight_of "$name") / weights))
   ((secs >= 1)) || secs=1

@@ -261,14 +261,15 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path, bool with_data) {
         throw fail(fmt::format("tensor {}: data_offsets outside the data ({} bytes)", it.key(), data_size));
       e.begin = o[0];
       e.end = o[1];
-      uint64_t cnt = 1;
+      uint64_t cnt = 1, bytes = 0;
       for (auto s : e.shape) {
         if (s < 0) throw fail(fmt::format("tensor {}: negative dimension", it.key()));
-        if (s > 0 && cnt > data_size / uint64_t(s) + 1)
+        // (overflow-checked: a shape whose element count wraps around 2^64 must not pass as small)
+        if (__builtin_mul_overflow(cnt, uint64_t(s), &cnt))
           throw fail(fmt::format("tensor {}: shape [{}] is larger than the file", it.key(), fmt::join(e.shape, ",")));
-        cnt *= uint64_t(s);
       }
-      if (dtype_size(e.dtype) == 0 || cnt * dtype_size(e.dtype) != e.end - e.begin)
+      if (dtype_size(e.dtype) == 0 || __builtin_mul_overflow(cnt, uint64_t(dtype_size(e.dtype)), &bytes) ||
+          bytes != e.end - e.begin)
         throw fail(fmt::format("tensor {}: {} bytes do not hold shape x {}", it.key(), e.end - e.begin, e.dtype));
       f.tensors[it.key()] = std::move(e);
     } catch (const json::exception& ex) {

@@ -387,6 +387,11 @@ TEST(IdmSafetensors, HeaderChecksAndHeaderOnlyRead) {
                   {{"dtype", "F32"}, {"shape", {int64_t(1) << 40, int64_t(1) << 40, 16}}, {"data_offsets", {0, 24}}}}}))
           .find("larger than the file"),
       std::string::npos);
+  // an element count x dtype size that wraps around 2^64 to 0 bytes (found by fuzz_safetensors_reader)
+  EXPECT_NE(error_of(craft("wrap.safetensors",
+                           {{"a", {{"dtype", "F64"}, {"shape", {int64_t(1) << 61}}, {"data_offsets", {0, 0}}}}}))
+                .find("do not hold"),
+            std::string::npos);
 }
 
 // Issue 28 item 18: files replaced with record_checksum verify; a changed file does not, at any point of a
