@@ -32,7 +32,7 @@ static owl::Command label_cmd{
         std::string model, device = "cpu", shard, mode = "fast";
         unsigned shard_count = 0;
         int threads = 0;
-        bool quiet = false, trace = false;
+        bool quiet = false, trace = false, unconstrained = false;
         double tau_ms = -1;
       };
       auto o = std::make_shared<Opts>();
@@ -52,8 +52,16 @@ static owl::Command label_cmd{
                      "seconds of warm-up before each segment whose labels are discarded (default: the time a "
                      "window of screens spans)")
           ->check(owl::finite_range(0, 1e6));
-      app.add_option("--window", c.max_context_tokens, "context window in tokens (whole events, FIFO)")
-          ->check(CLI::Range(size_t(1), kMaxTokens))
+      app.add_option("--window", c.max_context_tokens,
+                     "context window in tokens (whole events, FIFO); default: the sequence length the model was "
+                     "trained on (its run's config.json), else 2048")
+          ->check(CLI::Range(size_t(1), kMaxTokens));
+      app.add_flag("--unconstrained", o->unconstrained,
+                   "decode as the reference does: plain argmax, and a gap ends at the first action whose time "
+                   "lies past the next screen; default: constrained decoding (docs/idm-inference.md)");
+      app.add_option("--max-actions-per-gap", c.max_actions_per_gap,
+                     "constrained decoding: actions per 50 ms gap at most (0: no limit)")
+          ->check(CLI::Range(size_t(0), size_t(1) << 20))
           ->capture_default_str();
       app.add_option("--max-new-tokens", c.max_new_tokens, "tokens generated per event at most (>= 21 fits scroll)")
           ->check(CLI::Range(1, 4096))
@@ -92,12 +100,13 @@ static owl::Command label_cmd{
       app.add_option("--shard-count", o->shard_count, "shard count for JOB_COMPLETION_INDEX (Kubernetes indexed jobs)");
       app.add_flag("--overwrite", o->b.overwrite, "relabel inputs whose output is already complete");
       app.add_flag("--trace", o->trace,
-                   "also write OUTPUT.trace.txt: the tokens of every generation step (what the model predicts between "
-                   "frames, and why each gap stopped)");
+                   "also write NAME.trace.txt beside each output NAME.mcap: the tokens of every generation step (what "
+                   "the model predicts between frames, and why each gap stopped)");
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         auto& b = o->b;
         b.config.mode = idm::parse_cache_mode(o->mode);
+        b.config.constrained = !o->unconstrained;
         b.config.threads = o->threads;
         if (o->tau_ms >= 0) b.config.tau_ns = std::llround(o->tau_ms * 1e6);
         if (!b.config.reference_compat && b.config.max_new_tokens < 21)

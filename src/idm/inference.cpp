@@ -24,7 +24,12 @@ class TorchInferenceModel : public InferenceModel {
     vocab_ = run_.dir / run_.run_config.at("vocab").value("file", std::string("vocab.json"));
     tau_ = run_.run_config.value("tau_ns", int64_t(0));
     true_ts_ = run_.run_config.value("true_timestamps", true);
+    if (auto it = run_.run_config.find("datasets"); it != run_.run_config.end() && it->is_array())
+      for (const auto& d : *it)
+        if (d.is_object() && d.contains("seq_len") && d["seq_len"].is_number_unsigned())
+          train_len_ = std::max(train_len_, d["seq_len"].get<size_t>());
   }
+  size_t training_seq_len() const override { return train_len_; }
   int image_tokens() const override { return cfg_.image_tokens(); }
   int image_size() const override { return cfg_.vision.image_size; }
   int vocab_size() const override { return cfg_.vocab_size; }
@@ -123,6 +128,7 @@ class TorchInferenceModel : public InferenceModel {
   LoadedRun run_;
   ModelConfig cfg_;
   torch::Device device_;
+  size_t train_len_ = 0;
   KvCache cache_;
   fs::path vocab_;
   int64_t tau_ = 0;

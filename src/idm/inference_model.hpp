@@ -52,6 +52,9 @@ class InferenceModel {
   // Largest position id the model can take (its trained/max context), 0 = unlimited. Fast mode keeps
   // appending at growing positions after evict_front; before it would pass this, the loop re-prefills.
   virtual size_t max_positions() const { return 0; }
+  // The longest sequence (tokens) the model was trained on, 0 when unknown: the labeler's default
+  // window (a window longer than training made a probe model write malformed events).
+  virtual size_t training_seq_len() const { return 0; }
   // For the output file's metadata: what the model is (run dir / checkpoint, size name) and a hash of
   // its config (any stable string; empty if unknown).
   virtual std::string description() const { return {}; }

@@ -144,6 +144,8 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
   m["max_context_tokens"] = std::to_string(cfg.max_context_tokens);
   m["max_new_tokens"] = std::to_string(cfg.reference_compat ? 20 : cfg.max_new_tokens);
   m["cache_mode"] = to_string(cfg.mode);
+  m["constrained_decoding"] = cfg.constrained && !cfg.reference_compat ? "true" : "false";
+  m["max_actions_per_gap"] = std::to_string(cfg.max_actions_per_gap);
   if (cfg.mode == CacheMode::Chunked) m["trim_chunk"] = std::to_string(cfg.trim_chunk);
   m["decoding"] = cfg.decoding.temperature <= 0
                       ? "greedy"
@@ -172,9 +174,9 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
 }
 
 namespace {
-// OUTPUT.trace.txt: one line per generation step (the tokens it generated, by name), so that a user can see what
-// the model predicts between frames and why a gap stopped (a step that begins <EVENT_START> <SCREEN> is the model
-// saying "no more actions here").
+// NAME.trace.txt beside the output NAME.mcap: one line per generation step (the tokens it generated, by name), so that
+// a user can see what the model predicts between frames and why a gap stopped (a step that begins <EVENT_START>
+// <SCREEN> is the model saying "no more actions here").
 void write_trace(const std::string& output, const data::Vocabulary& vocab, const LabelOutput& out) {
   const std::string path = fs::path(output).replace_extension(".trace.txt").string();
   std::ofstream f(path);
@@ -224,7 +226,7 @@ BatchResult label_batch(InferenceModel& model, const BatchOptions& opt) {
                                          : lab.run(in, prefix ? &*prefix : nullptr, hooks);
       progress.finish();
       OutputMetadata meta;
-      meta.values = label_metadata(model, opt.config, lab.tau_ns(), opt.model_path, item.input, opt.prefix_path);
+      meta.values = label_metadata(model, lab.config(), lab.tau_ns(), opt.model_path, item.input, opt.prefix_path);
       if (out.stats.segments > 1) meta.values["segments_used"] = std::to_string(out.stats.segments);
       const auto& c = out.checks;
       meta.values["consistency"] = fmt::format(

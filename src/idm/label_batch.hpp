@@ -22,7 +22,7 @@ struct BatchOptions {
   std::string prefix_path;  // few-shot prefix (GT.mcap); empty: none
   std::string model_path;   // for the metadata
   bool progress = true;
-  bool trace = false;  // also write OUTPUT.trace.txt: every generation step's tokens, one line each
+  bool trace = false;  // also write NAME.trace.txt beside NAME.mcap: every generation step's tokens, one line each
 };
 
 struct BatchItem {

@@ -375,6 +375,8 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
   rng_.seed(cfg_.decoding.seed);
   constrained_ = cfg_.constrained && !cfg_.reference_compat;
+  if (cfg_.max_context_tokens == 0)  // the window training used (a longer one is out of distribution)
+    cfg_.max_context_tokens = !cfg_.reference_compat && model.training_seq_len() > 0 ? model.training_seq_len() : 2048;
   const auto& v = ids_->vocabulary();
   g_.start = v.id("<EVENT_START>"), g_.end = v.id("<EVENT_END>"), g_.kbd = v.id("<KEYBOARD>");
   g_.mouse = v.id("<MOUSE>"), g_.screen = v.id("<SCREEN>"), g_.press = v.id("<press>"), g_.release = v.id("<release>");
@@ -808,7 +810,7 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
   std::vector<std::unique_ptr<InferenceModel>> sessions;
   std::vector<InferenceModel*> models = {&model};
   Labeler first_lab(model, cfg);
-  const auto plan = plan_segments(input.screens, cfg.segments, segment_overlap_ns(first_lab.ids(), cfg));
+  const auto plan = plan_segments(input.screens, cfg.segments, segment_overlap_ns(first_lab.ids(), first_lab.config()));
   const size_t S = plan.size();
   std::vector<std::unique_ptr<FrameSource>> sources;
   std::vector<FrameSource*> frames = {input.frames.get()};

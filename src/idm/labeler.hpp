@@ -40,7 +40,9 @@ struct DecodeSettings {
 };
 
 struct LabelConfig {
-  size_t max_context_tokens = 2048;
+  // The window in tokens; 0: the model's training sequence length (InferenceModel::training_seq_len),
+  // else (unknown, or reference_compat) 2048, the reference's.
+  size_t max_context_tokens = 0;
   int max_new_tokens = 21;        // >= 21 so that a scroll event (21 tokens) fits
   bool reference_compat = false;  // 20 new tokens and the first frame (t = 0) dropped, as inference.py
   // Constrained decoding (docs/idm-inference.md "Constrained decoding"): each generated token is
@@ -172,6 +174,8 @@ class Labeler {
   Labeler(InferenceModel& model, LabelConfig config);
   const data::FactorizedIds& ids() const { return *ids_; }
   int64_t tau_ns() const { return tau_; }
+  // The configuration in force (the window resolved from the model's training length when 0).
+  const LabelConfig& config() const { return cfg_; }
 
   // Runs Algorithm 1 over the input's screens. `prefix` (optional) is fed into the window first.
   LabelOutput run(LabelInput& input, const PrefixInput* prefix = nullptr, const LabelHooks& hooks = {});

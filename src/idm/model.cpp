@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 namespace d2e::idm {
@@ -297,6 +298,27 @@ LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& token
     r.role_count[ro] += 1;
   }
   return r;
+}
+
+void check_device(const std::string& device) {
+  std::optional<torch::Device> d;
+  try {
+    d.emplace(device);
+  } catch (const c10::Error&) {
+    throw std::invalid_argument(fmt::format("--device '{}': not a device (cpu, cuda or cuda:N)", device));
+  }
+  if (d->is_cuda()) {
+    if (!torch::cuda::is_available())
+      throw std::invalid_argument(fmt::format(
+          "--device {}: this libtorch has no CUDA support or no GPU is visible (Debian's libtorch-dev is CPU-only; "
+          "a CUDA build of libtorch runs the same code on GPUs); use --device cpu",
+          device));
+    if (d->has_index() && d->index() >= static_cast<int>(torch::cuda::device_count()))
+      throw std::invalid_argument(
+          fmt::format("--device {}: only {} CUDA device(s) visible", device, torch::cuda::device_count()));
+  } else if (!d->is_cpu()) {
+    throw std::invalid_argument(fmt::format("--device '{}': d2e runs on cpu or cuda", device));
+  }
 }
 
 }  // namespace d2e::idm

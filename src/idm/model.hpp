@@ -169,4 +169,9 @@ struct LoadedRun {
 };
 LoadedRun load_run(const std::filesystem::path& run_or_weights, const std::string& device = "cpu");
 
+// Checks a --device string before any work: a device torch knows ("cpu", "cuda", "cuda:N"), and for
+// CUDA a libtorch built with it and a visible GPU. Throws std::invalid_argument with one line
+// (Debian's libtorch is CPU-only: "--device cuda: this libtorch has no CUDA ...").
+void check_device(const std::string& device);
+
 }  // namespace d2e::idm

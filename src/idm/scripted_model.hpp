@@ -32,6 +32,7 @@ struct ScriptedModelConfig {
   int64_t tau_ns = 100'000'000;
   bool true_timestamps = true;
   size_t max_positions = 0;
+  size_t training_seq_len = 0;  // what training_seq_len() reports (0: unknown)
   bool supports_evict = true;
   // cost emulation
   uint64_t mlp_work = 0, attn_work = 0, frame_work = 0;
@@ -64,6 +65,7 @@ class ScriptedModel : public InferenceModel {
   void truncate(size_t n) override;
   void evict_front(size_t n) override;
   size_t max_positions() const override { return cfg_.max_positions; }
+  size_t training_seq_len() const override { return cfg_.training_seq_len; }
   std::string description() const override { return "scripted"; }
   std::string config_hash() const override { return "scripted-0"; }
   // Same config and script, empty context, zero counters.

@@ -254,6 +254,7 @@ size_t reexport_safetensors(const fs::path& in, const fs::path& out) {
 }
 
 LoadedRun load_run(const fs::path& p, const std::string& device) {
+  check_device(device);
   LoadedRun r;
   if (fs::is_directory(p)) {
     r.dir = p;
@@ -683,6 +684,7 @@ std::vector<torch::Tensor> grads_of(const std::vector<torch::Tensor>& params) {
 }  // namespace
 
 int train(const TrainOptions& o) {
+  check_device(o.device);
   Dist dist;
   dist.init(o.dist_backend, o.device);
   const bool lead = dist.rank == 0;

@@ -6,6 +6,7 @@
 #include <memory>
 #include <new>
 #include <optional>
+#include <string>
 #include <typeinfo>
 #include <variant>
 
@@ -61,13 +62,23 @@ static int report_internal(const char* program, const char* what) {
   return kExitInternal;
 }
 
+// libtorch's errors (c10::Error) append "Exception raised from ... (most recent call first):" and a
+// stack of 15-20 frames to their message: a user sees the first line, not a backtrace.
+static std::string without_backtrace(const char* what) {
+  std::string s = what;
+  const auto at = s.find("\nException raised from ");
+  if (at != std::string::npos) s.resize(at);
+  return s;
+}
+
 int report_exception(const char* program, std::exception_ptr e) {
   try {
     if (e) std::rethrow_exception(e);
     return report_internal(program, "report_exception called without an exception");
   } catch (const std::exception& x) {
-    if (is_internal_error(x)) return report_internal(program, x.what());
-    std::fprintf(stderr, "%s: error: %s\n", program, x.what());
+    const std::string what = without_backtrace(x.what());
+    if (is_internal_error(x)) return report_internal(program, what.c_str());
+    std::fprintf(stderr, "%s: error: %s\n", program, what.c_str());
     return kExitBadInput;
   } catch (...) {
     return report_internal(program, "an exception that is not a std::exception");

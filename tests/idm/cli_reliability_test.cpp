@@ -325,3 +325,35 @@ TEST_F(IdmCliReliability, TrainNamesBadTokenIdsAndEpisodes) {
   EXPECT_NE(r.out.find(ep + "/sequences.jsonl:1: episode 4000000000 is not in episodes.jsonl"), std::string::npos)
       << r.out;
 }
+
+// Issue 27 item 5: --device cuda on a CPU-only libtorch (and a device torch does not know) is one line, no
+// backtrace, exit 1, before any work.
+TEST_F(IdmCliReliability, AnUnavailableDeviceIsOneLine) {
+  for (const std::string& cmd :
+       {"idm train " + at("fsl") + " -o " + at("cuda_run") + " --steps 1 --device cuda --no-progress",
+        label_cmd(at("run"), at("cuda_out.mcap"), "--device cuda"),
+        label_cmd(at("run"), at("gpu_out.mcap"), "--device gpu")}) {
+    auto r = owl(cmd);
+    EXPECT_EQ(r.rc, 1) << cmd << "\n" << r.out;
+    EXPECT_EQ(lines(r.out), 1u) << cmd << "\n" << r.out;
+    EXPECT_EQ(r.out.find("Exception raised from"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("--device"), std::string::npos) << r.out;
+  }
+  EXPECT_FALSE(fs::exists(root() / "cuda_run"));
+}
+
+// Issue 27 item 5: --trace writes NAME.trace.txt beside NAME.mcap, as the help says; the metadata records how
+// the labels were decoded.
+TEST_F(IdmCliReliability, TraceFileIsWhereTheHelpSaysAndDecodingIsRecorded) {
+  const fs::path dir = root() / "trace";
+  fs::remove_all(dir);
+  auto help = owl("idm label --help");
+  EXPECT_NE(help.out.find("NAME.trace.txt beside each output NAME.mcap"), std::string::npos) << help.out;
+  auto r = owl(label_cmd(at("run"), (dir / "x.mcap").string(), "--trace --unconstrained"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_TRUE(fs::exists(dir / "x.trace.txt"));
+  auto info = owl("mcap info " + (dir / "x.mcap").string());
+  auto meta = owl("mcap cat " + (dir / "x.mcap").string() + " --metadata");
+  const std::string all = info.out + meta.out + bytes(dir / "x.mcap");
+  EXPECT_NE(all.find("constrained_decoding"), std::string::npos);
+}

@@ -273,6 +273,23 @@ TEST(IdmLoop, ActionOrScreenIsDecidedOnTheMassOfAllActions) {
   }
 }
 
+TEST(IdmLoop, TheWindowDefaultsToTheModelsTrainingLength) {
+  // a window twice the training length made a probe model write malformed events (issue 25 item 0)
+  Fixture f;
+  auto c = f.cfg(true);
+  c.training_seq_len = 256;
+  idm::ScriptedModel trained(c);
+  EXPECT_EQ(idm::Labeler(trained, {}).config().max_context_tokens, 256u);
+  idm::LabelConfig explicit_window;
+  explicit_window.max_context_tokens = 512;
+  EXPECT_EQ(idm::Labeler(trained, explicit_window).config().max_context_tokens, 512u);
+  idm::LabelConfig compat;
+  compat.reference_compat = true;  // the reference's 2048
+  EXPECT_EQ(idm::Labeler(trained, compat).config().max_context_tokens, 2048u);
+  idm::ScriptedModel unknown(f.cfg(true));
+  EXPECT_EQ(idm::Labeler(unknown, {}).config().max_context_tokens, 2048u);
+}
+
 TEST(IdmLoop, AGapEndsAfterMaxActionsPerGap) {
   Fixture f;
   MassModel model(f.cfg(true), /*first_only=*/false);  // an action at every step, all at the same time

@@ -89,7 +89,8 @@ TEST(IdmSegments, PlanCoversEveryScreenOnceWithWarmUps) {
   idm::ScriptedModel model(f.cfg(true));
   idm::Labeler lab(model, {});
   const size_t per_screen = lab.ids().token_count(data::Event::screen(0, 0, 0));
-  idm::LabelConfig cfg;
+  idm::LabelConfig cfg = lab.config();  // the window resolved: a model without a training length gets 2048
+  EXPECT_EQ(cfg.max_context_tokens, 2048u);
   EXPECT_EQ(idm::auto_segment_overlap_ns(lab.ids(), cfg),
             static_cast<int64_t>((2048 + per_screen - 1) / per_screen) * 50 * ms);
   cfg.segment_overlap_s = 0.25;
