@@ -79,13 +79,19 @@ static owl::Command eval_cmd{
           ->capture_default_str();
       app.add_flag("--empty-bins-as-correct", o->opt.empty_bins_as_correct,
                    "a bin without keyboard (button) events on either side scores one correct sample");
-      app.add_option("--json", o->json, "also write the result JSON to this file");
+      auto* json_opt = app.add_option(
+          "--json", o->json,
+          "the result as JSON (evaluate.py's keys): --json alone (or --json -) prints it instead of the summary, "
+          "--json FILE writes it to FILE");
+      json_opt->expected(0, 1);
       app.add_option("--plot", o->plot, "write a PNG per pair into this directory (dx, dy, keyboard timeline)");
       app.add_option("--markdown", o->markdown, "several pairs: write the per-game table (Markdown) to this file");
       app.add_option("--csv", o->csv, "several pairs: write the per-game table (CSV) to this file");
       app.add_flag("--reference-only", o->reference_only,
                    "one pair: print only evaluate.py's keys (no \"extra\" object)");
-      return owl::Run([o] {
+      return owl::Run([o, json_opt] {
+        const bool json_stdout = json_opt->count() > 0 && (o->json.empty() || o->json == "-");
+        if (json_stdout) o->json.clear();
         const bool dirs = fs::is_directory(o->gt), pred_dir = fs::is_directory(o->pred);
         const bool lists = o->gt.ends_with(".txt"), pred_list = o->pred.ends_with(".txt");
         if (dirs != pred_dir || lists != pred_list)
@@ -108,7 +114,8 @@ static owl::Command eval_cmd{
           auto pred = idm::load_track(o->pred);
           auto r = idm::evaluate_pair(gt, pred, o->opt);
           auto text = idm::metrics_json(r.metrics, o->reference_only) + "\n";
-          std::fputs(text.c_str(), stdout);
+          // people get the summary; scripts ask for --json
+          std::fputs(json_stdout ? text.c_str() : idm::summary_text(gt, pred, r).c_str(), stdout);
           if (!o->json.empty()) write_text(o->json, text);
           if (!o->plot.empty()) {
             auto png = (fs::path(o->plot) / (safe_name(fs::path(o->pred).filename().string()) + ".png")).string();
@@ -175,6 +182,10 @@ static owl::Command eval_cmd{
         }
         auto json = idm::batch_json(eps, o->opt);
         if (!o->json.empty()) write_text(o->json, json);
+        if (json_stdout) {
+          std::fputs(json.c_str(), stdout);
+          return failed ? 1 : 0;
+        }
         auto md = idm::games_table(eps, o->opt, false);
         if (!o->markdown.empty()) write_text(o->markdown, md);
         if (!o->csv.empty()) write_text(o->csv, idm::games_table(eps, o->opt, true));

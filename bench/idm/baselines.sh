@@ -48,7 +48,7 @@ while read -r game note train test; do
   for g in "${gt[@]}"; do
     name=$(basename "$g")
     for pred in noop motion; do
-      "$OWL" idm eval "$g" "$OUT/$game/$pred/$name" >"$OUT/$game/$pred/${name%.mcap}.eval.json"
+      "$OWL" idm eval "$g" "$OUT/$game/$pred/$name" --json >"$OUT/$game/$pred/${name%.mcap}.eval.json"
       python3 - "$OUT/$game/$pred/${name%.mcap}.eval.json" "$game" "$pred" "${name%.mcap}" <<'EOF'
 import json, sys
 m = json.load(open(sys.argv[1]))["mouse_move"]

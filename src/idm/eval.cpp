@@ -147,6 +147,8 @@ void EvalSamples::append(const EvalSamples& o) {
   bins += o.bins;
   key_hits += o.key_hits, key_count += o.key_count, button_hits += o.button_hits, button_count += o.button_count;
   scroll_hits += o.scroll_hits, scroll_count += o.scroll_count;
+  gt_acted += o.gt_acted, gt_acted_pred_acted += o.gt_acted_pred_acted, gt_idle += o.gt_idle,
+      gt_idle_pred_acted += o.gt_idle_pred_acted;
 }
 
 std::optional<double> pearson(const std::vector<double>& a, const std::vector<double>& b) {
@@ -192,6 +194,9 @@ EvalMetrics metrics_from(const EvalSamples& s, const EvalOptions& opt) {
   m.pearson_all_y = pearson(s.ay_gt, s.ay_pred);
   m.scroll_accuracy = ratio(s.scroll_hits, s.scroll_count);
   m.scroll_samples = s.scroll_count;
+  m.acts_when_player_acted = ratio(s.gt_acted_pred_acted, s.gt_acted);
+  m.acts_when_player_idle = ratio(s.gt_idle_pred_acted, s.gt_idle);
+  m.player_acted_bins = s.gt_acted, m.player_idle_bins = s.gt_idle;
   return m;
 }
 
@@ -226,10 +231,79 @@ PairResult evaluate_pair(const EvalTrack& gt, const EvalTrack& pred, const EvalO
       ++s.scroll_count;
       if (g.wheel_v[i] == p.wheel_v[i] && g.wheel_h[i] == p.wheel_h[i]) ++s.scroll_hits;
     }
+    const bool ga = g.moved[i] || !g.keys[i].empty() || !g.buttons[i].empty() || g.wheeled[i];
+    const bool pa = p.moved[i] || !p.keys[i].empty() || !p.buttons[i].empty() || p.wheeled[i];
+    if (ga) ++s.gt_acted, s.gt_acted_pred_acted += pa;
+    else ++s.gt_idle, s.gt_idle_pred_acted += pa;
   }
   res.metrics = metrics_from(s, opt);
   res.metrics.duration_sec = static_cast<double>(res.end - res.start) / 1e9;
   return res;
+}
+
+namespace {
+
+struct ActionCounts {
+  uint64_t moves = 0, presses = 0, buttons = 0, wheels = 0;
+};
+
+ActionCounts count_actions(const EvalTrack& t, int64_t start, int64_t end) {
+  ActionCounts c;
+  for (const auto& e : t.events) {
+    if (e.t < start || e.t >= end) continue;
+    if (e.kind == 1) c.presses += e.press;
+    if (e.kind != 2) continue;
+    if (e.wheel_v || e.wheel_h) ++c.wheels;
+    else if (e.button_flags) ++c.buttons;
+    else if (e.dx || e.dy) ++c.moves;
+  }
+  return c;
+}
+
+std::string share(const std::optional<double>& v) { return v ? fmt::format("{:.0f} %", 100 * *v) : "n/a"; }
+
+}  // namespace
+
+std::string summary_text(const EvalTrack& gt, const EvalTrack& pred, const PairResult& r) {
+  const auto& m = r.metrics;
+  const auto g = count_actions(gt, r.start, r.end), p = count_actions(pred, r.start, r.end);
+  std::string s;
+  s += fmt::format("{:.1f} s scored ({} bins of {:g} ms) of {} against {}\n", m.duration_sec, m.num_bins, m.bin_size_ms,
+                   pred.path, gt.path);
+  s += fmt::format("  the player:     {} mouse moves, {} key presses, {} button and {} wheel events\n", g.moves,
+                   g.presses, g.buttons, g.wheels);
+  s += fmt::format("  the prediction: {} mouse moves, {} key presses, {} button and {} wheel events\n", p.moves,
+                   p.presses, p.buttons, p.wheels);
+  // mouse
+  if (m.pearson_x && m.pearson_y) {
+    s += fmt::format(
+        "  mouse:    Pearson X {:.3f}, Y {:.3f} over the {} bins where either side moved (1 = the same "
+        "movement, 0 = unrelated)\n",
+        *m.pearson_x, *m.pearson_y, m.move_samples);
+  } else {
+    std::string why;
+    if (g.moves == 0 && p.moves == 0) why = "neither side moved the mouse";
+    else if (p.moves == 0) why = "no predicted mouse movement";
+    else if (g.moves == 0) why = "the player did not move the mouse";
+    else why = fmt::format("only {} bins with movement, or one side constant in X or Y", m.move_samples);
+    s += fmt::format("  mouse:    {}: Pearson {}\n", why,
+                     m.pearson_x   ? fmt::format("X {:.3f}, Y undefined", *m.pearson_x)
+                     : m.pearson_y ? fmt::format("X undefined, Y {:.3f}", *m.pearson_y)
+                                   : std::string("undefined"));
+  }
+  // keys and buttons
+  if (m.key_accuracy)
+    s += fmt::format("  keys:     accuracy {:.3f} over {} (key, bin) pairs with a key event on either side\n",
+                     *m.key_accuracy, m.key_samples);
+  else s += "  keys:     no key events on either side: accuracy undefined\n";
+  if (m.button_accuracy)
+    s += fmt::format("  buttons:  accuracy {:.3f} over {} (button, bin) pairs\n", *m.button_accuracy, m.button_samples);
+  else s += "  buttons:  no button events on either side: accuracy undefined\n";
+  s += fmt::format(
+      "  acting:   the prediction acts in {} of the {} bins where the player acted, and in {} of the {} "
+      "where the player did not\n",
+      share(m.acts_when_player_acted), m.player_acted_bins, share(m.acts_when_player_idle), m.player_idle_bins);
+  return s;
 }
 
 PairResult evaluate_files(const std::string& gt, const std::string& pred, const EvalOptions& opt) {
@@ -347,7 +421,11 @@ std::string metrics_json(const EvalMetrics& m, bool reference_only, int indent, 
     extra.add("pearson_all_bins_x", opt_float(m.pearson_all_x))
         .add("pearson_all_bins_y", opt_float(m.pearson_all_y))
         .add("scroll_accuracy", opt_float(m.scroll_accuracy))
-        .add("scroll_sample_count", std::to_string(m.scroll_samples));
+        .add("scroll_sample_count", std::to_string(m.scroll_samples))
+        .add("acts_when_player_acted", opt_float(m.acts_when_player_acted))
+        .add("acts_when_player_idle", opt_float(m.acts_when_player_idle))
+        .add("player_acted_bins", std::to_string(m.player_acted_bins))
+        .add("player_idle_bins", std::to_string(m.player_idle_bins));
     root.add("extra", render(extra, indent, l1));
   }
   return render(root, indent, level);

@@ -77,6 +77,9 @@ struct EvalSamples {
   double abs_gt_x = 0, abs_gt_y = 0, abs_pred_x = 0, abs_pred_y = 0;  // sums of |S|, |P| over all bins
   uint64_t bins = 0;
   uint64_t key_hits = 0, key_count = 0, button_hits = 0, button_count = 0, scroll_hits = 0, scroll_count = 0;
+  // Acting (any keyboard or mouse event in a bin): bins where the player acted / did not, and of
+  // those, the bins where the prediction acted too.
+  uint64_t gt_acted = 0, gt_acted_pred_acted = 0, gt_idle = 0, gt_idle_pred_acted = 0;
   void append(const EvalSamples& o);
 };
 
@@ -94,6 +97,10 @@ struct EvalMetrics {
   // extra
   std::optional<double> pearson_all_x, pearson_all_y, scroll_accuracy;
   uint64_t scroll_samples = 0;
+  // Share of the bins where the player acted in which the prediction acted too, and of the bins
+  // where the player did not act in which it did (null without such bins).
+  std::optional<double> acts_when_player_acted, acts_when_player_idle;
+  uint64_t player_acted_bins = 0, player_idle_bins = 0;
 };
 
 struct PairResult {
@@ -104,6 +111,10 @@ struct PairResult {
 
 // Scores one pair. Throws EvalError (naming both files) when there is no temporal overlap.
 PairResult evaluate_pair(const EvalTrack& gt, const EvalTrack& pred, const EvalOptions& opt);
+// A few lines for people: what the player did and what was predicted in the scored range (mouse
+// moves, key presses, button and wheel events), each metric with what it means, and why a metric
+// is undefined where it is ("no predicted mouse movement: Pearson undefined").
+std::string summary_text(const EvalTrack& gt, const EvalTrack& pred, const PairResult& r);
 PairResult evaluate_files(const std::string& gt, const std::string& pred, const EvalOptions& opt);
 
 // Metrics of (pooled) samples.

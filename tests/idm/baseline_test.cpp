@@ -244,7 +244,7 @@ TEST(IdmBaseline, CommandsWriteWhatEvalScores) {
   EXPECT_NEAR(p.a_x, -2.0, 0.2);
   r = d2e_test::run_owl("mcap doctor " + d + "pred.mcap'");
   EXPECT_EQ(r.rc, 0) << r.out;
-  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "pred.mcap'");
+  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "pred.mcap' --json");
   ASSERT_EQ(r.rc, 0) << r.out;
   auto m = json_of(r.out)["mouse_move"];
   ASSERT_TRUE(m["pearson_x"].is_number()) << r.out;
@@ -256,7 +256,7 @@ TEST(IdmBaseline, CommandsWriteWhatEvalScores) {
   r = d2e_test::run_owl("idm baseline motion " + d + "rec.mkv' -o " + d + "out' --params " + d + "p.json' -q");
   ASSERT_EQ(r.rc, 0) << r.out;
   ASSERT_TRUE(fs::exists(dir.path / "out" / "rec.mcap"));
-  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "out/rec.mcap'");
+  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "out/rec.mcap' --json");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_GT(json_of(r.out)["mouse_move"]["pearson_x"].get<double>(), 0.9) << r.out;
 
@@ -278,7 +278,7 @@ TEST(IdmBaseline, CommandsWriteWhatEvalScores) {
   }
   r = d2e_test::run_owl("mcap doctor " + d + "noop.mcap'");
   EXPECT_EQ(r.rc, 0) << r.out;
-  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "noop.mcap'");
+  r = d2e_test::run_owl("idm eval " + d + "rec.mcap' " + d + "noop.mcap' --json");
   ASSERT_EQ(r.rc, 0) << r.out;
   m = json_of(r.out)["mouse_move"];
   EXPECT_TRUE(m["pearson_x"].is_null()) << r.out;  // a constant prediction has no correlation

@@ -315,7 +315,7 @@ TEST(IdmEvalCli, SinglePairPrintsReferenceJsonAndPlots) {
   synthetic(d.file("gt.mcap"), kEpoch, 0, 6);
   synthetic(d.file("pred.mcap"), 0, 60, 6);
   auto r = d2e_test::run_program(d2e_test::owl_program() + " idm eval " + d.file("gt.mcap") + " " +
-                                 d.file("pred.mcap") + " --bin-ms 100 --plot " + d.file("p") + " 2>/dev/null");
+                                 d.file("pred.mcap") + " --bin-ms 100 --plot " + d.file("p") + " --json 2>/dev/null");
   ASSERT_EQ(r.rc, 0) << r.out;
   auto j = nlohmann::json::parse(r.out);
   EXPECT_DOUBLE_EQ(j["config"]["bin_size_ms"].get<double>(), 100.0);
@@ -366,4 +366,37 @@ TEST(IdmEvalCli, ReportsNeverOverwriteWhatIsScored) {
   r = d2e_test::run_owl("idm eval " + d.file("gt.mcap") + " " + d.file("pred.mcap") + " --json " + d.file("r.json"));
   EXPECT_EQ(r.rc, 0) << r.out;
   EXPECT_TRUE(fs::exists(d.file("r.json")));
+}
+
+// Issue 27 item 3: one pair prints a summary for people, with a reason wherever a metric is undefined;
+// --json prints evaluate.py's JSON instead.
+TEST(IdmEvalCli, SinglePairPrintsASummaryForPeople) {
+  TempDir d;
+  synthetic(d.file("gt.mcap"), kEpoch, 0, 6);
+  synthetic(d.file("pred.mcap"), 0, 60, 6);
+  auto r = d2e_test::run_program(d2e_test::owl_program() + " idm eval " + d.file("gt.mcap") + " " +
+                                 d.file("pred.mcap") + " --json " + d.file("r.json") + " 2>/dev/null");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("the player:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("the prediction:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Pearson X"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("acting:"), std::string::npos) << r.out;
+  auto j = nlohmann::json::parse(std::ifstream(d.file("r.json")));  // --json FILE: the JSON beside it
+  EXPECT_TRUE(j["extra"].contains("acts_when_player_acted"));
+  // a prediction without any action: every undefined metric says why
+  {
+    McapBuilder b(d.file("empty.mcap"));  // screens only
+    for (int64_t t = 0; t <= 6000; t += 50) b.screen(t * ms, t * ms);
+  }
+  r = d2e_test::run_program(d2e_test::owl_program() + " idm eval " + d.file("gt.mcap") + " " + d.file("empty.mcap") +
+                            " 2>/dev/null");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("no predicted mouse movement: Pearson undefined"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("the prediction: 0 mouse moves, 0 key presses"), std::string::npos) << r.out;
+  r = d2e_test::run_program(d2e_test::owl_program() + " idm eval " + d.file("gt.mcap") + " " + d.file("empty.mcap") +
+                            " --json 2>/dev/null");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto k = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(k["mouse_move"]["pearson_x"].is_null());
+  EXPECT_DOUBLE_EQ(k["extra"]["acts_when_player_acted"].get<double>(), 0.0);
 }

@@ -493,7 +493,7 @@ TEST(IdmLabel, RealVideoToOwaMcapThatReadersAccept) {
     std::fprintf(stderr, "note: node/@mcap/core missing: TypeScript check skipped\n");
   }
   // and it scores against itself perfectly through owl idm eval
-  auto ev = d2e_test::run_owl("idm eval " + path + " " + path);
+  auto ev = d2e_test::run_owl("idm eval " + path + " " + path + " --json");
   EXPECT_EQ(ev.rc, 0) << ev.out;
   EXPECT_NE(ev.out.find("\"key_accuracy\": 1.0"), std::string::npos) << ev.out;
 }
