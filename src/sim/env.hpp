@@ -130,17 +130,20 @@ std::unique_ptr<Env> make_env(std::string_view task_id, const std::string& scene
 // Deterministic random numbers (splitmix64 / xoshiro-free: the same on every platform and stdlib).
 class Rng {
  public:
-  explicit Rng(uint64_t seed) : s_(seed * 0x9E3779B97F4A7C15ull + 0x1234567ull) {}
-  uint64_t next() {
-    uint64_t z = (s_ += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
+  // The seed is hashed (SplitMix64's output function) into the start state, so that consecutive seeds
+  // give unrelated streams: with the state seed * gamma + c, seed + 1's stream was seed's shifted by
+  // one draw (episode k+1's arm x equalled episode k's arm y; issue 26).
+  explicit Rng(uint64_t seed) : s_(mix(seed ^ 0x6A09E667F3BCC909ull)) {}
+  uint64_t next() { return mix(s_ += 0x9E3779B97F4A7C15ull); }
   double uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
   double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
 
  private:
+  static uint64_t mix(uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
   uint64_t s_;
 };
 

@@ -69,6 +69,40 @@ TEST_P(PerTask, SameSeedGivesTheSameStateAndImageOtherSeedsDiffer) {
   EXPECT_EQ(a->state(), b->state());
 }
 
+TEST_P(PerTask, ConsecutiveSeedsGiveUnrelatedStarts) {
+  // Issue 26: Rng(seed) began at seed * gamma + c and each draw adds gamma, so seed + 1's stream was
+  // seed's shifted by one draw and episode k+1's arm x equalled episode k's arm y. The randomized
+  // proprio values (those that differ between seeds) of consecutive seeds must share no value.
+  auto env = sim::make_env(GetParam());
+  std::vector<std::vector<float>> p;
+  for (uint64_t k = 0; k < 21; ++k) {
+    env->reset(k);
+    p.push_back(env->proprio());
+  }
+  std::vector<size_t> randomized;
+  for (size_t i = 0; i < p[0].size(); ++i)
+    for (size_t k = 1; k < p.size(); ++k)
+      if (p[k][i] != p[0][i]) {
+        randomized.push_back(i);
+        break;
+      }
+  ASSERT_FALSE(randomized.empty());
+  for (size_t k = 0; k + 1 < p.size(); ++k)
+    for (size_t i : randomized)
+      for (size_t j : randomized)
+        EXPECT_NE(p[k + 1][i], p[k][j]) << "seed " << k + 1 << " component " << i << " = seed " << k << " component "
+                                        << j;
+}
+
+TEST(Sim, RngStreamsOfConsecutiveSeedsDoNotOverlap) {
+  for (uint64_t s = 0; s < 1000; ++s) {
+    sim::Rng a(s), b(s + 1);
+    std::set<uint64_t> first;
+    for (int i = 0; i < 16; ++i) first.insert(a.next());
+    for (int i = 0; i < 16; ++i) ASSERT_EQ(first.count(b.next()), 0u) << "seed " << s;
+  }
+}
+
 TEST_P(PerTask, ExpertSucceedsWithinTheStepLimit) {
   auto policy = sim::make_builtin_policy("expert");
   sim::EvalOptions opt;
