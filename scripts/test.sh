@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # d2e tests: the formatting check (scripts/format.sh --check), the default ctest suite (everything not labelled slow), then the
-# MCAP reader fuzzer for a bounded time. Exits non-zero on any failure.
-#   scripts/test.sh            default suite + 60 s fuzzing
+# libFuzzer targets (MCAP reader, OWA messages, .npy, safetensors) for a bounded time. Exits non-zero on any failure.
+#   scripts/test.sh            default suite + fuzzing (FUZZ_SECONDS=60: 2 x 60 s in all, split by weight)
 #   FUZZ_SECONDS=0 scripts/test.sh   skip fuzzing
 #   scripts/test.sh -L slow    pass extra arguments to ctest (e.g. the slow tests)
 set -euo pipefail
