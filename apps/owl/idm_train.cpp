@@ -172,6 +172,11 @@ static owl::Command idm_train_cmd{
       app.add_option("--device", o->device, "cpu or cuda (cuda needs a CUDA libtorch; untested here)")
           ->check(CLI::IsMember({"cpu", "cuda"}))
           ->capture_default_str();
+      app.add_option("--precision", o->precision,
+                     "forward pass precision: bf16 (autocast; fp32 weights, gradients and optimizer state), fp32, or "
+                     "auto: bf16 on CUDA and on CPUs with AVX512_BF16 or AMX (bf16 products ~3x fp32), else fp32")
+          ->check(CLI::IsMember({"auto", "bf16", "fp32"}))
+          ->capture_default_str();
       app.add_option("--dist-backend", o->dist_backend,
                      "c10d backend with several processes: auto (nccl for --device cuda when this libtorch has it, "
                      "else gloo), gloo, nccl")

@@ -9,6 +9,7 @@
 #include "idm/tokens.hpp"
 #include "util/same_file.hpp"
 
+#include <ATen/autocast_mode.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -43,6 +44,56 @@
 #include <unistd.h>
 
 namespace d2e::idm {
+
+bool cpu_has_native_bf16() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512bf16")) return true;
+#endif
+  // AMX-BF16 (no __builtin_cpu_supports name in GCC 12): the kernel's flag
+  std::ifstream f("/proc/cpuinfo");
+  for (std::string line; std::getline(f, line);)
+    if (line.rfind("flags", 0) == 0) return line.find(" amx_bf16") != std::string::npos;
+  return false;
+}
+
+std::string resolve_precision(const std::string& precision, const std::string& device) {
+  if (precision == "bf16" || precision == "fp32") return precision;
+  if (precision != "auto")
+    throw std::invalid_argument("--precision must be auto, bf16 or fp32, got '" + precision + "'");
+  if (device.rfind("cuda", 0) == 0) return "bf16";
+  return cpu_has_native_bf16() ? "bf16" : "fp32";
+}
+
+namespace {
+
+// The forward pass in bfloat16 (autocast) while alive; parameters, gradients and optimizer state stay fp32.
+class Autocast {
+ public:
+  Autocast(bool on, const torch::Device& d) : on_(on), cuda_(d.is_cuda()) {
+    if (!on_) return;
+    if (cuda_) {
+      at::autocast::set_autocast_gpu_dtype(at::kBFloat16);
+      at::autocast::set_enabled(true);
+    } else {
+      at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+      at::autocast::set_cpu_enabled(true);
+    }
+  }
+  ~Autocast() {
+    if (!on_) return;
+    if (cuda_) at::autocast::set_enabled(false);
+    else at::autocast::set_cpu_enabled(false);
+    at::autocast::clear_cache();
+  }
+  Autocast(const Autocast&) = delete;
+  Autocast& operator=(const Autocast&) = delete;
+
+ private:
+  bool on_, cuda_;
+};
+
+}  // namespace
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -892,6 +943,8 @@ int train(const TrainOptions& o) {
   } catch (...) {
   }
   const torch::Device device = dist.train_device(o.device);
+  const std::string precision = resolve_precision(o.precision, o.device);
+  const bool bf16 = precision == "bf16";
   torch::manual_seed(tc.seed);
   IdmModel model(mc);
   if (!init_weights.empty()) {
@@ -949,6 +1002,7 @@ int train(const TrainOptions& o) {
           {"limit", limit},
           {"global_batch", G},
           {"world_size", dist.world},
+          {"precision", precision},
           {"image_size", mc.vision.image_size},
           {"image_tokens", mc.image_tokens()},
           {"image_token", img_token},
@@ -1061,9 +1115,13 @@ int train(const TrainOptions& o) {
           fbs.push_back(std::move(x));
         }
         HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
-        auto feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
-        auto lg = model->forward(hb.tokens.to(device), feats);
-        add_loss(st, next_token_loss(lg, hb.tokens, hb.mask, hb.kind, hb.role));
+        torch::Tensor lg;
+        {
+          Autocast ac(bf16, device);
+          auto feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+          lg = model->forward(hb.tokens.to(device), feats);
+        }
+        add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
       }
     }
     const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
@@ -1101,14 +1159,17 @@ int train(const TrainOptions& o) {
       }
       HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
-      torch::Tensor feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
       torch::Tensor lg;
-      try {
-        lg = model->forward(hb.tokens.to(device), feats);
-      } catch (const std::invalid_argument& e) {
-        throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
+      {
+        Autocast ac(bf16, device);
+        torch::Tensor feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+        try {
+          lg = model->forward(hb.tokens.to(device), feats);
+        } catch (const std::invalid_argument& e) {
+          throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
+        }
       }
-      auto l = next_token_loss(lg, hb.tokens, hb.mask, hb.kind, hb.role);
+      auto l = next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role);
       (l.sum / std::max(1.0, global_targets)).backward();
       add_loss(st, l);
       st[kStats - 3] += double(hb.real_tokens);

@@ -34,6 +34,10 @@ struct TrainOptions {
   std::optional<uint64_t> seed;
   int threads = 0;  // torch intra-op threads (0 = all cores / local world size)
   std::string device = "cpu";
+  // Mixed precision of the forward pass: "bf16" (autocast to bfloat16; fp32 master weights, gradients and
+  // optimizer state; the loss in fp32), "fp32", or "auto" (bf16 on CUDA and on CPUs with AVX512_BF16 or
+  // AMX, where bf16 matrix products are ~3x fp32, else fp32).
+  std::string precision = "auto";
   std::string dist_backend = "auto";  // c10d backend with WORLD_SIZE > 1: auto (nccl on cuda if built), gloo, nccl
   unsigned workers = 1;               // frame decoding threads per dataset
   size_t prefetch = 4;                // sequences decoded ahead, per dataset
@@ -69,5 +73,10 @@ std::string resolve_dist_backend(const std::string& requested, const std::string
 // Loads a run's weights from model.safetensors or a checkpoint.pt into a fresh model and re-exports
 // them (the round trip used by tests). Returns the number of tensors.
 size_t reexport_safetensors(const std::filesystem::path& in, const std::filesystem::path& out);
+
+// "auto" resolved for a device: "bf16" or "fp32" (throws std::invalid_argument for anything else).
+std::string resolve_precision(const std::string& precision, const std::string& device);
+// Whether this CPU multiplies bfloat16 natively (AVX512_BF16 or AMX-BF16).
+bool cpu_has_native_bf16();
 
 }  // namespace d2e::idm

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -356,4 +357,28 @@ TEST_F(IdmCliReliability, TraceFileIsWhereTheHelpSaysAndDecodingIsRecorded) {
   auto meta = owl("mcap cat " + (dir / "x.mcap").string() + " --metadata");
   const std::string all = info.out + meta.out + bytes(dir / "x.mcap");
   EXPECT_NE(all.find("constrained_decoding"), std::string::npos);
+}
+
+// Issue 25 item 3: bf16 autocast (the default where the CPU multiplies bf16 natively) follows the fp32 loss
+// curve on real data: 20 steps of the same run, each step's training loss within 2 % of fp32's.
+TEST_F(IdmCliReliability, Bf16LossCurveFollowsFp32) {
+  std::map<std::string, std::vector<double>> losses;
+  for (const std::string p : {"fp32", "bf16"}) {
+    const fs::path run = root() / ("precision_" + p);
+    fs::remove_all(run);
+    auto r = owl("idm train " + at("fsl") + " -o " + run.string() + " --config " + at("micro.json") +
+                 " --steps 20 --micro-batch 1 --threads 2 --no-progress --precision " + p);
+    ASSERT_EQ(r.rc, 0) << r.out;
+    std::ifstream m(run / "metrics.jsonl");
+    for (std::string line; std::getline(m, line);) {
+      auto j = json::parse(line);
+      if (!j.contains("split")) losses[p].push_back(j["loss"].get<double>());
+    }
+    EXPECT_EQ(json::parse(std::ifstream(run / "config.json"))["precision"], p);
+  }
+  ASSERT_EQ(losses["fp32"].size(), 20u);
+  ASSERT_EQ(losses["bf16"].size(), 20u);
+  EXPECT_LT(losses["fp32"].back(), losses["fp32"].front());  // it learns at all
+  for (size_t i = 0; i < 20; ++i)
+    EXPECT_NEAR(losses["bf16"][i], losses["fp32"][i], 0.02 * losses["fp32"][i]) << "step " << i + 1;
 }
