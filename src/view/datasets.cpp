@@ -91,6 +91,119 @@ std::string list_json(const Root& root, const fs::path& dir) {
   return dump(out);
 }
 
+namespace {
+
+// At most max_bytes of a regular file (whole lines: a partial last line is dropped).
+std::string read_lines(const std::string& path, const std::string& shown, uint64_t max_bytes, bool* truncated) {
+  int fd = detail::open_regular(path, shown);
+  const off_t size = ::lseek(fd, 0, SEEK_END);
+  std::string buf(static_cast<size_t>(std::min<uint64_t>(size > 0 ? static_cast<uint64_t>(size) : 0, max_bytes)), '\0');
+  const ssize_t n = buf.empty() ? 0 : ::pread(fd, buf.data(), buf.size(), 0);
+  ::close(fd);
+  if (n < 0) throw HttpError(422, "cannot read " + shown);
+  buf.resize(static_cast<size_t>(n));
+  *truncated = static_cast<uint64_t>(size) > buf.size();
+  if (*truncated) buf.resize(buf.rfind('\n') == std::string::npos ? 0 : buf.rfind('\n') + 1);
+  return buf;
+}
+
+// The recording `episode` (a path relative to media_root) under the served root, or "".
+std::string episode_recording(const Root& root, const fs::path& dataset, const std::string& media_root,
+                              const std::string& episode) {
+  const fs::path ep(episode);
+  std::vector<fs::path> tries;
+  if (ep.is_absolute()) tries.push_back(ep);
+  else {
+    if (!media_root.empty())
+      tries.push_back((fs::path(media_root).is_relative() ? dataset / media_root : fs::path(media_root)) / ep);
+    for (const fs::path& r : {dataset, dataset.parent_path(), root.dir()}) tries.push_back(r / ep);
+  }
+  for (const auto& p : tries) {
+    try {
+      fs::path c = root.resolve_reference(p);
+      std::error_code ec;
+      if (fs::is_regular_file(c, ec)) return root.relative(c);
+    } catch (const std::exception&) {
+    }
+  }
+  return "";
+}
+
+}  // namespace
+
+std::string event_dataset_json(const Root& root, const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw HttpError(400, "not a folder: " + root.relative(dir));
+  bool cut = false;
+  auto meta = nlohmann::json::parse(
+      read_lines((dir / "meta.json").string(), root.relative(dir) + "/meta.json", 1u << 20, &cut), nullptr, false);
+  if (!meta.is_object() || cut) throw HttpError(422, "meta.json is not a JSON object", root.relative(dir));
+  if (meta.value("format", "") == data::kFslFormat)
+    throw HttpError(400, "an FSL dataset, not an event dataset (open it as #/fsl): " + root.relative(dir));
+  const std::string media_root = meta.value("mcap_root_directory", "");
+  nlohmann::json out;
+  out["path"] = root.relative(dir);
+  out["meta"] = meta;
+  auto& eps = out["episodes"] = nlohmann::json::array();
+  bool truncated = false;
+  std::error_code ec;
+  if (fs::exists(dir / "episodes.jsonl", ec)) {
+    const std::string lines = read_lines((dir / "episodes.jsonl").string(), "episodes.jsonl", 16u << 20, &truncated);
+    size_t pos = 0;
+    while (pos < lines.size()) {
+      size_t nl = lines.find('\n', pos);
+      if (nl == std::string::npos) nl = lines.size();
+      auto e = nlohmann::json::parse(lines.begin() + static_cast<std::ptrdiff_t>(pos),
+                                     lines.begin() + static_cast<std::ptrdiff_t>(nl), nullptr, false);
+      pos = nl + 1;
+      if (!e.is_object()) continue;
+      if (eps.size() >= 10000) {
+        truncated = true;
+        break;
+      }
+      const std::string ep = e.value("path", "");
+      e["recording"] = ep.empty() ? "" : episode_recording(root, dir, media_root, ep);
+      e.erase("bad_examples");
+      eps.push_back(std::move(e));
+    }
+  }
+  out["truncated"] = truncated;
+  return dump(out);
+}
+
+std::string label_files_json(const Root& root, const fs::path& except, size_t max_files) {
+  nlohmann::json out;
+  auto& files = out["files"] = nlohmann::json::array();
+  bool truncated = false;
+  std::error_code ec;
+  fs::recursive_directory_iterator it(root.dir(), fs::directory_options::skip_permission_denied, ec), end;
+  size_t visited = 0;
+  for (; !ec && it != end; it.increment(ec)) {
+    if (++visited > 200000 || files.size() >= max_files) {
+      truncated = true;
+      break;
+    }
+    if (it.depth() > 12) it.disable_recursion_pending();
+    const auto& e = *it;
+    std::error_code ec2;
+    if (e.is_symlink(ec2)) {
+      it.disable_recursion_pending();  // links are not followed (no loops, nothing outside)
+      continue;
+    }
+    if (e.is_directory(ec2)) {
+      const std::string name = e.path().filename().string();
+      if (!name.empty() && name[0] == '.') it.disable_recursion_pending();
+      continue;
+    }
+    if (!e.is_regular_file(ec2) || e.path().extension() != ".mcap") continue;
+    fs::path c = fs::canonical(e.path(), ec2);
+    if (ec2 || !root.contains(c) || c == except) continue;
+    files.push_back(root.relative(c));
+  }
+  std::sort(files.begin(), files.end());
+  out["truncated"] = truncated;
+  return dump(out);
+}
+
 std::string compare_json(const std::string& gt, const std::string& pred, int bin_ms) {
   if (bin_ms <= 0) throw HttpError(400, "bin_ms must be positive");
   idm::EvalOptions o;
@@ -234,22 +347,47 @@ std::string FslCache::sequence_json(const Root& root, const std::string& dir, si
     const std::string* t = vocab.token(toks[i]);
     tj.push_back({toks[i], t ? *t : ""});
   }
-  std::string episode_dir;
+  // Frame uris resolve as the frame loader resolves them (data/frame_loader.hpp): absolute as
+  // they are, relative ones against media_root / dirname(episode path), media_root being the
+  // meta.json's (the event dataset's mcap_root_directory, absolute). A dataset moved together
+  // with its recordings no longer matches its media_root: then the dataset's folder, its parent
+  // and the served folder are tried as the root, in that order.
+  std::vector<fs::path> episode_dirs;
   if (info.episode < ds->episodes().size()) {
-    fs::path ep = ds->episodes()[info.episode].value("path", "");
-    if (ep.is_relative()) ep = fs::path(dir) / ep;
-    episode_dir = ep.parent_path().string();
+    const fs::path ep = ds->episodes()[info.episode].value("path", "");
+    if (ep.is_absolute()) {
+      episode_dirs.push_back(ep.parent_path());
+    } else {
+      const auto& meta = ds->meta();
+      fs::path media_root = meta.is_object() && meta.contains("media_root") && meta["media_root"].is_string()
+                                ? fs::path(meta["media_root"].get<std::string>())
+                                : fs::path();
+      if (!media_root.empty())
+        episode_dirs.push_back((media_root.is_relative() ? fs::path(dir) / media_root : media_root) / ep.parent_path());
+      for (const fs::path& r : {fs::path(dir), fs::path(dir).parent_path(), root.dir()})
+        episode_dirs.push_back(r / ep.parent_path());
+    }
   }
   auto& fj = j["frames"] = nlohmann::json::array();
   for (const auto& f : info.frames) {
-    std::string video;
-    try {
-      fs::path p = f.uri;
-      if (p.is_relative()) p = fs::path(episode_dir) / p;
-      video = root.relative(root.resolve_reference(p));
-    } catch (const std::exception&) {
+    std::string video, why;
+    fs::path p = f.uri;
+    if (f.uri.rfind("file://", 0) == 0) p = f.uri.substr(7);
+    std::vector<fs::path> candidates;
+    if (p.is_absolute()) candidates.push_back(p);
+    else
+      for (const auto& d : episode_dirs) candidates.push_back(d / p);
+    for (const auto& c : candidates) {
+      try {
+        video = root.relative(root.resolve_reference(c));
+        break;
+      } catch (const std::exception& e) {
+        if (why.empty()) why = e.what();
+      }
     }
-    fj.push_back({{"uri", f.uri}, {"pts_ns", f.pts_ns}, {"video", video}});
+    nlohmann::json fr = {{"uri", f.uri}, {"pts_ns", f.pts_ns}, {"video", video}};
+    if (video.empty()) fr["error"] = why.empty() ? "the episode has no recording path" : why;
+    fj.push_back(std::move(fr));
   }
   return dump(j);
 }

@@ -22,6 +22,16 @@ namespace d2e::view {
 // root (symbolic links) are left out; one that cannot be read says so in "error".
 std::string list_json(const Root& root, const std::filesystem::path& dir);
 
+// An event dataset folder (`owl data events`): {"path","meta","episodes":[episodes.jsonl lines,
+// each with "recording": the episode's .mcap relative to the root, "" when it is not served],
+// "truncated"} (at most 10000 episodes, 16 MiB of episodes.jsonl).
+std::string event_dataset_json(const Root& root, const std::filesystem::path& dir);
+
+// The .mcap files anywhere under the root (candidates for "compare with…"), sorted, without
+// `except`: {"files":[REL...],"truncated"}. Links are not followed, hidden folders are skipped;
+// at most max_files files and 200000 entries visited.
+std::string label_files_json(const Root& root, const std::filesystem::path& except, size_t max_files = 2000);
+
 // `owl idm eval GT PRED` of one pair: {"gt","pred","metrics": <evaluate.py's JSON>, "start","end"}.
 std::string compare_json(const std::string& gt, const std::string& pred, int bin_ms);
 

@@ -17,7 +17,9 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <httplib.h>
 #include <sstream>
 #include <thread>
@@ -162,6 +164,13 @@ struct Server::Impl {
 
   void routes() {
     http.new_task_queue = [] { return new InlineQueue; };
+    // httplib's default sets SO_REUSEPORT, which lets a second `owl view` listen on the same port
+    // (the kernel then splits the connections between the two). SO_REUSEADDR alone still allows
+    // a restart while old connections are in TIME_WAIT, but not two listeners.
+    http.set_socket_options([](socket_t sock) {
+      int yes = 1;
+      ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    });
     http.set_keep_alive_timeout(2);  // only announced (Keep-Alive: timeout=2): the Front keeps the time
     http.set_keep_alive_max_count(100);
     http.set_payload_max_length(0);  // bodies never reach httplib (the Front refuses them)
@@ -280,6 +289,13 @@ struct Server::Impl {
       int64_t off = detail::int_param(req, "offset", 0);
       send_json(res, run_json(p.string(), static_cast<uint64_t>(std::max<int64_t>(0, off))));
     });
+    get("/api/event_dataset", [this](const httplib::Request& req, httplib::Response& res) {
+      send_json(res, event_dataset_json(root, file_param(req)));
+    });
+    get("/api/labels", [this](const httplib::Request& req, httplib::Response& res) {
+      fs::path except = req.has_param("path") ? regular_file(req) : fs::path();
+      send_json(res, label_files_json(root, except));
+    });
     get("/api/fsl", [this](const httplib::Request& req, httplib::Response& res) {
       send_json(res, fsl.summary_json(file_param(req).string()));
     });
@@ -302,11 +318,19 @@ Server::~Server() { stop(); }
 
 int Server::bind() {
   auto& i = *impl_;
+  errno = 0;
   if (i.opt.port == 0) i.port = i.http.bind_to_any_port(i.opt.host);
   else i.port = i.http.bind_to_port(i.opt.host, i.opt.port) ? i.opt.port : -1;
-  if (i.port < 0)
-    throw d2e::Error("cannot listen on " + i.opt.host + ":" + std::to_string(i.opt.port) +
-                     " (in use, or not an address of this machine)");
+  if (i.port < 0) {
+    const int e = errno;
+    const std::string where = i.opt.host + ":" + std::to_string(i.opt.port);
+    if (e == EADDRINUSE)
+      throw d2e::Error("cannot listen on " + where +
+                       ": the port is in use (another owl view? pick another with --port, "
+                       "or --port 0 for any free one)");
+    throw d2e::Error("cannot listen on " + where + ": " + (e ? std::string(std::strerror(e)) + " " : std::string()) +
+                     "(in use, or not an address of this machine)");
+  }
   i.http.widen_backlog();
   return i.port;
 }

@@ -18,6 +18,8 @@
 //   /api/compare?gt=F&pred=G[&bin_ms=50]   `owl idm eval` metrics of a pair
 //   /api/run?path=metrics.jsonl[&offset=B] training-run records from byte B on
 //   /api/fsl?path=DIR, /api/fsl/sequence?path=DIR&index=I   an FSL dataset
+//   /api/event_dataset?path=DIR  an event dataset (`owl data events`): meta, episodes, their recordings
+//   /api/labels[?path=F]     the .mcap files anywhere under PATH but F ("compare with…")
 //   /files/REL               a file as it is (range requests)
 // Errors are JSON {"error","status"}: 400 bad parameter (or not a regular file), 403 outside PATH
 // (or a foreign Host header), 404 missing, 405 not GET/HEAD, 408 request head too slow, 413 a

@@ -13,6 +13,7 @@ extern "C" {
 #include <chrono>
 #include <cstdlib>
 #include <functional>
+#include <map>
 #include <unistd.h>
 #include <vector>
 
@@ -134,6 +135,7 @@ class Converter {
     if (p->dts < 0) return;  // before the first packet (out of order at the start): not playable
     if (last_dts_ != AV_NOPTS_VALUE && p->dts <= last_dts_) p->dts = last_dts_ + 1;
     if (p->pts < p->dts) p->pts = p->dts;
+    if (p->duration <= 0) p->duration = default_duration();  // see frame_duration()
     last_dts_ = p->dts;
     p->stream_index = 0;
     p->pos = -1;
@@ -182,11 +184,32 @@ class Converter {
         int64_t t = ts - offset_;
         if (last_pts_ == AV_NOPTS_VALUE || t > last_pts_) {
           last_pts_ = t;
+          durations_[t] = frame_duration();
           convert_and_encode(t);
         }
       }
       av_frame_unref(frame_.f);
     }
+  }
+
+  // The decoded frame's duration (source time base): the packet's, else one frame period of the
+  // stream's rate. The muxer gives a packet without a duration the length of the gap before it,
+  // so the last frame of a VFR video after a pause (0.5.1.mkv: 2.06 s -> 7.44 s) lasted 5.4 s
+  // and the browser showed 12.8 s for a 7.5 s video.
+  int64_t frame_duration() const {
+#if LIBAVUTIL_VERSION_INT >= AV_VERSION_INT(57, 30, 100)
+    int64_t d = frame_.f->duration;
+#else
+    int64_t d = frame_.f->pkt_duration;
+#endif
+    if (d > 0) return d;
+    return default_duration();
+  }
+  int64_t default_duration() const {
+    AVRational rate = ist_->avg_frame_rate;
+    if (rate.num <= 0 || rate.den <= 0) rate = ist_->r_frame_rate;
+    if (rate.num <= 0 || rate.den <= 0) rate = {30, 1};
+    return std::max<int64_t>(1, av_rescale_q(1, av_inv_q(rate), ist_->time_base));
   }
 
   void convert_and_encode(int64_t pts) {
@@ -210,6 +233,13 @@ class Converter {
     int e;
     while ((e = avcodec_receive_packet(enc_.c, pkt.p)) >= 0) {
       pkt.p->stream_index = 0;
+      auto d = durations_.find(pkt.p->pts);
+      if (d != durations_.end()) {
+        pkt.p->duration = d->second;
+        durations_.erase(durations_.begin(), std::next(d));
+      } else if (pkt.p->duration <= 0) {
+        pkt.p->duration = default_duration();
+      }
       av_packet_rescale_ts(pkt.p, enc_.c->time_base, ost_->time_base);
       result_.frames++;
       check(av_interleaved_write_frame(oc_.f, pkt.p), "cannot write a packet");
@@ -225,6 +255,7 @@ class Converter {
   Codec dec_, enc_;
   Frame frame_;
   Sws sws_;
+  std::map<int64_t, int64_t> durations_;  // pts -> duration of the frames sent to the encoder
   int64_t offset_ = AV_NOPTS_VALUE, last_dts_ = AV_NOPTS_VALUE, last_pts_ = AV_NOPTS_VALUE;
   PlayableVideo result_;
 };

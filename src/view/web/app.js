@@ -30,7 +30,8 @@ function fmtBytes(n) {
   return (i ? n.toFixed(1) : n) + ' ' + u[i];
 }
 function fmtSec(ns) {
-  const s = ns / 1e9;
+  let s = ns / 1e9;
+  if (Math.abs(s) < 0.0005) s = 0;  // no "-0.000 s"
   if (Math.abs(s) < 60) return s.toFixed(3) + ' s';
   const m = Math.floor(s / 60);
   return `${m}m${(s - m * 60).toFixed(1).padStart(4, '0')}s`;
@@ -184,17 +185,22 @@ function summary(e) {
 }
 
 // ---------------------------------------------------------------- timeline
+// The recording's span [t0, t1] on the pts axis; labels are times since t0 (the clock's), and the
+// window shown never leaves the span: it opens on the whole recording, and a zoomed-in window
+// follows the playhead without running past either end.
 class Timeline {
   constructor(canvas, rows, t0, t1, onseek) {
-    Object.assign(this, { canvas, rows, t0, t1, onseek, a: t0, b: Math.max(t1, t0 + 1e9), now: t0 });
+    t1 = Math.max(t1, t0 + 1e9);
+    Object.assign(this, { canvas, rows, t0, t1, onseek, a: t0, b: t1, now: t0, ticks: [] });
     this.labelW = 130;
     canvas.addEventListener('wheel', (ev) => {
       ev.preventDefault();
       const t = this.tAt(ev.offsetX);
       const f = ev.deltaY > 0 ? 1.25 : 0.8;
-      const span = Math.max(2e8, Math.min((this.t1 - this.t0) * 1.05 + 1e9, (this.b - this.a) * f));
+      const span = Math.max(2e8, Math.min(this.t1 - this.t0, (this.b - this.a) * f));
       this.a = t - (t - this.a) * span / (this.b - this.a);
       this.b = this.a + span;
+      this.clamp();
       this.draw();
     }, { passive: false });
     let drag = null;
@@ -204,19 +210,25 @@ class Timeline {
       const dx = ev.offsetX - drag.x;
       if (Math.abs(dx) > 3) drag.moved = true;
       const dt = dx / (this.canvas.clientWidth - this.labelW) * (drag.b - drag.a);
-      this.a = drag.a - dt; this.b = drag.b - dt; this.draw();
+      this.a = drag.a - dt; this.b = drag.b - dt; this.clamp(); this.draw();
     });
     canvas.addEventListener('mouseup', (ev) => {
       if (drag && !drag.moved && ev.offsetX > this.labelW) this.onseek(this.tAt(ev.offsetX));
       drag = null;
     });
-    canvas.addEventListener('dblclick', () => { this.a = this.t0; this.b = Math.max(this.t1, this.t0 + 1e9); this.draw(); });
+    canvas.addEventListener('dblclick', () => { this.a = this.t0; this.b = this.t1; this.draw(); });
+  }
+  // The window [a, b) moved back inside [t0, t1], its span kept (at most the whole recording).
+  clamp() {
+    const span = Math.min(this.b - this.a, this.t1 - this.t0);
+    this.a = Math.max(this.t0, Math.min(this.a, this.t1 - span));
+    this.b = this.a + span;
   }
   tAt(x) { return this.a + (x - this.labelW) / (this.canvas.clientWidth - this.labelW) * (this.b - this.a); }
   xAt(t) { return this.labelW + (t - this.a) / (this.b - this.a) * (this.canvas.clientWidth - this.labelW); }
   setNow(t) {
     this.now = t;
-    if (t < this.a || t > this.b) { const s = this.b - this.a; this.a = t - s * 0.1; this.b = this.a + s; }
+    if (t < this.a || t > this.b) { const s = this.b - this.a; this.a = t - s * 0.1; this.b = this.a + s; this.clamp(); }
     this.draw();
   }
   draw() {
@@ -253,11 +265,14 @@ class Timeline {
     const y = rowH * this.rows.length;
     g.fillStyle = '#555';
     const span = this.b - this.a, step = [1e8, 5e8, 1e9, 5e9, 1e10, 3e10, 6e10, 3e11, 6e11, 3e12].find((s) => span / s < 12) || 6e12;
-    for (let t = Math.ceil(this.a / step) * step; t < this.b; t += step) {
+    this.ticks = [];
+    for (let t = this.t0 + Math.ceil((this.a - this.t0) / step) * step; t < this.b; t += step) {
       const x = this.xAt(t);
       if (x < this.labelW) continue;
       g.fillRect(x, y, 1, 4);
-      g.fillText(fmtSec(t), x + 2, y + 13);
+      const label = fmtSec(t - this.t0);
+      g.fillText(label, x + 2, y + 13);
+      this.ticks.push({ t, label });
     }
     const x = this.xAt(this.now);
     g.fillStyle = '#d22';
@@ -279,6 +294,7 @@ async function recordingView(main, path, predPath) {
   const kbd = keyboardWidget();
   const mouseBox = h('div', { class: 'mousebox', id: 'mousebox' });
   const clock = h('span', { id: 'clock', class: 'clock' }, '');
+  const predKeys = h('div', { id: 'pred-keys', class: 'pred pred-keys' }, '');
   const tl = h('canvas', { id: 'timeline', class: 'timeline' });
   const list = h('div', { class: 'evlist', id: 'evlist' });
   const filters = h('div', { class: 'filters' });
@@ -294,9 +310,29 @@ async function recordingView(main, path, predPath) {
   const status = h('div', { class: 'status', id: 'status' });
   const metrics = h('div', { class: 'metrics', id: 'metrics' });
   const title = pred ? h('h2', {}, 'compare ', h('span', { class: 'gt' }, path), ' vs ', h('span', { class: 'pred' }, predPath)) : h('h2', {}, path);
-  main.replaceChildren(title,
+  // "compare with…": any other .mcap under PATH as the pseudo-labels (listed on first use)
+  const cmpSel = h('select', { id: 'compare-with' }, h('option', { value: '' }, 'compare with…'));
+  const cmpBox = h('div', { class: 'compare-with' }, cmpSel, ' ',
+    h('button', { id: 'compare-go', onclick: () => { if (cmpSel.value) location.hash = `#/cmp?gt=${enc(path)}&pred=${enc(cmpSel.value)}`; } }, 'compare'));
+  api(`/api/labels?path=${enc(path)}`).then((l) => {
+    for (const f of l.files) cmpSel.append(h('option', { value: f, selected: f === predPath ? 'selected' : null }, f));
+    if (!l.files.length) cmpSel.options[0].textContent = 'compare with… (no other .mcap under the served folder)';
+  }).catch(() => {});
+  cmpSel.addEventListener('change', () => { if (cmpSel.value) location.hash = `#/cmp?gt=${enc(path)}&pred=${enc(cmpSel.value)}`; });
+  // A pseudo-label file without actions (owl idm baseline noop, a model that predicted none) or
+  // with its actions outside the recording's span: say so instead of showing empty rows.
+  let predNote = null;
+  if (pred) {
+    const actionTopics = ['keyboard', 'mouse', 'mouse/raw'];
+    const actions = pred.topics.filter((t) => actionTopics.includes(t.topic)).reduce((n, t) => n + t.count, 0);
+    let why = '';
+    if (!actions) why = `${predPath} holds no keyboard or mouse events (topics: ${pred.topics.map((t) => t.topic).join(', ') || 'none'}), so there are no predictions to show: the labeler predicted no actions (owl idm baseline noop writes such a file; an undertrained model may too). The metrics below score it as predicting nothing.`;
+    else if (pred.t_end < rec.t_begin || pred.t_begin > rec.t_end) why = `${predPath}'s events (${fmtSec(pred.t_begin)}…${fmtSec(pred.t_end)} on the video's clock) lie outside ${path}'s (${fmtSec(rec.t_begin)}…${fmtSec(rec.t_end)}): is it the pseudo-labels of another recording?`;
+    if (why) predNote = h('p', { class: 'pred-note', id: 'pred-note' }, why);
+  }
+  main.replaceChildren(...[title, cmpBox, predNote].filter(Boolean),
     h('div', { class: 'rec' },
-      h('div', { class: 'left' }, stage, h('div', { class: 'hud' }, kbd, h('div', {}, mouseBox, clock)), tl, status),
+      h('div', { class: 'left' }, stage, h('div', { class: 'hud' }, kbd, h('div', {}, mouseBox, clock, pred ? predKeys : null)), tl, status),
       h('div', { class: 'right' }, metrics, filters, list, h('details', {}, h('summary', {}, 'owl mcap info'), info))));
 
   // time: pts of the video (ns); without a video a clock of our own
@@ -310,8 +346,8 @@ async function recordingView(main, path, predPath) {
 
   const rows = rec.topics.map((t) => ({ label: t.topic, topic: t.topic, bins: t.bins, bin_t0: rec.bin_t0, bin_ns: rec.bin_ns, events: evs }));
   if (pred) for (const t of pred.topics) if (t.topic !== 'screen') rows.push({ label: 'pred ' + t.topic, topic: t.topic, bins: t.bins, bin_t0: pred.bin_t0, bin_ns: pred.bin_ns, events: pevs, color: '#d07000' });
-  const timeline = new Timeline(tl, rows, Math.min(rec.t_begin, pred ? pred.t_begin : Infinity), rec.t_end, seek);
-  window.owlView = { seek, now, video, rec, evs, rows };  // for the browser tests and the console
+  const timeline = new Timeline(tl, rows, rec.t_begin, rec.t_end, seek);
+  window.owlView = { seek, now, video, rec, evs, rows, timeline };  // for the browser tests and the console
 
   if (rec.video) {
     status.textContent = 'preparing the video…';
@@ -350,7 +386,7 @@ async function recordingView(main, path, predPath) {
     showKeys(kbd, sets);
     mouseBox.replaceChildren(...['left', 'middle', 'right'].map((b) => h('span', { class: 'mbtn' + (st.buttons.has(b) ? ' down' : ''), 'data-button': b }, b)),
       h('span', { class: 'scroll' + (st.scrolls.length ? ' active' : '') }, st.scrolls.length ? `scroll ${st.scrolls.map((s) => s[4] || s[3]).join(' ')}` : ''));
-    clock.textContent = `${fmtSec(t - rec.t_begin)} (pts ${fmtSec(t)})`;
+    clock.textContent = `${fmtSec(Math.max(0, t - rec.t_begin))} (pts ${fmtSec(t)})`;
     drawOverlay(st, pst);
     timeline.setNow(t);
     // event list: rows around now, re-rendered when the current event changes
@@ -370,8 +406,10 @@ async function recordingView(main, path, predPath) {
       if (c) list.scrollTop = c.offsetTop - list.offsetTop - 60;
     }
   }
+  // The overlay canvas covers the video element exactly (style.css), and its pixels are its CSS
+  // size times the device pixel ratio: the picture box is computed in the same box it is drawn in.
   function drawOverlay(st, pst) {
-    const W = stage.clientWidth, H = stage.clientHeight, dpr = window.devicePixelRatio || 1;
+    const W = overlay.clientWidth, H = overlay.clientHeight, dpr = window.devicePixelRatio || 1;
     if (overlay.width !== W * dpr || overlay.height !== H * dpr) { overlay.width = W * dpr; overlay.height = H * dpr; }
     const g = overlay.getContext('2d');
     g.setTransform(dpr, 0, 0, dpr, 0, 0);
@@ -408,10 +446,9 @@ async function recordingView(main, path, predPath) {
       const dir = -(sc[4] || 0) || sc[3] || 0;
       g.beginPath(); g.moveTo(x, y + (dir < 0 ? -18 : 18)); g.lineTo(x - 8, y); g.lineTo(x + 8, y); g.fill();
     }
-    if (pst && pst.ready) {
-      g.fillStyle = 'rgba(208,112,0,0.9)'; g.font = '12px sans-serif';
-      g.fillText('pred keys: ' + [...pst.keys].map(vkName).join(' '), 8, H - 8);
-    }
+    // The predicted keys are listed beside the clock, not on the picture (where the video's
+    // controls are).
+    if (pst) predKeys.textContent = pst.ready ? 'pred keys: ' + ([...pst.keys].map(vkName).join(' ') || '(none)') : '';
   }
   const tick = () => {
     if (!document.body.contains(video)) return;  // the view was left
@@ -447,6 +484,7 @@ async function dirView(main, path) {
     if (e.kind === 'dir') link = `#/dir?path=${enc(e.path)}`;
     else if (e.kind === 'recording') link = `#/rec?path=${enc(e.path)}`;
     else if (e.kind === 'fsl') link = `#/fsl?path=${enc(e.path)}`;
+    else if (e.kind === 'events') link = `#/events?path=${enc(e.path)}`;
     else if (e.kind === 'run') link = `#/run?path=${enc(e.path)}`;
     else link = `/files/${e.path.split('/').map(enc).join('/')}`;
     const thumb = e.kind === 'recording' && !e.error ? h('img', { class: 'thumb', loading: 'lazy', src: `/api/frame?path=${enc(e.path)}&width=160`, alt: '', onerror: (ev) => ev.target.remove() }) : '';
@@ -484,7 +522,8 @@ async function fslView(main, path, seq) {
     if (inImage) {
       if (tok === '</img>') {
         const f = s.frames[frame++];
-        text.append(f && f.video ? h('img', { class: 'frame', title: `${f.uri} @ ${fmtSec(f.pts_ns)}`, src: `/api/frame?path=${enc(f.video)}&pts_ns=${f.pts_ns}&width=160`, loading: 'lazy' }) : h('span', { class: 'tok img' }, '[frame]'));
+        text.append(f && f.video ? h('img', { class: 'frame', title: `${f.uri} @ ${fmtSec(f.pts_ns)}`, src: `/api/frame?path=${enc(f.video)}&pts_ns=${f.pts_ns}&width=160`, loading: 'lazy' })
+          : h('span', { class: 'tok img', title: f ? `${f.uri}: ${f.error || 'not served'}` : 'no frame' }, '[frame]'));
         inImage = false;
       }
       continue;
@@ -495,6 +534,27 @@ async function fslView(main, path, seq) {
     h('div', { class: 'fslnav' }, h('button', { onclick: () => go(seq - 1) }, '◀'), ' sequence ', num, ` of ${ds.num_sequences} `, h('button', { onclick: () => go(seq + 1) }, '▶'), ' ', eps),
     h('p', {}, `episode ${s.episode}, ${s.num_tokens} tokens, ${s.num_events} events, ${s.frames.length} frames (seq_len ${ds.seq_len})`),
     text);
+  const missing = s.frames.filter((f) => !f.video);
+  if (missing.length) main.insertBefore(h('p', { class: 'error', id: 'fsl-missing' }, `${missing.length} of ${s.frames.length} frames have no thumbnail: ${missing[0].uri}: ${missing[0].error || 'not served'}`), text);
+}
+
+// ---------------------------------------------------------------- event dataset view
+async function eventsView(main, path) {
+  const d = await api(`/api/event_dataset?path=${enc(path)}`);
+  const m = d.meta || {};
+  const splits = Object.entries(m.splits || {}).map(([k, v]) => `${k} ${v}`).join(', ');
+  const rows = d.episodes.map((e) => h('tr', { class: 'episode' },
+    h('td', {}, e.recording ? h('a', { href: `#/rec?path=${enc(e.recording)}` }, e.path) : h('span', { title: 'the recording is not under the served folder' }, e.path)),
+    h('td', {}, e.split || ''), h('td', { class: 'num' }, e.kept_ns !== undefined ? fmtSec(e.kept_ns) : ''),
+    h('td', {}, Object.entries(e.events || {}).map(([k, v]) => `${k} ${v}`).join(', ')),
+    h('td', {}, e.error ? h('span', { class: 'error' }, e.error) : Object.entries(e.bad || {}).filter(([, v]) => v).map(([k, v]) => `${k} ${v}`).join(', '))));
+  const files = ['meta.json', 'episodes.jsonl', 'train/events.jsonl', 'test/events.jsonl'].map((f) => h('a', { href: `/files/${(path + '/' + f).split('/').map(enc).join('/')}` }, f));
+  main.replaceChildren(h('h2', {}, 'event dataset ' + path),
+    h('p', {}, `${m.format || ''}: ${m.num_episodes ?? d.episodes.length} episodes (${splits}), recordings from ${m.mcap_root_directory || '?'}`),
+    h('p', {}, 'files: ', ...files.flatMap((a) => [a, ' '])),
+    h('table', { class: 'dir', id: 'episodes' }, h('tr', {}, ...['episode', 'split', 'kept', 'events', 'bad'].map((x) => h('th', {}, x))), ...rows),
+    d.truncated ? h('p', {}, 'only the first episodes are listed') : '',
+    h('details', {}, h('summary', {}, 'meta.json'), h('pre', { class: 'info' }, JSON.stringify(m, null, 1))));
 }
 
 // ---------------------------------------------------------------- training run view
@@ -555,6 +615,7 @@ async function runView(main, path) {
 // ---------------------------------------------------------------- routing
 async function route() {
   const main = $('#main');
+  delete main.dataset.ready;  // set again once this view has rendered
   const [view, q] = (location.hash.slice(2) || '').split('?');
   const p = new URLSearchParams(q || '');
   const crumbs = $('#crumbs');
@@ -569,6 +630,7 @@ async function route() {
     if (view === 'rec') await recordingView(main, p.get('path'));
     else if (view === 'cmp') await recordingView(main, p.get('gt'), p.get('pred'));
     else if (view === 'fsl') await fslView(main, p.get('path'), +(p.get('seq') || 0));
+    else if (view === 'events') await eventsView(main, p.get('path'));
     else if (view === 'run') await runView(main, p.get('path'));
     else if (view === 'dir') await dirView(main, p.get('path') || '');
     else {
