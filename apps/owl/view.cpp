@@ -30,7 +30,7 @@ static owl::Command view_cmd{
                      "references are served)")
           ->required()
           ->check(CLI::ExistingPath);
-      app.add_option("--port", o->port, "TCP port (0: any free port)")
+      app.add_option("--port", o->port, "TCP port (0: any free port; one in use is an error, exit 1)")
           ->check(CLI::Range(0, 65535))
           ->capture_default_str();
       app.add_option("--host", o->host,
