@@ -45,6 +45,10 @@ static owl::Command train_cmd{
       app.add_option("--batch", o->batch, "batch size (1..4096)")->capture_default_str();
       app.add_option("--lr", o->lr, "AdamW learning rate, in (0, 1]")->capture_default_str();
       app.add_option("--chunk", o->chunk, "actions per chunk (K, 1..256)")->capture_default_str();
+      app.add_option("--sampling", o->sampling,
+                     "how training steps are drawn: task (a task uniformly, then one of its steps) or uniform (any "
+                     "step; tasks with short episodes are then rare)")
+          ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       return owl::Run([o] {

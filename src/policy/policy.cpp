@@ -469,9 +469,24 @@ class LearnedPolicy : public sim::Policy {
 
 }  // namespace
 
+int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t steps, const std::string& sampling,
+                    std::mt19937_64& rng) {
+  if (sampling == "uniform") return static_cast<int64_t>(rng() % static_cast<uint64_t>(steps));
+  size_t present = 0;
+  for (const auto& t : by_task) present += !t.empty();
+  size_t pick = static_cast<size_t>(rng() % present);
+  for (const auto& t : by_task) {
+    if (t.empty()) continue;
+    if (pick-- == 0) return t[static_cast<size_t>(rng() % t.size())];
+  }
+  return 0;  // not reached: present > 0
+}
+
 std::string check_train_options(const TrainOptions& o) {
   if (o.steps < 1) return fmt::format("--steps {}: must be at least 1", o.steps);
   if (o.batch < 1 || o.batch > kMaxBatch) return fmt::format("--batch {}: must be 1..{}", o.batch, kMaxBatch);
+  if (o.sampling != "task" && o.sampling != "uniform")
+    return fmt::format("--sampling {}: must be task or uniform", o.sampling);
   if (o.chunk < 1 || o.chunk > kMaxChunk) return fmt::format("--chunk {}: must be 1..{}", o.chunk, kMaxChunk);
   if (!(o.lr > 0 && o.lr <= 1)) return fmt::format("--lr {}: must be in (0, 1]", o.lr);
   if (o.threads < 0 || o.threads > kMaxThreads)
@@ -536,6 +551,8 @@ TrainSummary train(const TrainOptions& o) {
   loss_csv << "step,loss\n";
   const int64_t N = d.images.size(0), K = cfg.chunk;
   std::mt19937_64 rng(o.seed);
+  std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
+  for (int64_t i = 0; i < N; ++i) by_task[static_cast<size_t>(d.task[static_cast<size_t>(i)])].push_back(i);
   TrainSummary sum;
   sum.samples = static_cast<int>(N);
   sum.episodes = d.episodes;
@@ -545,7 +562,7 @@ TrainSummary train(const TrainOptions& o) {
     std::vector<float> prop(o.batch * kPmax), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
     std::vector<int64_t> task(o.batch);
     for (int b = 0; b < o.batch; ++b) {
-      int64_t i = static_cast<int64_t>(rng() % N);
+      int64_t i = sample_step(by_task, N, o.sampling, rng);
       idx[b] = i;
       task[b] = d.task[i];
       std::copy_n(d.proprio.begin() + i * kPmax, kPmax, prop.begin() + b * kPmax);
@@ -589,6 +606,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"backbone_parameters", mc.parameter_count()},
                          {"steps", o.steps},
                          {"batch", o.batch},
+                         {"sampling", o.sampling},
                          {"lr", o.lr},
                          {"seed", o.seed},
                          {"first_loss", sum.first_loss},

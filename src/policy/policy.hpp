@@ -21,6 +21,7 @@
 
 #include <functional>
 #include <memory>
+#include <random>
 #include <string>
 
 namespace d2e::policy {
@@ -38,9 +39,18 @@ struct TrainOptions {
   int steps = 2000, batch = 32, chunk = 8;
   double lr = 3e-4;
   uint64_t seed = 0;
-  int threads = 0;                                    // 0: libtorch's default
+  int threads = 0;  // 0: libtorch's default
+  // How training steps are drawn: "task" (default) picks a task uniformly among those in the demos, then a
+  // step of it; "uniform" picks any step (a task with short episodes is then rare: reach was 355 of
+  // 11 780 demo steps, 3 %, against nav's 45.6 %; issue 26).
+  std::string sampling = "task";
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
+
+// Draws one training step index among `step_task.size()` steps (step_task[i] = the task of step i) as
+// `sampling` says ("task" or "uniform"; by_task holds the step indices of each task, empty ones allowed).
+int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t steps, const std::string& sampling,
+                    std::mt19937_64& rng);
 
 struct TrainSummary {
   int samples = 0, episodes = 0;
