@@ -12,7 +12,8 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
-#include <variant>
+#include <tuple>
+#include <utility>
 
 namespace d2e::data {
 
@@ -58,10 +59,11 @@ std::vector<uint8_t> make_world(std::mt19937_64& rng) {
   return w;
 }
 
-struct TimedMessage {
-  int64_t t;
-  int order;  // screens first at equal times
-  std::variant<owa::ScreenCaptured, owa::RawMouseEvent, owa::KeyboardEvent> msg;
+// The messages of an episode by kind, written in time order (screens first at equal times).
+struct Messages {
+  std::vector<std::pair<int64_t, owa::ScreenCaptured>> screens;
+  std::vector<std::pair<int64_t, owa::RawMouseEvent>> mouse;
+  std::vector<std::pair<int64_t, owa::KeyboardEvent>> keys;
 };
 
 }  // namespace
@@ -94,7 +96,7 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
   // key blocks: the bottom row, one block per key
   const int block_h = std::max(4, S / 10), margin = 2, block_w = S / nk - 2 * margin;
 
-  std::vector<TimedMessage> msgs;
+  Messages msgs;
   media::VideoWriterOptions vo;
   vo.fps_num = 20, vo.fps_den = 1, vo.keyint = 20, vo.crf = o.crf, vo.preset = "veryfast", vo.threads = 1;
   media::VideoWriter video(st.mkv, S, S, media::InputPixels::RGB24, vo);
@@ -133,7 +135,7 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     sc.shape = owa::Shape{S, S};
     sc.source_shape = owa::Shape{S, S};
     sc.media_ref = owa::MediaRef{name + ".mkv", video.write(frame.data())};
-    msgs.push_back({t, 0, sc});
+    msgs.screens.emplace_back(t, sc);
     ++st.screens;
     if (k + 1 == frames) break;
 
@@ -150,7 +152,7 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
       if (dx != 0 || dy != 0) {
         owa::RawMouseEvent me;
         me.last_x = dx, me.last_y = dy;
-        msgs.push_back({t + 25'000'000, 1, me});
+        msgs.mouse.emplace_back(t + 25'000'000, me);
         ++st.mouse_events;
         x += dx, y += dy;
       }
@@ -163,12 +165,12 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
       if (rel == k + 1) {  // released before frame k+1
         owa::KeyboardEvent ke;
         ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Release;
-        msgs.push_back({t + within(rng), 2, ke});
+        msgs.keys.emplace_back(t + within(rng), ke);
         ++st.key_events;
       } else if (rel <= k && uni(rng) < 0.25 / 20) {
         owa::KeyboardEvent ke;
         ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Press;
-        msgs.push_back({t + within(rng), 2, ke});
+        msgs.keys.emplace_back(t + within(rng), ke);
         ++st.key_events;
         rel = std::min<int64_t>(frames, k + 1 + 4 + static_cast<int64_t>(rng() % 13));
       }
@@ -180,19 +182,22 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     if (release_frame[static_cast<size_t>(b)] >= frames) {
       owa::KeyboardEvent ke;
       ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Release;
-      msgs.push_back({o.t0_ns + (frames - 1) * kFrameNs + 1'000'000, 2, ke});
+      msgs.keys.emplace_back(o.t0_ns + (frames - 1) * kFrameNs + 1'000'000, ke);
       ++st.key_events;
     }
-  std::stable_sort(msgs.begin(), msgs.end(), [](const TimedMessage& a, const TimedMessage& b) {
-    return a.t != b.t ? a.t < b.t : a.order < b.order;
-  });
+  // (time, kind, index), kinds 0 screen, 1 mouse, 2 key: sorted, screens first at equal times
+  std::vector<std::tuple<int64_t, int, size_t>> order;
+  for (size_t i = 0; i < msgs.screens.size(); ++i) order.emplace_back(msgs.screens[i].first, 0, i);
+  for (size_t i = 0; i < msgs.mouse.size(); ++i) order.emplace_back(msgs.mouse[i].first, 1, i);
+  for (size_t i = 0; i < msgs.keys.size(); ++i) order.emplace_back(msgs.keys[i].first, 2, i);
+  std::stable_sort(order.begin(), order.end());
   try {
     owa::Writer w(st.mcap);
-    for (const auto& m : msgs) {
-      const auto lt = static_cast<uint64_t>(m.t);
-      if (auto* s = std::get_if<owa::ScreenCaptured>(&m.msg)) w.write("screen", lt, *s);
-      else if (auto* r = std::get_if<owa::RawMouseEvent>(&m.msg)) w.write("mouse/raw", lt, *r);
-      else w.write("keyboard", lt, std::get<owa::KeyboardEvent>(m.msg));
+    for (const auto& [t, kind, i] : order) {
+      const auto lt = static_cast<uint64_t>(t);
+      if (kind == 0) w.write("screen", lt, msgs.screens[i].second);
+      else if (kind == 1) w.write("mouse/raw", lt, msgs.mouse[i].second);
+      else w.write("keyboard", lt, msgs.keys[i].second);
     }
     w.close();
   } catch (const std::exception& e) {

@@ -121,7 +121,7 @@ EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* ren
     if (on_step) on_step(obs, action);
     env.step(action);
   }
-  return {env.task().id, seed, env.success(), env.unstable(), env.steps()};
+  return {env.task().id, seed, env.success(), env.unstable(), env.steps(), {}};
 }
 
 std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
