@@ -456,15 +456,7 @@ TEST(ViewHost, HostIsCheckedOnEveryAddress) {
 // Item 13: an FSL dataset cut short while served is an error answer, not SIGBUS.
 TEST(ViewFsl, TokensCutShortWhileServedAreAnError) {
   TempDir t;
-  const std::string owl = std::string(D2E_BINARY_DIR) + "/apps/owl/owl";
-  ASSERT_EQ(std::system((owl + " data events " + owamcap_dir().string() + " --output " + (t.path / "ev").string() +
-                         " >/dev/null 2>&1")
-                            .c_str()),
-            0);
-  ASSERT_EQ(std::system((owl + " data fsl " + (t.path / "ev").string() + " --output " + (t.path / "fsl").string() +
-                         " >/dev/null 2>&1")
-                            .c_str()),
-            0);
+  ASSERT_TRUE(make_fsl_dataset(t.path));  // t.path/ev and t.path/fsl from the shared recordings
   const fs::path tokens = t.path / "fsl/tokens.npy";
   const std::string whole = read_file(tokens);
   RunningServer s(t.path);

@@ -488,15 +488,7 @@ TEST(ViewRun, MetricsJsonlIsReadIncrementally) {
 
 TEST(ViewFsl, DatasetBySequenceWithTokenText) {
   TempDir t;
-  const std::string owl = std::string(D2E_BINARY_DIR) + "/apps/owl/owl";
-  ASSERT_EQ(std::system((owl + " data events " + owamcap_dir().string() + " --output " + (t.path / "ev").string() +
-                         " >/dev/null 2>&1")
-                            .c_str()),
-            0);
-  ASSERT_EQ(std::system((owl + " data fsl " + (t.path / "ev").string() + " --output " + (t.path / "fsl").string() +
-                         " >/dev/null 2>&1")
-                            .c_str()),
-            0);
+  ASSERT_TRUE(make_fsl_dataset(t.path));  // t.path/ev and t.path/fsl from the shared recordings
   RunningServer s(t.path);
   httplib::Client c("127.0.0.1", s.port);
   auto l = json::parse(c.Get("/api/list")->body);

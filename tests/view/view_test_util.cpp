@@ -3,6 +3,7 @@
 #include "owa/reader.hpp"
 #include "owa/writer.hpp"
 
+#include <cstdlib>
 #include <map>
 #include <stdexcept>
 #include <stdlib.h>
@@ -38,6 +39,15 @@ RunningServer::RunningServer(d2e::view::ServerOptions o) {
 RunningServer::~RunningServer() {
   server->stop();
   thread.join();
+}
+
+bool make_fsl_dataset(const std::filesystem::path& dir) {
+  const std::string owl = std::string(D2E_BINARY_DIR) + "/apps/owl/owl";
+  const std::string ev = (dir / "ev").string(), fsl = (dir / "fsl").string();
+  return std::system(
+             (owl + " data events '" + owamcap_dir().string() + "' --output '" + ev + "' >/dev/null 2>&1").c_str()) ==
+             0 &&
+         std::system((owl + " data fsl '" + ev + "' --output '" + fsl + "' >/dev/null 2>&1").c_str()) == 0;
 }
 
 void write_pseudo_labels(const std::string& gt, const std::string& out) {

@@ -33,4 +33,8 @@ struct RunningServer {
 // recording `gt`: its screens, and its keyboard events except every third press/release pair.
 void write_pseudo_labels(const std::string& gt, const std::string& out);
 
+// `owl data events` of the shared recordings into DIR/ev and `owl data fsl` of it into DIR/fsl; false when
+// either command fails.
+bool make_fsl_dataset(const std::filesystem::path& dir);
+
 }  // namespace d2e::view_test
