@@ -179,7 +179,9 @@ TEST_F(Reliability, ExitCodesOfEverySubcommand) {
     SCOPED_TRACE("owl " + cases[i].cmd);
     const std::string out = slurp(dir_ / ("out" + std::to_string(i)));
     EXPECT_EQ(std::atoi(slurp(dir_ / ("rc" + std::to_string(i))).c_str()), cases[i].want) << out;
-    if (cases[i].want == 1) EXPECT_NE(out.find("/no/such/dir/"), std::string::npos) << out;
+    if (cases[i].want == 1) {
+      EXPECT_NE(out.find("/no/such/dir/"), std::string::npos) << out;
+    }
   }
   EXPECT_FALSE(fs::exists(dir_ / "o.mkv"));
 }
