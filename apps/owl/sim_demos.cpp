@@ -36,6 +36,10 @@ static owl::Command demos_cmd{
       app.add_option("--size", o->d.image_size, "image width and height")->capture_default_str();
       app.add_option("--shard", o->shard, "I/N: write only episodes k with k % N == I");
       app.add_flag("--keep-failed", o->d.keep_failed, "also write episodes the expert failed");
+      app.add_option("--after-success", o->d.steps_after_success,
+                     "control steps recorded after the expert solved the task (states at and past the goal)")
+          ->check(CLI::Range(0, 1000))
+          ->capture_default_str();
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->all == !o->task.empty()) throw owl::UsageError("give a TASK or --all (not both)");

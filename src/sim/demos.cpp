@@ -82,7 +82,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"instruction", t.instruction},     {"camera", t.camera},
                          {"step_limit", t.step_limit},       {"action_names", t.action_names},
                          {"proprio_names", t.proprio_names}, {"seed", options.seed},
-                         {"episodes", options.episodes}};
+                         {"episodes", options.episodes},     {"steps_after_success", options.steps_after_success}};
   }
   write_text(meta_path, meta.dump(1) + "\n");
 
@@ -95,6 +95,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
   const int S = options.image_size;
   for (const auto& id : ids) {
     auto env = make_env(id, options.scenes);
+    env->set_steps_after_success(options.steps_after_success);
     Renderer renderer(env->model(), S, S);
     const TaskInfo& t = env->task();
     fs::create_directories(fs::path(dir) / id);

@@ -22,6 +22,9 @@ struct DemoOptions {
   int image_size = 64;
   int shard = 0, shards = 1;  // this process writes episodes k with k % shards == shard
   bool keep_failed = false;   // also write episodes whose expert failed
+  // Control steps recorded after the expert has solved the task (the policy then sees states at and past the
+  // goal, which demos that stop at success never hold; issue 26). The episode still counts as a success.
+  int steps_after_success = 3;
   std::string scenes;
   std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
 };

@@ -87,7 +87,7 @@ int Env::substeps() const { return static_cast<int>(std::lround(0.05 / model_->o
 
 void Env::reset(uint64_t seed) {
   seed_ = seed;
-  steps_ = 0;
+  steps_ = success_step_ = 0;
   success_ = unstable_ = false;
   mj_resetData(model_.get(), data_);
   randomize(seed);
@@ -122,7 +122,10 @@ StepResult Env::step(std::span<const float> action) {
       if (data_->warning[w].number > 0) unstable_ = true;
   }
   ++steps_;
-  if (!unstable_) success_ = check_success();
+  if (!unstable_ && !success_) {  // latched: once solved, the episode stays a success
+    success_ = check_success();
+    if (success_) success_step_ = steps_;
+  }
   r.done = done();
   r.success = success_;
   r.unstable = unstable_;

@@ -92,7 +92,14 @@ class Env {
   StepResult step(std::span<const float> action);
   bool success() const { return success_; }
   bool unstable() const { return unstable_; }
-  bool done() const { return success_ || unstable_ || steps_ >= task_->step_limit; }
+  // Done on success (or `after_success` steps after it), the step limit, or an unstable state.
+  bool done() const {
+    return unstable_ || steps_ >= task_->step_limit || (success_ && steps_ >= success_step_ + after_success_);
+  }
+  // Keep stepping `k` more steps once the task is solved (success stays latched): demonstrations then
+  // hold states at and past the goal, which a policy that stopped at success never saw (issue 26).
+  // Evaluation leaves it at 0. Kept across reset().
+  void set_steps_after_success(int k) { after_success_ = k < 0 ? 0 : k; }
   int steps() const { return steps_; }
   uint64_t seed() const { return seed_; }
 
@@ -120,7 +127,7 @@ class Env {
 
  private:
   bool success_ = false, unstable_ = false;
-  int steps_ = 0;
+  int steps_ = 0, success_step_ = 0, after_success_ = 0;
   uint64_t seed_ = 0;
 };
 

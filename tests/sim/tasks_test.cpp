@@ -119,6 +119,29 @@ TEST_P(PerTask, ExpertSucceedsWithinTheStepLimit) {
   EXPECT_LE(max_steps, sim::find_task(GetParam()).step_limit);
 }
 
+TEST_P(PerTask, StepsAfterSuccessKeepTheEpisodeGoingAndSolved) {
+  // Issue 26: demos stopped at success, so states at or past the goal never appeared in training.
+  auto env = sim::make_env(GetParam());
+  auto run = [&](int after) {
+    env->set_steps_after_success(after);
+    env->reset(3);
+    auto expert = env->make_expert();  // experts keep a phase: a fresh one per episode
+    int solved_at = -1;
+    while (!env->done()) {
+      env->step(expert->act(*env));
+      if (env->success() && solved_at < 0) solved_at = env->steps();
+    }
+    return std::make_pair(solved_at, env->steps());
+  };
+  auto [solved0, steps0] = run(0);
+  ASSERT_GT(solved0, 0) << "the expert solves seed 3";
+  EXPECT_EQ(steps0, solved0);
+  auto [solved3, steps3] = run(3);
+  EXPECT_EQ(solved3, solved0);  // the same episode up to success
+  EXPECT_EQ(steps3, std::min(solved0 + 3, sim::find_task(GetParam()).step_limit));
+  EXPECT_TRUE(env->success());  // latched through the extra steps
+}
+
 TEST_P(PerTask, NoopAndRandomPoliciesFail) {
   for (const char* name : {"noop", "random"}) {
     auto policy = sim::make_builtin_policy(name);
