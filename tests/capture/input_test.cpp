@@ -279,9 +279,14 @@ TEST_F(InputTest, ButtonsGiveRawFlagsAndClicks) {
     EXPECT_EQ(clicks[0].y, 150);
     auto ms = only<MouseState>(ev);
     ASSERT_GE(ms.size(), 2u) << "mouse/state on each button change";
-    ASSERT_EQ(ms[0].buttons.size(), 1u) << b.name;
-    EXPECT_EQ(ms[0].buttons[0], b.name);
-    EXPECT_TRUE(ms[1].buttons.empty());
+    // the once-a-second state may come before the press's: the press's state is the first with a
+    // button, and the release's follows it
+    auto held = std::find_if(ms.begin(), ms.end(), [](const MouseState& m) { return !m.buttons.empty(); });
+    ASSERT_NE(held, ms.end()) << b.name;
+    ASSERT_EQ(held->buttons.size(), 1u) << b.name;
+    EXPECT_EQ(held->buttons[0], b.name);
+    ASSERT_NE(held + 1, ms.end()) << b.name;
+    EXPECT_TRUE((held + 1)->buttons.empty());
   }
 }
 
