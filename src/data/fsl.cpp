@@ -15,7 +15,6 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <numeric>
 #include <thread>
 
 #ifdef __SSE2__
@@ -112,34 +111,14 @@ struct SequenceBuilder {
   }
 };
 
-// The episode's NEP-tau order, sorted((shifted timestamp, index)): a linear merge of the screens
-// and the actions when each is key-sorted (input sorted by time), else a stable sort.
+// The episode's NEP-tau order: the whole episode through one SequenceBuilder (the same keys, merge and
+// fallback sort as each packed sequence's order).
 void episode_nep_order(const Event* events, size_t n, int64_t tau, std::vector<uint32_t>& out) {
-  std::vector<uint32_t> screens, actions;
-  bool sorted = true;
-  int64_t last_s = std::numeric_limits<int64_t>::min(), last_a = last_s;
-  for (size_t i = 0; i < n; ++i) {
-    const int64_t k = shifted(events[i], tau);
-    int64_t& last = events[i].is_action() ? last_a : last_s;
-    if (k < last) sorted = false;
-    last = k;
-    (events[i].is_action() ? actions : screens).push_back(static_cast<uint32_t>(i));
-  }
-  out.resize(n);
-  if (!sorted) {
-    std::iota(out.begin(), out.end(), 0u);
-    std::stable_sort(out.begin(), out.end(),
-                     [&](uint32_t a, uint32_t b) { return shifted(events[a], tau) < shifted(events[b], tau); });
-    return;
-  }
-  size_t s = 0, a = 0, o = 0;
-  while (s < screens.size() && a < actions.size()) {
-    const uint32_t x = screens[s], y = actions[a];
-    const int64_t kx = shifted(events[x], tau), ky = shifted(events[y], tau);
-    out[o++] = (ky < kx || (ky == kx && y < x)) ? actions[a++] : screens[s++];
-  }
-  while (s < screens.size()) out[o++] = screens[s++];
-  while (a < actions.size()) out[o++] = actions[a++];
+  SequenceBuilder all;
+  for (size_t i = 0; i < n; ++i) all.add(events[i], static_cast<uint32_t>(i), 0, tau);
+  out.clear();
+  out.reserve(n);
+  all.emit(out);
 }
 
 }  // namespace
