@@ -21,7 +21,7 @@ static owl::Command synth_cmd{
       struct Opts {
         size_t events = 10000, per_episode = 6000;
         uint64_t seed = 1;
-        std::string output, kind = "events";
+        std::string output, kind = "events", motion = "iid";
         unsigned episodes = 10;
         data::PanSceneOptions pan;
       };
@@ -46,6 +46,14 @@ static owl::Command synth_cmd{
       app.add_option("--max-delta", o->pan.max_delta, "pan: largest mouse delta per 50 ms frame, pixels")
           ->check(CLI::Range(1, 512))
           ->capture_default_str();
+      app.add_option("--motion", o->motion,
+                     "pan: iid (each gap moves or not, by a uniform delta, independently of the others: the "
+                     "history predicts nothing) or smooth (idle and moving spells of a smooth velocity)")
+          ->check(CLI::IsMember({"iid", "smooth"}))
+          ->capture_default_str();
+      app.add_option("--move-probability", o->pan.move_probability, "pan, iid motion: share of gaps with a move")
+          ->check(CLI::Range(0.0, 1.0))
+          ->capture_default_str();
       app.add_option("-n,--events", o->events, "number of events")->check(CLI::PositiveNumber)->capture_default_str();
       app.add_option("--per-episode", o->per_episode, "events per episode")
           ->check(CLI::Range(size_t{1}, size_t{1} << 40))
@@ -56,6 +64,7 @@ static owl::Command synth_cmd{
           if (o->pan.size % 2) throw owl::UsageError("--size must be even");
           if (o->pan.max_delta > o->pan.size / 2) throw owl::UsageError("--max-delta must be at most --size / 2");
           o->pan.seed = o->seed;
+          o->pan.motion = o->motion == "smooth" ? data::PanMotion::Smooth : data::PanMotion::Independent;
           uint64_t screens = 0, mouse = 0, keys = 0;
           for (unsigned k = 0; k < o->episodes; ++k) {
             auto st = data::write_pan_episode(o->output, fmt::format("pan-{:03d}", k), o->pan, k);

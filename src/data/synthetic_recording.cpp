@@ -31,19 +31,29 @@ uint64_t splitmix(uint64_t x) {
 
 uint8_t clamp8(double v) { return static_cast<uint8_t>(std::clamp(std::lround(v), 0l, 255l)); }
 
-// The world: a periodic colour field (period 256 px in x for red, in y for green, 512 px along the
-// diagonal for blue), darker grid lines every 32 px, and coloured discs.
+// The world: value noise (random colours on lattices of 16 and 6 px, bilinearly interpolated,
+// tiling the torus) and a few hundred coloured discs. Nothing in it repeats, so every shift up to
+// the view's size is visible and unambiguous.
 std::vector<uint8_t> make_world(std::mt19937_64& rng) {
-  std::vector<uint8_t> w(static_cast<size_t>(kWorld) * kWorld * 3);
-  const double tau = 2 * M_PI;
-  for (int v = 0; v < kWorld; ++v)
-    for (int u = 0; u < kWorld; ++u) {
-      const double grid = (u % 32 == 0 || v % 32 == 0) ? 0.55 : 1.0;
-      uint8_t* p = &w[(static_cast<size_t>(v) * kWorld + u) * 3];
-      p[0] = clamp8(grid * (128 + 80 * std::sin(tau * u / 256.0)));
-      p[1] = clamp8(grid * (128 + 80 * std::sin(tau * v / 256.0)));
-      p[2] = clamp8(grid * (128 + 80 * std::cos(tau * (u + v) / 512.0)));
-    }
+  std::vector<float> acc(static_cast<size_t>(kWorld) * kWorld * 3, 0.0f);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  for (const auto& [cell, weight] : {std::pair{16, 0.65f}, std::pair{8, 0.35f}}) {
+    const int n = kWorld / cell;  // lattice nodes per side (the world's side is a multiple of both)
+    std::vector<float> node(static_cast<size_t>(n) * n * 3);
+    for (auto& v : node) v = unit(rng);
+    for (int v = 0; v < kWorld; ++v)
+      for (int u = 0; u < kWorld; ++u) {
+        const int i0 = u / cell, j0 = v / cell, i1 = (i0 + 1) % n, j1 = (j0 + 1) % n;
+        const float fx = float(u % cell) / float(cell), fy = float(v % cell) / float(cell);
+        for (int c = 0; c < 3; ++c) {
+          auto at = [&](int i, int j) { return node[(static_cast<size_t>(j) * n + i) * 3 + c]; };
+          const float top = at(i0, j0) * (1 - fx) + at(i1, j0) * fx, bot = at(i0, j1) * (1 - fx) + at(i1, j1) * fx;
+          acc[(static_cast<size_t>(v) * kWorld + u) * 3 + c] += weight * (top * (1 - fy) + bot * fy);
+        }
+      }
+  }
+  std::vector<uint8_t> w(acc.size());
+  for (size_t i = 0; i < acc.size(); ++i) w[i] = clamp8(128.0 + 400.0 * (acc[i] - 0.5));  // high contrast
   std::uniform_int_distribution<int> pos(0, kWorld - 1), rad(3, 12), col(0, 255);
   for (int d = 0; d < 300; ++d) {
     const int cx = pos(rng), cy = pos(rng), r = rad(rng);
@@ -80,6 +90,8 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     throw d2e::Error(fmt::format("pan scene: size must be even and in 32..{}, got {}", kWorld, o.size));
   if (!(o.seconds > 0) || o.seconds > 24 * 3600)
     throw d2e::Error(fmt::format("pan scene: seconds must be in (0, 86400], got {}", o.seconds));
+  if (!(o.move_probability >= 0 && o.move_probability <= 1))
+    throw d2e::Error(fmt::format("pan scene: move probability must be in [0, 1], got {}", o.move_probability));
   if (o.max_delta < 1 || o.max_delta > o.size / 2)
     throw d2e::Error(fmt::format("pan scene: max delta must be in 1..{}, got {}", o.size / 2, o.max_delta));
   fs::create_directories(dir);
@@ -140,24 +152,37 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     if (k + 1 == frames) break;
 
     // the gap (t, t + 50 ms): at most one mouse move, which frame k+1 shows
-    if (--spell <= 0) {
-      moving = !moving;
-      spell = moving ? 20 + static_cast<int>(rng() % 61) : 10 + static_cast<int>(rng() % 31);
-    }
-    if (moving) {
-      const double m = o.max_delta;
-      vx = std::clamp(0.85 * vx + noise(rng), -m, m);
-      vy = std::clamp(0.85 * vy + noise(rng), -m, m);
-      const auto dx = static_cast<int64_t>(std::lround(vx)), dy = static_cast<int64_t>(std::lround(vy));
-      if (dx != 0 || dy != 0) {
+    if (o.motion == PanMotion::Independent) {
+      std::uniform_int_distribution<int> d(-o.max_delta, o.max_delta);
+      if (uni(rng) < o.move_probability) {
+        int64_t dx = 0, dy = 0;
+        while (dx == 0 && dy == 0) dx = d(rng), dy = d(rng);
         owa::RawMouseEvent me;
         me.last_x = dx, me.last_y = dy;
         msgs.mouse.emplace_back(t + 25'000'000, me);
         ++st.mouse_events;
         x += dx, y += dy;
       }
-    } else {
-      vx = vy = 0;
+    } else {  // smooth: idle and moving spells
+      if (--spell <= 0) {
+        moving = !moving;
+        spell = moving ? 20 + static_cast<int>(rng() % 61) : 10 + static_cast<int>(rng() % 31);
+      }
+      if (moving) {
+        const double m = o.max_delta;
+        vx = std::clamp(0.85 * vx + noise(rng), -m, m);
+        vy = std::clamp(0.85 * vy + noise(rng), -m, m);
+        const auto dx = static_cast<int64_t>(std::lround(vx)), dy = static_cast<int64_t>(std::lround(vy));
+        if (dx != 0 || dy != 0) {
+          owa::RawMouseEvent me;
+          me.last_x = dx, me.last_y = dy;
+          msgs.mouse.emplace_back(t + 25'000'000, me);
+          ++st.mouse_events;
+          x += dx, y += dy;
+        }
+      } else {
+        vx = vy = 0;
+      }
     }
     // keys: a press (held 4-16 frames) or the release of a held key, inside the gap
     for (int b = 0; b < nk; ++b) {

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <limits>
@@ -139,4 +140,44 @@ TEST(PanScene, BadOptionsAreClearErrors) {
   EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
   o.size = 64, o.max_delta = 40;
   EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
+  o.max_delta = 8, o.move_probability = 1.5;
+  EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
+}
+
+// The default motion gives the history nothing to predict: a gap moves with the stated probability,
+// and one gap's delta is uncorrelated with the previous gap's (the smooth motion's lag-1 correlation
+// is about 0.85, a shortcut a model takes instead of reading the frames).
+TEST(PanScene, IndependentMotionHasNoHistoryToCopy) {
+  const fs::path dir = d2e::testing::process_temp_folder("d2e_pan_scene") / "iid";
+  fs::remove_all(dir);
+  auto lag1 = [](const Recording& r, size_t gaps) {
+    std::vector<double> a, b;
+    for (size_t k = 0; k + 1 < gaps; ++k) {
+      auto i = r.mouse.find(k), j = r.mouse.find(k + 1);
+      a.push_back(i == r.mouse.end() ? 0.0 : double(i->second.first));
+      b.push_back(j == r.mouse.end() ? 0.0 : double(j->second.first));
+    }
+    double ma = 0, mb = 0;
+    for (size_t k = 0; k < a.size(); ++k) ma += a[k], mb += b[k];
+    ma /= double(a.size()), mb /= double(b.size());
+    double sab = 0, saa = 0, sbb = 0;
+    for (size_t k = 0; k < a.size(); ++k)
+      sab += (a[k] - ma) * (b[k] - mb), saa += (a[k] - ma) * (a[k] - ma), sbb += (b[k] - mb) * (b[k] - mb);
+    return sab / std::sqrt(saa * sbb);
+  };
+  data::PanSceneOptions o;
+  o.size = 64, o.seconds = 60, o.max_delta = 8, o.seed = 5;
+  ASSERT_EQ(o.motion, data::PanMotion::Independent);  // the default
+  auto rec = read(data::write_pan_episode(dir.string(), "iid", o, 0).mcap);
+  const size_t gaps = rec.screen_ts.size() - 1;
+  EXPECT_NEAR(double(rec.mouse.size()) / double(gaps), o.move_probability, 0.05);
+  EXPECT_LT(std::abs(lag1(rec, gaps)), 0.1);
+  for (const auto& [k, d] : rec.mouse) {
+    EXPECT_LE(std::abs(d.first), o.max_delta);
+    EXPECT_LE(std::abs(d.second), o.max_delta);
+    EXPECT_TRUE(d.first != 0 || d.second != 0);
+  }
+  o.motion = data::PanMotion::Smooth;
+  auto smooth = read(data::write_pan_episode(dir.string(), "smooth", o, 0).mcap);
+  EXPECT_GT(lag1(smooth, smooth.screen_ts.size() - 1), 0.6);
 }
