@@ -280,6 +280,8 @@ LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& token
   LossSums r;
   r.sum = (ce * m).sum();
   auto ce_c = (ce.detach() * m).to(torch::kCPU, torch::kDouble).contiguous();
+  auto ok_c = lg.detach().argmax(-1).eq(tgt).to(torch::kCPU, torch::kByte).contiguous();
+  const uint8_t* okp = ok_c.data_ptr<uint8_t>();
   auto m_c = m.to(torch::kCPU).contiguous();
   auto k_c = kind.to(torch::kCPU, torch::kByte).reshape({-1}).contiguous();
   auto r_c = role.to(torch::kCPU, torch::kByte).reshape({-1}).contiguous();
@@ -293,9 +295,10 @@ LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& token
     r.count += 1;
     r.kind_sum[kp[i] & 3] += cp[i];
     r.kind_count[kp[i] & 3] += 1;
-    const int ro = rp[i] < 6 ? rp[i] : 0;
+    const int ro = rp[i] < kTargetRoles ? rp[i] : 0;
     r.role_sum[ro] += cp[i];
     r.role_count[ro] += 1;
+    r.role_correct[ro] += okp[i];
   }
   return r;
 }

@@ -12,6 +12,7 @@
 #pragma once
 
 #include "idm/config.hpp"
+#include "idm/tokens.hpp"
 
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
@@ -131,7 +132,8 @@ TORCH_MODULE(IdmModel);
 struct LossSums {
   torch::Tensor sum;
   double total = 0, count = 0;
-  double kind_sum[4]{}, kind_count[4]{}, role_sum[6]{}, role_count[6]{};
+  double kind_sum[4]{}, kind_count[4]{}, role_sum[kTargetRoles]{}, role_count[kTargetRoles]{};
+  double role_correct[kTargetRoles]{};  // targets whose greedy (argmax) prediction is right
 };
 // logits [B, L, V]; tokens int64 [B, L]; mask/kind/role uint8 [B, L-1] (from classify_targets).
 LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& tokens, const torch::Tensor& mask,

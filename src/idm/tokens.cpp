@@ -61,7 +61,9 @@ void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> 
     TargetRole role = TargetRole::Structure;
     const bool vk = tok >= 0 && size_t(tok) < ids.is_vk.size() && ids.is_vk[tok];
     const bool mb = tok >= 0 && size_t(tok) < ids.is_mb.size() && ids.is_mb[tok];
-    if (offset >= 2 && offset <= 4) {
+    if (offset == 1) {
+      role = TargetRole::EventType;
+    } else if (offset >= 2 && offset <= 4) {
       role = TargetRole::Timestamp;
     } else if (kind == TargetKind::Keyboard && (vk || tok == ids.press || tok == ids.release)) {
       role = TargetRole::Key;

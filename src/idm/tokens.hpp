@@ -20,11 +20,21 @@ class Vocabulary;
 namespace d2e::idm {
 
 enum class TargetKind : uint8_t { Keyboard = 0, Mouse = 1, Screen = 2, Other = 3 };
-enum class TargetRole : uint8_t { Structure = 0, Timestamp = 1, Delta = 2, Key = 3, Button = 4, Scroll = 5 };
-inline constexpr int kTargetKinds = 4, kTargetRoles = 6;
+// EventType: the token after <EVENT_START> (<SCREEN>, <MOUSE>, <KEYBOARD>): after a screen it is the
+// "act or not" decision greedy labeling takes in every gap.
+enum class TargetRole : uint8_t {
+  Structure = 0,
+  Timestamp = 1,
+  Delta = 2,
+  Key = 3,
+  Button = 4,
+  Scroll = 5,
+  EventType = 6
+};
+inline constexpr int kTargetKinds = 4, kTargetRoles = 7;
 inline constexpr std::array<const char*, kTargetKinds> kKindNames{"keyboard", "mouse", "screen", "other"};
-inline constexpr std::array<const char*, kTargetRoles> kRoleNames{"structure", "timestamp", "delta",
-                                                                  "key",       "button",    "scroll"};
+inline constexpr std::array<const char*, kTargetRoles> kRoleNames{"structure", "timestamp", "delta",     "key",
+                                                                  "button",    "scroll",    "event_type"};
 
 // The ids of the tokens the classification needs, from a dataset vocabulary.
 struct TokenIds {

@@ -642,7 +642,7 @@ class Feeder {
 // ------------------------------------------------------------------------------------------------
 // Metrics, plot, progress
 
-constexpr int kStats = 2 + 2 * kTargetKinds + 2 * kTargetRoles + 3;  // ..., real tokens, frames, stop
+constexpr int kStats = 2 + 2 * kTargetKinds + 3 * kTargetRoles + 3;  // ..., real tokens, frames, stop
 
 void add_loss(std::vector<double>& st, const LossSums& l) {
   st[0] += l.total;
@@ -655,16 +655,20 @@ void add_loss(std::vector<double>& st, const LossSums& l) {
   for (int r = 0; r < kTargetRoles; ++r) {
     st[r0 + r] += l.role_sum[r];
     st[r0 + kTargetRoles + r] += l.role_count[r];
+    st[r0 + 2 * kTargetRoles + r] += l.role_correct[r];
   }
 }
 
 json splits_json(const std::vector<double>& st) {
-  json by_kind = json::object(), by_role = json::object();
+  json by_kind = json::object(), by_role = json::object(), acc_role = json::object();
   auto mean = [](double s, double c) { return c > 0 ? json(s / c) : json(nullptr); };
   for (int k = 0; k < kTargetKinds; ++k) by_kind[kKindNames[k]] = mean(st[2 + k], st[2 + kTargetKinds + k]);
   const int r0 = 2 + 2 * kTargetKinds;
-  for (int r = 0; r < kTargetRoles; ++r) by_role[kRoleNames[r]] = mean(st[r0 + r], st[r0 + kTargetRoles + r]);
-  return {{"loss_by_kind", by_kind}, {"loss_by_role", by_role}};
+  for (int r = 0; r < kTargetRoles; ++r) {
+    by_role[kRoleNames[r]] = mean(st[r0 + r], st[r0 + kTargetRoles + r]);
+    acc_role[kRoleNames[r]] = mean(st[r0 + 2 * kTargetRoles + r], st[r0 + kTargetRoles + r]);
+  }
+  return {{"loss_by_kind", by_kind}, {"loss_by_role", by_role}, {"accuracy_by_role", acc_role}};
 }
 
 struct Curve {
@@ -1090,7 +1094,7 @@ int train(const TrainOptions& o) {
   auto evaluate = [&](int64_t at_step) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
-    std::vector<double> st(kStats, 0.0);
+    std::vector<double> st(kStats, 0.0), st_blank(kStats, 0.0);
     for (const auto& v : vals) {
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
@@ -1122,11 +1126,24 @@ int train(const TrainOptions& o) {
           lg = model->forward(hb.tokens.to(device), feats);
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
+        if (hb.frames) {
+          // the same targets with every frame black: what the model takes from the screen
+          Autocast ac(bf16, device);
+          auto blank = model->encode_frames(torch::zeros_like(hb.pixels).to(device));
+          auto lb = model->forward(hb.tokens.to(device), blank);
+          add_loss(st_blank, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
+        }
       }
     }
     const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
     json j = {{"step", at_step}, {"split", "val"}, {"loss", loss}, {"targets", st[1]}};
     j.update(splits_json(st));
+    if (st_blank[1] > 0) {
+      json b = {{"loss", st_blank[0] / st_blank[1]}};
+      b.update(splits_json(st_blank));
+      j["blank_frames"] = b;
+      j["image_gain"] = st_blank[0] / st_blank[1] - loss;
+    }
     metrics << j.dump() << "\n" << std::flush;
     curve.val.emplace_back(at_step, loss);
   };

@@ -165,6 +165,7 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   // screen-event tokens carry loss: <SCREEN>, its timestamp, <img>, </img>, <EVENT_END>
   EXPECT_EQ(ti.mask[0], 1);  // target <SCREEN>
   EXPECT_EQ(ti.kind[0], uint8_t(idm::TargetKind::Screen));
+  EXPECT_EQ(ti.role[0], uint8_t(idm::TargetRole::EventType));  // <SCREEN>: the "act or not" decision
   EXPECT_EQ(ti.role[1], uint8_t(idm::TargetRole::Timestamp));
   EXPECT_EQ(ti.mask[5], 0);          // first <IMG_CONTEXT>
   EXPECT_EQ(ti.mask[4 + k + 1], 1);  // </img>
@@ -172,6 +173,8 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   const size_t m0 = 8 + k;
   EXPECT_EQ(ti.kind[m0], uint8_t(idm::TargetKind::Mouse));      // target <MOUSE>
   EXPECT_EQ(ti.kind[m0 - 1], uint8_t(idm::TargetKind::Mouse));  // its <EVENT_START>: the event it opens
+  EXPECT_EQ(ti.role[m0 - 1], uint8_t(idm::TargetRole::Structure));
+  EXPECT_EQ(ti.role[m0], uint8_t(idm::TargetRole::EventType));
   EXPECT_EQ(ti.role[m0 + 1], uint8_t(idm::TargetRole::Timestamp));
   for (size_t o = 5; o <= 14; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Delta)) << o;
   for (size_t o = 15; o <= 17; ++o) EXPECT_EQ(ti.role[m0 + o - 1], uint8_t(idm::TargetRole::Button)) << o;
