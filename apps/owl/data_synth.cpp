@@ -54,6 +54,10 @@ static owl::Command synth_cmd{
       app.add_option("--move-probability", o->pan.move_probability, "pan, iid motion: share of gaps with a move")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
+      app.add_option("--key-rate", o->pan.key_presses_per_second,
+                     "pan: key presses per second over the four keys (a held key is not pressed again)")
+          ->check(CLI::Range(0.0, 80.0))
+          ->capture_default_str();
       app.add_option("-n,--events", o->events, "number of events")->check(CLI::PositiveNumber)->capture_default_str();
       app.add_option("--per-episode", o->per_episode, "events per episode")
           ->check(CLI::Range(size_t{1}, size_t{1} << 40))

@@ -90,6 +90,9 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     throw d2e::Error(fmt::format("pan scene: size must be even and in 32..{}, got {}", kWorld, o.size));
   if (!(o.seconds > 0) || o.seconds > 24 * 3600)
     throw d2e::Error(fmt::format("pan scene: seconds must be in (0, 86400], got {}", o.seconds));
+  if (!(o.key_presses_per_second >= 0 && o.key_presses_per_second <= 80))
+    throw d2e::Error(
+        fmt::format("pan scene: key presses per second must be in [0, 80], got {}", o.key_presses_per_second));
   if (!(o.move_probability >= 0 && o.move_probability <= 1))
     throw d2e::Error(fmt::format("pan scene: move probability must be in [0, 1], got {}", o.move_probability));
   if (o.max_delta < 1 || o.max_delta > o.size / 2)
@@ -192,7 +195,7 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
         ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Release;
         msgs.keys.emplace_back(t + within(rng), ke);
         ++st.key_events;
-      } else if (rel <= k && uni(rng) < 0.25 / 20) {
+      } else if (rel <= k && uni(rng) < o.key_presses_per_second / double(nk) / 20.0) {
         owa::KeyboardEvent ke;
         ke.vk = keys[static_cast<size_t>(b)], ke.event_type = owa::KeyEventType::Press;
         msgs.keys.emplace_back(t + within(rng), ke);

@@ -142,6 +142,8 @@ TEST(PanScene, BadOptionsAreClearErrors) {
   EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
   o.max_delta = 8, o.move_probability = 1.5;
   EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
+  o.move_probability = 0.5, o.key_presses_per_second = -1;
+  EXPECT_THROW(data::write_pan_episode(dir.string(), "x", o, 0), d2e::Error);
 }
 
 // The default motion gives the history nothing to predict: a gap moves with the stated probability,
@@ -180,4 +182,13 @@ TEST(PanScene, IndependentMotionHasNoHistoryToCopy) {
   o.motion = data::PanMotion::Smooth;
   auto smooth = read(data::write_pan_episode(dir.string(), "smooth", o, 0).mcap);
   EXPECT_GT(lag1(smooth, smooth.screen_ts.size() - 1), 0.6);
+  // --key-rate: more presses (a held key is not pressed again, so fewer than 6x)
+  auto presses = [](const Recording& r) {
+    size_t n = 0;
+    for (const auto& k : r.keys) n += std::get<2>(k);
+    return n;
+  };
+  o.key_presses_per_second = 6;
+  auto many = read(data::write_pan_episode(dir.string(), "keys", o, 0).mcap);
+  EXPECT_GT(presses(many), 2 * presses(smooth)) << presses(smooth);
 }
