@@ -1094,7 +1094,7 @@ int train(const TrainOptions& o) {
   auto evaluate = [&](int64_t at_step) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
-    std::vector<double> st(kStats, 0.0), st_blank(kStats, 0.0);
+    std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
     for (const auto& v : vals) {
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
@@ -1127,22 +1127,33 @@ int train(const TrainOptions& o) {
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         if (hb.frames) {
-          // the same targets with every frame black: what the model takes from the screen
+          // The same targets with each sequence's frames rotated by half their number: real frames
+          // in the right places (the input stays in distribution, unlike black frames, which upset
+          // the structure tokens), each showing another moment. What the model takes from the
+          // screen's content is the loss this costs.
+          auto px = hb.pixels.clone();
+          const int64_t fbytes = int64_t(mc.vision.image_size) * mc.vision.image_size * 3;
+          uint8_t* base = px.data_ptr<uint8_t>();
+          int64_t f0 = 0;
+          for (const auto& x : fbs) {
+            const int64_t n = int64_t(x.num_frames());
+            if (n >= 2) std::rotate(base + f0 * fbytes, base + (f0 + n / 2) * fbytes, base + (f0 + n) * fbytes);
+            f0 += n;
+          }
           Autocast ac(bf16, device);
-          auto blank = model->encode_frames(torch::zeros_like(hb.pixels).to(device));
-          auto lb = model->forward(hb.tokens.to(device), blank);
-          add_loss(st_blank, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
+          auto lb = model->forward(hb.tokens.to(device), model->encode_frames(px.to(device)));
+          add_loss(st_moved, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         }
       }
     }
     const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
     json j = {{"step", at_step}, {"split", "val"}, {"loss", loss}, {"targets", st[1]}};
     j.update(splits_json(st));
-    if (st_blank[1] > 0) {
-      json b = {{"loss", st_blank[0] / st_blank[1]}};
-      b.update(splits_json(st_blank));
-      j["blank_frames"] = b;
-      j["image_gain"] = st_blank[0] / st_blank[1] - loss;
+    if (st_moved[1] > 0) {
+      json b = {{"loss", st_moved[0] / st_moved[1]}};
+      b.update(splits_json(st_moved));
+      j["misaligned_frames"] = b;
+      j["image_gain"] = st_moved[0] / st_moved[1] - loss;
     }
     metrics << j.dump() << "\n" << std::flush;
     curve.val.emplace_back(at_step, loss);
