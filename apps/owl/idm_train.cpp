@@ -196,6 +196,14 @@ static owl::Command idm_train_cmd{
       app.add_option("--limit", o->limit, "use only the first N sequences of each training dataset (0 = all)");
       app.add_option("--val-sequences", o->val_sequences, "sequences per validation dataset")->capture_default_str();
       app.add_option("--plot-every", o->plot_every, "steps between loss.svg refreshes")->capture_default_str();
+      app.add_option("--acts-probe", o->acts_probe,
+                     "at every validation, greedily label this held-out recording (.mcap with its video) and write "
+                     "the share of 50 ms bins where the model acted, where the player acted and where not, to "
+                     "metrics.jsonl (\"split\":\"acts_probe\")")
+          ->check(CLI::ExistingFile);
+      app.add_option("--acts-probe-seconds", o->acts_probe_seconds, "seconds of the acts probe's recording to label")
+          ->check(CLI::Range(0.5, 3600.0))
+          ->capture_default_str();
       auto* resume = app.add_flag("--resume", o->resume, "continue the run in -o from its checkpoint (same datasets)");
       app.add_option("--init", o->init,
                      "start from these weights (RUN_DIR, model.safetensors or checkpoint.pt; its architecture, "

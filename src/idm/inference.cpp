@@ -137,6 +137,10 @@ class TorchInferenceModel : public InferenceModel {
 
 }  // namespace
 
+std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device) {
+  return std::make_unique<TorchInferenceModel>(std::move(run), device);
+}
+
 std::unique_ptr<InferenceModel> open_inference_model(const fs::path& run_or_checkpoint, const std::string& device,
                                                      int threads) {
   if (threads > 0) at::set_num_threads(threads);

@@ -12,6 +12,7 @@
 #pragma once
 
 #include "idm/config.hpp"
+#include "idm/inference_model.hpp"
 #include "idm/tokens.hpp"
 
 #include <nlohmann/json.hpp>
@@ -170,6 +171,10 @@ struct LoadedRun {
   std::filesystem::path dir, weights;
 };
 LoadedRun load_run(const std::filesystem::path& run_or_weights, const std::string& device = "cpu");
+
+// The inference interface over a model in memory (training's acts probe labels with the weights it is
+// training; they are shared, not copied). `run.dir` must hold the run's vocab.json.
+std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device = "cpu");
 
 // Checks a --device string before any work: a device torch knows ("cpu", "cuda", "cuda:N"), and for
 // CUDA a libtorch built with it and a visible GPU. Throws std::invalid_argument with one line

@@ -4,6 +4,8 @@
 
 #include "data/frame_loader.hpp"
 #include "data/fsl_dataset.hpp"
+#include "idm/eval.hpp"
+#include "idm/labeler.hpp"
 #include "idm/model.hpp"
 #include "idm/safetensors.hpp"
 #include "idm/tokens.hpp"
@@ -1159,6 +1161,43 @@ int train(const TrainOptions& o) {
     curve.val.emplace_back(at_step, loss);
   };
 
+  // The acts probe: label the held-out recording's first seconds with the weights as they are now and
+  // score the labels against the recording (owl idm label + owl idm eval, in process).
+  auto acts_probe = [&](int64_t at_step) {
+    if (!lead || o.acts_probe.empty()) return;
+    torch::NoGradGuard ng;
+    const auto t_probe = Clock::now();
+    LoadedRun lr;
+    lr.model = model;
+    lr.run_config = parse_run_config(run / "config.json");  // as owl idm label --model RUN reads it
+    lr.dir = run;
+    lr.weights = run / "model.safetensors";
+    auto im = inference_model_of(std::move(lr), o.device);
+    LabelConfig lc;
+    lc.max_duration_s = o.acts_probe_seconds;
+    auto input = open_input(o.acts_probe, im->image_size(), lc);
+    Labeler labeler(*im, lc);
+    auto out = labeler.run(input);
+    const fs::path labels = run / "acts_probe.mcap";
+    write_label_mcap(labels.string(), input, out, {});
+    auto r = evaluate_files(o.acts_probe, labels.string(), EvalOptions{});
+    auto opt = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
+    json j = {{"step", at_step},
+              {"split", "acts_probe"},
+              {"recording", o.acts_probe},
+              {"seconds", o.acts_probe_seconds},
+              {"predicted_actions", out.actions.size()},
+              {"acts_when_player_acted", opt(r.metrics.acts_when_player_acted)},
+              {"acts_when_player_idle", opt(r.metrics.acts_when_player_idle)},
+              {"player_acted_bins", r.metrics.player_acted_bins},
+              {"player_idle_bins", r.metrics.player_idle_bins},
+              {"pearson_x", opt(r.metrics.pearson_x)},
+              {"pearson_y", opt(r.metrics.pearson_y)},
+              {"keyboard_accuracy", opt(r.metrics.key_accuracy)},
+              {"probe_s", std::chrono::duration<double>(Clock::now() - t_probe).count()}};
+    metrics << j.dump() << "\n" << std::flush;
+  };
+
   std::signal(SIGINT, on_sigint);
   const bool tty = isatty(STDERR_FILENO);
   auto t_start = Clock::now(), last_print = t_start - std::chrono::hours(1);
@@ -1285,7 +1324,10 @@ int train(const TrainOptions& o) {
       }
     }
     const bool stop = st[kStats - 1] > 0 || (o.stop_after > 0 && step - first_step >= o.stop_after);
-    if (o.eval_every > 0 && step % o.eval_every == 0 && step != total) evaluate(step);
+    if (o.eval_every > 0 && step % o.eval_every == 0 && step != total) {
+      evaluate(step);
+      acts_probe(step);
+    }
     if (step == total || stop || (o.checkpoint_every > 0 && step % o.checkpoint_every == 0)) {
       try {
         save_checkpoint(step);
@@ -1304,6 +1346,7 @@ int train(const TrainOptions& o) {
   }
   if (rc == 0 && step == total) {
     evaluate(step);
+    acts_probe(step);
     if (lead) {
       write_plot(run / "loss.svg", curve, fmt::format("{} ({}), global batch {}", mc.name, run.filename().string(), G));
       if (o.progress) fmt::print(stderr, "\ndone: {} steps, run directory {}\n", step, run.string());

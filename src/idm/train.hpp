@@ -46,7 +46,12 @@ struct TrainOptions {
   int64_t eval_every = 0;             // steps; 0 = only at the end
   size_t limit = 0;                   // use only the first N sequences of each training dataset (0 = all)
   int val_sequences = 32;             // per validation dataset
-  int64_t plot_every = 10;            // steps between loss-plot refreshes
+  // Acts probe (at every validation): greedy labeling of the first acts_probe_seconds of this recording
+  // (an OWAMcap with screen and input topics, held out from training), scored against its own input:
+  // the share of 50 ms bins where the model acted, where the player did and did not act.
+  std::string acts_probe;
+  double acts_probe_seconds = 10;
+  int64_t plot_every = 10;  // steps between loss-plot refreshes
   bool resume = false;
   // Initial weights (a run directory, its model.safetensors or a checkpoint.pt): the architecture comes from
   // that run, the optimizer and schedule start fresh. Its vocabulary, image tokens and tau must match the data.

@@ -138,6 +138,36 @@ TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   EXPECT_NE(ss.str().find("<polyline"), std::string::npos);
 }
 
+// --acts-probe: at every validation the weights as they are label a recording, and the shares of bins
+// where the model acted (where the player acted / did not) go to metrics.jsonl.
+TEST_F(IdmTrain, ActsProbeLabelsARecordingAtEveryValidation) {
+  const std::string run = fresh("probe");
+  const char* env = std::getenv("D2E_SHARED_DIR");
+  const std::string rec = std::string(env && *env ? env : D2E_SHARED_DIR) + "/testdata/owamcap/0.5.1.mcap";
+  auto r = owl(train_cmd(run, "--limit 2 --steps 4 --eval-every 2 --val " + fsl4() +
+                                  " --val-sequences 1 --acts-probe " + rec + " --acts-probe-seconds 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto p = read_metrics(run, "acts_probe");
+  ASSERT_EQ(p.size(), 2u);  // step 2 and the end
+  EXPECT_EQ(p[0]["step"], 2);
+  EXPECT_EQ(p[1]["step"], 4);
+  for (const auto& j : p) {
+    EXPECT_GT(j["player_acted_bins"].get<int64_t>() + j["player_idle_bins"].get<int64_t>(), 20) << j.dump();
+    EXPECT_LE(j["player_acted_bins"].get<int64_t>() + j["player_idle_bins"].get<int64_t>(), 41) << j.dump();
+    for (const char* k : {"acts_when_player_acted", "acts_when_player_idle"})
+      if (!j[k].is_null()) {
+        EXPECT_GE(j[k].get<double>(), 0.0) << k;
+        EXPECT_LE(j[k].get<double>(), 1.0) << k;
+      }
+    EXPECT_TRUE(j["predicted_actions"].is_number_unsigned());
+  }
+  // the labels it scored are the run's, readable by owl idm eval
+  auto e = owl("idm eval " + rec + " " + (fs::path(run) / "acts_probe.mcap").string() + " --json");
+  EXPECT_EQ(e.rc, 0) << e.out;
+  // a missing probe file is a usage error before any work
+  EXPECT_EQ(owl(train_cmd(fresh("probe-bad"), "--steps 1 --acts-probe /nonexistent.mcap")).rc, 2);
+}
+
 TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
   const std::string a = fresh("resume_a"), b = fresh("resume_b");
   auto r = owl(train_cmd(a, "--steps 10 --micro-batch 2 --grad-accum 2"));
