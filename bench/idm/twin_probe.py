@@ -26,6 +26,11 @@ ap.add_argument("--eval-every", type=int, default=250)
 ap.add_argument("--img", type=int, default=64)
 ap.add_argument("--diff", action="store_true", help="feed frame - previous frame as extra input")
 ap.add_argument("--bf16", action="store_true")
+ap.add_argument("--action-weight", type=float, default=1.0,
+                help="training-loss weight of the action targets (event type, key, delta) against the rest")
+ap.add_argument("--oracle-keys", action="store_true",
+                help="add the pan scene's key-block state (read off the pixels) to every image token: a perfect "
+                     "key detector, to test the LM path alone")
 ap.add_argument("--threads", type=int, default=2)
 ap.add_argument("--seed", type=int, default=0)
 a = ap.parse_args()
@@ -83,7 +88,18 @@ class Twin(ps.Idm):
         super().__init__(c, V)
         if a.diff:
             s.patch = nn.Conv2d(6, c["vd"], c["patch"], stride=c["patch"])
+        if a.oracle_keys:
+            s.oracle = nn.Linear(4, c["d"])
     def enc(s, px, first):
+        f = s.enc2(px, first)
+        if a.oracle_keys:
+            S = px.shape[1]; bh = max(2, S // 20)
+            cy = S - 1 - bh // 2
+            cols = [b * (S // 4) + S // 8 for b in range(4)]
+            bits = torch.stack([px[:, cy, c, 1].float() / 255.0 for c in cols], -1)  # [F, 4]
+            f = f + s.oracle(bits)[:, None, :]
+        return f
+    def enc2(s, px, first):
         if not a.diff: return s.encode(px)
         x = (px.float().permute(0, 3, 1, 2) / 255.0 - s.mean) / s.std
         prev = torch.cat([x[:1], x[:-1]]); first = first[first < x.shape[0]]; prev[first] = x[first]
@@ -156,7 +172,8 @@ for step in range(1, a.steps + 1):
     if pos + a.batch > N: order = np.random.permutation(N); pos = 0
     rows = order[pos:pos + a.batch]; pos += a.batch
     ce, acc, mk, ro = run(*batch(tr, rows))
-    loss = (ce * mk).sum() / mk.sum()
+    w = mk.float() * torch.where((ro == 2) | (ro == 3) | (ro == 5), a.action_weight, 1.0)
+    loss = (ce * w).sum() / w.sum()
     opt.zero_grad(); loss.backward()
     torch.nn.utils.clip_grad_norm_(m.parameters(), 1.0); opt.step()
     if step % 50 == 0:
