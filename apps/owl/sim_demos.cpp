@@ -40,6 +40,10 @@ static owl::Command demos_cmd{
                      "control steps recorded after the expert solved the task (states at and past the goal)")
           ->check(CLI::Range(0, 1000))
           ->capture_default_str();
+      app.add_flag("--oracle-goal", o->d.oracle_goal,
+                   "append the goal's world position (goal_x, goal_y, goal_z: reach's marker, push's disk, the bin, "
+                   "the base block's top, nav's ball) to proprio (dataset.json oracle_goal; owl sim train records it "
+                   "in the run, owl sim eval follows the run)");
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->all == !o->task.empty()) throw owl::UsageError("give a TASK or --all (not both)");

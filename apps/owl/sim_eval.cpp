@@ -24,7 +24,7 @@ static const CLI::Validator kSeedRange(
 static owl::Command eval_cmd{
     "sim", "eval", "Evaluate a policy: success % per task over seeded episodes", [](CLI::App& app) {
       struct Opt {
-        std::string policy = "expert", json_out;
+        std::string policy = "expert", json_out, oracle = "policy";
         std::vector<std::string> tasks;
         bool quiet = false;
         sim::EvalOptions e;
@@ -43,6 +43,11 @@ static owl::Command eval_cmd{
                      "task here: TASK-KKK-success|failure|unstable.mp4");
       app.add_option("--video-episodes", o->e.video_episodes, "episodes per task with a video")->capture_default_str();
       app.add_option("--video-size", o->e.video_size, "video width and height (even)")->capture_default_str();
+      app.add_option("--oracle-goal", o->oracle,
+                     "the goal's world position at the end of proprio (owl sim demos --oracle-goal): policy (a run's "
+                     "config.json oracle_goal; off for built-ins), on or off (refused when the run disagrees)")
+          ->check(CLI::IsMember({"policy", "on", "off"}))
+          ->capture_default_str();
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
@@ -51,6 +56,14 @@ static owl::Command eval_cmd{
           throw owl::UsageError(fmt::format("--video-size {}: must be even, 16..4096", o->e.video_size));
         o->e.tasks = o->tasks;
         auto policy = sim::make_policy(o->policy);
+        if (o->oracle != "policy") o->e.oracle_goal = o->oracle == "on";
+        const auto trained = policy->oracle_goal();
+        if (o->e.oracle_goal && trained && *trained != *o->e.oracle_goal)
+          throw sim::SimError(fmt::format(
+              "{}: trained {} the oracle goal in proprio (config.json oracle_goal {}), --oracle-goal {} disagrees; "
+              "leave --oracle-goal out to follow the run",
+              o->policy, *trained ? "with" : "without", *trained ? "true" : "false", o->oracle));
+        const bool oracle = o->e.oracle_goal.value_or(trained.value_or(false));
         Progress progress("eval " + o->policy, 0, "episodes");
         progress.set_enabled(!o->quiet);
         nlohmann::json episodes = nlohmann::json::array();
@@ -66,7 +79,8 @@ static owl::Command eval_cmd{
         };
         auto results = sim::evaluate(*policy, o->e);
         progress.finish();
-        fmt::print("policy {}, {} episodes per task, seed {}\n", o->policy, o->e.episodes, o->e.seed);
+        fmt::print("policy {}, {} episodes per task, seed {}{}\n", o->policy, o->e.episodes, o->e.seed,
+                   oracle ? ", oracle goal in proprio" : "");
         fmt::print("{:<11} {:>8} {:>15} {:>9} {:>10}\n", "task", "success", "95% interval", "unstable", "steps(ok)");
         int n = 0, s = 0;
         nlohmann::json summary = nlohmann::json::array();
@@ -88,7 +102,11 @@ static owl::Command eval_cmd{
           const auto parent = std::filesystem::path(o->json_out).parent_path();
           if (!parent.empty()) std::filesystem::create_directories(parent);
           std::ofstream f(o->json_out);
-          f << nlohmann::json{{"policy", o->policy}, {"seed", o->e.seed}, {"tasks", summary}, {"episodes", episodes}}
+          f << nlohmann::json{{"policy", o->policy},
+                              {"seed", o->e.seed},
+                              {"oracle_goal", oracle},
+                              {"tasks", summary},
+                              {"episodes", episodes}}
                    .dump(1)
             << "\n";
           if (!f) throw std::runtime_error(o->json_out + ": write failed");

@@ -61,11 +61,9 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
 
   // dataset.json describes every task in the folder; a run adds its tasks to what is there.
   const fs::path meta_path = fs::path(dir) / "dataset.json";
-  nlohmann::json meta = {{"format", "d2e-sim-demos"},
-                         {"version", 1},
-                         {"image_size", options.image_size},
-                         {"control_hz", 20},
-                         {"tasks", nlohmann::json::object()}};
+  nlohmann::json meta = {{"format", "d2e-sim-demos"},          {"version", 1},
+                         {"image_size", options.image_size},   {"control_hz", 20},
+                         {"oracle_goal", options.oracle_goal}, {"tasks", nlohmann::json::object()}};
   if (fs::exists(meta_path)) {
     std::ifstream f(meta_path);
     nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
@@ -74,15 +72,27 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     if (old.value("image_size", 0) != options.image_size)
       throw SimError(fmt::format("{}: holds {} px images, this run asks for {} px; use another output folder",
                                  meta_path.string(), old.value("image_size", 0), options.image_size));
+    const auto old_oracle = old.find("oracle_goal");
+    const bool had_oracle = old_oracle != old.end() && old_oracle->is_boolean() && old_oracle->get<bool>();
+    if (had_oracle != options.oracle_goal)
+      throw SimError(fmt::format(
+          "{}: holds demos {} the oracle goal in proprio, this run asks for them {} "
+          "(--oracle-goal); use another output folder",
+          meta_path.string(), had_oracle ? "with" : "without", options.oracle_goal ? "with it" : "without it"));
     if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
   }
   for (const auto& id : ids) {
     const TaskInfo& t = find_task(id);
-    meta["tasks"][id] = {{"index", task_index(id)},          {"family", t.family},
-                         {"instruction", t.instruction},     {"camera", t.camera},
-                         {"step_limit", t.step_limit},       {"action_names", t.action_names},
-                         {"proprio_names", t.proprio_names}, {"seed", options.seed},
-                         {"episodes", options.episodes},     {"steps_after_success", options.steps_after_success}};
+    meta["tasks"][id] = {{"index", task_index(id)},
+                         {"family", t.family},
+                         {"instruction", t.instruction},
+                         {"camera", t.camera},
+                         {"step_limit", t.step_limit},
+                         {"action_names", t.action_names},
+                         {"proprio_names", proprio_names(t, options.oracle_goal)},
+                         {"seed", options.seed},
+                         {"episodes", options.episodes},
+                         {"steps_after_success", options.steps_after_success}};
   }
   write_text(meta_path, meta.dump(1) + "\n");
 
@@ -96,6 +106,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
   for (const auto& id : ids) {
     auto env = make_env(id, options.scenes);
     env->set_steps_after_success(options.steps_after_success);
+    env->set_oracle_goal(options.oracle_goal);
     Renderer renderer(env->model(), S, S);
     const TaskInfo& t = env->task();
     fs::create_directories(fs::path(dir) / id);
@@ -121,7 +132,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
       fs::create_directories(ep);
       const int64_t T = r.steps;
       write_npy((ep / "images.npy").string(), "|u1", {T, S, S, 3}, images.data(), images.size());
-      write_npy((ep / "proprio.npy").string(), "<f4", {T, t.proprio_dim()}, proprio.data(),
+      write_npy((ep / "proprio.npy").string(), "<f4", {T, env->proprio_dim()}, proprio.data(),
                 proprio.size() * sizeof(float));
       write_npy((ep / "actions.npy").string(), "<f4", {T, t.action_dim()}, actions.data(),
                 actions.size() * sizeof(float));

@@ -3,7 +3,7 @@
 //   DIR/dataset.json                        format, image size, control rate, per-task names
 //   DIR/TASK/episodes-I-of-N.jsonl          one line per episode written by shard I of N
 //   DIR/TASK/episode_KKKKKK/images.npy      uint8  [T, H, W, 3]  camera image before each action
-//   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]
+//   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]       P = 4, or 7 with the oracle goal
 //   DIR/TASK/episode_KKKKKK/actions.npy     float32 [T, A]       action taken after seeing step t
 //   DIR/TASK/episode_KKKKKK/episode.json    task, instruction, seed, steps, success
 #pragma once
@@ -25,6 +25,9 @@ struct DemoOptions {
   // Control steps recorded after the expert has solved the task (the policy then sees states at and past the
   // goal, which demos that stop at success never hold; issue 26). The episode still counts as a success.
   int steps_after_success = 3;
+  // Append the goal's world position to proprio (Env::set_oracle_goal; dataset.json "oracle_goal"). A folder holds
+  // demos of one setting: adding to a folder written with the other is refused.
+  bool oracle_goal = false;
   std::string scenes;
   std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
 };

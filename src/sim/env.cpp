@@ -49,6 +49,12 @@ int task_index(std::string_view id) {
 
 const TaskInfo& find_task(std::string_view id) { return tasks()[task_index(id)]; }
 
+std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal) {
+  std::vector<std::string> names = task.proprio_names;
+  if (oracle_goal) names.insert(names.end(), {"goal_x", "goal_y", "goal_z"});
+  return names;
+}
+
 std::string scene_dir() {
   if (const char* env = std::getenv("D2E_SIM_SCENES"); env && *env) return env;
   return D2E_SIM_SCENE_DIR;
@@ -134,8 +140,10 @@ StepResult Env::step(std::span<const float> action) {
 
 std::vector<float> Env::proprio() const {
   std::vector<float> out;
-  out.reserve(task_->proprio_dim());
+  out.reserve(proprio_dim());
   write_proprio(out);
+  if (oracle_goal_)
+    for (double v : goal_position()) out.push_back(static_cast<float>(v));
   return out;
 }
 

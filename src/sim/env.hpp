@@ -15,6 +15,7 @@
 
 #include <mujoco/mujoco.h>
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -42,6 +43,11 @@ struct TaskInfo {
   int action_dim() const { return static_cast<int>(action_names.size()); }
   int proprio_dim() const { return static_cast<int>(proprio_names.size()); }
 };
+
+// The names of the proprio values an Env gives: the task's proprio_names, then, with the oracle goal
+// (Env::set_oracle_goal), "goal_x", "goal_y", "goal_z".
+std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal);
+inline constexpr int kOracleGoalDim = 3;
 
 // All tasks, in a fixed order (their index is the task's integer id).
 const std::vector<TaskInfo>& tasks();
@@ -103,7 +109,16 @@ class Env {
   int steps() const { return steps_; }
   uint64_t seed() const { return seed_; }
 
+  // The task's proprio values, then, with the oracle goal, goal_position() (see proprio_names()).
   std::vector<float> proprio() const;
+  int proprio_dim() const { return task_->proprio_dim() + (oracle_goal_ ? kOracleGoalDim : 0); }
+  // Appends the goal's world position to proprio(): privileged information a camera-only policy must infer, given
+  // to check that the control path can use it at all (issue 26: the oracle must solve reach). Kept across reset().
+  void set_oracle_goal(bool on) { oracle_goal_ = on; }
+  bool oracle_goal() const { return oracle_goal_; }
+  // Where the task wants things to end up, in world coordinates: reach's marker, push's green disk, the point
+  // over the bin's floor where pick_place's block rests, the top of stack's blue block, nav's red ball.
+  virtual std::array<double, 3> goal_position() const = 0;
   // qpos and qvel, for reproducibility checks.
   std::vector<double> state() const;
 
@@ -126,7 +141,7 @@ class Env {
   mjData* data_ = nullptr;
 
  private:
-  bool success_ = false, unstable_ = false;
+  bool success_ = false, unstable_ = false, oracle_goal_ = false;
   int steps_ = 0, success_step_ = 0, after_success_ = 0;
   uint64_t seed_ = 0;
 };

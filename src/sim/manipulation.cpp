@@ -105,6 +105,7 @@ class ReachEnv : public ArmEnv {
  public:
   ReachEnv(const TaskInfo& t, ModelPtr m) : ArmEnv(t, std::move(m)) { target_ = id(mjOBJ_BODY, "target"); }
   Vec3 target() const { return body_pos(target_); }
+  Vec3 goal_position() const override { return target(); }
   std::unique_ptr<Expert> make_expert() const override;
 
  protected:
@@ -140,6 +141,7 @@ class PushEnv : public ArmEnv {
   }
   Vec3 block() const { return body_pos(block_); }
   Vec3 goal() const { return body_pos(goal_); }
+  Vec3 goal_position() const override { return goal(); }
   std::unique_ptr<Expert> make_expert() const override;
 
  protected:
@@ -205,6 +207,7 @@ class PlaceEnv : public ArmEnv {
   Vec3 block() const { return body_pos(block_); }
   virtual Vec3 destination() const = 0;  // where the block's centre should end up
   double release_height() const { return destination()[2] + 0.012; }
+  Vec3 goal_position() const override { return destination(); }
   std::unique_ptr<Expert> make_expert() const override;
 
  protected:

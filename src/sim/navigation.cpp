@@ -38,6 +38,9 @@ class NavEnv : public Env {
   double y() const { return data_->qpos[qy_]; }
   double yaw() const { return data_->qpos[qyaw_]; }
   std::array<double, 2> goal() const { return {model_->body_pos[3 * goal_], model_->body_pos[3 * goal_ + 1]}; }
+  std::array<double, 3> goal_position() const override {
+    return {data_->xpos[3 * goal_], data_->xpos[3 * goal_ + 1], data_->xpos[3 * goal_ + 2]};
+  }
   // Obstacle boxes as (centre x, centre y, half x, half y), axis aligned.
   std::vector<std::array<double, 4>> boxes() const {
     std::vector<std::array<double, 4>> out;

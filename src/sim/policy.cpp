@@ -129,11 +129,19 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
   if (ids.empty())
     for (const auto& t : tasks()) ids.push_back(t.id);
   for (const auto& id : ids) find_task(id);  // reject unknown ids before running anything
+  const std::optional<bool> wants = policy.oracle_goal();
+  if (options.oracle_goal && wants && *options.oracle_goal != *wants)
+    throw SimError(
+        fmt::format("policy {} was trained {} the oracle goal in proprio; evaluating it {} feeds other "
+                    "proprio than it learned from (leave the oracle setting to the policy)",
+                    policy.name(), *wants ? "with" : "without", *options.oracle_goal ? "with it" : "without it"));
+  const bool oracle = options.oracle_goal.value_or(wants.value_or(false));
   std::vector<TaskResult> results;
   const int total = static_cast<int>(ids.size()) * options.episodes;
   int done = 0;
   for (const auto& id : ids) {
     auto env = make_env(id, options.scenes);
+    env->set_oracle_goal(oracle);
     std::unique_ptr<Renderer> renderer;
     if (policy.wants_images())
       renderer = std::make_unique<Renderer>(env->model(), policy.image_size(), policy.image_size());

@@ -14,6 +14,7 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,9 @@ class Policy {
   virtual std::string name() const = 0;
   virtual bool wants_images() const { return true; }
   virtual int image_size() const { return 64; }
+  // Whether the proprio it reads ends with the goal's position (Env::set_oracle_goal): a trained run's setting;
+  // nullopt for policies that do not care (the built-ins).
+  virtual std::optional<bool> oracle_goal() const { return std::nullopt; }
   virtual void reset(const Env& env) = 0;  // a new episode begins
   virtual std::vector<float> act(const Observation& obs) = 0;
 };
@@ -74,6 +78,9 @@ struct EvalOptions {
   int episodes = 10;
   uint64_t seed = 1000000;
   std::string scenes;  // scene folder; empty: scene_dir()
+  // The oracle goal in proprio (Env::set_oracle_goal). nullopt: the policy's setting (off for the built-ins); a
+  // value the policy's setting contradicts is refused (SimError) before any episode.
+  std::optional<bool> oracle_goal;
   // Rollout videos for viewing: the first `video_episodes` episodes of each task from the task's policy camera at
   // video_size x video_size, 20 fps H.264, as VIDEO_DIR/TASK-KKK-success.mp4 (or -failure, -unstable).
   std::string video_dir;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 
 using namespace d2e;
@@ -140,6 +141,59 @@ TEST_P(PerTask, StepsAfterSuccessKeepTheEpisodeGoingAndSolved) {
   EXPECT_EQ(solved3, solved0);  // the same episode up to success
   EXPECT_EQ(steps3, std::min(solved0 + 3, sim::find_task(GetParam()).step_limit));
   EXPECT_TRUE(env->success());  // latched through the extra steps
+}
+
+TEST_P(PerTask, OracleGoalAppendsTheGoalsPositionInTheMujocoState) {
+  // Issue 26: the control path is proved with the goal's position in proprio. It must be the goal's world position
+  // as MuJoCo has it after reset: reach's marker body, push's disk, the bin (at the block's resting height), the
+  // base block's top, nav's ball. Without the oracle, proprio is what it was.
+  struct Goal {
+    const char* body;
+    bool z_fixed;  // pick_place: the point over the bin's floor where the block rests
+    double z;      // z offset from the body (stack: the top block's centre), or the fixed z
+  };
+  const std::map<std::string, Goal> goals = {{"reach", {"target", false, 0}},
+                                             {"push", {"goal", false, 0}},
+                                             {"pick_place", {"bin", true, 0.06}},
+                                             {"stack", {"base_block", false, 0.04}},
+                                             {"nav", {"goal", false, 0}}};
+  ASSERT_TRUE(goals.count(GetParam())) << "a new task needs its goal here";
+  const Goal g = goals.at(GetParam());
+  auto plain = sim::make_env(GetParam()), oracle = sim::make_env(GetParam());
+  oracle->set_oracle_goal(true);
+  EXPECT_FALSE(plain->oracle_goal());
+  const auto& t = plain->task();
+  EXPECT_EQ(plain->proprio_dim(), t.proprio_dim());
+  EXPECT_EQ(oracle->proprio_dim(), t.proprio_dim() + 3);
+  auto names = sim::proprio_names(t, true);
+  EXPECT_EQ(sim::proprio_names(t, false), t.proprio_names);
+  ASSERT_EQ(names.size(), t.proprio_names.size() + 3);
+  EXPECT_EQ(std::vector<std::string>(names.end() - 3, names.end()),
+            (std::vector<std::string>{"goal_x", "goal_y", "goal_z"}));
+  std::set<float> goal_xs;
+  for (uint64_t seed : {0, 1, 7, 42, 1000}) {
+    plain->reset(seed);
+    oracle->reset(seed);  // still on after reset
+    const auto p = plain->proprio(), q = oracle->proprio();
+    ASSERT_EQ(p.size(), static_cast<size_t>(t.proprio_dim())) << "seed " << seed;
+    ASSERT_EQ(q.size(), p.size() + 3) << "seed " << seed;
+    EXPECT_EQ(std::vector<float>(q.begin(), q.begin() + p.size()), p) << "seed " << seed;
+    const int body = oracle->id(mjOBJ_BODY, g.body);
+    const double* x = oracle->data()->xpos + 3 * body;
+    const double want[3] = {x[0], x[1], g.z_fixed ? g.z : x[2] + g.z};
+    for (int i = 0; i < 3; ++i)
+      EXPECT_EQ(q[p.size() + i], static_cast<float>(want[i])) << "seed " << seed << " axis " << i;
+    goal_xs.insert(q[p.size()]);
+  }
+  EXPECT_EQ(goal_xs.size(), 5u) << "the goal moves with the seed";
+  // The oracle changes what the policy sees, not the episode: the expert does the same.
+  auto run = [&](sim::Env& env) {
+    env.reset(3);
+    auto expert = env.make_expert();
+    while (!env.done()) env.step(expert->act(env));
+    return std::make_pair(env.steps(), env.state());
+  };
+  EXPECT_EQ(run(*plain), run(*oracle));
 }
 
 TEST_P(PerTask, NoopAndRandomPoliciesFail) {
