@@ -32,7 +32,8 @@ static owl::Command train_cmd{
     "sim", "train", "Train the chunked L1-regression policy on sim demos (from scratch or a backbone)",
     [](CLI::App& app) {
       auto o = std::make_shared<policy::TrainOptions>();
-      app.add_option("demos", o->demos, "folder from owl sim demos")->required();
+      app.add_option("demos", o->demos, "folder from owl sim demos (its dataset.json's oracle_goal becomes the run's)")
+          ->required();
       app.add_option("-o,--output", o->out, "run folder (policy.pt, config.json, loss.csv)")->required();
       app.add_option("--init", o->init,
                      "scratch; a Generalist-IDM run (owl idm train: folder, model.safetensors or checkpoint.pt) whose "
@@ -58,8 +59,8 @@ static owl::Command train_cmd{
           fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
         };
         auto s = policy::train(*o);
-        fmt::print("{}: {} episodes, {} samples, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out, s.episodes,
-                   s.samples, s.first_loss, s.final_loss);
+        fmt::print("{}: {} episodes, {} samples{}, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out,
+                   s.episodes, s.samples, s.oracle_goal ? " (oracle goal in proprio)" : "", s.first_loss, s.final_loss);
         return 0;
       });
     }};

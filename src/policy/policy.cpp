@@ -23,7 +23,7 @@ using sim::SimError;
 namespace {
 
 constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
-constexpr int kPmax = 4;  // widest proprio
+constexpr int kPmax = 4;  // widest proprio (without the oracle goal; with it, kPmax + sim::kOracleGoalDim)
 
 // ------------------------------------------------------------------ .npy reading
 // data::npy::Array checks the header against the file (version, dtype, shape x item size = the data's size);
@@ -69,10 +69,15 @@ struct Bounds {
 struct Config {
   int image_size = 64;  // the demos' image size (frames are resized to the backbone's vision.image_size)
   int chunk = 8, tasks = 0;
-  nlohmann::json backbone;  // d2e::idm::ModelConfig (to_json) of the backbone
+  int proprio_width = kPmax;  // the proprio MLP's input: kPmax, + 3 with the oracle goal (runs before it: 4)
+  nlohmann::json backbone;    // d2e::idm::ModelConfig (to_json) of the backbone
   idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
-    return {{"image_size", image_size}, {"chunk", chunk}, {"tasks", tasks}, {"backbone", backbone}};
+    return {{"image_size", image_size},
+            {"chunk", chunk},
+            {"tasks", tasks},
+            {"proprio_width", proprio_width},
+            {"backbone", backbone}};
   }
   static Config from_json(const nlohmann::json& j) {
     Config c;
@@ -80,6 +85,10 @@ struct Config {
     c.chunk = j.at("chunk");
     c.tasks = j.at("tasks");
     c.backbone = j.at("backbone");
+    c.proprio_width = j.value("proprio_width", kPmax);
+    if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim)
+      throw SimError(fmt::format("model: proprio_width {}: expected {} or {} (with the oracle goal)", c.proprio_width,
+                                 kPmax, kPmax + sim::kOracleGoalDim));
     if (c.image_size < 8 || c.image_size > 1024 || c.chunk < 1 || c.chunk > policy::kMaxChunk ||
         c.tasks != static_cast<int>(sim::tasks().size()))
       throw SimError(fmt::format("model: image_size {}, chunk {}, tasks {}: expected 8..1024, 1..{} and {}",
@@ -114,8 +123,8 @@ struct NetImpl : torch::nn::Module {
     backbone = register_module("backbone", idm::IdmModel(mc));
     const int64_t d = mc.lm.hidden;
     task_embed = register_module("task_embed", torch::nn::Embedding(c.tasks, d));
-    proprio = register_module(
-        "proprio", torch::nn::Sequential(torch::nn::Linear(kPmax, d), torch::nn::GELU(), torch::nn::Linear(d, d)));
+    proprio = register_module("proprio", torch::nn::Sequential(torch::nn::Linear(c.proprio_width, d), torch::nn::GELU(),
+                                                               torch::nn::Linear(d, d)));
     placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, d}) * 0.02);
     head_in = register_module("head_in",
                               torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
@@ -135,7 +144,8 @@ struct NetImpl : torch::nn::Module {
     return torch::zeros({T, T}, torch::TensorOptions().dtype(torch::kFloat).device(dev))
         .masked_fill(blocked, -std::numeric_limits<float>::infinity());
   }
-  // pixels [B,S,S,3] u8 at the backbone's size, proprio [B,4], task [B] i64 -> normalised chunk [B, K, 4]
+  // pixels [B,S,S,3] u8 at the backbone's size, proprio [B, proprio_width], task [B] i64 -> normalised chunk
+  // [B, K, 4]
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task) {
     const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
     auto img = backbone->encode_frames(pixels);  // [B, image tokens, d]
@@ -229,10 +239,12 @@ void load_idm_backbone(Net& net, idm::IdmModelImpl& idm_model, const std::string
 // ------------------------------------------------------------------ the demos in memory
 struct Demos {
   int image_size = 0;
+  bool oracle_goal = false;           // dataset.json: proprio ends with the goal's position
+  int proprio_width = kPmax;          // padded proprio per step
   std::vector<std::string> task_ids;  // tasks present
   std::map<std::string, Bounds> act_bounds, prop_bounds;
   torch::Tensor images;                              // [N, S, S, 3] u8
-  std::vector<float> proprio, actions;               // normalised, padded to 4 per step
+  std::vector<float> proprio, actions;               // normalised, padded to proprio_width / kAmax per step
   std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
   int episodes = 0;
 };
@@ -251,6 +263,12 @@ Demos load_demos(const std::string& dir) {
     throw SimError(fmt::format("{}: image_size is {}, expected an integer 8..1024 (owl sim demos --size)",
                                meta_path.string(), size_it == meta.end() ? "missing" : size_it->dump()));
   d.image_size = size_it->get<int>();
+  if (const auto o = meta.find("oracle_goal"); o != meta.end()) {
+    if (!o->is_boolean())
+      throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", meta_path.string(), o->dump()));
+    d.oracle_goal = o->get<bool>();
+  }
+  d.proprio_width = kPmax + (d.oracle_goal ? sim::kOracleGoalDim : 0);
   if (!meta.contains("tasks") || !meta["tasks"].is_object())
     throw SimError(meta_path.string() + ": tasks is missing or not an object");
   struct Ep {
@@ -263,6 +281,7 @@ Demos load_demos(const std::string& dir) {
   const int64_t S = d.image_size;
   for (auto& [id, info] : meta["tasks"].items()) {
     const auto& task = sim::find_task(id);
+    const int P = static_cast<int>(sim::proprio_names(task, d.oracle_goal).size());
     for (auto& entry : fs::directory_iterator(fs::path(dir) / id)) {
       if (!entry.is_directory() || !fs::exists(entry.path() / "actions.npy")) continue;
       Ep e{id, entry.path(), read_npy(entry.path() / "images.npy", "|u1", 4),
@@ -277,8 +296,9 @@ Demos load_demos(const std::string& dir) {
       if (e.steps < 1)
         throw SimError(fmt::format("{}: no steps (shape ({}))", (e.dir / "actions.npy").string(), fmt::join(as, ", ")));
       if (as[1] != task.action_dim()) bad("actions.npy", as, fmt::format("(steps, {})", task.action_dim()));
-      if (ps[0] != e.steps || ps[1] != task.proprio_dim())
-        bad("proprio.npy", ps, fmt::format("({}, {})", e.steps, task.proprio_dim()));
+      if (ps[0] != e.steps || ps[1] != P)
+        bad("proprio.npy", ps,
+            fmt::format("({}, {}) (dataset.json: oracle_goal {})", e.steps, P, d.oracle_goal ? "true" : "false"));
       if (is[0] != e.steps || is[1] != S || is[2] != S || is[3] != 3)
         bad("images.npy", is, fmt::format("({}, {}, {}, 3) (image_size {} in dataset.json)", e.steps, S, S, S));
       for (auto* arr : {&e.pro, &e.act}) {
@@ -307,20 +327,23 @@ Demos load_demos(const std::string& dir) {
   }
   for (auto& [id, v] : raw_a) {
     d.act_bounds[id] = Bounds::of(v, sim::find_task(id).action_dim());
-    d.prop_bounds[id] = Bounds::of(raw_p[id], sim::find_task(id).proprio_dim());
+    d.prop_bounds[id] = Bounds::of(raw_p[id],
+                                   static_cast<int>(sim::proprio_names(sim::find_task(id), d.oracle_goal).size()));
   }
   d.images = torch::empty({static_cast<int64_t>(steps), S, S, 3}, torch::kUInt8);
   size_t at = 0;
   for (auto& e : eps) {
     const auto& t = sim::find_task(e.task);
-    const int T = static_cast<int>(e.steps), A = t.action_dim(), P = t.proprio_dim();
+    const int T = static_cast<int>(e.steps), A = t.action_dim();
+    const int P = static_cast<int>(sim::proprio_names(t, d.oracle_goal).size());
     auto img = e.img.as<uint8_t>("|u1");
     std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, img.data(), img.size());
     const float* a = e.act.as<float>("<f4").data();
     const float* p = e.pro.as<float>("<f4").data();
     for (int s = 0; s < T; ++s) {
       for (int i = 0; i < kAmax; ++i) d.actions.push_back(i < A ? d.act_bounds[e.task].norm(i, a[s * A + i]) : 0.0f);
-      for (int i = 0; i < kPmax; ++i) d.proprio.push_back(i < P ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
+      for (int i = 0; i < d.proprio_width; ++i)
+        d.proprio.push_back(i < P ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
       d.task.push_back(sim::task_index(e.task));
       d.episode_end.push_back(static_cast<int>(at + T));
       d.t_in_episode.push_back(s);
@@ -389,6 +412,15 @@ class LearnedPolicy : public sim::Policy {
     auto j = read_run_config(dir);
     const std::string config_path = (dir / "config.json").string();
     cfg_ = run_model_config(dir, j);
+    run_ = dir.string();
+    if (const auto o = j.find("oracle_goal"); o != j.end()) {
+      if (!o->is_boolean())
+        throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", config_path, o->dump()));
+      oracle_goal_ = o->get<bool>();
+    }
+    if (cfg_.proprio_width != kPmax + (oracle_goal_ ? sim::kOracleGoalDim : 0))
+      throw SimError(fmt::format("{}: model.proprio_width {} does not fit oracle_goal {}", config_path,
+                                 cfg_.proprio_width, oracle_goal_ ? "true" : "false"));
     try {
       for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
       for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
@@ -399,7 +431,7 @@ class LearnedPolicy : public sim::Policy {
     for (auto* m : {&act_, &prop_})
       for (auto& [id, b] : *m) {
         const auto& t = sim::find_task(id);
-        const size_t n = m == &act_ ? t.action_dim() : t.proprio_dim();
+        const size_t n = m == &act_ ? t.action_dim() : sim::proprio_names(t, oracle_goal_).size();
         if (b.lo.size() != n || b.hi.size() != n || !prop_.count(id) || !act_.count(id))
           throw SimError(fmt::format("{}: {}.{}: expected q01 and q99 of {} values, in both actions and proprio",
                                      config_path, m == &act_ ? "actions" : "proprio", id, n));
@@ -431,6 +463,7 @@ class LearnedPolicy : public sim::Policy {
   }
   std::string name() const override { return "learned"; }
   int image_size() const override { return cfg_.image_size; }
+  std::optional<bool> oracle_goal() const override { return oracle_goal_; }
   void reset(const sim::Env& env) override {
     queue_.clear();
     if (!act_.count(env.task().id)) throw SimError("the policy was not trained on task " + env.task().id);
@@ -442,9 +475,15 @@ class LearnedPolicy : public sim::Policy {
       const int S = cfg_.image_size;
       auto img = resize_u8(torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8),
                            net_->mc.vision.image_size);
-      std::vector<float> p(kPmax, 0.0f);
-      for (int i = 0; i < obs.task->proprio_dim(); ++i) p[i] = prop_[id].norm(i, obs.proprio[i]);
-      auto prop = torch::from_blob(p.data(), {1, kPmax}, torch::kFloat32);
+      const Bounds& pb = prop_[id];
+      if (obs.proprio.size() != pb.lo.size())
+        throw SimError(fmt::format(
+            "policy run {} was trained {} the oracle goal in proprio ({} values for task {}), the environment gives "
+            "{} values; evaluate it with the run's setting (owl sim eval follows config.json's oracle_goal)",
+            run_, oracle_goal_ ? "with" : "without", pb.lo.size(), id, obs.proprio.size()));
+      std::vector<float> p(cfg_.proprio_width, 0.0f);
+      for (size_t i = 0; i < pb.lo.size(); ++i) p[i] = pb.norm(static_cast<int>(i), obs.proprio[i]);
+      auto prop = torch::from_blob(p.data(), {1, cfg_.proprio_width}, torch::kFloat32);
       auto task = torch::full({1}, obs.task_index, torch::kInt64);
       auto out = net_->forward(img, prop, task).contiguous();
       const float* o = out.data_ptr<float>();
@@ -462,6 +501,8 @@ class LearnedPolicy : public sim::Policy {
 
  private:
   Config cfg_;
+  std::string run_;
+  bool oracle_goal_ = false;
   Net net_{nullptr};
   std::map<std::string, Bounds> act_, prop_;
   std::deque<std::vector<float>> queue_;
@@ -539,6 +580,7 @@ TrainSummary train(const TrainOptions& o) {
   cfg.image_size = d.image_size;
   cfg.chunk = o.chunk;
   cfg.tasks = static_cast<int>(sim::tasks().size());
+  cfg.proprio_width = d.proprio_width;
   cfg.backbone = mc.to_json();
   Net net(cfg);
   if (kind == Init::Idm) load_idm_backbone(net, *idm_run.model, o.init);
@@ -549,23 +591,24 @@ TrainSummary train(const TrainOptions& o) {
   fs::create_directories(o.out);
   std::ofstream loss_csv(fs::path(o.out) / "loss.csv");
   loss_csv << "step,loss\n";
-  const int64_t N = d.images.size(0), K = cfg.chunk;
+  const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
   for (int64_t i = 0; i < N; ++i) by_task[static_cast<size_t>(d.task[static_cast<size_t>(i)])].push_back(i);
   TrainSummary sum;
   sum.samples = static_cast<int>(N);
   sum.episodes = d.episodes;
+  sum.oracle_goal = d.oracle_goal;
   double window = 0;
   for (int step = 1; step <= o.steps; ++step) {
     std::vector<int64_t> idx(o.batch);
-    std::vector<float> prop(o.batch * kPmax), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
+    std::vector<float> prop(o.batch * P), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
     std::vector<int64_t> task(o.batch);
     for (int b = 0; b < o.batch; ++b) {
       int64_t i = sample_step(by_task, N, o.sampling, rng);
       idx[b] = i;
       task[b] = d.task[i];
-      std::copy_n(d.proprio.begin() + i * kPmax, kPmax, prop.begin() + b * kPmax);
+      std::copy_n(d.proprio.begin() + i * P, P, prop.begin() + b * P);
       const int A = sim::tasks()[d.task[i]].action_dim();
       for (int64_t k = 0; k < K && i + k < d.episode_end[i]; ++k)
         for (int a = 0; a < A; ++a) {
@@ -574,7 +617,7 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
-    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, kPmax}).clone(), torch::tensor(task));
+    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task));
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
@@ -599,6 +642,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"version", 2},
                          {"model", cfg.to_json()},
                          {"demos", o.demos},
+                         {"oracle_goal", d.oracle_goal},
                          {"init", o.init.empty() ? "scratch" : o.init},
                          {"init_kind", kind == Init::Idm      ? "idm"
                                        : kind == Init::Policy ? "policy"

@@ -54,6 +54,7 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
 
 struct TrainSummary {
   int samples = 0, episodes = 0;
+  bool oracle_goal = false;               // the demos' (and so the run's) proprio ends with the goal's position
   double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps
 };
 

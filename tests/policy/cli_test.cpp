@@ -2,8 +2,11 @@
 // Generalist-IDM: a policy run's backbone starts another run, an IDM run (owl idm train on real recordings) is
 // copied into the backbone (VAPT), and a mismatched one is refused with both shapes.
 #include "data/npy.hpp"
+#include "policy/policy.hpp"
 #include "run_program.hpp"
 #include "sim/env.hpp"
+#include "sim/policy.hpp"
+#include "sim/render.hpp"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -15,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -233,6 +237,88 @@ TEST_F(PolicyCli, DamagedDemoArraysAreRefusedNamingTheFile) {
   std::ofstream(bad / "dataset.json") << meta.dump();
   EXPECT_TRUE(one_error_line(run_owl("sim train " + bad.string() + " -o " + (dir / "run_bad").string() + " --steps 1"),
                              "dataset.json: image_size is 0, expected an integer 8..1024"));
+}
+
+// Issue 26 item 1: the oracle goal (its position in proprio) travels demos -> run -> eval: dataset.json and the
+// run's config.json record it, eval follows the run, and every disagreement is one error line.
+TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 4 --chunk 2 --threads 1";
+  const std::string odemos = (dir / "odemos").string(), orun = (dir / "orun").string(), run = (dir / "run").string();
+  auto r = run_owl("sim demos reach -n 2 --seed 0 --size 16 -q --oracle-goal -o " + odemos);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto meta = read_json(fs::path(odemos) / "dataset.json");
+  EXPECT_EQ(meta["oracle_goal"], true);
+  EXPECT_EQ(meta["tasks"]["reach"]["proprio_names"].size(), 7u);
+  EXPECT_EQ(meta["tasks"]["reach"]["proprio_names"].back(), "goal_z");
+  EXPECT_EQ(read_json(fs::path(demos) / "dataset.json")["oracle_goal"], false);
+  const d2e::data::npy::Array pro((fs::path(odemos) / "reach" / "episode_000000" / "proprio.npy").string());
+  EXPECT_EQ(pro.shape().at(1), 7);
+  // A folder holds one setting.
+  EXPECT_TRUE(one_error_line(run_owl("sim demos reach -n 1 --size 16 -q -o " + odemos),
+                             "holds demos with the oracle goal in proprio, this run asks for them without it"));
+  EXPECT_TRUE(one_error_line(run_owl("sim demos reach -n 1 --size 16 -q --oracle-goal -o " + demos),
+                             "holds demos without the oracle goal in proprio, this run asks for them with it"));
+
+  r = run_owl("sim train " + odemos + " -o " + orun + " --steps 2" + small);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("(oracle goal in proprio)"), std::string::npos) << r.out;
+  auto cfg = read_json(fs::path(orun) / "config.json");
+  EXPECT_EQ(cfg["oracle_goal"], true);
+  EXPECT_EQ(cfg["model"]["proprio_width"], 7);
+  EXPECT_EQ(cfg["proprio"]["reach"]["q01"].size(), 7u);
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + run + " --steps 2" + small).rc, 0);
+  EXPECT_EQ(read_json(fs::path(run) / "config.json")["oracle_goal"], false);
+  EXPECT_EQ(read_json(fs::path(run) / "config.json")["model"]["proprio_width"], 4);
+
+  // Eval follows the run; --oracle-goal on/off must agree with it.
+  r = run_owl("sim eval --policy " + orun + " -t reach -k 1 -q --json " + (dir / "eval.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("oracle goal in proprio"), std::string::npos) << r.out;
+  EXPECT_EQ(read_json(dir / "eval.json")["oracle_goal"], true);
+  EXPECT_EQ(run_owl("sim eval --policy " + orun + " -t reach -k 1 -q --oracle-goal on").rc, 0);
+  EXPECT_TRUE(one_error_line(run_owl("sim eval --policy " + orun + " -t reach -k 1 -q --oracle-goal off"),
+                             orun + ": trained with the oracle goal in proprio (config.json oracle_goal true), "
+                                    "--oracle-goal off disagrees"));
+  r = run_owl("sim eval --policy " + run + " -t reach -k 1 -q");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(r.out.find("oracle goal"), std::string::npos) << r.out;
+  EXPECT_TRUE(one_error_line(run_owl("sim eval --policy " + run + " -t reach -k 1 -q --oracle-goal on"),
+                             run + ": trained without the oracle goal in proprio (config.json oracle_goal false), "
+                                   "--oracle-goal on disagrees"));
+  EXPECT_EQ(run_owl("sim eval --policy " + run + " -t reach -k 1 -q --oracle-goal maybe").rc, 2);
+
+  // The library refuses the other proprio too: the harness's setting contradicting the run, and an Env fed to the
+  // run by hand without the oracle.
+  auto policy = d2e::policy::load_policy(orun);
+  ASSERT_EQ(policy->oracle_goal(), std::optional<bool>(true));
+  d2e::sim::EvalOptions opt;
+  opt.tasks = {"reach"};
+  opt.episodes = 1;
+  opt.oracle_goal = false;
+  EXPECT_THROW(d2e::sim::evaluate(*policy, opt), d2e::sim::SimError);
+  auto env = d2e::sim::make_env("reach");
+  d2e::sim::Renderer renderer(env->model(), 16, 16);
+  try {
+    d2e::sim::run_episode(*env, *policy, 0, &renderer);
+    ADD_FAILURE() << "an Env without the oracle was accepted";
+  } catch (const d2e::sim::SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("was trained with the oracle goal in proprio (7 values for task reach), the "
+                                         "environment gives 4 values"),
+              std::string::npos)
+        << e.what();
+  }
+  env->set_oracle_goal(true);
+  EXPECT_NO_THROW(d2e::sim::run_episode(*env, *policy, 0, &renderer));
+
+  // Demos whose arrays disagree with dataset.json, and a run whose config.json does.
+  meta["oracle_goal"] = false;
+  std::ofstream(fs::path(odemos) / "dataset.json") << meta.dump();
+  EXPECT_TRUE(one_error_line(run_owl("sim train " + odemos + " -o " + (dir / "bad").string() + " --steps 1" + small),
+                             "(dataset.json: oracle_goal false)"));
+  cfg["oracle_goal"] = false;
+  std::ofstream(fs::path(orun) / "config.json") << cfg.dump();
+  EXPECT_TRUE(one_error_line(run_owl("sim eval --policy " + orun + " -t reach -k 1 -q"),
+                             "model.proprio_width 7 does not fit oracle_goal false"));
 }
 
 // Issue 28 items 20 and 21: out-of-range flags are bad usage (exit 2), found before any work: the demos folder
