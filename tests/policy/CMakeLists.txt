@@ -5,3 +5,8 @@ endif()
 if(TARGET d2e_policy)
   d2e_add_test(NAME policy_sampling_test SOURCES sampling_test.cpp LIBS d2e_policy LABELS policy)
 endif()
+if(TARGET owl AND TARGET d2e_policy)
+  # Issue 26 item 1: the oracle must solve reach >= 95 % (about 2 minutes: label slow).
+  d2e_add_test(NAME policy_oracle_test SOURCES oracle_test.cpp LIBS nlohmann_json::nlohmann_json LABELS policy sim slow)
+  add_dependencies(policy_oracle_test owl)
+endif()
