@@ -4,6 +4,7 @@
 #include "idm/config.hpp"
 #include "idm/train.hpp"
 #include "idm_options.hpp"
+#include "util/allocator.hpp"
 
 #include <arpa/inet.h>
 #include <fmt/format.h>
@@ -227,6 +228,10 @@ static owl::Command idm_train_cmd{
           }
           return spawn_local(*nproc);
         }
+        // util/allocator.hpp: freed activations stay in the heap. A step allocates and frees the same
+        // large blocks (a micro-batch of 2 x 1024 tokens: 32 MiB of attention scores per layer); with
+        // glibc's defaults each is its own mmap, page-faulted in again every step.
+        d2e::use_batch_allocator();
         try {
           return idm::train(*o);
         } catch (const std::invalid_argument& e) {

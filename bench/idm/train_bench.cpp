@@ -3,9 +3,10 @@
 // bench/idm/run.sh runs this next to bench/idm/pytorch_step.py (the same architecture and batch in
 // Python PyTorch) and prints the comparison.
 //
-//   idm_train_bench --preset tiny --batch 4 --seq 1024 --steps 5 --threads 2 [--peak] [--memory]
+//   idm_train_bench --preset tiny --batch 4 --seq 1024 --steps 5 --threads 2 [--peak] [--memory] [--glibc-malloc]
 // Output: one JSON line.
 #include "idm/model.hpp"
+#include "util/allocator.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -49,7 +50,7 @@ long vm_hwm_kb() {
 int main(int argc, char** argv) {
   std::string preset = "tiny";
   int batch = 4, seq = 1024, steps = 5, threads = 2, vocab = 296;
-  bool peak = false, memory = false;
+  bool peak = false, memory = false, glibc_malloc = false;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto next = [&] { return std::string(argv[++i]); };
@@ -60,13 +61,17 @@ int main(int argc, char** argv) {
     else if (a == "--threads") threads = std::stoi(next());
     else if (a == "--peak") peak = true;
     else if (a == "--memory") memory = true;
+    else if (a == "--glibc-malloc") glibc_malloc = true;
     else {
       std::fprintf(
           stderr,
-          "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] [--peak] [--memory]\n");
+          "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] [--peak] [--memory] "
+          "[--glibc-malloc]\n");
       return 2;
     }
   }
+  // as `owl idm train` runs (util/allocator.hpp); --glibc-malloc keeps glibc's defaults, for comparison
+  if (!glibc_malloc) d2e::use_batch_allocator();
   at::set_num_threads(threads);
   at::set_num_interop_threads(1);
   nlohmann::json out = {{"impl", "d2e"}, {"preset", preset}, {"batch", batch}, {"seq", seq}, {"threads", threads}};

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sys/resource.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -166,6 +167,24 @@ TEST_F(IdmTrain, ActsProbeLabelsARecordingAtEveryValidation) {
   EXPECT_EQ(e.rc, 0) << e.out;
   // a missing probe file is a usage error before any work
   EXPECT_EQ(owl(train_cmd(fresh("probe-bad"), "--steps 1 --acts-probe /nonexistent.mcap")).rc, 2);
+}
+
+// owl idm train keeps freed activations in the heap (util/allocator.hpp): with glibc's defaults (kept
+// when the user sets any MALLOC_* variable) every step page-faults its large blocks in again. Counted,
+// not timed: measured 69 k minor faults against 134 k for one `tiny` step of 8 x 256 tokens.
+TEST_F(IdmTrain, StepsDoNotPageFaultTheirActivationsAgain) {
+  auto faults = [](const std::string& env, const std::string& run) {
+    rusage before{}, after{};
+    getrusage(RUSAGE_CHILDREN, &before);
+    auto r = d2e_test::run_program(env + " " + d2e_test::owl_program() + " idm train " + (root() / "fsl16").string() +
+                                   " -o " + run +
+                                   " --preset tiny --micro-batch 8 --steps 2 --threads 1 --no-progress 2>&1");
+    getrusage(RUSAGE_CHILDREN, &after);
+    EXPECT_EQ(r.rc, 0) << r.out;
+    return after.ru_minflt - before.ru_minflt;
+  };
+  const long ours = faults("env", fresh("faults_a")), glibc = faults("env MALLOC_ARENA_MAX=4", fresh("faults_b"));
+  EXPECT_LT(double(ours), 0.75 * double(glibc)) << ours << " minor faults against glibc's " << glibc;
 }
 
 TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
