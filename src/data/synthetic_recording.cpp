@@ -155,16 +155,19 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
     if (k + 1 == frames) break;
 
     // the gap (t, t + 50 ms): at most one mouse move, which frame k+1 shows
+    auto move = [&](int64_t dx, int64_t dy) {
+      owa::RawMouseEvent me;
+      me.last_x = dx, me.last_y = dy;
+      msgs.mouse.emplace_back(t + 25'000'000, me);
+      ++st.mouse_events;
+      x += dx, y += dy;
+    };
     if (o.motion == PanMotion::Independent) {
       std::uniform_int_distribution<int> d(-o.max_delta, o.max_delta);
       if (uni(rng) < o.move_probability) {
         int64_t dx = 0, dy = 0;
         while (dx == 0 && dy == 0) dx = d(rng), dy = d(rng);
-        owa::RawMouseEvent me;
-        me.last_x = dx, me.last_y = dy;
-        msgs.mouse.emplace_back(t + 25'000'000, me);
-        ++st.mouse_events;
-        x += dx, y += dy;
+        move(dx, dy);
       }
     } else {  // smooth: idle and moving spells
       if (--spell <= 0) {
@@ -176,13 +179,7 @@ PanEpisodeStats write_pan_episode(const std::string& dir, const std::string& nam
         vx = std::clamp(0.85 * vx + noise(rng), -m, m);
         vy = std::clamp(0.85 * vy + noise(rng), -m, m);
         const auto dx = static_cast<int64_t>(std::lround(vx)), dy = static_cast<int64_t>(std::lround(vy));
-        if (dx != 0 || dy != 0) {
-          owa::RawMouseEvent me;
-          me.last_x = dx, me.last_y = dy;
-          msgs.mouse.emplace_back(t + 25'000'000, me);
-          ++st.mouse_events;
-          x += dx, y += dy;
-        }
+        if (dx != 0 || dy != 0) move(dx, dy);
       } else {
         vx = vy = 0;
       }

@@ -40,6 +40,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -1163,8 +1164,11 @@ int train(const TrainOptions& o) {
 
   // The acts probe: label the held-out recording's first seconds with the weights as they are now and
   // score the labels against the recording (owl idm label + owl idm eval, in process).
+  // The recording is read (and checked) once, before the first step.
+  std::optional<EvalTrack> probe_gt;
+  if (lead && !o.acts_probe.empty()) probe_gt = load_track(o.acts_probe);
   auto acts_probe = [&](int64_t at_step) {
-    if (!lead || o.acts_probe.empty()) return;
+    if (!probe_gt) return;
     torch::NoGradGuard ng;
     const auto t_probe = Clock::now();
     LoadedRun lr;
@@ -1180,7 +1184,7 @@ int train(const TrainOptions& o) {
     auto out = labeler.run(input);
     const fs::path labels = run / "acts_probe.mcap";
     write_label_mcap(labels.string(), input, out, {});
-    auto r = evaluate_files(o.acts_probe, labels.string(), EvalOptions{});
+    auto r = evaluate_pair(*probe_gt, load_track(labels.string()), EvalOptions{});
     auto opt = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
     json j = {{"step", at_step},
               {"split", "acts_probe"},
