@@ -94,7 +94,10 @@ for t in "${targets[@]}"; do
         '\x01\x00\x00\x00\x00\x00\x00\x00\x01\x02\x03'
       # once accepted: an element count x dtype size that wraps to 0 bytes (fixed with overflow checks)
       safetensors_seed "$seeds/wrap-f64.safetensors" \
-        '{"a":{"dtype":"F64","shape":[2305843009213693952],"data_offsets":[0,0]}}' '' ;;
+        '{"a":{"dtype":"F64","shape":[2305843009213693952],"data_offsets":[0,0]}}' ''
+      # once undefined behaviour: a dimension literal past 2^64, which the JSON parser keeps as a double
+      safetensors_seed "$seeds/huge-dim.safetensors" \
+        '{"a":{"dtype":"F64","shape":[115292150460684604606846976],"data_offsets":[0,0]}}' '' ;;
   esac
   secs=$((total * $(weight_of "$name") / weights))
   ((secs >= 1)) || secs=1

@@ -1,6 +1,7 @@
 #include "data/fsl_dataset.hpp"
 
 #include "data/errors.hpp"
+#include "util/json_integer.hpp"
 
 #include <fmt/format.h>
 
@@ -58,8 +59,13 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
   }
   int64_t n = 0;
   try {
-    seq_len_ = meta_.at("seq_len").get<int32_t>();
-    n = meta_.at("num_sequences").get<int64_t>();
+    auto sl = json_integer<int32_t>(meta_.at("seq_len"));
+    auto ns = json_integer<int64_t>(meta_.at("num_sequences"));
+    if (!sl || *sl < 1 || !ns || *ns < 0)
+      throw Error(fmt::format("{}/meta.json: seq_len {} and num_sequences {}: positive integers expected", dir,
+                              meta_.at("seq_len").dump().substr(0, 40), meta_.at("num_sequences").dump().substr(0, 40)));
+    seq_len_ = *sl;
+    n = *ns;
   } catch (const json::exception& e) {
     throw Error(fmt::format("{}/meta.json: {}", dir, e.what()));
   }
@@ -107,7 +113,13 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
         throw Error(fmt::format("{}:{}: {} frames for {} tokens (each frame takes tokens of the sequence)", seq_path,
                                 line_no, frames.size(), s.num_tokens));
       s.frames.reserve(frames.size());
-      for (const auto& f : frames) s.frames.push_back({f.at("uri").get<std::string>(), f.at("pts_ns").get<int64_t>()});
+      for (const auto& f : frames) {
+        auto pts = json_integer<int64_t>(f.at("pts_ns"));
+        if (!pts)
+          throw Error(fmt::format("{}:{}: frames: pts_ns {} is not a 64-bit integer", seq_path, line_no,
+                                  f.at("pts_ns").dump().substr(0, 40)));
+        s.frames.push_back({f.at("uri").get<std::string>(), *pts});
+      }
     } catch (const json::exception& e) {
       throw Error(fmt::format("{}:{}: {}", seq_path, line_no, e.what()));
     }

@@ -1,6 +1,7 @@
 #include "data/vocabulary.hpp"
 
 #include "data/errors.hpp"
+#include "util/json_integer.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -38,17 +39,22 @@ HostTokenizer HostTokenizer::from_tokenizer_json(const std::string& path, int32_
     h.existing[tok] = static_cast<int32_t>(id);
     max_id = std::max(max_id, id);
   };
+  auto id_of = [&](const json& v, const std::string& tok) -> int64_t {
+    auto id = json_integer<int32_t>(v);
+    if (!id) throw Error(fmt::format("{}: token {:?}: id {} is not an integer from 0 to {}", path, tok, v.dump().substr(0, 40), INT32_MAX));
+    return *id;
+  };
   try {
     if (j.contains("model") && j["model"].contains("vocab")) {
       const json& v = j["model"]["vocab"];
       if (v.is_object()) {
-        for (auto it = v.begin(); it != v.end(); ++it) add(it.key(), it.value().get<int64_t>());
+        for (auto it = v.begin(); it != v.end(); ++it) add(it.key(), id_of(it.value(), it.key()));
       } else if (v.is_array()) {  // Unigram: [[token, score], ...], id = position
         for (size_t i = 0; i < v.size(); ++i) add(v[i].at(0).get<std::string>(), static_cast<int64_t>(i));
       }
     }
     if (j.contains("added_tokens"))
-      for (const auto& t : j["added_tokens"]) add(t.at("content").get<std::string>(), t.at("id").get<int64_t>());
+      for (const auto& t : j["added_tokens"]) add(t.at("content").get<std::string>(), id_of(t.at("id"), t.at("content").get<std::string>()));
   } catch (const json::exception& e) {
     throw Error(fmt::format("{}: unexpected tokenizer.json layout ({})", path, e.what()));
   }
@@ -140,13 +146,18 @@ Vocabulary Vocabulary::from_json(const json& j) {
   try {
     if (j.at("format") != "d2e-vocab/1") throw Error("vocabulary: unknown format " + j.at("format").dump());
     v.host_name_ = j.at("host").get<std::string>();
-    v.host_size_ = j.at("host_size").get<int64_t>();
-    v.size_after_ = j.at("size").get<int64_t>();
-    v.pad_id_ = j.at("pad_token_id").get<int32_t>();
+    auto integer = [](const json& x, const char* what) {
+      auto i = json_integer<int32_t>(x);
+      if (!i) throw Error(fmt::format("vocabulary file: {} {} is not a 32-bit integer", what, x.dump().substr(0, 40)));
+      return *i;
+    };
+    v.host_size_ = integer(j.at("host_size"), "host_size");
+    v.size_after_ = integer(j.at("size"), "size");
+    v.pad_id_ = integer(j.at("pad_token_id"), "pad_token_id");
     for (const auto& t : j.at("tokens")) {
       v.sorted_.push_back(t.at("token").get<std::string>());
-      v.ids_.push_back(t.at("id").get<int32_t>());
-      if (t.at("id").get<int64_t>() >= v.host_size_) ++v.added_;
+      v.ids_.push_back(integer(t.at("id"), "token id"));
+      if (v.ids_.back() >= v.host_size_) ++v.added_;
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("vocabulary file: ") + e.what());

@@ -395,6 +395,26 @@ TEST(IdmSafetensors, HeaderChecksAndHeaderOnlyRead) {
                            {{"a", {{"dtype", "F64"}, {"shape", {int64_t(1) << 61}}, {"data_offsets", {0, 0}}}}}))
                 .find("do not hold"),
             std::string::npos);
+  // a dimension or offset literal past 2^64 is stored by the parser as a double; converting it to an
+  // integer was undefined behaviour (found by fuzz_safetensors_reader in CI); now each is refused by name
+  auto raw = [&](const std::string& name, const std::string& header) {
+    std::string out(8, '\0');
+    for (int i = 0; i < 8; ++i) out[size_t(i)] = char((header.size() >> (8 * i)) & 0xff);
+    std::ofstream(dir / name, std::ios::binary) << out << header;
+    return dir / name;
+  };
+  auto refused = [&](const std::string& name, const std::string& header, const std::string& expected) {
+    const std::string e = error_of(raw(name, header));
+    EXPECT_NE(e.find(expected), std::string::npos) << e;
+  };
+  refused("huge-dim.safetensors", R"({"a":{"dtype":"F64","shape":[115292150460684604606846976],"data_offsets":[0,0]}})",
+          "tensor a: dimension 1.1529215046068461e+26 is not an integer");
+  refused("float-dim.safetensors", R"({"a":{"dtype":"U8","shape":[2.5],"data_offsets":[0,0]}})",
+          "tensor a: dimension 2.5 is not an integer");
+  refused("huge-off.safetensors", R"({"a":{"dtype":"U8","shape":[0],"data_offsets":[0,1e30]}})",
+          "tensor a: data_offsets [0,1e+30] are not two byte offsets");
+  refused("neg-off.safetensors", R"({"a":{"dtype":"U8","shape":[0],"data_offsets":[-8,0]}})",
+          "are not two byte offsets");
 }
 
 // Issue 28 item 18: files replaced with record_checksum verify; a changed file does not, at any point of a
