@@ -119,6 +119,7 @@ json ModelConfig::to_json() const {
             {"mlp", vision.mlp},
             {"downsample", vision.downsample},
             {"ln_eps", vision.ln_eps},
+            {"frame_pair", vision.frame_pair},
             {"tokens_per_frame", vision.tokens_per_frame()}}},
           {"lm",
            {{"hidden", lm.hidden},
@@ -154,6 +155,7 @@ ModelConfig ModelConfig::from_json(const json& j) {
     get_if(v, "model.vision.", "mlp", c.vision.mlp);
     get_if(v, "model.vision.", "downsample", c.vision.downsample);
     get_if(v, "model.vision.", "ln_eps", c.vision.ln_eps);
+    get_if(v, "model.vision.", "frame_pair", c.vision.frame_pair);
   }
   if (j.contains("lm")) {
     const json& l = section(j, "lm", "the language model");
@@ -199,7 +201,7 @@ ModelConfig ModelConfig::preset(const std::string& name) {
 int64_t ModelConfig::parameter_count() const {
   const auto& v = vision;
   int64_t d = v.hidden, P = int64_t(v.grid()) * v.grid();
-  int64_t vis = 3LL * v.patch_size * v.patch_size * d + d + P * d;
+  int64_t vis = int64_t(v.input_channels()) * v.patch_size * v.patch_size * d + d + P * d;
   vis += int64_t(v.layers) * (4 * d + (3 * d * d + 3 * d) + (d * d + d) + (d * v.mlp + v.mlp) + (v.mlp * d + d));
   int64_t pin = d * v.downsample * v.downsample, D = lm.hidden;
   int64_t proj = 2 * pin + pin * D + D + D * D + D;
@@ -219,7 +221,7 @@ double ModelConfig::lm_flops_per_token(int context) const {
 double ModelConfig::vision_flops_per_frame() const {
   const auto& v = vision;
   double d = v.hidden, P = double(v.grid()) * v.grid();
-  double per_tok = 3.0 * v.patch_size * v.patch_size * d + v.layers * (4 * d * d + 2 * d * v.mlp + 2 * P * d);
+  double per_tok = double(v.input_channels()) * v.patch_size * v.patch_size * d + v.layers * (4 * d * d + 2 * d * v.mlp + 2 * P * d);
   double pin = d * v.downsample * v.downsample;
   return 2.0 * (P * per_tok + image_tokens() * (pin * lm.hidden + double(lm.hidden) * lm.hidden));
 }

@@ -23,6 +23,12 @@ struct VisionConfig {
   int mlp = 512;
   int downsample = 2;  // pixel shuffle factor (InternVL: ratio 0.5 -> 2x2 patches per token)
   double ln_eps = 1e-6;
+  // The patch embedding also sees the frame minus the previous frame (6 input channels): motion is
+  // then a local feature of one frame's patches instead of a comparison of two frames' tokens, which
+  // a small model trained from scratch did not learn (docs/results/idm-pan-probe.md, round 3). The
+  // previous frame of a sequence's (or a labeling session's) first frame is the frame itself.
+  bool frame_pair = false;
+  int input_channels() const { return frame_pair ? 6 : 3; }
   int grid() const { return image_size / patch_size; }
   int tokens_per_frame() const { return (grid() / downsample) * (grid() / downsample); }
 };

@@ -44,6 +44,7 @@ class TorchInferenceModel : public InferenceModel {
   std::unique_ptr<InferenceModel> new_session() override {
     auto s = std::make_unique<TorchInferenceModel>(*this);
     s->cache_.clear();
+    s->previous_ = torch::Tensor();
     return s;
   }
   void set_thread_budget(int threads) override {
@@ -62,9 +63,16 @@ class TorchInferenceModel : public InferenceModel {
     const int64_t S = cfg_.vision.image_size;
     auto px = torch::from_blob(const_cast<uint8_t*>(rgb), {1, S, S, 3}, torch::kByte);
     auto f = std::make_shared<TorchFrameFeatures>();
-    f->features = run_.model->encode_frames(px.to(device_))[0].contiguous();
+    if (cfg_.vision.frame_pair) {
+      auto cur = px.to(device_).clone();
+      f->features = run_.model->encode_frames(cur, previous_.defined() ? previous_ : cur)[0].contiguous();
+      previous_ = cur;
+    } else {
+      f->features = run_.model->encode_frames(px.to(device_))[0].contiguous();
+    }
     return f;
   }
+  void reset_frame_history() override { previous_ = torch::Tensor(); }
 
   std::vector<float> prefill(std::span<const int32_t> tokens,
                              std::span<const std::shared_ptr<const FrameFeatures>> frames) override {
@@ -130,6 +138,7 @@ class TorchInferenceModel : public InferenceModel {
   torch::Device device_;
   size_t train_len_ = 0;
   KvCache cache_;
+  torch::Tensor previous_;  // frame_pair: the last frame this session encoded (undefined: none yet)
   fs::path vocab_;
   int64_t tau_ = 0;
   bool true_ts_ = true;

@@ -28,7 +28,8 @@ class InferenceModel {
   virtual const std::filesystem::path& vocab_path() const = 0;  // the vocab.json the model was trained with
   virtual int64_t tau_ns() const = 0;                           // NEP-τ the model was trained with
   virtual bool true_timestamps() const = 0;  // d2e datasets: true (reference "format 3"): the loop adds τ back
-  // RGB24, image_size x image_size, row-major.
+  // RGB24, image_size x image_size, row-major. Frames of one stream come in time order: a model that
+  // also sees the previous frame (frame_pair) keeps the last one a session encoded.
   virtual std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) = 0;
   // Replaces the whole context by `tokens` (positions restart at 0); each run of K image placeholder
   // tokens is bound, in order, to frames[i]. Returns the logits (vocab_size floats) for the next token.
@@ -49,6 +50,9 @@ class InferenceModel {
   virtual void evict_front(size_t n) = 0;
 
   // --- optional, with defaults -------------------------------------------------------------------
+  // The next encode_frame starts a new stream: its frame has no previous one (called before a few-shot
+  // prefix and before the first frame labeled after it).
+  virtual void reset_frame_history() {}
   // Largest position id the model can take (its trained/max context), 0 = unlimited. Fast mode keeps
   // appending at growing positions after evict_front; before it would pass this, the loop re-prefills.
   virtual size_t max_positions() const { return 0; }

@@ -599,6 +599,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
 
   // Few-shot prefix: fed as input events, re-timed to end one frame before the first screen.
   if (prefix && !prefix->events.empty() && first < end) {
+    model_.reset_frame_history();
     int64_t last_screen = 0;
     for (auto& e : prefix->events)
       if (e.kind == data::EventKind::Screen) last_screen = e.timestamp_ns;
@@ -616,6 +617,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     }
   }
 
+  model_.reset_frame_history();  // the prefix's last frame is not the previous frame of the first one labeled
   Unwrapper uw;
   auto& actions = out.actions;
   std::vector<int32_t> gen, allowed;

@@ -40,7 +40,8 @@ torch::Tensor VitBlockImpl::forward(const torch::Tensor& x) {
 
 VisionImpl::VisionImpl(const VisionConfig& c) : cfg(c) {
   patch_embed = register_module(
-      "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, c.hidden, c.patch_size).stride(c.patch_size)));
+      "patch_embed",
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(c.input_channels(), c.hidden, c.patch_size).stride(c.patch_size)));
   pos_embed = register_parameter("pos_embed", torch::zeros({1, int64_t(c.grid()) * c.grid(), c.hidden}));
   mean = register_buffer("mean", torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1}));
   stdev = register_buffer("std", torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1}));
@@ -48,13 +49,21 @@ VisionImpl::VisionImpl(const VisionConfig& c) : cfg(c) {
   for (int i = 0; i < c.layers; ++i) blocks->push_back(VitBlock(c));
 }
 
-torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8) {
+torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8, const torch::Tensor& previous_u8) {
   if (pixels_u8.dim() != 4 || pixels_u8.size(1) != cfg.image_size || pixels_u8.size(2) != cfg.image_size ||
       pixels_u8.size(3) != 3)
     throw std::invalid_argument(fmt::format("vision: expected frames [F, {0}, {0}, 3] RGB, got {1}", cfg.image_size,
                                             fmt::join(pixels_u8.sizes().vec(), "x")));
-  auto x = pixels_u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0);
-  x = (x - mean) / stdev;
+  if (previous_u8.defined() && previous_u8.sizes() != pixels_u8.sizes())
+    throw std::invalid_argument(fmt::format("vision: previous frames {} do not match the frames {}",
+                                            fmt::join(previous_u8.sizes().vec(), "x"),
+                                            fmt::join(pixels_u8.sizes().vec(), "x")));
+  auto norm = [&](const torch::Tensor& u8) {
+    return (u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0) - mean) / stdev;
+  };
+  auto x = norm(pixels_u8);
+  if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
+    x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
   x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;  // [F, P, d]
   for (auto& b : *blocks) x = b->as<VitBlock>()->forward(x);
   return x;
@@ -150,7 +159,7 @@ std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const Mode
   std::map<std::string, std::vector<int64_t>> p;
   const auto& v = c.vision;
   const int64_t d = v.hidden, P = v.patch_size, G = int64_t(v.grid()) * v.grid();
-  p["vision.patch_embed.weight"] = {d, 3, P, P};
+  p["vision.patch_embed.weight"] = {d, c.vision.input_channels(), P, P};
   p["vision.patch_embed.bias"] = {d};
   p["vision.pos_embed"] = {1, G, d};
   for (int i = 0; i < v.layers; ++i) {
@@ -201,7 +210,19 @@ void IdmModelImpl::init_weights() {
   }
 }
 
-torch::Tensor IdmModelImpl::encode_frames(const torch::Tensor& pixels_u8) { return projector(vision(pixels_u8)); }
+torch::Tensor IdmModelImpl::previous_in_sequences(const torch::Tensor& pixels_u8, const std::vector<int64_t>& firsts) {
+  const int64_t F = pixels_u8.size(0);
+  if (F == 0) return pixels_u8;
+  std::vector<int64_t> idx(static_cast<size_t>(F));
+  for (int64_t f = 0; f < F; ++f) idx[size_t(f)] = f == 0 ? 0 : f - 1;
+  for (int64_t s : firsts)
+    if (s >= 0 && s < F) idx[size_t(s)] = s;
+  return pixels_u8.index_select(0, torch::tensor(idx, torch::kLong).to(pixels_u8.device()));
+}
+
+torch::Tensor IdmModelImpl::encode_frames(const torch::Tensor& pixels_u8, const torch::Tensor& previous_u8) {
+  return projector(vision(pixels_u8, previous_u8));
+}
 
 torch::Tensor IdmModelImpl::hidden(const torch::Tensor& tokens, const torch::Tensor& features, KvCache* cache) {
   const int64_t B = tokens.size(0), T = tokens.size(1), D = cfg_.lm.hidden, K = cfg_.image_tokens();

@@ -57,7 +57,9 @@ TORCH_MODULE(VitBlock);
 
 struct VisionImpl : torch::nn::Module {
   explicit VisionImpl(const VisionConfig& c);
-  torch::Tensor forward(const torch::Tensor& pixels_u8);  // -> [F, grid*grid, hidden]
+  // -> [F, grid*grid, hidden]. previous_u8: each frame's previous frame, read only with cfg.frame_pair
+  // (undefined: every frame is its own previous one, no motion).
+  torch::Tensor forward(const torch::Tensor& pixels_u8, const torch::Tensor& previous_u8 = {});
   VisionConfig cfg;
   torch::nn::Conv2d patch_embed{nullptr};
   torch::Tensor pos_embed, mean, stdev;
@@ -102,8 +104,12 @@ class IdmModelImpl : public torch::nn::Module {
  public:
   explicit IdmModelImpl(const ModelConfig& c);
   const ModelConfig& config() const { return cfg_; }
-  // uint8 [F, S, S, 3] RGB -> projected features [F, K, lm.hidden].
-  torch::Tensor encode_frames(const torch::Tensor& pixels_u8);
+  // uint8 [F, S, S, 3] RGB -> projected features [F, K, lm.hidden]. previous_u8 (same shape): the frame
+  // before each one, which a frame_pair model sees as well (undefined: none, as for a first frame).
+  torch::Tensor encode_frames(const torch::Tensor& pixels_u8, const torch::Tensor& previous_u8 = {});
+  // The previous frame of each of F frames stored sequence after sequence (sequence i's frames start at
+  // firsts[i]): the frame before it, and the frame itself for each sequence's first frame.
+  static torch::Tensor previous_in_sequences(const torch::Tensor& pixels_u8, const std::vector<int64_t>& firsts);
   // tokens int64 [B, T]; features [N, K, D] (N = image-context runs in tokens, in row-major order;
   // may be undefined when there are none). Without a cache positions are 0..T-1; with one (B = 1)
   // they continue at cache->next_position and the cache is extended. Returns hidden states [B, T, D].

@@ -557,7 +557,16 @@ class Stream {
 struct HostBatch {
   torch::Tensor tokens, mask, kind, role, pixels;
   int64_t real_tokens = 0, frames = 0;
+  std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
 };
+
+// The batch's frame features; a frame_pair model also sees each frame's previous one in its sequence.
+torch::Tensor encode_batch_frames(IdmModelImpl& model, const torch::Tensor& pixels, const HostBatch& hb,
+                                  const torch::Device& device) {
+  if (!hb.frames) return {};
+  if (!model.config().vision.frame_pair) return model.encode_frames(pixels.to(device));
+  return model.encode_frames(pixels.to(device), IdmModelImpl::previous_in_sequences(pixels, hb.firsts).to(device));
+}
 
 HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std::vector<Sample>& samples,
                      const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size, int vocab_size) {
@@ -599,6 +608,7 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     std::memcpy(b.kind[i].data_ptr<uint8_t>(), ti.kind.data(), ti.kind.size());
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
     const auto& fr = frames[i];
+    b.firsts.push_back(f);
     if (fr.num_frames() && (fr.width != image_size || fr.height != image_size))
       throw std::runtime_error("frame loader returned the wrong frame size");
     std::memcpy(b.pixels.data_ptr<uint8_t>() + f * fb, fr.pixels.data(), fr.num_frames() * fb);
@@ -1125,7 +1135,7 @@ int train(const TrainOptions& o) {
         torch::Tensor lg;
         {
           Autocast ac(bf16, device);
-          auto feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+          auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
           lg = model->forward(hb.tokens.to(device), feats);
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
@@ -1144,7 +1154,7 @@ int train(const TrainOptions& o) {
             f0 += n;
           }
           Autocast ac(bf16, device);
-          auto lb = model->forward(hb.tokens.to(device), model->encode_frames(px.to(device)));
+          auto lb = model->forward(hb.tokens.to(device), encode_batch_frames(*model, px, hb, device));
           add_loss(st_moved, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         }
       }
@@ -1233,7 +1243,7 @@ int train(const TrainOptions& o) {
       torch::Tensor lg;
       {
         Autocast ac(bf16, device);
-        torch::Tensor feats = hb.frames ? model->encode_frames(hb.pixels.to(device)) : torch::Tensor();
+        torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
         try {
           lg = model->forward(hb.tokens.to(device), feats);
         } catch (const std::invalid_argument& e) {

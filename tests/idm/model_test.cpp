@@ -292,6 +292,79 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   EXPECT_LT(w2, 1e-4);
 }
 
+// Issue 25: a frame_pair model's patch embedding sees [frame, frame - previous]; the previous frame is the
+// one before in the training sequence (the frame itself for the first), and in a labeling session the last
+// frame that session encoded (none after reset_frame_history).
+TEST(IdmModel, FramePairSeesThePreviousFrame) {
+  at::set_num_threads(2);
+  const int k = 4;
+  Seq s = make_seq(k);
+  torch::manual_seed(5);
+  auto c = micro(s.vocab);
+  c.vision.frame_pair = true;
+  EXPECT_TRUE(idm::ModelConfig::from_json(c.to_json()).vision.frame_pair);
+  EXPECT_FALSE(idm::ModelConfig::from_json({{"vision", {{"image_size", 32}}}}).vision.frame_pair);  // old runs
+  idm::IdmModel model(c);
+  std::map<std::string, std::vector<int64_t>> actual;
+  int64_t n = 0;
+  for (const auto& p : model->named_parameters()) actual[p.key()] = p.value().sizes().vec(), n += p.value().numel();
+  EXPECT_EQ(idm::expected_parameter_shapes(c), actual);
+  EXPECT_EQ(actual["vision.patch_embed.weight"], (std::vector<int64_t>{32, 6, 8, 8}));
+  EXPECT_EQ(n, c.parameter_count());
+
+  // previous frames within sequences: two sequences of 3 and 2 frames
+  auto px = torch::randint(0, 256, {5, 32, 32, 3}, torch::kByte);
+  auto prev = idm::IdmModelImpl::previous_in_sequences(px, {0, 3});
+  for (auto [f, p] : std::vector<std::pair<int, int>>{{0, 0}, {1, 0}, {2, 1}, {3, 3}, {4, 3}})
+    EXPECT_TRUE(torch::equal(prev[f], px[p])) << f;
+  torch::NoGradGuard ng;
+  // no previous frame = the frame itself; another previous frame changes the features
+  auto own = model->encode_frames(px, px), none = model->encode_frames(px), moved = model->encode_frames(px, prev);
+  EXPECT_TRUE(torch::allclose(own, none));
+  EXPECT_GT((moved[1] - own[1]).abs().max().item<double>(), 1e-3);
+  EXPECT_TRUE(torch::allclose(moved[0], own[0]));
+  EXPECT_THROW(model->encode_frames(px, px.slice(0, 0, 2)), std::invalid_argument);
+
+  // a session remembers the last frame it encoded: labeling frames 0, 1 gives the training pass's logits
+  const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_frame_pair";
+  fs::remove_all(run);
+  fs::create_directories(run);
+  json cfg = {
+      {"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true}, {"vocab", {{"file", "vocab.json"}}}};
+  std::ofstream(run / "config.json") << cfg.dump();
+  std::ofstream(run / "vocab.json") << s.vocab.to_json().dump();
+  idm::export_safetensors(*model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
+  auto im = idm::open_inference_model(run, "cpu", 2);
+  std::vector<uint8_t> rgb0(32 * 32 * 3), rgb1(32 * 32 * 3);
+  for (size_t i = 0; i < rgb0.size(); ++i) rgb0[i] = uint8_t(i * 7), rgb1[i] = uint8_t(255 - i * 3);
+  auto two = torch::cat({torch::from_blob(rgb0.data(), {1, 32, 32, 3}, torch::kByte),
+                         torch::from_blob(rgb1.data(), {1, 32, 32, 3}, torch::kByte)});
+  auto train_logits = [&](const torch::Tensor& previous) {
+    auto lg = model->forward(as_tensor(s.tokens), model->encode_frames(two, previous));
+    return lg[0][int64_t(s.tokens.size()) - 1];
+  };
+  auto worst = [](const std::vector<float>& a, const torch::Tensor& b) {
+    double w = 0;
+    for (size_t i = 0; i < a.size(); ++i) w = std::max(w, double(std::fabs(a[i] - b[int64_t(i)].item<float>())));
+    return w;
+  };
+  const auto in_sequence = train_logits(idm::IdmModelImpl::previous_in_sequences(two, {0}));
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()), im->encode_frame(rgb1.data())};
+  EXPECT_LT(worst(im->prefill(s.tokens, fr), in_sequence), 1e-4);
+  // after a reset, frame 1 has no previous frame: the features of a still frame
+  im->reset_frame_history();
+  auto alone = im->encode_frame(rgb1.data());
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr2{fr[0], alone};
+  EXPECT_LT(worst(im->prefill(s.tokens, fr2), train_logits(two)), 1e-4);
+  EXPECT_GT(worst(im->prefill(s.tokens, fr2), in_sequence), 1e-4);
+  // a new session starts without history too: rgb1 twice is two still frames
+  auto s2 = im->new_session();
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr3{s2->encode_frame(rgb1.data()), s2->encode_frame(rgb1.data())};
+  auto still = torch::cat({two.slice(0, 1, 2), two.slice(0, 1, 2)});
+  auto lg = model->forward(as_tensor(s.tokens), model->encode_frames(still))[0][int64_t(s.tokens.size()) - 1];
+  EXPECT_LT(worst(s2->prefill(s.tokens, fr3), lg), 1e-4);
+}
+
 // Issue 28 item 16: the shapes weights files are checked against before a model is built are the model's own.
 TEST(IdmModel, ExpectedParameterShapesAreTheModels) {
   Seq s = make_seq(4);
