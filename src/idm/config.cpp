@@ -182,10 +182,11 @@ ModelConfig ModelConfig::preset(const std::string& name) {
   ModelConfig c;
   c.name = name;
   if (name == "tiny") {
-    c.vision = {.image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512};
+    // frame_pair: the presets trained from scratch see motion (docs/results/idm-pan-probe.md, round 3)
+    c.vision = {.image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512, .frame_pair = true};
     c.lm = {.hidden = 256, .layers = 4, .heads = 4, .kv_heads = 2, .ffn = 704};
   } else if (name == "small") {
-    c.vision = {.image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024};
+    c.vision = {.image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
     c.lm = {.hidden = 512, .layers = 8, .heads = 8, .kv_heads = 2, .ffn = 1792};
   } else if (name == "internvl3-1b") {
     // InternViT-300M-448px (14-px patches, 1024 x 24) + pixel shuffle 0.5 -> 256 tokens; Qwen2.5-0.5B LM.
