@@ -100,6 +100,10 @@ struct LanguageModelImpl : torch::nn::Module {
 };
 TORCH_MODULE(LanguageModel);
 
+// The motion head's output scale (pixels per unit): its weights start small (normal 0.02), the deltas
+// are pixels.
+inline constexpr double kMotionScale = 8.0;
+
 class IdmModelImpl : public torch::nn::Module {
  public:
   explicit IdmModelImpl(const ModelConfig& c);
@@ -125,9 +129,14 @@ class IdmModelImpl : public torch::nn::Module {
   // Weights initialised as HF does (normal 0.02, zero biases, unit norms), from torch's default generator.
   void init_weights();
 
+  // With config().motion_head: features [F, K, D] -> predicted mouse delta [F, 2] in pixels (the auxiliary
+  // motion loss's head; inference does not use it).
+  torch::Tensor predict_motion(const torch::Tensor& features);
+
   Vision vision{nullptr};
   Projector projector{nullptr};
   LanguageModel lm{nullptr};
+  torch::nn::Linear motion_head{nullptr};  // null without config().motion_head
 
  private:
   ModelConfig cfg_;

@@ -1,8 +1,11 @@
 #include "idm/tokens.hpp"
 
+#include "data/factorized.hpp"
 #include "data/vocabulary.hpp"
 
 #include <fmt/format.h>
+
+#include <algorithm>
 
 namespace d2e::idm {
 
@@ -17,6 +20,13 @@ TokenIds TokenIds::from_vocabulary(const data::Vocabulary& v, const std::string&
   t.screen = v.id("<SCREEN>");
   t.press = v.id("<press>");
   t.release = v.id("<release>");
+  auto optional_id = [&](const std::string& tok) {
+    int32_t id = -1;
+    return v.find(tok, id) ? id : -1;
+  };
+  t.sign_plus = optional_id("<SIGN_PLUS>");
+  t.sign_minus = optional_id("<SIGN_MINUS>");
+  for (int d = 0; d < 10; ++d) t.digit[size_t(d)] = optional_id(fmt::format("<{}>", d));
   int32_t max_id = 0;
   for (const auto& s : v.sorted_tokens()) max_id = std::max(max_id, v.id(s));
   t.is_vk.assign(max_id + 1, 0);
@@ -83,6 +93,79 @@ uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t>
   for (size_t i = 1; i < tokens.size(); ++i)
     n += valid_target(tokens[i], attention_mask.empty() ? 1 : attention_mask[i], ids);
   return n;
+}
+
+std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, const TokenIds& ids) {
+  std::vector<FrameMotion> out;
+  const size_t L = tokens.size();
+  auto digit_of = [&](int32_t id) {
+    for (int d = 0; d < 10; ++d)
+      if (ids.digit[size_t(d)] == id && id >= 0) return d;
+    return -1;
+  };
+  // a timestamp's three digits at i, in 10 ms units (-1: not three digits)
+  auto units_at = [&](size_t i) -> int64_t {
+    if (i + 3 > L) return -1;
+    int64_t u = 0;
+    for (size_t k = 0; k < 3; ++k) {
+      const int d = digit_of(tokens[i + k]);
+      if (d < 0) return -1;
+      u = u * 10 + d;
+    }
+    return u;
+  };
+  constexpr int64_t W = data::kTimestampUnits;
+  std::vector<int64_t> screen_t;  // unwrapped times of the frames
+  struct Move {
+    int64_t t;
+    float dx, dy;
+  };
+  std::vector<Move> moves;
+  int64_t last_u = -1, last_abs = 0;
+  for (size_t i = 0; i + 1 < L; ++i) {
+    if (tokens[i] != ids.event_start) continue;
+    const int32_t type = tokens[i + 1];
+    const int64_t u = units_at(i + 2);
+    if (type == ids.screen) {
+      if (u < 0) {  // no timestamp: keep the frame count right, without a time
+        screen_t.push_back(screen_t.empty() ? 0 : screen_t.back());
+        continue;
+      }
+      last_abs = last_u < 0 ? u : last_abs + ((u - last_u) % W + W) % W;
+      last_u = u;
+      screen_t.push_back(last_abs);
+    } else if (type == ids.mouse && u >= 0 && last_u >= 0 && i + 15 <= L) {
+      // <SIGN> d d d d <SIGN> d d d d after the timestamp
+      float v[2];
+      bool ok = true;
+      for (int a = 0; a < 2 && ok; ++a) {
+        const size_t at = i + 5 + size_t(a) * 5;
+        const int32_t sg = tokens[at];
+        if (sg != ids.sign_plus && sg != ids.sign_minus) ok = false;
+        int value = 0;
+        for (size_t k = 1; k <= 4 && ok; ++k) {
+          const int d = digit_of(tokens[at + k]);
+          if (d < 0) ok = false;
+          value = value * 10 + d;
+        }
+        v[a] = float(sg == ids.sign_minus ? -value : value);
+      }
+      if (!ok) continue;
+      const int64_t rel = ((u - last_u + W / 2) % W + W) % W - W / 2;  // nearest to the last screen's time
+      moves.push_back({last_abs + rel, v[0], v[1]});
+    }
+  }
+  out.resize(screen_t.size());
+  for (size_t f = 1; f < out.size(); ++f) out[f].valid = true;
+  for (const auto& m : moves) {
+    // the first frame captured after the event (strictly later 10 ms unit)
+    auto it = std::upper_bound(screen_t.begin(), screen_t.end(), m.t);
+    if (it == screen_t.end()) continue;
+    auto& fm = out[size_t(it - screen_t.begin())];
+    fm.dx += m.dx;
+    fm.dy += m.dy;
+  }
+  return out;
 }
 
 }  // namespace d2e::idm

@@ -40,6 +40,8 @@ inline constexpr std::array<const char*, kTargetRoles> kRoleNames{"structure", "
 struct TokenIds {
   int32_t pad = 0, image_context = -1, event_start = -1, event_end = -1, keyboard = -1, mouse = -1, screen = -1;
   int32_t press = -1, release = -1;
+  int32_t sign_plus = -1, sign_minus = -1;
+  std::array<int32_t, 10> digit{-1, -1, -1, -1, -1, -1, -1, -1, -1, -1};  // <0> .. <9>
   std::vector<uint8_t> is_vk, is_mb;  // indexed by id
   static TokenIds from_vocabulary(const data::Vocabulary& v, const std::string& image_token = "<IMG_CONTEXT>");
 };
@@ -50,6 +52,17 @@ struct TargetInfo {
 };
 void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids,
                       TargetInfo& out);
+// The mouse motion each frame of a sequence shows, for the auxiliary motion loss (docs/idm.md): per frame
+// (the image runs in token order) the summed (dx, dy) of the factorized mouse events whose time is after
+// the previous screen's and not after this one's (10 ms units, unwrapped; NEP-tau moves events after later
+// screens, their times say which frame shows them). A sequence's first frame has no target (valid false:
+// in training it has no previous frame); a frame without mouse events has (0, 0).
+struct FrameMotion {
+  float dx = 0, dy = 0;
+  bool valid = false;
+};
+std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, const TokenIds& ids);
+
 // Number of loss-carrying targets in a sequence.
 uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids);
 

@@ -558,7 +558,20 @@ struct HostBatch {
   torch::Tensor tokens, mask, kind, role, pixels;
   int64_t real_tokens = 0, frames = 0;
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
+  torch::Tensor motion, motion_valid;  // per frame: the mouse delta it shows [F, 2] float, has one [F] bool
+  int64_t motion_frames = 0;          // frames with a motion target
 };
+
+// The auxiliary motion loss of a batch: summed smooth-L1 (pixels) over the frames with a target, and their count.
+std::pair<torch::Tensor, int64_t> motion_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
+  if (!model.motion_head || !hb.frames || hb.motion_frames == 0) return {torch::Tensor(), 0};
+  auto valid = hb.motion_valid.to(feats.device());
+  auto pred = model.predict_motion(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
+  auto target = hb.motion.to(feats.device()).index({valid});
+  return {torch::nn::functional::smooth_l1_loss(
+              pred, target, torch::nn::functional::SmoothL1LossFuncOptions().reduction(torch::kSum)),
+          hb.motion_frames};
+}
 
 // The batch's frame features; a frame_pair model also sees each frame's previous one in its sequence.
 torch::Tensor encode_batch_frames(IdmModelImpl& model, const torch::Tensor& pixels, const HostBatch& hb,
@@ -582,6 +595,8 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
   b.kind = torch::zeros({B, L - 1}, torch::kByte);
   b.role = torch::zeros({B, L - 1}, torch::kByte);
   b.pixels = torch::empty({F, image_size, image_size, 3}, torch::kByte);
+  b.motion = torch::zeros({F, 2}, torch::kFloat);
+  b.motion_valid = torch::zeros({F}, torch::kBool);
   TargetInfo ti;
   int64_t f = 0;
   const size_t fb = size_t(image_size) * image_size * 3;
@@ -609,6 +624,15 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
     const auto& fr = frames[i];
     b.firsts.push_back(f);
+    if (auto fm = frame_motion_targets(padded, ids); fm.size() == fr.num_frames()) {
+      for (size_t j = 0; j < fm.size(); ++j)
+        if (fm[j].valid) {
+          b.motion[f + int64_t(j)][0] = fm[j].dx;
+          b.motion[f + int64_t(j)][1] = fm[j].dy;
+          b.motion_valid[f + int64_t(j)] = true;
+          ++b.motion_frames;
+        }
+    }
     if (fr.num_frames() && (fr.width != image_size || fr.height != image_size))
       throw std::runtime_error("frame loader returned the wrong frame size");
     std::memcpy(b.pixels.data_ptr<uint8_t>() + f * fb, fr.pixels.data(), fr.num_frames() * fb);
@@ -1108,6 +1132,7 @@ int train(const TrainOptions& o) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
+    std::vector<float> motion_pred, motion_true;  // the motion head on frames with a target: x, y pairs
     for (const auto& v : vals) {
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
@@ -1137,6 +1162,13 @@ int train(const TrainOptions& o) {
           Autocast ac(bf16, device);
           auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
           lg = model->forward(hb.tokens.to(device), feats);
+          if (model->motion_head && hb.motion_frames > 0) {
+            auto valid = hb.motion_valid.to(feats.device());
+            auto p = model->predict_motion(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
+            auto t = hb.motion.index({hb.motion_valid}).contiguous();
+            motion_pred.insert(motion_pred.end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
+            motion_true.insert(motion_true.end(), t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
+          }
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         if (hb.frames) {
@@ -1162,6 +1194,20 @@ int train(const TrainOptions& o) {
     const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
     json j = {{"step", at_step}, {"split", "val"}, {"loss", loss}, {"targets", st[1]}};
     j.update(splits_json(st));
+    if (!motion_pred.empty()) {
+      // the auxiliary head's Pearson x / y against the frames' mouse deltas (null where undefined)
+      json pr = json::array();
+      for (int axis = 0; axis < 2; ++axis) {
+        double sp = 0, st_ = 0, spp = 0, stt = 0, spt = 0, n = 0;
+        for (size_t i = size_t(axis); i < motion_pred.size(); i += 2) {
+          const double a = motion_pred[i], b = motion_true[i];
+          sp += a, st_ += b, spp += a * a, stt += b * b, spt += a * b, n += 1;
+        }
+        const double va = spp - sp * sp / n, vb = stt - st_ * st_ / n;
+        pr.push_back(va > 0 && vb > 0 ? json((spt - sp * st_ / n) / std::sqrt(va * vb)) : json());
+      }
+      j["motion_pearson"] = pr;
+    }
     if (st_moved[1] > 0) {
       json b = {{"loss", st_moved[0] / st_moved[1]}};
       b.update(splits_json(st_moved));
@@ -1223,6 +1269,7 @@ int train(const TrainOptions& o) {
     auto t0 = Clock::now();
     double wait = 0;
     std::vector<double> st(kStats, 0.0);
+    double motion_sum = 0, motion_n = 0;  // the auxiliary motion loss on this rank
     // global count of loss targets in this step's batch, so every micro-batch on every rank is
     // scaled identically (the sum over the global batch / its target count)
     double global_targets = 0;
@@ -1240,10 +1287,12 @@ int train(const TrainOptions& o) {
       }
       HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
-      torch::Tensor lg;
+      torch::Tensor lg, aux_motion;
+      int64_t aux_frames = 0;
       {
         Autocast ac(bf16, device);
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
+        if (tc.motion_loss_weight > 0) std::tie(aux_motion, aux_frames) = motion_loss(*model, feats, hb);
         try {
           lg = model->forward(hb.tokens.to(device), feats);
         } catch (const std::invalid_argument& e) {
@@ -1251,7 +1300,14 @@ int train(const TrainOptions& o) {
         }
       }
       auto l = next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role);
-      (l.sum / std::max(1.0, global_targets)).backward();
+      auto objective = l.sum / std::max(1.0, global_targets);
+      if (aux_motion.defined()) {
+        // mean over this micro-batch's frames, averaged over the step's micro-batches on every rank
+        objective = objective + aux_motion * (tc.motion_loss_weight / double(aux_frames * tc.grad_accum * dist.world));
+        motion_sum += aux_motion.item<double>();
+        motion_n += double(aux_frames);
+      }
+      objective.backward();
       add_loss(st, l);
       st[kStats - 3] += double(hb.real_tokens);
       st[kStats - 2] += double(hb.frames);
@@ -1318,6 +1374,7 @@ int train(const TrainOptions& o) {
                 {"data_wait_s", wait},
                 {"epoch", double(step * G) / double(stream.epoch_len())}};
       j.update(splits_json(st));
+      if (motion_n > 0) j["motion_loss"] = motion_sum / motion_n;  // smooth-L1 per frame (pixels), this rank
       metrics << j.dump() << "\n" << std::flush;
       curve.train.emplace_back(step, loss);
       const bool last = step == total;

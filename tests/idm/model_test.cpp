@@ -365,6 +365,53 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
   EXPECT_LT(worst(s2->prefill(s.tokens, fr3), lg), 1e-4);
 }
 
+// Issue 25: the auxiliary motion loss's targets. Each frame's target is the summed delta of the mouse events
+// that happened since the previous frame, wherever NEP-tau placed them in the sequence; a sequence's first
+// frame has none; the 10 s timestamp wrap is undone.
+TEST(IdmMotionTargets, EachFrameGetsTheMouseEventsItShows) {
+  data::ImageTokenConfig img;
+  img.length = 4;
+  data::FactorizedEncoder enc(img);
+  auto vocab = enc.make_vocabulary();
+  data::FactorizedIds fids(enc, vocab);
+  auto ids = idm::TokenIds::from_vocabulary(vocab);
+  const int64_t ms = 1'000'000;
+  auto seq = [&](int64_t base) {
+    // tau = 50 ms order: each event after the first screen at or past its time + 50 ms
+    std::vector<data::Event> ev = {
+        data::Event::screen(base + 50 * ms, 0, 0),         // frame 0 (first: no target)
+        data::Event::mouse(base + 25 * ms, -8, -12),       // shown by frame 0
+        data::Event::screen(base + 100 * ms, 0, 0),        // frame 1: nothing
+        data::Event::screen(base + 150 * ms, 0, 0),        // frame 2: +1 +10
+        data::Event::mouse(base + 125 * ms, 1, 10),
+        data::Event::screen(base + 200 * ms, 0, 0),        // frame 3: the 160 ms and 175 ms events summed
+        data::Event::mouse(base + 160 * ms, 3, -4),
+        data::Event::mouse(base + 175 * ms, 2, 5),
+        data::Event::keyboard(base + 180 * ms, 65, data::KeyAction::Press),
+        data::Event::screen(base + 250 * ms, 0, 0),        // frame 4: the 215 ms event (placed after it)
+        data::Event::mouse(base + 215 * ms, -100, 7),
+    };
+    std::vector<int32_t> t;
+    for (const auto& e : ev) {
+      auto x = fids.encode(e);
+      t.insert(t.end(), x.begin(), x.end());
+    }
+    t.resize(t.size() + 9, vocab.pad_id());
+    return t;
+  };
+  for (int64_t base : {int64_t(0), int64_t(9'900) * ms}) {  // the second wraps at 10 s between frames 0 and 1
+    auto fm = idm::frame_motion_targets(seq(base), ids);
+    ASSERT_EQ(fm.size(), 5u) << base;
+    EXPECT_FALSE(fm[0].valid);
+    for (size_t f = 1; f < 5; ++f) EXPECT_TRUE(fm[f].valid) << f;
+    auto xy = [&](size_t f) { return std::pair<float, float>{fm[f].dx, fm[f].dy}; };
+    EXPECT_EQ(xy(1), (std::pair<float, float>{0, 0})) << base;
+    EXPECT_EQ(xy(2), (std::pair<float, float>{1, 10})) << base;
+    EXPECT_EQ(xy(3), (std::pair<float, float>{5, 1})) << base;
+    EXPECT_EQ(xy(4), (std::pair<float, float>{-100, 7})) << base;
+  }
+}
+
 // Issue 28 item 16: the shapes weights files are checked against before a model is built are the model's own.
 TEST(IdmModel, ExpectedParameterShapesAreTheModels) {
   Seq s = make_seq(4);
