@@ -5,9 +5,10 @@ The `tiny` architecture of bench/idm/pytorch_step.py (the same model as src/idm/
 Debian's python3-torch on an FSL dataset written by `owl data fsl` (tokens.npy, attention_mask.npy,
 sequences.jsonl; frames decoded with the ffmpeg command line), AdamW (0.9, 0.95, wd 0.1), warmup 3 %
 then cosine to 0.1, clip 1.0, as the product's defaults. Variants the product does not have are flags
-(--diff: the vision stem also sees the frame minus the previous one). Prints validation loss/accuracy
-per role: struct, ts (timestamp digits), key, delta (mouse dx/dy sign and digits) and type (the event
-type token after <EVENT_START>). Not used by d2e itself; a bench tool only.
+(--diff: the vision stem also sees the frame minus the previous one; --conv-stem; --sign-weight;
+--aux-motion: an auxiliary regression of each frame's mouse delta, as the product's motion_head). Prints
+validation loss/accuracy per role: struct, ts (timestamp digits), key, the mouse delta's sign, tens and
+units digits, and type (the event type token after <EVENT_START>). Not used by d2e itself; a bench tool only.
   /usr/bin/python3 bench/idm/twin_probe.py TRAIN_FSL VAL_FSL [--steps N] [--batch B] [--bf16] [--diff]"""
 import argparse, json, math, os, subprocess, sys, time
 import numpy as np
@@ -25,12 +26,19 @@ ap.add_argument("--vis-lr-mult", type=float, default=1.0)
 ap.add_argument("--eval-every", type=int, default=250)
 ap.add_argument("--img", type=int, default=64)
 ap.add_argument("--diff", action="store_true", help="feed frame - previous frame as extra input")
+ap.add_argument("--conv-stem", type=int, default=0,
+                help="with --diff: a 5x5 convolution with this many channels and GELU before the patch embedding")
 ap.add_argument("--bf16", action="store_true")
 ap.add_argument("--action-weight", type=float, default=1.0,
                 help="training-loss weight of the action targets (event type, key, delta) against the rest")
 ap.add_argument("--oracle-keys", action="store_true",
                 help="add the pan scene's key-block state (read off the pixels) to every image token: a perfect "
                      "key detector, to test the LM path alone")
+ap.add_argument("--sign-weight", type=float, default=1.0,
+                help="training-loss weight of the mouse delta sign tokens alone")
+ap.add_argument("--aux-motion", type=float, default=0.0,
+                help="weight of an auxiliary regression of each frame's mouse delta (read off the tokens: the mouse "
+                     "event after it) from its mean-pooled image features; prints its Pearson at validation")
 ap.add_argument("--threads", type=int, default=2)
 ap.add_argument("--seed", type=int, default=0)
 a = ap.parse_args()
@@ -73,10 +81,28 @@ def load(d):
             ro = 0
             if 2 <= off <= 4: ro = 1
             elif kind == KB and off >= 5: ro = 2 if t != EE else 0
-            elif kind == MO and 5 <= off <= 14: ro = 3
+            elif kind == MO and 5 <= off <= 14:
+                ro = {0: 6, 3: 7, 4: 3}.get((off - 5) % 5, 8)  # 6 sign, 7 tens, 3 units, 8 the two leading zeros
             elif off == 1: ro = 5  # event type
             role[r, i] = ro
-    return T, mask, role, px
+    # per frame: the mouse delta of the first mouse event after it (before the next screen), NaN if none
+    digit = {vocab[f"<{d}>"]: d for d in range(10)}
+    PLUS, MINUS = vocab["<SIGN_PLUS>"], vocab["<SIGN_MINUS>"]
+    motion = []
+    for r in range(T.shape[0]):
+        mo = np.full((len(px[r]), 2), np.nan, np.float32); f = -1; i = 0
+        while i < L:
+            if T[r, i] == ES and i + 1 < L and T[r, i + 1] == SC: f += 1
+            if T[r, i] == ES and i + 15 < L and T[r, i + 1] == MO and 0 <= f < len(mo) and np.isnan(mo[f, 0]):
+                v = []
+                for a0 in (i + 5, i + 10):
+                    sg = -1 if T[r, a0] == MINUS else 1
+                    v.append(sg * int("".join(str(digit.get(int(t), 0)) for t in T[r, a0 + 1:a0 + 5])))
+                mo[f] = v
+            i += 1
+        mo[np.isnan(mo[:, 0])] = 0.0  # no mouse event in the gap: no motion
+        motion.append(mo)
+    return T, mask, role, px, motion
 
 t0 = time.time()
 tr, va = load(a.train), load(a.val)
@@ -86,10 +112,14 @@ c = dict(ps.PRESETS["tiny"]); c["img"] = a.img
 class Twin(ps.Idm):
     def __init__(s):
         super().__init__(c, V)
-        if a.diff:
+        if a.diff and a.conv_stem:
+            s.patch = nn.Sequential(nn.Conv2d(6, a.conv_stem, 5, padding=2), nn.GELU(),
+                                    nn.Conv2d(a.conv_stem, c["vd"], c["patch"], stride=c["patch"]))
+        elif a.diff:
             s.patch = nn.Conv2d(6, c["vd"], c["patch"], stride=c["patch"])
         if a.oracle_keys:
             s.oracle = nn.Linear(4, c["d"])
+        s.aux = nn.Linear(c["d"], 2)
     def enc(s, px, first):
         f = s.enc2(px, first)
         if a.oracle_keys:
@@ -133,7 +163,9 @@ def groups(ps_, lr):
 opt = torch.optim.AdamW(groups(vis, a.lr * a.vis_lr_mult) + groups(lmp, a.lr), betas=(0.9, 0.95))
 
 def batch(data, rows):
-    T, mask, role, px = data
+    T, mask, role, px, motion = data
+    global last_motion
+    last_motion = torch.from_numpy(np.concatenate([motion[r] for r in rows]))
     tok = torch.from_numpy(T[rows].astype(np.int64))
     pix = [px[r] for r in rows]
     first = np.cumsum([0] + [len(p) for p in pix])[:-1]
@@ -144,25 +176,31 @@ def run(tok, msk, rol, pix, first):
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.bf16):
         feats = m.enc(pix, first)
         lg = m.fwd(tok, feats)
+        global last_aux
+        last_aux = m.aux(feats.float().mean(1)).float() * 8
     lg = lg[:, :-1].float(); tgt = tok[:, 1:]; mk = msk[:, 1:]; ro = rol[:, 1:]
     ce = F.cross_entropy(lg.reshape(-1, V), tgt.reshape(-1), reduction="none").view_as(tgt)
     acc = (lg.argmax(-1) == tgt)
     return ce, acc, mk, ro
 
-names = {0: "struct", 1: "ts", 2: "key", 3: "delta", 5: "type"}
+names = {0: "struct", 1: "ts", 2: "key", 6: "sign", 7: "tens", 3: "units", 5: "type"}
 def evaluate():
     m.eval(); sums = {}
     with torch.no_grad():
         rows = list(range(min(len(va[0]), 96)))
+        P, Y = [], []
         for i in range(0, len(rows), 8):
             ce, acc, mk, ro = run(*batch(va, rows[i:i + 8]))
+            P.append(last_aux.numpy()); Y.append(last_motion.numpy())
             for k in names:
                 sel = mk & (ro == k)
                 s = sums.setdefault(k, [0.0, 0.0, 0])
                 s[0] += ce[sel].sum().item(); s[1] += acc[sel].sum().item(); s[2] += sel.sum().item()
             # the type token right after a screen event's end: acts or not
     m.train()
-    return " ".join(f"{names[k]} {s[0]/max(1,s[2]):.3f}/{s[1]/max(1,s[2]):.2f}" for k, s in sums.items())
+    P, Y = np.concatenate(P), np.concatenate(Y)
+    aux = "aux pearson %.3f %.3f " % tuple(np.corrcoef(P[:, k], Y[:, k])[0, 1] for k in (0, 1)) if a.aux_motion else ""
+    return aux + " ".join(f"{names[k]} {s[0]/max(1,s[2]):.3f}/{s[1]/max(1,s[2]):.2f}" for k, s in sums.items())
 
 N = len(tr[0]); order = np.random.permutation(N); pos = 0
 warm = max(1, int(0.03 * a.steps)); t0 = time.time()
@@ -172,8 +210,10 @@ for step in range(1, a.steps + 1):
     if pos + a.batch > N: order = np.random.permutation(N); pos = 0
     rows = order[pos:pos + a.batch]; pos += a.batch
     ce, acc, mk, ro = run(*batch(tr, rows))
-    w = mk.float() * torch.where((ro == 2) | (ro == 3) | (ro == 5), a.action_weight, 1.0)
+    w = mk.float() * torch.where((ro == 2) | (ro == 3) | (ro == 5) | (ro >= 6), a.action_weight, 1.0)
+    w = w * torch.where(ro == 6, a.sign_weight, 1.0)
     loss = (ce * w).sum() / w.sum()
+    if a.aux_motion: loss = loss + a.aux_motion * F.smooth_l1_loss(last_aux, last_motion)
     opt.zero_grad(); loss.backward()
     torch.nn.utils.clip_grad_norm_(m.parameters(), 1.0); opt.step()
     if step % 50 == 0:
