@@ -134,7 +134,7 @@ json ModelConfig::to_json() const {
           {"vocab_size", vocab_size},
           {"pad_id", pad_id},
           {"image_token_id", image_token_id},
-          {"motion_head", motion_head}};
+          {"action_head", action_head}};
 }
 
 ModelConfig ModelConfig::from_json(const json& j) {
@@ -173,7 +173,7 @@ ModelConfig ModelConfig::from_json(const json& j) {
   get_if(j, "model.", "vocab_size", c.vocab_size);
   get_if(j, "model.", "pad_id", c.pad_id);
   get_if(j, "model.", "image_token_id", c.image_token_id);
-  get_if(j, "model.", "motion_head", c.motion_head);
+  get_if(j, "model.", "action_head", c.action_head);
   c.validate();
   return c;
 }
@@ -187,11 +187,11 @@ ModelConfig ModelConfig::preset(const std::string& name) {
     // frame_pair: the presets trained from scratch see motion (docs/results/idm-pan-probe.md, round 3)
     c.vision = {.image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512, .frame_pair = true};
     c.lm = {.hidden = 256, .layers = 4, .heads = 4, .kv_heads = 2, .ffn = 704};
-    c.motion_head = true;
+    c.action_head = true;
   } else if (name == "small") {
     c.vision = {.image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
     c.lm = {.hidden = 512, .layers = 8, .heads = 8, .kv_heads = 2, .ffn = 1792};
-    c.motion_head = true;
+    c.action_head = true;
   } else if (name == "internvl3-1b") {
     // InternViT-300M-448px (14-px patches, 1024 x 24) + pixel shuffle 0.5 -> 256 tokens; Qwen2.5-0.5B LM.
     c.vision = {.image_size = 448, .patch_size = 14, .hidden = 1024, .layers = 24, .heads = 16, .mlp = 4096};
@@ -213,7 +213,7 @@ int64_t ModelConfig::parameter_count() const {
   int64_t kv = int64_t(lm.kv_heads) * lm.head_dim();
   int64_t layer = 2 * D + (D * D + D) + 2 * (D * kv + kv) + D * D + 3 * D * lm.ffn;
   int64_t lmp = int64_t(vocab_size) * D + lm.layers * layer + D + (lm.tie_embeddings ? 0 : int64_t(vocab_size) * D);
-  return vis + proj + lmp + (motion_head ? 2 * D + 2 : 0);
+  return vis + proj + lmp + (action_head ? 2 * D + 2 : 0);
 }
 
 double ModelConfig::lm_flops_per_token(int context) const {
@@ -244,7 +244,7 @@ json TrainConfig::to_json() const {
           {"eps", eps},
           {"grad_clip", grad_clip},
           {"seed", seed},
-          {"motion_loss_weight", motion_loss_weight}};
+          {"action_loss_weight", action_loss_weight}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -262,8 +262,8 @@ TrainConfig TrainConfig::from_json(const json& j) {
   get_if(j, "train.", "eps", t.eps);
   get_if(j, "train.", "grad_clip", t.grad_clip);
   get_if(j, "train.", "seed", t.seed);
-  get_if(j, "train.", "motion_loss_weight", t.motion_loss_weight);
-  if (!(t.motion_loss_weight >= 0)) bad_field("train.motion_loss_weight", j.at("motion_loss_weight"), "a number >= 0");
+  get_if(j, "train.", "action_loss_weight", t.action_loss_weight);
+  if (!(t.action_loss_weight >= 0)) bad_field("train.action_loss_weight", j.at("action_loss_weight"), "a number >= 0");
   return t;
 }
 

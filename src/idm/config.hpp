@@ -53,9 +53,10 @@ struct ModelConfig {
   int vocab_size = 0;  // from the dataset's vocab.json (0 until bound)
   int32_t pad_id = 0;
   int32_t image_token_id = -1;  // id of the image-context token (<IMG_CONTEXT>)
-  // A linear head (training only, unused by inference) regressing each frame's mouse delta from its mean
-  // projected image features: the auxiliary motion loss (TrainConfig::motion_loss_weight, docs/idm.md).
-  bool motion_head = false;
+  // A linear head (training only, unused by inference) predicting from each frame's mean projected image
+  // features the mouse delta the frame shows: the auxiliary action loss (TrainConfig::action_loss_weight,
+  // docs/idm.md).
+  bool action_head = false;
   int image_tokens() const { return vision.tokens_per_frame(); }
 
   // Throws std::invalid_argument naming the inconsistent field.
@@ -83,7 +84,7 @@ struct TrainConfig {
   double beta1 = 0.9, beta2 = 0.95, eps = 1e-8;
   double grad_clip = 1.0;  // 0 = off
   uint64_t seed = 42;
-  double motion_loss_weight = 1.0;  // the auxiliary motion loss, for a model with motion_head (0 = off)
+  double action_loss_weight = 1.0;  // the auxiliary action loss, for a model with action_head (0 = off)
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

@@ -151,13 +151,13 @@ IdmModelImpl::IdmModelImpl(const ModelConfig& c) : cfg_(c) {
   vision = register_module("vision", Vision(c.vision));
   projector = register_module("projector", Projector(c.vision, c.lm.hidden));
   lm = register_module("lm", LanguageModel(c.lm, c.vocab_size));
-  if (c.motion_head) motion_head = register_module("motion_head", torch::nn::Linear(c.lm.hidden, 2));
+  if (c.action_head) action_head = register_module("action_head", torch::nn::Linear(c.lm.hidden, 2));
   init_weights();
 }
 
-torch::Tensor IdmModelImpl::predict_motion(const torch::Tensor& features) {
-  if (!motion_head) throw std::invalid_argument("this model has no motion_head");
-  return motion_head(features.mean(1)) * kMotionScale;
+torch::Tensor IdmModelImpl::predict_actions(const torch::Tensor& features) {
+  if (!action_head) throw std::invalid_argument("this model has no action_head");
+  return action_head(features.mean(1)) * kMotionScale;
 }
 
 std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const ModelConfig& c) {
@@ -201,7 +201,7 @@ std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const Mode
   }
   p["lm.norm.weight"] = {D};
   if (!c.lm.tie_embeddings) p["lm.lm_head.weight"] = {V, D};
-  if (c.motion_head) p["motion_head.weight"] = {2, D}, p["motion_head.bias"] = {2};
+  if (c.action_head) p["action_head.weight"] = {2, D}, p["action_head.bias"] = {2};
   return p;
 }
 

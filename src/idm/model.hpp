@@ -129,14 +129,14 @@ class IdmModelImpl : public torch::nn::Module {
   // Weights initialised as HF does (normal 0.02, zero biases, unit norms), from torch's default generator.
   void init_weights();
 
-  // With config().motion_head: features [F, K, D] -> predicted mouse delta [F, 2] in pixels (the auxiliary
-  // motion loss's head; inference does not use it).
-  torch::Tensor predict_motion(const torch::Tensor& features);
+  // With config().action_head: features [F, K, D] -> [F, 2]: the mouse delta the frame shows, in pixels (the
+  // auxiliary action loss's head; inference does not use it).
+  torch::Tensor predict_actions(const torch::Tensor& features);
 
   Vision vision{nullptr};
   Projector projector{nullptr};
   LanguageModel lm{nullptr};
-  torch::nn::Linear motion_head{nullptr};  // null without config().motion_head
+  torch::nn::Linear action_head{nullptr};  // null without config().action_head
 
  private:
   ModelConfig cfg_;

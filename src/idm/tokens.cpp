@@ -31,7 +31,11 @@ TokenIds TokenIds::from_vocabulary(const data::Vocabulary& v, const std::string&
   for (const auto& s : v.sorted_tokens()) max_id = std::max(max_id, v.id(s));
   t.is_vk.assign(max_id + 1, 0);
   t.is_mb.assign(max_id + 1, 0);
-  for (int i = 0; i < 256; ++i) t.is_vk[v.id(fmt::format("<VK_{}>", i))] = 1;
+  t.vk_of.assign(max_id + 1, -1);
+  for (int i = 0; i < 256; ++i) {
+    t.is_vk[v.id(fmt::format("<VK_{}>", i))] = 1;
+    t.vk_of[v.id(fmt::format("<VK_{}>", i))] = int16_t(i);
+  }
   for (int i = 0; i < 16; ++i) t.is_mb[v.id(fmt::format("<MB_{}>", i))] = 1;
   return t;
 }
@@ -95,8 +99,8 @@ uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t>
   return n;
 }
 
-std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, const TokenIds& ids) {
-  std::vector<FrameMotion> out;
+std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids) {
+  std::vector<FrameActions> out;
   const size_t L = tokens.size();
   auto digit_of = [&](int32_t id) {
     for (int d = 0; d < 10; ++d)
@@ -119,6 +123,7 @@ std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, c
   struct Move {
     int64_t t;
     float dx, dy;
+    int16_t vk;  // a keyboard event's key (-1: a mouse event)
   };
   std::vector<Move> moves;
   int64_t last_u = -1, last_abs = 0;
@@ -152,7 +157,12 @@ std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, c
       }
       if (!ok) continue;
       const int64_t rel = ((u - last_u + W / 2) % W + W) % W - W / 2;  // nearest to the last screen's time
-      moves.push_back({last_abs + rel, v[0], v[1]});
+      moves.push_back({last_abs + rel, v[0], v[1], -1});
+    } else if (type == ids.keyboard && u >= 0 && last_u >= 0 && i + 5 < L) {
+      const int32_t k = tokens[i + 5];
+      if (k < 0 || size_t(k) >= ids.vk_of.size() || ids.vk_of[size_t(k)] < 0) continue;
+      const int64_t rel = ((u - last_u + W / 2) % W + W) % W - W / 2;
+      moves.push_back({last_abs + rel, 0, 0, ids.vk_of[size_t(k)]});
     }
   }
   out.resize(screen_t.size());
@@ -164,6 +174,7 @@ std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, c
     auto& fm = out[size_t(it - screen_t.begin())];
     fm.dx += m.dx;
     fm.dy += m.dy;
+    if (m.vk >= 0 && std::find(fm.keys.begin(), fm.keys.end(), m.vk) == fm.keys.end()) fm.keys.push_back(m.vk);
   }
   return out;
 }

@@ -43,6 +43,7 @@ struct TokenIds {
   int32_t sign_plus = -1, sign_minus = -1;
   std::array<int32_t, 10> digit{-1, -1, -1, -1, -1, -1, -1, -1, -1, -1};  // <0> .. <9>
   std::vector<uint8_t> is_vk, is_mb;  // indexed by id
+  std::vector<int16_t> vk_of;         // indexed by id: the virtual-key code of a <VK_n> token, else -1
   static TokenIds from_vocabulary(const data::Vocabulary& v, const std::string& image_token = "<IMG_CONTEXT>");
 };
 
@@ -52,16 +53,18 @@ struct TargetInfo {
 };
 void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids,
                       TargetInfo& out);
-// The mouse motion each frame of a sequence shows, for the auxiliary motion loss (docs/idm.md): per frame
-// (the image runs in token order) the summed (dx, dy) of the factorized mouse events whose time is after
-// the previous screen's and not after this one's (10 ms units, unwrapped; NEP-tau moves events after later
-// screens, their times say which frame shows them). A sequence's first frame has no target (valid false:
-// in training it has no previous frame); a frame without mouse events has (0, 0).
-struct FrameMotion {
+// The actions each frame of a sequence shows, for the auxiliary action loss (docs/idm.md): per frame (the
+// image runs in token order) the summed (dx, dy) of the factorized mouse events and the virtual-key codes
+// of the keyboard events whose time is after the previous screen's and not after this one's (10 ms units,
+// unwrapped; NEP-tau moves events after later screens, their times say which frame shows them). A
+// sequence's first frame has no target (valid false: in training it has no previous frame); a frame
+// without events has (0, 0) and no keys.
+struct FrameActions {
   float dx = 0, dy = 0;
+  std::vector<int16_t> keys;
   bool valid = false;
 };
-std::vector<FrameMotion> frame_motion_targets(std::span<const int32_t> tokens, const TokenIds& ids);
+std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids);
 
 // Number of loss-carrying targets in a sequence.
 uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids);

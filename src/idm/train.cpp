@@ -558,19 +558,20 @@ struct HostBatch {
   torch::Tensor tokens, mask, kind, role, pixels;
   int64_t real_tokens = 0, frames = 0;
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
-  torch::Tensor motion, motion_valid;  // per frame: the mouse delta it shows [F, 2] float, has one [F] bool
-  int64_t motion_frames = 0;          // frames with a motion target
+  // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
+  torch::Tensor motion, action_valid;
+  int64_t action_frames = 0;  // frames with a target
 };
 
-// The auxiliary motion loss of a batch: summed smooth-L1 (pixels) over the frames with a target, and their count.
-std::pair<torch::Tensor, int64_t> motion_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
-  if (!model.motion_head || !hb.frames || hb.motion_frames == 0) return {torch::Tensor(), 0};
-  auto valid = hb.motion_valid.to(feats.device());
-  auto pred = model.predict_motion(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
-  auto target = hb.motion.to(feats.device()).index({valid});
-  return {torch::nn::functional::smooth_l1_loss(
-              pred, target, torch::nn::functional::SmoothL1LossFuncOptions().reduction(torch::kSum)),
-          hb.motion_frames};
+// The auxiliary action loss of a batch, summed over the frames with a target: smooth-L1 of the mouse delta
+// (pixels); with the frame count.
+std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
+  namespace Fn = torch::nn::functional;
+  if (!model.action_head || !hb.frames || hb.action_frames == 0) return {torch::Tensor(), 0};
+  auto valid = hb.action_valid.to(feats.device());
+  auto pred = model.predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
+  auto motion = hb.motion.to(feats.device()).index({valid});
+  return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
 }
 
 // The batch's frame features; a frame_pair model also sees each frame's previous one in its sequence.
@@ -596,7 +597,7 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
   b.role = torch::zeros({B, L - 1}, torch::kByte);
   b.pixels = torch::empty({F, image_size, image_size, 3}, torch::kByte);
   b.motion = torch::zeros({F, 2}, torch::kFloat);
-  b.motion_valid = torch::zeros({F}, torch::kBool);
+  b.action_valid = torch::zeros({F}, torch::kBool);
   TargetInfo ti;
   int64_t f = 0;
   const size_t fb = size_t(image_size) * image_size * 3;
@@ -624,13 +625,13 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
     const auto& fr = frames[i];
     b.firsts.push_back(f);
-    if (auto fm = frame_motion_targets(padded, ids); fm.size() == fr.num_frames()) {
+    if (auto fm = frame_action_targets(padded, ids); fm.size() == fr.num_frames()) {
       for (size_t j = 0; j < fm.size(); ++j)
         if (fm[j].valid) {
           b.motion[f + int64_t(j)][0] = fm[j].dx;
           b.motion[f + int64_t(j)][1] = fm[j].dy;
-          b.motion_valid[f + int64_t(j)] = true;
-          ++b.motion_frames;
+          b.action_valid[f + int64_t(j)] = true;
+          ++b.action_frames;
         }
     }
     if (fr.num_frames() && (fr.width != image_size || fr.height != image_size))
@@ -1132,7 +1133,7 @@ int train(const TrainOptions& o) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
-    std::vector<float> motion_pred, motion_true;  // the motion head on frames with a target: x, y pairs
+    std::vector<float> motion_pred, motion_true;  // the action head on frames with a target: x, y pairs
     for (const auto& v : vals) {
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
@@ -1162,10 +1163,10 @@ int train(const TrainOptions& o) {
           Autocast ac(bf16, device);
           auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
           lg = model->forward(hb.tokens.to(device), feats);
-          if (model->motion_head && hb.motion_frames > 0) {
-            auto valid = hb.motion_valid.to(feats.device());
-            auto p = model->predict_motion(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
-            auto t = hb.motion.index({hb.motion_valid}).contiguous();
+          if (model->action_head && hb.action_frames > 0) {
+            auto valid = hb.action_valid.to(feats.device());
+            auto p = model->predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
+            auto t = hb.motion.index({hb.action_valid}).contiguous();
             motion_pred.insert(motion_pred.end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
             motion_true.insert(motion_true.end(), t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
           }
@@ -1269,7 +1270,7 @@ int train(const TrainOptions& o) {
     auto t0 = Clock::now();
     double wait = 0;
     std::vector<double> st(kStats, 0.0);
-    double motion_sum = 0, motion_n = 0;  // the auxiliary motion loss on this rank
+    double motion_sum = 0, motion_n = 0;  // the auxiliary action loss on this rank
     // global count of loss targets in this step's batch, so every micro-batch on every rank is
     // scaled identically (the sum over the global batch / its target count)
     double global_targets = 0;
@@ -1292,7 +1293,7 @@ int train(const TrainOptions& o) {
       {
         Autocast ac(bf16, device);
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
-        if (tc.motion_loss_weight > 0) std::tie(aux_motion, aux_frames) = motion_loss(*model, feats, hb);
+        if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb);
         try {
           lg = model->forward(hb.tokens.to(device), feats);
         } catch (const std::invalid_argument& e) {
@@ -1303,7 +1304,7 @@ int train(const TrainOptions& o) {
       auto objective = l.sum / std::max(1.0, global_targets);
       if (aux_motion.defined()) {
         // mean over this micro-batch's frames, averaged over the step's micro-batches on every rank
-        objective = objective + aux_motion * (tc.motion_loss_weight / double(aux_frames * tc.grad_accum * dist.world));
+        objective = objective + aux_motion * (tc.action_loss_weight / double(aux_frames * tc.grad_accum * dist.world));
         motion_sum += aux_motion.item<double>();
         motion_n += double(aux_frames);
       }
@@ -1374,7 +1375,7 @@ int train(const TrainOptions& o) {
                 {"data_wait_s", wait},
                 {"epoch", double(step * G) / double(stream.epoch_len())}};
       j.update(splits_json(st));
-      if (motion_n > 0) j["motion_loss"] = motion_sum / motion_n;  // smooth-L1 per frame (pixels), this rank
+      if (motion_n > 0) j["action_loss"] = motion_sum / motion_n;  // per frame with a target, this rank
       metrics << j.dump() << "\n" << std::flush;
       curve.train.emplace_back(step, loss);
       const bool last = step == total;

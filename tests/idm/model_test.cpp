@@ -365,10 +365,10 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
   EXPECT_LT(worst(s2->prefill(s.tokens, fr3), lg), 1e-4);
 }
 
-// Issue 25: the auxiliary motion loss's targets. Each frame's target is the summed delta of the mouse events
-// that happened since the previous frame, wherever NEP-tau placed them in the sequence; a sequence's first
-// frame has none; the 10 s timestamp wrap is undone.
-TEST(IdmMotionTargets, EachFrameGetsTheMouseEventsItShows) {
+// Issue 25: the auxiliary action loss's targets. Each frame's target is the summed delta of the mouse events
+// and the keys of the keyboard events that happened since the previous frame, wherever NEP-tau placed them
+// in the sequence; a sequence's first frame has none; the 10 s timestamp wrap is undone.
+TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
   data::ImageTokenConfig img;
   img.length = 4;
   data::FactorizedEncoder enc(img);
@@ -400,7 +400,7 @@ TEST(IdmMotionTargets, EachFrameGetsTheMouseEventsItShows) {
     return t;
   };
   for (int64_t base : {int64_t(0), int64_t(9'900) * ms}) {  // the second wraps at 10 s between frames 0 and 1
-    auto fm = idm::frame_motion_targets(seq(base), ids);
+    auto fm = idm::frame_action_targets(seq(base), ids);
     ASSERT_EQ(fm.size(), 5u) << base;
     EXPECT_FALSE(fm[0].valid);
     for (size_t f = 1; f < 5; ++f) EXPECT_TRUE(fm[f].valid) << f;
@@ -409,6 +409,8 @@ TEST(IdmMotionTargets, EachFrameGetsTheMouseEventsItShows) {
     EXPECT_EQ(xy(2), (std::pair<float, float>{1, 10})) << base;
     EXPECT_EQ(xy(3), (std::pair<float, float>{5, 1})) << base;
     EXPECT_EQ(xy(4), (std::pair<float, float>{-100, 7})) << base;
+    EXPECT_EQ(fm[3].keys, (std::vector<int16_t>{65})) << base;  // the 180 ms press
+    for (size_t f : {0, 1, 2, 4}) EXPECT_TRUE(fm[f].keys.empty()) << f;
   }
 }
 

@@ -15,6 +15,13 @@ if(TARGET d2e_idm)
     d2e_add_test(NAME idm_cli_reliability_test SOURCES ${CMAKE_CURRENT_LIST_DIR}/cli_reliability_test.cpp
                  LIBS nlohmann_json::nlohmann_json LABELS idm)
     add_dependencies(idm_cli_reliability_test owl)
+    # Issue 25's learnability target on the synthetic pan scene (bench/idm/pan_learnability.sh with CHECK=1:
+    # data, 2500 training steps, labels of the held-out episodes, Pearson >= 0.95 within 15 min): ~25 min, so slow.
+    add_test(NAME idm.pan_learnability
+      COMMAND ${CMAKE_COMMAND} -E env CHECK=1 OWL=$<TARGET_FILE:owl>
+              ${CMAKE_SOURCE_DIR}/bench/idm/pan_learnability.sh ${CMAKE_BINARY_DIR}/test-output/pan-learnability
+      WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+    set_tests_properties(idm.pan_learnability PROPERTIES LABELS "idm;slow" TIMEOUT 3000)
     # bench/idm/experiment.py --smoke end to end (records 2 short episodes of real games under Xvfb, trains,
     # labels, scores, writes the report; then a cached rerun): a few minutes, so slow.
     find_package(Python3 COMPONENTS Interpreter)
