@@ -75,6 +75,21 @@ idm::ModelConfig micro(const data::Vocabulary& v) {
   return c;
 }
 
+// A run directory (config.json with tau 100 ms, vocab.json, model.safetensors) of `model` under test-output/NAME.
+fs::path write_run(idm::IdmModelImpl& model, const data::Vocabulary& vocab, const std::string& name) {
+  const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / name;
+  fs::remove_all(run);
+  fs::create_directories(run);
+  json cfg = {{"model", model.config().to_json()},
+              {"tau_ns", 100000000},
+              {"true_timestamps", true},
+              {"vocab", {{"file", "vocab.json"}}}};
+  std::ofstream(run / "config.json") << cfg.dump();
+  std::ofstream(run / "vocab.json") << vocab.to_json().dump();
+  idm::export_safetensors(model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
+  return run;
+}
+
 torch::Tensor as_tensor(const std::vector<int32_t>& t) {
   return torch::tensor(std::vector<int64_t>(t.begin(), t.end()), torch::kLong).unsqueeze(0);
 }
@@ -222,14 +237,7 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   torch::manual_seed(3);
   auto c = micro(s.vocab);
   idm::IdmModel model(c);
-  const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_infer";
-  fs::remove_all(run);
-  fs::create_directories(run);
-  json cfg = {
-      {"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true}, {"vocab", {{"file", "vocab.json"}}}};
-  std::ofstream(run / "config.json") << cfg.dump();
-  std::ofstream(run / "vocab.json") << s.vocab.to_json().dump();
-  idm::export_safetensors(*model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
+  const fs::path run = write_run(*model, s.vocab, "idm_infer");
 
   auto im = idm::open_inference_model(run, "cpu", 2);
   EXPECT_EQ(im->image_tokens(), k);
@@ -326,14 +334,7 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
   EXPECT_THROW(model->encode_frames(px, px.slice(0, 0, 2)), std::invalid_argument);
 
   // a session remembers the last frame it encoded: labeling frames 0, 1 gives the training pass's logits
-  const fs::path run = fs::path(D2E_BINARY_DIR) / "test-output" / "idm_frame_pair";
-  fs::remove_all(run);
-  fs::create_directories(run);
-  json cfg = {
-      {"model", c.to_json()}, {"tau_ns", 100000000}, {"true_timestamps", true}, {"vocab", {{"file", "vocab.json"}}}};
-  std::ofstream(run / "config.json") << cfg.dump();
-  std::ofstream(run / "vocab.json") << s.vocab.to_json().dump();
-  idm::export_safetensors(*model, run / "model.safetensors", {{"format", "d2e-idm/1"}});
+  const fs::path run = write_run(*model, s.vocab, "idm_frame_pair");
   auto im = idm::open_inference_model(run, "cpu", 2);
   std::vector<uint8_t> rgb0(32 * 32 * 3), rgb1(32 * 32 * 3);
   for (size_t i = 0; i < rgb0.size(); ++i) rgb0[i] = uint8_t(i * 7), rgb1[i] = uint8_t(255 - i * 3);
