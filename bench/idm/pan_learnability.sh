@@ -4,7 +4,7 @@
 # with the mouse, each held key lights a block), then greedy labels of every held-out episode's video
 # (owl idm label, video only) scored against its recording (owl idm eval). Target: Pearson X and Y >= 0.95,
 # keyboard accuracy >= 0.9, within 15 minutes of training on this machine.
-#   bench/idm/pan_learnability.sh [OUT=build/pan-learnability] [STEPS=2500] [TAU_MS=50] [EPISODES=40]
+#   bench/idm/pan_learnability.sh [OUT=build/pan-learnability] [STEPS=3000] [TAU_MS=50] [EPISODES=40]
 #                                 [LABEL_SECONDS=20]
 # Prints the data and training commands' summaries, the validation curve (loss, action-head Pearson, per-role
 # accuracy, the acts probe), each held-out episode's scores, and one line
@@ -15,7 +15,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 OUT="${1:-$root/build/pan-learnability}"
-STEPS="${2:-2500}"
+STEPS="${2:-3000}"
 TAU_MS="${3:-50}"
 EPISODES="${4:-40}"
 LABEL_SECONDS="${5:-20}"

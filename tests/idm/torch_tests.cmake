@@ -16,7 +16,7 @@ if(TARGET d2e_idm)
                  LIBS nlohmann_json::nlohmann_json LABELS idm)
     add_dependencies(idm_cli_reliability_test owl)
     # Issue 25's learnability target on the synthetic pan scene (bench/idm/pan_learnability.sh with CHECK=1:
-    # data, 2500 training steps, labels of the held-out episodes, Pearson >= 0.95 within 15 min): ~25 min, so slow.
+    # data, 3000 training steps, labels of the held-out episodes, Pearson >= 0.95 within 15 min): ~25 min, so slow.
     add_test(NAME idm.pan_learnability
       COMMAND ${CMAKE_COMMAND} -E env CHECK=1 OWL=$<TARGET_FILE:owl>
               ${CMAKE_SOURCE_DIR}/bench/idm/pan_learnability.sh ${CMAKE_BINARY_DIR}/test-output/pan-learnability
