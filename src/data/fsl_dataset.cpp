@@ -63,7 +63,8 @@ FslDataset::FslDataset(const std::string& dir) : dir_(dir) {
     auto ns = json_integer<int64_t>(meta_.at("num_sequences"));
     if (!sl || *sl < 1 || !ns || *ns < 0)
       throw Error(fmt::format("{}/meta.json: seq_len {} and num_sequences {}: positive integers expected", dir,
-                              meta_.at("seq_len").dump().substr(0, 40), meta_.at("num_sequences").dump().substr(0, 40)));
+                              meta_.at("seq_len").dump().substr(0, 40),
+                              meta_.at("num_sequences").dump().substr(0, 40)));
     seq_len_ = *sl;
     n = *ns;
   } catch (const json::exception& e) {

@@ -41,7 +41,9 @@ HostTokenizer HostTokenizer::from_tokenizer_json(const std::string& path, int32_
   };
   auto id_of = [&](const json& v, const std::string& tok) -> int64_t {
     auto id = json_integer<int32_t>(v);
-    if (!id) throw Error(fmt::format("{}: token {:?}: id {} is not an integer from 0 to {}", path, tok, v.dump().substr(0, 40), INT32_MAX));
+    if (!id)
+      throw Error(fmt::format("{}: token {:?}: id {} is not an integer from 0 to {}", path, tok, v.dump().substr(0, 40),
+                              INT32_MAX));
     return *id;
   };
   try {
@@ -54,7 +56,8 @@ HostTokenizer HostTokenizer::from_tokenizer_json(const std::string& path, int32_
       }
     }
     if (j.contains("added_tokens"))
-      for (const auto& t : j["added_tokens"]) add(t.at("content").get<std::string>(), id_of(t.at("id"), t.at("content").get<std::string>()));
+      for (const auto& t : j["added_tokens"])
+        add(t.at("content").get<std::string>(), id_of(t.at("id"), t.at("content").get<std::string>()));
   } catch (const json::exception& e) {
     throw Error(fmt::format("{}: unexpected tokenizer.json layout ({})", path, e.what()));
   }

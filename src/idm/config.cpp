@@ -185,11 +185,13 @@ ModelConfig ModelConfig::preset(const std::string& name) {
   c.name = name;
   if (name == "tiny") {
     // frame_pair: the presets trained from scratch see motion (docs/results/idm-pan-probe.md, round 3)
-    c.vision = {.image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512, .frame_pair = true};
+    c.vision = {
+        .image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512, .frame_pair = true};
     c.lm = {.hidden = 256, .layers = 4, .heads = 4, .kv_heads = 2, .ffn = 704};
     c.action_head = true;
   } else if (name == "small") {
-    c.vision = {.image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
+    c.vision = {
+        .image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
     c.lm = {.hidden = 512, .layers = 8, .heads = 8, .kv_heads = 2, .ffn = 1792};
     c.action_head = true;
   } else if (name == "internvl3-1b") {
@@ -226,7 +228,8 @@ double ModelConfig::lm_flops_per_token(int context) const {
 double ModelConfig::vision_flops_per_frame() const {
   const auto& v = vision;
   double d = v.hidden, P = double(v.grid()) * v.grid();
-  double per_tok = double(v.input_channels()) * v.patch_size * v.patch_size * d + v.layers * (4 * d * d + 2 * d * v.mlp + 2 * P * d);
+  double per_tok = double(v.input_channels()) * v.patch_size * v.patch_size * d +
+                   v.layers * (4 * d * d + 2 * d * v.mlp + 2 * P * d);
   double pin = d * v.downsample * v.downsample;
   return 2.0 * (P * per_tok + image_tokens() * (pin * lm.hidden + double(lm.hidden) * lm.hidden));
 }

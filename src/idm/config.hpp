@@ -84,7 +84,9 @@ struct TrainConfig {
   double beta1 = 0.9, beta2 = 0.95, eps = 1e-8;
   double grad_clip = 1.0;  // 0 = off
   uint64_t seed = 42;
-  double action_loss_weight = 1.0;  // the auxiliary action loss, for a model with action_head (0 = off)
+  // the auxiliary action loss, for a model with action_head (0 = off). 0.05: at 1 its gradient norm was 6-23
+  // against the LM's 0.3-0.8, so clipping slowed the LM tenfold (docs/results/idm-pan-probe.md, round 3 §7)
+  double action_loss_weight = 0.05;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

@@ -258,13 +258,15 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path, bool with_data) {
       e.dtype = it->at("dtype").get<std::string>();
       // every dimension and offset a JSON integer that fits (an over-long literal is stored as a double)
       const json& shape = it->at("shape");
-      if (!shape.is_array()) throw fail(fmt::format("tensor {}: shape is {}, not an array", it.key(), shape.type_name()));
+      if (!shape.is_array())
+        throw fail(fmt::format("tensor {}: shape is {}, not an array", it.key(), shape.type_name()));
       for (const json& s : shape) {
         if (s.is_number_integer() && !s.is_number_unsigned() && s.get<int64_t>() < 0)
           throw fail(fmt::format("tensor {}: negative dimension", it.key()));
         auto d = json_integer<int64_t>(s);
-        if (!d) throw fail(fmt::format("tensor {}: dimension {} is not an integer from 0 to 2^63-1", it.key(),
-                               s.dump().substr(0, 80)));
+        if (!d)
+          throw fail(fmt::format("tensor {}: dimension {} is not an integer from 0 to 2^63-1", it.key(),
+                                 s.dump().substr(0, 80)));
         e.shape.push_back(*d);
       }
       const json& offsets = it->at("data_offsets");
@@ -273,7 +275,8 @@ SafetensorsFile SafetensorsFile::read(const fs::path& path, bool with_data) {
         for (const json& x : offsets)
           if (auto u = json_integer<uint64_t>(x)) o.push_back(*u);
       if (!offsets.is_array() || o.size() != offsets.size())
-        throw fail(fmt::format("tensor {}: data_offsets {} are not two byte offsets", it.key(), offsets.dump().substr(0, 80)));
+        throw fail(
+            fmt::format("tensor {}: data_offsets {} are not two byte offsets", it.key(), offsets.dump().substr(0, 80)));
       if (o.size() != 2 || o[0] > o[1] || o[1] > data_size)
         throw fail(fmt::format("tensor {}: data_offsets outside the data ({} bytes)", it.key(), data_size));
       e.begin = o[0];

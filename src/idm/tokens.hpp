@@ -42,8 +42,8 @@ struct TokenIds {
   int32_t press = -1, release = -1;
   int32_t sign_plus = -1, sign_minus = -1;
   std::array<int32_t, 10> digit{-1, -1, -1, -1, -1, -1, -1, -1, -1, -1};  // <0> .. <9>
-  std::vector<uint8_t> is_vk, is_mb;  // indexed by id
-  std::vector<int16_t> vk_of;         // indexed by id: the virtual-key code of a <VK_n> token, else -1
+  std::vector<uint8_t> is_vk, is_mb;                                      // indexed by id
+  std::vector<int16_t> vk_of;  // indexed by id: the virtual-key code of a <VK_n> token, else -1
   static TokenIds from_vocabulary(const data::Vocabulary& v, const std::string& image_token = "<IMG_CONTEXT>");
 };
 

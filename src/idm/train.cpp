@@ -1165,7 +1165,8 @@ int train(const TrainOptions& o) {
           lg = model->forward(hb.tokens.to(device), feats);
           if (model->action_head && hb.action_frames > 0) {
             auto valid = hb.action_valid.to(feats.device());
-            auto p = model->predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
+            auto p =
+                model->predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
             auto t = hb.motion.index({hb.action_valid}).contiguous();
             motion_pred.insert(motion_pred.end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
             motion_true.insert(motion_true.end(), t.data_ptr<float>(), t.data_ptr<float>() + t.numel());

@@ -39,8 +39,7 @@ std::optional<T> json_integer(const nlohmann::json& v, bool integral_floats = fa
     const double d = v.get<double>();
     // L::max() + 1 is a power of two, exact as a double; every double below it and integral fits
     const double hi = static_cast<double>(L::max() / 2 + 1) * 2.0;
-    if (!(d >= static_cast<double>(L::min()) && d < hi) || std::floor(d) != d)
-      return std::nullopt;
+    if (!(d >= static_cast<double>(L::min()) && d < hi) || std::floor(d) != d) return std::nullopt;
     return static_cast<T>(d);
   }
   return std::nullopt;

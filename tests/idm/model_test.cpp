@@ -350,7 +350,8 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
     return w;
   };
   const auto in_sequence = train_logits(idm::IdmModelImpl::previous_in_sequences(two, {0}));
-  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()), im->encode_frame(rgb1.data())};
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{im->encode_frame(rgb0.data()),
+                                                            im->encode_frame(rgb1.data())};
   EXPECT_LT(worst(im->prefill(s.tokens, fr), in_sequence), 1e-4);
   // after a reset, frame 1 has no previous frame: the features of a still frame
   im->reset_frame_history();
@@ -360,7 +361,8 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
   EXPECT_GT(worst(im->prefill(s.tokens, fr2), in_sequence), 1e-4);
   // a new session starts without history too: rgb1 twice is two still frames
   auto s2 = im->new_session();
-  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr3{s2->encode_frame(rgb1.data()), s2->encode_frame(rgb1.data())};
+  std::vector<std::shared_ptr<const idm::FrameFeatures>> fr3{s2->encode_frame(rgb1.data()),
+                                                             s2->encode_frame(rgb1.data())};
   auto still = torch::cat({two.slice(0, 1, 2), two.slice(0, 1, 2)});
   auto lg = model->forward(as_tensor(s.tokens), model->encode_frames(still))[0][int64_t(s.tokens.size()) - 1];
   EXPECT_LT(worst(s2->prefill(s.tokens, fr3), lg), 1e-4);
@@ -380,16 +382,16 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
   auto seq = [&](int64_t base) {
     // tau = 50 ms order: each event after the first screen at or past its time + 50 ms
     std::vector<data::Event> ev = {
-        data::Event::screen(base + 50 * ms, 0, 0),         // frame 0 (first: no target)
-        data::Event::mouse(base + 25 * ms, -8, -12),       // shown by frame 0
-        data::Event::screen(base + 100 * ms, 0, 0),        // frame 1: nothing
-        data::Event::screen(base + 150 * ms, 0, 0),        // frame 2: +1 +10
+        data::Event::screen(base + 50 * ms, 0, 0),    // frame 0 (first: no target)
+        data::Event::mouse(base + 25 * ms, -8, -12),  // shown by frame 0
+        data::Event::screen(base + 100 * ms, 0, 0),   // frame 1: nothing
+        data::Event::screen(base + 150 * ms, 0, 0),   // frame 2: +1 +10
         data::Event::mouse(base + 125 * ms, 1, 10),
-        data::Event::screen(base + 200 * ms, 0, 0),        // frame 3: the 160 ms and 175 ms events summed
+        data::Event::screen(base + 200 * ms, 0, 0),  // frame 3: the 160 ms and 175 ms events summed
         data::Event::mouse(base + 160 * ms, 3, -4),
         data::Event::mouse(base + 175 * ms, 2, 5),
         data::Event::keyboard(base + 180 * ms, 65, data::KeyAction::Press),
-        data::Event::screen(base + 250 * ms, 0, 0),        // frame 4: the 215 ms event (placed after it)
+        data::Event::screen(base + 250 * ms, 0, 0),  // frame 4: the 215 ms event (placed after it)
         data::Event::mouse(base + 215 * ms, -100, 7),
     };
     std::vector<int32_t> t;
