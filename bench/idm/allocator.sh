@@ -41,13 +41,7 @@ fi
 
 if [[ " $PARTS " == *" train "* ]]; then
   OUT="$root/build/bench-allocator"
-  mkdir -p "$OUT"
-  if [ ! -f "$OUT/fsl/meta.json" ]; then
-    rm -rf "$OUT/pan" "$OUT/ev" "$OUT/fsl"
-    "$OWL" data synth --kind pan -o "$OUT/pan" --episodes 6 --seconds 30 --size 128 --seed 7 >/dev/null
-    "$OWL" data events "$OUT/pan" -o "$OUT/ev" >/dev/null 2>&1
-    "$OWL" data fsl "$OUT/ev" -o "$OUT/fsl" --seq-len 1024 --image-tokens 16 >/dev/null 2>&1
-  fi
+  "$root/bench/idm/pan_fsl.sh" "$OWL" "$OUT"
   for r in $(seq "$ROUNDS"); do
     for mb in 1 2; do
       for m in kept glibc; do

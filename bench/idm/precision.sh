@@ -12,13 +12,7 @@ ROUNDS="${2:-2}"
 STEPS="${3:-30}"
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "precision.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
-mkdir -p "$OUT"
-if [ ! -f "$OUT/fsl/meta.json" ]; then
-  rm -rf "$OUT/pan" "$OUT/ev" "$OUT/fsl"
-  "$OWL" data synth --kind pan -o "$OUT/pan" --episodes 6 --seconds 30 --size 128 --seed 7 >/dev/null
-  "$OWL" data events "$OUT/pan" -o "$OUT/ev" >/dev/null 2>&1
-  "$OWL" data fsl "$OUT/ev" -o "$OUT/fsl" --seq-len 1024 --image-tokens 16 >/dev/null 2>&1
-fi
+"$root/bench/idm/pan_fsl.sh" "$OWL" "$OUT"
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"
 for r in $(seq 1 "$ROUNDS"); do
   if [ $((r % 2)) -eq 1 ]; then order="fp32 bf16"; else order="bf16 fp32"; fi

@@ -1133,7 +1133,7 @@ int train(const TrainOptions& o) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
-    std::vector<float> motion_pred, motion_true;  // the action head on frames with a target: x, y pairs
+    std::vector<double> motion_pred[2], motion_true[2];  // the action head on frames with a target, per axis
     for (const auto& v : vals) {
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
@@ -1168,8 +1168,11 @@ int train(const TrainOptions& o) {
             auto p =
                 model->predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
             auto t = hb.motion.index({hb.action_valid}).contiguous();
-            motion_pred.insert(motion_pred.end(), p.data_ptr<float>(), p.data_ptr<float>() + p.numel());
-            motion_true.insert(motion_true.end(), t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
+            for (int64_t i = 0; i < p.size(0); ++i)
+              for (int axis = 0; axis < 2; ++axis) {
+                motion_pred[axis].push_back(p.data_ptr<float>()[i * 2 + axis]);
+                motion_true[axis].push_back(t.data_ptr<float>()[i * 2 + axis]);
+              }
           }
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
@@ -1196,17 +1199,12 @@ int train(const TrainOptions& o) {
     const double loss = st[1] > 0 ? st[0] / st[1] : std::nan("");
     json j = {{"step", at_step}, {"split", "val"}, {"loss", loss}, {"targets", st[1]}};
     j.update(splits_json(st));
-    if (!motion_pred.empty()) {
+    if (!motion_pred[0].empty()) {
       // the auxiliary head's Pearson x / y against the frames' mouse deltas (null where undefined)
       json pr = json::array();
       for (int axis = 0; axis < 2; ++axis) {
-        double sp = 0, st_ = 0, spp = 0, stt = 0, spt = 0, n = 0;
-        for (size_t i = size_t(axis); i < motion_pred.size(); i += 2) {
-          const double a = motion_pred[i], b = motion_true[i];
-          sp += a, st_ += b, spp += a * a, stt += b * b, spt += a * b, n += 1;
-        }
-        const double va = spp - sp * sp / n, vb = stt - st_ * st_ / n;
-        pr.push_back(va > 0 && vb > 0 ? json((spt - sp * st_ / n) / std::sqrt(va * vb)) : json());
+        const auto r = pearson(motion_true[axis], motion_pred[axis]);
+        pr.push_back(r ? json(*r) : json());
       }
       j["motion_pearson"] = pr;
     }
