@@ -99,7 +99,8 @@ uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t>
   return n;
 }
 
-std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids) {
+std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids,
+                                               int64_t tau_units) {
   std::vector<FrameActions> out;
   const size_t L = tokens.size();
   auto digit_of = [&](int32_t id) {
@@ -166,11 +167,16 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
     }
   }
   out.resize(screen_t.size());
-  for (size_t f = 1; f < out.size(); ++f) out[f].valid = true;
+  // NEP-tau places an event at t + tau and a screen at its time s, so a frame's events (t <= s) are all in
+  // the sequence only when it reaches s + tau: the last frames' events may lie past its end, and a (0, 0)
+  // target there would be false. The sequence reaches the later of its last screen and its last event + tau.
+  int64_t reach = screen_t.empty() ? 0 : screen_t.back();
+  for (const auto& m : moves) reach = std::max(reach, m.t + tau_units);
+  for (size_t f = 1; f < out.size(); ++f) out[f].valid = screen_t[f] + tau_units <= reach;
   for (const auto& m : moves) {
     // the first frame captured after the event (strictly later 10 ms unit)
     auto it = std::upper_bound(screen_t.begin(), screen_t.end(), m.t);
-    if (it == screen_t.end()) continue;
+    if (it == screen_t.end() || !out[size_t(it - screen_t.begin())].valid) continue;
     auto& fm = out[size_t(it - screen_t.begin())];
     fm.dx += m.dx;
     fm.dy += m.dy;

@@ -57,14 +57,15 @@ void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> 
 // image runs in token order) the summed (dx, dy) of the factorized mouse events and the virtual-key codes
 // of the keyboard events whose time is after the previous screen's and not after this one's (10 ms units,
 // unwrapped; NEP-tau moves events after later screens, their times say which frame shows them). A
-// sequence's first frame has no target (valid false: in training it has no previous frame); a frame
-// without events has (0, 0) and no keys.
+// sequence's first frame has no target (valid false: in training it has no previous frame), nor has a frame
+// whose events may lie past the sequence's end (its time + tau, in 10 ms units, after the last screen's time
+// and after every event's time + tau); a frame without events has (0, 0) and no keys.
 struct FrameActions {
   float dx = 0, dy = 0;
   std::vector<int16_t> keys;
   bool valid = false;
 };
-std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids);
+std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids, int64_t tau_units);
 
 // Number of loss-carrying targets in a sequence.
 uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids);

@@ -583,7 +583,8 @@ torch::Tensor encode_batch_frames(IdmModelImpl& model, const torch::Tensor& pixe
 }
 
 HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std::vector<Sample>& samples,
-                     const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size, int vocab_size) {
+                     const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size, int vocab_size,
+                     int64_t tau_ns) {
   HostBatch b;
   int64_t L = 0, F = 0;
   for (size_t i = 0; i < samples.size(); ++i) {
@@ -625,7 +626,7 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
     const auto& fr = frames[i];
     b.firsts.push_back(f);
-    if (auto fm = frame_action_targets(padded, ids); fm.size() == fr.num_frames()) {
+    if (auto fm = frame_action_targets(padded, ids, tau_ns / data::kTimestampUnitNs); fm.size() == fr.num_frames()) {
       for (size_t j = 0; j < fm.size(); ++j)
         if (fm[j].valid) {
           b.motion[f + int64_t(j)][0] = fm[j].dx;
@@ -1157,7 +1158,7 @@ int train(const TrainOptions& o) {
           x.pixels.assign(fb->pixels.begin() + fr0, fb->pixels.begin() + fr0 + fb->num_frames(s) * fb->frame_bytes());
           fbs.push_back(std::move(x));
         }
-        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
+        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
         torch::Tensor lg;
         {
           Autocast ac(bf16, device);
@@ -1285,7 +1286,7 @@ int train(const TrainOptions& o) {
         ss.push_back(order[size_t(consumed++)]);
         fbs.push_back(feeder.next(ss.back()));
       }
-      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size);
+      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
       torch::Tensor lg, aux_motion;
       int64_t aux_frames = 0;

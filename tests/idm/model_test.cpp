@@ -393,6 +393,7 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
         data::Event::keyboard(base + 180 * ms, 65, data::KeyAction::Press),
         data::Event::screen(base + 250 * ms, 0, 0),  // frame 4: the 215 ms event (placed after it)
         data::Event::mouse(base + 215 * ms, -100, 7),
+        data::Event::screen(base + 300 * ms, 0, 0),  // frame 5: its events would come after the end
     };
     std::vector<int32_t> t;
     for (const auto& e : ev) {
@@ -403,10 +404,21 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
     return t;
   };
   for (int64_t base : {int64_t(0), int64_t(9'900) * ms}) {  // the second wraps at 10 s between frames 0 and 1
-    auto fm = idm::frame_action_targets(seq(base), ids);
-    ASSERT_EQ(fm.size(), 5u) << base;
+    auto fm = idm::frame_action_targets(seq(base), ids, 5);
+    ASSERT_EQ(fm.size(), 6u) << base;
     EXPECT_FALSE(fm[0].valid);
     for (size_t f = 1; f < 5; ++f) EXPECT_TRUE(fm[f].valid) << f;
+    // the sequence reaches 300 ms (its last screen; its last event's 215 + 50 is earlier), so a frame's events
+    // are all in it up to 250 ms: frame 5 (300 + 50) has no target rather than a false (0, 0)
+    EXPECT_FALSE(fm[5].valid) << base;
+    // at tau 100 ms it reaches 315 ms (the 215 ms event + 100): frames 4 and 5 may miss events
+    auto f100 = idm::frame_action_targets(seq(base), ids, 10);
+    ASSERT_EQ(f100.size(), 6u);
+    for (size_t f = 0; f < 6; ++f) EXPECT_EQ(f100[f].valid, f >= 1 && f <= 3) << f << " " << base;
+    EXPECT_EQ(f100[3].dx, 5.f);
+    // at tau 0 every frame but the first has its events
+    auto f0 = idm::frame_action_targets(seq(base), ids, 0);
+    for (size_t f = 1; f < 6; ++f) EXPECT_TRUE(f0[f].valid) << f;
     auto xy = [&](size_t f) { return std::pair<float, float>{fm[f].dx, fm[f].dy}; };
     EXPECT_EQ(xy(1), (std::pair<float, float>{0, 0})) << base;
     EXPECT_EQ(xy(2), (std::pair<float, float>{1, 10})) << base;
