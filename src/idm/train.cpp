@@ -44,6 +44,7 @@
 #include <random>
 #include <sstream>
 #include <thread>
+#include <tuple>
 #include <unistd.h>
 
 namespace d2e::idm {
@@ -711,51 +712,108 @@ json splits_json(const std::vector<double>& st) {
 }
 
 struct Curve {
-  std::vector<std::pair<int64_t, double>> train, val;
+  using Series = std::vector<std::pair<int64_t, double>>;
+  Series train, val;
+  // The diagnostics in [0, 1] (issue 25 item 2), by name, in plot order: validation's greedy accuracy per
+  // role and the acts probe's shares.
+  std::vector<std::pair<std::string, Series>> diag;
+  void add_diag(const std::string& name, int64_t step, double v) {
+    if (!std::isfinite(v)) return;
+    auto it = std::find_if(diag.begin(), diag.end(), [&](const auto& d) { return d.first == name; });
+    if (it == diag.end()) it = diag.insert(diag.end(), {name, {}});
+    it->second.emplace_back(step, v);
+  }
+  // What a metrics.jsonl line adds to the curves.
+  void add(const json& j) {
+    if (!j.is_object() || !j.contains("step") || !j["step"].is_number_integer()) return;
+    const int64_t step = j["step"].get<int64_t>();
+    const std::string split = j.value("split", std::string("train"));
+    auto num = [](const json& o, const char* k) -> std::optional<double> {
+      if (!o.is_object() || !o.contains(k) || !o[k].is_number()) return std::nullopt;
+      return o[k].get<double>();
+    };
+    if (split == "acts_probe") {
+      if (auto v = num(j, "acts_when_player_acted")) add_diag("acts probe: acted where the player did", step, *v);
+      if (auto v = num(j, "acts_when_player_idle")) add_diag("acts probe: acted where the player idled", step, *v);
+      return;
+    }
+    auto loss = num(j, "loss");
+    if (!loss) return;
+    (split == "val" ? val : train).emplace_back(step, *loss);
+    if (split != "val" || !j.contains("accuracy_by_role")) return;
+    const auto& acc = j["accuracy_by_role"];
+    for (const char* role : {"event_type", "key", "delta", "timestamp"})
+      if (auto v = num(acc, role)) add_diag(fmt::format("val accuracy: {}", role), step, *v);
+  }
 };
 
-void write_plot(const fs::path& path, const Curve& c, const std::string& title) {
-  const double W = 720, H = 420, l = 60, r = 20, t = 30, b = 45;
-  double xmax = 1, ymin = 1e300, ymax = -1e300;
-  for (const auto* s : {&c.train, &c.val})
-    for (auto& [x, y] : *s) {
-      xmax = std::max(xmax, double(x));
-      if (std::isfinite(y)) ymin = std::min(ymin, y), ymax = std::max(ymax, y);
-    }
+// One panel of the plot: series in a box at (top, height), y from ymin to ymax (or the data's range).
+void plot_panel(std::string& s, double top, double height, int64_t xmax_step,
+                const std::vector<std::tuple<std::string, const Curve::Series*, const char*, bool>>& lines,
+                std::optional<std::pair<double, double>> yrange, const std::string& x_label) {
+  const double W = 720, l = 60, r = 240, b = 45;
+  const double xmax = std::max<double>(1, double(xmax_step));
+  double ymin = 1e300, ymax = -1e300;
+  if (yrange) std::tie(ymin, ymax) = *yrange;
+  else
+    for (const auto& ln : lines)
+      for (auto& [x, y] : *std::get<1>(ln))
+        if (std::isfinite(y)) ymin = std::min(ymin, y), ymax = std::max(ymax, y);
   if (ymin > ymax) ymin = 0, ymax = 1;
-  ymin = std::max(0.0, ymin - 0.05 * (ymax - ymin));
+  if (!yrange) ymin = std::max(0.0, ymin - 0.05 * (ymax - ymin));
   if (ymax - ymin < 1e-9) ymax = ymin + 1;
+  const double bottom = top + height - b;
   auto X = [&](double x) { return l + (W - l - r) * x / xmax; };
-  auto Y = [&](double y) { return H - b - (H - t - b) * (y - ymin) / (ymax - ymin); };
-  std::string s = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" "
-      "font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-      "<text x=\"{}\" y=\"18\" font-size=\"14\">{}</text>\n",
-      W, H, l, title);
-  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", l, H - b, W - r);
-  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", l, t, H - b);
+  auto Y = [&](double y) { return bottom - (bottom - top) * (std::clamp(y, ymin, ymax) - ymin) / (ymax - ymin); };
+  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", l, bottom, W - r);
+  s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", l, top, bottom);
   for (int i = 0; i <= 5; ++i) {
     double yv = ymin + (ymax - ymin) * i / 5, xv = xmax * i / 5;
     s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.3g}</text>\n", l - 5, Y(yv) + 4, yv);
     s += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#ddd\"/>\n", l, Y(yv), W - r);
-    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.0f}</text>\n", X(xv), H - b + 16, xv);
+    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.0f}</text>\n", X(xv), bottom + 16, xv);
   }
-  s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">optimizer step</text>\n", (W + l) / 2, H - 8);
-  auto line = [&](const std::vector<std::pair<int64_t, double>>& pts, const char* color, bool dots) {
-    if (pts.empty()) return;
+  s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (W - r + l) / 2, bottom + 34, x_label);
+  int k = 0;
+  for (const auto& [name, pts, color, dots] : lines) {
+    if (pts->empty()) continue;
     std::string d;
-    for (auto& [x, y] : pts)
+    for (auto& [x, y] : *pts)
       if (std::isfinite(y)) d += fmt::format("{:.1f},{:.1f} ", X(double(x)), Y(y));
     s += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n", color, d);
     if (dots)
-      for (auto& [x, y] : pts)
+      for (auto& [x, y] : *pts)
         if (std::isfinite(y))
           s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3\" fill=\"{}\"/>\n", X(double(x)), Y(y), color);
-  };
-  line(c.train, "#1f77b4", false);
-  line(c.val, "#d62728", true);
-  s += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"#1f77b4\">train loss</text>\n", W - 160, t + 10);
-  s += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"#d62728\">validation loss</text>\n", W - 160, t + 26);
+    s += fmt::format("<text x=\"{}\" y=\"{}\" fill=\"{}\">{}</text>\n", W - r + 10, top + 10 + 16 * k++, color, name);
+  }
+}
+
+// RUN/loss.svg: the train and validation losses; below them, when the run has validation passes, the
+// validation's greedy accuracy per role and the acts probe's shares (0 to 1).
+void write_plot(const fs::path& path, const Curve& c, const std::string& title) {
+  const double W = 720, H1 = 420, H2 = c.diag.empty() ? 0 : 330;
+  int64_t xmax = 1;
+  for (const auto* sr : {&c.train, &c.val})
+    for (auto& [x, y] : *sr) xmax = std::max(xmax, x);
+  for (const auto& d : c.diag)
+    for (auto& [x, y] : d.second) xmax = std::max(xmax, x);
+  std::string s = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" "
+      "font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+      "<text x=\"60\" y=\"18\" font-size=\"14\">{}</text>\n",
+      W, H1 + H2, title);
+  plot_panel(s, 30, H1 - 30, xmax,
+             {{"train loss", &c.train, "#1f77b4", false}, {"validation loss", &c.val, "#d62728", true}}, std::nullopt,
+             "optimizer step");
+  if (!c.diag.empty()) {
+    static const char* colors[] = {"#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f"};
+    std::vector<std::tuple<std::string, const Curve::Series*, const char*, bool>> lines;
+    for (size_t i = 0; i < c.diag.size(); ++i)
+      lines.emplace_back(c.diag[i].first, &c.diag[i].second, colors[i % std::size(colors)], true);
+    plot_panel(s, H1 + 10, H2 - 10, xmax, lines, std::pair{0.0, 1.0},
+               "optimizer step (validation: greedy next-token accuracy per role; acts probe: share of 50 ms bins)");
+  }
   s += "</svg>\n";
   write_text_atomically(path, s);
 }
@@ -1080,9 +1138,7 @@ int train(const TrainOptions& o) {
         json j = json::parse(line, nullptr, false);
         if (j.is_discarded() || j.value("step", int64_t(0)) > step) continue;
         kept += line + "\n";
-        if (j.value("split", std::string()) == "val")
-          curve.val.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
-        else curve.train.emplace_back(j["step"].get<int64_t>(), j["loss"].get<double>());
+        curve.add(j);
       }
       write_text_atomically(run / "metrics.jsonl", kept);
     }
@@ -1216,7 +1272,7 @@ int train(const TrainOptions& o) {
       j["image_gain"] = st_moved[0] / st_moved[1] - loss;
     }
     metrics << j.dump() << "\n" << std::flush;
-    curve.val.emplace_back(at_step, loss);
+    curve.add(j);
   };
 
   // The acts probe: label the held-out recording's first seconds with the weights as they are now and
@@ -1257,6 +1313,7 @@ int train(const TrainOptions& o) {
               {"keyboard_accuracy", opt(r.metrics.key_accuracy)},
               {"probe_s", std::chrono::duration<double>(Clock::now() - t_probe).count()}};
     metrics << j.dump() << "\n" << std::flush;
+    curve.add(j);
   };
 
   std::signal(SIGINT, on_sigint);

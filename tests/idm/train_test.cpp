@@ -145,8 +145,13 @@ TEST_F(IdmTrain, ActsProbeLabelsARecordingAtEveryValidation) {
   const std::string run = fresh("probe");
   const char* env = std::getenv("D2E_SHARED_DIR");
   const std::string rec = std::string(env && *env ? env : D2E_SHARED_DIR) + "/testdata/owamcap/0.5.1.mcap";
+  // stopped after the first probe and resumed: the resumed run re-reads the probe's line for its plot
   auto r = owl(train_cmd(run, "--limit 2 --steps 4 --eval-every 2 --val " + fsl4() +
-                                  " --val-sequences 1 --acts-probe " + rec + " --acts-probe-seconds 2"));
+                                  " --val-sequences 1 --acts-probe " + rec + " --acts-probe-seconds 2 --stop-after 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  ASSERT_EQ(read_metrics(run, "acts_probe").size(), 1u);
+  r = owl("idm train " + fsl4() + " -o " + run + " --resume --threads 1 --no-progress --eval-every 2 --val " + fsl4() +
+          " --val-sequences 1 --acts-probe " + rec + " --acts-probe-seconds 2");
   ASSERT_EQ(r.rc, 0) << r.out;
   auto p = read_metrics(run, "acts_probe");
   ASSERT_EQ(p.size(), 2u);  // step 2 and the end
@@ -162,6 +167,12 @@ TEST_F(IdmTrain, ActsProbeLabelsARecordingAtEveryValidation) {
       }
     EXPECT_TRUE(j["predicted_actions"].is_number_unsigned());
   }
+  // loss.svg plots them under the losses, with validation's greedy accuracy per role (issue 25 item 2)
+  std::stringstream svg;
+  svg << std::ifstream(fs::path(run) / "loss.svg").rdbuf();
+  for (const char* name : {"validation loss", "val accuracy: event_type", "val accuracy: key",
+                           "val accuracy: timestamp", "acts probe: acted where the player did"})
+    EXPECT_NE(svg.str().find(name), std::string::npos) << name;
   // the labels it scored are the run's, readable by owl idm eval
   auto e = owl("idm eval " + rec + " " + (fs::path(run) / "acts_probe.mcap").string() + " --json");
   EXPECT_EQ(e.rc, 0) << e.out;

@@ -145,3 +145,46 @@ TEST_F(ViewBrowser, RecordingViewPlaysWithSyncedOverlaysAndComparison) {
     return s;
   }();
 }
+
+// The training run view (issue 25 item 2): the nested diagnostics of metrics.jsonl (validation's accuracy
+// per role, the action head's Pearson, the acts probe's shares) are metrics one can pick and plot.
+TEST_F(ViewBrowser, RunViewPlotsNestedDiagnostics) {
+  TempDir t;
+  fs::create_directories(t.path / "root/run");
+  {
+    std::ofstream m(t.path / "root/run/metrics.jsonl");
+    for (int s = 1; s <= 4; ++s)
+      m << json{{"step", s}, {"loss", 5.0 - s}, {"accuracy_by_role", {{"key", 0.1 * s}}}}.dump() << "\n";
+    for (int s : {2, 4}) {
+      m << json{{"step", s},
+                {"split", "val"},
+                {"loss", 4.5 - s},
+                {"accuracy_by_role", {{"key", 0.2 * s}, {"delta", 0.15 * s}}},
+                {"motion_pearson", {0.3, 0.4}}}
+               .dump()
+        << "\n";
+      m << json{{"step", s}, {"split", "acts_probe"}, {"acts_when_player_acted", 0.2 * s}}.dump() << "\n";
+    }
+  }
+  RunningServer server(t.path / "root");
+  Browser b(exe_, t.path / "profile");
+  b.navigate("http://127.0.0.1:" + std::to_string(server.port) + "/#/run?path=run/metrics.jsonl");
+  ASSERT_TRUE(b.wait_for("document.querySelector('#chart').dataset.points === '6'", 20))  // the loss, train + val
+      << b.eval("document.querySelector('#main').innerText");
+  auto pick = [&](const std::string& metric) {
+    b.eval("(() => { const s = document.querySelector('#metric'); s.value = '" + metric +
+           "'; s.dispatchEvent(new Event('change')); return s.value; })()");
+  };
+  for (const char* k :
+       {"accuracy_by_role.key", "accuracy_by_role.delta", "motion_pearson[1]", "acts_when_player_acted"})
+    EXPECT_TRUE(b.eval("!!document.querySelector('#metric option[value=\"" + std::string(k) + "\"]')").get<bool>())
+        << k;
+  pick("accuracy_by_role.key");
+  EXPECT_TRUE(b.wait_for("document.querySelector('#chart').dataset.points === '6'", 10));
+  EXPECT_EQ(b.eval("document.querySelector('#chart').dataset.series").get<std::string>(), "train val");
+  pick("acts_when_player_acted");
+  EXPECT_TRUE(b.wait_for("document.querySelector('#chart').dataset.points === '2'", 10));
+  EXPECT_EQ(b.eval("document.querySelector('#chart').dataset.series").get<std::string>(), "acts_probe");
+  b.call("Runtime.evaluate", {{"expression", "1"}});
+  EXPECT_TRUE(b.errors.empty()) << (b.errors.empty() ? "" : b.errors.front());
+}

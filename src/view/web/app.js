@@ -558,6 +558,19 @@ async function eventsView(main, path) {
 }
 
 // ---------------------------------------------------------------- training run view
+// A metrics.jsonl record with its nested numbers as top-level keys: accuracy_by_role.key,
+// motion_pearson[0], misaligned_frames.loss_by_role.delta, ...
+function flattenMetrics(r) {
+  const out = {};
+  const walk = (v, k) => {
+    if (Array.isArray(v)) v.forEach((x, i) => walk(x, `${k}[${i}]`));
+    else if (v && typeof v === 'object') for (const [kk, x] of Object.entries(v)) walk(x, k ? `${k}.${kk}` : kk);
+    else out[k] = v;
+  };
+  walk(r, '');
+  return out;
+}
+
 async function runView(main, path) {
   const canvas = h('canvas', { class: 'chart', id: 'chart' });
   const keySel = h('select', { id: 'metric' });
@@ -576,6 +589,8 @@ async function runView(main, path) {
     const series = {};
     for (const r of recs) if (typeof r[key] === 'number' && typeof r.step === 'number') (series[r.split || 'train'] ||= []).push([r.step, r[key]]);
     const pts = Object.values(series).flat();
+    canvas.dataset.points = pts.length;
+    canvas.dataset.series = Object.keys(series).join(' ');
     if (!pts.length) { g.fillText('no values of ' + key, 20, 20); return; }
     const x0 = Math.min(...pts.map((p) => p[0])), x1 = Math.max(...pts.map((p) => p[0])) || 1;
     const y0 = Math.min(...pts.map((p) => p[1])), y1 = Math.max(...pts.map((p) => p[1]));
@@ -600,7 +615,8 @@ async function runView(main, path) {
       const j = await api(`/api/run?path=${enc(path)}&offset=${offset}`);
       if (j.offset < offset) recs.length = 0;
       offset = j.offset;
-      for (const r of j.records) {
+      for (const raw of j.records) {
+        const r = flattenMetrics(raw);
         recs.push(r);
         for (const [k, v] of Object.entries(r)) if (typeof v === 'number' && k !== 'step' && !keys.has(k)) { keys.add(k); keySel.append(h('option', { value: k, selected: k === 'loss' ? 'selected' : null }, k)); }
       }
