@@ -5,7 +5,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdlib>
 #include <deque>
@@ -71,6 +73,23 @@ uint64_t episode_seed(uint64_t seed, const std::string& game, int index) {
 std::string split_of(const std::string& episode_id, uint64_t seed, double test_fraction) {
   const double u = static_cast<double>(mix(fnv(episode_id) ^ mix(seed ^ 0x5eed)) >> 11) * 0x1.0p-53;
   return u < test_fraction ? "test" : "train";
+}
+
+int test_episodes(int episodes, double test_fraction) {
+  if (episodes <= 0 || test_fraction <= 0) return 0;
+  if (test_fraction >= 1) return episodes;
+  const int k = static_cast<int>(std::lround(episodes * test_fraction));
+  return std::clamp(k, 1, std::max(1, episodes - 1));  // a game with 2+ episodes keeps one of each
+}
+
+std::string split_of(const std::string& game, int index, int episodes, uint64_t seed, double test_fraction) {
+  // the episode's rank among its game's episodes by a seeded hash of their ids: the first k are held out
+  auto key = [&](int i) { return mix(fnv(fmt::format("{}-{:03}", game, i)) ^ mix(seed ^ 0x5eed)); };
+  const uint64_t mine = key(index);
+  int rank = 0;
+  for (int i = 0; i < episodes; ++i)
+    if (i != index && (key(i) < mine || (key(i) == mine && i < index))) ++rank;
+  return rank < test_episodes(episodes, test_fraction) ? "test" : "train";
 }
 
 std::pair<int, int> parse_shard(const std::string& text) {
@@ -235,7 +254,7 @@ RecordSummary record_corpus(const RecordOptions& o, const std::atomic<bool>& sto
       }
       const bool retry = r.status == "failed" && job.attempt <= o.retries && !stop;
       json e = json::parse(episode_json(r, o.out));
-      e["split"] = split_of(job.id, o.seed, o.test_fraction);
+      e["split"] = split_of(job.profile->name, job.index, o.episodes, o.seed, o.test_fraction);
       e["attempt"] = job.attempt;
       e["parallel"] = running_with;  // most episodes at once during this one
       if (retry) {

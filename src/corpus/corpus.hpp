@@ -68,6 +68,12 @@ struct RecordSummary {
 
 uint64_t episode_seed(uint64_t seed, const std::string& game, int index);
 std::string split_of(const std::string& episode_id, uint64_t seed, double test_fraction);
+// The held-out episodes per game: round(episodes x fraction), at least one and at most episodes - 1 for a
+// game with two or more (fraction > 0 and < 1); all for fraction >= 1.
+int test_episodes(int episodes, double test_fraction);
+// The split `owl corpus record` gives episode `index` of `game`'s `episodes`: exactly test_episodes() of
+// each game's episodes are "test", chosen by a seeded hash of their ids (the same in every shard).
+std::string split_of(const std::string& game, int index, int episodes, uint64_t seed, double test_fraction);
 
 // Parses "I/N"; empty text reads SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT (minus
 // SLURM_ARRAY_TASK_MIN) or JOB_COMPLETION_INDEX with D2E_SHARD_COUNT (Kubernetes indexed job);

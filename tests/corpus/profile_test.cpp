@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <stdlib.h>
 
 using namespace d2e;
@@ -143,4 +144,26 @@ TEST(CorpusProfile, PresetsShardsAndSplit) {
   for (int i = 0; i < 1000; ++i) test += corpus::split_of("g-" + std::to_string(i), 7, 0.2) == "test";
   EXPECT_NEAR(test, 200, 50);
   EXPECT_EQ(corpus::split_of("g-1", 7, 0.2), corpus::split_of("g-1", 7, 0.2));
+  // owl corpus record's split is per game: 6 episodes per game at 0.2 left freedoom and openttd without a
+  // held-out episode under the per-episode hash; every game gets round(n x f), at least 1, at most n - 1
+  EXPECT_EQ(corpus::test_episodes(6, 0.2), 1);
+  EXPECT_EQ(corpus::test_episodes(10, 0.2), 2);
+  EXPECT_EQ(corpus::test_episodes(2, 0.2), 1);
+  EXPECT_EQ(corpus::test_episodes(2, 0.9), 1);
+  EXPECT_EQ(corpus::test_episodes(1, 0.2), 1);
+  EXPECT_EQ(corpus::test_episodes(1, 1.0), 1);
+  EXPECT_EQ(corpus::test_episodes(5, 0), 0);
+  for (const char* game : {"freedoom", "minetest", "mtpaint", "neverball", "openttd", "supertux"})
+    for (int n : {1, 2, 6, 10})
+      for (uint64_t seed : {1, 2, 3}) {
+        int held = 0;
+        for (int i = 0; i < n; ++i) held += corpus::split_of(game, i, n, seed, 0.2) == "test";
+        EXPECT_EQ(held, corpus::test_episodes(n, 0.2)) << game << " " << n << " " << seed;
+      }
+  // the chosen episodes follow the seed
+  std::set<std::string> chosen;
+  for (uint64_t seed = 1; seed <= 20; ++seed)
+    for (int i = 0; i < 10; ++i)
+      if (corpus::split_of("freedoom", i, 10, seed, 0.1) == "test") chosen.insert(std::to_string(i));
+  EXPECT_GT(chosen.size(), 4u);
 }
