@@ -53,9 +53,9 @@ static owl::Command record_cmd{
       app.add_option("--retries", o->retries, "extra attempts for a failed episode")
           ->check(CLI::Range(0, 10))
           ->capture_default_str();
-      app.add_option(
-             "--test-fraction", o->test_fraction,
-             "fraction of each game's episodes held out (the test split): round(episodes x F) per game, at least one")
+      app.add_option("--test-fraction", o->test_fraction,
+                     "fraction of each game's episodes held out (the test split): round(episodes x F) per game, at "
+                     "least one of two or more")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
       app.add_option("--max-repeated", o->max_repeated,

@@ -79,7 +79,8 @@ int test_episodes(int episodes, double test_fraction) {
   if (episodes <= 0 || test_fraction <= 0) return 0;
   if (test_fraction >= 1) return episodes;
   const int k = static_cast<int>(std::lround(episodes * test_fraction));
-  return std::clamp(k, 1, std::max(1, episodes - 1));  // a game with 2+ episodes keeps one of each
+  if (episodes == 1) return k;            // a lone episode is held out only from a fraction of 0.5 up
+  return std::clamp(k, 1, episodes - 1);  // a game with 2+ episodes keeps one of each
 }
 
 std::string split_of(const std::string& game, int index, int episodes, uint64_t seed, double test_fraction) {

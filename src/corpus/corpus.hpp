@@ -69,7 +69,8 @@ struct RecordSummary {
 uint64_t episode_seed(uint64_t seed, const std::string& game, int index);
 std::string split_of(const std::string& episode_id, uint64_t seed, double test_fraction);
 // The held-out episodes per game: round(episodes x fraction), at least one and at most episodes - 1 for a
-// game with two or more (fraction > 0 and < 1); all for fraction >= 1.
+// game with two or more (fraction > 0 and < 1); all for fraction >= 1; a lone episode is trained on below
+// a fraction of 0.5.
 int test_episodes(int episodes, double test_fraction);
 // The split `owl corpus record` gives episode `index` of `game`'s `episodes`: exactly test_episodes() of
 // each game's episodes are "test", chosen by a seeded hash of their ids (the same in every shard).

@@ -150,7 +150,8 @@ TEST(CorpusProfile, PresetsShardsAndSplit) {
   EXPECT_EQ(corpus::test_episodes(10, 0.2), 2);
   EXPECT_EQ(corpus::test_episodes(2, 0.2), 1);
   EXPECT_EQ(corpus::test_episodes(2, 0.9), 1);
-  EXPECT_EQ(corpus::test_episodes(1, 0.2), 1);
+  EXPECT_EQ(corpus::test_episodes(1, 0.2), 0);  // --preset quick: one episode per game, trained on
+  EXPECT_EQ(corpus::test_episodes(1, 0.5), 1);
   EXPECT_EQ(corpus::test_episodes(1, 1.0), 1);
   EXPECT_EQ(corpus::test_episodes(5, 0), 0);
   for (const char* game : {"freedoom", "minetest", "mtpaint", "neverball", "openttd", "supertux"})
