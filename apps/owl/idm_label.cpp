@@ -1,5 +1,6 @@
-// owl idm label INPUT... --model RUN_DIR|CHECKPOINT -o OUT: pseudo-label gameplay videos (or the
-// screen topic of OWAMcap recordings) with a trained IDM into OWAMcap files.
+// owl idm label INPUT... [--model RUN_DIR|CHECKPOINT] -o OUT: pseudo-label gameplay videos (or the
+// screen topic of OWAMcap recordings) with a trained IDM into OWAMcap files; without --model, the model
+// shipped in the repository (models/generalist-idm) or $D2E_IDM_MODEL.
 //
 // Needs a real model: open_inference_model() from the libtorch library d2e_idm. apps/owl/CMakeLists.txt
 // defines D2E_HAVE_IDM_TORCH when the target d2e_idm exists; without it this command is not built
@@ -16,12 +17,29 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 
 using namespace d2e;
 
 namespace {
 constexpr size_t kMaxTokens = size_t(1) << 24;  // --window, --trim-chunk, --prefix-tokens
+
+#ifndef D2E_MODELS_DIR
+#define D2E_MODELS_DIR "models"
+#endif
+
+// The model used without --model: $D2E_IDM_MODEL, else the shipped one (models/generalist-idm of the
+// source tree this owl was built from).
+std::string default_model() {
+  if (const char* e = std::getenv("D2E_IDM_MODEL"); e && *e) return e;
+  const std::filesystem::path shipped = std::filesystem::path(D2E_MODELS_DIR) / "generalist-idm";
+  if (!std::filesystem::exists(shipped / "config.json"))
+    throw owl::UsageError(fmt::format(
+        "no --model given and no shipped model at {} (set D2E_IDM_MODEL or pass --model RUN_DIR)", shipped.string()));
+  return shipped.string();
 }
+}  // namespace
 
 static owl::Command label_cmd{
     "idm", "label",
@@ -29,7 +47,7 @@ static owl::Command label_cmd{
     [](CLI::App& app) {
       struct Opts {
         idm::BatchOptions b;
-        std::string model, device = "cpu", shard, mode = "fast";
+        std::string model, device = "cpu", shard, mode = "fast", precision = "fp32";
         unsigned shard_count = 0;
         int threads = 0;
         bool quiet = false, trace = false, unconstrained = false;
@@ -38,11 +56,19 @@ static owl::Command label_cmd{
       auto o = std::make_shared<Opts>();
       auto& c = o->b.config;
       app.add_option("INPUT", o->b.inputs, "videos, .mcap recordings, or directories of them")->required();
-      app.add_option("--model", o->model, "run directory or checkpoint of a trained IDM")->required();
+      app.add_option("--model", o->model,
+                     "run directory or checkpoint of a trained IDM (default: $D2E_IDM_MODEL, else the shipped model " +
+                         (std::filesystem::path(D2E_MODELS_DIR) / "generalist-idm").string() +
+                         ", models/generalist-idm/README.md)");
       app.add_option("-o,--output", o->b.output, "output directory (or OUT.mcap for a single input)")->required();
       app.add_option("--device", o->device, "cpu or cuda[:N]")->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads for the model, split between --segments (0: default)")
           ->check(CLI::Range(0, 4096));
+      app.add_option("--precision", o->precision,
+                     "forward passes: fp32, bf16 (bfloat16 autocast; weights stay fp32), or auto (bf16 on CUDA and on "
+                     "CPUs with AVX512_BF16 or AMX); bench/idm/label_precision.sh compares the labels")
+          ->check(CLI::IsMember({"auto", "bf16", "fp32"}))
+          ->capture_default_str();
       app.add_option("--segments", c.segments,
                      "label each input as S time segments in parallel threads, stitched into one output (1: one "
                      "sequential run)")
@@ -120,9 +146,10 @@ static owl::Command label_cmd{
         }
         b.progress = !o->quiet;
         b.trace = o->trace;
+        if (o->model.empty()) o->model = default_model();
         b.model_path = o->model;
         idm::check_outputs(b);  // before the model is loaded
-        auto model = idm::open_inference_model(o->model, o->device, o->threads);
+        auto model = idm::open_inference_model(o->model, o->device, o->threads, o->precision);
         auto r = idm::label_batch(*model, b);
         std::fprintf(
             stderr,

@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   std::string video, model_path, gt, modes_arg = "recompute,exact,fast,chunked";
   double seconds = 20, overlap = -1;
   int reps = 3, threads = 0;
+  std::string precision = "fp32";
   unsigned segments = 1;
   size_t window = 2048;
   for (int i = 1; i < argc; ++i) {
@@ -56,12 +57,14 @@ int main(int argc, char** argv) {
     else if (a == "--segments") segments = static_cast<unsigned>(std::stoul(val()));
     else if (a == "--segment-overlap") overlap = std::stod(val());
     else if (a == "--threads") threads = std::stoi(val());
+    else if (a == "--precision") precision = val();
     else if (a == "--gt") gt = val();
     else {
-      std::fprintf(stderr,
-                   "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--modes LIST] [--segments S] "
-                   "[--segment-overlap SEC] [--threads N] [--gt GT.mcap] [--model RUN_DIR]\n",
-                   argv[0]);
+      std::fprintf(
+          stderr,
+          "usage: %s [--video FILE] [--seconds S] [--reps N] [--window T] [--modes LIST] [--segments S] "
+          "[--segment-overlap SEC] [--threads N] [--precision fp32|bf16|auto] [--gt GT.mcap] [--model RUN_DIR]\n",
+          argv[0]);
       return 2;
     }
   }
@@ -80,7 +83,7 @@ int main(int argc, char** argv) {
   std::string model_name;
   if (!model_path.empty()) {
 #ifdef D2E_HAVE_IDM_TORCH
-    model = idm::open_inference_model(model_path, "cpu", threads);
+    model = idm::open_inference_model(model_path, "cpu", threads, precision);
     model_name = model_path;
 #else
     std::fprintf(stderr, "this build has no libtorch model library (d2e_idm): --model is not available\n");

@@ -1,6 +1,8 @@
 // InferenceModel (src/idm/inference_model.hpp) over the libtorch IDM, with a KV cache.
+#include "idm/autocast.hpp"
 #include "idm/inference_model.hpp"
 #include "idm/model.hpp"
+#include "idm/train.hpp"
 #include "util/shared_library.hpp"
 
 #include <fmt/format.h>
@@ -19,8 +21,8 @@ struct TorchFrameFeatures : FrameFeatures {
 
 class TorchInferenceModel : public InferenceModel {
  public:
-  TorchInferenceModel(LoadedRun run, const std::string& device)
-      : run_(std::move(run)), cfg_(run_.model->config()), device_(device) {
+  TorchInferenceModel(LoadedRun run, const std::string& device, bool bf16)
+      : run_(std::move(run)), cfg_(run_.model->config()), device_(device), bf16_(bf16) {
     vocab_ = run_.dir / run_.run_config.at("vocab").value("file", std::string("vocab.json"));
     tau_ = run_.run_config.value("tau_ns", int64_t(0));
     true_ts_ = run_.run_config.value("true_timestamps", true);
@@ -37,7 +39,9 @@ class TorchInferenceModel : public InferenceModel {
   int64_t tau_ns() const override { return tau_; }
   bool true_timestamps() const override { return true_ts_; }
   size_t max_positions() const override { return size_t(cfg_.lm.max_positions); }
-  std::string description() const override { return fmt::format("d2e-idm {} ({})", cfg_.name, run_.weights.string()); }
+  std::string description() const override {
+    return fmt::format("d2e-idm {} ({}{})", cfg_.name, run_.weights.string(), bf16_ ? ", bf16" : "");
+  }
   std::string config_hash() const override { return fnv1a_hex(run_.run_config.at("model").dump()); }
   // The module is only read during inference (no lazy state), so sessions share its weights and differ
   // in their KV cache.
@@ -60,6 +64,7 @@ class TorchInferenceModel : public InferenceModel {
 
   std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override {
     torch::NoGradGuard ng;
+    Autocast ac(bf16_, device_);
     const int64_t S = cfg_.vision.image_size;
     auto px = torch::from_blob(const_cast<uint8_t*>(rgb), {1, S, S, 3}, torch::kByte);
     auto f = std::make_shared<TorchFrameFeatures>();
@@ -110,6 +115,7 @@ class TorchInferenceModel : public InferenceModel {
                          std::span<const std::shared_ptr<const FrameFeatures>> frames) {
     if (tokens.empty()) throw std::invalid_argument("no tokens to run");
     torch::NoGradGuard ng;
+    Autocast ac(bf16_, device_);
     auto tok = torch::empty({1, int64_t(tokens.size())}, torch::kLong);
     auto* tp = tok.data_ptr<int64_t>();
     for (size_t i = 0; i < tokens.size(); ++i) {
@@ -136,6 +142,7 @@ class TorchInferenceModel : public InferenceModel {
   LoadedRun run_;
   ModelConfig cfg_;
   torch::Device device_;
+  bool bf16_ = false;  // forward passes under bfloat16 autocast (the KV cache then holds bf16)
   size_t train_len_ = 0;
   KvCache cache_;
   torch::Tensor previous_;  // frame_pair: the last frame this session encoded (undefined: none yet)
@@ -146,15 +153,18 @@ class TorchInferenceModel : public InferenceModel {
 
 }  // namespace
 
-std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device) {
-  return std::make_unique<TorchInferenceModel>(std::move(run), device);
+std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device,
+                                                   const std::string& precision) {
+  const bool bf16 = resolve_precision(precision, device) == "bf16";
+  return std::make_unique<TorchInferenceModel>(std::move(run), device, bf16);
 }
 
 std::unique_ptr<InferenceModel> open_inference_model(const fs::path& run_or_checkpoint, const std::string& device,
-                                                     int threads) {
+                                                     int threads, const std::string& precision) {
+  const bool bf16 = resolve_precision(precision, device) == "bf16";  // a bad value fails before the load
   if (threads > 0) at::set_num_threads(threads);
   auto run = load_run(run_or_checkpoint, device);
-  return std::make_unique<TorchInferenceModel>(std::move(run), device);
+  return std::make_unique<TorchInferenceModel>(std::move(run), device, bf16);
 }
 
 }  // namespace d2e::idm

@@ -74,7 +74,10 @@ class InferenceModel {
 };
 
 // Implemented by the model engineer in d2e_idm (libtorch): opens a run directory or a checkpoint file.
+// precision: fp32, bf16 (forward passes under bfloat16 autocast, weights fp32) or auto (bf16 on CUDA and
+// on CPUs that multiply bf16 natively, as owl idm train --precision).
 std::unique_ptr<InferenceModel> open_inference_model(const std::filesystem::path& run_or_checkpoint,
-                                                     const std::string& device = "cpu", int threads = 0);
+                                                     const std::string& device = "cpu", int threads = 0,
+                                                     const std::string& precision = "fp32");
 
 }  // namespace d2e::idm

@@ -189,7 +189,8 @@ LoadedRun load_run(const std::filesystem::path& run_or_weights, const std::strin
 
 // The inference interface over a model in memory (training's acts probe labels with the weights it is
 // training; they are shared, not copied). `run.dir` must hold the run's vocab.json.
-std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device = "cpu");
+std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::string& device = "cpu",
+                                                   const std::string& precision = "fp32");
 
 // Checks a --device string before any work: a device torch knows ("cpu", "cuda", "cuda:N"), and for
 // CUDA a libtorch built with it and a visible GPU. Throws std::invalid_argument with one line

@@ -4,6 +4,7 @@
 
 #include "data/frame_loader.hpp"
 #include "data/fsl_dataset.hpp"
+#include "idm/autocast.hpp"
 #include "idm/eval.hpp"
 #include "idm/labeler.hpp"
 #include "idm/model.hpp"
@@ -68,36 +69,6 @@ std::string resolve_precision(const std::string& precision, const std::string& d
   if (device.rfind("cuda", 0) == 0) return "bf16";
   return cpu_has_native_bf16() ? "bf16" : "fp32";
 }
-
-namespace {
-
-// The forward pass in bfloat16 (autocast) while alive; parameters, gradients and optimizer state stay fp32.
-class Autocast {
- public:
-  Autocast(bool on, const torch::Device& d) : on_(on), cuda_(d.is_cuda()) {
-    if (!on_) return;
-    if (cuda_) {
-      at::autocast::set_autocast_gpu_dtype(at::kBFloat16);
-      at::autocast::set_enabled(true);
-    } else {
-      at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
-      at::autocast::set_cpu_enabled(true);
-    }
-  }
-  ~Autocast() {
-    if (!on_) return;
-    if (cuda_) at::autocast::set_enabled(false);
-    else at::autocast::set_cpu_enabled(false);
-    at::autocast::clear_cache();
-  }
-  Autocast(const Autocast&) = delete;
-  Autocast& operator=(const Autocast&) = delete;
-
- private:
-  bool on_, cuda_;
-};
-
-}  // namespace
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -311,6 +282,10 @@ size_t reexport_safetensors(const fs::path& in, const fs::path& out) {
 LoadedRun load_run(const fs::path& p, const std::string& device) {
   check_device(device);
   LoadedRun r;
+  std::error_code ec;
+  if (!fs::exists(p, ec))
+    throw std::runtime_error(fmt::format(
+        "{}: no such model (a run directory of owl idm train, its model.safetensors or checkpoint.pt)", p.string()));
   if (fs::is_directory(p)) {
     r.dir = p;
     r.weights = fs::exists(p / "model.safetensors") ? p / "model.safetensors" : p / "checkpoint.pt";

@@ -382,3 +382,29 @@ TEST_F(IdmCliReliability, Bf16LossCurveFollowsFp32) {
   for (size_t i = 0; i < 20; ++i)
     EXPECT_NEAR(losses["bf16"][i], losses["fp32"][i], 0.02 * losses["fp32"][i]) << "step " << i + 1;
 }
+
+// Issue 25 item 6: without --model, owl idm label uses $D2E_IDM_MODEL (else the shipped model), and says
+// which model it looked for when there is none; --precision picks bf16 or fp32 labeling.
+TEST_F(IdmCliReliability, LabelWithoutModelUsesTheDefaultModel) {
+  const std::string out = (root() / "default-model.mcap").string();
+  fs::remove(out);
+  const std::string cmd = "idm label " + video() + " -o " + out + " -q --threads 1 --max-duration 0.1";
+  auto r = d2e_test::run_program("env D2E_IDM_MODEL=" + at("run") + " " + d2e_test::owl_program() + " " + cmd +
+                                 " 2>&1");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  ASSERT_TRUE(fs::exists(out));
+  EXPECT_NE(bytes(out).find(at("run")), std::string::npos) << "the label file names the model it used";
+  r = d2e_test::run_program("env D2E_IDM_MODEL=" + at("no-such-run") + " " + d2e_test::owl_program() + " " + cmd +
+                            " --overwrite 2>&1");
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.out.find("no-such-run"), std::string::npos) << r.out;
+  // the help says what the default is
+  r = owl("idm label --help");
+  EXPECT_NE(r.out.find("generalist-idm"), std::string::npos) << r.out;
+  // --precision: both label, a bad value is a usage error
+  for (const char* p : {"fp32", "bf16"}) {
+    fs::remove(out);
+    EXPECT_EQ(owl(label_cmd(at("run"), out, std::string("--precision ") + p)).rc, 0) << p;
+  }
+  EXPECT_EQ(owl(label_cmd(at("run"), out, "--precision fp8 --overwrite")).rc, 2);
+}

@@ -300,6 +300,62 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   EXPECT_LT(w2, 1e-4);
 }
 
+// Issue 25 item 3: labeling under bf16 autocast (owl idm label --precision bf16) gives the fp32 logits within
+// bf16's precision, by prefill and by cached appends (the KV cache then holds bf16), and is named in the
+// model's description (the label file's metadata).
+TEST(IdmInference, Bf16FollowsFp32) {
+  at::set_num_threads(2);
+  const int k = 4;
+  Seq s = make_seq(k);
+  torch::manual_seed(5);
+  auto c = micro(s.vocab);
+  idm::IdmModel model(c);
+  const fs::path run = write_run(*model, s.vocab, "idm_infer_precision");
+  auto fp32 = idm::open_inference_model(run, "cpu", 2, "fp32");
+  auto bf16 = idm::open_inference_model(run, "cpu", 2, "bf16");
+  EXPECT_EQ(fp32->description().find("bf16"), std::string::npos);
+  EXPECT_NE(bf16->description().find("bf16"), std::string::npos);
+  EXPECT_THROW(idm::open_inference_model(run, "cpu", 2, "fp8"), std::invalid_argument);
+  std::vector<uint8_t> rgb0(32 * 32 * 3), rgb1(32 * 32 * 3);
+  for (size_t i = 0; i < rgb0.size(); ++i) rgb0[i] = uint8_t(i * 7), rgb1[i] = uint8_t(255 - i * 3);
+  auto logits = [&](idm::InferenceModel& m, bool incremental) {
+    std::vector<std::shared_ptr<const idm::FrameFeatures>> fr{m.encode_frame(rgb0.data()), m.encode_frame(rgb1.data())};
+    if (!incremental) return m.prefill(s.tokens, fr);
+    const size_t first = 8 + k;
+    std::span<const int32_t> all(s.tokens);
+    const int32_t ctx = s.vocab.id("<IMG_CONTEXT>");
+    m.prefill(all.subspan(0, first), std::span(fr).subspan(0, 1));
+    std::vector<float> out;
+    size_t used = 1;
+    for (size_t i = first; i < s.tokens.size(); ++i) {
+      // bind frame 1 to the second image run when it starts
+      const bool img = s.tokens[i] == ctx && s.tokens[i - 1] != ctx;
+      if (img && used < fr.size()) {
+        size_t j = i;
+        while (j < s.tokens.size() && s.tokens[j] == ctx) ++j;
+        out = m.append(all.subspan(i, j - i), std::span(fr).subspan(used++, 1));
+        i = j - 1;
+      } else {
+        out = m.append(all.subspan(i, 1), {});
+      }
+    }
+    return out;
+  };
+  for (bool incremental : {false, true}) {
+    auto a = logits(*fp32, incremental), b = logits(*bf16, incremental);
+    ASSERT_EQ(a.size(), b.size());
+    double worst = 0, scale = 0, differs = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+      worst = std::max(worst, double(std::fabs(a[i] - b[i])));
+      scale = std::max(scale, double(std::fabs(a[i])));
+      differs += a[i] != b[i];
+    }
+    EXPECT_GT(differs, 0) << "bf16 ran in fp32";  // the products really were bf16
+    EXPECT_LT(worst, 0.05 * std::max(1.0, scale)) << "incremental " << incremental << " scale " << scale;
+    EXPECT_EQ(std::max_element(a.begin(), a.end()) - a.begin(), std::max_element(b.begin(), b.end()) - b.begin());
+  }
+}
+
 // Issue 25: a frame_pair model's patch embedding sees [frame, frame - previous]; the previous frame is the
 // one before in the training sequence (the frame itself for the first), and in a labeling session the last
 // frame that session encoded (none after reset_frame_history).
