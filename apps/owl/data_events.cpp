@@ -79,7 +79,7 @@ std::vector<std::string> corpus_inputs(const std::vector<std::string>& inputs,
       }
       out.push_back((fs::path(in) / e["files"].value("mcap", "")).lexically_normal().string());
       if (auto sp = e.value("split", ""); sp == "train" || sp == "test")
-        splits[fs::absolute(out.back()).lexically_normal().string()] = sp;
+        splits[fs::weakly_canonical(fs::absolute(out.back())).generic_string()] = sp;  // as the recordings are found
       ++used;
     }
     fmt::print("{}: corpus manifest: {} usable episode(s), {} failed/interrupted left out\n", in, used, left);

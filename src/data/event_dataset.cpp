@@ -292,7 +292,7 @@ EventDatasetSummary build_event_dataset(const std::vector<std::string>& inputs, 
     }
     cv.notify_all();
     bool test = is_test_episode(recs[i].episode, config.seed, config.test_fraction);
-    if (auto g = config.given_splits.find(fs::absolute(recs[i].path).lexically_normal().string());
+    if (auto g = config.given_splits.find(fs::weakly_canonical(fs::absolute(recs[i].path)).generic_string());
         g != config.given_splits.end())
       test = g->second == "test";
     json line = {{"path", recs[i].episode}, {"split", test ? "test" : "train"}};

@@ -132,6 +132,18 @@ TEST(OwlData, EventsOfACorpusKeepItsManifestSplit) {
   s = splits(d / "ev0");
   EXPECT_EQ(s["game-000/game-000.mcap"], "train");
   EXPECT_EQ(s["game-001/game-001.mcap"], "train");
+  // a corpus whose episode folders are symbolic links (a view of some games of another corpus) keeps its
+  // manifest's split too: the held-out episode stayed in training when the paths were compared unresolved
+  const fs::path view = d / "view";
+  fs::create_directories(view);
+  for (const char* id : ids) fs::create_directory_symlink(fs::absolute(corpus / id), view / id);
+  fs::copy_file(corpus / "manifest.json", view / "manifest.json");
+  r = run("data events " + view.string() + " -o " + (d / "ev-view").string() + " --intervals all");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  s = splits(d / "ev-view");
+  ASSERT_EQ(s.size(), 2u) << r.out;
+  for (const auto& [path, split] : s)
+    EXPECT_EQ(split, path.find("game-000") != std::string::npos ? "test" : "train") << path;
   fs::remove_all(d);
 }
 
