@@ -385,6 +385,7 @@ struct Injector::Impl {
   std::map<std::string, KeyCode> codes;
   std::set<KeyCode> keys_down;
   std::set<int> buttons_down;
+  bool accel_off = false;  // pointer acceleration turned off (before the first absolute move)
   KeyCode code(const std::string& k) {
     auto it = codes.find(k);
     if (it != codes.end()) return it->second;
@@ -432,7 +433,25 @@ void Injector::apply(const Action& a) {
       break;
     }
     case Action::Type::Move: XTestFakeRelativeMotionEvent(d, a.x, a.y, CurrentTime); break;
-    case Action::Type::MoveTo: XTestFakeMotionEvent(d, DefaultScreen(d), a.x, a.y, CurrentTime); break;
+    case Action::Type::MoveTo: {
+      // A relative move to the target, as a real mouse moves the cursor. XTest's absolute motion makes the
+      // X server report the target's coordinates as the raw (XI_RawMotion) values, which a recorder reads
+      // as deltas: mouse/raw of the cursor games then summed screen positions (hundreds to thousands per
+      // 50 ms). Pointer acceleration is turned off first, so that the cursor lands on the target exactly.
+      if (!impl_->accel_off) {
+        XChangePointerControl(d, True, True, 1, 1, 0);
+        impl_->accel_off = true;
+      }
+      Window root = 0, child = 0;
+      int rx = 0, ry = 0, wx = 0, wy = 0;
+      unsigned mask = 0;
+      if (!XQueryPointer(d, DefaultRootWindow(d), &root, &child, &rx, &ry, &wx, &wy, &mask)) {
+        XTestFakeMotionEvent(d, DefaultScreen(d), a.x, a.y, CurrentTime);  // another screen: place it there
+        break;
+      }
+      if (a.x != rx || a.y != ry) XTestFakeRelativeMotionEvent(d, a.x - rx, a.y - ry, CurrentTime);
+      break;
+    }
     case Action::Type::ButtonDown:
     case Action::Type::ButtonUp: {
       const bool down = a.type == Action::Type::ButtonDown;

@@ -11,8 +11,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <thread>
@@ -34,6 +36,7 @@ const std::map<std::string, int> kVk = {{"Up", 0x26},    {"Down", 0x28},   {"Lef
 struct Recorded {
   std::vector<std::pair<bool, int>> keys;
   int64_t dx = 0, dy = 0;
+  int64_t raw_events = 0, largest_raw = 0;  // mouse/raw moves, and the largest |last_x| or |last_y| of one
   int last_x = -1, last_y = -1;
 };
 
@@ -67,6 +70,8 @@ Recorded record_script(const corpus::Script& script, const std::string& name) {
     } else if (m.topic == "mouse/raw") {
       auto e = m.as<owa::RawMouseEvent>();
       r.dx += e.last_x, r.dy += e.last_y;
+      if (e.last_x || e.last_y) ++r.raw_events;
+      r.largest_raw = std::max<int64_t>({r.largest_raw, std::abs(e.last_x), std::abs(e.last_y)});
     } else if (m.topic == "mouse") {
       auto e = m.as<owa::MouseEvent>();
       r.last_x = static_cast<int>(e.x), r.last_y = static_cast<int>(e.y);
@@ -112,4 +117,11 @@ TEST(CorpusInject, AbsoluteCursorEndsWhereTheScriptEnds) {
   auto r = record_script(s, "paint");
   EXPECT_EQ(r.last_x, ex);
   EXPECT_EQ(r.last_y, ey);
+  // mouse/raw holds the cursor's moves as deltas (a mouse's report), not its positions: they sum to the
+  // displacement from where Xvfb starts the pointer (the screen's centre), and no report jumps further
+  // than the screen is wide (absolute XTest motion reported each target position as a raw "delta")
+  EXPECT_GT(r.raw_events, 20);
+  EXPECT_LE(r.largest_raw, 640);
+  EXPECT_EQ(r.dx, ex - 320);
+  EXPECT_EQ(r.dy, ey - 240);
 }
