@@ -48,7 +48,7 @@ def get(j, *ks):
 f = lambda v: "-" if v is None else f"{v:.3f}"
 print(f"wall (best of {rounds}): fp32 {best['fp32']:.1f} s, bf16 {best['bf16']:.1f} s, fp32 / bf16 {best['fp32'] / best['bf16']:.2f}")
 for name in ("fp32", "bf16", "bf16-vs-fp32"):
-    j = json.load(open(f"{out}/{name}.json"))
+    j = get(json.load(open(f"{out}/{name}.json")), "all", "pooled")  # every recording's bins together
     label = {"fp32": "fp32 vs recording", "bf16": "bf16 vs recording", "bf16-vs-fp32": "bf16 vs fp32 labels"}[name]
     print(f"{label:20s} Pearson x {f(get(j, 'mouse_move', 'pearson_x'))} y {f(get(j, 'mouse_move', 'pearson_y'))}, "
           f"keyboard {f(get(j, 'keyboard', 'key_accuracy'))}, acts {f(get(j, 'extra', 'acts_when_player_acted'))} / "

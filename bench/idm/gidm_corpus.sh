@@ -1,0 +1,174 @@
+#!/bin/bash
+# The Generalist-IDM `tiny` trained on the gameplay corpus, resumable, and scored per game on the held-out
+# (test) episodes against the no-op and motion baselines. This is how models/generalist-idm/ is made.
+#   bench/idm/gidm_corpus.sh OUT [BUILD_DIR]
+# Steps, each skipped when its output exists (so a rerun resumes where the last one stopped):
+#   1. owl corpus record --all (CORPUS="DIR..." reuses recorded corpora; EPISODES per game, EP_SECONDS each)
+#   2. owl data events (the manifest's train/test split), owl data fsl for both splits (SEQ tokens, TAU ms)
+#   3. owl idm train --epochs EPOCHS (--resume when OUT/run has a checkpoint; STOP_AFTER=N stops after N
+#      steps of this invocation, with a checkpoint, for a time-boxed session), validation on the test split
+#      every EVAL_EVERY steps with the acts probe on the first held-out episode
+#   4. every held-out episode's first LABEL_SECONDS, video only: owl idm label (fast mode), the motion
+#      baseline (fitted on the training episodes) and the no-op baseline, each scored by owl idm eval;
+#      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed
+# Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
+# EVAL_EVERY (1000), LABEL_SECONDS (30), GAMES="freedoom minetest ..." (only these games of the corpora),
+# CONFIG=FILE (owl idm train --config instead of --preset tiny),
+# EVAL_ONLY=1 (skip training: score OUT/run as it is).
+set -euo pipefail
+OUT=${1:?usage: gidm_corpus.sh OUT [BUILD_DIR]}
+root=$(cd "$(dirname "$0")/../.." && pwd)
+BUILD=${2:-$root/build}
+OWL=$BUILD/apps/owl/owl
+PY=${PY:-python3}
+[ -x "$OWL" ] || { echo "gidm_corpus.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
+EPISODES=${EPISODES:-6}
+EP_SECONDS=${EP_SECONDS:-60}
+EPOCHS=${EPOCHS:-5}
+SEQ=${SEQ:-1024}
+MICRO=${MICRO:-1}
+ACCUM=${ACCUM:-1}
+TAU=${TAU:-100}
+EVAL_EVERY=${EVAL_EVERY:-1000}
+LABEL_SECONDS=${LABEL_SECONDS:-30}
+mkdir -p "$OUT"
+say() { echo "+ $*"; }
+echo "commit $(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo '?'), $(nproc) cores," \
+  "load $(cut -d' ' -f1-3 /proc/loadavg), $(date -u +%FT%TZ)"
+read -r -a corpora <<< "${CORPUS:-$OUT/corpus}"
+CORPUS=${corpora[0]}
+if [ ! -f "$CORPUS/manifest.json" ]; then
+  say owl corpus record --all -n "$EPISODES" --seconds "$EP_SECONDS" -j 2 --max-drops 0.02 -o "$CORPUS"
+  "$OWL" corpus record --all -n "$EPISODES" --seconds "$EP_SECONDS" -j 2 --max-drops 0.02 -o "$CORPUS" -q || true
+fi
+if [ -n "${GAMES:-}" ]; then
+  # Only these games: a view of each corpus (its manifest's episodes of GAMES, the episode folders hard-linked:
+  # owl data events matches the manifest's split to the files it reads by their resolved paths).
+  views=()
+  for c in "${corpora[@]}"; do
+    v="$OUT/games/$(basename "$c")"
+    rm -rf "$v"
+    mkdir -p "$v"
+    $PY - "$c" "$v" $GAMES <<'EOF'
+import json, os, shutil, sys
+src, dst, games = sys.argv[1], sys.argv[2], set(sys.argv[3:])
+m = json.load(open(os.path.join(src, "manifest.json")))
+m["episodes"] = [e for e in m["episodes"] if e.get("game") in games]
+for e in m["episodes"]:
+    d = os.path.dirname(e["files"]["mcap"])
+    if d and not os.path.exists(os.path.join(dst, d)):
+        shutil.copytree(os.path.join(src, d), os.path.join(dst, d), copy_function=os.link)
+json.dump(m, open(os.path.join(dst, "manifest.json"), "w"), indent=1)
+EOF
+    views+=("$v")
+  done
+  corpora=("${views[@]}")
+  echo "games: $GAMES"
+fi
+if [ ! -f "$OUT/fsl-test/meta.json" ]; then
+  rm -rf "$OUT/ev" "$OUT/fsl-train" "$OUT/fsl-test"
+  say owl data events "${corpora[@]}" -o "$OUT/ev"
+  "$OWL" data events "${corpora[@]}" -o "$OUT/ev" | tail -1
+  for split in train test; do
+    say owl data fsl "$OUT/ev" --split $split -o "$OUT/fsl-$split" --image-tokens 16 --seq-len "$SEQ" --tau "$TAU"
+    "$OWL" data fsl "$OUT/ev" --split $split -o "$OUT/fsl-$split" --image-tokens 16 --seq-len "$SEQ" --tau "$TAU" |
+      tail -2 | head -1
+  done
+fi
+# The held-out episodes (their recordings), by game.
+episodes_of() {  # SPLIT: "GAME MCAP" per usable episode of that split in the corpora's manifests
+  $PY - "$1" "${corpora[@]}" <<'EOF'
+import json, os, sys
+for c in sys.argv[2:]:
+    for e in json.load(open(os.path.join(c, "manifest.json")))["episodes"]:
+        if e.get("status") == "ok" and e.get("split") == sys.argv[1]:
+            print(e["game"] + " " + os.path.join(c, e["files"]["mcap"]))
+EOF
+}
+mapfile -t test_eps < <(episodes_of test)
+((${#test_eps[@]} >= 1)) || { echo "gidm_corpus.sh: no held-out episode in $CORPUS" >&2; exit 1; }
+probe=${test_eps[0]#* }
+if [ "${EVAL_ONLY:-0}" != 1 ]; then
+  common=(--val "$OUT/fsl-test" --val-sequences 64 --eval-every "$EVAL_EVERY" --checkpoint-every 500
+    --acts-probe "$probe" --acts-probe-seconds 10 --no-progress)
+  [ -n "${STOP_AFTER:-}" ] && common+=(--stop-after "$STOP_AFTER")
+  t0=$(date +%s)
+  if [ -f "$OUT/run/checkpoint.pt" ]; then
+    say owl idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}"
+    "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}" 2>&1 | grep -v "^warning" | tail -2 || true
+  else
+    if [ -n "${CONFIG:-}" ]; then model=(--config "$CONFIG"); else model=(--preset tiny); fi
+    say owl idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
+      --grad-accum "$ACCUM" "${common[@]}"
+    "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
+      --grad-accum "$ACCUM" "${common[@]}" 2>&1 | tail -2 || true
+  fi
+  echo "training: $(($(date +%s) - t0)) s this invocation"
+fi
+[ -f "$OUT/run/model.safetensors" ] || { echo "gidm_corpus.sh: no trained weights in $OUT/run" >&2; exit 1; }
+$PY - "$OUT/run/metrics.jsonl" <<'EOF'
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
+train = [r for r in rows if "split" not in r]
+if train:
+    t = sum(r.get("step_time_s", 0) for r in train)
+    print(f"trained {train[-1]['step']} steps, epoch {train[-1].get('epoch', 0):.2f}, {t:.0f} s of steps, "
+          f"last loss {train[-1]['loss']:.3f}, {sum(r.get('tokens_per_s', 0) for r in train[-50:]) / len(train[-50:]):.0f} tok/s")
+f = lambda v: "-" if v is None else f"{v:.3f}"
+for r in rows:
+    if r.get("split") == "val":
+        a = r["accuracy_by_role"]; mp = r.get("motion_pearson") or [None, None]
+        print(f"  val step {r['step']}: loss {r['loss']:.3f}, head Pearson {f(mp[0])}/{f(mp[1])}, type {f(a.get('event_type'))}"
+              f" key {f(a.get('key'))} delta {f(a.get('delta'))} time {f(a.get('timestamp'))}")
+    elif r.get("split") == "acts_probe":
+        print(f"    acts probe: acted {f(r.get('acts_when_player_acted'))} / idle {f(r.get('acts_when_player_idle'))},"
+              f" Pearson {f(r.get('pearson_x'))} {f(r.get('pearson_y'))}, keys {f(r.get('keyboard_accuracy'))}")
+EOF
+
+# Scoring: the held-out episodes' first LABEL_SECONDS, by game (gt/GAME/EP.mcap against pred/GAME/EP.mcap).
+rm -rf "$OUT/eval"
+mkdir -p "$OUT/eval"
+if [ ! -f "$OUT/motion-params.json" ]; then
+  mapfile -t train_mcaps < <(episodes_of train | cut -d' ' -f2-)
+  "$OWL" idm baseline motion --fit "${train_mcaps[@]}" --max-duration "$LABEL_SECONDS" \
+    --save-params "$OUT/motion-params.json" >/dev/null
+fi
+label_s=0
+for entry in "${test_eps[@]}"; do
+  game=${entry%% *}
+  mcap=${entry#* }
+  ep=$(basename "$mcap" .mcap)
+  mkdir -p "$OUT/eval/gt/$game" "$OUT/eval/model/$game" "$OUT/eval/motion/$game" "$OUT/eval/noop/$game"
+  "$OWL" mcap trim "$mcap" "$OUT/eval/gt/$game/$ep.mcap" --video-start 0 --video-end "$LABEL_SECONDS" >/dev/null
+  mkv=$(ls "$OUT/eval/gt/$game/$ep"*.mkv | head -1)
+  s0=$(date +%s.%N)
+  "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/model/$game/$ep.mcap" -q
+  s1=$(date +%s.%N)
+  label_s=$($PY -c "print($label_s + $s1 - $s0)")
+  "$OWL" idm baseline motion "$mkv" --params "$OUT/motion-params.json" -o "$OUT/eval/motion/$game/$ep.mcap" >/dev/null
+  "$OWL" idm baseline noop "$mkv" -o "$OUT/eval/noop/$game/$ep.mcap" >/dev/null
+done
+for who in model motion noop; do
+  "$OWL" idm eval "$OUT/eval/gt" "$OUT/eval/$who" --markdown "$OUT/eval/$who.md" --json "$OUT/eval/$who.json" \
+    >/dev/null
+done
+$PY - "$OUT/eval" "$label_s" "$LABEL_SECONDS" "${#test_eps[@]}" <<'EOF'
+import json, sys
+d, label_s, secs, n = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+res = {w: json.load(open(f"{d}/{w}.json")) for w in ("model", "motion", "noop")}
+def get(j, *ks):
+    for k in ks:
+        if not isinstance(j, dict) or j.get(k) is None: return None
+        j = j[k]
+    return j
+f = lambda v: "   -  " if v is None else f"{v:6.3f}"
+print(f"held-out episodes: {n}, {secs:.0f} s each; labeling {n * secs / label_s:.2f}x real time (fast mode)")
+print("game         who     Pearson_x Pearson_y keyboard  acts/acted acts/idle")
+for g in sorted(res["model"].get("games", {})):
+    for w in ("model", "motion", "noop"):
+        s = get(res[w], "games", g, "pooled") or {}  # the game's bins of all its episodes together
+        print(f"{g:12s} {w:7s} {f(get(s, 'mouse_move', 'pearson_x'))}    {f(get(s, 'mouse_move', 'pearson_y'))}    "
+              f"{f(get(s, 'keyboard', 'key_accuracy'))}    {f(get(s, 'extra', 'acts_when_player_acted'))}     "
+              f"{f(get(s, 'extra', 'acts_when_player_idle'))}")
+EOF
+echo "tables: $OUT/eval/{model,motion,noop}.md; loss curve: $OUT/run/loss.svg"
