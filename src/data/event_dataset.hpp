@@ -47,8 +47,8 @@ struct EventDatasetConfig {
   unsigned shard_index = 0, shard_count = 1;
   bool follow_symlinks = false;  // follow symbolic links to directories (loops are detected and skipped)
   // Splits decided elsewhere (a gameplay corpus' manifest): absolute recording path with symbolic links
-  // resolved (fs::weakly_canonical, as find_recordings keeps them) -> "train" or "test". A recording listed here gets that split; the others
-  // the hash of test_fraction and seed.
+  // resolved (fs::weakly_canonical, as find_recordings keeps them) -> "train" or "test". A recording listed here gets
+  // that split; the others the hash of test_fraction and seed.
   std::map<std::string, std::string> given_splits;
 };
 
