@@ -1,4 +1,4 @@
-// Mixed precision of the IDM's forward passes (training, labeling, the policy): bfloat16 autocast.
+// Mixed precision of the IDM's forward passes (training and labeling): bfloat16 autocast.
 #pragma once
 
 #include <ATen/autocast_mode.h>
