@@ -52,6 +52,11 @@ static owl::Command train_cmd{
           ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
+      app.add_option("--precision", o->precision,
+                     "forward passes: fp32, bf16 (bfloat16 autocast; weights and optimizer stay fp32), or auto (bf16 "
+                     "on CPUs with AVX512_BF16 or AMX); the run keeps it, and owl sim eval acts in it")
+          ->check(CLI::IsMember({"auto", "bf16", "fp32"}))
+          ->capture_default_str();
       return owl::Run([o] {
         // Before any work or allocation (policy::train checks the same).
         if (auto bad = policy::check_train_options(*o); !bad.empty()) throw owl::UsageError(bad);

@@ -1,7 +1,9 @@
 #include "policy/policy.hpp"
 
 #include "data/npy.hpp"
+#include "idm/autocast.hpp"
 #include "idm/model.hpp"
+#include "idm/train.hpp"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -101,7 +103,10 @@ struct ResBlockImpl : torch::nn::Module {
   explicit ResBlockImpl(int64_t d)
       : ln(register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
         fc(register_module("fc", torch::nn::Linear(d, d))) {}
-  torch::Tensor forward(const torch::Tensor& x) { return x + torch::relu(fc(ln(x))); }
+  torch::Tensor forward(const torch::Tensor& x) {
+    auto xf = x.to(torch::kFloat);  // LayerNorm takes its weights' type: under autocast fc's output is bf16
+    return xf + torch::relu(fc(ln(xf)));
+  }
   torch::nn::LayerNorm ln;
   torch::nn::Linear fc;
 };
@@ -153,9 +158,10 @@ struct NetImpl : torch::nn::Module {
     auto p = proprio->forward(prop).unsqueeze(1);
     auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
     auto x = backbone->decode_embeddings(torch::cat({img, t, p, ph}, 1), mask(pixels.device()));
-    auto h = x.slice(1, x.size(1) - KA).reshape({B, cfg.chunk, kAmax * d});
+    // fp32 into the head: under autocast the decoder's output is bf16 and LayerNorm wants its weights' type
+    auto h = x.slice(1, x.size(1) - KA).to(torch::kFloat).reshape({B, cfg.chunk, kAmax * d});
     h = res2(res1(head_in->forward(h)));
-    return head_out->forward(h);
+    return head_out->forward(h.to(torch::kFloat));
   }
   Config cfg;
   idm::ModelConfig mc;
@@ -418,6 +424,11 @@ class LearnedPolicy : public sim::Policy {
         throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", config_path, o->dump()));
       oracle_goal_ = o->get<bool>();
     }
+    if (const auto p = j.find("precision"); p != j.end()) {  // runs before it was recorded: fp32
+      if (!p->is_string() || (*p != "bf16" && *p != "fp32"))
+        throw SimError(fmt::format("{}: precision is {}, expected \"bf16\" or \"fp32\"", config_path, p->dump()));
+      bf16_ = *p == "bf16";
+    }
     if (cfg_.proprio_width != kPmax + (oracle_goal_ ? sim::kOracleGoalDim : 0))
       throw SimError(fmt::format("{}: model.proprio_width {} does not fit oracle_goal {}", config_path,
                                  cfg_.proprio_width, oracle_goal_ ? "true" : "false"));
@@ -485,7 +496,12 @@ class LearnedPolicy : public sim::Policy {
       for (size_t i = 0; i < pb.lo.size(); ++i) p[i] = pb.norm(static_cast<int>(i), obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, cfg_.proprio_width}, torch::kFloat32);
       auto task = torch::full({1}, obs.task_index, torch::kInt64);
-      auto out = net_->forward(img, prop, task).contiguous();
+      torch::Tensor out;
+      {
+        idm::Autocast ac(bf16_, torch::kCPU);
+        out = net_->forward(img, prop, task);
+      }
+      out = out.to(torch::kFloat).contiguous();
       const float* o = out.data_ptr<float>();
       for (int k = 0; k < cfg_.chunk; ++k) {
         std::vector<float> a(obs.task->action_dim());
@@ -503,6 +519,7 @@ class LearnedPolicy : public sim::Policy {
   Config cfg_;
   std::string run_;
   bool oracle_goal_ = false;
+  bool bf16_ = false;  // the run's precision (config.json): act() under bf16 autocast
   Net net_{nullptr};
   std::map<std::string, Bounds> act_, prop_;
   std::deque<std::vector<float>> queue_;
@@ -532,12 +549,16 @@ std::string check_train_options(const TrainOptions& o) {
   if (!(o.lr > 0 && o.lr <= 1)) return fmt::format("--lr {}: must be in (0, 1]", o.lr);
   if (o.threads < 0 || o.threads > kMaxThreads)
     return fmt::format("--threads {}: must be 0 (libtorch's default) .. {}", o.threads, kMaxThreads);
+  if (o.precision != "auto" && o.precision != "bf16" && o.precision != "fp32")
+    return fmt::format("--precision {}: must be auto, bf16 or fp32", o.precision);
   return "";
 }
 
 TrainSummary train(const TrainOptions& o) {
   if (auto bad = check_train_options(o); !bad.empty()) throw std::invalid_argument(bad);
   if (o.threads > 0) torch::set_num_threads(o.threads);
+  const std::string precision = idm::resolve_precision(o.precision, "cpu");
+  const bool bf16 = precision == "bf16";
   torch::manual_seed(o.seed);
   Demos d = load_demos(o.demos);
   // The backbone: --init's IDM architecture unless --backbone names one; a policy run's when starting from one.
@@ -617,7 +638,12 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
-    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task));
+    torch::Tensor out;
+    {
+      idm::Autocast ac(bf16, torch::kCPU);
+      out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task));
+    }
+    out = out.to(torch::kFloat);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
@@ -651,6 +677,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"steps", o.steps},
                          {"batch", o.batch},
                          {"sampling", o.sampling},
+                         {"precision", precision},
                          {"lr", o.lr},
                          {"seed", o.seed},
                          {"first_loss", sum.first_loss},
