@@ -29,11 +29,13 @@ constexpr size_t kMaxTokens = size_t(1) << 24;  // --window, --trim-chunk, --pre
 #define D2E_MODELS_DIR "models"
 #endif
 
-// The model used without --model: $D2E_IDM_MODEL, else the shipped one (models/generalist-idm of the
-// source tree this owl was built from).
+// The shipped model: models/generalist-idm of the source tree this owl was built from.
+std::filesystem::path shipped_model() { return std::filesystem::path(D2E_MODELS_DIR) / "generalist-idm"; }
+
+// The model used without --model: $D2E_IDM_MODEL, else the shipped one.
 std::string default_model() {
   if (const char* e = std::getenv("D2E_IDM_MODEL"); e && *e) return e;
-  const std::filesystem::path shipped = std::filesystem::path(D2E_MODELS_DIR) / "generalist-idm";
+  const std::filesystem::path shipped = shipped_model();
   if (!std::filesystem::exists(shipped / "config.json"))
     throw owl::UsageError(fmt::format(
         "no --model given and no shipped model at {} (set D2E_IDM_MODEL or pass --model RUN_DIR)", shipped.string()));
@@ -58,8 +60,7 @@ static owl::Command label_cmd{
       app.add_option("INPUT", o->b.inputs, "videos, .mcap recordings, or directories of them")->required();
       app.add_option("--model", o->model,
                      "run directory or checkpoint of a trained IDM (default: $D2E_IDM_MODEL, else the shipped model " +
-                         (std::filesystem::path(D2E_MODELS_DIR) / "generalist-idm").string() +
-                         ", models/generalist-idm/README.md)");
+                         shipped_model().string() + ", models/generalist-idm/README.md)");
       app.add_option("-o,--output", o->b.output, "output directory (or OUT.mcap for a single input)")->required();
       app.add_option("--device", o->device, "cpu or cuda[:N]")->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads for the model, split between --segments (0: default)")

@@ -539,14 +539,22 @@ struct HostBatch {
   int64_t action_frames = 0;  // frames with a target
 };
 
+// The action head's prediction [N, 2] and the target [N, 2] on the batch's N frames with a target (fp32, on
+// the features' device); undefined without a head or such frames.
+std::pair<torch::Tensor, torch::Tensor> head_predictions(IdmModelImpl& model, const torch::Tensor& feats,
+                                                         const HostBatch& hb) {
+  if (!model.action_head || !hb.frames || hb.action_frames == 0) return {};
+  auto valid = hb.action_valid.to(feats.device());
+  return {model.predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}),
+          hb.motion.to(feats.device()).index({valid})};
+}
+
 // The auxiliary action loss of a batch, summed over the frames with a target: smooth-L1 of the mouse delta
 // (pixels); with the frame count.
 std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
   namespace Fn = torch::nn::functional;
-  if (!model.action_head || !hb.frames || hb.action_frames == 0) return {torch::Tensor(), 0};
-  auto valid = hb.action_valid.to(feats.device());
-  auto pred = model.predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
-  auto motion = hb.motion.to(feats.device()).index({valid});
+  auto [pred, motion] = head_predictions(model, feats, hb);
+  if (!pred.defined()) return {torch::Tensor(), 0};
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
 }
 
@@ -1195,11 +1203,8 @@ int train(const TrainOptions& o) {
           Autocast ac(bf16, device);
           auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
           lg = model->forward(hb.tokens.to(device), feats);
-          if (model->action_head && hb.action_frames > 0) {
-            auto valid = hb.action_valid.to(feats.device());
-            auto p =
-                model->predict_actions(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}).cpu().contiguous();
-            auto t = hb.motion.index({hb.action_valid}).contiguous();
+          if (auto [pd, td] = head_predictions(*model, feats, hb); pd.defined()) {
+            auto p = pd.cpu().contiguous(), t = td.cpu().contiguous();
             for (int64_t i = 0; i < p.size(0); ++i)
               for (int axis = 0; axis < 2; ++axis) {
                 motion_pred[axis].push_back(p.data_ptr<float>()[i * 2 + axis]);

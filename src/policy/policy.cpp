@@ -103,10 +103,7 @@ struct ResBlockImpl : torch::nn::Module {
   explicit ResBlockImpl(int64_t d)
       : ln(register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})))),
         fc(register_module("fc", torch::nn::Linear(d, d))) {}
-  torch::Tensor forward(const torch::Tensor& x) {
-    auto xf = x.to(torch::kFloat);  // LayerNorm takes its weights' type: under autocast fc's output is bf16
-    return xf + torch::relu(fc(ln(xf)));
-  }
+  torch::Tensor forward(const torch::Tensor& x) { return x + torch::relu(fc(ln(x))); }
   torch::nn::LayerNorm ln;
   torch::nn::Linear fc;
 };
@@ -150,18 +147,23 @@ struct NetImpl : torch::nn::Module {
         .masked_fill(blocked, -std::numeric_limits<float>::infinity());
   }
   // pixels [B,S,S,3] u8 at the backbone's size, proprio [B, proprio_width], task [B] i64 -> normalised chunk
-  // [B, K, 4]
-  torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task) {
+  // [B, K, 4] (fp32). bf16: the backbone runs under bfloat16 autocast; the head stays fp32 (its LayerNorms
+  // take their weights' type, so autocast's bf16 activations would not pass them).
+  torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task,
+                        bool bf16 = false) {
     const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
-    auto img = backbone->encode_frames(pixels);  // [B, image tokens, d]
-    auto t = task_embed(task).unsqueeze(1);
-    auto p = proprio->forward(prop).unsqueeze(1);
-    auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
-    auto x = backbone->decode_embeddings(torch::cat({img, t, p, ph}, 1), mask(pixels.device()));
-    // fp32 into the head: under autocast the decoder's output is bf16 and LayerNorm wants its weights' type
+    torch::Tensor x;
+    {
+      idm::Autocast ac(bf16, pixels.device());
+      auto img = backbone->encode_frames(pixels);  // [B, image tokens, d]
+      auto t = task_embed(task).unsqueeze(1);
+      auto p = proprio->forward(prop).unsqueeze(1);
+      auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
+      x = backbone->decode_embeddings(torch::cat({img, t, p, ph}, 1), mask(pixels.device()));
+    }
     auto h = x.slice(1, x.size(1) - KA).to(torch::kFloat).reshape({B, cfg.chunk, kAmax * d});
     h = res2(res1(head_in->forward(h)));
-    return head_out->forward(h.to(torch::kFloat));
+    return head_out->forward(h);
   }
   Config cfg;
   idm::ModelConfig mc;
@@ -496,12 +498,7 @@ class LearnedPolicy : public sim::Policy {
       for (size_t i = 0; i < pb.lo.size(); ++i) p[i] = pb.norm(static_cast<int>(i), obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, cfg_.proprio_width}, torch::kFloat32);
       auto task = torch::full({1}, obs.task_index, torch::kInt64);
-      torch::Tensor out;
-      {
-        idm::Autocast ac(bf16_, torch::kCPU);
-        out = net_->forward(img, prop, task);
-      }
-      out = out.to(torch::kFloat).contiguous();
+      auto out = net_->forward(img, prop, task, bf16_).contiguous();
       const float* o = out.data_ptr<float>();
       for (int k = 0; k < cfg_.chunk; ++k) {
         std::vector<float> a(obs.task->action_dim());
@@ -638,12 +635,7 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
-    torch::Tensor out;
-    {
-      idm::Autocast ac(bf16, torch::kCPU);
-      out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task));
-    }
-    out = out.to(torch::kFloat);
+    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
