@@ -47,7 +47,7 @@ struct TrainOptions {
   // The forward passes: fp32, bf16 (autocast; weights, gradients and AdamW state stay fp32, the L1 loss is
   // taken in fp32) or auto (bf16 on CPUs that multiply bf16 natively, as owl idm train). The run keeps it in
   // config.json, and owl sim eval acts in the same precision. Default auto: bench/vapt/train_precision.sh
-  // measured bf16 1.48x faster end to end here, with the same L1 curve.
+  // measured bf16 1.63x faster end to end here, with the same L1 curve.
   std::string precision = "auto";
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
