@@ -28,7 +28,7 @@ import torch.nn.functional as F
 
 # d2e's defaults (src/idm/config.hpp) for fields a config leaves out
 VISION = dict(image_size=64, patch_size=8, hidden=128, layers=2, heads=4, mlp=512, downsample=2, ln_eps=1e-6,
-              frame_pair=False)
+              frame_pair=False, conv_stem=0)
 LM = dict(hidden=256, layers=4, heads=4, kv_heads=2, ffn=704, rms_eps=1e-6, rope_theta=1e6, tie_embeddings=True)
 MEAN, STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
 
@@ -56,11 +56,20 @@ def read_safetensors(path):
     return tensors, meta
 
 
+def stem_channels(v, i):
+    """Outputs of the conv stem's layer i (VisionConfig::stem_channels)."""
+    return max(8, v["hidden"] >> (v["conv_stem"] - i))
+
+
 def expected_shapes(v, lm, vocab, action_head):
     """The parameters d2e's IdmModel has for this config (expected_parameter_shapes in src/idm/model.cpp)."""
     d, D, hd, g = v["hidden"], lm["hidden"], lm["hidden"] // lm["heads"], v["image_size"] // v["patch_size"]
     kv, c, P, r = lm["kv_heads"] * hd, 6 if v["frame_pair"] else 3, v["patch_size"], v["downsample"]
-    s = {"vision.patch_embed.weight": [d, c, P, P], "vision.patch_embed.bias": [d], "vision.pos_embed": [1, g * g, d]}
+    s = {"vision.patch_embed.bias": [d], "vision.pos_embed": [1, g * g, d]}
+    for i in range(v["conv_stem"]):  # 3x3 stride-2 convolutions before the patch embedding
+        s.update({f"vision.stem.{i}.weight": [stem_channels(v, i), c, 3, 3], f"vision.stem.{i}.bias": [stem_channels(v, i)]})
+        c, P = stem_channels(v, i), P // 2
+    s["vision.patch_embed.weight"] = [d, c, P, P]
     for i in range(v["layers"]):
         b = f"vision.blocks.{i}."
         s.update({b + "norm1.weight": [d], b + "norm1.bias": [d], b + "norm2.weight": [d], b + "norm2.bias": [d],
@@ -130,7 +139,10 @@ class GeneralistIDM:
         x = norm(frames)
         if v["frame_pair"]:  # channels [frame, frame - previous]
             x = torch.cat([x, x - norm(previous) if previous is not None else torch.zeros_like(x)], 1)
-        x = F.conv2d(x, w["vision.patch_embed.weight"], w["vision.patch_embed.bias"], stride=v["patch_size"])
+        for i in range(v["conv_stem"]):
+            x = F.gelu(F.conv2d(x, w[f"vision.stem.{i}.weight"], w[f"vision.stem.{i}.bias"], stride=2, padding=1))
+        k = v["patch_size"] >> v["conv_stem"]
+        x = F.conv2d(x, w["vision.patch_embed.weight"], w["vision.patch_embed.bias"], stride=k)
         x = x.flatten(2).transpose(1, 2) + w["vision.pos_embed"]  # [F, P, d]
         N, T, d = x.shape
         H = v["heads"]

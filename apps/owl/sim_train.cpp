@@ -45,6 +45,16 @@ static owl::Command train_cmd{
       app.add_option("--steps", o->steps, "optimizer steps")->capture_default_str();
       app.add_option("--batch", o->batch, "batch size (1..4096)")->capture_default_str();
       app.add_option("--lr", o->lr, "AdamW learning rate, in (0, 1]")->capture_default_str();
+      app.add_option("--shift", o->shift,
+                     "image augmentation: shift each training image by up to N pixels in x and y at the backbone's "
+                     "input size (edges repeated; 0: none)")
+          ->capture_default_str();
+      app.add_option("--schedule", o->schedule,
+                     "learning rate: constant, or cosine (linear warm-up over --warmup steps, then cosine decay to "
+                     "0.1 x --lr)")
+          ->check(CLI::IsMember({"constant", "cosine"}))
+          ->capture_default_str();
+      app.add_option("--warmup", o->warmup, "warm-up steps of --schedule cosine (0..--steps)")->capture_default_str();
       app.add_option("--chunk", o->chunk, "actions per chunk (K, 1..256)")->capture_default_str();
       app.add_option("--sampling", o->sampling,
                      "how training steps are drawn: task (a task uniformly, then one of its steps) or uniform (any "

@@ -86,6 +86,9 @@ void ModelConfig::validate() const {
   need(v.hidden > 0 && v.heads > 0 && v.hidden % v.heads == 0,
        fmt::format("vision.hidden {} must be divisible by vision.heads {}", v.hidden, v.heads));
   need(v.layers >= 0 && v.mlp > 0, "vision.layers >= 0 and vision.mlp > 0");
+  need(v.conv_stem >= 0 && v.conv_stem <= 6 && v.patch_size % (1 << v.conv_stem) == 0,
+       fmt::format("vision.conv_stem {} must be 0..6 with vision.patch_size {} divisible by 2^conv_stem", v.conv_stem,
+                   v.patch_size));
   need(positive_finite(v.ln_eps) && v.ln_eps <= 1,
        fmt::format("vision.ln_eps {} must be a positive number of at most 1", v.ln_eps));
   need(lm.hidden > 0 && lm.heads > 0 && lm.hidden % lm.heads == 0,
@@ -120,6 +123,7 @@ json ModelConfig::to_json() const {
             {"downsample", vision.downsample},
             {"ln_eps", vision.ln_eps},
             {"frame_pair", vision.frame_pair},
+            {"conv_stem", vision.conv_stem},
             {"tokens_per_frame", vision.tokens_per_frame()}}},
           {"lm",
            {{"hidden", lm.hidden},
@@ -157,6 +161,7 @@ ModelConfig ModelConfig::from_json(const json& j) {
     get_if(v, "model.vision.", "downsample", c.vision.downsample);
     get_if(v, "model.vision.", "ln_eps", c.vision.ln_eps);
     get_if(v, "model.vision.", "frame_pair", c.vision.frame_pair);
+    get_if(v, "model.vision.", "conv_stem", c.vision.conv_stem);
   }
   if (j.contains("lm")) {
     const json& l = section(j, "lm", "the language model");
@@ -208,7 +213,9 @@ ModelConfig ModelConfig::preset(const std::string& name) {
 int64_t ModelConfig::parameter_count() const {
   const auto& v = vision;
   int64_t d = v.hidden, P = int64_t(v.grid()) * v.grid();
-  int64_t vis = int64_t(v.input_channels()) * v.patch_size * v.patch_size * d + d + P * d;
+  int64_t vis = int64_t(v.patch_input_channels()) * v.patch_kernel() * v.patch_kernel() * d + d + P * d;
+  for (int i = 0; i < v.conv_stem; ++i)
+    vis += int64_t(i ? v.stem_channels(i - 1) : v.input_channels()) * 9 * v.stem_channels(i) + v.stem_channels(i);
   vis += int64_t(v.layers) * (4 * d + (3 * d * d + 3 * d) + (d * d + d) + (d * v.mlp + v.mlp) + (v.mlp * d + d));
   int64_t pin = d * v.downsample * v.downsample, D = lm.hidden;
   int64_t proj = 2 * pin + pin * D + D + D * D + D;
@@ -228,10 +235,15 @@ double ModelConfig::lm_flops_per_token(int context) const {
 double ModelConfig::vision_flops_per_frame() const {
   const auto& v = vision;
   double d = v.hidden, P = double(v.grid()) * v.grid();
-  double per_tok = double(v.input_channels()) * v.patch_size * v.patch_size * d +
+  double stem = 0;  // MACs of the conv stem over the whole frame
+  for (int i = 0; i < v.conv_stem; ++i) {
+    const double side = double(v.image_size) / (2 << i);
+    stem += side * side * 9.0 * (i ? v.stem_channels(i - 1) : v.input_channels()) * v.stem_channels(i);
+  }
+  double per_tok = double(v.patch_input_channels()) * v.patch_kernel() * v.patch_kernel() * d +
                    v.layers * (4 * d * d + 2 * d * v.mlp + 2 * P * d);
   double pin = d * v.downsample * v.downsample;
-  return 2.0 * (P * per_tok + image_tokens() * (pin * lm.hidden + double(lm.hidden) * lm.hidden));
+  return 2.0 * (stem + P * per_tok + image_tokens() * (pin * lm.hidden + double(lm.hidden) * lm.hidden));
 }
 
 json TrainConfig::to_json() const {

@@ -5,6 +5,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -28,7 +29,16 @@ struct VisionConfig {
   // a small model trained from scratch did not learn (docs/results/idm-pan-probe.md, round 3). The
   // previous frame of a sequence's (or a labeling session's) first frame is the frame itself.
   bool frame_pair = false;
+  // A convolutional stem (Xiao et al. 2021, "Early convolutions help transformers see better"): conv_stem
+  // 3x3 stride-2 convolutions (GELU after each) before the patch embedding, which then takes
+  // patch_size / 2^conv_stem pixels of the stem's output per patch. 0: the plain patchify convolution. The
+  // stem's layer i has stem_channels(i) outputs. A sim policy trained from scratch did not locate a small
+  // marker with the plain patchify (docs/results/vapt-image.md).
+  int conv_stem = 0;
   int input_channels() const { return frame_pair ? 6 : 3; }
+  int stem_channels(int i) const { return std::max(8, hidden >> (conv_stem - i)); }
+  int patch_input_channels() const { return conv_stem ? stem_channels(conv_stem - 1) : input_channels(); }
+  int patch_kernel() const { return patch_size >> conv_stem; }
   int grid() const { return image_size / patch_size; }
   int tokens_per_frame() const { return (grid() / downsample) * (grid() / downsample); }
 };

@@ -39,9 +39,16 @@ torch::Tensor VitBlockImpl::forward(const torch::Tensor& x) {
 }
 
 VisionImpl::VisionImpl(const VisionConfig& c) : cfg(c) {
+  stem = register_module("stem", torch::nn::ModuleList());
+  for (int i = 0; i < c.conv_stem; ++i)
+    stem->push_back(torch::nn::Conv2d(
+        torch::nn::Conv2dOptions(i ? c.stem_channels(i - 1) : c.input_channels(), c.stem_channels(i), 3)
+            .stride(2)
+            .padding(1)));
   patch_embed = register_module(
       "patch_embed",
-      torch::nn::Conv2d(torch::nn::Conv2dOptions(c.input_channels(), c.hidden, c.patch_size).stride(c.patch_size)));
+      torch::nn::Conv2d(
+          torch::nn::Conv2dOptions(c.patch_input_channels(), c.hidden, c.patch_kernel()).stride(c.patch_kernel())));
   pos_embed = register_parameter("pos_embed", torch::zeros({1, int64_t(c.grid()) * c.grid(), c.hidden}));
   mean = register_buffer("mean", torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1}));
   stdev = register_buffer("std", torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1}));
@@ -64,6 +71,7 @@ torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8, const torch::T
   auto x = norm(pixels_u8);
   if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
     x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
+  for (auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
   x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;  // [F, P, d]
   for (auto& b : *blocks) x = b->as<VitBlock>()->forward(x);
   return x;
@@ -164,8 +172,13 @@ std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const Mode
   c.validate();
   std::map<std::string, std::vector<int64_t>> p;
   const auto& v = c.vision;
-  const int64_t d = v.hidden, P = v.patch_size, G = int64_t(v.grid()) * v.grid();
-  p["vision.patch_embed.weight"] = {d, c.vision.input_channels(), P, P};
+  const int64_t d = v.hidden, G = int64_t(v.grid()) * v.grid();
+  for (int i = 0; i < v.conv_stem; ++i) {
+    p[fmt::format("vision.stem.{}.weight", i)] = {v.stem_channels(i), i ? v.stem_channels(i - 1) : v.input_channels(),
+                                                  3, 3};
+    p[fmt::format("vision.stem.{}.bias", i)] = {v.stem_channels(i)};
+  }
+  p["vision.patch_embed.weight"] = {d, v.patch_input_channels(), v.patch_kernel(), v.patch_kernel()};
   p["vision.patch_embed.bias"] = {d};
   p["vision.pos_embed"] = {1, G, d};
   for (int i = 0; i < v.layers; ++i) {
@@ -214,6 +227,16 @@ void IdmModelImpl::init_weights() {
     if (norm_w && name.ends_with(".weight")) t.fill_(1.0);
     else if (name.ends_with(".bias")) t.zero_();
     else t.normal_(0.0, 0.02);
+  }
+  // A conv stem keeps its signal: fan-in scaled weights (He for the GELU layers), as N(0, 0.02) through three
+  // small convolutions would leave the patch embedding a near-zero input.
+  if (cfg_.vision.conv_stem > 0) {
+    for (auto& m : vision->stem->children()) {
+      auto& w = m->as<torch::nn::Conv2d>()->weight;
+      w.normal_(0.0, std::sqrt(2.0 / double(w.size(1) * w.size(2) * w.size(3))));
+    }
+    auto& w = vision->patch_embed->weight;
+    w.normal_(0.0, std::sqrt(1.0 / double(w.size(1) * w.size(2) * w.size(3))));
   }
 }
 

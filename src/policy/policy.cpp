@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -537,6 +538,25 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
   return 0;  // not reached: present > 0
 }
 
+double learning_rate(const TrainOptions& o, int step) {
+  if (o.schedule != "cosine") return o.lr;
+  if (step <= o.warmup) return o.lr * step / std::max(1, o.warmup);
+  const int rest = o.steps - o.warmup;
+  const double t = rest <= 1 ? 1.0 : static_cast<double>(step - o.warmup - 1) / (rest - 1);  // 0 .. 1
+  constexpr double kFloor = 0.1;
+  return o.lr * (kFloor + (1 - kFloor) * 0.5 * (1 + std::cos(M_PI * t)));
+}
+
+void shift_image(const uint8_t* src, uint8_t* dst, int size, int dx, int dy) {
+  for (int y = 0; y < size; ++y) {
+    const int sy = std::clamp(y + dy, 0, size - 1);
+    for (int x = 0; x < size; ++x) {
+      const int sx = std::clamp(x + dx, 0, size - 1);
+      std::memcpy(dst + (static_cast<size_t>(y) * size + x) * 3, src + (static_cast<size_t>(sy) * size + sx) * 3, 3);
+    }
+  }
+}
+
 std::string check_train_options(const TrainOptions& o) {
   if (o.steps < 1) return fmt::format("--steps {}: must be at least 1", o.steps);
   if (o.batch < 1 || o.batch > kMaxBatch) return fmt::format("--batch {}: must be 1..{}", o.batch, kMaxBatch);
@@ -548,6 +568,10 @@ std::string check_train_options(const TrainOptions& o) {
     return fmt::format("--threads {}: must be 0 (libtorch's default) .. {}", o.threads, kMaxThreads);
   if (o.precision != "auto" && o.precision != "bf16" && o.precision != "fp32")
     return fmt::format("--precision {}: must be auto, bf16 or fp32", o.precision);
+  if (o.shift < 0 || o.shift > kMaxShift) return fmt::format("--shift {}: must be 0..{} pixels", o.shift, kMaxShift);
+  if (o.schedule != "constant" && o.schedule != "cosine")
+    return fmt::format("--schedule {}: must be constant or cosine", o.schedule);
+  if (o.warmup < 0 || o.warmup > o.steps) return fmt::format("--warmup {}: must be 0..--steps ({})", o.warmup, o.steps);
   return "";
 }
 
@@ -635,6 +659,18 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
+    if (o.shift > 0) {
+      const int S = static_cast<int>(img.size(1));
+      auto shifted = torch::empty_like(img);
+      std::uniform_int_distribution<int> off(-o.shift, o.shift);
+      for (int b = 0; b < o.batch; ++b) {
+        const int dx = off(rng), dy = off(rng);
+        shift_image(img[b].data_ptr<uint8_t>(), shifted[b].data_ptr<uint8_t>(), S, dx, dy);
+      }
+      img = shifted;
+    }
+    const double lr = learning_rate(o, step);
+    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
@@ -671,6 +707,9 @@ TrainSummary train(const TrainOptions& o) {
                          {"sampling", o.sampling},
                          {"precision", precision},
                          {"lr", o.lr},
+                         {"schedule", o.schedule},
+                         {"warmup", o.warmup},
+                         {"shift", o.shift},
                          {"seed", o.seed},
                          {"first_loss", sum.first_loss},
                          {"final_loss", sum.final_loss}};

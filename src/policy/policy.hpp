@@ -19,6 +19,7 @@
 
 #include "sim/policy.hpp"
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <random>
@@ -30,6 +31,7 @@ namespace d2e::policy {
 inline constexpr int kMaxBatch = 4096;
 inline constexpr int kMaxChunk = 256;
 inline constexpr int kMaxThreads = 1024;
+inline constexpr int kMaxShift = 64;
 
 struct TrainOptions {
   std::string demos;  // folder written by owl sim demos
@@ -49,11 +51,24 @@ struct TrainOptions {
   // config.json, and owl sim eval acts in the same precision. Default auto: bench/vapt/train_precision.sh
   // measured bf16 1.63x faster end to end here, with the same L1 curve.
   std::string precision = "auto";
+  // Image augmentation (openvla-oft, DrQ): each training image is shifted by up to `shift` pixels in x and y at
+  // the backbone's input size (edge pixels repeated), a new shift per sample and step. 0: none.
+  int shift = 0;
+  // Learning-rate schedule: "constant", or "cosine" (linear warm-up over `warmup` steps, then cosine decay to
+  // 0.1 x lr at the last step).
+  std::string schedule = "constant";
+  int warmup = 0;
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
 
 // Draws one training step index among `step_task.size()` steps (step_task[i] = the task of step i) as
 // `sampling` says ("task" or "uniform"; by_task holds the step indices of each task, empty ones allowed).
+// The learning rate of step `step` (1-based) of `options.steps` under options.schedule and options.warmup.
+double learning_rate(const TrainOptions& options, int step);
+
+// The augmentation of TrainOptions::shift on one S x S RGB image (row-major, 3 bytes a pixel): dst's pixel
+// (x, y) is src's (x + dx, y + dy), coordinates clamped to the image (edge pixels repeated).
+void shift_image(const uint8_t* src, uint8_t* dst, int size, int dx, int dy);
 int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t steps, const std::string& sampling,
                     std::mt19937_64& rng);
 
@@ -64,7 +79,8 @@ struct TrainSummary {
 };
 
 // What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
-// batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads.
+// batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads, shift 0..kMaxShift, schedule
+// constant or cosine, warmup 0..steps.
 std::string check_train_options(const TrainOptions& options);
 
 // Throws std::invalid_argument (check_train_options) before any work when an option is out of range.

@@ -491,12 +491,32 @@ TEST(IdmModel, ExpectedParameterShapesAreTheModels) {
   auto tied = micro(s.vocab), untied = micro(s.vocab), tiny = idm::ModelConfig::preset("tiny");
   untied.lm.tie_embeddings = false;
   tiny.vocab_size = tied.vocab_size;
-  for (const auto& c : {tied, untied, tiny}) {
+  auto stem = tiny;  // the convolutional stem: 3 stride-2 convolutions, then a 1 x 1 patch embedding
+  stem.name = "stem";
+  stem.vision.conv_stem = 3;
+  for (const auto& c : {tied, untied, tiny, stem}) {
     idm::IdmModel model(c);
     std::map<std::string, std::vector<int64_t>> actual;
-    for (const auto& p : model->named_parameters()) actual[p.key()] = p.value().sizes().vec();
+    int64_t n = 0;
+    for (const auto& p : model->named_parameters()) actual[p.key()] = p.value().sizes().vec(), n += p.value().numel();
     EXPECT_EQ(idm::expected_parameter_shapes(c), actual) << c.name << " tied " << c.lm.tie_embeddings;
+    EXPECT_EQ(n, c.parameter_count()) << c.name;
   }
+  idm::IdmModel with_stem(stem);
+  const auto shapes = idm::expected_parameter_shapes(stem);
+  EXPECT_EQ(shapes.at("vision.stem.0.weight"), (std::vector<int64_t>{16, 6, 3, 3}));
+  EXPECT_EQ(shapes.at("vision.stem.2.weight"), (std::vector<int64_t>{64, 32, 3, 3}));
+  EXPECT_EQ(shapes.at("vision.patch_embed.weight"), (std::vector<int64_t>{128, 64, 1, 1}));
+  EXPECT_EQ(idm::ModelConfig::from_json(stem.to_json()).vision.conv_stem, 3);
+  EXPECT_EQ(idm::ModelConfig::from_json({{"vision", {{"image_size", 32}}}, {"vocab_size", 8}}).vision.conv_stem,
+            0);  // runs before it
+  // the stem's frame features differ from the plain model's and still have the tokens the LM expects
+  auto px = torch::randint(0, 256, {2, 64, 64, 3}, torch::kByte);
+  auto f = with_stem->encode_frames(px);
+  EXPECT_EQ(f.sizes().vec(), (std::vector<int64_t>{2, stem.image_tokens(), stem.lm.hidden}));
+  EXPECT_GT(f.std().item<double>(), 0.01);  // the signal survives the stem's initialisation
+  stem.vision.conv_stem = 4;                // patch 8 is not divisible by 16
+  EXPECT_THROW(stem.validate(), std::invalid_argument);
 }
 
 // Issue 28 items 20 and 23: config fields are typed and range-checked, and errors name the field.

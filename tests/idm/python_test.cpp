@@ -265,6 +265,19 @@ TEST_F(IdmPython, UntiedSingleKvHeadModelMatchesD2e) {
   check(*m, write_run(*m, ds, "variant"), ds, 0);
 }
 
+// The convolutional stem (vision.conv_stem: 3x3 stride-2 convolutions before a smaller patch embedding) with
+// frame_pair's 6 input channels.
+TEST_F(IdmPython, ConvStemModelMatchesD2e) {
+  data::FslDataset ds((root() / "fsl").string());
+  auto c = tiny_like(ds.vocabulary());
+  c.name = "stem";
+  c.vision.conv_stem = 2;
+  ASSERT_TRUE(c.vision.frame_pair);
+  ASSERT_EQ(c.vision.patch_kernel(), c.vision.patch_size / 4);
+  auto m = make_model(c, 14);
+  check(*m, write_run(*m, ds, "stem"), ds, 0);
+}
+
 // BF16 weights read as d2e's model with those weights rounded to bf16; a missing tensor is an error naming it.
 TEST_F(IdmPython, ReadsBf16WeightsAndNamesAMissingTensor) {
   data::FslDataset ds((root() / "fsl").string());

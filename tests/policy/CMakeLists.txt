@@ -4,6 +4,7 @@ if(TARGET owl AND TARGET d2e_policy)
 endif()
 if(TARGET d2e_policy)
   d2e_add_test(NAME policy_sampling_test SOURCES sampling_test.cpp LIBS d2e_policy LABELS policy)
+  d2e_add_test(NAME policy_augment_test SOURCES augment_test.cpp LIBS d2e_policy LABELS policy)
 endif()
 if(TARGET owl AND TARGET d2e_policy)
   # Issue 26 item 1: the oracle must solve reach >= 95 % (about 2 minutes: label slow).

@@ -89,6 +89,17 @@ TEST_F(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromAnotherRun) {
   // A task the run never saw is refused.
   EXPECT_EQ(run_owl("sim eval --policy " + run + " -t nav -k 1 -q").rc, 1);
 
+  // The shift augmentation and the cosine schedule are recorded with the run (a run before them: none, constant).
+  EXPECT_EQ(cfg["shift"], 0);
+  EXPECT_EQ(cfg["schedule"], "constant");
+  r = run_owl("sim train " + demos + " -o " + (dir / "aug").string() +
+              " --steps 3 --shift 2 --schedule cosine --warmup 1" + small);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto aug = read_json(dir / "aug" / "config.json");
+  EXPECT_EQ(aug["shift"], 2);
+  EXPECT_EQ(aug["schedule"], "cosine");
+  EXPECT_EQ(aug["warmup"], 1);
+
   // The trained run's backbone starts a new run (its architecture taken from it; lower first loss than scratch).
   r = run_owl("sim train " + demos + " -o " + (dir / "init").string() + " --steps 25 --init " + run +
               " --batch 16 --chunk 4 --threads 1 --lr 1e-3");
@@ -328,7 +339,8 @@ TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
 // given does not exist, which would be exit 1 once the demos are read.
 TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
   const std::string cmd = "sim train /nonexistent/demos -o /nonexistent/run ";
-  for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1"}) {
+  for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1", "--shift 65",
+                            "--schedule step", "--warmup 5 --steps 2"}) {
     auto r = run_owl(cmd + flags);
     EXPECT_EQ(r.rc, 2) << flags << ": " << r.out;
     EXPECT_NE(r.out.find(std::string(flags).substr(0, std::string(flags).find(' '))), std::string::npos)
