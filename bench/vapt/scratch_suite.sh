@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# Issue 26 item 2: one from-scratch policy on the whole sim suite (reach, push, pick_place, stack, nav), camera
+# and proprio only, trained on the scripted experts' demos and evaluated on 50 seeded episodes per task (the seeds
+# docs/results/vapt.md uses). Steps are skipped when their output exists, so a rerun resumes.
+#   bench/vapt/scratch_suite.sh OUT
+# Environment: BACKBONE (micro64s: docs/results/vapt-image.md's micro64 with the conv stem; or tiny-stem, or any
+# preset / model-config file), EPISODES (demos per task, 1000), STEPS (15000, the paper's fine-tuning length),
+# LR (1e-3 for micro64s, else 3e-4), CHUNK (1: closed loop), WARMUP (200), BATCH (32), THREADS (2).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+[ $# -eq 1 ] || { sed -n 2,8p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+OUT="$1"
+BACKBONE="${BACKBONE:-micro64s}"
+EPISODES="${EPISODES:-1000}"
+STEPS="${STEPS:-15000}"
+CHUNK="${CHUNK:-1}"
+WARMUP="${WARMUP:-200}"
+BATCH="${BATCH:-32}"
+THREADS="${THREADS:-2}"
+OWL="$root/build/apps/owl/owl"
+[ -x "$OWL" ] || { echo "scratch_suite.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
+mkdir -p "$OUT"
+cd "$OUT"
+case "$BACKBONE" in
+  micro64s)
+    cat >micro64s.json <<'EOF'
+{"preset": "tiny", "name": "micro64-stem",
+ "vision": {"image_size": 64, "patch_size": 8, "hidden": 64, "layers": 1, "heads": 2, "mlp": 128, "conv_stem": 3},
+ "lm": {"hidden": 64, "layers": 2, "heads": 2, "kv_heads": 1, "ffn": 128}}
+EOF
+    spec=micro64s.json
+    LR="${LR:-1e-3}"
+    ;;
+  tiny-stem)
+    echo '{"preset": "tiny", "name": "tiny-stem", "vision": {"conv_stem": 3}}' >tiny-stem.json
+    spec=tiny-stem.json
+    LR="${LR:-3e-4}"
+    ;;
+  *)
+    spec="$BACKBONE"
+    LR="${LR:-3e-4}"
+    ;;
+esac
+echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
+  "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK"
+if [ ! -f demos/dataset.json ]; then
+  t0=$(date +%s)
+  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size 64 -q -o demos
+  echo "demos: $(($(date +%s) - t0)) s"
+fi
+if [ ! -f run/policy.pt ]; then
+  t0=$(date +%s)
+  "$OWL" sim train demos -o run --backbone "$spec" --steps "$STEPS" --batch "$BATCH" --lr "$LR" --chunk "$CHUNK" \
+    --schedule cosine --warmup "$WARMUP" --seed 0 --threads "$THREADS" 2>train.log | tail -1
+  echo "train: $(($(date +%s) - t0)) s"
+fi
+if [ ! -f eval.json ]; then
+  t0=$(date +%s)
+  "$OWL" sim eval --policy run -k 50 --seed 1000000 -q --json eval.json >eval.txt
+  echo "eval: $(($(date +%s) - t0)) s"
+fi
+cat eval.txt
