@@ -6,18 +6,20 @@
 #   bench/vapt/reach_image.sh OUT [VARIANT ...]        (default: all, in the order below)
 # Variants on the scene before its stem was made visible (OUT/scenes-thin: a 0.6 cm stem at 35 % opacity):
 # base (micro64, patchify, constant lr 1e-3, 1500 steps), patch4, stem (conv stem), stem-shift (+ --shift 4),
-# base-6k (base for 6000 steps), base-cos (cosine schedule with 200 warm-up steps, 6000 steps), stem-cos, stem-cos-5k (5000 demos, not 1000).
+# base-6k (base for 6000 steps), base-cos (cosine schedule with 200 warm-up steps, 6000 steps), stem-cos,
+# stem-cos-5k (5000 demos, not 1000).
 # On the scenes of the tree (sim/scenes, the opaque 1.2 cm stem): visible (stem-cos's recipe), shadow (the same
-# with the key light casting shadows, OUT/scenes-shadow), tiny-stem (the tiny preset with the conv stem, 5000
+# with the key light casting shadows, OUT/scenes-shadow), visible-128 (128 px demos, micro128s: a 4-layer conv
+# stem to 16 px patches, the same 16 image tokens), tiny-stem (the tiny preset with the conv stem, 5000
 # demos, lr 3e-4, 6000 steps).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -ge 1 ] || { sed -n 2,9p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,14p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 shift
 VARIANTS=("$@")
 [ ${#VARIANTS[@]} -gt 0 ] ||
-  VARIANTS=(base patch4 stem stem-shift base-6k base-cos stem-cos stem-cos-5k visible shadow tiny-stem)
+  VARIANTS=(base patch4 stem stem-shift base-6k base-cos stem-cos stem-cos-5k visible shadow visible-128 tiny-stem)
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "reach_image.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
 mkdir -p "$OUT"
@@ -31,6 +33,9 @@ EOF
 sed 's/"patch_size": 8/"patch_size": 4/; s/"micro64"/"micro64-p4"/' micro64.json >micro64p4.json
 sed 's/"mlp": 128}/"mlp": 128, "conv_stem": 3}/; s/"micro64"/"micro64-stem"/' micro64.json >micro64s.json
 echo '{"preset": "tiny", "name": "tiny-stem", "vision": {"conv_stem": 3}}' >tiny-stem.json
+# micro128s: 128 px frames, 16 px patches after a 4-layer conv stem: the same 16 tokens as micro64
+sed 's/"image_size": 64, "patch_size": 8/"image_size": 128, "patch_size": 16/; s/"mlp": 128}/"mlp": 128, "conv_stem": 4}/; s/"micro64"/"micro128-stem"/' \
+  micro64.json >micro128s.json
 rm -rf scenes-thin scenes-shadow
 cp -r "$root/sim/scenes" scenes-thin
 cp -r "$root/sim/scenes" scenes-shadow
@@ -40,17 +45,19 @@ sed -i 's|<quality offsamples="0"/>|<quality offsamples="0" shadowsize="1024"/>|
   scenes-shadow/arm.xml
 grep -q 'rgba="0.95 0.1 0.1 0.35"' scenes-thin/reach.xml && grep -q 'castshadow="true"' scenes-shadow/arm.xml ||
   { echo "reach_image.sh: the scene edits did not apply (sim/scenes changed?)" >&2; exit 1; }
-demos() {  # SCENES N -> the folder
+demos() {  # SCENES N [SIZE] -> the folder
+  local size=${3:-64}
   local dir="reach$2-$(basename "$1")"
+  [ "$size" = 64 ] || dir="$dir-$size"
   [ -f "$dir/dataset.json" ] ||
-    D2E_SIM_SCENES="$PWD/$1" "$OWL" sim demos reach -n "$2" --seed 0 --size 64 -q -o "$dir" >/dev/null
+    D2E_SIM_SCENES="$PWD/$1" "$OWL" sim demos reach -n "$2" --seed 0 --size "$size" -q -o "$dir" >/dev/null
   echo "$dir"
 }
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ)"
-run() {  # NAME SCENES N FLAGS...: N demos rendered from SCENES, the evaluation in the same scenes
+run() {  # NAME SCENES N[xSIZE] FLAGS...: N demos (SIZE px, default 64) rendered from SCENES, evaluated in them
   local name=$1 scenes=$2 demos
-  demos=$(demos "$2" "$3")
+  demos=$(demos "$2" "${3%x*}" "$([[ $3 == *x* ]] && echo "${3#*x}")")
   shift 3
   if [ ! -f "$name.eval.json" ]; then
     local t0 t1
@@ -89,6 +96,7 @@ for v in "${VARIANTS[@]}"; do
     stem-cos-5k) run stem-cos-5k scenes-thin 5000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     visible) run visible scenes-tree 1000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     shadow) run shadow scenes-shadow 1000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
+    visible-128) run visible-128 scenes-tree 1000x128 --backbone micro128s.json --lr 1e-3 "${cosine[@]}" ;;
     tiny-stem) run tiny-stem scenes-tree 5000 --backbone tiny-stem.json --lr 3e-4 "${cosine[@]}" ;;
     *)
       echo "reach_image.sh: unknown variant '$v'" >&2
