@@ -50,11 +50,13 @@ static owl::Command train_cmd{
                      "input size (edges repeated; 0: none)")
           ->capture_default_str();
       app.add_option("--schedule", o->schedule,
-                     "learning rate: constant, or cosine (linear warm-up over --warmup steps, then cosine decay to "
-                     "0.1 x --lr)")
+                     "learning rate: cosine (linear warm-up over --warmup steps, then cosine decay to 0.1 x --lr) or "
+                     "constant")
           ->check(CLI::IsMember({"constant", "cosine"}))
           ->capture_default_str();
-      app.add_option("--warmup", o->warmup, "warm-up steps of --schedule cosine (0..--steps)")->capture_default_str();
+      app.add_option("--warmup", o->warmup,
+                     "warm-up steps of --schedule cosine (0..--steps; -1: min(200, --steps / 10))")
+          ->capture_default_str();
       app.add_option("--chunk", o->chunk, "actions per chunk (K, 1..256)")->capture_default_str();
       app.add_option("--sampling", o->sampling,
                      "how training steps are drawn: task (a task uniformly, then one of its steps) or uniform (any "

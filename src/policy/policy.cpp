@@ -538,11 +538,14 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
   return 0;  // not reached: present > 0
 }
 
+int warmup_steps(const TrainOptions& o) { return o.warmup >= 0 ? o.warmup : std::min(200, o.steps / 10); }
+
 double learning_rate(const TrainOptions& o, int step) {
   if (o.schedule != "cosine") return o.lr;
-  if (step <= o.warmup) return o.lr * step / std::max(1, o.warmup);
-  const int rest = o.steps - o.warmup;
-  const double t = rest <= 1 ? 1.0 : static_cast<double>(step - o.warmup - 1) / (rest - 1);  // 0 .. 1
+  const int warmup = warmup_steps(o);
+  if (step <= warmup) return o.lr * step / std::max(1, warmup);
+  const int rest = o.steps - warmup;
+  const double t = rest <= 1 ? 1.0 : static_cast<double>(step - warmup - 1) / (rest - 1);  // 0 .. 1
   constexpr double kFloor = 0.1;
   return o.lr * (kFloor + (1 - kFloor) * 0.5 * (1 + std::cos(M_PI * t)));
 }
@@ -571,7 +574,8 @@ std::string check_train_options(const TrainOptions& o) {
   if (o.shift < 0 || o.shift > kMaxShift) return fmt::format("--shift {}: must be 0..{} pixels", o.shift, kMaxShift);
   if (o.schedule != "constant" && o.schedule != "cosine")
     return fmt::format("--schedule {}: must be constant or cosine", o.schedule);
-  if (o.warmup < 0 || o.warmup > o.steps) return fmt::format("--warmup {}: must be 0..--steps ({})", o.warmup, o.steps);
+  if (o.warmup < -1 || o.warmup > o.steps)
+    return fmt::format("--warmup {}: must be -1 (auto) or 0..--steps ({})", o.warmup, o.steps);
   return "";
 }
 
@@ -708,7 +712,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"precision", precision},
                          {"lr", o.lr},
                          {"schedule", o.schedule},
-                         {"warmup", o.warmup},
+                         {"warmup", warmup_steps(o)},
                          {"shift", o.shift},
                          {"seed", o.seed},
                          {"first_loss", sum.first_loss},

@@ -54,15 +54,19 @@ struct TrainOptions {
   // Image augmentation (openvla-oft, DrQ): each training image is shifted by up to `shift` pixels in x and y at
   // the backbone's input size (edge pixels repeated), a new shift per sample and step. 0: none.
   int shift = 0;
-  // Learning-rate schedule: "constant", or "cosine" (linear warm-up over `warmup` steps, then cosine decay to
-  // 0.1 x lr at the last step).
-  std::string schedule = "constant";
-  int warmup = 0;
+  // Learning-rate schedule: "cosine" (linear warm-up over `warmup` steps, then cosine decay to 0.1 x lr at the
+  // last step) or "constant". Default cosine: at a constant rate the camera-only policy never found reach's
+  // marker (0/50 after 1500 and 6000 steps; with the warm-up and decay 14/50, docs/results/vapt-image.md).
+  std::string schedule = "cosine";
+  int warmup = -1;                                    // -1: min(200, steps / 10)
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
 
 // Draws one training step index among `step_task.size()` steps (step_task[i] = the task of step i) as
 // `sampling` says ("task" or "uniform"; by_task holds the step indices of each task, empty ones allowed).
+// options.warmup, with -1 resolved to min(200, steps / 10).
+int warmup_steps(const TrainOptions& options);
+
 // The learning rate of step `step` (1-based) of `options.steps` under options.schedule and options.warmup.
 double learning_rate(const TrainOptions& options, int step);
 
@@ -80,7 +84,7 @@ struct TrainSummary {
 
 // What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
 // batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads, shift 0..kMaxShift, schedule
-// constant or cosine, warmup 0..steps.
+// constant or cosine, warmup -1 (auto) or 0..steps.
 std::string check_train_options(const TrainOptions& options);
 
 // Throws std::invalid_argument (check_train_options) before any work when an option is out of range.

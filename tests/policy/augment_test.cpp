@@ -1,5 +1,6 @@
 // Issue 26 item 2: the training options that help the image path learn, checked on their own: the random-shift
-// augmentation moves the picture and repeats the edges; the cosine schedule warms up, decays and ends at 0.1 x lr.
+// augmentation moves the picture and repeats the edges; the cosine schedule (the default) warms up, decays and
+// ends at 0.1 x lr.
 #include "policy/policy.hpp"
 
 #include <gtest/gtest.h>
@@ -39,8 +40,13 @@ TEST(PolicyAugment, ShiftMovesThePictureAndRepeatsTheEdges) {
 
 TEST(PolicyAugment, CosineScheduleWarmsUpThenDecaysToATenth) {
   policy::TrainOptions o;
-  EXPECT_EQ(o.schedule, "constant");
+  EXPECT_EQ(o.schedule, "cosine");  // the default: a constant rate never found reach's marker
   EXPECT_EQ(o.shift, 0);
+  o.steps = 100;
+  EXPECT_EQ(policy::warmup_steps(o), 10);  // auto: min(200, steps / 10)
+  o.steps = 15000;
+  EXPECT_EQ(policy::warmup_steps(o), 200);
+  o.schedule = "constant";
   o.lr = 1e-3;
   o.steps = 100;
   EXPECT_DOUBLE_EQ(policy::learning_rate(o, 1), 1e-3);
@@ -55,6 +61,8 @@ TEST(PolicyAugment, CosineScheduleWarmsUpThenDecaysToATenth) {
   for (int step = 12; step <= 100; ++step)
     EXPECT_LT(policy::learning_rate(o, step), policy::learning_rate(o, step - 1)) << step;
   EXPECT_EQ(policy::check_train_options(o), "");
+  o.warmup = -2;
+  EXPECT_NE(policy::check_train_options(o).find("--warmup"), std::string::npos);
   o.warmup = 101;
   EXPECT_NE(policy::check_train_options(o).find("--warmup"), std::string::npos);
   o.warmup = 0;

@@ -89,15 +89,17 @@ TEST_F(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromAnotherRun) {
   // A task the run never saw is refused.
   EXPECT_EQ(run_owl("sim eval --policy " + run + " -t nav -k 1 -q").rc, 1);
 
-  // The shift augmentation and the cosine schedule are recorded with the run (a run before them: none, constant).
+  // The shift augmentation and the schedule are recorded with the run: by default no shift, cosine with
+  // min(200, steps / 10) warm-up steps.
   EXPECT_EQ(cfg["shift"], 0);
-  EXPECT_EQ(cfg["schedule"], "constant");
+  EXPECT_EQ(cfg["schedule"], "cosine");
+  EXPECT_EQ(cfg["warmup"], 20);
   r = run_owl("sim train " + demos + " -o " + (dir / "aug").string() +
-              " --steps 3 --shift 2 --schedule cosine --warmup 1" + small);
+              " --steps 3 --shift 2 --schedule constant --warmup 1" + small);
   ASSERT_EQ(r.rc, 0) << r.out;
   auto aug = read_json(dir / "aug" / "config.json");
   EXPECT_EQ(aug["shift"], 2);
-  EXPECT_EQ(aug["schedule"], "cosine");
+  EXPECT_EQ(aug["schedule"], "constant");
   EXPECT_EQ(aug["warmup"], 1);
 
   // The trained run's backbone starts a new run (its architecture taken from it; lower first loss than scratch).
