@@ -7,6 +7,8 @@
 
 #include <fmt/format.h>
 
+#include <atomic>
+#include <csignal>
 #include <filesystem>
 
 using namespace d2e;
@@ -64,6 +66,16 @@ static owl::Command train_cmd{
           ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
+      app.add_option("--checkpoint-every", o->checkpoint_every,
+                     "steps between checkpoints (checkpoint.pt, optimizer.pt, train_state.json; 0: none); Ctrl-C "
+                     "or SIGTERM also writes one and stops")
+          ->capture_default_str();
+      app.add_flag("--resume", o->resume,
+                   "continue the run in -o from its checkpoint (the same demos and options; the result equals an "
+                   "uninterrupted run's)");
+      app.add_option("--stop-after", o->stop_after,
+                     "stop after this many steps of this invocation, with a checkpoint (0: run to --steps)")
+          ->capture_default_str();
       app.add_option("--precision", o->precision,
                      "forward passes: fp32, bf16 (bfloat16 autocast; weights and optimizer stay fp32), or auto (bf16 "
                      "on CPUs with AVX512_BF16 or AMX); the run keeps it, and owl sim eval acts in it")
@@ -75,7 +87,18 @@ static owl::Command train_cmd{
         o->on_log = [total = o->steps](int step, double loss) {
           fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
         };
+        static std::atomic<bool> interrupted{false};
+        auto on_signal = [](int) { interrupted = true; };
+        std::signal(SIGINT, on_signal);
+        std::signal(SIGTERM, on_signal);
+        o->should_stop = [] { return interrupted.load(); };
         auto s = policy::train(*o);
+        if (!s.finished) {
+          fmt::print("{}: stopped at step {} of {} with a checkpoint; continue with --resume\n", o->out, s.final_step,
+                     o->steps);
+          return interrupted ? 130 : 0;
+        }
+        if (s.resumed_from > 0) fmt::print("{}: resumed from step {}\n", o->out, s.resumed_from);
         fmt::print("{}: {} episodes, {} samples{}, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out,
                    s.episodes, s.samples, s.oracle_goal ? " (oracle goal in proprio)" : "", s.first_loss, s.final_loss);
         return 0;

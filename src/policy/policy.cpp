@@ -17,6 +17,7 @@
 #include <fstream>
 #include <limits>
 #include <random>
+#include <sstream>
 
 namespace d2e::policy {
 
@@ -571,6 +572,8 @@ std::string check_train_options(const TrainOptions& o) {
     return fmt::format("--threads {}: must be 0 (libtorch's default) .. {}", o.threads, kMaxThreads);
   if (o.precision != "auto" && o.precision != "bf16" && o.precision != "fp32")
     return fmt::format("--precision {}: must be auto, bf16 or fp32", o.precision);
+  if (o.checkpoint_every < 0) return fmt::format("--checkpoint-every {}: must be 0 (none) or more", o.checkpoint_every);
+  if (o.stop_after < 0) return fmt::format("--stop-after {}: must be 0 (none) or more", o.stop_after);
   if (o.shift < 0 || o.shift > kMaxShift) return fmt::format("--shift {}: must be 0..{} pixels", o.shift, kMaxShift);
   if (o.schedule != "constant" && o.schedule != "cosine")
     return fmt::format("--schedule {}: must be constant or cosine", o.schedule);
@@ -635,8 +638,21 @@ TrainSummary train(const TrainOptions& o) {
   d.images = resize_u8(d.images, mc.vision.image_size);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   fs::create_directories(o.out);
-  std::ofstream loss_csv(fs::path(o.out) / "loss.csv");
-  loss_csv << "step,loss\n";
+  const fs::path out(o.out), ckpt = out / "checkpoint.pt", opt_path = out / "optimizer.pt",
+                             state_path = out / "train_state.json";
+  // What a resumed run must share with the one that wrote the checkpoint.
+  const nlohmann::json same = {{"demos", fs::weakly_canonical(o.demos).string()},
+                               {"model", cfg.to_json()},
+                               {"steps", o.steps},
+                               {"batch", o.batch},
+                               {"lr", o.lr},
+                               {"sampling", o.sampling},
+                               {"precision", precision},
+                               {"schedule", o.schedule},
+                               {"warmup", warmup_steps(o)},
+                               {"shift", o.shift},
+                               {"seed", o.seed},
+                               {"samples", d.images.size(0)}};
   const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
@@ -646,7 +662,67 @@ TrainSummary train(const TrainOptions& o) {
   sum.episodes = d.episodes;
   sum.oracle_goal = d.oracle_goal;
   double window = 0;
-  for (int step = 1; step <= o.steps; ++step) {
+  int first_step = 1;
+  std::vector<std::string> loss_lines;  // loss.csv's rows up to the checkpoint, when resuming
+  if (o.resume) {
+    for (const auto& f : {ckpt, opt_path, state_path})
+      if (!fs::exists(f))
+        throw SimError(
+            fmt::format("{}: no checkpoint to resume ({} is missing; owl sim train writes one every "
+                        "--checkpoint-every steps)",
+                        o.out, f.filename().string()));
+    std::ifstream sf(state_path);
+    auto st = nlohmann::json::parse(sf, nullptr, false);
+    if (st.is_discarded() || !st.is_object() || !st.contains("same") || !st.contains("step"))
+      throw SimError(state_path.string() + ": not a d2e sim train state");
+    for (auto& [k, v] : same.items())
+      if (st["same"].value(k, nlohmann::json()) != v)
+        throw SimError(
+            fmt::format("{}: the checkpoint was trained with {} {}, this run has {} (resume with the "
+                        "same demos and options)",
+                        o.out, k, st["same"].value(k, nlohmann::json()).dump(), v.dump()));
+    try {
+      torch::load(net, ckpt.string());
+      torch::load(opt, opt_path.string());
+    } catch (const c10::Error& e) {
+      throw SimError(fmt::format("{}: cannot read the checkpoint: {}", o.out, first_line(e)));
+    }
+    std::istringstream(st.at("rng").get<std::string>()) >> rng;
+    first_step = st.at("step").get<int>() + 1;
+    sum.resumed_from = first_step - 1;
+    window = st.value("window", 0.0);
+    sum.first_loss = st.value("first_loss", 0.0);
+    sum.final_loss = st.value("final_loss", 0.0);
+    std::ifstream old(out / "loss.csv");
+    for (std::string line; std::getline(old, line);) {
+      const int step = std::atoi(line.c_str());
+      if (step >= 1 && step < first_step) loss_lines.push_back(line);
+    }
+  }
+  std::ofstream loss_csv(out / "loss.csv");
+  loss_csv << "step,loss\n";
+  for (const auto& line : loss_lines) loss_csv << line << "\n";
+  auto save_checkpoint = [&](int step) {
+    torch::save(net, (out / "checkpoint.pt.tmp").string());
+    torch::save(opt, (out / "optimizer.pt.tmp").string());
+    std::ostringstream r;
+    r << rng;
+    nlohmann::json st = {{"format", "d2e-sim-train-state"},
+                         {"step", step},
+                         {"rng", r.str()},
+                         {"window", window},
+                         {"first_loss", sum.first_loss},
+                         {"final_loss", sum.final_loss},
+                         {"same", same}};
+    std::ofstream(out / "train_state.json.tmp") << st.dump(1) << "\n";
+    loss_csv.flush();
+    // A crash between the renames leaves a checkpoint older than the state: the state is renamed last.
+    fs::rename(out / "checkpoint.pt.tmp", ckpt);
+    fs::rename(out / "optimizer.pt.tmp", opt_path);
+    fs::rename(out / "train_state.json.tmp", state_path);
+  };
+  int ran = 0;
+  for (int step = first_step; step <= o.steps; ++step) {
     std::vector<int64_t> idx(o.batch);
     std::vector<float> prop(o.batch * P), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
     std::vector<int64_t> task(o.batch);
@@ -675,10 +751,10 @@ TrainSummary train(const TrainOptions& o) {
     }
     const double lr = learning_rate(o, step);
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
-    auto out = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
+    auto pred = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
-    auto loss = ((out - tgt).abs() * m).sum() / m.sum().clamp_min(1);
+    auto loss = ((pred - tgt).abs() * m).sum() / m.sum().clamp_min(1);
     opt.zero_grad();
     loss.backward();
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
@@ -694,8 +770,20 @@ TrainSummary train(const TrainOptions& o) {
       sum.final_loss = mean;
       if (o.on_log) o.on_log(step, mean);
     }
+    ++ran;
+    const bool stop = step < o.steps &&
+                      ((o.stop_after > 0 && ran >= o.stop_after) || (o.should_stop && o.should_stop()));
+    if (stop || (o.checkpoint_every > 0 && step % o.checkpoint_every == 0 && step < o.steps)) save_checkpoint(step);
+    if (stop) {
+      sum.finished = false;
+      sum.final_step = step;
+      break;
+    }
   }
+  if (!sum.finished) return sum;
+  sum.final_step = o.steps;
   torch::save(net, (fs::path(o.out) / "policy.pt").string());
+  for (const auto& f : {ckpt, opt_path, state_path}) fs::remove(f);  // the run is complete: nothing to resume
   nlohmann::json cfgj = {{"format", "d2e-sim-policy"},
                          {"version", 2},
                          {"model", cfg.to_json()},

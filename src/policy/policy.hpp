@@ -58,7 +58,15 @@ struct TrainOptions {
   // last step) or "constant". Default cosine: at a constant rate the camera-only policy never found reach's
   // marker (0/50 after 1500 and 6000 steps; with the warm-up and decay 14/50, docs/results/vapt-image.md).
   std::string schedule = "cosine";
-  int warmup = -1;                                    // -1: min(200, steps / 10)
+  int warmup = -1;  // -1: min(200, steps / 10)
+  // Checkpoints (checkpoint.pt, optimizer.pt, train_state.json in `out`) every `checkpoint_every` steps (0: none)
+  // and when should_stop() turns true; resume continues from them: the same demos and options give the same
+  // weights as a run without the interruption. stop_after > 0 ends this invocation after that many steps, with a
+  // checkpoint, without the final policy.pt.
+  int checkpoint_every = 1000;
+  bool resume = false;
+  int stop_after = 0;
+  std::function<bool()> should_stop;                  // polled after every step (e.g. SIGINT / SIGTERM seen)
   std::function<void(int step, double loss)> on_log;  // every 25 steps
 };
 
@@ -78,11 +86,15 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
 
 struct TrainSummary {
   int samples = 0, episodes = 0;
+  int resumed_from = 0;  // the checkpoint's step when resuming, else 0
+  bool finished = true;  // false: stopped early (stop_after, should_stop) with a checkpoint at final_step
+  int final_step = 0;
   bool oracle_goal = false;               // the demos' (and so the run's) proprio ends with the goal's position
   double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps
 };
 
 // What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
+// checkpoint_every >= 0, stop_after >= 0,
 // batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads, shift 0..kMaxShift, schedule
 // constant or cosine, warmup -1 (auto) or 0..steps.
 std::string check_train_options(const TrainOptions& options);

@@ -337,12 +337,48 @@ TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
                              "model.proprio_width 7 does not fit oracle_goal false"));
 }
 
+// A run stopped part-way (--stop-after, as Ctrl-C or SIGTERM would) resumes from its checkpoint to the same
+// result as a run without the interruption: every step's loss in loss.csv and the final weights' L1 summary.
+TEST_F(PolicyCli, StoppedRunResumesToTheUninterruptedResult) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 8 --chunk 4 --threads 1 --lr 1e-3 --shift 2 --steps 40";
+  const std::string whole = (dir / "whole").string(), parts = (dir / "parts").string();
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + whole + small).rc, 0);
+  auto r = run_owl("sim train " + demos + " -o " + parts + small + " --checkpoint-every 10 --stop-after 25");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("stopped at step 25 of 40"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(fs::path(parts) / "policy.pt"));
+  EXPECT_TRUE(fs::exists(fs::path(parts) / "checkpoint.pt"));
+  // other options than the checkpoint's are refused, naming the option
+  r = run_owl("sim train " + demos + " -o " + parts + small + " --resume --seed 3");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("seed"), std::string::npos) << r.out;
+  r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("resumed from step 25"), std::string::npos) << r.out;
+  auto rows = [](const fs::path& csv) {
+    std::ifstream f(csv);
+    std::vector<std::string> v;
+    for (std::string line; std::getline(f, line);) v.push_back(line);
+    return v;
+  };
+  const auto a = rows(fs::path(whole) / "loss.csv"), b = rows(fs::path(parts) / "loss.csv");
+  ASSERT_EQ(a.size(), 41u);
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(read_json(fs::path(whole) / "config.json")["final_loss"],
+            read_json(fs::path(parts) / "config.json")["final_loss"]);
+  EXPECT_FALSE(fs::exists(fs::path(parts) / "checkpoint.pt"));  // finished: nothing left to resume
+  r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("no checkpoint to resume"), std::string::npos) << r.out;
+}
+
 // Issue 28 items 20 and 21: out-of-range flags are bad usage (exit 2), found before any work: the demos folder
 // given does not exist, which would be exit 1 once the demos are read.
 TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
   const std::string cmd = "sim train /nonexistent/demos -o /nonexistent/run ";
   for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1", "--shift 65",
-                            "--schedule step", "--warmup 5 --steps 2"}) {
+                            "--schedule step", "--warmup 5 --steps 2", "--checkpoint-every -1", "--stop-after -1"}) {
     auto r = run_owl(cmd + flags);
     EXPECT_EQ(r.rc, 2) << flags << ": " << r.out;
     EXPECT_NE(r.out.find(std::string(flags).substr(0, std::string(flags).find(' '))), std::string::npos)
