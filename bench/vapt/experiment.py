@@ -143,6 +143,9 @@ def run_all(cfg, plan, R, out):
                 "--batch", ft["batch"], "--lr", ft["lr"], "--chunk", ft["chunk"], "--seed", seed]
         if ft.get("threads"):
             args += ["--threads", ft["threads"]]
+        if os.path.exists(os.path.join(run, "train_state.json")) and not os.path.exists(
+                os.path.join(run, "policy.pt")):
+            args += ["--resume"]  # an interrupted run continues from its last checkpoint
         R.step("train-" + name, args, check_output=os.path.join(run, "policy.pt"))
         R.step("eval-" + name, ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed",
                                 cfg["eval"]["seed"], "-q", "--json", os.path.join(out, "eval", name + ".json")],
