@@ -83,14 +83,17 @@ EOF
 rm -rf scenes-tree
 cp -r "$root/sim/scenes" scenes-tree
 micro=(--backbone micro64.json --lr 1e-3)
+constant=(--schedule constant)  # owl sim train's default became cosine after these runs
 cosine=(--steps 6000 --schedule cosine --warmup 200)
 for v in "${VARIANTS[@]}"; do
   case "$v" in
-    base) run base scenes-thin 1000 "${micro[@]}" --steps 1500 ;;
-    patch4) run patch4 scenes-thin 1000 --backbone micro64p4.json --lr 1e-3 --steps 1500 ;;
-    stem) run stem scenes-thin 1000 --backbone micro64s.json --lr 1e-3 --steps 1500 ;;
-    stem-shift) run stem-shift scenes-thin 1000 --backbone micro64s.json --lr 1e-3 --steps 1500 --shift 4 ;;
-    base-6k) run base-6k scenes-thin 1000 "${micro[@]}" --steps 6000 ;;
+    base) run base scenes-thin 1000 "${micro[@]}" "${constant[@]}" --steps 1500 ;;
+    patch4) run patch4 scenes-thin 1000 --backbone micro64p4.json --lr 1e-3 "${constant[@]}" --steps 1500 ;;
+    stem) run stem scenes-thin 1000 --backbone micro64s.json --lr 1e-3 "${constant[@]}" --steps 1500 ;;
+    stem-shift)
+      run stem-shift scenes-thin 1000 --backbone micro64s.json --lr 1e-3 "${constant[@]}" --steps 1500 --shift 4
+      ;;
+    base-6k) run base-6k scenes-thin 1000 "${micro[@]}" "${constant[@]}" --steps 6000 ;;
     base-cos) run base-cos scenes-thin 1000 "${micro[@]}" "${cosine[@]}" ;;
     stem-cos) run stem-cos scenes-thin 1000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     stem-cos-5k) run stem-cos-5k scenes-thin 5000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
