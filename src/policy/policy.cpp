@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -74,14 +75,12 @@ struct Config {
   int image_size = 64;  // the demos' image size (frames are resized to the backbone's vision.image_size)
   int chunk = 8, tasks = 0;
   int proprio_width = kPmax;  // the proprio MLP's input: kPmax, + 3 with the oracle goal (runs before it: 4)
+  int views = 1;              // 2: also the task's second camera (demos --second-view; runs before it: 1)
   nlohmann::json backbone;    // d2e::idm::ModelConfig (to_json) of the backbone
   idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
-    return {{"image_size", image_size},
-            {"chunk", chunk},
-            {"tasks", tasks},
-            {"proprio_width", proprio_width},
-            {"backbone", backbone}};
+    return {{"image_size", image_size},       {"chunk", chunk}, {"tasks", tasks},
+            {"proprio_width", proprio_width}, {"views", views}, {"backbone", backbone}};
   }
   static Config from_json(const nlohmann::json& j) {
     Config c;
@@ -90,6 +89,9 @@ struct Config {
     c.tasks = j.at("tasks");
     c.backbone = j.at("backbone");
     c.proprio_width = j.value("proprio_width", kPmax);
+    c.views = j.value("views", 1);
+    if (c.views != 1 && c.views != 2)
+      throw SimError(fmt::format("model: views {}: expected 1 or 2 (with the second camera)", c.views));
     if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim)
       throw SimError(fmt::format("model: proprio_width {}: expected {} or {} (with the oracle goal)", c.proprio_width,
                                  kPmax, kPmax + sim::kOracleGoalDim));
@@ -130,6 +132,8 @@ struct NetImpl : torch::nn::Module {
     proprio = register_module("proprio", torch::nn::Sequential(torch::nn::Linear(c.proprio_width, d), torch::nn::GELU(),
                                                                torch::nn::Linear(d, d)));
     placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, d}) * 0.02);
+    // Which camera an image token came from (the vision encoder's position embeddings are the same for both).
+    if (c.views == 2) view_embed = register_parameter("view_embed", torch::randn({2, d}) * 0.02);
     head_in = register_module("head_in",
                               torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
                                                     torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
@@ -138,7 +142,7 @@ struct NetImpl : torch::nn::Module {
     head_out = register_module("head_out", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})),
                                                                  torch::nn::Linear(d, kAmax)));
   }
-  int prefix() const { return mc.image_tokens() + 2; }
+  int prefix() const { return cfg.views * mc.image_tokens() + 2; }
   // Causal over the prefix (as the backbone was pretrained), bidirectional among the placeholders, which see the
   // whole prefix; the prefix does not see them.
   torch::Tensor mask(torch::Device dev) const {
@@ -148,16 +152,25 @@ struct NetImpl : torch::nn::Module {
     return torch::zeros({T, T}, torch::TensorOptions().dtype(torch::kFloat).device(dev))
         .masked_fill(blocked, -std::numeric_limits<float>::infinity());
   }
-  // pixels [B,S,S,3] u8 at the backbone's size, proprio [B, proprio_width], task [B] i64 -> normalised chunk
-  // [B, K, 4] (fp32). bf16: the backbone runs under bfloat16 autocast; the head stays fp32 (its LayerNorms
-  // take their weights' type, so autocast's bf16 activations would not pass them).
-  torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& prop, const torch::Tensor& task,
-                        bool bf16 = false) {
+  // pixels [B,S,S,3] u8 at the backbone's size (pixels2: the second camera's, with views 2), proprio
+  // [B, proprio_width], task [B] i64 -> normalised chunk [B, K, 4] (fp32). bf16: the backbone runs under
+  // bfloat16 autocast; the head stays fp32 (its LayerNorms take their weights' type, so autocast's bf16
+  // activations would not pass them).
+  torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& pixels2, const torch::Tensor& prop,
+                        const torch::Tensor& task, bool bf16 = false) {
     const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
     torch::Tensor x;
     {
       idm::Autocast ac(bf16, pixels.device());
-      auto img = backbone->encode_frames(pixels);  // [B, image tokens, d]
+      torch::Tensor img;  // [B, views x image tokens, d]
+      if (cfg.views == 2) {
+        if (!pixels2.defined() || pixels2.sizes() != pixels.sizes())
+          throw SimError("the policy reads two camera views; the second is missing or of another size");
+        auto both = backbone->encode_frames(torch::cat({pixels, pixels2}, 0));
+        img = torch::cat({both.slice(0, 0, B) + view_embed[0], both.slice(0, B) + view_embed[1]}, 1);
+      } else {
+        img = backbone->encode_frames(pixels);
+      }
       auto t = task_embed(task).unsqueeze(1);
       auto p = proprio->forward(prop).unsqueeze(1);
       auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
@@ -172,7 +185,7 @@ struct NetImpl : torch::nn::Module {
   idm::IdmModel backbone{nullptr};
   torch::nn::Embedding task_embed{nullptr};
   torch::nn::Sequential proprio{nullptr}, head_in{nullptr}, head_out{nullptr};
-  torch::Tensor placeholders;
+  torch::Tensor placeholders, view_embed;
   ResBlock res1{nullptr}, res2{nullptr};
 };
 TORCH_MODULE(Net);
@@ -253,7 +266,8 @@ struct Demos {
   int proprio_width = kPmax;          // padded proprio per step
   std::vector<std::string> task_ids;  // tasks present
   std::map<std::string, Bounds> act_bounds, prop_bounds;
-  torch::Tensor images;                              // [N, S, S, 3] u8
+  bool second_view = false;                          // dataset.json second_view: images2 holds the second camera
+  torch::Tensor images, images2;                     // [N, S, S, 3] u8
   std::vector<float> proprio, actions;               // normalised, padded to proprio_width / kAmax per step
   std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
   int episodes = 0;
@@ -279,6 +293,11 @@ Demos load_demos(const std::string& dir) {
     d.oracle_goal = o->get<bool>();
   }
   d.proprio_width = kPmax + (d.oracle_goal ? sim::kOracleGoalDim : 0);
+  if (const auto v = meta.find("second_view"); v != meta.end()) {
+    if (!v->is_boolean())
+      throw SimError(fmt::format("{}: second_view is {}, expected true or false", meta_path.string(), v->dump()));
+    d.second_view = v->get<bool>();
+  }
   if (!meta.contains("tasks") || !meta["tasks"].is_object())
     throw SimError(meta_path.string() + ": tasks is missing or not an object");
   struct Ep {
@@ -286,6 +305,7 @@ Demos load_demos(const std::string& dir) {
     fs::path dir;
     data::npy::Array img, pro, act;
     int64_t steps = 0;
+    std::optional<data::npy::Array> img2;
   };
   std::vector<Ep> eps;
   const int64_t S = d.image_size;
@@ -294,8 +314,13 @@ Demos load_demos(const std::string& dir) {
     const int P = static_cast<int>(sim::proprio_names(task, d.oracle_goal).size());
     for (auto& entry : fs::directory_iterator(fs::path(dir) / id)) {
       if (!entry.is_directory() || !fs::exists(entry.path() / "actions.npy")) continue;
-      Ep e{id, entry.path(), read_npy(entry.path() / "images.npy", "|u1", 4),
-           read_npy(entry.path() / "proprio.npy", "<f4", 2), read_npy(entry.path() / "actions.npy", "<f4", 2)};
+      Ep e{id,
+           entry.path(),
+           read_npy(entry.path() / "images.npy", "|u1", 4),
+           read_npy(entry.path() / "proprio.npy", "<f4", 2),
+           read_npy(entry.path() / "actions.npy", "<f4", 2),
+           0,
+           std::nullopt};
       // Every array has one row per step; images are S x S RGB, proprio and actions the task's widths.
       const auto &is = e.img.shape(), &ps = e.pro.shape(), &as = e.act.shape();
       e.steps = as[0];
@@ -311,6 +336,12 @@ Demos load_demos(const std::string& dir) {
             fmt::format("({}, {}) (dataset.json: oracle_goal {})", e.steps, P, d.oracle_goal ? "true" : "false"));
       if (is[0] != e.steps || is[1] != S || is[2] != S || is[3] != 3)
         bad("images.npy", is, fmt::format("({}, {}, {}, 3) (image_size {} in dataset.json)", e.steps, S, S, S));
+      if (d.second_view) {
+        if (!fs::exists(e.dir / "images2.npy"))
+          throw SimError(fmt::format("{}: missing (dataset.json: second_view true)", (e.dir / "images2.npy").string()));
+        e.img2.emplace(read_npy(e.dir / "images2.npy", "|u1", 4));
+        if (e.img2->shape() != is) bad("images2.npy", e.img2->shape(), fmt::format("the shape of images.npy"));
+      }
       for (auto* arr : {&e.pro, &e.act}) {
         auto v = arr->as<float>("<f4");
         auto it = std::find_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
@@ -341,6 +372,7 @@ Demos load_demos(const std::string& dir) {
                                    static_cast<int>(sim::proprio_names(sim::find_task(id), d.oracle_goal).size()));
   }
   d.images = torch::empty({static_cast<int64_t>(steps), S, S, 3}, torch::kUInt8);
+  if (d.second_view) d.images2 = torch::empty_like(d.images);
   size_t at = 0;
   for (auto& e : eps) {
     const auto& t = sim::find_task(e.task);
@@ -348,6 +380,10 @@ Demos load_demos(const std::string& dir) {
     const int P = static_cast<int>(sim::proprio_names(t, d.oracle_goal).size());
     auto img = e.img.as<uint8_t>("|u1");
     std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, img.data(), img.size());
+    if (d.second_view) {
+      auto img2 = e.img2->as<uint8_t>("|u1");
+      std::memcpy(d.images2.data_ptr<uint8_t>() + at * S * S * 3, img2.data(), img2.size());
+    }
     const float* a = e.act.as<float>("<f4").data();
     const float* p = e.pro.as<float>("<f4").data();
     for (int s = 0; s < T; ++s) {
@@ -478,6 +514,7 @@ class LearnedPolicy : public sim::Policy {
   }
   std::string name() const override { return "learned"; }
   int image_size() const override { return cfg_.image_size; }
+  bool wants_second_view() const override { return cfg_.views == 2; }
   std::optional<bool> oracle_goal() const override { return oracle_goal_; }
   void reset(const sim::Env& env) override {
     queue_.clear();
@@ -500,7 +537,14 @@ class LearnedPolicy : public sim::Policy {
       for (size_t i = 0; i < pb.lo.size(); ++i) p[i] = pb.norm(static_cast<int>(i), obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, cfg_.proprio_width}, torch::kFloat32);
       auto task = torch::full({1}, obs.task_index, torch::kInt64);
-      auto out = net_->forward(img, prop, task, bf16_).contiguous();
+      torch::Tensor img2;
+      if (cfg_.views == 2) {
+        if (!obs.image2)
+          throw SimError(fmt::format("policy run {} reads the second camera too; the observation has none", run_));
+        img2 = resize_u8(torch::from_blob(const_cast<uint8_t*>(obs.image2->rgb.data()), {1, S, S, 3}, torch::kUInt8),
+                         net_->mc.vision.image_size);
+      }
+      auto out = net_->forward(img, img2, prop, task, bf16_).contiguous();
       const float* o = out.data_ptr<float>();
       for (int k = 0; k < cfg_.chunk; ++k) {
         std::vector<float> a(obs.task->action_dim());
@@ -630,12 +674,14 @@ TrainSummary train(const TrainOptions& o) {
   cfg.chunk = o.chunk;
   cfg.tasks = static_cast<int>(sim::tasks().size());
   cfg.proprio_width = d.proprio_width;
+  cfg.views = d.second_view ? 2 : 1;
   cfg.backbone = mc.to_json();
   Net net(cfg);
   if (kind == Init::Idm) load_idm_backbone(net, *idm_run.model, o.init);
   if (kind == Init::Policy) load_policy_backbone(net, policy_archive);
   idm_run = {};
   d.images = resize_u8(d.images, mc.vision.image_size);
+  if (d.second_view) d.images2 = resize_u8(d.images2, mc.vision.image_size);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   fs::create_directories(o.out);
   const fs::path out(o.out), ckpt = out / "checkpoint.pt", opt_path = out / "optimizer.pt",
@@ -739,19 +785,24 @@ TrainSummary train(const TrainOptions& o) {
         }
     }
     auto img = d.images.index_select(0, torch::tensor(idx));
-    if (o.shift > 0) {
-      const int S = static_cast<int>(img.size(1));
-      auto shifted = torch::empty_like(img);
-      std::uniform_int_distribution<int> off(-o.shift, o.shift);
-      for (int b = 0; b < o.batch; ++b) {
-        const int dx = off(rng), dy = off(rng);
-        shift_image(img[b].data_ptr<uint8_t>(), shifted[b].data_ptr<uint8_t>(), S, dx, dy);
+    torch::Tensor img2;
+    if (d.second_view) img2 = d.images2.index_select(0, torch::tensor(idx));
+    if (o.shift > 0) {  // each view its own shift
+      for (auto* t : {&img, &img2}) {
+        if (!t->defined()) continue;
+        const int S = static_cast<int>(t->size(1));
+        auto shifted = torch::empty_like(*t);
+        std::uniform_int_distribution<int> off(-o.shift, o.shift);
+        for (int b = 0; b < o.batch; ++b) {
+          const int dx = off(rng), dy = off(rng);
+          shift_image((*t)[b].data_ptr<uint8_t>(), shifted[b].data_ptr<uint8_t>(), S, dx, dy);
+        }
+        *t = shifted;
       }
-      img = shifted;
     }
     const double lr = learning_rate(o, step);
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
-    auto pred = net->forward(img, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
+    auto pred = net->forward(img, img2, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((pred - tgt).abs() * m).sum() / m.sum().clamp_min(1);

@@ -64,6 +64,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
   nlohmann::json meta = {{"format", "d2e-sim-demos"},          {"version", 1},
                          {"image_size", options.image_size},   {"control_hz", 20},
                          {"oracle_goal", options.oracle_goal}, {"tasks", nlohmann::json::object()}};
+  if (options.second_view) meta["second_view"] = true;
   if (fs::exists(meta_path)) {
     std::ifstream f(meta_path);
     nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
@@ -79,6 +80,13 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
           "{}: holds demos {} the oracle goal in proprio, this run asks for them {} "
           "(--oracle-goal); use another output folder",
           meta_path.string(), had_oracle ? "with" : "without", options.oracle_goal ? "with it" : "without it"));
+    const auto old_second = old.find("second_view");
+    const bool had_second = old_second != old.end() && old_second->is_boolean() && old_second->get<bool>();
+    if (had_second != options.second_view)
+      throw SimError(fmt::format(
+          "{}: holds demos {} the second view, this run asks for them {} (--second-view); "
+          "use another output folder",
+          meta_path.string(), had_second ? "with" : "without", options.second_view ? "with it" : "without it"));
     if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
   }
   for (const auto& id : ids) {
@@ -94,6 +102,8 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"episodes", options.episodes},
                          {"steps_after_success", options.steps_after_success}};
   }
+  if (options.second_view)
+    for (const auto& id : ids) meta["tasks"][id]["second_camera"] = find_task(id).second_camera;
   write_text(meta_path, meta.dump(1) + "\n");
 
   auto policy = make_builtin_policy("expert");
@@ -114,15 +124,18 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     std::ofstream index(index_path);
     if (!index) throw SimError(index_path.string() + ": cannot create");
     for (int k = options.shard; k < options.episodes; k += options.shards) {
-      std::vector<uint8_t> images;
+      std::vector<uint8_t> images, images2;
       std::vector<float> proprio, actions;
       uint64_t seed = episode_seed(options.seed, task_index(id), k);
-      EpisodeResult r = run_episode(*env, *policy, seed, &renderer,
-                                    [&](const Observation& o, const std::vector<float>& a) {
-                                      images.insert(images.end(), o.image->rgb.begin(), o.image->rgb.end());
-                                      proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
-                                      actions.insert(actions.end(), a.begin(), a.end());
-                                    });
+      EpisodeResult r = run_episode(
+          *env, *policy, seed, &renderer,
+          [&](const Observation& o, const std::vector<float>& a) {
+            images.insert(images.end(), o.image->rgb.begin(), o.image->rgb.end());
+            if (o.image2) images2.insert(images2.end(), o.image2->rgb.begin(), o.image2->rgb.end());
+            proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
+            actions.insert(actions.end(), a.begin(), a.end());
+          },
+          options.second_view);
       ++done;
       if (options.on_episode) options.on_episode(id, done, total, r.success);
       if (!r.success) ++sum.failed;
@@ -132,6 +145,8 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
       fs::create_directories(ep);
       const int64_t T = r.steps;
       write_npy((ep / "images.npy").string(), "|u1", {T, S, S, 3}, images.data(), images.size());
+      if (options.second_view)
+        write_npy((ep / "images2.npy").string(), "|u1", {T, S, S, 3}, images2.data(), images2.size());
       write_npy((ep / "proprio.npy").string(), "<f4", {T, env->proprio_dim()}, proprio.data(),
                 proprio.size() * sizeof(float));
       write_npy((ep / "actions.npy").string(), "<f4", {T, t.action_dim()}, actions.data(),

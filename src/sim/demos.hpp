@@ -28,6 +28,9 @@ struct DemoOptions {
   // Append the goal's world position to proprio (Env::set_oracle_goal; dataset.json "oracle_goal"). A folder holds
   // demos of one setting: adding to a folder written with the other is refused.
   bool oracle_goal = false;
+  // Also record the task's second camera (TaskInfo::second_camera) as images2.npy (dataset.json "second_view").
+  // A folder holds demos of one setting.
+  bool second_view = false;
   std::string scenes;
   std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
 };

@@ -19,13 +19,14 @@ const std::vector<std::string> kArmProprio = {"ee_x", "ee_y", "ee_z", "gripper_o
 
 const std::vector<TaskInfo>& tasks() {
   static const std::vector<TaskInfo> all = {
-      {"reach", "manipulation", "reach the red marker", "reach.xml", "agentview", 80, kArmActions, kArmProprio},
+      {"reach", "manipulation", "reach the red marker", "reach.xml", "agentview", 80, kArmActions, kArmProprio,
+       "topdown"},
       {"push", "manipulation", "push the red block onto the green disk", "push.xml", "agentview", 200, kArmActions,
-       kArmProprio},
+       kArmProprio, "topdown"},
       {"pick_place", "manipulation", "put the red block in the blue bin", "pick_place.xml", "agentview", 200,
-       kArmActions, kArmProprio},
+       kArmActions, kArmProprio, "topdown"},
       {"stack", "manipulation", "stack the red block on the blue block", "stack.xml", "agentview", 200, kArmActions,
-       kArmProprio},
+       kArmProprio, "topdown"},
       {"nav",
        "navigation",
        "go to the red ball",
@@ -33,7 +34,8 @@ const std::vector<TaskInfo>& tasks() {
        "ego",
        400,
        {"forward", "turn"},
-       {"x", "y", "cos_yaw", "sin_yaw"}},
+       {"x", "y", "cos_yaw", "sin_yaw"},
+       "overview"},
   };
   return all;
 }

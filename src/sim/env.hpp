@@ -40,6 +40,9 @@ struct TaskInfo {
   int step_limit = 0;
   std::vector<std::string> action_names;
   std::vector<std::string> proprio_names;
+  // The second view a policy may ask for (Policy::wants_second_view, owl sim demos --second-view): the arm
+  // tasks' topdown camera, which sees x and y where the agent view confuses depth with height; nav's overview.
+  std::string second_camera;
   int action_dim() const { return static_cast<int>(action_names.size()); }
   int proprio_dim() const { return static_cast<int>(proprio_names.size()); }
 };

@@ -93,19 +93,26 @@ std::pair<double, double> TaskResult::interval() const {
 }
 
 EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
-                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step) {
+                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step,
+                          bool second_view) {
   env.reset(seed);
   policy.reset(env);
   Observation obs;
   obs.task = &env.task();
   obs.task_index = task_index(env.task().id);
   obs.env = &env;
-  Image image;
-  int camera = -1;
+  Image image, image2;
+  int camera = -1, camera2 = -1;
+  second_view = renderer && (second_view || policy.wants_second_view());
   if (renderer) {
     camera = env.id(mjOBJ_CAMERA, env.task().camera.c_str());
     image = {renderer->width(), renderer->height(),
              std::vector<uint8_t>(static_cast<size_t>(renderer->width()) * renderer->height() * 3)};
+  }
+  if (second_view) {
+    if (env.task().second_camera.empty()) throw SimError("task " + env.task().id + " has no second camera");
+    camera2 = env.id(mjOBJ_CAMERA, env.task().second_camera.c_str());
+    image2 = image;
   }
   while (!env.done()) {
     obs.step = env.steps();
@@ -113,6 +120,10 @@ EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* ren
     if (renderer) {
       renderer->render_into(env.data(), camera, image.rgb.data());
       obs.image = &image;
+    }
+    if (second_view) {
+      renderer->render_into(env.data(), camera2, image2.rgb.data());
+      obs.image2 = &image2;
     }
     std::vector<float> action = policy.act(obs);
     if (static_cast<int>(action.size()) != env.task().action_dim())

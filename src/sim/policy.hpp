@@ -24,7 +24,8 @@ struct Observation {
   const TaskInfo* task = nullptr;
   int task_index = 0;
   int step = 0;
-  const Image* image = nullptr;  // null when the policy does not want images
+  const Image* image = nullptr;   // null when the policy does not want images
+  const Image* image2 = nullptr;  // the task's second_camera, when the policy wants a second view
   std::vector<float> proprio;
   const Env* env = nullptr;
 };
@@ -35,6 +36,8 @@ class Policy {
   virtual std::string name() const = 0;
   virtual bool wants_images() const { return true; }
   virtual int image_size() const { return 64; }
+  // Whether it also reads the task's second camera (Observation::image2, the same size).
+  virtual bool wants_second_view() const { return false; }
   // Whether the proprio it reads ends with the goal's position (Env::set_oracle_goal): a trained run's setting;
   // nullopt for policies that do not care (the built-ins).
   virtual std::optional<bool> oracle_goal() const { return std::nullopt; }
@@ -92,8 +95,11 @@ struct EvalOptions {
 // Runs `episodes` seeded episodes per task; an unstable simulation counts as a failure.
 std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options);
 
-// One episode with the policy; `on_step` (if set) sees each observation and the action taken.
+// One episode with the policy; `on_step` (if set) sees each observation and the action taken. With a renderer
+// every observation has the task's camera image, and with second_view (or when the policy wants one) also the
+// task's second camera's (Observation::image2), rendered by the same renderer.
 EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
-                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step = {});
+                          const std::function<void(const Observation&, const std::vector<float>&)>& on_step = {},
+                          bool second_view = false);
 
 }  // namespace d2e::sim

@@ -373,6 +373,49 @@ TEST_F(PolicyCli, StoppedRunResumesToTheUninterruptedResult) {
   EXPECT_NE(r.out.find("no checkpoint to resume"), std::string::npos) << r.out;
 }
 
+// Issue 26 item 2: a second camera. owl sim demos --second-view records each task's second camera (the arm's
+// topdown, nav's overview) as images2.npy; owl sim train then gives the policy both views (model.views 2, a learned
+// view embedding on each view's image tokens), and owl sim eval renders both for it.
+TEST_F(PolicyCli, SecondViewTravelsFromTheDemosThroughTrainingToEvaluation) {
+  const std::string two = (dir / "two").string();
+  auto r = run_owl("sim demos reach -n 2 --seed 0 --size 16 -q --second-view -o " + two);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim demos nav -n 1 --seed 0 --size 16 -q --second-view -o " + two);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const auto meta = read_json(fs::path(two) / "dataset.json");
+  EXPECT_EQ(meta["second_view"], true);
+  EXPECT_EQ(meta["tasks"]["reach"]["second_camera"], "topdown");
+  EXPECT_EQ(meta["tasks"]["nav"]["second_camera"], "overview");
+  const fs::path ep = fs::path(two) / "reach" / "episode_000000";
+  d2e::data::npy::Array a((ep / "images.npy").string()), b((ep / "images2.npy").string());
+  EXPECT_EQ(a.shape(), b.shape());
+  const auto pa = a.as<uint8_t>("|u1"), pb = b.as<uint8_t>("|u1");
+  EXPECT_FALSE(std::equal(pa.begin(), pa.end(), pb.begin(), pb.end()));  // another camera
+  // a folder holds one setting
+  r = run_owl("sim demos push -n 1 --seed 0 --size 16 -q -o " + two);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("second view"), std::string::npos) << r.out;
+  const std::string run = (dir / "two-run").string();
+  r = run_owl("sim train " + two + " -o " + run + " --backbone " + write_backbone(dir, "micro", 32) +
+              " --steps 30 --batch 8 --chunk 4 --threads 1 --lr 1e-3");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(read_json(fs::path(run) / "config.json")["model"]["views"], 2);
+  r = run_owl("sim eval --policy " + run + " -t reach -t nav -k 1 -q");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("nav"), std::string::npos) << r.out;
+  // a one-view run keeps one view
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + (dir / "one").string() + " --backbone " +
+                    write_backbone(dir, "micro", 32) + " --steps 2 --batch 4 --chunk 4 --threads 1")
+                .rc,
+            0);
+  EXPECT_EQ(read_json(dir / "one" / "config.json")["model"]["views"], 1);
+  // images2.npy missing from an episode of a second-view folder: one error naming it
+  fs::remove(ep / "images2.npy");
+  r = run_owl("sim train " + two + " -o " + (dir / "bad").string() + " --steps 1 --threads 1");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("images2.npy"), std::string::npos) << r.out;
+}
+
 // Issue 28 items 20 and 21: out-of-range flags are bad usage (exit 2), found before any work: the demos folder
 // given does not exist, which would be exit 1 once the demos are read.
 TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
