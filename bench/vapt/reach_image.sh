@@ -9,17 +9,18 @@
 # base-6k (base for 6000 steps), base-cos (cosine schedule with 200 warm-up steps, 6000 steps), stem-cos,
 # stem-cos-5k (5000 demos, not 1000).
 # On the scenes of the tree (sim/scenes, the opaque 1.2 cm stem): visible (stem-cos's recipe), shadow (the same
-# with the key light casting shadows, OUT/scenes-shadow), visible-128 (128 px demos, micro128s: a 4-layer conv
+# with the key light casting shadows, OUT/scenes-shadow), two-view (visible with the second camera, topdown, as a
+# second image: owl sim demos --second-view), visible-128 (128 px demos, micro128s: a 4-layer conv
 # stem to 16 px patches, the same 16 image tokens), tiny-stem (the tiny preset with the conv stem, 5000
 # demos, lr 3e-4, 6000 steps).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -ge 1 ] || { sed -n 2,14p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,15p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 shift
 VARIANTS=("$@")
 [ ${#VARIANTS[@]} -gt 0 ] ||
-  VARIANTS=(base patch4 stem stem-shift base-6k base-cos stem-cos stem-cos-5k visible shadow visible-128 tiny-stem)
+  VARIANTS=(base patch4 stem stem-shift base-6k base-cos stem-cos stem-cos-5k visible shadow two-view visible-128 tiny-stem)
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "reach_image.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
 mkdir -p "$OUT"
@@ -45,21 +46,26 @@ sed -i 's|<quality offsamples="0"/>|<quality offsamples="0" shadowsize="1024"/>|
   scenes-shadow/arm.xml
 grep -q 'rgba="0.95 0.1 0.1 0.35"' scenes-thin/reach.xml && grep -q 'castshadow="true"' scenes-shadow/arm.xml ||
   { echo "reach_image.sh: the scene edits did not apply (sim/scenes changed?)" >&2; exit 1; }
-demos() {  # SCENES N [SIZE] -> the folder
-  local size=${3:-64}
+demos() {  # SCENES N [SIZE] [VIEWS] -> the folder
+  local size=${3:-64} views=${4:-1} flags=()
   local dir="reach$2-$(basename "$1")"
   [ "$size" = 64 ] || dir="$dir-$size"
+  [ "$views" = 1 ] || { dir="$dir-2v"; flags=(--second-view); }
   [ -f "$dir/dataset.json" ] ||
-    D2E_SIM_SCENES="$PWD/$1" "$OWL" sim demos reach -n "$2" --seed 0 --size "$size" -q -o "$dir" >/dev/null
+    D2E_SIM_SCENES="$PWD/$1" "$OWL" sim demos reach -n "$2" --seed 0 --size "$size" "${flags[@]}" -q -o "$dir" \
+      >/dev/null
   echo "$dir"
 }
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ)"
-run() {  # NAME SCENES N[xSIZE] FLAGS...: N demos (SIZE px, default 64) rendered from SCENES, evaluated in them
-  local name=$1 scenes=$2 demos
-  demos=$(demos "$2" "${3%x*}" "$([[ $3 == *x* ]] && echo "${3#*x}")")
+run() {  # NAME SCENES N[xSIZE][v2] FLAGS...: N demos (SIZE px, default 64; v2: with the second camera) rendered
+  # from SCENES, evaluated in them
+  local name=$1 scenes=$2 demos spec=${3%v2} size=64 views=1 given=$3
+  [ "$spec" = "$3" ] || views=2
+  [[ $spec != *x* ]] || size=${spec#*x}
   shift 3
   if [ ! -f "$name.eval.json" ]; then
+    demos=$(demos "$scenes" "${spec%x*}" "$size" "$views")
     local t0 t1
     t0=$(date +%s.%N)
     D2E_SIM_SCENES="$PWD/$scenes" "$OWL" sim train "$demos" -o "$name" --seed 0 --threads 2 --chunk 1 "$@" \
@@ -69,12 +75,12 @@ run() {  # NAME SCENES N[xSIZE] FLAGS...: N demos (SIZE px, default 64) rendered
     D2E_SIM_SCENES="$PWD/$scenes" "$OWL" sim eval --policy "$name" -t reach -k 50 --seed 1000000 -q \
       --json "$name.eval.json" >"$name.eval.txt"
   fi
-  python3 - "$name" "$demos" "$*" <<'EOF'
+  python3 - "$name" "$scenes $given" "$*" <<'EOF'
 import json, sys
 name, demos, flags = sys.argv[1:4]
 cfg, ev = json.load(open(f"{name}/config.json")), json.load(open(f"{name}.eval.json"))
 t = ev["tasks"][0]
-print(f"{name:12s} {demos:10s} {flags}: train {open(name + '.seconds').read().strip()} s, "
+print(f"{name:12s} {demos:20s} {flags}: train {open(name + '.seconds').read().strip()} s, "
       f"L1 {cfg['first_loss']:.3f} -> {cfg['final_loss']:.3f}, reach {t['successes']}/{t['episodes']} "
       f"({100 * t['rate']:.0f} %; 95 % interval {100 * t['ci95'][0]:.1f}-{100 * t['ci95'][1]:.1f}), "
       f"steps {t['mean_steps']:.1f} (successes)")
@@ -99,6 +105,7 @@ for v in "${VARIANTS[@]}"; do
     stem-cos-5k) run stem-cos-5k scenes-thin 5000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     visible) run visible scenes-tree 1000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     shadow) run shadow scenes-shadow 1000 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
+    two-view) run two-view scenes-tree 1000v2 --backbone micro64s.json --lr 1e-3 "${cosine[@]}" ;;
     visible-128) run visible-128 scenes-tree 1000x128 --backbone micro128s.json --lr 1e-3 "${cosine[@]}" ;;
     tiny-stem) run tiny-stem scenes-tree 5000 --backbone tiny-stem.json --lr 3e-4 "${cosine[@]}" ;;
     *)
