@@ -73,20 +73,17 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     if (old.value("image_size", 0) != options.image_size)
       throw SimError(fmt::format("{}: holds {} px images, this run asks for {} px; use another output folder",
                                  meta_path.string(), old.value("image_size", 0), options.image_size));
-    const auto old_oracle = old.find("oracle_goal");
-    const bool had_oracle = old_oracle != old.end() && old_oracle->is_boolean() && old_oracle->get<bool>();
-    if (had_oracle != options.oracle_goal)
-      throw SimError(fmt::format(
-          "{}: holds demos {} the oracle goal in proprio, this run asks for them {} "
-          "(--oracle-goal); use another output folder",
-          meta_path.string(), had_oracle ? "with" : "without", options.oracle_goal ? "with it" : "without it"));
-    const auto old_second = old.find("second_view");
-    const bool had_second = old_second != old.end() && old_second->is_boolean() && old_second->get<bool>();
-    if (had_second != options.second_view)
-      throw SimError(fmt::format(
-          "{}: holds demos {} the second view, this run asks for them {} (--second-view); "
-          "use another output folder",
-          meta_path.string(), had_second ? "with" : "without", options.second_view ? "with it" : "without it"));
+    // A folder holds demos of one setting of each of these flags (a missing field: off).
+    auto same_setting = [&](const char* key, bool want, const char* what, const char* flag) {
+      const auto it = old.find(key);
+      const bool had = it != old.end() && it->is_boolean() && it->get<bool>();
+      if (had != want)
+        throw SimError(fmt::format("{}: holds demos {} {}, this run asks for them {} ({}); use another output folder",
+                                   meta_path.string(), had ? "with" : "without", what, want ? "with it" : "without it",
+                                   flag));
+    };
+    same_setting("oracle_goal", options.oracle_goal, "the oracle goal in proprio", "--oracle-goal");
+    same_setting("second_view", options.second_view, "the second view", "--second-view");
     if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
   }
   for (const auto& id : ids) {
