@@ -2,7 +2,8 @@
 # Issue 26 item 1: does the from-scratch policy read the reach marker's position from the camera? Camera-only
 # reach (no oracle goal), closed loop (--chunk 1), trained from scratch on the expert's demos and evaluated on
 # 50 seeded episodes (the seeds docs/results/vapt.md uses). Each VARIANT changes one thing (docs/results/
-# vapt-image.md has the table); a variant whose evaluation exists is skipped, so a rerun resumes.
+# vapt-image.md has the table); a variant whose evaluation exists is skipped and an interrupted training continues
+# from its checkpoint, so a rerun resumes. The train time of a resumed variant is its last invocation's.
 #   bench/vapt/reach_image.sh OUT [VARIANT ...]        (default: all, in the order below)
 # Variants on the scene before its stem was made visible (OUT/scenes-thin: a 0.6 cm stem at 35 % opacity):
 # base (micro64, patchify, constant lr 1e-3, 1500 steps), patch4, stem (conv stem), stem-shift (+ --shift 4),
@@ -15,7 +16,7 @@
 # demos, lr 3e-4, 6000 steps).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -ge 1 ] || { sed -n 2,15p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,16p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 shift
 VARIANTS=("$@")
@@ -68,8 +69,10 @@ run() {  # NAME SCENES N[xSIZE][v2] FLAGS...: N demos (SIZE px, default 64; v2: 
     demos=$(demos "$scenes" "${spec%x*}" "$size" "$views")
     local t0 t1
     t0=$(date +%s.%N)
+    local resume=()  # an interrupted run (Ctrl-C, SIGTERM, the end of a session) continues from its checkpoint
+    [ ! -f "$name/train_state.json" ] || resume=(--resume)
     D2E_SIM_SCENES="$PWD/$scenes" "$OWL" sim train "$demos" -o "$name" --seed 0 --threads 2 --chunk 1 "$@" \
-      >"$name.log" 2>&1
+      "${resume[@]}" >>"$name.log" 2>&1
     t1=$(date +%s.%N)
     python3 -c "print(f'{$t1 - $t0:.0f}')" >"$name.seconds"
     D2E_SIM_SCENES="$PWD/$scenes" "$OWL" sim eval --policy "$name" -t reach -k 50 --seed 1000000 -q \

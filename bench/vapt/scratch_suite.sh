@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Issue 26 item 2: one from-scratch policy on the whole sim suite (reach, push, pick_place, stack, nav), camera
 # and proprio only, trained on the scripted experts' demos and evaluated on 50 seeded episodes per task (the seeds
-# docs/results/vapt.md uses). Steps are skipped when their output exists, so a rerun resumes.
+# docs/results/vapt.md uses). Steps are skipped when their output exists and an interrupted training continues
+# from its checkpoint, so a rerun resumes.
 #   bench/vapt/scratch_suite.sh OUT
 # Environment: BACKBONE (micro64s: docs/results/vapt-image.md's micro64 with the conv stem; or tiny-stem, or any
 # preset / model-config file), EPISODES (demos per task, 1000), STEPS (15000, the paper's fine-tuning length),
 # LR (1e-3 for micro64s, else 3e-4), CHUNK (1: closed loop), WARMUP (200), BATCH (32), THREADS (2).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,8p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,9p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -50,8 +51,10 @@ if [ ! -f demos/dataset.json ]; then
 fi
 if [ ! -f run/policy.pt ]; then
   t0=$(date +%s)
+  resume=()  # an interrupted training (Ctrl-C, SIGTERM, the end of a session) continues from its checkpoint
+  [ ! -f run/train_state.json ] || resume=(--resume)
   "$OWL" sim train demos -o run --backbone "$spec" --steps "$STEPS" --batch "$BATCH" --lr "$LR" --chunk "$CHUNK" \
-    --schedule cosine --warmup "$WARMUP" --seed 0 --threads "$THREADS" 2>train.log | tail -1
+    --schedule cosine --warmup "$WARMUP" --seed 0 --threads "$THREADS" "${resume[@]}" 2>>train.log | tail -1
   echo "train: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f eval.json ]; then
