@@ -2,7 +2,8 @@
 // (docs/sim.md). libtorch stays inside policy.cpp; this header is torch-free.
 //
 // Network (idm.md section 6, Stage B): the backbone is a Generalist-IDM (d2e::idm::IdmModel): its vision encoder
-// and projector turn the current camera image (resized to the backbone's input size) into K image tokens, then its
+// and projector turn the current camera image (resized to the backbone's input size) into K image tokens (with
+// demos of two views, owl sim demos --second-view: each camera's K tokens plus a learned view embedding), then its
 // decoder runs over [image tokens, task token (learned embedding of the task index), proprio token (2-layer MLP),
 // chunk x A_max action placeholders (chunk = 8, A_max = 4)], causal over the prefix as the backbone was pretrained
 // and bidirectional among the placeholders, which see the whole prefix: the whole chunk comes out of one forward
