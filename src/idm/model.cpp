@@ -39,7 +39,9 @@ torch::Tensor VitBlockImpl::forward(const torch::Tensor& x) {
 }
 
 VisionImpl::VisionImpl(const VisionConfig& c) : cfg(c) {
-  stem = register_module("stem", torch::nn::ModuleList());
+  // Registered only when present: an empty submodule would make archives of stem-less models unreadable by
+  // their own loaders (torch::load expects every registered submodule in the archive).
+  if (c.conv_stem > 0) stem = register_module("stem", torch::nn::ModuleList());
   for (int i = 0; i < c.conv_stem; ++i)
     stem->push_back(torch::nn::Conv2d(
         torch::nn::Conv2dOptions(i ? c.stem_channels(i - 1) : c.input_channels(), c.stem_channels(i), 3)
@@ -71,7 +73,8 @@ torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8, const torch::T
   auto x = norm(pixels_u8);
   if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
     x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
-  for (auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
+  if (stem)
+    for (auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
   x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;  // [F, P, d]
   for (auto& b : *blocks) x = b->as<VitBlock>()->forward(x);
   return x;

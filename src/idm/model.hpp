@@ -62,7 +62,7 @@ struct VisionImpl : torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& pixels_u8, const torch::Tensor& previous_u8 = {});
   VisionConfig cfg;
   torch::nn::Conv2d patch_embed{nullptr};
-  torch::nn::ModuleList stem{nullptr};  // cfg.conv_stem 3x3 stride-2 convolutions (empty: none)
+  torch::nn::ModuleList stem{nullptr};  // cfg.conv_stem 3x3 stride-2 convolutions (null: none)
   torch::Tensor pos_embed, mean, stdev;
   torch::nn::ModuleList blocks;
 };

@@ -219,6 +219,30 @@ TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
   EXPECT_EQ(weights(a + "/model.safetensors"), weights(b + "/model.safetensors"));
 }
 
+// A model with the convolutional stem trains, stops and resumes to the same weights, and its checkpoint.pt reads
+// back (re-exported to the same tensors as its model.safetensors); a stem-less run's checkpoint has no stem
+// submodule, which an always-registered empty one made unreadable.
+TEST_F(IdmTrain, ConvStemRunResumesAndItsCheckpointReadsBack) {
+  const fs::path cfg = root() / "micro_stem.json";
+  std::ofstream(cfg) << R"({"preset": "tiny",
+    "model": {"name": "micro-stem", "vision": {"image_size": 32, "patch_size": 8, "hidden": 32, "layers": 1, "heads": 2,
+              "mlp": 64, "conv_stem": 2}, "lm": {"hidden": 64, "layers": 2, "heads": 4, "kv_heads": 2, "ffn": 128}},
+    "train": {"lr": 0.003, "warmup_steps": 2}})";
+  const std::string a = fresh("stem_a"), b = fresh("stem_b");
+  const std::string cmd = " --config " + cfg.string() + " --threads 1 --no-progress --steps 6 --checkpoint-every 3";
+  auto r = owl("idm train " + fsl4() + " -o " + a + cmd);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = owl("idm train " + fsl4() + " -o " + b + cmd + " --stop-after 3");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = owl("idm train " + fsl4() + " -o " + b + " --resume --threads 1 --no-progress");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const auto wa = weights(a + "/model.safetensors");
+  EXPECT_TRUE(wa.count("vision.stem.1.weight"));
+  EXPECT_EQ(wa, weights(b + "/model.safetensors"));
+  idm::reexport_safetensors(b + "/checkpoint.pt", b + "/from_ckpt.safetensors");
+  EXPECT_EQ(weights(b + "/from_ckpt.safetensors"), wa);
+}
+
 TEST_F(IdmTrain, TwoGlooProcessesEqualOneWithTheSameGlobalBatch) {
   if (!idm::have_gloo()) GTEST_SKIP() << "this libtorch has no c10d ProcessGroupGloo";
   const std::string one = fresh("ddp1"), two = fresh("ddp2");
