@@ -37,6 +37,8 @@ class Timed : public sim::Policy {
   std::string name() const override { return p_.name(); }
   bool wants_images() const override { return p_.wants_images(); }
   int image_size() const override { return p_.image_size(); }
+  bool wants_second_view() const override { return p_.wants_second_view(); }
+  std::optional<bool> oracle_goal() const override { return p_.oracle_goal(); }
   void reset(const sim::Env& env) override { p_.reset(env); }
   std::vector<float> act(const sim::Observation& obs) override {
     auto t = Clock::now();
