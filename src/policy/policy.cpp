@@ -784,9 +784,10 @@ TrainSummary train(const TrainOptions& o) {
           mask[(b * K + k) * kAmax + a] = 1.0f;
         }
     }
-    auto img = d.images.index_select(0, torch::tensor(idx));
+    const auto rows = torch::tensor(idx);
+    auto img = d.images.index_select(0, rows);
     torch::Tensor img2;
-    if (d.second_view) img2 = d.images2.index_select(0, torch::tensor(idx));
+    if (d.second_view) img2 = d.images2.index_select(0, rows);
     if (o.shift > 0) {  // each view its own shift
       for (auto* t : {&img, &img2}) {
         if (!t->defined()) continue;

@@ -98,9 +98,8 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"seed", options.seed},
                          {"episodes", options.episodes},
                          {"steps_after_success", options.steps_after_success}};
+    if (options.second_view) meta["tasks"][id]["second_camera"] = t.second_camera;
   }
-  if (options.second_view)
-    for (const auto& id : ids) meta["tasks"][id]["second_camera"] = find_task(id).second_camera;
   write_text(meta_path, meta.dump(1) + "\n");
 
   auto policy = make_builtin_policy("expert");
