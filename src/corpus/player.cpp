@@ -73,6 +73,7 @@ struct Gen {
   int64_t seg_end = 0;
   int flick_left = 0;
   double flick_dx = 0, flick_dy = 0;
+  double pitch = 0;  // vertical raw units emitted so far (the look's height, where the game has one)
   // Absolute mouse state.
   double px = 0, py = 0, ax = 0, ay = 0;
   int lastx = -1, lasty = -1;
@@ -171,16 +172,23 @@ struct Gen {
       }
     }
     if (!active) tvx = tvy = 0;
+    // A bounded pitch is drawn back towards level (2 units/s per unit off it) while looking around.
+    const double pull = m.pitch_range > 0 && active ? -2.0 * pitch : 0;
     vx = smooth * vx + (1 - smooth) * tvx;
-    vy = smooth * vy + (1 - smooth) * tvy;
+    vy = smooth * vy + (1 - smooth) * (tvy + pull);
     if (std::abs(vx) < 1 && std::abs(vy) < 1 && tvx == 0 && tvy == 0) vx = vy = 0;
     fx += vx * kTick, fy += vy * kTick;
     if (flick_left > 0) {
       fx += flick_dx, fy += flick_dy;
       --flick_left;
     }
-    const double ix = std::trunc(fx), iy = std::trunc(fy);
+    const double ix = std::trunc(fx);
+    double iy = std::trunc(fy);
     fx -= ix, fy -= iy;
+    if (m.pitch_range > 0) {  // never past the bound: the rest of the move is dropped, as a game's clamp does
+      iy = std::clamp(iy, -m.pitch_range - pitch, m.pitch_range - pitch);
+      pitch += iy;
+    }
     if (ix != 0 || iy != 0) emit(t, {Action::Type::Move, 0, "", static_cast<int>(ix), static_cast<int>(iy)});
   }
 

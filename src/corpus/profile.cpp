@@ -267,6 +267,7 @@ Profile parse_profile(const std::string& text, const std::string& file) {
     p.mouse.move_fraction = m.num("move_fraction", 0.6, 0, 1);
     p.mouse.flick_rate = m.num("flick_rate", 0.1, 0, 10);
     p.mouse.flick_px = m.range("flick_px", {80, 300}, 1, 5000);
+    p.mouse.pitch_range = m.num("pitch_range", 0, 0, 100000);
     p.mouse.click_rate = m.num("click_rate", 0.3, 0, 20);
     p.mouse.wheel_rate = m.num("wheel_rate", 0.05, 0, 10);
     for (auto& b : m.objects("buttons")) {

@@ -60,7 +60,10 @@ struct MouseSpec {
   double move_fraction = 0.6;    // fraction of active time the mouse is moving
   double flick_rate = 0.1;       // per second: short fast movements
   Range flick_px{80, 300};       // total distance of a flick
-  double click_rate = 0.3;       // per second
+  // Relative mode: the player keeps its vertical look within +-pitch_range raw units of where it started,
+  // drawn back towards level as a person keeps the horizon in view (0 = no bound: the game has no pitch).
+  double pitch_range = 0;
+  double click_rate = 0.3;  // per second
   std::vector<ButtonSpec> buttons;
   double wheel_rate = 0.05;  // per second: scroll bursts of 1-3 notches
   std::vector<int> region;   // absolute mode: x0, y0, x1, y1 the cursor stays in (empty = window)

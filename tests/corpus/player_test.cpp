@@ -86,6 +86,35 @@ TEST(CorpusPlayer, RelativeMouseIsSmoothWithFlicks) {
   EXPECT_GT(s.count(T::ButtonDown), 10u);
 }
 
+// A mouse-look player whose vertical motion random-walks ends up staring at the sky or the ground
+// (minetest's corpus before pitch_range: the summed dy of a 600 s script reached +1493 units, 300
+// degrees past the game's clamp, and two thirds of the frames were plain sky). The look must stay
+// within the profile's bound and mostly near level, while still looking up and down.
+TEST(CorpusPlayer, MouseLookKeepsTheHorizonInView) {
+  auto p = shipped("minetest");
+  ASSERT_GT(p.mouse.pitch_range, 0);
+  const double r = p.mouse.pitch_range;
+  for (uint64_t seed : {11u, 12u, 13u}) {
+    auto s = corpus::make_script(p, seed, 600);
+    int64_t pitch = 0, lo = 0, hi = 0, moves = 0, near_level = 0;
+    for (const auto& a : s.actions)
+      if (a.type == T::Move) {
+        pitch += a.y;
+        lo = std::min(lo, pitch), hi = std::max(hi, pitch);
+        ++moves;
+        near_level += std::abs(pitch) <= r / 2;
+      }
+    ASSERT_GT(moves, 1000);
+    EXPECT_GE(lo, -r) << "seed " << seed;
+    EXPECT_LE(hi, r) << "seed " << seed;
+    EXPECT_LT(lo, -r / 2) << "it still looks down, seed " << seed;
+    EXPECT_GT(hi, r / 2) << "it still looks up, seed " << seed;
+    EXPECT_GT(near_level, moves * 6 / 10) << "mostly near level, seed " << seed;
+  }
+  // A game without pitch (freedoom: novert) has no bound.
+  EXPECT_EQ(shipped("freedoom").mouse.pitch_range, 0);
+}
+
 TEST(CorpusPlayer, AbsoluteMouseStaysInTheRegionAndDrags) {
   auto p = shipped("mtpaint");
   auto s = corpus::make_script(p, 5, 120);
