@@ -27,6 +27,7 @@ static owl::Command eval_cmd{
         std::string policy = "expert", json_out, oracle = "policy";
         std::vector<std::string> tasks;
         bool quiet = false;
+        int execute = 0;
         sim::EvalOptions e;
       };
       auto o = std::make_shared<Opt>();
@@ -48,6 +49,11 @@ static owl::Command eval_cmd{
                      "config.json oracle_goal; off for built-ins), on or off (refused when the run disagrees)")
           ->check(CLI::IsMember({"policy", "on", "off"}))
           ->capture_default_str();
+      app.add_option("--execute", o->execute,
+                     "actions of each predicted chunk executed before the policy is queried again: 1 re-plans at "
+                     "every step (closed loop), 0 executes the whole chunk open-loop (openvla-oft's way)")
+          ->check(CLI::Range(0, 1024))
+          ->capture_default_str();
       app.add_flag("-q,--quiet", o->quiet, "no progress");
       return owl::Run([o] {
         if (o->e.episodes < 1) throw owl::UsageError("--episodes must be at least 1");
@@ -56,6 +62,10 @@ static owl::Command eval_cmd{
           throw owl::UsageError(fmt::format("--video-size {}: must be even, 16..4096", o->e.video_size));
         o->e.tasks = o->tasks;
         auto policy = sim::make_policy(o->policy);
+        if (o->execute > policy->chunk())
+          throw owl::UsageError(fmt::format("--execute {}: policy {} predicts {} action(s) a query", o->execute,
+                                            o->policy, policy->chunk()));
+        policy->set_execute(o->execute);
         if (o->oracle != "policy") o->e.oracle_goal = o->oracle == "on";
         const auto trained = policy->oracle_goal();
         if (o->e.oracle_goal && trained && *trained != *o->e.oracle_goal)
@@ -79,8 +89,11 @@ static owl::Command eval_cmd{
         };
         auto results = sim::evaluate(*policy, o->e);
         progress.finish();
-        fmt::print("policy {}, {} episodes per task, seed {}{}\n", o->policy, o->e.episodes, o->e.seed,
-                   oracle ? ", oracle goal in proprio" : "");
+        const int executed = o->execute > 0 ? o->execute : policy->chunk();
+        fmt::print(
+            "policy {}, {} episodes per task, seed {}{}{}\n", o->policy, o->e.episodes, o->e.seed,
+            oracle ? ", oracle goal in proprio" : "",
+            policy->chunk() > 1 ? fmt::format(", {} of each {}-action chunk executed", executed, policy->chunk()) : "");
         fmt::print("{:<11} {:>8} {:>15} {:>9} {:>10}\n", "task", "success", "95% interval", "unstable", "steps(ok)");
         int n = 0, s = 0;
         nlohmann::json summary = nlohmann::json::array();
@@ -102,10 +115,8 @@ static owl::Command eval_cmd{
           const auto parent = std::filesystem::path(o->json_out).parent_path();
           if (!parent.empty()) std::filesystem::create_directories(parent);
           std::ofstream f(o->json_out);
-          f << nlohmann::json{{"policy", o->policy},
-                              {"seed", o->e.seed},
-                              {"oracle_goal", oracle},
-                              {"tasks", summary},
+          f << nlohmann::json{{"policy", o->policy},      {"seed", o->e.seed},   {"oracle_goal", oracle},
+                              {"chunk", policy->chunk()}, {"execute", executed}, {"tasks", summary},
                               {"episodes", episodes}}
                    .dump(1)
             << "\n";

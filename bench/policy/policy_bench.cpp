@@ -39,6 +39,8 @@ class Timed : public sim::Policy {
   int image_size() const override { return p_.image_size(); }
   bool wants_second_view() const override { return p_.wants_second_view(); }
   std::optional<bool> oracle_goal() const override { return p_.oracle_goal(); }
+  int chunk() const override { return p_.chunk(); }
+  void set_execute(int steps) override { p_.set_execute(steps); }
   void reset(const sim::Env& env) override { p_.reset(env); }
   std::vector<float> act(const sim::Observation& obs) override {
     auto t = Clock::now();

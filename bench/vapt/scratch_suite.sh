@@ -6,15 +6,17 @@
 #   bench/vapt/scratch_suite.sh OUT
 # Environment: BACKBONE (micro64s: docs/results/vapt-image.md's micro64 with the conv stem; or tiny-stem, or any
 # preset / model-config file), EPISODES (demos per task, 1000), STEPS (15000, the paper's fine-tuning length),
-# LR (1e-3 for micro64s, else 3e-4), CHUNK (1: closed loop), WARMUP (200), BATCH (32), THREADS (2).
+# LR (1e-3 for micro64s, else 3e-4), CHUNK (1: closed loop), EXECUTE (actions of each chunk executed before the
+# next query, owl sim eval --execute: 0 = the whole chunk), WARMUP (200), BATCH (32), THREADS (2).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,9p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,10p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
 STEPS="${STEPS:-15000}"
 CHUNK="${CHUNK:-1}"
+EXECUTE="${EXECUTE:-0}"
 WARMUP="${WARMUP:-200}"
 BATCH="${BATCH:-32}"
 THREADS="${THREADS:-2}"
@@ -43,7 +45,7 @@ EOF
     ;;
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
-  "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK"
+  "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
   "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size 64 -q -o demos
@@ -59,7 +61,7 @@ if [ ! -f run/policy.pt ]; then
 fi
 if [ ! -f eval.json ]; then
   t0=$(date +%s)
-  "$OWL" sim eval --policy run -k 50 --seed 1000000 -q --json eval.json >eval.txt
+  "$OWL" sim eval --policy run -k 50 --seed 1000000 --execute "$EXECUTE" -q --json eval.json >eval.txt
   echo "eval: $(($(date +%s) - t0)) s"
 fi
 cat eval.txt

@@ -516,6 +516,13 @@ class LearnedPolicy : public sim::Policy {
   int image_size() const override { return cfg_.image_size; }
   bool wants_second_view() const override { return cfg_.views == 2; }
   std::optional<bool> oracle_goal() const override { return oracle_goal_; }
+  int chunk() const override { return cfg_.chunk; }
+  void set_execute(int steps) override {
+    if (steps < 0 || steps > cfg_.chunk)
+      throw SimError(fmt::format("policy run {}: execute {} actions of a chunk of {}: expected 0 (all) to {}", run_,
+                                 steps, cfg_.chunk, cfg_.chunk));
+    execute_ = steps;
+  }
   void reset(const sim::Env& env) override {
     queue_.clear();
     if (!act_.count(env.task().id)) throw SimError("the policy was not trained on task " + env.task().id);
@@ -546,7 +553,7 @@ class LearnedPolicy : public sim::Policy {
       }
       auto out = net_->forward(img, img2, prop, task, bf16_).contiguous();
       const float* o = out.data_ptr<float>();
-      for (int k = 0; k < cfg_.chunk; ++k) {
+      for (int k = 0; k < (execute_ > 0 ? execute_ : cfg_.chunk); ++k) {
         std::vector<float> a(obs.task->action_dim());
         for (int i = 0; i < obs.task->action_dim(); ++i) a[i] = act_[id].denorm(i, o[k * kAmax + i]);
         if (obs.task->family == "manipulation") a[3] = a[3] >= 0 ? 1.0f : -1.0f;
@@ -563,6 +570,7 @@ class LearnedPolicy : public sim::Policy {
   std::string run_;
   bool oracle_goal_ = false;
   bool bf16_ = false;  // the run's precision (config.json): act() under bf16 autocast
+  int execute_ = 0;    // actions of each chunk executed before the next query (0: all of them)
   Net net_{nullptr};
   std::map<std::string, Bounds> act_, prop_;
   std::deque<std::vector<float>> queue_;

@@ -41,6 +41,11 @@ class Policy {
   // Whether the proprio it reads ends with the goal's position (Env::set_oracle_goal): a trained run's setting;
   // nullopt for policies that do not care (the built-ins).
   virtual std::optional<bool> oracle_goal() const { return std::nullopt; }
+  // Actions one query yields (a learned policy's chunk); 1 for the built-ins.
+  virtual int chunk() const { return 1; }
+  // Execute only the first `steps` actions of each chunk, then query again (re-planning; 1 = closed loop at every
+  // step). 0 = the whole chunk, open-loop (the default). Callers check 0 <= steps <= chunk().
+  virtual void set_execute(int steps) { (void)steps; }
   virtual void reset(const Env& env) = 0;  // a new episode begins
   virtual std::vector<float> act(const Observation& obs) = 0;
 };

@@ -89,6 +89,48 @@ TEST_F(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromAnotherRun) {
   // A task the run never saw is refused.
   EXPECT_EQ(run_owl("sim eval --policy " + run + " -t nav -k 1 -q").rc, 1);
 
+  // --execute N re-plans after N actions of each chunk; more than the chunk is bad usage.
+  r = run_owl("sim eval --policy " + run + " -t reach -k 1 -q --execute 1 --json " + (dir / "e1.json").string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("1 of each 4-action chunk executed"), std::string::npos) << r.out;
+  EXPECT_EQ(read_json(dir / "e1.json")["execute"], 1);
+  EXPECT_EQ(read_json(dir / "e1.json")["chunk"], 4);
+  r = run_owl("sim eval --policy " + run + " -t reach -k 1 -q --execute 5");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  EXPECT_NE(r.out.find("--execute 5: policy " + run + " predicts 4 action(s) a query"), std::string::npos) << r.out;
+  {
+    // Closed loop at every step: each action is the first of the chunk predicted from that step's own observation,
+    // which a fresh policy given the same observation reproduces. Open-loop, steps 1-3 replay the chunk of step 0.
+    auto env = d2e::sim::make_env("reach");
+    d2e::sim::Renderer renderer(env->model(), 16, 16);
+    auto same_as_fresh = [&](int execute) {
+      auto policy = d2e::policy::load_policy(run);
+      policy->set_execute(execute);
+      std::vector<std::pair<d2e::sim::Observation, d2e::sim::Image>> seen;
+      std::vector<std::vector<float>> acts;
+      d2e::sim::run_episode(*env, *policy, 3, &renderer,
+                            [&](const d2e::sim::Observation& o, const std::vector<float>& a) {
+                              if (seen.size() < 4) seen.emplace_back(o, *o.image), acts.push_back(a);
+                            });
+      std::vector<bool> same;
+      for (size_t k = 0; k < seen.size(); ++k) {
+        auto fresh = d2e::policy::load_policy(run);
+        fresh->set_execute(execute);
+        fresh->reset(*env);
+        auto o = seen[k].first;
+        o.image = &seen[k].second;
+        same.push_back(fresh->act(o) == acts[k]);
+      }
+      return same;
+    };
+    const auto closed = same_as_fresh(1), open = same_as_fresh(0);
+    ASSERT_EQ(closed.size(), 4u);
+    for (size_t k = 0; k < closed.size(); ++k) EXPECT_TRUE(closed[k]) << "step " << k;
+    EXPECT_TRUE(open[0]);
+    EXPECT_FALSE(open[1] && open[2] && open[3]) << "open-loop steps 1-3 come from step 0's chunk";
+    EXPECT_THROW(d2e::policy::load_policy(run)->set_execute(5), d2e::sim::SimError);
+  }
+
   // The shift augmentation and the schedule are recorded with the run: by default no shift, cosine with
   // min(200, steps / 10) warm-up steps.
   EXPECT_EQ(cfg["shift"], 0);
