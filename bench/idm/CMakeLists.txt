@@ -12,3 +12,8 @@ if(TARGET d2e_idm)
   target_link_libraries(idm_train_bench PRIVATE d2e_idm)
   set_source_files_properties(train_bench.cpp PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter;-Wno-deprecated-declarations")
 endif()
+if(TARGET d2e_idm)
+  # What `owl idm train` trains on (frames and action-head targets), written as .npy for a probe.
+  add_executable(idm_fsl_frames fsl_frames.cpp)
+  target_link_libraries(idm_fsl_frames PRIVATE d2e_idm)
+endif()
