@@ -28,7 +28,7 @@ import torch.nn.functional as F
 
 # d2e's defaults (src/idm/config.hpp) for fields a config leaves out
 VISION = dict(image_size=64, patch_size=8, hidden=128, layers=2, heads=4, mlp=512, downsample=2, ln_eps=1e-6,
-              frame_pair=False, conv_stem=0)
+              frame_pair=False, conv_stem=0, pixel_norm="imagenet")
 LM = dict(hidden=256, layers=4, heads=4, kv_heads=2, ffn=704, rms_eps=1e-6, rope_theta=1e6, tie_embeddings=True)
 MEAN, STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
 
@@ -106,6 +106,8 @@ def rotate_half(x):
 class GeneralistIDM:
     def __init__(self, model_cfg, weights, vocab=None, image_token="<IMG_CONTEXT>", source="model.safetensors"):
         self.v = {**VISION, **model_cfg.get("vision", {})}
+        if self.v["pixel_norm"] not in ("imagenet", "image_mean"):
+            raise ValueError(f"vision.pixel_norm {self.v['pixel_norm']!r} must be 'imagenet' or 'image_mean'")
         self.lm = {**LM, **model_cfg.get("lm", {})}
         self.vocab_size, self.image_token_id = model_cfg["vocab_size"], model_cfg.get("image_token_id", -1)
         self.vocab = vocab or {}  # token -> id
@@ -134,11 +136,18 @@ class GeneralistIDM:
         v, w, S = self.v, self.w, self.v["image_size"]
         if frames.dim() != 4 or list(frames.shape[1:]) != [S, S, 3]:
             raise ValueError(f"frames must be uint8 [F, {S}, {S}, 3], got {list(frames.shape)}")
-        mean, std = torch.tensor(MEAN).view(1, 3, 1, 1), torch.tensor(STD).view(1, 3, 1, 1)
-        norm = lambda u8: (u8.float().permute(0, 3, 1, 2) / 255.0 - mean) / std  # noqa: E731
-        x = norm(frames)
-        if v["frame_pair"]:  # channels [frame, frame - previous]
-            x = torch.cat([x, x - norm(previous) if previous is not None else torch.zeros_like(x)], 1)
+        unit = lambda u8: u8.float().permute(0, 3, 1, 2) / 255.0  # noqa: E731
+        if v["pixel_norm"] == "image_mean":  # [frame - its per-channel mean, frame - previous], in [0, 1] units
+            f = unit(frames)
+            x = f - f.mean((2, 3), keepdim=True)
+            if v["frame_pair"]:
+                x = torch.cat([x, f - unit(previous) if previous is not None else torch.zeros_like(x)], 1)
+        else:  # ImageNet mean/std; channels [frame, frame - previous]
+            mean, std = torch.tensor(MEAN).view(1, 3, 1, 1), torch.tensor(STD).view(1, 3, 1, 1)
+            norm = lambda u8: (unit(u8) - mean) / std  # noqa: E731
+            x = norm(frames)
+            if v["frame_pair"]:
+                x = torch.cat([x, x - norm(previous) if previous is not None else torch.zeros_like(x)], 1)
         for i in range(v["conv_stem"]):
             x = F.gelu(F.conv2d(x, w[f"vision.stem.{i}.weight"], w[f"vision.stem.{i}.bias"], stride=2, padding=1))
         k = v["patch_size"] >> v["conv_stem"]

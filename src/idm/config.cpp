@@ -89,6 +89,8 @@ void ModelConfig::validate() const {
   need(v.conv_stem >= 0 && v.conv_stem <= 6 && v.patch_size % (1 << v.conv_stem) == 0,
        fmt::format("vision.conv_stem {} must be 0..6 with vision.patch_size {} divisible by 2^conv_stem", v.conv_stem,
                    v.patch_size));
+  need(v.pixel_norm == "imagenet" || v.pixel_norm == "image_mean",
+       fmt::format("vision.pixel_norm '{}' must be \"imagenet\" or \"image_mean\"", v.pixel_norm));
   need(positive_finite(v.ln_eps) && v.ln_eps <= 1,
        fmt::format("vision.ln_eps {} must be a positive number of at most 1", v.ln_eps));
   need(lm.hidden > 0 && lm.heads > 0 && lm.hidden % lm.heads == 0,
@@ -124,6 +126,7 @@ json ModelConfig::to_json() const {
             {"ln_eps", vision.ln_eps},
             {"frame_pair", vision.frame_pair},
             {"conv_stem", vision.conv_stem},
+            {"pixel_norm", vision.pixel_norm},
             {"tokens_per_frame", vision.tokens_per_frame()}}},
           {"lm",
            {{"hidden", lm.hidden},
@@ -162,6 +165,7 @@ ModelConfig ModelConfig::from_json(const json& j) {
     get_if(v, "model.vision.", "ln_eps", c.vision.ln_eps);
     get_if(v, "model.vision.", "frame_pair", c.vision.frame_pair);
     get_if(v, "model.vision.", "conv_stem", c.vision.conv_stem);
+    get_if(v, "model.vision.", "pixel_norm", c.vision.pixel_norm);
   }
   if (j.contains("lm")) {
     const json& l = section(j, "lm", "the language model");
@@ -189,14 +193,17 @@ ModelConfig ModelConfig::preset(const std::string& name) {
   ModelConfig c;
   c.name = name;
   if (name == "tiny") {
-    // frame_pair: the presets trained from scratch see motion (docs/results/idm-pan-probe.md, round 3)
+    // frame_pair: the presets trained from scratch see motion (docs/results/idm-pan-probe.md, round 3), from
+    // per-image zero-mean frames (pixel_norm; docs/results/idm-corpus.md, round 2)
     c.vision = {
         .image_size = 64, .patch_size = 8, .hidden = 128, .layers = 2, .heads = 4, .mlp = 512, .frame_pair = true};
+    c.vision.pixel_norm = "image_mean";
     c.lm = {.hidden = 256, .layers = 4, .heads = 4, .kv_heads = 2, .ffn = 704};
     c.action_head = true;
   } else if (name == "small") {
     c.vision = {
         .image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
+    c.vision.pixel_norm = "image_mean";
     c.lm = {.hidden = 512, .layers = 8, .heads = 8, .kv_heads = 2, .ffn = 1792};
     c.action_head = true;
   } else if (name == "internvl3-1b") {
@@ -259,7 +266,9 @@ json TrainConfig::to_json() const {
           {"eps", eps},
           {"grad_clip", grad_clip},
           {"seed", seed},
-          {"action_loss_weight", action_loss_weight}};
+          {"action_loss_weight", action_loss_weight},
+          {"action_loss", action_loss},
+          {"action_loss_scale", action_loss_scale}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -279,6 +288,13 @@ TrainConfig TrainConfig::from_json(const json& j) {
   get_if(j, "train.", "seed", t.seed);
   get_if(j, "train.", "action_loss_weight", t.action_loss_weight);
   if (!(t.action_loss_weight >= 0)) bad_field("train.action_loss_weight", j.at("action_loss_weight"), "a number >= 0");
+  t.action_loss = "smooth_l1";  // what a run's config.json without the field trained with
+  get_if(j, "train.", "action_loss", t.action_loss);
+  if (t.action_loss != "mse" && t.action_loss != "smooth_l1")
+    bad_field("train.action_loss", j.at("action_loss"), "\"mse\" or \"smooth_l1\"");
+  get_if(j, "train.", "action_loss_scale", t.action_loss_scale);
+  if (!(t.action_loss_scale >= 0 && std::isfinite(t.action_loss_scale)))
+    bad_field("train.action_loss_scale", j.at("action_loss_scale"), "a number >= 0 (0 = the targets' RMS)");
   return t;
 }
 

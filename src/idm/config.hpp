@@ -35,6 +35,13 @@ struct VisionConfig {
   // stem's layer i has stem_channels(i) outputs. A sim policy trained from scratch did not locate a small
   // marker with the plain patchify (docs/results/vapt-image.md).
   int conv_stem = 0;
+  // How pixels become the patch embedding's input. "imagenet": [0, 1], then ImageNet mean/std (InternVL's; the
+  // difference channels of frame_pair are differences of normalised frames). "image_mean": [0, 1] minus each
+  // frame's own per-channel mean (a global brightness change leaves the input unchanged), and frame_pair's
+  // difference channels in [0, 1] units. The IDM trained from scratch did not learn a game's motion from
+  // ImageNet-normalised frame_pair input and did from per-image zero-mean frames
+  // (docs/results/idm-corpus.md, round 2). Checkpoints without the field read it as "imagenet".
+  std::string pixel_norm = "imagenet";
   int input_channels() const { return frame_pair ? 6 : 3; }
   int stem_channels(int i) const { return std::max(8, hidden >> (conv_stem - i)); }
   int patch_input_channels() const { return conv_stem ? stem_channels(conv_stem - 1) : input_channels(); }
@@ -97,6 +104,15 @@ struct TrainConfig {
   // the auxiliary action loss, for a model with action_head (0 = off). 0.05: at 1 its gradient norm was 6-23
   // against the LM's 0.3-0.8, so clipping slowed the LM tenfold (docs/results/idm-pan-probe.md, round 3 §7)
   double action_loss_weight = 0.05;
+  // The auxiliary loss's form. "mse": the squared error of (prediction - target) / action_loss_scale, summed over
+  // x and y; "smooth_l1": smooth-L1 in the target's own units (runs before 2026-12-24; a config.json without the
+  // field reads it). On game data (raw mouse counts, heavy-tailed: RMS 77, mean |dx| 36 on freedoom) smooth-L1's
+  // sign-only gradient drove the head to the median (0) and the vision learned no motion; MSE learned it
+  // (docs/results/idm-corpus.md, round 3).
+  std::string action_loss = "mse";
+  // "mse"'s unit; 0 = measured when the run starts: the RMS of the training sets' head targets (both axes),
+  // then written to config.json, so the loss of a predictor that ignores the screen is about 2 in any units.
+  double action_loss_scale = 0;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

@@ -67,12 +67,21 @@ torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8, const torch::T
     throw std::invalid_argument(fmt::format("vision: previous frames {} do not match the frames {}",
                                             fmt::join(previous_u8.sizes().vec(), "x"),
                                             fmt::join(pixels_u8.sizes().vec(), "x")));
-  auto norm = [&](const torch::Tensor& u8) {
-    return (u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0) - mean) / stdev;
+  auto unit = [&](const torch::Tensor& u8) {  // [F, 3, S, S] in [0, 1]
+    return u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0);
   };
-  auto x = norm(pixels_u8);
-  if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
-    x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
+  torch::Tensor x;
+  if (cfg.pixel_norm == "image_mean") {
+    auto f = unit(pixels_u8);
+    x = f - f.mean({2, 3}, /*keepdim=*/true);
+    if (cfg.frame_pair)  // [frame - its mean, frame - previous]: zero motion channels for a still (or first) frame
+      x = torch::cat({x, previous_u8.defined() ? f - unit(previous_u8) : torch::zeros_like(x)}, 1);
+  } else {
+    auto norm = [&](const torch::Tensor& u8) { return (unit(u8) - mean) / stdev; };
+    x = norm(pixels_u8);
+    if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
+      x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
+  }
   if (stem)
     for (auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
   x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;  // [F, P, d]

@@ -549,13 +549,30 @@ std::pair<torch::Tensor, torch::Tensor> head_predictions(IdmModelImpl& model, co
           hb.motion.to(feats.device()).index({valid})};
 }
 
-// The auxiliary action loss of a batch, summed over the frames with a target: smooth-L1 of the mouse delta
-// (pixels); with the frame count.
-std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
+// The auxiliary action loss of a batch, summed over the frames with a target (train.action_loss: the squared
+// error in units of train.action_loss_scale, or smooth-L1 in the target's units); with the frame count.
+std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb,
+                                              const TrainConfig& tc) {
   namespace Fn = torch::nn::functional;
   auto [pred, motion] = head_predictions(model, feats, hb);
   if (!pred.defined()) return {torch::Tensor(), 0};
+  if (tc.action_loss == "mse") return {(pred - motion).div(tc.action_loss_scale).square().sum(), hb.action_frames};
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
+}
+
+// The RMS of the head targets (both axes) of the training sets' first `limit` rows (0 = all): the unit of the
+// "mse" action loss when the config leaves it to the data. 1 when no frame has a target.
+double head_target_rms(const std::vector<Source>& srcs, const TokenIds& ids, size_t limit) {
+  double sq = 0;
+  int64_t n = 0;
+  for (const auto& s : srcs) {
+    const size_t rows = limit ? std::min(limit, s.ds->size()) : s.ds->size();
+    for (size_t r = 0; r < rows; ++r) {
+      for (const auto& f : frame_action_targets(s.ds->tokens(r), ids, s.tau_ns / data::kTimestampUnitNs))
+        if (f.valid) sq += double(f.dx) * f.dx + double(f.dy) * f.dy, n += 2;
+    }
+  }
+  return n && sq > 0 ? std::sqrt(sq / double(n)) : 1.0;
 }
 
 // The batch's frame features; a frame_pair model also sees each frame's previous one in its sequence.
@@ -998,6 +1015,8 @@ int train(const TrainOptions& o) {
   // ---- schedule
   const int64_t G = int64_t(tc.micro_batch) * tc.grad_accum * dist.world;
   const size_t limit = o.resume ? run_cfg.value("limit", size_t(0)) : o.limit;
+  if (mc.action_head && tc.action_loss == "mse" && tc.action_loss_scale <= 0)
+    tc.action_loss_scale = head_target_rms(srcs, ids, limit);
   Stream stream(srcs, tc.seed, limit);
   int64_t total = 0;
   if (o.resume) {
@@ -1330,7 +1349,7 @@ int train(const TrainOptions& o) {
       {
         Autocast ac(bf16, device);
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
-        if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb);
+        if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb, tc);
         try {
           lg = model->forward(hb.tokens.to(device), feats);
         } catch (const std::invalid_argument& e) {

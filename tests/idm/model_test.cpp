@@ -424,6 +424,44 @@ TEST(IdmModel, FramePairSeesThePreviousFrame) {
   EXPECT_LT(worst(s2->prefill(s.tokens, fr3), lg), 1e-4);
 }
 
+// Issue 25: the presets' frames are zero-mean per image (vision.pixel_norm "image_mean"): the IDM trained from
+// scratch learned no game motion from ImageNet-normalised frame_pair input (docs/results/idm-corpus.md, round 2).
+// A global brightness change leaves such a model's features unchanged (ImageNet input: it changes them), the
+// difference channels still see motion, and an unknown value is refused.
+TEST(IdmModel, ImageMeanPixelsIgnoreAGlobalBrightnessChange) {
+  at::set_num_threads(2);
+  EXPECT_EQ(idm::ModelConfig::preset("tiny").vision.pixel_norm, "image_mean");
+  EXPECT_EQ(idm::ModelConfig::preset("small").vision.pixel_norm, "image_mean");
+  EXPECT_EQ(idm::ModelConfig::preset("internvl3-1b").vision.pixel_norm, "imagenet");
+  EXPECT_EQ(idm::ModelConfig::from_json({{"vision", {{"image_size", 32}}}}).vision.pixel_norm, "imagenet");  // old runs
+  Seq s = make_seq(2);
+  auto px = torch::randint(40, 200, {3, 32, 32, 3}, torch::kByte);
+  auto prev = torch::cat({px.slice(0, 0, 1), px.slice(0, 0, 2)});  // frame 0 still, frames 1 and 2 moved
+  auto brighter = [](const torch::Tensor& u8) { return (u8.to(torch::kInt) + 37).to(torch::kByte); };
+  torch::NoGradGuard ng;
+  for (const char* norm : {"image_mean", "imagenet"}) {
+    auto c = micro(s.vocab);
+    c.vision.frame_pair = true;
+    c.vision.pixel_norm = norm;
+    EXPECT_EQ(idm::ModelConfig::from_json(c.to_json()).vision.pixel_norm, norm);
+    torch::manual_seed(6);
+    idm::IdmModel model(c);
+    auto a = model->encode_frames(px, prev), b = model->encode_frames(brighter(px), brighter(prev));
+    const double change = (a - b).abs().max().item<double>();
+    if (std::string(norm) == "image_mean") EXPECT_LT(change, 1e-4) << norm;
+    else EXPECT_GT(change, 1e-2) << norm;
+    // motion still counts: another previous frame changes the features of frames 1 and 2, not of still frame 0
+    auto moved = model->encode_frames(px, torch::cat({px.slice(0, 0, 1), px.slice(0, 2, 3), px.slice(0, 0, 1)}));
+    EXPECT_LT((moved[0] - a[0]).abs().max().item<double>(), 1e-5) << norm;
+    EXPECT_GT((moved[1] - a[1]).abs().max().item<double>(), 1e-3) << norm;
+  }
+  auto bad = micro(s.vocab);
+  bad.vision.pixel_norm = "per_image";
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  EXPECT_THROW(idm::ModelConfig::from_json({{"vision", {{"image_size", 32}, {"pixel_norm", "zscore"}}}}),
+               std::invalid_argument);
+}
+
 // Issue 25: the auxiliary action loss's targets. Each frame's target is the summed delta of the mouse events
 // and the keys of the keyboard events that happened since the previous frame, wherever NEP-tau placed them
 // in the sequence; a sequence's first frame has none; the 10 s timestamp wrap is undone.
@@ -559,6 +597,15 @@ TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
     EXPECT_PRED2(has, e.what(), "train.lr: a number expected");
   }
   EXPECT_THROW(idm::TrainConfig::from_json({{"micro_batch", 1e10}}), std::invalid_argument);
+  // the auxiliary loss: new runs "mse" in the targets' RMS (0 = measured at the start); a config.json written
+  // before the field trained with smooth-L1 and keeps it on --resume
+  EXPECT_EQ(idm::TrainConfig::preset("tiny").action_loss, "mse");
+  EXPECT_EQ(idm::TrainConfig::preset("tiny").action_loss_scale, 0.0);
+  EXPECT_EQ(idm::TrainConfig::from_json(json::object()).action_loss, "smooth_l1");
+  EXPECT_EQ(idm::TrainConfig::from_json(idm::TrainConfig::preset("tiny").to_json()).action_loss, "mse");
+  EXPECT_EQ(idm::TrainConfig::from_json({{"action_loss_scale", 12.5}}).action_loss_scale, 12.5);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss", "l2"}}), std::invalid_argument);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss_scale", -1}}), std::invalid_argument);
 }
 
 // Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.

@@ -237,8 +237,8 @@ class IdmPython : public ::testing::Test {
 
 }  // namespace
 
-// The tiny preset's architecture (frame_pair, action_head) on the row with 11 frames and the one without
-// frames (the third row's 3 frames are the bf16 test's).
+// The tiny preset's architecture (frame_pair, pixel_norm image_mean, action_head) on the row with 11 frames and the one
+// without frames (the third row's 3 frames are the bf16 test's).
 TEST_F(IdmPython, TinyFramePairModelMatchesD2e) {
   data::FslDataset ds((root() / "fsl").string());
   ASSERT_EQ(ds.size(), 3u);
@@ -246,18 +246,20 @@ TEST_F(IdmPython, TinyFramePairModelMatchesD2e) {
   ASSERT_EQ(ds.sequence(2).frames.size(), 0u);
   auto c = tiny_like(ds.vocabulary());
   ASSERT_TRUE(c.vision.frame_pair && c.action_head && c.lm.tie_embeddings);
+  ASSERT_EQ(c.vision.pixel_norm, "image_mean");
   auto m = make_model(c, 11);
   const fs::path run = write_run(*m, ds, "tiny");
   for (size_t row : {0, 2}) check(*m, run, ds, row);
 }
 
 // The other branches: untied LM head, one KV head for 4 query heads, a 4 x 4 pixel shuffle of 4-px
-// patches, other eps and rope theta, no frame_pair.
+// patches, other eps and rope theta, no frame_pair, ImageNet-normalised pixels.
 TEST_F(IdmPython, UntiedSingleKvHeadModelMatchesD2e) {
   data::FslDataset ds((root() / "fsl").string());
   auto c = tiny_like(ds.vocabulary());
   c.name = "variant";
   c.vision.frame_pair = false, c.vision.patch_size = 4, c.vision.downsample = 4, c.vision.ln_eps = 1e-3;
+  c.vision.pixel_norm = "imagenet";
   c.lm.tie_embeddings = false, c.lm.kv_heads = 1, c.lm.rope_theta = 1e4, c.lm.rms_eps = 1e-3, c.lm.layers = 3;
   c.action_head = false;
   ASSERT_EQ(c.image_tokens(), 4);

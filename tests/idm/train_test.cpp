@@ -4,7 +4,10 @@
 // re-import, and bad input / NaN / Ctrl-C behave as documented.
 #include "idm/train.hpp"
 
+#include "data/factorized.hpp"
+#include "data/fsl_dataset.hpp"
 #include "idm/safetensors.hpp"
+#include "idm/tokens.hpp"
 #include "run_program.hpp"
 
 #include <gtest/gtest.h>
@@ -196,6 +199,42 @@ TEST_F(IdmTrain, StepsDoNotPageFaultTheirActivationsAgain) {
   };
   const long ours = faults("env", fresh("faults_a")), glibc = faults("env MALLOC_ARENA_MAX=4", fresh("faults_b"));
   EXPECT_LT(double(ours), 0.75 * double(glibc)) << ours << " minor faults against glibc's " << glibc;
+}
+
+// Issue 25: the auxiliary head's loss is the squared error in units of the training targets' RMS (measured at the
+// start and written to config.json); smooth-L1 in raw mouse counts drove the head to predict 0 on game data.
+TEST_F(IdmTrain, ActionLossIsTheSquaredErrorInTheTargetsRms) {
+  const std::string run = fresh("action_mse");
+  auto r = owl(train_cmd(run, "--steps 6 --micro-batch 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
+  EXPECT_EQ(cfg["train"]["action_loss"], "mse");
+  data::FslDataset ds(fsl4());
+  const auto ids = idm::TokenIds::from_vocabulary(ds.vocabulary());
+  double sq = 0;
+  int64_t n = 0;
+  for (size_t row = 0; row < ds.size(); ++row)
+    for (const auto& f : idm::frame_action_targets(ds.tokens(row), ids, 100000000 / data::kTimestampUnitNs))
+      if (f.valid) sq += double(f.dx) * f.dx + double(f.dy) * f.dy, n += 2;
+  ASSERT_GT(n, 0);
+  const double rms = std::sqrt(sq / double(n));
+  EXPECT_NEAR(cfg["train"]["action_loss_scale"].get<double>(), rms, 1e-9 * rms);
+  double sum = 0;
+  int with = 0;
+  for (const auto& m : read_metrics(run))
+    if (m.contains("action_loss")) sum += m["action_loss"].get<double>(), ++with;
+  ASSERT_GT(with, 0);
+  EXPECT_GT(sum / with, 0.05);  // about 2 (both axes) for a head that predicts ~0 at initialisation
+  EXPECT_LT(sum / with, 20.0);
+  // a set scale is kept
+  const std::string fixed = fresh("action_mse_fixed");
+  fs::path cf = root() / "mse_fixed.json";
+  json c2 = json::parse(std::ifstream(micro_config()));
+  c2["train"]["action_loss_scale"] = 3.5;
+  std::ofstream(cf) << c2.dump();
+  r = owl("idm train " + fsl4() + " -o " + fixed + " --config " + cf.string() + " --threads 1 --no-progress --steps 1");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_EQ(json::parse(std::ifstream(fs::path(fixed) / "config.json"))["train"]["action_loss_scale"], 3.5);
 }
 
 TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
