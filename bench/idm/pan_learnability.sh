@@ -6,6 +6,7 @@
 # keyboard accuracy >= 0.9, within 15 minutes of training on this machine.
 #   bench/idm/pan_learnability.sh [OUT=build/pan-learnability] [STEPS=3000] [TAU_MS=50] [EPISODES=40]
 #                                 [LABEL_SECONDS=20]
+# CONFIG=FILE trains with owl idm train --config FILE instead of --preset tiny (a recipe ablation).
 # Prints the data and training commands' summaries, the validation curve (loss, action-head Pearson, per-role
 # accuracy, the acts probe), each held-out episode's scores, and one line
 #   learnability: steps S, training T s, Pearson x X y Y, keyboard K, acts A / idle I (N episodes)
@@ -40,7 +41,9 @@ for l in open('$OUT/ev/episodes.jsonl'):
 ((${#test_eps[@]} >= 1)) || { echo "pan_learnability.sh: no held-out episode; raise EPISODES" >&2; exit 1; }
 every=$((STEPS / 10 > 0 ? STEPS / 10 : 1))
 t0=$(date +%s.%N)
-"$OWL" idm train "$OUT/fsl-train" --val "$OUT/fsl-test" -o "$OUT/run" --preset tiny --steps "$STEPS" --micro-batch 4 \
+model=(--preset tiny)
+[ -n "${CONFIG:-}" ] && model=(--config "$CONFIG")
+"$OWL" idm train "$OUT/fsl-train" --val "$OUT/fsl-test" -o "$OUT/run" "${model[@]}" --steps "$STEPS" --micro-batch 4 \
   --checkpoint-every "$STEPS" --eval-every "$every" --val-sequences 96 \
   --acts-probe "$OUT/pan/${test_eps[0]}.mcap" --acts-probe-seconds 10 --no-progress
 t1=$(date +%s.%N)
