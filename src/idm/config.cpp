@@ -268,7 +268,8 @@ json TrainConfig::to_json() const {
           {"seed", seed},
           {"action_loss_weight", action_loss_weight},
           {"action_loss", action_loss},
-          {"action_loss_scale", action_loss_scale}};
+          {"action_loss_scale", action_loss_scale},
+          {"action_loss_scale_by", action_loss_scale_by}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -293,6 +294,10 @@ TrainConfig TrainConfig::from_json(const json& j) {
   if (t.action_loss != "mse" && t.action_loss != "smooth_l1")
     bad_field("train.action_loss", j.at("action_loss"), "\"mse\" or \"smooth_l1\"");
   get_if(j, "train.", "action_loss_scale", t.action_loss_scale);
+  t.action_loss_scale_by = "all";  // runs written before the field
+  get_if(j, "train.", "action_loss_scale_by", t.action_loss_scale_by);
+  if (t.action_loss_scale_by != "all" && t.action_loss_scale_by != "episode")
+    bad_field("train.action_loss_scale_by", j.at("action_loss_scale_by"), "\"all\" or \"episode\"");
   if (!(t.action_loss_scale >= 0 && std::isfinite(t.action_loss_scale)))
     bad_field("train.action_loss_scale", j.at("action_loss_scale"), "a number >= 0 (0 = the targets' RMS)");
   return t;

@@ -113,6 +113,12 @@ struct TrainConfig {
   // "mse"'s unit; 0 = measured when the run starts: the RMS of the training sets' head targets (both axes),
   // then written to config.json, so the loss of a predictor that ignores the screen is about 2 in any units.
   double action_loss_scale = 0;
+  // "episode" divides each frame's error by its own episode's target RMS (at least a tenth of the RMS over all
+  // the training targets), so that every episode, and so every game, weighs alike; "all" by action_loss_scale.
+  // The corpus's raw mouse counts differ by game (openttd held 55 % of the squared deltas of six games). The
+  // per-episode scales are measured at every start (and resume), not stored. A config.json without the field
+  // reads "all".
+  std::string action_loss_scale_by = "episode";
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

@@ -417,6 +417,7 @@ struct Source {
   double weight = 1;
   int image_tokens = 0;
   int64_t tau_ns = 0;
+  std::vector<double> episode_scale;  // per episode, the "mse" action loss's unit (train.action_loss_scale_by)
 };
 
 Source open_source(const std::string& dir, double weight) {
@@ -537,6 +538,7 @@ struct HostBatch {
   // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
   torch::Tensor motion, action_valid;
   int64_t action_frames = 0;  // frames with a target
+  torch::Tensor scale;        // per frame, the action loss's unit [F] (undefined: train.action_loss_scale)
 };
 
 // The action head's prediction [N, 2] and the target [N, 2] on the batch's N frames with a target (fp32, on
@@ -556,23 +558,59 @@ std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::
   namespace Fn = torch::nn::functional;
   auto [pred, motion] = head_predictions(model, feats, hb);
   if (!pred.defined()) return {torch::Tensor(), 0};
-  if (tc.action_loss == "mse") return {(pred - motion).div(tc.action_loss_scale).square().sum(), hb.action_frames};
+  if (tc.action_loss == "mse") {
+    auto unit = hb.scale.defined() ? hb.scale.to(pred.device()).index({hb.action_valid.to(pred.device())}).unsqueeze(1)
+                                   : torch::full({1, 1}, tc.action_loss_scale, pred.options());
+    return {(pred - motion).div(unit).square().sum(), hb.action_frames};
+  }
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
 }
 
 // The RMS of the head targets (both axes) of the training sets' first `limit` rows (0 = all): the unit of the
-// "mse" action loss when the config leaves it to the data. 1 when no frame has a target.
-double head_target_rms(const std::vector<Source>& srcs, const TokenIds& ids, size_t limit) {
+// "mse" action loss when the config leaves it to the data; 1 when no frame has a target. With per_episode each
+// source's episode_scale gets its episodes' own RMS, at least a tenth of the overall one (an episode without a
+// target gets the overall one).
+double head_target_rms(std::vector<Source>& srcs, const TokenIds& ids, size_t limit, bool per_episode) {
   double sq = 0;
   int64_t n = 0;
-  for (const auto& s : srcs) {
+  std::vector<std::vector<std::pair<double, int64_t>>> per(srcs.size());
+  for (size_t d = 0; d < srcs.size(); ++d) {
+    const auto& s = srcs[d];
+    per[d].assign(s.ds->episodes().size(), {0.0, 0});
     const size_t rows = limit ? std::min(limit, s.ds->size()) : s.ds->size();
     for (size_t r = 0; r < rows; ++r) {
+      const uint32_t e = s.ds->sequence(r).episode;
+      if (e >= per[d].size())
+        throw std::runtime_error(fmt::format("{}/sequences.jsonl: row {} names episode {}, but episodes.jsonl has {}",
+                                             s.dir, r, e, per[d].size()));
       for (const auto& f : frame_action_targets(s.ds->tokens(r), ids, s.tau_ns / data::kTimestampUnitNs))
-        if (f.valid) sq += double(f.dx) * f.dx + double(f.dy) * f.dy, n += 2;
+        if (f.valid) {
+          const double q = double(f.dx) * f.dx + double(f.dy) * f.dy;
+          sq += q, n += 2;
+          per[d][e].first += q, per[d][e].second += 2;
+        }
     }
   }
-  return n && sq > 0 ? std::sqrt(sq / double(n)) : 1.0;
+  const double all = n && sq > 0 ? std::sqrt(sq / double(n)) : 1.0;
+  if (per_episode)
+    for (size_t d = 0; d < srcs.size(); ++d) {
+      srcs[d].episode_scale.clear();
+      for (const auto& [q, c] : per[d])
+        srcs[d].episode_scale.push_back(c ? std::max(std::sqrt(q / double(c)), 0.1 * all) : all);
+    }
+  return all;
+}
+
+// Each frame's action-loss unit: its sequence's episode's scale (train.action_loss_scale_by "episode").
+torch::Tensor frame_scales(const std::vector<Source>& srcs, const std::vector<Sample>& samples, const HostBatch& hb) {
+  std::vector<float> out(size_t(hb.frames));
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const auto& s = srcs[samples[i].src];
+    const int64_t end = i + 1 < samples.size() ? hb.firsts[i + 1] : hb.frames;
+    const float unit = float(s.episode_scale.at(s.ds->sequence(samples[i].row).episode));
+    for (int64_t f = hb.firsts[i]; f < end; ++f) out[size_t(f)] = unit;
+  }
+  return torch::tensor(out, torch::kFloat);
 }
 
 // The batch's frame features; a frame_pair model also sees each frame's previous one in its sequence.
@@ -1015,8 +1053,13 @@ int train(const TrainOptions& o) {
   // ---- schedule
   const int64_t G = int64_t(tc.micro_batch) * tc.grad_accum * dist.world;
   const size_t limit = o.resume ? run_cfg.value("limit", size_t(0)) : o.limit;
-  if (mc.action_head && tc.action_loss == "mse" && tc.action_loss_scale <= 0)
-    tc.action_loss_scale = head_target_rms(srcs, ids, limit);
+  // "mse" in a measured unit: the overall RMS (written to config.json), per episode as well with scale_by "episode"
+  const bool measured_scale = mc.action_head && tc.action_loss == "mse" && tc.action_loss_scale <= 0;
+  const bool episode_scale = mc.action_head && tc.action_loss == "mse" && tc.action_loss_scale_by == "episode";
+  if (measured_scale || episode_scale) {
+    const double all = head_target_rms(srcs, ids, limit, episode_scale);
+    if (measured_scale) tc.action_loss_scale = all;
+  }
   Stream stream(srcs, tc.seed, limit);
   int64_t total = 0;
   if (o.resume) {
@@ -1343,6 +1386,7 @@ int train(const TrainOptions& o) {
         fbs.push_back(feeder.next(ss.back()));
       }
       HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
+      if (episode_scale) hb.scale = frame_scales(srcs, ss, hb);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
       torch::Tensor lg, aux_motion;
       int64_t aux_frames = 0;

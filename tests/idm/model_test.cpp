@@ -606,6 +606,10 @@ TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
   EXPECT_EQ(idm::TrainConfig::from_json({{"action_loss_scale", 12.5}}).action_loss_scale, 12.5);
   EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss", "l2"}}), std::invalid_argument);
   EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss_scale", -1}}), std::invalid_argument);
+  EXPECT_EQ(idm::TrainConfig::preset("tiny").action_loss_scale_by, "episode");
+  EXPECT_EQ(idm::TrainConfig::from_json(json::object()).action_loss_scale_by, "all");
+  EXPECT_EQ(idm::TrainConfig::from_json(idm::TrainConfig::preset("tiny").to_json()).action_loss_scale_by, "episode");
+  EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss_scale_by", "game"}}), std::invalid_argument);
 }
 
 // Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.

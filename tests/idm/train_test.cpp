@@ -19,6 +19,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -202,30 +203,57 @@ TEST_F(IdmTrain, StepsDoNotPageFaultTheirActivationsAgain) {
 }
 
 // Issue 25: the auxiliary head's loss is the squared error in units of the training targets' RMS (measured at the
-// start and written to config.json); smooth-L1 in raw mouse counts drove the head to predict 0 on game data.
+// start and written to config.json), by default each frame's own episode's RMS; smooth-L1 in raw mouse counts
+// drove the head to predict 0 on game data, and one RMS over all games let the largest raw deltas dominate.
 TEST_F(IdmTrain, ActionLossIsTheSquaredErrorInTheTargetsRms) {
   const std::string run = fresh("action_mse");
   auto r = owl(train_cmd(run, "--steps 6 --micro-batch 2"));
   ASSERT_EQ(r.rc, 0) << r.out;
   json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
   EXPECT_EQ(cfg["train"]["action_loss"], "mse");
+  EXPECT_EQ(cfg["train"]["action_loss_scale_by"], "episode");
   data::FslDataset ds(fsl4());
   const auto ids = idm::TokenIds::from_vocabulary(ds.vocabulary());
   double sq = 0;
   int64_t n = 0;
+  std::map<uint32_t, std::pair<double, int64_t>> per;
   for (size_t row = 0; row < ds.size(); ++row)
     for (const auto& f : idm::frame_action_targets(ds.tokens(row), ids, 100000000 / data::kTimestampUnitNs))
-      if (f.valid) sq += double(f.dx) * f.dx + double(f.dy) * f.dy, n += 2;
+      if (f.valid) {
+        const double q = double(f.dx) * f.dx + double(f.dy) * f.dy;
+        sq += q, n += 2;
+        per[ds.sequence(row).episode].first += q, per[ds.sequence(row).episode].second += 2;
+      }
   ASSERT_GT(n, 0);
   const double rms = std::sqrt(sq / double(n));
   EXPECT_NEAR(cfg["train"]["action_loss_scale"].get<double>(), rms, 1e-9 * rms);
-  double sum = 0;
-  int with = 0;
-  for (const auto& m : read_metrics(run))
-    if (m.contains("action_loss")) sum += m["action_loss"].get<double>(), ++with;
-  ASSERT_GT(with, 0);
-  EXPECT_GT(sum / with, 0.05);  // about 2 (both axes) for a head that predicts ~0 at initialisation
-  EXPECT_LT(sum / with, 20.0);
+  // the test episodes' own scales differ, so dividing by them changes the loss
+  ASSERT_GE(per.size(), 2u);
+  double lo = 1e300, hi = 0;
+  for (const auto& [e, p] : per) {
+    lo = std::min(lo, std::sqrt(p.first / double(p.second))), hi = std::max(hi, std::sqrt(p.first / double(p.second)));
+  }
+  EXPECT_GT(hi, 1.2 * lo);
+  auto mean_loss = [](const std::string& dir) {
+    double sum = 0;
+    int with = 0;
+    for (const auto& m : read_metrics(dir))
+      if (m.contains("action_loss")) sum += m["action_loss"].get<double>(), ++with;
+    EXPECT_GT(with, 0) << dir;
+    return with ? sum / with : 0.0;
+  };
+  EXPECT_GT(mean_loss(run), 0.05);  // about 2 (both axes) for a head that predicts ~0 at initialisation
+  EXPECT_LT(mean_loss(run), 20.0);
+  // one scale for all: the same run otherwise, another loss
+  fs::path ca = root() / "mse_all.json";
+  json c1 = json::parse(std::ifstream(micro_config()));
+  c1["train"]["action_loss_scale_by"] = "all";
+  std::ofstream(ca) << c1.dump();
+  const std::string all = fresh("action_mse_all");
+  r = owl("idm train " + fsl4() + " -o " + all + " --config " + ca.string() +
+          " --threads 1 --no-progress --steps 6 --micro-batch 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_GT(std::abs(mean_loss(all) - mean_loss(run)), 1e-3 * mean_loss(all));
   // a set scale is kept
   const std::string fixed = fresh("action_mse_fixed");
   fs::path cf = root() / "mse_fixed.json";
