@@ -32,6 +32,7 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 #endif
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -41,6 +42,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -1235,11 +1237,15 @@ int train(const TrainOptions& o) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
-    std::vector<double> motion_pred[2], motion_true[2];  // the action head on frames with a target, per axis
-    for (const auto& v : vals) {
+    std::vector<double> motion_pred[2], motion_true[2];       // the action head on frames with a target, per axis
+    std::vector<std::pair<size_t, uint32_t>> motion_episode;  // and each one's (validation set, episode)
+    for (size_t vi = 0; vi < vals.size(); ++vi) {
+      const auto& v = vals[vi];
+      // --val-sequences rows spread evenly over the set (its rows are in episode order: the first N would be
+      // its first episodes, one game of a corpus)
       const size_t n = std::min<size_t>(v.ds->size(), size_t(std::max(1, o.val_sequences)));
       std::vector<size_t> rows(n);
-      for (size_t i = 0; i < n; ++i) rows[i] = i;
+      for (size_t i = 0; i < n; ++i) rows[i] = i * v.ds->size() / n;
       data::FrameLoaderOptions fo;
       fo.width = fo.height = mc.vision.image_size;
       fo.batch_size = size_t(tc.micro_batch);
@@ -1272,6 +1278,12 @@ int train(const TrainOptions& o) {
                 motion_pred[axis].push_back(p.data_ptr<float>()[i * 2 + axis]);
                 motion_true[axis].push_back(t.data_ptr<float>()[i * 2 + axis]);
               }
+            const bool* valid = hb.action_valid.data_ptr<bool>();
+            for (size_t k = 0; k < ss.size(); ++k) {
+              const int64_t end = k + 1 < ss.size() ? hb.firsts[k + 1] : hb.frames;
+              for (int64_t f = hb.firsts[k]; f < end; ++f)
+                if (valid[f]) motion_episode.emplace_back(vi, v.ds->sequence(ss[k].row).episode);
+            }
           }
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
@@ -1306,6 +1318,24 @@ int train(const TrainOptions& o) {
         pr.push_back(r ? json(*r) : json());
       }
       j["motion_pearson"] = pr;
+      // and the mean of each held-out episode's own Pearson (episodes with 20 frames or more): one game's large raw
+      // deltas do not dominate it
+      std::map<std::pair<size_t, uint32_t>, std::array<std::vector<double>, 4>> by;
+      for (size_t i = 0; i < motion_episode.size() && i < motion_pred[0].size(); ++i)
+        for (int axis = 0; axis < 2; ++axis) {
+          by[motion_episode[i]][axis].push_back(motion_true[axis][i]);
+          by[motion_episode[i]][2 + axis].push_back(motion_pred[axis][i]);
+        }
+      json pe = json::array();
+      for (int axis = 0; axis < 2; ++axis) {
+        double sum = 0;
+        int count = 0;
+        for (const auto& [key, xs] : by)
+          if (xs[axis].size() >= 20)
+            if (auto r = pearson(xs[axis], xs[2 + axis])) sum += *r, ++count;
+        pe.push_back(count ? json(sum / count) : json());
+      }
+      j["motion_pearson_episodes"] = pe;
     }
     if (st_moved[1] > 0) {
       json b = {{"loss", st_moved[0] / st_moved[1]}};

@@ -103,11 +103,11 @@ class IdmTrain : public ::testing::Test {
 
 TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   const std::string run = fresh("overfit");
-  auto r = owl(train_cmd(run, "--limit 2 --micro-batch 2 --steps 100 --lr 0.004 --val " + fsl4() +
-                                  " --val-sequences 2 --eval-every 50 --plot-every 25"));
+  auto r = owl(train_cmd(run, "--limit 4 --micro-batch 2 --steps 200 --lr 0.004 --val " + fsl4() +
+                                  " --val-sequences 2 --eval-every 100 --plot-every 25"));
   ASSERT_EQ(r.rc, 0) << r.out;
   auto m = read_metrics(run);
-  ASSERT_EQ(m.size(), 100u);
+  ASSERT_EQ(m.size(), 200u);
   const double first = m.front()["loss"], last = m.back()["loss"];
   EXPECT_GT(first, 4.0);  // ~ln(vocab) at random init
   EXPECT_LT(last, 0.15) << "first " << first;
@@ -117,8 +117,11 @@ TEST_F(IdmTrain, OverfitsAFewRealSequences) {
   EXPECT_TRUE(m.back()["loss_by_kind"]["screen"].is_number());
   EXPECT_TRUE(m.back()["loss_by_role"]["timestamp"].is_number());
   auto v = read_metrics(run, "val");
-  ASSERT_EQ(v.size(), 2u);                         // step 50 and the end
-  EXPECT_LT(v.back()["loss"].get<double>(), 0.5);  // the validation rows are the trained ones here
+  ASSERT_EQ(v.size(), 2u);  // step 100 and the end
+  // the validation rows are spread over the set (rows 0 and 3 of 7, not the first two), both trained here
+  EXPECT_LT(v.back()["loss"].get<double>(), 0.5);
+  ASSERT_TRUE(v.back().contains("motion_pearson_episodes")) << v.back().dump();
+  EXPECT_EQ(v.back()["motion_pearson_episodes"].size(), 2u);
   // per-role greedy accuracy, and what the model takes from the screen's content: the same targets
   // with each sequence's frames rotated. This memorising run learns its two sequences from the
   // tokens (gain ~0: -0.00025 measured), so only check that the rotated frames reach the model.
