@@ -137,17 +137,15 @@ class GeneralistIDM:
         if frames.dim() != 4 or list(frames.shape[1:]) != [S, S, 3]:
             raise ValueError(f"frames must be uint8 [F, {S}, {S}, 3], got {list(frames.shape)}")
         unit = lambda u8: u8.float().permute(0, 3, 1, 2) / 255.0  # noqa: E731
-        if v["pixel_norm"] == "image_mean":  # [frame - its per-channel mean, frame - previous], in [0, 1] units
-            f = unit(frames)
-            x = f - f.mean((2, 3), keepdim=True)
-            if v["frame_pair"]:
-                x = torch.cat([x, f - unit(previous) if previous is not None else torch.zeros_like(x)], 1)
-        else:  # ImageNet mean/std; channels [frame, frame - previous]
-            mean, std = torch.tensor(MEAN).view(1, 3, 1, 1), torch.tensor(STD).view(1, 3, 1, 1)
-            norm = lambda u8: (unit(u8) - mean) / std  # noqa: E731
-            x = norm(frames)
-            if v["frame_pair"]:
-                x = torch.cat([x, x - norm(previous) if previous is not None else torch.zeros_like(x)], 1)
+        by_image = v["pixel_norm"] == "image_mean"  # else ImageNet mean/std
+        mean, std = torch.tensor(MEAN).view(1, 3, 1, 1), torch.tensor(STD).view(1, 3, 1, 1)
+        norm = lambda f: f - f.mean((2, 3), keepdim=True) if by_image else (f - mean) / std  # noqa: E731
+        f = unit(frames)
+        x = norm(f)
+        if v["frame_pair"]:  # channels [frame, frame - previous] (image_mean: the difference in [0, 1] units)
+            d = (torch.zeros_like(x) if previous is None else
+                 f - unit(previous) if by_image else x - norm(unit(previous)))
+            x = torch.cat([x, d], 1)
         for i in range(v["conv_stem"]):
             x = F.gelu(F.conv2d(x, w[f"vision.stem.{i}.weight"], w[f"vision.stem.{i}.bias"], stride=2, padding=1))
         k = v["patch_size"] >> v["conv_stem"]

@@ -70,17 +70,19 @@ torch::Tensor VisionImpl::forward(const torch::Tensor& pixels_u8, const torch::T
   auto unit = [&](const torch::Tensor& u8) {  // [F, 3, S, S] in [0, 1]
     return u8.to(pos_embed.device(), torch::kFloat).permute({0, 3, 1, 2}).div(255.0);
   };
-  torch::Tensor x;
-  if (cfg.pixel_norm == "image_mean") {
-    auto f = unit(pixels_u8);
-    x = f - f.mean({2, 3}, /*keepdim=*/true);
-    if (cfg.frame_pair)  // [frame - its mean, frame - previous]: zero motion channels for a still (or first) frame
-      x = torch::cat({x, previous_u8.defined() ? f - unit(previous_u8) : torch::zeros_like(x)}, 1);
-  } else {
-    auto norm = [&](const torch::Tensor& u8) { return (unit(u8) - mean) / stdev; };
-    x = norm(pixels_u8);
-    if (cfg.frame_pair)  // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame
-      x = torch::cat({x, previous_u8.defined() ? x - norm(previous_u8) : torch::zeros_like(x)}, 1);
+  const bool by_image = cfg.pixel_norm == "image_mean";
+  auto norm = [&](const torch::Tensor& f) {
+    return by_image ? f - f.mean({2, 3}, /*keepdim=*/true) : (f - mean) / stdev;
+  };
+  const auto f = unit(pixels_u8);
+  auto x = norm(f);
+  if (cfg.frame_pair) {
+    // [frame, frame - previous]: exactly zero motion channels for a still (or first) frame; image_mean's difference
+    // is in [0, 1] units, ImageNet's the difference of the normalised frames
+    torch::Tensor d = !previous_u8.defined() ? torch::zeros_like(x)
+                      : by_image             ? f - unit(previous_u8)
+                                             : x - norm(unit(previous_u8));
+    x = torch::cat({x, d}, 1);
   }
   if (stem)
     for (auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));

@@ -539,8 +539,9 @@ struct HostBatch {
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
   // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
   torch::Tensor motion, action_valid;
-  int64_t action_frames = 0;  // frames with a target
-  torch::Tensor scale;        // per frame, the action loss's unit [F] (undefined: train.action_loss_scale)
+  int64_t action_frames = 0;                           // frames with a target
+  std::vector<std::pair<uint32_t, uint32_t>> episode;  // per frame, its sequence's (dataset, episode)
+  torch::Tensor scale;  // per frame, the action loss's unit [F] (undefined: train.action_loss_scale)
 };
 
 // The action head's prediction [N, 2] and the target [N, 2] on the batch's N frames with a target (fp32, on
@@ -561,9 +562,10 @@ std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::
   auto [pred, motion] = head_predictions(model, feats, hb);
   if (!pred.defined()) return {torch::Tensor(), 0};
   if (tc.action_loss == "mse") {
-    auto unit = hb.scale.defined() ? hb.scale.to(pred.device()).index({hb.action_valid.to(pred.device())}).unsqueeze(1)
-                                   : torch::full({1, 1}, tc.action_loss_scale, pred.options());
-    return {(pred - motion).div(unit).square().sum(), hb.action_frames};
+    auto err = pred - motion;
+    err = hb.scale.defined() ? err / hb.scale.to(pred.device()).index({hb.action_valid.to(pred.device())}).unsqueeze(1)
+                             : err / tc.action_loss_scale;
+    return {err.square().sum(), hb.action_frames};
   }
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
 }
@@ -604,14 +606,9 @@ double head_target_rms(std::vector<Source>& srcs, const TokenIds& ids, size_t li
 }
 
 // Each frame's action-loss unit: its sequence's episode's scale (train.action_loss_scale_by "episode").
-torch::Tensor frame_scales(const std::vector<Source>& srcs, const std::vector<Sample>& samples, const HostBatch& hb) {
-  std::vector<float> out(size_t(hb.frames));
-  for (size_t i = 0; i < samples.size(); ++i) {
-    const auto& s = srcs[samples[i].src];
-    const int64_t end = i + 1 < samples.size() ? hb.firsts[i + 1] : hb.frames;
-    const float unit = float(s.episode_scale.at(s.ds->sequence(samples[i].row).episode));
-    for (int64_t f = hb.firsts[i]; f < end; ++f) out[size_t(f)] = unit;
-  }
+torch::Tensor frame_scales(const std::vector<Source>& srcs, const HostBatch& hb) {
+  std::vector<float> out;
+  for (auto [d, e] : hb.episode) out.push_back(float(srcs.at(d).episode_scale.at(e)));
   return torch::tensor(out, torch::kFloat);
 }
 
@@ -667,6 +664,7 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
     const auto& fr = frames[i];
     b.firsts.push_back(f);
+    b.episode.insert(b.episode.end(), fr.num_frames(), {samples[i].src, ds.sequence(samples[i].row).episode});
     if (auto fm = frame_action_targets(padded, ids, tau_ns / data::kTimestampUnitNs); fm.size() == fr.num_frames()) {
       for (size_t j = 0; j < fm.size(); ++j)
         if (fm[j].valid) {
@@ -1237,8 +1235,9 @@ int train(const TrainOptions& o) {
     if (!lead || vals.empty()) return;
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
-    std::vector<double> motion_pred[2], motion_true[2];       // the action head on frames with a target, per axis
-    std::vector<std::pair<size_t, uint32_t>> motion_episode;  // and each one's (validation set, episode)
+    std::vector<double> motion_pred[2], motion_true[2];  // the action head on frames with a target, per axis
+    // and per held-out (validation set, episode): true x, true y, predicted x, predicted y
+    std::map<std::pair<size_t, uint32_t>, std::array<std::vector<double>, 4>> motion_by_episode;
     for (size_t vi = 0; vi < vals.size(); ++vi) {
       const auto& v = vals[vi];
       // --val-sequences rows spread evenly over the set (its rows are in episode order: the first N would be
@@ -1273,16 +1272,17 @@ int train(const TrainOptions& o) {
           lg = model->forward(hb.tokens.to(device), feats);
           if (auto [pd, td] = head_predictions(*model, feats, hb); pd.defined()) {
             auto p = pd.cpu().contiguous(), t = td.cpu().contiguous();
-            for (int64_t i = 0; i < p.size(0); ++i)
+            const bool* valid = hb.action_valid.data_ptr<bool>();
+            for (int64_t f = 0, i = 0; f < hb.frames; ++f) {  // pd, td: the frames with a target, in order
+              if (!valid[f]) continue;
+              auto& ep = motion_by_episode[{vi, hb.episode[size_t(f)].second}];
               for (int axis = 0; axis < 2; ++axis) {
                 motion_pred[axis].push_back(p.data_ptr<float>()[i * 2 + axis]);
                 motion_true[axis].push_back(t.data_ptr<float>()[i * 2 + axis]);
+                ep[axis].push_back(motion_true[axis].back());
+                ep[2 + axis].push_back(motion_pred[axis].back());
               }
-            const bool* valid = hb.action_valid.data_ptr<bool>();
-            for (size_t k = 0; k < ss.size(); ++k) {
-              const int64_t end = k + 1 < ss.size() ? hb.firsts[k + 1] : hb.frames;
-              for (int64_t f = hb.firsts[k]; f < end; ++f)
-                if (valid[f]) motion_episode.emplace_back(vi, v.ds->sequence(ss[k].row).episode);
+              ++i;
             }
           }
         }
@@ -1320,17 +1320,11 @@ int train(const TrainOptions& o) {
       j["motion_pearson"] = pr;
       // and the mean of each held-out episode's own Pearson (episodes with 20 frames or more): one game's large raw
       // deltas do not dominate it
-      std::map<std::pair<size_t, uint32_t>, std::array<std::vector<double>, 4>> by;
-      for (size_t i = 0; i < motion_episode.size() && i < motion_pred[0].size(); ++i)
-        for (int axis = 0; axis < 2; ++axis) {
-          by[motion_episode[i]][axis].push_back(motion_true[axis][i]);
-          by[motion_episode[i]][2 + axis].push_back(motion_pred[axis][i]);
-        }
       json pe = json::array();
       for (int axis = 0; axis < 2; ++axis) {
         double sum = 0;
         int count = 0;
-        for (const auto& [key, xs] : by)
+        for (const auto& [key, xs] : motion_by_episode)
           if (xs[axis].size() >= 20)
             if (auto r = pearson(xs[axis], xs[2 + axis])) sum += *r, ++count;
         pe.push_back(count ? json(sum / count) : json());
@@ -1416,7 +1410,7 @@ int train(const TrainOptions& o) {
         fbs.push_back(feeder.next(ss.back()));
       }
       HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
-      if (episode_scale) hb.scale = frame_scales(srcs, ss, hb);
+      if (episode_scale) hb.scale = frame_scales(srcs, hb);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
       torch::Tensor lg, aux_motion;
       int64_t aux_frames = 0;
