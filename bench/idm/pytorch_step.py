@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Baseline for bench/idm: the d2e IDM architecture (src/idm/model.cpp) written in Python PyTorch,
 one training step (forward, loss, backward, AdamW) on the same synthetic batch layout as
-idm_train_bench. Prints one JSON line. Used only by the benchmark (Debian python3-torch)."""
+idm_train_bench, in fp32 or (--precision bf16) with the forward pass under torch.autocast("cpu", bfloat16),
+the one line a PyTorch user adds. Prints one JSON line. Used only by the benchmark (Debian python3-torch)."""
 import argparse
 import json
 import math
@@ -109,7 +110,7 @@ class Idm(nn.Module):
     def forward(self, tok, feats):
         x = self.embed(tok)
         img = tok.eq(1)
-        x = x.masked_scatter(img.unsqueeze(-1), feats.reshape(-1, x.shape[-1]))
+        x = x.masked_scatter(img.unsqueeze(-1), feats.reshape(-1, x.shape[-1]).to(x.dtype))
         t = tok.shape[1]
         freqs = torch.outer(torch.arange(t, dtype=torch.float32), self.inv_freq)
         emb = torch.cat([freqs, freqs], -1)
@@ -129,6 +130,7 @@ def main():
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--memory", action="store_true")
+    ap.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.set_num_interop_threads(1)
@@ -149,8 +151,9 @@ def main():
     times = []
     for s in range(a.steps + 1):
         t0 = time.perf_counter()
-        lg = model(tok, model.encode(px))
-        ce = F.cross_entropy(lg[:, :-1].reshape(-1, vocab), tok[:, 1:].reshape(-1), reduction="none")
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=a.precision == "bf16"):
+            lg = model(tok, model.encode(px))
+        ce = F.cross_entropy(lg[:, :-1].float().reshape(-1, vocab), tok[:, 1:].reshape(-1), reduction="none")
         ((ce * mask.reshape(-1)).sum() / mask.sum()).backward()
         opt.step()
         opt.zero_grad()
@@ -158,6 +161,7 @@ def main():
             times.append(time.perf_counter() - t0)
     times.sort()
     out = dict(impl="pytorch", torch=torch.__version__, preset=a.preset, batch=a.batch, seq=a.seq, threads=a.threads,
+               precision=a.precision,
                parameters=sum(p.numel() for p in model.parameters()), step_s_best=times[0],
                step_s_median=times[len(times) // 2], tokens_per_s=a.batch * a.seq / times[0])
     if a.memory:

@@ -1,10 +1,13 @@
 // One IDM training step (forward, loss, backward, AdamW) on synthetic sequences with the FSL
-// layout, timed; and the CPU's float32 matrix-multiply peak, measured in the same process.
+// layout, timed, in fp32 or with the forward pass under bf16 autocast as `owl idm train --precision bf16`
+// runs it; and the CPU's float32 and bfloat16 matrix-multiply peaks, measured in the same process.
 // bench/idm/run.sh runs this next to bench/idm/pytorch_step.py (the same architecture and batch in
 // Python PyTorch) and prints the comparison.
 //
-//   idm_train_bench --preset tiny --batch 4 --seq 1024 --steps 5 --threads 2 [--peak] [--memory] [--glibc-malloc]
+//   idm_train_bench --preset tiny --batch 4 --seq 1024 --steps 5 --threads 2 [--precision fp32|bf16] [--peak]
+//                   [--memory] [--glibc-malloc]
 // Output: one JSON line.
+#include "idm/autocast.hpp"
 #include "idm/model.hpp"
 #include "util/allocator.hpp"
 
@@ -24,9 +27,9 @@ namespace {
 
 double now_s() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
 
-// Best-of-N GFLOP/s of a square float32 matmul (what libtorch's BLAS reaches on this CPU).
-double matmul_peak(int n, int reps) {
-  auto a = torch::randn({n, n}), b = torch::randn({n, n});
+// Best-of-N GFLOP/s of a square matmul in `dtype` (what libtorch's BLAS or oneDNN reaches on this CPU).
+double matmul_peak(int n, int reps, torch::ScalarType dtype) {
+  auto a = torch::randn({n, n}).to(dtype), b = torch::randn({n, n}).to(dtype);
   auto c = torch::mm(a, b);
   double best = 1e30;
   for (int r = 0; r < reps; ++r) {
@@ -50,6 +53,7 @@ long vm_hwm_kb() {
 int main(int argc, char** argv) {
   std::string preset = "tiny";
   int batch = 4, seq = 1024, steps = 5, threads = 2, vocab = 296;
+  std::string precision = "fp32";
   bool peak = false, memory = false, glibc_malloc = false;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
@@ -59,23 +63,32 @@ int main(int argc, char** argv) {
     else if (a == "--seq") seq = std::stoi(next());
     else if (a == "--steps") steps = std::stoi(next());
     else if (a == "--threads") threads = std::stoi(next());
+    else if (a == "--precision") precision = next();
     else if (a == "--peak") peak = true;
     else if (a == "--memory") memory = true;
     else if (a == "--glibc-malloc") glibc_malloc = true;
     else {
-      std::fprintf(
-          stderr,
-          "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] [--peak] [--memory] "
-          "[--glibc-malloc]\n");
+      std::fprintf(stderr,
+                   "usage: idm_train_bench [--preset P] [--batch B] [--seq L] [--steps N] [--threads T] "
+                   "[--precision fp32|bf16] [--peak] [--memory] [--glibc-malloc]\n");
       return 2;
     }
   }
+  if (precision != "fp32" && precision != "bf16") {
+    std::fprintf(stderr, "idm_train_bench: --precision must be fp32 or bf16, not '%s'\n", precision.c_str());
+    return 2;
+  }
+  const bool bf16 = precision == "bf16";
   // as `owl idm train` runs (util/allocator.hpp); --glibc-malloc keeps glibc's defaults, for comparison
   if (!glibc_malloc) d2e::use_batch_allocator();
   at::set_num_threads(threads);
   at::set_num_interop_threads(1);
-  nlohmann::json out = {{"impl", "d2e"}, {"preset", preset}, {"batch", batch}, {"seq", seq}, {"threads", threads}};
-  if (peak) out["matmul_gflops"] = matmul_peak(1024, 10);
+  nlohmann::json out = {{"impl", "d2e"}, {"preset", preset},   {"batch", batch},
+                        {"seq", seq},    {"threads", threads}, {"precision", precision}};
+  if (peak) {
+    out["matmul_gflops"] = matmul_peak(1024, 10, torch::kFloat);
+    out["matmul_gflops_bf16"] = matmul_peak(1024, 10, torch::kBFloat16);
+  }
 
   auto cfg = idm::ModelConfig::preset(preset);
   cfg.vocab_size = vocab;
@@ -99,9 +112,13 @@ int main(int argc, char** argv) {
   std::vector<double> times;
   for (int s = 0; s < steps + 1; ++s) {  // the first step is warm-up
     double t0 = now_s();
-    auto lg = model->forward(tokens, model->encode_frames(pixels));
-    auto l = idm::next_token_loss(lg, tokens, mask.to(torch::kByte), torch::zeros_like(mask, torch::kByte),
-                                  torch::zeros_like(mask, torch::kByte));
+    torch::Tensor lg;
+    {
+      idm::Autocast ac(bf16, torch::kCPU);
+      lg = model->forward(tokens, model->encode_frames(pixels));
+    }
+    auto l = idm::next_token_loss(lg.to(torch::kFloat), tokens, mask.to(torch::kByte),
+                                  torch::zeros_like(mask, torch::kByte), torch::zeros_like(mask, torch::kByte));
     (l.sum / l.count).backward();
     opt.step();
     opt.zero_grad();
@@ -119,7 +136,8 @@ int main(int argc, char** argv) {
   out["tokens_per_s"] = tok / best;
   out["train_gflop_per_step"] = flops / 1e9;
   out["achieved_gflops"] = flops / best / 1e9;
-  if (peak) out["mfu"] = flops / best / 1e9 / out["matmul_gflops"].get<double>();
+  // against the peak of the precision the step's matrix products run in
+  if (peak) out["mfu"] = flops / best / 1e9 / out[bf16 ? "matmul_gflops_bf16" : "matmul_gflops"].get<double>();
   if (memory) out["peak_rss_mb"] = double(vm_hwm_kb()) / 1024.0;
   std::printf("%s\n", out.dump().c_str());
   return 0;
