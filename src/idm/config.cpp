@@ -269,7 +269,8 @@ json TrainConfig::to_json() const {
           {"action_loss_weight", action_loss_weight},
           {"action_loss", action_loss},
           {"action_loss_scale", action_loss_scale},
-          {"action_loss_scale_by", action_loss_scale_by}};
+          {"action_loss_scale_by", action_loss_scale_by},
+          {"history_dropout", history_dropout}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -298,6 +299,9 @@ TrainConfig TrainConfig::from_json(const json& j) {
   get_if(j, "train.", "action_loss_scale_by", t.action_loss_scale_by);
   if (t.action_loss_scale_by != "all" && t.action_loss_scale_by != "episode")
     bad_field("train.action_loss_scale_by", j.at("action_loss_scale_by"), "\"all\" or \"episode\"");
+  get_if(j, "train.", "history_dropout", t.history_dropout);
+  if (!(t.history_dropout >= 0 && t.history_dropout <= 1))
+    bad_field("train.history_dropout", j.at("history_dropout"), "a number in [0, 1]");
   if (!(t.action_loss_scale >= 0 && std::isfinite(t.action_loss_scale)))
     bad_field("train.action_loss_scale", j.at("action_loss_scale"), "a number >= 0 (0 = the targets' RMS)");
   return t;

@@ -119,6 +119,11 @@ struct TrainConfig {
   // per-episode scales are measured at every start (and resume), not stored. A config.json without the field
   // reads "all".
   std::string action_loss_scale_by = "episode";
+  // Action-history dropout: the probability that a training sequence's mouse event has its delta tokens
+  // replaced by <pad> in the model's input (idm::drop_mouse_history; the targets stay), so that the deltas must
+  // come from the screen rather than from the deltas before them. 0 = off; a config.json without the field
+  // reads 0.
+  double history_dropout = 0;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

@@ -185,4 +185,33 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
   return out;
 }
 
+size_t drop_mouse_history(std::span<int32_t> tokens, const TokenIds& ids, double p, uint64_t seed) {
+  if (!(p > 0)) return 0;
+  const size_t L = tokens.size();
+  auto is_digit = [&](int32_t id) { return std::find(ids.digit.begin(), ids.digit.end(), id) != ids.digit.end(); };
+  auto is_sign = [&](int32_t id) { return id == ids.sign_plus || id == ids.sign_minus; };
+  uint64_t state = seed;
+  auto uniform = [&] {  // splitmix64, as a double in [0, 1)
+    uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return double((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+  };
+  size_t dropped = 0;
+  // <EVENT_START> <MOUSE> t t t <SIGN> d d d d <SIGN> d d d d ...: the ten tokens from i + 5
+  for (size_t i = 0; i + 15 <= L; ++i) {
+    if (tokens[i] != ids.event_start || tokens[i + 1] != ids.mouse) continue;
+    bool layout = true;
+    for (size_t a = 0; a < 2 && layout; ++a) {
+      const size_t at = i + 5 + a * 5;
+      layout = is_sign(tokens[at]);
+      for (size_t k = 1; k <= 4 && layout; ++k) layout = is_digit(tokens[at + k]);
+    }
+    if (!layout || uniform() >= p) continue;
+    std::fill(tokens.begin() + ptrdiff_t(i + 5), tokens.begin() + ptrdiff_t(i + 15), ids.pad);
+    ++dropped;
+  }
+  return dropped;
+}
+
 }  // namespace d2e::idm

@@ -67,6 +67,14 @@ struct FrameActions {
 };
 std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids, int64_t tau_units);
 
+// Action-history dropout (train.history_dropout): each mouse event's delta tokens (the x and y signs and their
+// digits) are replaced by <pad> with probability p in a copy of `tokens` that becomes the model's input; the
+// targets stay the true tokens. Teacher-forced, a player's mouse deltas are predictable from the deltas just
+// before them (the same turn continues), so a model can learn them without the screen and then, labeling from
+// its own outputs, emits its prior (docs/results/idm-corpus.md, round 4). Whole events are dropped, decided by
+// a generator seeded with `seed` (the same seed, the same result). Returns the number of events dropped.
+size_t drop_mouse_history(std::span<int32_t> tokens, const TokenIds& ids, double p, uint64_t seed);
+
 // Number of loss-carrying targets in a sequence.
 uint64_t count_targets(std::span<const int32_t> tokens, std::span<const uint8_t> attention_mask, const TokenIds& ids);
 

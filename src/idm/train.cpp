@@ -535,6 +535,7 @@ class Stream {
 
 struct HostBatch {
   torch::Tensor tokens, mask, kind, role, pixels;
+  torch::Tensor input;  // the model's input when it differs from tokens (train.history_dropout), else undefined
   int64_t real_tokens = 0, frames = 0;
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
   // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
@@ -620,9 +621,11 @@ torch::Tensor encode_batch_frames(IdmModelImpl& model, const torch::Tensor& pixe
   return model.encode_frames(pixels.to(device), IdmModelImpl::previous_in_sequences(pixels, hb.firsts).to(device));
 }
 
+// With history_dropout > 0 the batch's input is the tokens with mouse deltas dropped (drop_mouse_history), row i's
+// generator seeded from dropout_seed and i.
 HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std::vector<Sample>& samples,
                      const std::vector<data::FrameBatch>& frames, const TokenIds& ids, int image_size, int vocab_size,
-                     int64_t tau_ns) {
+                     int64_t tau_ns, double history_dropout = 0, uint64_t dropout_seed = 0) {
   HostBatch b;
   int64_t L = 0, F = 0;
   for (size_t i = 0; i < samples.size(); ++i) {
@@ -659,6 +662,12 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
     padded.resize(L, ids.pad);
     pm.resize(L, 0);
     classify_targets(padded, pm, ids, ti);
+    if (history_dropout > 0) {
+      if (!b.input.defined()) b.input = b.tokens.clone();
+      std::vector<int32_t> in(padded);
+      drop_mouse_history(in, ids, history_dropout, dropout_seed + uint64_t(i) * 0x9E3779B97F4A7C15ull);
+      std::copy(in.begin(), in.end(), b.input[i].data_ptr<int64_t>());
+    }
     std::memcpy(b.mask[i].data_ptr<uint8_t>(), ti.mask.data(), ti.mask.size());
     std::memcpy(b.kind[i].data_ptr<uint8_t>(), ti.kind.data(), ti.kind.size());
     std::memcpy(b.role[i].data_ptr<uint8_t>(), ti.role.data(), ti.role.size());
@@ -1409,7 +1418,12 @@ int train(const TrainOptions& o) {
         ss.push_back(order[size_t(consumed++)]);
         fbs.push_back(feeder.next(ss.back()));
       }
-      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
+      // the dropped events depend on the seed, the step, the micro-batch and the rank only (a resumed run drops the
+      // same)
+      const uint64_t dropout_seed = (tc.seed + 1) * 0x9E3779B97F4A7C15ull ^ (uint64_t(step) << 24) ^
+                                    (uint64_t(a) << 12) ^ uint64_t(dist.rank);
+      HostBatch hb = make_batch(train_ds, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns,
+                                tc.history_dropout, dropout_seed);
       if (episode_scale) hb.scale = frame_scales(srcs, hb);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
       torch::Tensor lg, aux_motion;
@@ -1419,7 +1433,7 @@ int train(const TrainOptions& o) {
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
         if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb, tc);
         try {
-          lg = model->forward(hb.tokens.to(device), feats);
+          lg = model->forward((hb.input.defined() ? hb.input : hb.tokens).to(device), feats);
         } catch (const std::invalid_argument& e) {
           throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
         }

@@ -462,16 +462,27 @@ TEST(IdmModel, ImageMeanPixelsIgnoreAGlobalBrightnessChange) {
                std::invalid_argument);
 }
 
+// A factorized encoder with 4 image tokens, its vocabulary and ids: sequences are built event by event.
+struct EventTokens {
+  data::ImageTokenConfig img = [] {
+    data::ImageTokenConfig c;
+    c.length = 4;
+    return c;
+  }();
+  data::FactorizedEncoder enc{img};
+  data::Vocabulary vocab = enc.make_vocabulary();
+  data::FactorizedIds fids{enc, vocab};
+  idm::TokenIds ids = idm::TokenIds::from_vocabulary(vocab);
+};
+
 // Issue 25: the auxiliary action loss's targets. Each frame's target is the summed delta of the mouse events
 // and the keys of the keyboard events that happened since the previous frame, wherever NEP-tau placed them
 // in the sequence; a sequence's first frame has none; the 10 s timestamp wrap is undone.
 TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
-  data::ImageTokenConfig img;
-  img.length = 4;
-  data::FactorizedEncoder enc(img);
-  auto vocab = enc.make_vocabulary();
-  data::FactorizedIds fids(enc, vocab);
-  auto ids = idm::TokenIds::from_vocabulary(vocab);
+  EventTokens et;
+  auto& vocab = et.vocab;
+  auto& fids = et.fids;
+  const auto& ids = et.ids;
   const int64_t ms = 1'000'000;
   auto seq = [&](int64_t base) {
     // tau = 50 ms order: each event after the first screen at or past its time + 50 ms
@@ -521,6 +532,58 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
     EXPECT_EQ(fm[3].keys, (std::vector<int16_t>{65})) << base;  // the 180 ms press
     for (size_t f : {0, 1, 2, 4}) EXPECT_TRUE(fm[f].keys.empty()) << f;
   }
+}
+
+// Issue 25 (round 4): action-history dropout replaces whole mouse deltas (both signs and all eight digits) by
+// <pad> in the model's input and touches nothing else: not the types, times, button flags, keys or screens.
+TEST(IdmHistoryDropout, DropsWholeMouseDeltasAndNothingElse) {
+  const EventTokens et;
+  const auto& ids = et.ids;
+  const int64_t ms = 1'000'000;
+  std::vector<int32_t> t;
+  std::vector<size_t> mouse_at;  // each mouse event's <EVENT_START>
+  for (int k = 0; k < 400; ++k) {
+    const int64_t at = k * 50 * ms;
+    for (const auto& e : {data::Event::screen(at, 0, 0), data::Event::mouse(at + 10 * ms, k % 7 - 3, -(k % 5)),
+                          data::Event::keyboard(at + 20 * ms, 65 + k % 3, data::KeyAction::Press)}) {
+      if (e.kind == data::EventKind::MouseRaw) mouse_at.push_back(t.size());
+      auto x = et.fids.encode(e);
+      t.insert(t.end(), x.begin(), x.end());
+    }
+  }
+  t.resize(t.size() + 5, et.vocab.pad_id());
+  auto dropped_events = [&](const std::vector<int32_t>& in) {
+    size_t n = 0;
+    for (size_t i = 0; i < t.size(); ++i) {
+      const bool in_delta = std::any_of(mouse_at.begin(), mouse_at.end(),
+                                        [&](size_t m) { return i >= m + 5 && i < m + 15; });
+      if (!in_delta) {
+        EXPECT_EQ(in[i], t[i]) << "position " << i << " is not a mouse delta";
+      }
+    }
+    for (size_t m : mouse_at) {
+      size_t padded = 0;
+      for (size_t i = m + 5; i < m + 15; ++i) padded += in[i] == ids.pad;
+      EXPECT_TRUE(padded == 0 || padded == 10) << "event at " << m << ": " << padded << " of 10 dropped";
+      n += padded == 10;
+    }
+    return n;
+  };
+  auto none = t;
+  EXPECT_EQ(idm::drop_mouse_history(none, ids, 0.0, 1), 0u);
+  EXPECT_EQ(none, t);
+  auto all = t;
+  EXPECT_EQ(idm::drop_mouse_history(all, ids, 1.0, 1), mouse_at.size());
+  EXPECT_EQ(dropped_events(all), mouse_at.size());
+  auto half = t, again = t, other = t;
+  const size_t n = idm::drop_mouse_history(half, ids, 0.5, 7);
+  EXPECT_EQ(dropped_events(half), n);
+  EXPECT_GT(n, 160u);  // 400 events, p = 0.5: 200 expected, sd 10
+  EXPECT_LT(n, 240u);
+  idm::drop_mouse_history(again, ids, 0.5, 7);
+  EXPECT_EQ(again, half);  // the same seed drops the same events
+  idm::drop_mouse_history(other, ids, 0.5, 8);
+  EXPECT_NE(other, half);
 }
 
 // Issue 28 item 16: the shapes weights files are checked against before a model is built are the model's own.
@@ -610,6 +673,14 @@ TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
   EXPECT_EQ(idm::TrainConfig::from_json(json::object()).action_loss_scale_by, "all");
   EXPECT_EQ(idm::TrainConfig::from_json(idm::TrainConfig::preset("tiny").to_json()).action_loss_scale_by, "episode");
   EXPECT_THROW(idm::TrainConfig::from_json({{"action_loss_scale_by", "game"}}), std::invalid_argument);
+  // action-history dropout: off unless asked for, a probability, and it travels through config.json
+  EXPECT_EQ(idm::TrainConfig::from_json(json::object()).history_dropout, 0.0);
+  EXPECT_EQ(idm::TrainConfig::from_json({{"history_dropout", 0.5}}).history_dropout, 0.5);
+  EXPECT_EQ(
+      idm::TrainConfig::from_json(idm::TrainConfig::from_json({{"history_dropout", 0.25}}).to_json()).history_dropout,
+      0.25);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"history_dropout", 1.5}}), std::invalid_argument);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"history_dropout", -0.1}}), std::invalid_argument);
 }
 
 // Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.

@@ -268,6 +268,29 @@ TEST_F(IdmTrain, ActionLossIsTheSquaredErrorInTheTargetsRms) {
   EXPECT_EQ(json::parse(std::ifstream(fs::path(fixed) / "config.json"))["train"]["action_loss_scale"], 3.5);
 }
 
+// Issue 25 (round 4): train.history_dropout changes what the model reads (mouse deltas become <pad>), not what
+// it is scored on: the same targets, another loss; the field is recorded and a resumed run drops the same.
+TEST_F(IdmTrain, HistoryDropoutChangesTheInputNotTheTargets) {
+  auto with_dropout = [&](double p, const std::string& name) {
+    fs::path c = root() / (name + ".json");
+    json j = json::parse(std::ifstream(micro_config()));
+    j["train"]["history_dropout"] = p;
+    std::ofstream(c) << j.dump();
+    const std::string run = fresh(name);
+    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + c.string() +
+                 " --threads 1 --no-progress --steps 4 --micro-batch 2");
+    EXPECT_EQ(r.rc, 0) << r.out;
+    EXPECT_EQ(json::parse(std::ifstream(fs::path(run) / "config.json"))["train"]["history_dropout"], p);
+    return read_metrics(run);
+  };
+  auto off = with_dropout(0, "dropout_off"), on = with_dropout(1, "dropout_on"), on2 = with_dropout(1, "dropout_on2");
+  ASSERT_EQ(off.size(), 4u);
+  ASSERT_EQ(on.size(), 4u);
+  EXPECT_EQ(on[0]["targets"], off[0]["targets"]);                                         // the same tokens are scored
+  EXPECT_GT(std::abs(on[0]["loss"].get<double>() - off[0]["loss"].get<double>()), 1e-6);  // from another input
+  for (size_t i = 0; i < on.size(); ++i) EXPECT_EQ(on[i]["loss"], on2[i]["loss"]) << "step " << i + 1;
+}
+
 TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
   const std::string a = fresh("resume_a"), b = fresh("resume_b");
   auto r = owl(train_cmd(a, "--steps 10 --micro-batch 2 --grad-accum 2"));
