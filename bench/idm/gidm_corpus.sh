@@ -13,7 +13,9 @@
 #      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed
 # Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
 # EVAL_EVERY (1000), LABEL_SECONDS (30), GAMES="freedoom minetest ..." (only these games of the corpora),
-# CONFIG=FILE (owl idm train --config instead of --preset tiny),
+# CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
+# patches, the same 16 tokens a frame, and action_loss_weight 1; CONFIG=tiny is the 64 px preset itself;
+# docs/results/idm-corpus.md round 4),
 # EVAL_ONLY=1 (skip training: score OUT/run as it is).
 set -euo pipefail
 OUT=${1:?usage: gidm_corpus.sh OUT [BUILD_DIR]}
@@ -97,7 +99,8 @@ if [ "${EVAL_ONLY:-0}" != 1 ]; then
     say owl idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}"
     "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}" 2>&1 | grep -v "^warning" | tail -2 || true
   else
-    if [ -n "${CONFIG:-}" ]; then model=(--config "$CONFIG"); else model=(--preset tiny); fi
+    CONFIG=${CONFIG:-$root/bench/idm/configs/corpus-128.json}
+    if [ "$CONFIG" = tiny ]; then model=(--preset tiny); else model=(--config "$CONFIG"); fi
     say owl idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
       --grad-accum "$ACCUM" "${common[@]}"
     "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
