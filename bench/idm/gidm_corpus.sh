@@ -16,7 +16,8 @@
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
 # patches, the same 16 tokens a frame, and action_loss_weight 1; CONFIG=tiny is the 64 px preset itself;
 # docs/results/idm-corpus.md round 4),
-# EVAL_ONLY=1 (skip training: score OUT/run as it is).
+# EVAL_ONLY=1 (skip training: score OUT/run as it is). A training run that stops short of its steps without
+# STOP_AFTER (interrupted) exits 3 instead of being scored.
 set -euo pipefail
 OUT=${1:?usage: gidm_corpus.sh OUT [BUILD_DIR]}
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -107,6 +108,24 @@ if [ "${EVAL_ONLY:-0}" != 1 ]; then
       --grad-accum "$ACCUM" "${common[@]}" 2>&1 | tail -2 || true
   fi
   echo "training: $(($(date +%s) - t0)) s this invocation"
+  # A run stopped short (Ctrl-C, SIGTERM: owl checkpoints and exits) is resumed by rerunning this script, not
+  # scored as if it were done; STOP_AFTER asks for a partial run and scores it.
+  if [ -z "${STOP_AFTER:-}" ]; then
+    if ! short=$($PY - "$OUT/run" <<'EOF'
+import json, os, sys
+run = sys.argv[1]
+total = json.load(open(os.path.join(run, "config.json"))).get("total_steps", 0)
+steps = [json.loads(l).get("step", 0) for l in open(os.path.join(run, "metrics.jsonl")) if l.strip() and '"split"' not in l]
+last = steps[-1] if steps else 0
+if last < total:
+    print(f"training stopped at step {last} of {total}")
+    sys.exit(1)
+EOF
+    ); then
+      echo "gidm_corpus.sh: $short; rerun the same command to resume it (EVAL_ONLY=1 scores it as it is)" >&2
+      exit 3
+    fi
+  fi
 fi
 [ -f "$OUT/run/model.safetensors" ] || { echo "gidm_corpus.sh: no trained weights in $OUT/run" >&2; exit 1; }
 $PY - "$OUT/run/metrics.jsonl" <<'EOF'
