@@ -26,6 +26,8 @@ class TorchInferenceModel : public InferenceModel {
     vocab_ = run_.dir / run_.run_config.at("vocab").value("file", std::string("vocab.json"));
     tau_ = run_.run_config.value("tau_ns", int64_t(0));
     true_ts_ = run_.run_config.value("true_timestamps", true);
+    if (auto t = run_.run_config.find("train"); t != run_.run_config.end() && t->is_object())
+      blind_ = t->value("history_dropout", 0.0) >= 1.0;
     if (auto it = run_.run_config.find("datasets"); it != run_.run_config.end() && it->is_array())
       for (const auto& d : *it)
         if (d.is_object() && d.contains("seq_len") && d["seq_len"].is_number_unsigned())
@@ -38,6 +40,7 @@ class TorchInferenceModel : public InferenceModel {
   const fs::path& vocab_path() const override { return vocab_; }
   int64_t tau_ns() const override { return tau_; }
   bool true_timestamps() const override { return true_ts_; }
+  bool blind_mouse_history() const override { return blind_; }
   size_t max_positions() const override { return size_t(cfg_.lm.max_positions); }
   std::string description() const override {
     return fmt::format("d2e-idm {} ({}{})", cfg_.name, run_.weights.string(), bf16_ ? ", bf16" : "");
@@ -149,6 +152,7 @@ class TorchInferenceModel : public InferenceModel {
   fs::path vocab_;
   int64_t tau_ = 0;
   bool true_ts_ = true;
+  bool blind_ = false;
 };
 
 }  // namespace

@@ -53,6 +53,10 @@ class InferenceModel {
   // The next encode_frame starts a new stream: its frame has no previous one (called before a few-shot
   // prefix and before the first frame labeled after it).
   virtual void reset_frame_history() {}
+  // The model was trained with every mouse delta of its input replaced by <pad> (train.history_dropout 1):
+  // the loop then feeds <pad> in place of the deltas it generates and of those in its window, so that labeling
+  // sees the input training did; the labels keep the decoded deltas.
+  virtual bool blind_mouse_history() const { return false; }
   // Largest position id the model can take (its trained/max context), 0 = unlimited. Fast mode keeps
   // appending at growing positions after evict_front; before it would pass this, the loop re-prefills.
   virtual size_t max_positions() const { return 0; }

@@ -371,6 +371,7 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   ids_ = std::make_unique<data::FactorizedIds>(enc, vocab);
   tau_ = cfg_.tau_ns.value_or(model.tau_ns());
   add_tau_back_ = model.true_timestamps();
+  blind_ = model.blind_mouse_history();
   if (cfg_.reference_compat) cfg_.max_new_tokens = 20;
   if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
   rng_.seed(cfg_.decoding.seed);
@@ -384,6 +385,11 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   for (int i = 0; i < 10; ++i) g_.digit[i] = v.id(fmt::format("<{}>", i));
   for (int i = 0; i < 16; ++i) g_.mb[i] = v.id(fmt::format("<MB_{}>", i));
   for (int i = 0; i < 256; ++i) g_.vk[i] = v.id(fmt::format("<VK_{}>", i));
+}
+
+void Labeler::blind(std::vector<int32_t>& t) const {
+  if (!blind_ || t.size() < 15 || t[1] != g_.mouse) return;
+  std::fill(t.begin() + 5, t.begin() + 15, ids_->vocabulary().pad_id());
 }
 
 // The factorized grammar (data/factorized.hpp), position by position:
@@ -609,6 +615,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
       e.timestamp_ns = std::max<int64_t>(0, e.timestamp_ns + shift);
       WindowEvent w;
       w.tokens = ids_->encode(e);
+      blind(w.tokens);
       if (e.kind == data::EventKind::Screen) {
         w.frame = model_.encode_frame(prefix->frames.at(f++).data());
         ++st.frames_encoded;
@@ -684,7 +691,13 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
             bad_token = true;  // quirk 6: an image token (or an id we cannot feed back) ends the gap
             break;
           }
-          if (k + 1 < cfg_.max_new_tokens) model_append(std::span<const int32_t>(&gen.back(), 1), {});
+          if (k + 1 < cfg_.max_new_tokens) {
+            // a blind model reads <pad> where a mouse delta's sign or digit was generated (gen positions 5..14)
+            const int32_t fed_tok = blind_ && gen.size() >= 6 && gen.size() <= 15 && gen[1] == g_.mouse
+                                        ? ids_->vocabulary().pad_id()
+                                        : gen.back();
+            model_append(std::span<const int32_t>(&fed_tok, 1), {});
+          }
         }
         logits.reset();
         st.generated_tokens += gen.size();
@@ -736,8 +749,11 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
         ctx_ev.timestamp_ns = add_tau_back_ ? t_hat - tau_ : t_hat;
         WindowEvent w;
         w.tokens = ids_->encode(ctx_ev);
+        blind(w.tokens);
+        auto fed_gen = gen;  // what the model was fed
+        blind(fed_gen);
         size_t held = fed;
-        if (w.tokens != gen) {
+        if (w.tokens != fed_gen) {
           ++st.reencoded_differs;
           take_back();
           held = 0;

@@ -34,6 +34,7 @@ struct ScriptedModelConfig {
   size_t max_positions = 0;
   size_t training_seq_len = 0;  // what training_seq_len() reports (0: unknown)
   bool supports_evict = true;
+  bool blind_mouse_history = false;  // what blind_mouse_history() reports
   // cost emulation
   uint64_t mlp_work = 0, attn_work = 0, frame_work = 0;
   // Hash policy
@@ -57,6 +58,7 @@ class ScriptedModel : public InferenceModel {
   const std::filesystem::path& vocab_path() const override { return cfg_.vocab_path; }
   int64_t tau_ns() const override { return cfg_.tau_ns; }
   bool true_timestamps() const override { return cfg_.true_timestamps; }
+  bool blind_mouse_history() const override { return cfg_.blind_mouse_history; }
   std::shared_ptr<const FrameFeatures> encode_frame(const uint8_t* rgb) override;
   std::vector<float> prefill(std::span<const int32_t> tokens,
                              std::span<const std::shared_ptr<const FrameFeatures>> frames) override;

@@ -123,6 +123,38 @@ TEST(IdmLoop, TrueTimestampModelsGetTauAddedBack) {
   }
 }
 
+// Issue 25 (round 4): a model trained with every mouse delta of its input padded (train.history_dropout 1)
+// reads <pad> where the loop generated a delta, in the tokens fed back and in its window; the labels keep the
+// decoded deltas, and the blinded re-encoding matches what was fed (no take-back).
+TEST(IdmLoop, ABlindModelReadsPadsWhereMouseDeltasWere) {
+  Fixture f;
+  for (bool blind : {true, false}) {
+    auto cfg = f.cfg(true);
+    cfg.blind_mouse_history = blind;
+    idm::ScriptedModel model(cfg);
+    const auto mouse = data::Event::mouse(1'010 * ms, 7, -3);
+    const auto key = data::Event::keyboard(1'020 * ms, 65, data::KeyAction::Press);
+    model.script_gap(1'100 * ms, {enc(model, mouse), enc(model, key)});
+    auto in = screens_at({1'050 * ms, 1'100 * ms, 1'150 * ms});
+    idm::Labeler lab(model, reference_loop());
+    auto out = lab.run(in);
+    ASSERT_GE(out.actions.size(), 2u) << blind;
+    EXPECT_EQ(out.actions[0].dx, 7) << blind;
+    EXPECT_EQ(out.actions[0].dy, -3) << blind;
+    EXPECT_EQ(out.stats.reencoded_differs, 0u) << blind;
+    auto padded = enc(model, mouse);
+    std::fill(padded.begin() + 5, padded.begin() + 15, model.ids().vocabulary().pad_id());
+    const auto plain = enc(model, mouse), k = enc(model, key);
+    const auto& ctx = model.context();
+    auto found = [&](const std::vector<int32_t>& t) {
+      return std::search(ctx.begin(), ctx.end(), t.begin(), t.end()) != ctx.end();
+    };
+    EXPECT_EQ(found(padded), blind);
+    EXPECT_EQ(found(plain), !blind);
+    EXPECT_TRUE(found(k)) << blind;  // keys are read as they are
+  }
+}
+
 TEST(IdmLoop, ScrollNeeds21TokensAndReferenceCompatHas20) {
   Fixture f;
   for (bool compat : {false, true}) {
