@@ -1273,12 +1273,15 @@ int train(const TrainOptions& o) {
           x.pixels.assign(fb->pixels.begin() + fr0, fb->pixels.begin() + fr0 + fb->num_frames(s) * fb->frame_bytes());
           fbs.push_back(std::move(x));
         }
-        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns);
+        // a model blind to mouse deltas (history_dropout 1) is validated as it labels: deltas read as <pad>
+        HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns,
+                                  tc.history_dropout >= 1 ? 1.0 : 0.0, 0);
+        const torch::Tensor input = hb.input.defined() ? hb.input : hb.tokens;
         torch::Tensor lg;
         {
           Autocast ac(bf16, device);
           auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
-          lg = model->forward(hb.tokens.to(device), feats);
+          lg = model->forward(input.to(device), feats);
           if (auto [pd, td] = head_predictions(*model, feats, hb); pd.defined()) {
             auto p = pd.cpu().contiguous(), t = td.cpu().contiguous();
             const bool* valid = hb.action_valid.data_ptr<bool>();
@@ -1311,7 +1314,7 @@ int train(const TrainOptions& o) {
             f0 += n;
           }
           Autocast ac(bf16, device);
-          auto lb = model->forward(hb.tokens.to(device), encode_batch_frames(*model, px, hb, device));
+          auto lb = model->forward(input.to(device), encode_batch_frames(*model, px, hb, device));
           add_loss(st_moved, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         }
       }

@@ -289,6 +289,25 @@ TEST_F(IdmTrain, HistoryDropoutChangesTheInputNotTheTargets) {
   EXPECT_EQ(on[0]["targets"], off[0]["targets"]);                                         // the same tokens are scored
   EXPECT_GT(std::abs(on[0]["loss"].get<double>() - off[0]["loss"].get<double>()), 1e-6);  // from another input
   for (size_t i = 0; i < on.size(); ++i) EXPECT_EQ(on[i]["loss"], on2[i]["loss"]) << "step " << i + 1;
+  // validation reads the tokens as they are, except for a model blind to mouse deltas (p = 1), which is
+  // validated as it labels; at lr 1e-12 the weights stay the initialisation, so only the input differs
+  auto val_loss = [&](double p, const std::string& name) {
+    fs::path c = root() / (name + ".json");
+    json j = json::parse(std::ifstream(micro_config()));
+    j["train"]["history_dropout"] = p;
+    std::ofstream(c) << j.dump();
+    const std::string run = fresh(name);
+    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + c.string() + " --val " + fsl4() +
+                 " --val-sequences 2 --eval-every 1 --threads 1 --no-progress --steps 1 --lr 1e-12");
+    EXPECT_EQ(r.rc, 0) << r.out;
+    auto val = read_metrics(run, "val");
+    if (val.empty()) ADD_FAILURE() << name << ": no validation line";
+    return val.empty() ? 0.0 : val.front()["loss"].get<double>();
+  };
+  const double v0 = val_loss(0, "val_dropout_0"), vh = val_loss(0.5, "val_dropout_half"),
+               v1 = val_loss(1, "val_dropout_1");
+  EXPECT_EQ(vh, v0);
+  EXPECT_GT(std::abs(v1 - v0), 1e-6);
 }
 
 TEST_F(IdmTrain, ResumeGivesTheSameCurve) {
