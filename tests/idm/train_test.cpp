@@ -271,13 +271,16 @@ TEST_F(IdmTrain, ActionLossIsTheSquaredErrorInTheTargetsRms) {
 // Issue 25 (round 4): train.history_dropout changes what the model reads (mouse deltas become <pad>), not what
 // it is scored on: the same targets, another loss; the field is recorded and a resumed run drops the same.
 TEST_F(IdmTrain, HistoryDropoutChangesTheInputNotTheTargets) {
-  auto with_dropout = [&](double p, const std::string& name) {
+  auto config = [&](double p, const std::string& name) {  // the micro config with history_dropout p
     fs::path c = root() / (name + ".json");
     json j = json::parse(std::ifstream(micro_config()));
     j["train"]["history_dropout"] = p;
     std::ofstream(c) << j.dump();
+    return c.string();
+  };
+  auto with_dropout = [&](double p, const std::string& name) {
     const std::string run = fresh(name);
-    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + c.string() +
+    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + config(p, name) +
                  " --threads 1 --no-progress --steps 4 --micro-batch 2");
     EXPECT_EQ(r.rc, 0) << r.out;
     EXPECT_EQ(json::parse(std::ifstream(fs::path(run) / "config.json"))["train"]["history_dropout"], p);
@@ -292,12 +295,8 @@ TEST_F(IdmTrain, HistoryDropoutChangesTheInputNotTheTargets) {
   // validation reads the tokens as they are, except for a model blind to mouse deltas (p = 1), which is
   // validated as it labels; at lr 1e-12 the weights stay the initialisation, so only the input differs
   auto val_loss = [&](double p, const std::string& name) {
-    fs::path c = root() / (name + ".json");
-    json j = json::parse(std::ifstream(micro_config()));
-    j["train"]["history_dropout"] = p;
-    std::ofstream(c) << j.dump();
     const std::string run = fresh(name);
-    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + c.string() + " --val " + fsl4() +
+    auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + config(p, name) + " --val " + fsl4() +
                  " --val-sequences 2 --eval-every 1 --threads 1 --no-progress --steps 1 --lr 1e-12");
     EXPECT_EQ(r.rc, 0) << r.out;
     auto val = read_metrics(run, "val");
