@@ -44,7 +44,9 @@ int main(int argc, char** argv) {
     rows = std::min(rows, ds.size());
     std::vector<size_t> order(rows);
     for (size_t i = 0; i < rows; ++i) order[i] = i;
-    data::FrameLoader loader(ds, {.width = size, .height = size, .batch_size = 8, .workers = 2}, order);
+    data::FrameLoaderOptions fo;
+    fo.width = fo.height = size;
+    data::FrameLoader loader(ds, fo, order);
     const auto ids = idm::TokenIds::from_vocabulary(ds.vocabulary());
     std::vector<uint8_t> pixels;
     std::vector<float> targets;

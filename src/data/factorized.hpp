@@ -35,6 +35,9 @@ inline constexpr int32_t kMaxMouseDelta = 1999;
 inline constexpr int32_t kMaxScroll = 9;
 inline constexpr uint32_t kMaxButtonFlags = 0xFFF;
 inline constexpr uint32_t kMaxVk = 255;
+// A mouse event's tokens: <EVENT_START> <MOUSE> and 3 timestamp digits, then its deltas in [kMouseDeltaBegin,
+// kMouseDeltaEnd): x's sign and 4 digits, y's sign and 4 digits (then the button nibbles, optional scroll, end).
+inline constexpr size_t kMouseDeltaBegin = 5, kMouseDeltaEnd = 15, kMouseAxisTokens = 5;
 
 // Why an event cannot be encoded at all (clamping is not a problem: it is counted instead).
 enum class EncodeProblem : uint8_t { None = 0, VkOutOfRange, ButtonFlagsOutOfRange, ScrollOutOfRange };

@@ -387,9 +387,15 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   for (int i = 0; i < 256; ++i) g_.vk[i] = v.id(fmt::format("<VK_{}>", i));
 }
 
-void Labeler::blind(std::vector<int32_t>& t) const {
-  if (!blind_ || t.size() < 15 || t[1] != g_.mouse) return;
-  std::fill(t.begin() + 5, t.begin() + 15, ids_->vocabulary().pad_id());
+bool Labeler::blind_at(const std::vector<int32_t>& event_tokens, size_t i) const {
+  return blind_ && i >= data::kMouseDeltaBegin && i < data::kMouseDeltaEnd && event_tokens.size() > 1 &&
+         event_tokens[1] == g_.mouse;
+}
+
+std::vector<int32_t> Labeler::blinded(std::vector<int32_t> t) const {
+  for (size_t i = 0; i < t.size(); ++i)
+    if (blind_at(t, i)) t[i] = ids_->vocabulary().pad_id();
+  return t;
 }
 
 // The factorized grammar (data/factorized.hpp), position by position:
@@ -614,8 +620,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     for (auto e : prefix->events) {
       e.timestamp_ns = std::max<int64_t>(0, e.timestamp_ns + shift);
       WindowEvent w;
-      w.tokens = ids_->encode(e);
-      blind(w.tokens);
+      w.tokens = blinded(ids_->encode(e));
       if (e.kind == data::EventKind::Screen) {
         w.frame = model_.encode_frame(prefix->frames.at(f++).data());
         ++st.frames_encoded;
@@ -692,10 +697,8 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
             break;
           }
           if (k + 1 < cfg_.max_new_tokens) {
-            // a blind model reads <pad> where a mouse delta's sign or digit was generated (gen positions 5..14)
-            const int32_t fed_tok = blind_ && gen.size() >= 6 && gen.size() <= 15 && gen[1] == g_.mouse
-                                        ? ids_->vocabulary().pad_id()
-                                        : gen.back();
+            // a blind model reads <pad> where a mouse delta's sign or digit was generated
+            const int32_t fed_tok = blind_at(gen, gen.size() - 1) ? ids_->vocabulary().pad_id() : gen.back();
             model_append(std::span<const int32_t>(&fed_tok, 1), {});
           }
         }
@@ -748,12 +751,9 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
         data::Event ctx_ev = ev;
         ctx_ev.timestamp_ns = add_tau_back_ ? t_hat - tau_ : t_hat;
         WindowEvent w;
-        w.tokens = ids_->encode(ctx_ev);
-        blind(w.tokens);
-        auto fed_gen = gen;  // what the model was fed
-        blind(fed_gen);
+        w.tokens = blinded(ids_->encode(ctx_ev));
         size_t held = fed;
-        if (w.tokens != fed_gen) {
+        if (blind_ ? w.tokens != blinded(gen) : w.tokens != gen) {  // against what the model was fed
           ++st.reencoded_differs;
           take_back();
           held = 0;

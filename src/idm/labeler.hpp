@@ -204,8 +204,10 @@ class Labeler {
   int64_t tau_ = 0;
   bool add_tau_back_ = false;
   bool blind_ = false;  // model_.blind_mouse_history(): mouse deltas enter the model as <pad>
-  // With blind_, a mouse event's delta tokens (positions 5..14 of its encoding) become <pad>.
-  void blind(std::vector<int32_t>& event_tokens) const;
+  // With blind_: whether token i of a mouse event's encoding is a delta token (data::kMouseDeltaBegin..End),
+  // which the model reads as <pad>; and an event's encoding as the model reads it.
+  bool blind_at(const std::vector<int32_t>& event_tokens, size_t i) const;
+  std::vector<int32_t> blinded(std::vector<int32_t> event_tokens) const;
   std::vector<WindowEvent> window_;  // FIFO (front erased on trim)
   size_t window_tokens_ = 0;
   size_t model_len_ = 0;        // tokens in the model's context

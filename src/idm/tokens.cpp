@@ -140,12 +140,12 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
       last_abs = last_u < 0 ? u : last_abs + ((u - last_u) % W + W) % W;
       last_u = u;
       screen_t.push_back(last_abs);
-    } else if (type == ids.mouse && u >= 0 && last_u >= 0 && i + 15 <= L) {
+    } else if (type == ids.mouse && u >= 0 && last_u >= 0 && i + data::kMouseDeltaEnd <= L) {
       // <SIGN> d d d d <SIGN> d d d d after the timestamp
       float v[2];
       bool ok = true;
       for (int a = 0; a < 2 && ok; ++a) {
-        const size_t at = i + 5 + size_t(a) * 5;
+        const size_t at = i + data::kMouseDeltaBegin + size_t(a) * data::kMouseAxisTokens;
         const int32_t sg = tokens[at];
         if (sg != ids.sign_plus && sg != ids.sign_minus) ok = false;
         int value = 0;
@@ -198,17 +198,18 @@ size_t drop_mouse_history(std::span<int32_t> tokens, const TokenIds& ids, double
     return double((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
   };
   size_t dropped = 0;
-  // <EVENT_START> <MOUSE> t t t <SIGN> d d d d <SIGN> d d d d ...: the ten tokens from i + 5
-  for (size_t i = 0; i + 15 <= L; ++i) {
+  // <EVENT_START> <MOUSE> t t t <SIGN> d d d d <SIGN> d d d d ...: the delta tokens (data/factorized.hpp)
+  for (size_t i = 0; i + data::kMouseDeltaEnd <= L; ++i) {
     if (tokens[i] != ids.event_start || tokens[i + 1] != ids.mouse) continue;
     bool layout = true;
     for (size_t a = 0; a < 2 && layout; ++a) {
-      const size_t at = i + 5 + a * 5;
+      const size_t at = i + data::kMouseDeltaBegin + a * data::kMouseAxisTokens;
       layout = is_sign(tokens[at]);
       for (size_t k = 1; k <= 4 && layout; ++k) layout = is_digit(tokens[at + k]);
     }
     if (!layout || uniform() >= p) continue;
-    std::fill(tokens.begin() + ptrdiff_t(i + 5), tokens.begin() + ptrdiff_t(i + 15), ids.pad);
+    std::fill(tokens.begin() + ptrdiff_t(i + data::kMouseDeltaBegin),
+              tokens.begin() + ptrdiff_t(i + data::kMouseDeltaEnd), ids.pad);
     ++dropped;
   }
   return dropped;

@@ -536,6 +536,7 @@ class Stream {
 struct HostBatch {
   torch::Tensor tokens, mask, kind, role, pixels;
   torch::Tensor input;  // the model's input when it differs from tokens (train.history_dropout), else undefined
+  const torch::Tensor& model_input() const { return input.defined() ? input : tokens; }
   int64_t real_tokens = 0, frames = 0;
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
   // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
@@ -1276,12 +1277,11 @@ int train(const TrainOptions& o) {
         // a model blind to mouse deltas (history_dropout 1) is validated as it labels: deltas read as <pad>
         HostBatch hb = make_batch({v.ds.get()}, ss, fbs, ids, mc.vision.image_size, mc.vocab_size, srcs[0].tau_ns,
                                   tc.history_dropout >= 1 ? 1.0 : 0.0, 0);
-        const torch::Tensor input = hb.input.defined() ? hb.input : hb.tokens;
         torch::Tensor lg;
         {
           Autocast ac(bf16, device);
           auto feats = encode_batch_frames(*model, hb.pixels, hb, device);
-          lg = model->forward(input.to(device), feats);
+          lg = model->forward(hb.model_input().to(device), feats);
           if (auto [pd, td] = head_predictions(*model, feats, hb); pd.defined()) {
             auto p = pd.cpu().contiguous(), t = td.cpu().contiguous();
             const bool* valid = hb.action_valid.data_ptr<bool>();
@@ -1314,7 +1314,7 @@ int train(const TrainOptions& o) {
             f0 += n;
           }
           Autocast ac(bf16, device);
-          auto lb = model->forward(input.to(device), encode_batch_frames(*model, px, hb, device));
+          auto lb = model->forward(hb.model_input().to(device), encode_batch_frames(*model, px, hb, device));
           add_loss(st_moved, next_token_loss(lb.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         }
       }
@@ -1436,7 +1436,7 @@ int train(const TrainOptions& o) {
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
         if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb, tc);
         try {
-          lg = model->forward((hb.input.defined() ? hb.input : hb.tokens).to(device), feats);
+          lg = model->forward(hb.model_input().to(device), feats);
         } catch (const std::invalid_argument& e) {
           throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
         }
