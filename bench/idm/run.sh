@@ -30,6 +30,7 @@ printf "%-6s %5s %5s %4s | %10s %10s %7s | %9s %9s | %8s %6s\n" preset batch seq
 IFS=';' read -ra SPEC_LIST <<< "${SPECS:-tiny 2 1024;small 1 1024}"
 read -ra PREC_LIST <<< "${PRECISIONS:-fp32 bf16}"
 for spec in "${SPEC_LIST[@]}"; do
+  [ -n "${spec// /}" ] || continue  # SPECS=" ": no timing rows (memory and data wait only)
   set -- $spec
   for prec in "${PREC_LIST[@]}"; do
     best_d=1e9; best_p=1e9; line_d=""; peak=0
@@ -59,7 +60,9 @@ done
 echo "peak memory, tiny, batch 1, seq 2048 (VmHWM / ru_maxrss of the process):"
 m=$("$BENCH" --preset tiny --batch 1 --seq 2048 --steps 1 --threads "$THREADS" --memory)
 mp=$($PY "$HERE/pytorch_step.py" --preset tiny --batch 1 --seq 2048 --steps 1 --threads "$THREADS" --memory)
-echo "  d2e $(jget "$m" peak_rss_mb) MB, pytorch $(jget "$mp" peak_rss_mb) MB"
+mg=$("$BENCH" --preset tiny --batch 1 --seq 2048 --steps 1 --threads "$THREADS" --memory --glibc-malloc)
+echo "  d2e $(jget "$m" peak_rss_mb) MB (with glibc's malloc defaults: $(jget "$mg" peak_rss_mb) MB)," \
+  "pytorch $(jget "$mp" peak_rss_mb) MB"
 # data wait with one worker: real FSL data (K = 16 for tiny)
 T=$(mktemp -d)
 "$OWL" data events "${D2E_SHARED_DIR:-$HERE/../../../shared}/testdata/owamcap" -o "$T/ev" --intervals all --mouse-from-absolute >/dev/null 2>&1
