@@ -49,7 +49,7 @@ static owl::Command label_cmd{
     [](CLI::App& app) {
       struct Opts {
         idm::BatchOptions b;
-        std::string model, device = "cpu", shard, mode = "fast", precision = "fp32";
+        std::string model, device = "cpu", shard, mode = "fast", precision = "fp32", deltas = "greedy";
         unsigned shard_count = 0;
         int threads = 0;
         bool quiet = false, trace = false, unconstrained = false;
@@ -113,6 +113,12 @@ static owl::Command label_cmd{
           ->check(owl::finite_above(0, 1))
           ->capture_default_str();
       app.add_option("--seed", c.decoding.seed, "sampling seed")->capture_default_str();
+      app.add_option("--mouse-deltas", o->deltas,
+                     "greedy (the reference's: sign and digits by argmax, 0 whenever the sign is unsure) or mean (each "
+                     "axis the model's expected value, rounded; ~2x the decoding work of a mouse event; "
+                     "docs/idm-inference.md)")
+          ->check(CLI::IsMember({"greedy", "mean"}))
+          ->capture_default_str();
       app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input (0: all)")
           ->check(owl::finite_range(0, 1e9));
       app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)")
@@ -133,7 +139,13 @@ static owl::Command label_cmd{
       return owl::Run([o] {
         auto& b = o->b;
         b.config.mode = idm::parse_cache_mode(o->mode);
+        b.config.mean_mouse_deltas = o->deltas == "mean";
         b.config.constrained = !o->unconstrained;
+        if (b.config.mean_mouse_deltas && (o->unconstrained || b.config.reference_compat ||
+                                           b.config.decoding.temperature > 0 || o->mode == "recompute"))
+          throw owl::UsageError(
+              "--mouse-deltas mean needs constrained greedy decoding (no --unconstrained, --reference-compat or "
+              "--temperature) and a cached --mode (not recompute)");
         b.config.threads = o->threads;
         if (o->tau_ms >= 0) b.config.tau_ns = std::llround(o->tau_ms * 1e6);
         if (!b.config.reference_compat && b.config.max_new_tokens < 21)

@@ -8,11 +8,12 @@
 #   3. owl idm train --epochs EPOCHS (--resume when OUT/run has a checkpoint; STOP_AFTER=N stops after N
 #      steps of this invocation, with a checkpoint, for a time-boxed session), validation on the test split
 #      every EVAL_EVERY steps with the acts probe on the first held-out episode
-#   4. every held-out episode's first LABEL_SECONDS, video only: owl idm label (fast mode), the motion
+#   4. every held-out episode's first LABEL_SECONDS, video only: owl idm label (fast mode; once per
+#      --mouse-deltas mode in DELTAS, "greedy mean" by default: rows model and model-mean), the motion
 #      baseline (fitted on the training episodes) and the no-op baseline, each scored by owl idm eval;
 #      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed
 # Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
-# EVAL_EVERY (1000), LABEL_SECONDS (30), GAMES="freedoom minetest ..." (only these games of the corpora),
+# EVAL_EVERY (1000), LABEL_SECONDS (30), DELTAS ("greedy mean"), GAMES="freedoom minetest ..." (only these games of the corpora),
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
 # patches, the same 16 tokens a frame, and action_loss_weight 1; CONFIG=tiny is the 64 px preset itself;
 # docs/results/idm-corpus.md round 4),
@@ -34,6 +35,10 @@ ACCUM=${ACCUM:-1}
 TAU=${TAU:-100}
 EVAL_EVERY=${EVAL_EVERY:-1000}
 LABEL_SECONDS=${LABEL_SECONDS:-30}
+read -r -a deltas <<< "${DELTAS:-greedy mean}"
+who_of() { [ "$1" = greedy ] && echo model || echo "model-$1"; }  # a --mouse-deltas mode's row
+models=()
+for d in "${deltas[@]}"; do models+=("$(who_of "$d")"); done
 mkdir -p "$OUT"
 say() { echo "+ $*"; }
 echo "commit $(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo '?'), $(nproc) cores," \
@@ -160,37 +165,41 @@ for entry in "${test_eps[@]}"; do
   game=${entry%% *}
   mcap=${entry#* }
   ep=$(basename "$mcap" .mcap)
-  mkdir -p "$OUT/eval/gt/$game" "$OUT/eval/model/$game" "$OUT/eval/motion/$game" "$OUT/eval/noop/$game"
+  for who in "${models[@]}" motion noop gt; do mkdir -p "$OUT/eval/$who/$game"; done
   "$OWL" mcap trim "$mcap" "$OUT/eval/gt/$game/$ep.mcap" --video-start 0 --video-end "$LABEL_SECONDS" >/dev/null
   mkv=$(ls "$OUT/eval/gt/$game/$ep"*.mkv | head -1)
-  s0=$(date +%s.%N)
-  "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/model/$game/$ep.mcap" -q
-  s1=$(date +%s.%N)
-  label_s=$($PY -c "print($label_s + $s1 - $s0)")
+  for d in "${deltas[@]}"; do
+    s0=$(date +%s.%N)
+    "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/$(who_of "$d")/$game/$ep.mcap" -q --mouse-deltas "$d"
+    s1=$(date +%s.%N)
+    [ "$d" = "${deltas[0]}" ] && label_s=$($PY -c "print($label_s + $s1 - $s0)")
+  done
   "$OWL" idm baseline motion "$mkv" --params "$OUT/motion-params.json" -o "$OUT/eval/motion/$game/$ep.mcap" >/dev/null
   "$OWL" idm baseline noop "$mkv" -o "$OUT/eval/noop/$game/$ep.mcap" >/dev/null
 done
-for who in model motion noop; do
+for who in "${models[@]}" motion noop; do
   "$OWL" idm eval "$OUT/eval/gt" "$OUT/eval/$who" --markdown "$OUT/eval/$who.md" --json "$OUT/eval/$who.json" \
     >/dev/null
 done
-$PY - "$OUT/eval" "$label_s" "$LABEL_SECONDS" "${#test_eps[@]}" <<'EOF'
+$PY - "$OUT/eval" "$label_s" "$LABEL_SECONDS" "${#test_eps[@]}" "${deltas[0]}" "${models[@]}" motion noop <<'EOF'
 import json, sys
-d, label_s, secs, n = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
-res = {w: json.load(open(f"{d}/{w}.json")) for w in ("model", "motion", "noop")}
+d, label_s, secs, n, first = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+rows = sys.argv[6:]
+res = {w: json.load(open(f"{d}/{w}.json")) for w in rows}
 def get(j, *ks):
     for k in ks:
         if not isinstance(j, dict) or j.get(k) is None: return None
         j = j[k]
     return j
 f = lambda v: "   -  " if v is None else f"{v:6.3f}"
-print(f"held-out episodes: {n}, {secs:.0f} s each; labeling {n * secs / label_s:.2f}x real time (fast mode)")
-print("game         who     Pearson_x Pearson_y keyboard  acts/acted acts/idle")
-for g in sorted(res["model"].get("games", {})):
-    for w in ("model", "motion", "noop"):
+print(f"held-out episodes: {n}, {secs:.0f} s each; labeling {n * secs / label_s:.2f}x real time (fast mode, "
+      f"--mouse-deltas {first})")
+print("game         who        Pearson_x Pearson_y keyboard  acts/acted acts/idle")
+for g in sorted(res[rows[0]].get("games", {})):
+    for w in rows:
         s = get(res[w], "games", g, "pooled") or {}  # the game's bins of all its episodes together
-        print(f"{g:12s} {w:7s} {f(get(s, 'mouse_move', 'pearson_x'))}    {f(get(s, 'mouse_move', 'pearson_y'))}    "
+        print(f"{g:12s} {w:10s} {f(get(s, 'mouse_move', 'pearson_x'))}    {f(get(s, 'mouse_move', 'pearson_y'))}    "
               f"{f(get(s, 'keyboard', 'key_accuracy'))}    {f(get(s, 'extra', 'acts_when_player_acted'))}     "
               f"{f(get(s, 'extra', 'acts_when_player_idle'))}")
 EOF
-echo "tables: $OUT/eval/{model,motion,noop}.md; loss curve: $OUT/run/loss.svg"
+echo "tables: $OUT/eval/{$(IFS=,; echo "${models[*]}"),motion,noop}.md; loss curve: $OUT/run/loss.svg"

@@ -376,6 +376,10 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
   rng_.seed(cfg_.decoding.seed);
   constrained_ = cfg_.constrained && !cfg_.reference_compat;
+  if (cfg_.mean_mouse_deltas && (!constrained_ || cfg_.decoding.temperature > 0 || cfg_.mode == CacheMode::Recompute))
+    throw std::invalid_argument(
+        "mean mouse deltas need constrained greedy decoding (no --unconstrained, --reference-compat or "
+        "--temperature) and a cached mode (not recompute)");
   if (cfg_.max_context_tokens == 0)  // the window training used (a longer one is out of distribution)
     cfg_.max_context_tokens = !cfg_.reference_compat && model.training_seq_len() > 0 ? model.training_seq_len() : 2048;
   const auto& v = ids_->vocabulary();
@@ -561,6 +565,67 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     st.appended_tokens += toks.size();
     model_len_ += toks.size(), model_positions_ += toks.size();
   };
+  auto truncate_to = [&](size_t n) {
+    model_.truncate(n);
+    model_positions_ -= model_len_ - n;
+    model_len_ = n;
+  };
+  // LabelConfig::mean_mouse_deltas: `gen` ends before a mouse axis's sign and `logits` are the sign's. Appends the
+  // axis's five tokens (sign, four digits) of the rounded mean to gen and leaves the model holding them (<pad> for a
+  // blind model), with `logits` after the last.
+  auto mean_delta = [&](std::vector<int32_t>& g) {
+    const size_t base = model_len_;
+    const int32_t pad = ids_->vocabulary().pad_id();
+    const double lp = (*logits)[static_cast<size_t>(g_.plus)], lm = (*logits)[static_cast<size_t>(g_.minus)];
+    const double p_plus = 1.0 / (1.0 + std::exp(lm - lp));
+    // E[|v|] after feeding `sign`: each digit's expected value, the greedy digit fed for the next
+    auto magnitude = [&](int32_t sign) {
+      model_append(std::span<const int32_t>(&sign, 1), {});
+      static constexpr double kPlace[4] = {1000, 100, 10, 1};
+      double mag = 0;
+      for (int k = 0; k < 4; ++k) {
+        const int n = k == 0 ? 2 : 10;  // the thousands digit is 0 or 1 (|v| <= data::kMaxMouseDelta)
+        const auto& l = *logits;
+        double mx = -std::numeric_limits<double>::infinity(), sum = 0, mean = 0;
+        int best = 0;
+        for (int d = 0; d < n; ++d) {
+          const double x = l[static_cast<size_t>(g_.digit[d])];
+          if (x > mx) mx = x, best = d;
+        }
+        for (int d = 0; d < n; ++d) {
+          const double e = std::exp(static_cast<double>(l[static_cast<size_t>(g_.digit[d])]) - mx);
+          sum += e, mean += d * e;
+        }
+        mag += kPlace[k] * mean / sum;
+        if (k < 3) {
+          const int32_t fed = blind_ ? pad : g_.digit[best];
+          model_append(std::span<const int32_t>(&fed, 1), {});
+        }
+      }
+      return mag;
+    };
+    double v;
+    if (blind_) {
+      v = (2 * p_plus - 1) * magnitude(pad);  // the model reads <pad> for either sign: one pass
+    } else {
+      const double plus = magnitude(g_.plus);
+      truncate_to(base);
+      const double minus = magnitude(g_.minus);
+      truncate_to(base);
+      v = p_plus * plus - (1 - p_plus) * minus;
+    }
+    const int32_t iv = std::clamp(static_cast<int32_t>(std::lround(v)), -data::kMaxMouseDelta, data::kMaxMouseDelta);
+    const int32_t a = std::abs(iv);
+    const int32_t toks[5] = {iv < 0 ? g_.minus : g_.plus, g_.digit[a / 1000], g_.digit[a / 100 % 10],
+                             g_.digit[a / 10 % 10], g_.digit[a % 10]};
+    g.insert(g.end(), std::begin(toks), std::end(toks));
+    if (blind_) {
+      model_append(std::span<const int32_t>(&pad, 1), {});  // the fifth <pad>
+    } else {
+      model_append(std::span<const int32_t>(toks, 5), {});
+    }
+    ++stats_->mean_deltas;
+  };
   // Adds an event to the window (the model already holds its first `held` tokens right after the
   // window), then trims FIFO.
   auto commit = [&](WindowEvent ev, size_t held) {
@@ -666,6 +731,13 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
           }
         }
         for (int k = 0; k < cfg_.max_new_tokens; ++k) {
+          if (cfg_.mean_mouse_deltas && gen.size() > 1 && gen[1] == g_.mouse &&
+              (gen.size() == data::kMouseDeltaBegin || gen.size() == data::kMouseDeltaBegin + data::kMouseAxisTokens) &&
+              k + static_cast<int>(data::kMouseAxisTokens) < cfg_.max_new_tokens) {
+            mean_delta(gen);
+            k += static_cast<int>(data::kMouseAxisTokens) - 1;
+            continue;
+          }
           int32_t tok;
           if (!constrained_) {
             tok = pick(*logits);
@@ -903,7 +975,7 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     st.screens += s.screens, st.actions += s.actions, st.gaps += s.gaps;
     st.stop_decode += s.stop_decode, st.stop_time += s.stop_time, st.stop_token_limit += s.stop_token_limit;
     st.action_by_mass += s.action_by_mass, st.no_time_left += s.no_time_left;
-    st.stop_action_limit += s.stop_action_limit;
+    st.stop_action_limit += s.stop_action_limit, st.mean_deltas += s.mean_deltas;
     st.reencoded_differs += s.reencoded_differs, st.generated_tokens += s.generated_tokens;
     st.prefills += s.prefills, st.prefill_tokens += s.prefill_tokens, st.appended_tokens += s.appended_tokens;
     st.evictions += s.evictions, st.frames_encoded += s.frames_encoded;

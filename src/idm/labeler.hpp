@@ -56,6 +56,11 @@ struct LabelConfig {
   // events per 50 ms gap after Stage 1 (mouse moves aggregated at 20 Hz); an untrained model that
   // always prefers actions costs up to 8 x 21 generated tokens per gap.
   size_t max_actions_per_gap = 8;
+  // Mouse deltas by their mean (docs/idm-inference.md "Mouse deltas by their mean"): each axis's value is
+  // p(+) E[|v| | +] - p(-) E[|v| | -], each magnitude the sum of its digits' expected values along the greedy
+  // digits, rounded; greedy (off) takes the sign and every digit by argmax, whose value is 0 whenever the model is
+  // unsure of the sign (<SIGN_PLUS> also carries every zero). Needs constrained greedy decoding and a cached mode.
+  bool mean_mouse_deltas = false;
   CacheMode mode = CacheMode::Exact;
   size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;
@@ -144,6 +149,7 @@ struct LabelStats {
   // Constrained decoding: type steps where p(any action) chose an action over <SCREEN> although
   // <SCREEN> alone was the argmax, and gaps where no timestamp fits (the gap is then closed).
   uint64_t action_by_mass = 0, no_time_left = 0, stop_action_limit = 0;
+  uint64_t mean_deltas = 0;  // mouse axes decoded by their mean (LabelConfig::mean_mouse_deltas)
   uint64_t generated_tokens = 0;
   uint64_t prefills = 0, prefill_tokens = 0, appended_tokens = 0, evictions = 0;
   uint64_t frames_encoded = 0, frames_failed = 0;

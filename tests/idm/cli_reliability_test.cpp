@@ -398,6 +398,17 @@ TEST_F(IdmCliReliability, LabelWithoutModelUsesTheDefaultModel) {
                             " --overwrite 2>&1");
   EXPECT_NE(r.rc, 0);
   EXPECT_NE(r.out.find("no-such-run"), std::string::npos) << r.out;
+  // neither: the shipped model when the tree has one (its labels name it), else an error that says where it looked
+  const fs::path shipped = fs::path(D2E_SOURCE_DIR) / "models" / "generalist-idm";
+  fs::remove(out);
+  r = d2e_test::run_program("env -u D2E_IDM_MODEL " + d2e_test::owl_program() + " " + cmd + " 2>&1");
+  if (fs::exists(shipped / "config.json")) {
+    ASSERT_EQ(r.rc, 0) << r.out;
+    EXPECT_NE(bytes(out).find("generalist-idm"), std::string::npos) << "the labels name the shipped model";
+  } else {
+    EXPECT_NE(r.rc, 0);
+    EXPECT_NE(r.out.find("generalist-idm"), std::string::npos) << r.out;
+  }
   // the help says what the default is
   r = owl("idm label --help");
   EXPECT_NE(r.out.find("generalist-idm"), std::string::npos) << r.out;

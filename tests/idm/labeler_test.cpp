@@ -155,6 +155,84 @@ TEST(IdmLoop, ABlindModelReadsPadsWhereMouseDeltasWere) {
   }
 }
 
+// A scripted model made sure of every token (its one-hot logits times 100) but two: a mouse event's x sign, where
+// p(+) is 0.6 (the script's sign is +, whatever is fed), and y's units digit, where 5 and 9 are equally likely.
+class UnsureDeltaModel : public idm::ScriptedModel {
+ public:
+  using ScriptedModel::ScriptedModel;
+  std::vector<float> prefill(std::span<const int32_t> t,
+                             std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
+    return shape(ScriptedModel::prefill(t, f));
+  }
+  std::vector<float> append(std::span<const int32_t> t,
+                            std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
+    return shape(ScriptedModel::append(t, f));
+  }
+
+ private:
+  std::vector<float> shape(std::vector<float> l) {
+    for (auto& x : l) x *= 100;
+    const auto& v = ids().vocabulary();
+    const auto& ctx = context();
+    size_t s = ctx.size();
+    while (s-- > 0 && ctx[s] != v.id("<EVENT_START>")) {
+    }
+    if (s >= ctx.size() || s + 1 >= ctx.size() || ctx[s + 1] != v.id("<MOUSE>")) return l;
+    const size_t pos = ctx.size() - s;  // the next token's position in the event
+    if (pos == data::kMouseDeltaBegin) {
+      l[static_cast<size_t>(v.id("<SIGN_PLUS>"))] = static_cast<float>(std::log(0.6));
+      l[static_cast<size_t>(v.id("<SIGN_MINUS>"))] = static_cast<float>(std::log(0.4));
+    } else if (pos == data::kMouseDeltaEnd - 1) {
+      for (int d = 0; d < 10; ++d) l[static_cast<size_t>(v.id("<" + std::to_string(d) + ">"))] = -100;
+      l[static_cast<size_t>(v.id("<5>"))] = l[static_cast<size_t>(v.id("<9>"))] = 0;
+    }
+    return l;
+  }
+};
+
+// --mouse-deltas mean: each axis is its expected value, rounded, and the model is fed those tokens (<pad> for a blind
+// model); greedy takes the likelier sign and the first of two equally likely digits.
+TEST(IdmLoop, MeanMouseDeltasAreTheModelsExpectedValue) {
+  Fixture f;
+  for (bool blind : {false, true}) {
+    for (bool mean : {false, true}) {
+      auto cfg = f.cfg(true);
+      cfg.blind_mouse_history = blind;
+      UnsureDeltaModel model(cfg);
+      model.script_gap(1'100 * ms, {enc(model, data::Event::mouse(1'010 * ms, 8, 5))});
+      auto in = screens_at({1'050 * ms, 1'100 * ms, 1'150 * ms});
+      idm::LabelConfig lc;
+      lc.mean_mouse_deltas = mean;
+      idm::Labeler lab(model, lc);
+      auto out = lab.run(in);
+      const std::string what = std::string(blind ? "blind" : "sighted") + (mean ? " mean" : " greedy");
+      ASSERT_EQ(out.actions.size(), 1u) << what;
+      // x: p(+) 0.6 of |x| 8 (the script's digits after either sign), y: + then 0, 0, 0 and 5 or 9
+      EXPECT_EQ(out.actions[0].dx, mean ? 2 : 8) << what;  // 0.6 * 8 - 0.4 * 8 = 1.6
+      EXPECT_EQ(out.actions[0].dy, mean ? 7 : 5) << what;
+      EXPECT_EQ(out.stats.mean_deltas, mean ? 2u : 0u) << what;
+      EXPECT_EQ(out.stats.reencoded_differs, 0u) << what;
+      // what the model holds is the event as labeled (its deltas padded for a blind model), nothing of the branches
+      auto ev = enc(model, data::Event::mouse(1'010 * ms, out.actions[0].dx, out.actions[0].dy));
+      if (blind) std::fill(ev.begin() + 5, ev.begin() + 15, model.ids().vocabulary().pad_id());
+      const auto& ctx = model.context();
+      EXPECT_NE(std::search(ctx.begin(), ctx.end(), ev.begin(), ev.end()), ctx.end()) << what;
+      EXPECT_EQ(std::count(ctx.begin(), ctx.end(), model.ids().vocabulary().id("<SIGN_MINUS>")), 0) << what;
+    }
+  }
+  // the loops it cannot run in: sampling, unconstrained, recompute
+  Fixture g;
+  UnsureDeltaModel model(g.cfg(true));
+  for (int k = 0; k < 3; ++k) {
+    idm::LabelConfig lc;
+    lc.mean_mouse_deltas = true;
+    if (k == 0) lc.decoding.temperature = 1;
+    if (k == 1) lc.constrained = false;
+    if (k == 2) lc.mode = CacheMode::Recompute;
+    EXPECT_THROW(idm::Labeler(model, lc), std::invalid_argument) << k;
+  }
+}
+
 TEST(IdmLoop, ScrollNeeds21TokensAndReferenceCompatHas20) {
   Fixture f;
   for (bool compat : {false, true}) {

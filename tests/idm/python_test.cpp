@@ -315,3 +315,32 @@ TEST_F(IdmPython, ReadsBf16WeightsAndNamesAMissingTensor) {
   EXPECT_FALSE(python_logits(run, s, &err).defined());
   EXPECT_NE(err.find("tensor lm.layers.1.k_proj.bias is missing"), std::string::npos) << err;
 }
+
+// The shipped model (models/generalist-idm, when the tree has one): python/d2e_gidm.py gives d2e's logits, those of
+// its training forward pass and of the inference session owl idm label runs, on real frames at the model's own size
+// and tokens per frame. A copy is read, so nothing is written into the source tree.
+TEST_F(IdmPython, TheShippedModelMatchesD2e) {
+  const fs::path shipped = fs::path(D2E_SOURCE_DIR) / "models" / "generalist-idm";
+  if (!fs::exists(shipped / "config.json")) GTEST_SKIP() << "no shipped model in " << shipped;
+  const fs::path run = root() / "shipped";
+  fs::remove_all(run);
+  fs::create_directories(run);
+  for (const char* f : {"config.json", "vocab.json", "model.safetensors", "checksums.json"})
+    if (fs::exists(shipped / f)) fs::copy_file(shipped / f, run / f);
+  auto lr = idm::load_run(run);
+  ASSERT_EQ(lr.weights.filename(), "model.safetensors");
+  lr.model->eval();
+  const auto& mc = lr.model->config();
+  const fs::path fsl = root() / ("fsl-shipped-" + std::to_string(mc.image_tokens()));
+  if (!fs::exists(fsl / "meta.json")) {
+    auto r = d2e_test::run_owl("data fsl " + (root() / "ev").string() + " -o " + fsl.string() +
+                               " --seq-len 512 --split train --image-tokens " + std::to_string(mc.image_tokens()));
+    ASSERT_EQ(r.rc, 0) << r.out;
+  }
+  data::FslDataset ds(fsl.string());
+  ASSERT_EQ(ds.vocabulary().to_json(), nlohmann::json::parse(std::ifstream(run / "vocab.json")))
+      << "the shipped model's vocabulary is not the one owl data fsl writes";
+  ASSERT_GE(ds.size(), 1u);
+  ASSERT_GT(ds.sequence(0).frames.size(), 1u);
+  check(*lr.model, run, ds, 0);
+}
