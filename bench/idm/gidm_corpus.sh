@@ -55,6 +55,8 @@ if [ -n "${GAMES:-}" ]; then
   views=()
   for c in "${corpora[@]}"; do
     v="$OUT/games/$(basename "$c")"
+    n=1
+    while [[ " ${views[*]} " == *" $v "* ]]; do n=$((n + 1)) && v="$OUT/games/$(basename "$c")-$n"; done  # corpus, corpus-2
     rm -rf "$v"
     mkdir -p "$v"
     $PY - "$c" "$v" $GAMES <<'EOF'
@@ -160,7 +162,7 @@ if [ ! -f "$OUT/motion-params.json" ]; then
   "$OWL" idm baseline motion --fit "${train_mcaps[@]}" --max-duration "$LABEL_SECONDS" \
     --save-params "$OUT/motion-params.json" >/dev/null
 fi
-label_s=0
+declare -A label_s  # seconds of labeling per --mouse-deltas mode
 for entry in "${test_eps[@]}"; do
   game=${entry%% *}
   mcap=${entry#* }
@@ -172,7 +174,7 @@ for entry in "${test_eps[@]}"; do
     s0=$(date +%s.%N)
     "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/$(who_of "$d")/$game/$ep.mcap" -q --mouse-deltas "$d"
     s1=$(date +%s.%N)
-    [ "$d" = "${deltas[0]}" ] && label_s=$($PY -c "print($label_s + $s1 - $s0)")
+    label_s[$d]=$($PY -c "print(${label_s[$d]:-0} + $s1 - $s0)")
   done
   "$OWL" idm baseline motion "$mkv" --params "$OUT/motion-params.json" -o "$OUT/eval/motion/$game/$ep.mcap" >/dev/null
   "$OWL" idm baseline noop "$mkv" -o "$OUT/eval/noop/$game/$ep.mcap" >/dev/null
@@ -181,10 +183,12 @@ for who in "${models[@]}" motion noop; do
   "$OWL" idm eval "$OUT/eval/gt" "$OUT/eval/$who" --markdown "$OUT/eval/$who.md" --json "$OUT/eval/$who.json" \
     >/dev/null
 done
-$PY - "$OUT/eval" "$label_s" "$LABEL_SECONDS" "${#test_eps[@]}" "${deltas[0]}" "${models[@]}" motion noop <<'EOF'
+speeds=$(for d in "${deltas[@]}"; do echo -n "$d=${label_s[$d]},"; done)
+$PY - "$OUT/eval" "$speeds" "$LABEL_SECONDS" "${#test_eps[@]}" "${models[@]}" motion noop <<'EOF'
 import json, sys
-d, label_s, secs, n, first = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
-rows = sys.argv[6:]
+d, speeds, secs, n = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+rows = sys.argv[5:]
+speeds = [kv.split("=") for kv in speeds.split(",") if kv]
 res = {w: json.load(open(f"{d}/{w}.json")) for w in rows}
 def get(j, *ks):
     for k in ks:
@@ -192,8 +196,8 @@ def get(j, *ks):
         j = j[k]
     return j
 f = lambda v: "   -  " if v is None else f"{v:6.3f}"
-print(f"held-out episodes: {n}, {secs:.0f} s each; labeling {n * secs / label_s:.2f}x real time (fast mode, "
-      f"--mouse-deltas {first})")
+print(f"held-out episodes: {n}, {secs:.0f} s each; labeling (fast mode) "
+      + ", ".join(f"{n * secs / float(t):.2f}x real time with --mouse-deltas {m}" for m, t in speeds))
 print("game         who        Pearson_x Pearson_y keyboard  acts/acted acts/idle")
 for g in sorted(res[rows[0]].get("games", {})):
     for w in rows:

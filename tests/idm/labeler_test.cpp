@@ -155,9 +155,8 @@ TEST(IdmLoop, ABlindModelReadsPadsWhereMouseDeltasWere) {
   }
 }
 
-// A scripted model made sure of every token (its one-hot logits times 100) but two: a mouse event's x sign, where
-// p(+) is 0.6 (the script's sign is +, whatever is fed), and y's units digit, where 5 and 9 are equally likely.
-class UnsureDeltaModel : public idm::ScriptedModel {
+// A scripted model whose logits pass through shape() (the scripted ones are one-hot 1.0 at the script's token).
+class ShapedModel : public idm::ScriptedModel {
  public:
   using ScriptedModel::ScriptedModel;
   std::vector<float> prefill(std::span<const int32_t> t,
@@ -169,8 +168,18 @@ class UnsureDeltaModel : public idm::ScriptedModel {
     return shape(ScriptedModel::append(t, f));
   }
 
+ protected:
+  virtual std::vector<float> shape(std::vector<float> l) = 0;
+};
+
+// A scripted model made sure of every token (its one-hot logits times 100) but two: a mouse event's x sign, where
+// p(+) is 0.6 (the script's sign is +, whatever is fed), and y's units digit, where 5 and 9 are equally likely.
+class UnsureDeltaModel : public ShapedModel {
+ public:
+  using ShapedModel::ShapedModel;
+
  private:
-  std::vector<float> shape(std::vector<float> l) {
+  std::vector<float> shape(std::vector<float> l) override {
     for (auto& x : l) x *= 100;
     const auto& v = ids().vocabulary();
     const auto& ctx = context();
@@ -275,21 +284,13 @@ TEST(IdmLoop, DecodeFailuresEndTheGap) {
 // A scripted model whose logits at an event's type position, where it would say <SCREEN>, give
 // <SCREEN> 1.0 and <KEYBOARD> 0.8, <MOUSE> 0.85 (p(SCREEN) 0.41 > p(MOUSE) 0.31, but p(any action)
 // 0.59): only right after a screen (first_only), or at every type position.
-class MassModel : public idm::ScriptedModel {
+class MassModel : public ShapedModel {
  public:
-  MassModel(idm::ScriptedModelConfig c, bool first_only) : ScriptedModel(std::move(c)), first_only_(first_only) {}
-  std::vector<float> prefill(std::span<const int32_t> t,
-                             std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
-    return shape(ScriptedModel::prefill(t, f));
-  }
-  std::vector<float> append(std::span<const int32_t> t,
-                            std::span<const std::shared_ptr<const idm::FrameFeatures>> f) override {
-    return shape(ScriptedModel::append(t, f));
-  }
+  MassModel(idm::ScriptedModelConfig c, bool first_only) : ShapedModel(std::move(c)), first_only_(first_only) {}
 
  private:
   bool first_only_;
-  std::vector<float> shape(std::vector<float> l) {
+  std::vector<float> shape(std::vector<float> l) override {
     const auto& v = ids().vocabulary();
     const int32_t S = v.id("<EVENT_START>"), screen = v.id("<SCREEN>");
     const auto& ctx = context();
