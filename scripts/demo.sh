@@ -4,8 +4,9 @@
 #      record everything with ocap into OWAMcap (OUT.mcap + OUT.mkv); `owl mcap info` and
 #      `owl mcap doctor` of the result;
 #   2. label the recording's video as if it had no input log: with the shipped Generalist-IDM
-#      (models/generalist-idm/, `owl idm label --model`), or, while no model is shipped, with the
-#      motion baseline (`owl idm baseline motion`, parameters in models/motion-freedoom.json);
+#      (models/generalist-idm/, `owl idm label --model … --mouse-deltas mean`) once its model card's
+#      "Trained on" line names Freedoom (or with D2E_MODEL), else with the motion baseline
+#      (`owl idm baseline motion`, parameters in models/motion-freedoom.json);
 #   3. score the labels against the recording's own keyboard and mouse (`owl idm eval`), print a
 #      short summary, write a comparison plot, and print the `owl view` command and the URL of the
 #      side-by-side page (no server is started).
@@ -92,14 +93,27 @@ EVAL=$DIR/eval
 mkdir -p "$DIR/labels" "$EVAL"
 rm -f "$LABELS"
 echo
+# The shipped model labels the demo's Freedoom only once it has been trained on Freedoom (its card's "Trained on"
+# line says so): a model labeling a game it has never seen is shown only when asked for, with D2E_MODEL.
+CARD_LINE=$(grep -m1 '^\*\*Trained on' "$MODEL/README.md" 2>/dev/null | sed 's/\*\*//g' || true)
+USE_MODEL=0
 if [ -f "$MODEL/config.json" ]; then
+  if [ -n "${D2E_MODEL:-}" ] || [ -z "$CARD_LINE" ] || grep -qi freedoom <<< "${CARD_LINE%%.*}"; then USE_MODEL=1; fi
+fi
+if [ "$USE_MODEL" = 1 ]; then
   WHO="the Generalist-IDM in $MODEL"
-  echo "== owl idm label $OUT.mkv --model $MODEL -o $LABELS"
-  "$OWL" idm label "$OUT.mkv" --model "$MODEL" -o "$LABELS" -q
+  [ -n "$CARD_LINE" ] && echo "== $CARD_LINE"
+  echo "== owl idm label $OUT.mkv --model $MODEL --mouse-deltas mean -o $LABELS"
+  "$OWL" idm label "$OUT.mkv" --model "$MODEL" --mouse-deltas mean -o "$LABELS" -q
 else
   [ -f "$MOTION_PARAMS" ] || die "$MOTION_PARAMS is missing (it is part of the repository)"
   WHO="the motion baseline"
-  echo "== no shipped model yet ($MODEL has no config.json): labels from the motion baseline instead"
+  if [ -f "$MODEL/config.json" ]; then
+    echo "== the shipped model has not been trained on Freedoom (its card: ${CARD_LINE%%.*}):"
+    echo "   labels from the motion baseline instead (D2E_MODEL=$MODEL $0 labels with it, zero-shot)"
+  else
+    echo "== no shipped model yet ($MODEL has no config.json): labels from the motion baseline instead"
+  fi
   echo "== owl idm baseline motion $OUT.mkv --params models/motion-freedoom.json -o $LABELS"
   "$OWL" idm baseline motion "$OUT.mkv" --params "$MOTION_PARAMS" -o "$LABELS" -q
 fi
