@@ -141,11 +141,11 @@ static owl::Command label_cmd{
         b.config.mode = idm::parse_cache_mode(o->mode);
         b.config.mean_mouse_deltas = o->deltas == "mean";
         b.config.constrained = !o->unconstrained;
-        if (b.config.mean_mouse_deltas && (o->unconstrained || b.config.reference_compat ||
-                                           b.config.decoding.temperature > 0 || o->mode == "recompute"))
-          throw owl::UsageError(
-              "--mouse-deltas mean needs constrained greedy decoding (no --unconstrained, --reference-compat or "
-              "--temperature) and a cached --mode (not recompute)");
+        try {
+          idm::check_label_config(b.config);
+        } catch (const std::invalid_argument& e) {
+          throw owl::UsageError(e.what());
+        }
         b.config.threads = o->threads;
         if (o->tau_ms >= 0) b.config.tau_ns = std::llround(o->tau_ms * 1e6);
         if (!b.config.reference_compat && b.config.max_new_tokens < 21)

@@ -376,10 +376,7 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   if (cfg_.max_new_tokens < 1) throw std::invalid_argument("max_new_tokens must be positive");
   rng_.seed(cfg_.decoding.seed);
   constrained_ = cfg_.constrained && !cfg_.reference_compat;
-  if (cfg_.mean_mouse_deltas && (!constrained_ || cfg_.decoding.temperature > 0 || cfg_.mode == CacheMode::Recompute))
-    throw std::invalid_argument(
-        "mean mouse deltas need constrained greedy decoding (no --unconstrained, --reference-compat or "
-        "--temperature) and a cached mode (not recompute)");
+  check_label_config(cfg_);
   if (cfg_.max_context_tokens == 0)  // the window training used (a longer one is out of distribution)
     cfg_.max_context_tokens = !cfg_.reference_compat && model.training_seq_len() > 0 ? model.training_seq_len() : 2048;
   const auto& v = ids_->vocabulary();
@@ -389,6 +386,14 @@ Labeler::Labeler(InferenceModel& model, LabelConfig config) : model_(model), cfg
   for (int i = 0; i < 10; ++i) g_.digit[i] = v.id(fmt::format("<{}>", i));
   for (int i = 0; i < 16; ++i) g_.mb[i] = v.id(fmt::format("<MB_{}>", i));
   for (int i = 0; i < 256; ++i) g_.vk[i] = v.id(fmt::format("<VK_{}>", i));
+}
+
+void check_label_config(const LabelConfig& c) {
+  if (c.mean_mouse_deltas &&
+      (!c.constrained || c.reference_compat || c.decoding.temperature > 0 || c.mode == CacheMode::Recompute))
+    throw std::invalid_argument(
+        "--mouse-deltas mean needs constrained greedy decoding (no --unconstrained, --reference-compat or "
+        "--temperature) and a cached --mode (not recompute)");
 }
 
 bool Labeler::blind_at(const std::vector<int32_t>& event_tokens, size_t i) const {

@@ -74,6 +74,10 @@ struct LabelConfig {
   int threads = 0;                // intra-op threads of all segments together (0: hardware concurrency)
 };
 
+// Throws std::invalid_argument (one line) for settings that cannot run together: mean mouse deltas outside
+// constrained greedy cached decoding. The Labeler checks it; owl checks it before loading a model.
+void check_label_config(const LabelConfig& c);
+
 // One screen event of the input: its timestamp (ns, on the output's time axis) and the frame.
 struct ScreenInput {
   int64_t timestamp_ns = 0;
