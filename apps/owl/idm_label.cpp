@@ -119,6 +119,11 @@ static owl::Command label_cmd{
                      "docs/idm-inference.md)")
           ->check(CLI::IsMember({"greedy", "mean"}))
           ->capture_default_str();
+      app.add_option("--key-bias", c.key_bias,
+                     "constrained greedy decoding: logits added to <KEYBOARD> where an action's type is decided (> 0: "
+                     "keys likelier against mouse moves and screens; 0: the model's own odds; docs/idm-inference.md)")
+          ->check(owl::finite_range(-100, 100))
+          ->capture_default_str();
       app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input (0: all)")
           ->check(owl::finite_range(0, 1e9));
       app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)")

@@ -11,7 +11,9 @@
 #   4. every held-out episode's first LABEL_SECONDS, video only: owl idm label (fast mode; once per
 #      --mouse-deltas mode in DELTAS, "greedy mean" by default: rows model and model-mean), the motion
 #      baseline (fitted on the training episodes) and the no-op baseline, each scored by owl idm eval;
-#      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed
+#      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed;
+#      the first mode's labels also get --trace, and bench/idm/key_odds.py prints per game how well the model's
+#      p(<KEYBOARD>) finds the gaps near a key event (AUC)
 # Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
 # EVAL_EVERY (1000), LABEL_SECONDS (30), DELTAS ("greedy mean"), GAMES="freedoom minetest ..." (only these games of the corpora),
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
@@ -171,8 +173,11 @@ for entry in "${test_eps[@]}"; do
   "$OWL" mcap trim "$mcap" "$OUT/eval/gt/$game/$ep.mcap" --video-start 0 --video-end "$LABEL_SECONDS" >/dev/null
   mkv=$(ls "$OUT/eval/gt/$game/$ep"*.mkv | head -1)
   for d in "${deltas[@]}"; do
+    trace=()
+    [ "$d" = "${deltas[0]}" ] && trace=(--trace)
     s0=$(date +%s.%N)
-    "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/$(who_of "$d")/$game/$ep.mcap" -q --mouse-deltas "$d"
+    "$OWL" idm label "$mkv" --model "$OUT/run" -o "$OUT/eval/$(who_of "$d")/$game/$ep.mcap" -q --mouse-deltas "$d" \
+      "${trace[@]}"
     s1=$(date +%s.%N)
     label_s[$d]=$($PY -c "print(${label_s[$d]:-0} + $s1 - $s0)")
   done
@@ -206,4 +211,13 @@ for g in sorted(res[rows[0]].get("games", {})):
               f"{f(get(s, 'keyboard', 'key_accuracy'))}    {f(get(s, 'extra', 'acts_when_player_acted'))}     "
               f"{f(get(s, 'extra', 'acts_when_player_idle'))}")
 EOF
+for game in $(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u); do
+  pairs=()
+  for entry in "${test_eps[@]}"; do
+    [ "${entry%% *}" = "$game" ] || continue
+    ep=$(basename "${entry#* }" .mcap)
+    pairs+=("$OUT/eval/gt/$game/$ep.mcap" "$OUT/eval/${models[0]}/$game/$ep.trace.txt")
+  done
+  echo "key odds, $game: $($PY "$root/bench/idm/key_odds.py" --owl "$OWL" --tau-ms "$TAU" "${pairs[@]}" | tail -1)"
+done
 echo "tables: $OUT/eval/{$(IFS=,; echo "${models[*]}"),motion,noop}.md; loss curve: $OUT/run/loss.svg"

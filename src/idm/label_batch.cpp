@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -152,6 +153,7 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
                       : fmt::format("sample temperature={} top_p={} seed={}", cfg.decoding.temperature,
                                     cfg.decoding.top_p, cfg.decoding.seed);
   if (cfg.mean_mouse_deltas) m["mouse_deltas"] = "mean";  // absent for greedy, so that output stays as it was
+  if (cfg.key_bias != 0) m["key_bias"] = fmt::format("{}", cfg.key_bias);
   m["reference_compat"] = cfg.reference_compat ? "true" : "false";
   m["screen_hz"] = fmt::format("{}", cfg.screen_hz);
   if (cfg.max_duration_s > 0) m["max_duration_s"] = fmt::format("{}", cfg.max_duration_s);
@@ -183,11 +185,17 @@ void write_trace(const std::string& output, const data::Vocabulary& vocab, const
   std::ofstream f(path);
   f << "# d2e idm label trace: one line per generation step; " << out.stats.gaps << " gaps, " << out.stats.actions
     << " actions, stops: " << out.stats.stop_decode << " decode/screen, " << out.stats.stop_time << " time, "
-    << out.stats.no_time_left << " no time left, " << out.stats.stop_token_limit << " token limit\n";
-  for (const auto& step : out.gap_tokens) {
+    << out.stats.no_time_left << " no time left, " << out.stats.stop_token_limit << " token limit\n"
+    << "# after '  # ': the model's p(<KEYBOARD>) p(<MOUSE>) p(<SCREEN>) where the step chose its type\n";
+  for (size_t s = 0; s < out.gap_tokens.size(); ++s) {
+    const auto& step = out.gap_tokens[s];
     for (size_t i = 0; i < step.size(); ++i) {
       const std::string* t = vocab.token(step[i]);
       f << (i ? " " : "") << (t ? *t : fmt::format("<id {}>", step[i]));
+    }
+    if (s < out.gap_type_probs.size() && std::isfinite(out.gap_type_probs[s][0])) {
+      const auto& p = out.gap_type_probs[s];
+      f << fmt::format("  # {:.4f} {:.4f} {:.4f}", p[0], p[1], p[2]);
     }
     f << "\n";
   }

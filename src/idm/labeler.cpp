@@ -394,6 +394,10 @@ void check_label_config(const LabelConfig& c) {
     throw std::invalid_argument(
         "--mouse-deltas mean needs constrained greedy decoding (no --unconstrained, --reference-compat or "
         "--temperature) and a cached --mode (not recompute)");
+  if (c.key_bias != 0 && (!c.constrained || c.reference_compat || c.decoding.temperature > 0))
+    throw std::invalid_argument(
+        "--key-bias needs constrained greedy decoding (no --unconstrained, --reference-compat or --temperature)");
+  if (!std::isfinite(c.key_bias)) throw std::invalid_argument("--key-bias must be a finite number of logits");
 }
 
 bool Labeler::blind_at(const std::vector<int32_t>& event_tokens, size_t i) const {
@@ -530,6 +534,7 @@ LabelOutput Labeler::run(LabelInput& input, const PrefixInput* prefix, const Lab
   out.tau_ns = tau_;
   out.screens = std::move(r.screens);
   out.gap_tokens = std::move(r.gap_tokens);
+  out.gap_type_probs = std::move(r.gap_type_probs);
   out.stats = r.stats;
   auto& actions = r.actions;
   std::stable_sort(actions.begin(), actions.end(), [](auto& a, auto& b) { return a.timestamp_ns < b.timestamp_ns; });
@@ -720,6 +725,8 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
         }
         if (recompute || !model_synced_ || !logits) prefill();
         gen.clear();
+        constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+        std::array<float, 3> type_p{kNan, kNan, kNan};
         bool eos = false, bad_token = false;
         if (constrained_) {
           // The 3-digit timestamp values whose time falls inside the gap: after the last event (the
@@ -743,6 +750,16 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
             k += static_cast<int>(data::kMouseAxisTokens) - 1;
             continue;
           }
+          if (trace_tokens && keep && gen.size() == 1) {
+            const auto& l = *logits;
+            const float mx = *std::max_element(l.begin(), l.end());
+            double z = 0;
+            for (float v : l) z += std::exp(static_cast<double>(v) - mx);
+            const int32_t ids[3] = {g_.kbd, g_.mouse, g_.screen};
+            for (int j = 0; j < 3; ++j)
+              type_p[static_cast<size_t>(j)] = static_cast<float>(
+                  std::exp(static_cast<double>(l[static_cast<size_t>(ids[j])]) - mx) / z);
+          }
           int32_t tok;
           if (!constrained_) {
             tok = pick(*logits);
@@ -751,7 +768,7 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
             if (gen.size() == 1 && cfg_.decoding.temperature <= 0) {
               // "action or <SCREEN>" on p(any action): log(e^kbd + e^mouse) against the screen's logit
               const auto& l = *logits;
-              const double a = l[static_cast<size_t>(g_.kbd)], m = l[static_cast<size_t>(g_.mouse)];
+              const double a = l[static_cast<size_t>(g_.kbd)] + cfg_.key_bias, m = l[static_cast<size_t>(g_.mouse)];
               const double sc_l = l[static_cast<size_t>(g_.screen)];
               const double any_action = std::max(a, m) + std::log1p(std::exp(-std::fabs(a - m)));
               if (any_action > sc_l) {
@@ -781,7 +798,10 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
         }
         logits.reset();
         st.generated_tokens += gen.size();
-        if (trace_tokens && keep) out.gap_tokens.push_back(gen);
+        if (trace_tokens && keep) {
+          out.gap_tokens.push_back(gen);
+          out.gap_type_probs.push_back(type_p);
+        }
         // the model now holds the window plus the generated tokens that were fed back
         const size_t fed = gen.size() - 1;  // every token but the last was fed back
         auto take_back = [&] {
@@ -976,6 +996,7 @@ LabelOutput label_segments(InferenceModel& model, const LabelConfig& cfg, LabelI
     out.screens.insert(out.screens.end(), p.screens.begin(), p.screens.end());
     actions.insert(actions.end(), p.actions.begin(), p.actions.end());
     for (auto& g : p.gap_tokens) out.gap_tokens.push_back(std::move(g));
+    out.gap_type_probs.insert(out.gap_type_probs.end(), p.gap_type_probs.begin(), p.gap_type_probs.end());
     const auto& s = p.stats;
     st.screens += s.screens, st.actions += s.actions, st.gaps += s.gaps;
     st.stop_decode += s.stop_decode, st.stop_time += s.stop_time, st.stop_token_limit += s.stop_token_limit;

@@ -18,6 +18,7 @@
 #include "data/factorized.hpp"
 #include "idm/inference_model.hpp"
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -61,6 +62,10 @@ struct LabelConfig {
   // digits, rounded; greedy (off) takes the sign and every digit by argmax, whose value is 0 whenever the model is
   // unsure of the sign (<SIGN_PLUS> also carries every zero). Needs constrained greedy decoding and a cached mode.
   bool mean_mouse_deltas = false;
+  // Added to <KEYBOARD>'s logit where constrained greedy decoding decides an action's type (docs/idm-inference.md
+  // "Key bias"): a model that puts less mass on key events than the player's rate of them never emits one; > 0
+  // makes keys likelier, both against <MOUSE> and against <SCREEN>. 0: the model's own odds.
+  double key_bias = 0;
   CacheMode mode = CacheMode::Exact;
   size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;
@@ -168,6 +173,9 @@ struct LabelOutput {
   std::vector<data::Event> screens;              // as appended (uri_index/pts_ns from the input)
   std::vector<data::Event> actions;              // output time (tau subtracted), sorted, after checks
   std::vector<std::vector<int32_t>> gap_tokens;  // optional trace: raw generated tokens per step
+  // With the trace, per step: the model's p(<KEYBOARD>), p(<MOUSE>), p(<SCREEN>) where the step chose its type (after
+  // <EVENT_START>, before any --key-bias), over the whole vocabulary; NaN where the step ended before that choice.
+  std::vector<std::array<float, 3>> gap_type_probs;
   ConsistencyReport checks;
   LabelStats stats;
   int64_t tau_ns = 0;
@@ -196,7 +204,8 @@ class Labeler {
   // order, before the consistency checks. The prefix is re-timed before screens[first].
   struct RangeOutput {
     std::vector<data::Event> screens, actions;
-    std::vector<std::vector<int32_t>> gap_tokens;  // with trace: the steps of the kept gaps
+    std::vector<std::vector<int32_t>> gap_tokens;      // with trace: the steps of the kept gaps
+    std::vector<std::array<float, 3>> gap_type_probs;  // with trace: LabelOutput::gap_type_probs of those steps
     LabelStats stats;
   };
   RangeOutput run_range(const LabelInput& input, FrameSource& frames, size_t first, size_t keep_from, size_t end,

@@ -242,6 +242,66 @@ TEST(IdmLoop, MeanMouseDeltasAreTheModelsExpectedValue) {
   }
 }
 
+// A scripted model that doubts its key events: where an action's type is chosen, until it has emitted a key, it gives
+// p(<KEYBOARD>) 0.2 and p(<SCREEN>) 0.8 (every other token -100); everything else it is sure of (one-hot x 100).
+class ShyKeyModel : public ShapedModel {
+ public:
+  using ShapedModel::ShapedModel;
+
+ private:
+  std::vector<float> shape(std::vector<float> l) override {
+    for (auto& x : l) x *= 100;
+    const auto& v = ids().vocabulary();
+    const auto& ctx = context();
+    if (ctx.empty() || ctx.back() != v.id("<EVENT_START>") ||
+        std::find(ctx.begin(), ctx.end(), v.id("<KEYBOARD>")) != ctx.end())
+      return l;
+    std::fill(l.begin(), l.end(), -100.0f);
+    l[static_cast<size_t>(v.id("<KEYBOARD>"))] = static_cast<float>(std::log(0.2));
+    l[static_cast<size_t>(v.id("<SCREEN>"))] = static_cast<float>(std::log(0.8));
+    return l;
+  }
+};
+
+// --key-bias adds logits to <KEYBOARD> where the type is chosen: at 0 the shy key is never emitted, at 2 (0.2 e^2 =
+// 1.48 against 0.8) it is, as scripted. The trace records the model's own odds there, before the bias.
+TEST(IdmLoop, KeyBiasTipsTheTypeDecisionAndTheTraceShowsTheOdds) {
+  Fixture f;
+  for (double bias : {0.0, 2.0}) {
+    ShyKeyModel model(f.cfg(true));
+    model.script_gap(1'100 * ms, {enc(model, data::Event::keyboard(1'010 * ms, 87, data::KeyAction::Press))});
+    auto in = screens_at({1'100 * ms, 1'150 * ms});
+    idm::LabelConfig lc;
+    lc.key_bias = bias;
+    idm::Labeler lab(model, lc);
+    idm::LabelHooks hooks;
+    hooks.trace_tokens = true;
+    auto out = lab.run(in, nullptr, hooks);
+    // the press, and its release added by the consistency checks at the end
+    ASSERT_EQ(out.actions.size(), bias > 0 ? 2u : 0u) << bias;
+    if (bias > 0) {
+      EXPECT_EQ(out.actions[0].kind, data::EventKind::Keyboard);
+      EXPECT_EQ(out.actions[0].vk, 87u);
+      EXPECT_EQ(out.actions[0].action, data::KeyAction::Press);
+      EXPECT_EQ(out.checks.keys_never_released, 1u);
+    }
+    ASSERT_EQ(out.gap_type_probs.size(), out.gap_tokens.size()) << bias;
+    ASSERT_FALSE(out.gap_type_probs.empty());
+    EXPECT_NEAR(out.gap_type_probs[0][0], 0.2, 1e-4) << bias;  // p(<KEYBOARD>)
+    EXPECT_NEAR(out.gap_type_probs[0][1], 0.0, 1e-4) << bias;  // p(<MOUSE>)
+    EXPECT_NEAR(out.gap_type_probs[0][2], 0.8, 1e-4) << bias;  // p(<SCREEN>)
+  }
+  // greedy constrained decoding only
+  for (int k = 0; k < 2; ++k) {
+    ShyKeyModel model(f.cfg(true));
+    idm::LabelConfig lc;
+    lc.key_bias = 1;
+    if (k == 0) lc.decoding.temperature = 1;
+    if (k == 1) lc.constrained = false;
+    EXPECT_THROW(idm::Labeler(model, lc), std::invalid_argument) << k;
+  }
+}
+
 TEST(IdmLoop, ScrollNeeds21TokensAndReferenceCompatHas20) {
   Fixture f;
   for (bool compat : {false, true}) {
