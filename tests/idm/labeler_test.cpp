@@ -14,6 +14,8 @@
 
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 using namespace d2e;
 using idm::CacheMode;
 using idm_test::BlackFrames;
@@ -804,11 +806,20 @@ TEST(IdmLabelBatch, TraceListsEveryGenerationStepByTokenName) {
   std::string line;
   std::getline(in, line);
   EXPECT_NE(line.find(std::to_string(st.gaps) + " gaps"), std::string::npos) << line;
+  std::getline(in, line);
+  EXPECT_EQ(line.rfind("# after '  # ': the model's p(<KEYBOARD>) p(<MOUSE>) p(<SCREEN>)", 0), 0u) << line;
   size_t steps = 0, screens = 0;
   while (std::getline(in, line)) {
     ++steps;
     EXPECT_EQ(line.rfind("<EVENT_START>", 0), 0u) << line;
-    if (line == "<EVENT_START> <SCREEN>") ++screens;
+    // the step's tokens, then (constrained decoding) the type odds, three probabilities
+    const size_t odds = line.find("  # ");
+    ASSERT_NE(odds, std::string::npos) << line;
+    std::istringstream ps(line.substr(odds + 4));
+    double pk = -1, pm = -1, psc = -1;
+    ps >> pk >> pm >> psc;
+    EXPECT_TRUE(pk >= 0 && pm >= 0 && psc >= 0 && pk + pm + psc <= 1.001) << line;
+    if (line.substr(0, odds) == "<EVENT_START> <SCREEN>") ++screens;
   }
   // every step either became an action or ended its gap
   EXPECT_EQ(steps, st.actions + st.stop_decode + st.stop_time + st.stop_token_limit);
