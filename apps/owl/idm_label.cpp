@@ -52,7 +52,7 @@ static owl::Command label_cmd{
         std::string model, device = "cpu", shard, mode = "fast", precision = "fp32", deltas = "greedy";
         unsigned shard_count = 0;
         int threads = 0;
-        bool quiet = false, trace = false, unconstrained = false;
+        bool quiet = false, trace = false, unconstrained = false, sequential_deltas = false;
         double tau_ms = -1;
       };
       auto o = std::make_shared<Opts>();
@@ -124,6 +124,9 @@ static owl::Command label_cmd{
                      "keys likelier against mouse moves and screens; 0: the model's own odds; docs/idm-inference.md)")
           ->check(owl::finite_range(-100, 100))
           ->capture_default_str();
+      app.add_flag("--sequential-deltas", o->sequential_deltas,
+                   "blind models: feed a mouse event's ten <pad> deltas one call per token instead of in one call "
+                   "(the same labels up to float rounding, slower; for comparisons, bench/idm/blind_deltas.sh)");
       app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input (0: all)")
           ->check(owl::finite_range(0, 1e9));
       app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)")
@@ -146,6 +149,7 @@ static owl::Command label_cmd{
         b.config.mode = idm::parse_cache_mode(o->mode);
         b.config.mean_mouse_deltas = o->deltas == "mean";
         b.config.constrained = !o->unconstrained;
+        b.config.batch_blind_deltas = !o->sequential_deltas;
         try {
           idm::check_label_config(b.config);
         } catch (const std::invalid_argument& e) {

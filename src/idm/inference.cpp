@@ -91,6 +91,7 @@ class TorchInferenceModel : public InferenceModel {
                             std::span<const std::shared_ptr<const FrameFeatures>> frames) override {
     return run(tokens, frames);
   }
+  std::vector<float> append_each(std::span<const int32_t> tokens) override { return run(tokens, {}, true); }
   void truncate(size_t n) override {
     const int64_t len = cache_.length();
     if (int64_t(n) > len)
@@ -114,8 +115,9 @@ class TorchInferenceModel : public InferenceModel {
   }
 
  private:
-  std::vector<float> run(std::span<const int32_t> tokens,
-                         std::span<const std::shared_ptr<const FrameFeatures>> frames) {
+  // The logits after the last token, or with `each` after every one (row-major, tokens.size() rows).
+  std::vector<float> run(std::span<const int32_t> tokens, std::span<const std::shared_ptr<const FrameFeatures>> frames,
+                         bool each = false) {
     if (tokens.empty()) throw std::invalid_argument("no tokens to run");
     torch::NoGradGuard ng;
     Autocast ac(bf16_, device_);
@@ -138,7 +140,8 @@ class TorchInferenceModel : public InferenceModel {
       feats = torch::stack(fs);
     }
     auto h = run_.model->hidden(tok.to(device_), feats, &cache_);
-    auto lg = run_.model->logits(h.select(1, h.size(1) - 1))[0].to(torch::kCPU, torch::kFloat).contiguous();
+    auto last = each ? h[0] : h.select(1, h.size(1) - 1)[0];
+    auto lg = run_.model->logits(last).to(torch::kCPU, torch::kFloat).contiguous();
     return {lg.data_ptr<float>(), lg.data_ptr<float>() + lg.numel()};
   }
 

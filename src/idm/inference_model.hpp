@@ -39,6 +39,17 @@ class InferenceModel {
   // runs among them are bound to `frames` in order. Returns the next-token logits after the last one.
   virtual std::vector<float> append(std::span<const int32_t> tokens,
                                     std::span<const std::shared_ptr<const FrameFeatures>> frames) = 0;
+  // Appends tokens without image placeholders and returns the next-token logits after each of them: tokens.size()
+  // rows of vocab_size floats, row i after tokens[i]. The labeler uses it where the tokens to feed are known before
+  // their logits are (a blind model's <pad> deltas). Default: one append per token.
+  virtual std::vector<float> append_each(std::span<const int32_t> tokens) {
+    std::vector<float> rows;
+    for (size_t i = 0; i < tokens.size(); ++i) {
+      auto l = append(tokens.subspan(i, 1), {});
+      rows.insert(rows.end(), l.begin(), l.end());
+    }
+    return rows;
+  }
   // Keeps only the first n tokens of the current context (n <= its length), discarding the rest and
   // their cache entries: the loop calls it to take back generated tokens that are not kept (a gap that
   // stopped, or a generated event whose re-encoding differs). The next append continues at the position

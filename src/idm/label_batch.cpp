@@ -154,6 +154,7 @@ std::map<std::string, std::string> label_metadata(const InferenceModel& model, c
                                     cfg.decoding.top_p, cfg.decoding.seed);
   if (cfg.mean_mouse_deltas) m["mouse_deltas"] = "mean";  // absent for greedy, so that output stays as it was
   if (cfg.key_bias != 0) m["key_bias"] = fmt::format("{}", cfg.key_bias);
+  if (!cfg.batch_blind_deltas) m["batch_blind_deltas"] = "false";  // --sequential-deltas
   m["reference_compat"] = cfg.reference_compat ? "true" : "false";
   m["screen_hz"] = fmt::format("{}", cfg.screen_hz);
   if (cfg.max_duration_s > 0) m["max_duration_s"] = fmt::format("{}", cfg.max_duration_s);

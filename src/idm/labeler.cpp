@@ -636,6 +636,65 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     }
     ++stats_->mean_deltas;
   };
+  // LabelConfig::batch_blind_deltas: `gen` ends before a mouse event's deltas and `logits` are x's sign's. A blind
+  // model reads <pad> at all ten delta positions whatever is chosen there, so the ten are fed in one call and each
+  // position's token is chosen from the logits before it: greedy among the grammar's tokens, or each axis's rounded
+  // mean (as mean_delta). Appends the ten tokens to gen; `logits` are then the first button nibble's.
+  auto blind_deltas = [&](std::vector<int32_t>& g, const std::vector<bool>& valid_time, std::vector<int32_t>& allowed) {
+    constexpr size_t n = data::kMouseDeltaEnd - data::kMouseDeltaBegin;
+    const std::vector<int32_t> pads(n, ids_->vocabulary().pad_id());
+    const std::vector<float> first = std::move(*logits);
+    logits.reset();
+    const size_t V = first.size();
+    const auto rows = model_.append_each(pads);
+    if (rows.size() != n * V)
+      throw std::runtime_error(fmt::format("the model returned {} logits for {} tokens of {} ids", rows.size(), n, V));
+    st.appended_tokens += n;
+    model_len_ += n, model_positions_ += n;
+    // the logits that choose the token at event position p
+    auto row = [&](size_t p) {
+      return p == data::kMouseDeltaBegin ? first.data() : rows.data() + (p - data::kMouseDeltaBegin - 1) * V;
+    };
+    if (cfg_.mean_mouse_deltas) {
+      static constexpr double kPlace[4] = {1000, 100, 10, 1};
+      for (size_t axis = 0; axis < 2; ++axis) {
+        const size_t base = data::kMouseDeltaBegin + axis * data::kMouseAxisTokens;
+        const float* sl = row(base);
+        const double p_plus = 1.0 /
+                              (1.0 + std::exp(static_cast<double>(sl[g_.minus]) - static_cast<double>(sl[g_.plus])));
+        double mag = 0;
+        for (int k = 0; k < 4; ++k) {
+          const int nd = k == 0 ? 2 : 10;  // the thousands digit is 0 or 1 (|v| <= data::kMaxMouseDelta)
+          const float* l = row(base + 1 + static_cast<size_t>(k));
+          double mx = -std::numeric_limits<double>::infinity(), sum = 0, mean = 0;
+          for (int d = 0; d < nd; ++d) mx = std::max(mx, static_cast<double>(l[g_.digit[d]]));
+          for (int d = 0; d < nd; ++d) {
+            const double e = std::exp(static_cast<double>(l[g_.digit[d]]) - mx);
+            sum += e, mean += d * e;
+          }
+          mag += kPlace[k] * mean / sum;
+        }
+        const double v = (2 * p_plus - 1) * mag;
+        const int32_t iv = std::clamp(static_cast<int32_t>(std::lround(v)), -data::kMaxMouseDelta,
+                                      data::kMaxMouseDelta);
+        const int32_t a = std::abs(iv);
+        const int32_t toks[5] = {iv < 0 ? g_.minus : g_.plus, g_.digit[a / 1000], g_.digit[a / 100 % 10],
+                                 g_.digit[a / 10 % 10], g_.digit[a % 10]};
+        g.insert(g.end(), std::begin(toks), std::end(toks));
+        ++stats_->mean_deltas;
+      }
+    } else {
+      for (size_t p = data::kMouseDeltaBegin; p < data::kMouseDeltaEnd; ++p) {
+        allowed_next(g, valid_time, allowed);
+        const float* l = row(p);
+        int32_t best = allowed.at(0);
+        for (int32_t id : allowed)
+          if (l[id] > l[best]) best = id;
+        g.push_back(best);
+      }
+    }
+    logits.emplace(rows.end() - static_cast<std::ptrdiff_t>(V), rows.end());
+  };
   // Adds an event to the window (the model already holds its first `held` tokens right after the
   // window), then trims FIFO.
   auto commit = [&](WindowEvent ev, size_t held) {
@@ -743,6 +802,13 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
           }
         }
         for (int k = 0; k < cfg_.max_new_tokens; ++k) {
+          if (blind_ && cfg_.batch_blind_deltas && constrained_ && cfg_.decoding.temperature <= 0 && gen.size() > 1 &&
+              gen[1] == g_.mouse && gen.size() == data::kMouseDeltaBegin &&
+              k + static_cast<int>(data::kMouseDeltaEnd - data::kMouseDeltaBegin) < cfg_.max_new_tokens) {
+            blind_deltas(gen, valid_time, allowed);
+            k += static_cast<int>(data::kMouseDeltaEnd - data::kMouseDeltaBegin) - 1;
+            continue;
+          }
           if (cfg_.mean_mouse_deltas && gen.size() > 1 && gen[1] == g_.mouse &&
               (gen.size() == data::kMouseDeltaBegin || gen.size() == data::kMouseDeltaBegin + data::kMouseAxisTokens) &&
               k + static_cast<int>(data::kMouseAxisTokens) < cfg_.max_new_tokens) {

@@ -66,6 +66,10 @@ struct LabelConfig {
   // "Key bias"): a model that puts less mass on key events than the player's rate of them never emits one; > 0
   // makes keys likelier, both against <MOUSE> and against <SCREEN>. 0: the model's own odds.
   double key_bias = 0;
+  // A blind model (InferenceModel::blind_mouse_history) under constrained greedy decoding: feed a mouse event's ten
+  // <pad> deltas in one call (InferenceModel::append_each) instead of one call per token. The labels are the same
+  // up to float rounding (the batched forward pass sums in another order); off only to compare.
+  bool batch_blind_deltas = true;
   CacheMode mode = CacheMode::Exact;
   size_t trim_chunk = 512;  // Chunked mode
   DecodeSettings decoding;

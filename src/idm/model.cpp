@@ -1,5 +1,6 @@
 #include "idm/model.hpp"
 
+#include <ATen/autocast_mode.h>
 #include <fmt/format.h>
 
 #include <cmath>
@@ -119,6 +120,21 @@ DecoderLayerImpl::DecoderLayerImpl(const LmConfig& c) : cfg(c) {
 }
 
 namespace {
+// One token at a time (a cached append) without autograd, on the CPU: every GEMM call of OpenBLAS packs the whole
+// weight matrix, which for a single row costs about three times the product itself; a matrix-vector product reads
+// the weights once. Elsewhere (training, prefill, several rows, autocast) this is the module's own product.
+bool one_row(const torch::Tensor& x, const torch::Tensor& w) {
+  return x.numel() == x.size(-1) && x.device().is_cpu() && x.scalar_type() == w.scalar_type() &&
+         !torch::GradMode::is_enabled() && !at::autocast::is_cpu_enabled();
+}
+torch::Tensor linear(torch::nn::Linear& l, const torch::Tensor& x) {
+  if (!one_row(x, l->weight)) return l->forward(x);
+  const auto v = x.reshape({x.size(-1)});
+  const auto y = l->bias.defined() ? torch::addmv(l->bias, l->weight, v) : torch::mv(l->weight, v);
+  auto shape = x.sizes().vec();
+  shape.back() = y.size(0);
+  return y.view(shape);
+}
 torch::Tensor rotate_half(const torch::Tensor& x) {
   const int64_t h = x.size(-1) / 2;
   return torch::cat({-x.index({"...", Slice(h, torch::indexing::None)}), x.index({"...", Slice(0, h)})}, -1);
@@ -129,9 +145,9 @@ torch::Tensor DecoderLayerImpl::forward(const torch::Tensor& x, const torch::Ten
                                         const torch::Tensor& mask, torch::Tensor* past_k, torch::Tensor* past_v) {
   const int64_t B = x.size(0), T = x.size(1), H = cfg.heads, KV = cfg.kv_heads, hd = cfg.head_dim();
   auto h = input_norm(x);
-  auto q = q_proj(h).view({B, T, H, hd}).transpose(1, 2);
-  auto k = k_proj(h).view({B, T, KV, hd}).transpose(1, 2);
-  auto v = v_proj(h).view({B, T, KV, hd}).transpose(1, 2);
+  auto q = linear(q_proj, h).view({B, T, H, hd}).transpose(1, 2);
+  auto k = linear(k_proj, h).view({B, T, KV, hd}).transpose(1, 2);
+  auto v = linear(v_proj, h).view({B, T, KV, hd}).transpose(1, 2);
   q = q * cos + rotate_half(q) * sin;
   k = k * cos + rotate_half(k) * sin;
   if (past_k) {
@@ -142,17 +158,28 @@ torch::Tensor DecoderLayerImpl::forward(const torch::Tensor& x, const torch::Ten
     *past_k = k;
     *past_v = v;
   }
-  if (H != KV) {
-    k = k.repeat_interleave(H / KV, 1);
-    v = v.repeat_interleave(H / KV, 1);
+  torch::Tensor o;
+  if (T == 1 && !mask.defined() && H != KV && !torch::GradMode::is_enabled()) {
+    // One query token (a cached append): the G = H / KV query heads of each key/value head attend together, as
+    // rows of one product, instead of copying every cached key and value G times. Head h uses key head h / G,
+    // as repeat_interleave below.
+    const int64_t G = H / KV;
+    auto qg = q.reshape({B, KV, G, hd});
+    auto att = torch::softmax(torch::matmul(qg, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd))), -1);
+    o = torch::matmul(att, v).reshape({B, 1, H * hd});
+  } else {
+    if (H != KV) {
+      k = k.repeat_interleave(H / KV, 1);
+      v = v.repeat_interleave(H / KV, 1);
+    }
+    auto scores = torch::matmul(q, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd)));
+    if (mask.defined()) scores = scores + mask;
+    auto att = torch::softmax(scores, -1);
+    o = torch::matmul(att, v).transpose(1, 2).reshape({B, T, H * hd});
   }
-  auto scores = torch::matmul(q, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd)));
-  if (mask.defined()) scores = scores + mask;
-  auto att = torch::softmax(scores, -1);
-  auto o = torch::matmul(att, v).transpose(1, 2).reshape({B, T, H * hd});
-  auto r = x + o_proj(o);
+  auto r = x + linear(o_proj, o);
   auto m = post_norm(r);
-  return r + down_proj(F::silu(gate_proj(m)) * up_proj(m));
+  return r + linear(down_proj, F::silu(linear(gate_proj, m)) * linear(up_proj, m));
 }
 
 LanguageModelImpl::LanguageModelImpl(const LmConfig& c, int64_t vocab) : cfg(c) {
@@ -289,7 +316,7 @@ torch::Tensor IdmModelImpl::hidden(const torch::Tensor& tokens, const torch::Ten
   auto cos = emb.cos(), sin = emb.sin();
   const int64_t past = cache ? cache->length() : 0;
   torch::Tensor mask;
-  if (T > 1 || past > 0) {
+  if (T > 1) {  // one token sees every key: no mask
     // query i (absolute index past + i among the cached keys) sees keys j <= past + i
     auto qi = torch::arange(past, past + T, torch::TensorOptions().dtype(torch::kLong).device(dev)).unsqueeze(1);
     auto kj = torch::arange(0, past + T, torch::TensorOptions().dtype(torch::kLong).device(dev)).unsqueeze(0);
@@ -331,7 +358,14 @@ torch::Tensor IdmModelImpl::decode_embeddings(const torch::Tensor& embeds, const
 }
 
 torch::Tensor IdmModelImpl::logits(const torch::Tensor& h) {
-  return lm->lm_head ? lm->lm_head(h) : torch::matmul(h, lm->embed_tokens->weight.t());
+  if (lm->lm_head) return linear(lm->lm_head, h);
+  const auto& w = lm->embed_tokens->weight;
+  if (one_row(h, w)) {
+    auto shape = h.sizes().vec();
+    shape.back() = w.size(0);
+    return torch::mv(w, h.reshape({h.size(-1)})).view(shape);
+  }
+  return torch::matmul(h, w.t());
 }
 
 LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& tokens, const torch::Tensor& mask,

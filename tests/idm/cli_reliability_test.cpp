@@ -385,6 +385,28 @@ TEST_F(IdmCliReliability, Bf16LossCurveFollowsFp32) {
 
 // Issue 25 item 6: without --model, owl idm label uses $D2E_IDM_MODEL (else the shipped model), and says
 // which model it looked for when there is none; --precision picks bf16 or fp32 labeling.
+// The shipped model is blind: a mouse event's ten <pad> deltas go to the model in one call
+// (InferenceModel::append_each) unless --sequential-deltas, and both write the same actions, greedy and mean, on a real
+// recording's first 2 s.
+TEST_F(IdmCliReliability, BlindDeltasInOneCallLabelAsOneByOne) {
+  const fs::path shipped = fs::path(D2E_SOURCE_DIR) / "models" / "generalist-idm";
+  if (!fs::exists(shipped / "config.json")) GTEST_SKIP() << "no shipped model in " << shipped;
+  for (const char* deltas : {"greedy", "mean"}) {
+    std::string actions[2];
+    for (int seq = 0; seq < 2; ++seq) {
+      const std::string out = (root() / ("blind-" + std::string(deltas) + std::to_string(seq) + ".mcap")).string();
+      fs::remove(out);
+      auto r = owl("idm label " + video() + " --model " + shipped.string() + " -o " + out +
+                   " -q --threads 1 --max-duration 2 --mouse-deltas " + deltas + (seq ? " --sequential-deltas" : ""));
+      ASSERT_EQ(r.rc, 0) << r.out;
+      actions[seq] = owl("mcap cat " + out + " --topics mouse/raw keyboard --no-pretty").out;
+      if (seq) EXPECT_NE(bytes(out).find("batch_blind_deltas"), std::string::npos) << "the metadata says so";
+    }
+    EXPECT_GT(std::count(actions[0].begin(), actions[0].end(), '\n'), 5) << deltas << ": the model acts here";
+    EXPECT_EQ(actions[0], actions[1]) << deltas;
+  }
+}
+
 TEST_F(IdmCliReliability, LabelWithoutModelUsesTheDefaultModel) {
   const std::string out = (root() / "default-model.mcap").string();
   fs::remove(out);

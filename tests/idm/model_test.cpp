@@ -273,6 +273,22 @@ TEST(IdmInference, AppendWithCacheEqualsPrefill) {
   double worst = 0;
   for (int i = 0; i < c.vocab_size; ++i) worst = std::max(worst, double(std::fabs(inc[i] - full[i])));
   EXPECT_LT(worst, 1e-4);
+  // append_each (a blind model's ten <pad> deltas in one call): row i equals the logits of appending token by token
+  {
+    const size_t at = second_screen + 8 + k, n = std::min<size_t>(6, s.tokens.size() - at);
+    ASSERT_GE(n, 2u);
+    im->truncate(at);
+    auto rows = im->append_each(all.subspan(at, n));
+    ASSERT_EQ(rows.size(), n * size_t(c.vocab_size));
+    im->truncate(at);
+    double w = 0;
+    for (size_t j = 0; j < n; ++j) {
+      auto one = im->append(all.subspan(at + j, 1), {});
+      for (int i = 0; i < c.vocab_size; ++i)
+        w = std::max(w, double(std::fabs(one[i] - rows[j * size_t(c.vocab_size) + size_t(i)])));
+    }
+    EXPECT_LT(w, 1e-4);
+  }
   // evicting keeps working (positions continue), and over-evicting is an error
   im->evict_front(first);
   auto after = im->append(all.subspan(0, 1), {});
