@@ -13,7 +13,7 @@
 #      baseline (fitted on the training episodes) and the no-op baseline, each scored by owl idm eval;
 #      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed;
 #      the first mode's labels also get --trace, and bench/idm/key_odds.py prints per game how well the model's
-#      p(<KEYBOARD>) finds the gaps near a key event (AUC)
+#      odds find the gaps near a key event and the gaps where the player acted (AUC)
 # Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
 # EVAL_EVERY (1000), LABEL_SECONDS (30), DELTAS ("greedy mean"), GAMES="freedoom minetest ..." (only these games of the corpora),
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
@@ -218,6 +218,6 @@ for game in $(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u); do
     ep=$(basename "${entry#* }" .mcap)
     pairs+=("$OUT/eval/gt/$game/$ep.mcap" "$OUT/eval/${models[0]}/$game/$ep.trace.txt")
   done
-  echo "key odds, $game: $($PY "$root/bench/idm/key_odds.py" --owl "$OWL" --tau-ms "$TAU" "${pairs[@]}" | tail -1)"
+  $PY "$root/bench/idm/key_odds.py" --owl "$OWL" --tau-ms "$TAU" "${pairs[@]}" | tail -2 | sed "s/^all:/type odds, $game:/"
 done
 echo "tables: $OUT/eval/{$(IFS=,; echo "${models[*]}"),motion,noop}.md; loss curve: $OUT/run/loss.svg"

@@ -1,11 +1,16 @@
 #!/usr/bin/env python3
-"""Does the IDM know when a key event happens? Reads the trace of `owl idm label --trace` (the model's
-p(<KEYBOARD>) where each generation step chose its type) beside the ground truth's key events, and prints how well
-p(<KEYBOARD>) separates the 50 ms gaps near a key event from the others (ROC AUC: 0.5 is chance, 1 is perfect).
+"""Does the IDM know when a key event happens, and when the player acts at all? Reads the trace of
+`owl idm label --trace` (the model's p(<KEYBOARD>), p(<MOUSE>), p(<SCREEN>) where each generation step chose its
+type) beside the ground truth, and prints how well the model's odds separate the 50 ms gaps (ROC AUC: 0.5 is
+chance, 1 is perfect).
 
-A gap counts as a key gap when a ground-truth key event's time + tau falls in it or in a neighbouring gap (the
-model sees tau's worth of frames after an event before it emits it). A gap's score is the largest p(<KEYBOARD>) of
-its steps. With an AUC near 0.5 no --key-bias makes the model's keys right: it would emit them anywhere.
+- Keys: a gap counts as a key gap when a ground-truth key event's time + tau falls in it or in a neighbouring gap
+  (the model sees tau's worth of frames after an event before it emits it); its score is the largest
+  p(<KEYBOARD>) of its steps. With an AUC near 0.5 no --key-bias makes the model's keys right: it would emit them
+  anywhere.
+- Acts: a gap counts as acted when any ground-truth action's time + tau falls in it; its score is p(<KEYBOARD>) +
+  p(<MOUSE>) at its first step, which greedy decoding compares with p(<SCREEN>) (acts when above 0.5). The line
+  gives the share of acted and of idle gaps above a few thresholds: what a cut other than 0.5 would trade.
 
 Usage: key_odds.py [--owl OWL] [--tau-ms 100] GT.mcap TRACE.txt [GT.mcap TRACE.txt ...]
 """
@@ -16,35 +21,45 @@ import sys
 
 
 def read_gt(owl, path):
-    out = subprocess.run([owl, "mcap", "cat", path, "--topics", "screen", "keyboard", "--json"], check=True,
-                         capture_output=True, text=True).stdout
-    t0, keys = None, []
+    """(key event times, all action times), in seconds after the first screen"""
+    out = subprocess.run([owl, "mcap", "cat", path, "--topics", "screen", "keyboard", "mouse/raw", "--json"],
+                         check=True, capture_output=True, text=True).stdout
+    t0, keys, acts = None, [], []
     for line in out.splitlines():
         m = json.loads(line)
-        if m["topic"] == "screen" and t0 is None:
-            t0 = m["log_time"]
-        elif m["topic"] == "keyboard":
+        if m["topic"] == "screen":
+            if t0 is None:
+                t0 = m["log_time"]
+            continue
+        acts.append(m["log_time"])
+        if m["topic"] == "keyboard":
             keys.append(m["log_time"])
     if t0 is None:
         sys.exit(f"{path}: no screen messages")
-    return [(k - t0) / 1e9 for k in keys if k >= t0]
+    rel = lambda ts: [(k - t0) / 1e9 for k in ts if k >= t0]
+    return rel(keys), rel(acts)
 
 
 def read_trace(path):
+    """per gap: (largest p(<KEYBOARD>) of its steps, p(action) at its first step)"""
+    nan = float("nan")
     gaps, cur = [], []
     for line in open(path):
         if line.startswith("#") or not line.strip():
             continue
         toks, _, probs = line.partition("  # ")
-        cur.append(float(probs.split()[0]) if probs.strip() else float("nan"))
+        p = [float(x) for x in probs.split()] if probs.strip() else [nan, nan, nan]
+        cur.append(p)
         if "<SCREEN>" in toks.split():
             gaps.append(cur)
             cur = []
     if not gaps:
         sys.exit(f"{path}: no generation steps (written by owl idm label --trace?)")
-    if all(p != p for g in gaps for p in g):
+    if all(p[0] != p[0] for g in gaps for p in g):
         sys.exit(f"{path}: no type odds (a trace of an older owl, or of --unconstrained decoding)")
-    return [max((p for p in g if p == p), default=0.0) for g in gaps]
+    key = [max((p[0] for p in g if p[0] == p[0]), default=0.0) for g in gaps]
+    act = [g[0][0] + g[0][1] if g[0][0] == g[0][0] else 0.0 for g in gaps]
+    return key, act
 
 
 def auc(pos, neg):
@@ -71,25 +86,36 @@ def main():
     a = ap.parse_args()
     if len(a.pairs) % 2:
         ap.error("expected pairs of GT.mcap TRACE.txt")
-    all_pos, all_neg = [], []
+    tau = a.tau_ms / 1e3
+    mean = lambda v: sum(v) / len(v) if v else float("nan")
+    fmt = lambda r: "-" if r is None else f"{r:.3f}"
+    kp, kn, ap_, an = [], [], [], []  # key gaps / others, acted gaps / idle ones
     for gt, tr in zip(a.pairs[::2], a.pairs[1::2]):
-        keys, score = read_gt(a.owl, gt), read_trace(tr)
-        lab = [False] * len(score)
+        (keys, acts), (key_score, act_score) = read_gt(a.owl, gt), read_trace(tr)
+        n = len(key_score)
+        near_key, acted = [False] * n, [False] * n
         for k in keys:
-            g = int((k + a.tau_ms / 1e3) / 0.05)
+            g = int((k + tau) / 0.05)
             for d in (-1, 0, 1):
-                if 0 <= g + d < len(score):
-                    lab[g + d] = True
-        pos = [s for s, y in zip(score, lab) if y]
-        neg = [s for s, y in zip(score, lab) if not y]
-        all_pos += pos
-        all_neg += neg
-        r = auc(pos, neg)
-        mean = lambda v: sum(v) / len(v) if v else float("nan")
-        print(f"{tr}: {len(keys)} key events, {len(pos)} of {len(score)} gaps near one; p(<KEYBOARD>) there "
-              f"{mean(pos):.4f}, elsewhere {mean(neg):.4f}; AUC {'-' if r is None else f'{r:.3f}'}")
-    r = auc(all_pos, all_neg)
-    print(f"all: {len(all_pos)} key gaps of {len(all_pos) + len(all_neg)}; AUC {'-' if r is None else f'{r:.3f}'}")
+                if 0 <= g + d < n:
+                    near_key[g + d] = True
+        for t in acts:
+            g = int((t + tau) / 0.05)
+            if 0 <= g < n:
+                acted[g] = True
+        pos = [s for s, y in zip(key_score, near_key) if y]
+        neg = [s for s, y in zip(key_score, near_key) if not y]
+        kp += pos
+        kn += neg
+        ap_ += [s for s, y in zip(act_score, acted) if y]
+        an += [s for s, y in zip(act_score, acted) if not y]
+        print(f"{tr}: {len(keys)} key events, {len(pos)} of {n} gaps near one; p(<KEYBOARD>) there "
+              f"{mean(pos):.4f}, elsewhere {mean(neg):.4f}; key AUC {fmt(auc(pos, neg))}")
+    print(f"all: {len(kp)} key gaps of {len(kp) + len(kn)}; key AUC {fmt(auc(kp, kn))}")
+    cuts = ", ".join(f"{c}: {mean([s > c for s in ap_]):.2f} / {mean([s > c for s in an]):.2f}"
+                     for c in (0.5, 0.6, 0.7, 0.8))
+    print(f"all: {len(ap_)} acted gaps, {len(an)} idle; act AUC {fmt(auc(ap_, an))}; "
+          f"p(action) above a cut, acted / idle: {cuts}")
 
 
 if __name__ == "__main__":
