@@ -126,7 +126,7 @@ static owl::Command label_cmd{
           ->capture_default_str();
       app.add_flag("--sequential-deltas", o->sequential_deltas,
                    "blind models: feed a mouse event's ten <pad> deltas one call per token instead of in one call "
-                   "(the same labels up to float rounding, slower; for comparisons, bench/idm/blind_deltas.sh)");
+                   "(the same labels up to float rounding, slower; for comparisons, bench/idm/label_speed.sh)");
       app.add_option("--max-duration", c.max_duration_s, "label only the first S seconds of each input (0: all)")
           ->check(owl::finite_range(0, 1e9));
       app.add_option("--tau-ms", o->tau_ms, "override the model's tau (experiments only)")

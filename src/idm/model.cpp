@@ -165,7 +165,9 @@ torch::Tensor DecoderLayerImpl::forward(const torch::Tensor& x, const torch::Ten
     // as repeat_interleave below.
     const int64_t G = H / KV;
     auto qg = q.reshape({B, KV, G, hd});
-    auto att = torch::softmax(torch::matmul(qg, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd))), -1);
+    // in fp32 under bf16 autocast too, as the masked path's scores are (the float mask promotes them)
+    auto att = torch::softmax(torch::matmul(qg, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd))), -1,
+                              torch::kFloat);
     o = torch::matmul(att, v).reshape({B, 1, H * hd});
   } else {
     if (H != KV) {
@@ -174,7 +176,7 @@ torch::Tensor DecoderLayerImpl::forward(const torch::Tensor& x, const torch::Ten
     }
     auto scores = torch::matmul(q, k.transpose(-2, -1)) * (1.0 / std::sqrt(double(hd)));
     if (mask.defined()) scores = scores + mask;
-    auto att = torch::softmax(scores, -1);
+    auto att = torch::softmax(scores, -1, torch::kFloat);  // a no-op cast in fp32 and where the mask promoted them
     o = torch::matmul(att, v).transpose(1, 2).reshape({B, T, H * hd});
   }
   auto r = x + linear(o_proj, o);
