@@ -10,7 +10,7 @@
 #      every EVAL_EVERY steps with the acts probe on the first held-out episode
 #   4. every held-out episode's first LABEL_SECONDS, video only: owl idm label (fast mode; once per
 #      --mouse-deltas mode in DELTAS, "greedy mean" by default: rows model and model-mean), the motion
-#      baseline (fitted on the training episodes) and the no-op baseline, each scored by owl idm eval;
+#      baseline (fitted per game on that game's training episodes) and the no-op baseline, each scored by owl idm eval;
 #      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed;
 #      the first mode's labels also get --trace, and bench/idm/key_odds.py prints per game how well the model's
 #      odds find the gaps near a key event and the gaps where the player acted (AUC)
@@ -159,11 +159,14 @@ EOF
 # Scoring: the held-out episodes' first LABEL_SECONDS, by game (gt/GAME/EP.mcap against pred/GAME/EP.mcap).
 rm -rf "$OUT/eval"
 mkdir -p "$OUT/eval"
-if [ ! -f "$OUT/motion-params.json" ]; then
-  mapfile -t train_mcaps < <(episodes_of train | cut -d' ' -f2-)
+# The motion baseline is fitted per game, on that game's training episodes (motion-params-GAME.json).
+for game in $(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u); do
+  [ -f "$OUT/motion-params-$game.json" ] && continue
+  mapfile -t train_mcaps < <(episodes_of train | awk -v g="$game" '$1 == g' | cut -d' ' -f2-)
+  ((${#train_mcaps[@]} >= 1)) || { echo "gidm_corpus.sh: no training episode of $game to fit the motion baseline" >&2; exit 1; }
   "$OWL" idm baseline motion --fit "${train_mcaps[@]}" --max-duration "$LABEL_SECONDS" \
-    --save-params "$OUT/motion-params.json" >/dev/null
-fi
+    --save-params "$OUT/motion-params-$game.json" >/dev/null
+done
 declare -A label_s  # seconds of labeling per --mouse-deltas mode
 for entry in "${test_eps[@]}"; do
   game=${entry%% *}
@@ -181,7 +184,7 @@ for entry in "${test_eps[@]}"; do
     s1=$(date +%s.%N)
     label_s[$d]=$($PY -c "print(${label_s[$d]:-0} + $s1 - $s0)")
   done
-  "$OWL" idm baseline motion "$mkv" --params "$OUT/motion-params.json" -o "$OUT/eval/motion/$game/$ep.mcap" >/dev/null
+  "$OWL" idm baseline motion "$mkv" --params "$OUT/motion-params-$game.json" -o "$OUT/eval/motion/$game/$ep.mcap" >/dev/null
   "$OWL" idm baseline noop "$mkv" -o "$OUT/eval/noop/$game/$ep.mcap" >/dev/null
 done
 for who in "${models[@]}" motion noop; do
