@@ -580,33 +580,51 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
     model_positions_ -= model_len_ - n;
     model_len_ = n;
   };
+  // Mouse deltas by their mean (LabelConfig::mean_mouse_deltas), shared by mean_delta and blind_deltas:
+  // p(<SIGN_PLUS>) against <SIGN_MINUS> from a sign's logits;
+  auto p_plus_of = [&](const float* l) {
+    return 1.0 / (1.0 + std::exp(static_cast<double>(l[g_.minus]) - static_cast<double>(l[g_.plus])));
+  };
+  // the expected value of the k-th digit of a magnitude (thousands first: 0 or 1, as |v| <= data::kMaxMouseDelta),
+  // times its place, and the likeliest digit;
+  auto digit_mean = [&](const float* l, int k, int& best) {
+    static constexpr double kPlace[4] = {1000, 100, 10, 1};
+    const int n = k == 0 ? 2 : 10;
+    double mx = -std::numeric_limits<double>::infinity(), sum = 0, mean = 0;
+    best = 0;
+    for (int d = 0; d < n; ++d) {
+      const double x = l[g_.digit[d]];
+      if (x > mx) mx = x, best = d;
+    }
+    for (int d = 0; d < n; ++d) {
+      const double e = std::exp(static_cast<double>(l[g_.digit[d]]) - mx);
+      sum += e, mean += d * e;
+    }
+    return kPlace[k] * mean / sum;
+  };
+  // the axis's five tokens (sign, four digits) of v rounded, appended to g.
+  auto append_axis = [&](std::vector<int32_t>& g, double v) {
+    const int32_t iv = std::clamp(static_cast<int32_t>(std::lround(v)), -data::kMaxMouseDelta, data::kMaxMouseDelta);
+    const int32_t a = std::abs(iv);
+    const int32_t toks[5] = {iv < 0 ? g_.minus : g_.plus, g_.digit[a / 1000], g_.digit[a / 100 % 10],
+                             g_.digit[a / 10 % 10], g_.digit[a % 10]};
+    g.insert(g.end(), std::begin(toks), std::end(toks));
+    ++stats_->mean_deltas;
+  };
   // LabelConfig::mean_mouse_deltas: `gen` ends before a mouse axis's sign and `logits` are the sign's. Appends the
   // axis's five tokens (sign, four digits) of the rounded mean to gen and leaves the model holding them (<pad> for a
   // blind model), with `logits` after the last.
   auto mean_delta = [&](std::vector<int32_t>& g) {
     const size_t base = model_len_;
     const int32_t pad = ids_->vocabulary().pad_id();
-    const double lp = (*logits)[static_cast<size_t>(g_.plus)], lm = (*logits)[static_cast<size_t>(g_.minus)];
-    const double p_plus = 1.0 / (1.0 + std::exp(lm - lp));
+    const double p_plus = p_plus_of(logits->data());
     // E[|v|] after feeding `sign`: each digit's expected value, the greedy digit fed for the next
     auto magnitude = [&](int32_t sign) {
       model_append(std::span<const int32_t>(&sign, 1), {});
-      static constexpr double kPlace[4] = {1000, 100, 10, 1};
       double mag = 0;
       for (int k = 0; k < 4; ++k) {
-        const int n = k == 0 ? 2 : 10;  // the thousands digit is 0 or 1 (|v| <= data::kMaxMouseDelta)
-        const auto& l = *logits;
-        double mx = -std::numeric_limits<double>::infinity(), sum = 0, mean = 0;
         int best = 0;
-        for (int d = 0; d < n; ++d) {
-          const double x = l[static_cast<size_t>(g_.digit[d])];
-          if (x > mx) mx = x, best = d;
-        }
-        for (int d = 0; d < n; ++d) {
-          const double e = std::exp(static_cast<double>(l[static_cast<size_t>(g_.digit[d])]) - mx);
-          sum += e, mean += d * e;
-        }
-        mag += kPlace[k] * mean / sum;
+        mag += digit_mean(logits->data(), k, best);
         if (k < 3) {
           const int32_t fed = blind_ ? pad : g_.digit[best];
           model_append(std::span<const int32_t>(&fed, 1), {});
@@ -624,17 +642,12 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
       truncate_to(base);
       v = p_plus * plus - (1 - p_plus) * minus;
     }
-    const int32_t iv = std::clamp(static_cast<int32_t>(std::lround(v)), -data::kMaxMouseDelta, data::kMaxMouseDelta);
-    const int32_t a = std::abs(iv);
-    const int32_t toks[5] = {iv < 0 ? g_.minus : g_.plus, g_.digit[a / 1000], g_.digit[a / 100 % 10],
-                             g_.digit[a / 10 % 10], g_.digit[a % 10]};
-    g.insert(g.end(), std::begin(toks), std::end(toks));
+    append_axis(g, v);
     if (blind_) {
       model_append(std::span<const int32_t>(&pad, 1), {});  // the fifth <pad>
     } else {
-      model_append(std::span<const int32_t>(toks, 5), {});
+      model_append(std::span<const int32_t>(g.data() + g.size() - 5, 5), {});
     }
-    ++stats_->mean_deltas;
   };
   // LabelConfig::batch_blind_deltas: `gen` ends before a mouse event's deltas and `logits` are x's sign's. A blind
   // model reads <pad> at all ten delta positions whatever is chosen there, so the ten are fed in one call and each
@@ -656,32 +669,11 @@ Labeler::RangeOutput Labeler::run_range(const LabelInput& input, FrameSource& fr
       return p == data::kMouseDeltaBegin ? first.data() : rows.data() + (p - data::kMouseDeltaBegin - 1) * V;
     };
     if (cfg_.mean_mouse_deltas) {
-      static constexpr double kPlace[4] = {1000, 100, 10, 1};
       for (size_t axis = 0; axis < 2; ++axis) {
         const size_t base = data::kMouseDeltaBegin + axis * data::kMouseAxisTokens;
-        const float* sl = row(base);
-        const double p_plus = 1.0 /
-                              (1.0 + std::exp(static_cast<double>(sl[g_.minus]) - static_cast<double>(sl[g_.plus])));
         double mag = 0;
-        for (int k = 0; k < 4; ++k) {
-          const int nd = k == 0 ? 2 : 10;  // the thousands digit is 0 or 1 (|v| <= data::kMaxMouseDelta)
-          const float* l = row(base + 1 + static_cast<size_t>(k));
-          double mx = -std::numeric_limits<double>::infinity(), sum = 0, mean = 0;
-          for (int d = 0; d < nd; ++d) mx = std::max(mx, static_cast<double>(l[g_.digit[d]]));
-          for (int d = 0; d < nd; ++d) {
-            const double e = std::exp(static_cast<double>(l[g_.digit[d]]) - mx);
-            sum += e, mean += d * e;
-          }
-          mag += kPlace[k] * mean / sum;
-        }
-        const double v = (2 * p_plus - 1) * mag;
-        const int32_t iv = std::clamp(static_cast<int32_t>(std::lround(v)), -data::kMaxMouseDelta,
-                                      data::kMaxMouseDelta);
-        const int32_t a = std::abs(iv);
-        const int32_t toks[5] = {iv < 0 ? g_.minus : g_.plus, g_.digit[a / 1000], g_.digit[a / 100 % 10],
-                                 g_.digit[a / 10 % 10], g_.digit[a % 10]};
-        g.insert(g.end(), std::begin(toks), std::end(toks));
-        ++stats_->mean_deltas;
+        for (int k = 0, best = 0; k < 4; ++k) mag += digit_mean(row(base + 1 + static_cast<size_t>(k)), k, best);
+        append_axis(g, (2 * p_plus_of(row(base)) - 1) * mag);
       }
     } else {
       for (size_t p = data::kMouseDeltaBegin; p < data::kMouseDeltaEnd; ++p) {
