@@ -100,6 +100,7 @@ EOF
 mapfile -t test_eps < <(episodes_of test)
 ((${#test_eps[@]} >= 1)) || { echo "gidm_corpus.sh: no held-out episode in $CORPUS" >&2; exit 1; }
 probe=${test_eps[0]#* }
+mapfile -t test_games < <(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u)
 if [ "${EVAL_ONLY:-0}" != 1 ]; then
   common=(--val "$OUT/fsl-test" --val-sequences 64 --eval-every "$EVAL_EVERY" --checkpoint-every 500
     --acts-probe "$probe" --acts-probe-seconds 10 --no-progress)
@@ -160,7 +161,7 @@ EOF
 rm -rf "$OUT/eval"
 mkdir -p "$OUT/eval"
 # The motion baseline is fitted per game, on that game's training episodes (motion-params-GAME.json).
-for game in $(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u); do
+for game in "${test_games[@]}"; do
   [ -f "$OUT/motion-params-$game.json" ] && continue
   mapfile -t train_mcaps < <(episodes_of train | awk -v g="$game" '$1 == g' | cut -d' ' -f2-)
   ((${#train_mcaps[@]} >= 1)) || { echo "gidm_corpus.sh: no training episode of $game to fit the motion baseline" >&2; exit 1; }
@@ -214,7 +215,7 @@ for g in sorted(res[rows[0]].get("games", {})):
               f"{f(get(s, 'keyboard', 'key_accuracy'))}    {f(get(s, 'extra', 'acts_when_player_acted'))}     "
               f"{f(get(s, 'extra', 'acts_when_player_idle'))}")
 EOF
-for game in $(printf '%s\n' "${test_eps[@]}" | cut -d' ' -f1 | sort -u); do
+for game in "${test_games[@]}"; do
   pairs=()
   for entry in "${test_eps[@]}"; do
     [ "${entry%% *}" = "$game" ] || continue
