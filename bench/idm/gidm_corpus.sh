@@ -19,7 +19,7 @@
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
 # patches, the same 16 tokens a frame, and action_loss_weight 1; CONFIG=tiny is the 64 px preset itself;
 # docs/results/idm-corpus.md round 4),
-# EVAL_ONLY=1 (skip training: score OUT/run as it is). A training run that stops short of its steps without
+# THREADS (owl idm train --threads; default: all cores), EVAL_ONLY=1 (skip training: score OUT/run as it is). A training run that stops short of its steps without
 # STOP_AFTER (interrupted) exits 3 instead of being scored.
 set -euo pipefail
 OUT=${1:?usage: gidm_corpus.sh OUT [BUILD_DIR]}
@@ -105,6 +105,7 @@ if [ "${EVAL_ONLY:-0}" != 1 ]; then
   common=(--val "$OUT/fsl-test" --val-sequences 64 --eval-every "$EVAL_EVERY" --checkpoint-every 500
     --acts-probe "$probe" --acts-probe-seconds 10 --no-progress)
   [ -n "${STOP_AFTER:-}" ] && common+=(--stop-after "$STOP_AFTER")
+  [ -n "${THREADS:-}" ] && common+=(--threads "$THREADS")
   t0=$(date +%s)
   if [ -f "$OUT/run/checkpoint.pt" ]; then
     say owl idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}"
