@@ -270,7 +270,8 @@ json TrainConfig::to_json() const {
           {"action_loss", action_loss},
           {"action_loss_scale", action_loss_scale},
           {"action_loss_scale_by", action_loss_scale_by},
-          {"history_dropout", history_dropout}};
+          {"history_dropout", history_dropout},
+          {"key_loss_weight", key_loss_weight}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -302,6 +303,9 @@ TrainConfig TrainConfig::from_json(const json& j) {
   get_if(j, "train.", "history_dropout", t.history_dropout);
   if (!(t.history_dropout >= 0 && t.history_dropout <= 1))
     bad_field("train.history_dropout", j.at("history_dropout"), "a number in [0, 1]");
+  get_if(j, "train.", "key_loss_weight", t.key_loss_weight);
+  if (!(t.key_loss_weight > 0 && std::isfinite(t.key_loss_weight)))
+    bad_field("train.key_loss_weight", j.at("key_loss_weight"), "a number > 0 (1 = every target alike)");
   if (!(t.action_loss_scale >= 0 && std::isfinite(t.action_loss_scale)))
     bad_field("train.action_loss_scale", j.at("action_loss_scale"), "a number >= 0 (0 = the targets' RMS)");
   return t;

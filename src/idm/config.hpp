@@ -124,6 +124,12 @@ struct TrainConfig {
   // come from the screen rather than from the deltas before them. 0 = off; a config.json without the field
   // reads 0.
   double history_dropout = 0;
+  // Keyboard events' loss weight: every target token of a keyboard event (its <KEYBOARD> type decision, times,
+  // key and press/release) counts this many times in the training objective (the logged losses stay plain
+  // means). Keys are ~6 % of a player's type decisions; at 1 a model trained on minetest put p(<KEYBOARD>) near
+  // that rate in every gap and emitted no key (docs/results/idm-corpus.md, round 7). 1 = off; a config.json
+  // without the field reads 1.
+  double key_loss_weight = 1;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

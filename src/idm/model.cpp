@@ -371,7 +371,7 @@ torch::Tensor IdmModelImpl::logits(const torch::Tensor& h) {
 }
 
 LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& tokens, const torch::Tensor& mask,
-                         const torch::Tensor& kind, const torch::Tensor& role) {
+                         const torch::Tensor& kind, const torch::Tensor& role, double key_weight) {
   const int64_t B = logits.size(0), L = logits.size(1), V = logits.size(2);
   auto dev = logits.device();
   auto lg = logits.index({Slice(), Slice(0, L - 1)}).reshape({B * (L - 1), V});
@@ -379,7 +379,12 @@ LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& token
   auto m = mask.to(dev, torch::kFloat).reshape({-1});
   auto ce = F::cross_entropy(lg.to(torch::kFloat), tgt, F::CrossEntropyFuncOptions().reduction(torch::kNone));
   LossSums r;
-  r.sum = (ce * m).sum();
+  if (key_weight != 1) {
+    auto is_key = kind.to(dev).reshape({-1}).eq(static_cast<int>(TargetKind::Keyboard)).to(torch::kFloat);
+    r.sum = (ce * m * (1 + (key_weight - 1) * is_key)).sum();
+  } else {
+    r.sum = (ce * m).sum();
+  }
   auto ce_c = (ce.detach() * m).to(torch::kCPU, torch::kDouble).contiguous();
   auto ok_c = lg.detach().argmax(-1).eq(tgt).to(torch::kCPU, torch::kByte).contiguous();
   const uint8_t* okp = ok_c.data_ptr<uint8_t>();

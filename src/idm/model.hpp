@@ -153,8 +153,10 @@ struct LossSums {
   double role_correct[kTargetRoles]{};  // targets whose greedy (argmax) prediction is right
 };
 // logits [B, L, V]; tokens int64 [B, L]; mask/kind/role uint8 [B, L-1] (from classify_targets).
+// key_weight (TrainConfig::key_loss_weight) multiplies the keyboard-kind targets' terms in `sum` only; the
+// detached sums are plain.
 LossSums next_token_loss(const torch::Tensor& logits, const torch::Tensor& tokens, const torch::Tensor& mask,
-                         const torch::Tensor& kind, const torch::Tensor& role);
+                         const torch::Tensor& kind, const torch::Tensor& role, double key_weight = 1);
 
 // Weights as safetensors (parameters only, F32, named as in named_parameters(): docs/idm.md).
 // Import checks that names and shapes match the model exactly (error names the first mismatch).

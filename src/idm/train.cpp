@@ -1441,7 +1441,7 @@ int train(const TrainOptions& o) {
           throw std::runtime_error(fmt::format("{} row {}: {}", srcs[ss[0].src].dir, ss[0].row, e.what()));
         }
       }
-      auto l = next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role);
+      auto l = next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role, tc.key_loss_weight);
       auto objective = l.sum / std::max(1.0, global_targets);
       if (aux_motion.defined()) {
         // mean over this micro-batch's frames, averaged over the step's micro-batches on every rank

@@ -228,6 +228,17 @@ TEST(IdmLoss, MaskAndSplitsFollowTheReference) {
   EXPECT_EQ(kinds, double(carried));
   EXPECT_EQ(roles, double(carried));
   EXPECT_GT(l.kind_count[int(idm::TargetKind::Screen)], 0);
+
+  // train.key_loss_weight: the keyboard event's targets count w times in the objective, the logged sums stay plain
+  double key_terms = 0;
+  for (size_t t = 0; t + 1 < s.tokens.size(); ++t)
+    if (ti.mask[t] && ti.kind[t] == uint8_t(idm::TargetKind::Keyboard))
+      key_terms -= logp[int64_t(t)][s.tokens[t + 1]].item<double>();
+  ASSERT_GT(key_terms, 0);
+  auto lw = idm::next_token_loss(lg, tok, u8(ti.mask), u8(ti.kind), u8(ti.role), 4.0);
+  EXPECT_NEAR(lw.sum.item<double>(), manual + 3 * key_terms, 1e-3);
+  EXPECT_NEAR(lw.total, manual, 1e-3);
+  EXPECT_NEAR(lw.kind_sum[int(idm::TargetKind::Keyboard)], l.kind_sum[int(idm::TargetKind::Keyboard)], 1e-9);
 }
 
 TEST(IdmInference, AppendWithCacheEqualsPrefill) {
@@ -697,6 +708,11 @@ TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
       0.25);
   EXPECT_THROW(idm::TrainConfig::from_json({{"history_dropout", 1.5}}), std::invalid_argument);
   EXPECT_THROW(idm::TrainConfig::from_json({{"history_dropout", -0.1}}), std::invalid_argument);
+  EXPECT_EQ(idm::TrainConfig::from_json(json::object()).key_loss_weight, 1.0);
+  EXPECT_EQ(
+      idm::TrainConfig::from_json(idm::TrainConfig::from_json({{"key_loss_weight", 4}}).to_json()).key_loss_weight,
+      4.0);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"key_loss_weight", 0}}), std::invalid_argument);
 }
 
 // Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.
