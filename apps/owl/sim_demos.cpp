@@ -44,6 +44,9 @@ static owl::Command demos_cmd{
                    "append the goal's world position (goal_x, goal_y, goal_z: reach's marker, push's disk, the bin, "
                    "the base block's top, nav's ball) to proprio (dataset.json oracle_goal; owl sim train records it "
                    "in the run, owl sim eval follows the run)");
+      app.add_flag("--oracle-object", o->d.oracle_object,
+                   "then append the moved block's world position (object_x, object_y, object_z; 0 for reach and "
+                   "nav, which move no object) to proprio (dataset.json oracle_object; travels like --oracle-goal)");
       app.add_flag("--second-view", o->d.second_view,
                    "also record each task's second camera (the arm tasks' topdown, nav's overview) as images2.npy "
                    "(dataset.json second_view; owl sim train then gives the policy both views)");

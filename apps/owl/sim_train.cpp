@@ -100,7 +100,12 @@ static owl::Command train_cmd{
         }
         if (s.resumed_from > 0) fmt::print("{}: resumed from step {}\n", o->out, s.resumed_from);
         fmt::print("{}: {} episodes, {} samples{}, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out,
-                   s.episodes, s.samples, s.oracle_goal ? " (oracle goal in proprio)" : "", s.first_loss, s.final_loss);
+                   s.episodes, s.samples,
+                   s.oracle_object
+                       ? (s.oracle_goal ? " (oracle goal and object in proprio)" : " (oracle object in proprio)")
+                   : s.oracle_goal ? " (oracle goal in proprio)"
+                                   : "",
+                   s.first_loss, s.final_loss);
         return 0;
       });
     }};

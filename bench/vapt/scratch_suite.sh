@@ -7,10 +7,13 @@
 # Environment: BACKBONE (micro64s: docs/results/vapt-image.md's micro64 with the conv stem; or tiny-stem, or any
 # preset / model-config file), EPISODES (demos per task, 1000), STEPS (15000, the paper's fine-tuning length),
 # LR (1e-3 for micro64s, else 3e-4), CHUNK (1: closed loop), EXECUTE (actions of each chunk executed before the
-# next query, owl sim eval --execute: 0 = the whole chunk), WARMUP (200), BATCH (32), THREADS (2).
+# next query, owl sim eval --execute: 0 = the whole chunk), WARMUP (200), BATCH (32), THREADS (2), SIZE (demo frames,
+# 64), ORACLE ("": camera only; goal: owl sim demos --oracle-goal; state: --oracle-goal --oracle-object, the goal
+# and the moved block in proprio, to see whether what fails is the camera). BACKBONE=state16 is a 16 px micro
+# vision (the frames barely matter with ORACLE=state) under a 128-wide LM of two layers, lr 1e-3.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,10p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,13p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -20,6 +23,14 @@ EXECUTE="${EXECUTE:-0}"
 WARMUP="${WARMUP:-200}"
 BATCH="${BATCH:-32}"
 THREADS="${THREADS:-2}"
+SIZE="${SIZE:-64}"
+ORACLE="${ORACLE:-}"
+case "$ORACLE" in
+  "") oracle=() ;;
+  goal) oracle=(--oracle-goal) ;;
+  state) oracle=(--oracle-goal --oracle-object) ;;
+  *) echo "scratch_suite.sh: ORACLE=$ORACLE: expected goal, state or nothing" >&2; exit 2 ;;
+esac
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "scratch_suite.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
 mkdir -p "$OUT"
@@ -34,6 +45,15 @@ EOF
     spec=micro64s.json
     LR="${LR:-1e-3}"
     ;;
+  state16)
+    cat >state16.json <<'EOF'
+{"preset": "tiny", "name": "state16",
+ "vision": {"image_size": 16, "patch_size": 4, "hidden": 32, "layers": 1, "heads": 2, "mlp": 64},
+ "lm": {"hidden": 128, "layers": 2, "heads": 4, "kv_heads": 2, "ffn": 256}}
+EOF
+    spec=state16.json
+    LR="${LR:-1e-3}"
+    ;;
   tiny-stem)
     echo '{"preset": "tiny", "name": "tiny-stem", "vision": {"conv_stem": 3}}' >tiny-stem.json
     spec=tiny-stem.json
@@ -45,10 +65,11 @@ EOF
     ;;
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
-  "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE"
+  "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
+  "$SIZE px, oracle ${ORACLE:-none}"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
-  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size 64 -q -o demos
+  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" -q -o demos
   echo "demos: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f run/policy.pt ]; then

@@ -92,9 +92,11 @@ struct Config {
     c.views = j.value("views", 1);
     if (c.views != 1 && c.views != 2)
       throw SimError(fmt::format("model: views {}: expected 1 or 2 (with the second camera)", c.views));
-    if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim)
-      throw SimError(fmt::format("model: proprio_width {}: expected {} or {} (with the oracle goal)", c.proprio_width,
-                                 kPmax, kPmax + sim::kOracleGoalDim));
+    if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim &&
+        c.proprio_width != kPmax + sim::kOracleObjectDim + sim::kOracleGoalDim)
+      throw SimError(fmt::format(
+          "model: proprio_width {}: expected {}, {} (with the oracle goal) or {} (and the object)", c.proprio_width,
+          kPmax, kPmax + sim::kOracleGoalDim, kPmax + sim::kOracleGoalDim + sim::kOracleObjectDim));
     if (c.image_size < 8 || c.image_size > 1024 || c.chunk < 1 || c.chunk > policy::kMaxChunk ||
         c.tasks != static_cast<int>(sim::tasks().size()))
       throw SimError(fmt::format("model: image_size {}, chunk {}, tasks {}: expected 8..1024, 1..{} and {}",
@@ -263,6 +265,7 @@ void load_idm_backbone(Net& net, idm::IdmModelImpl& idm_model, const std::string
 struct Demos {
   int image_size = 0;
   bool oracle_goal = false;           // dataset.json: proprio ends with the goal's position
+  bool oracle_object = false;         // dataset.json: and then with the moved object's
   int proprio_width = kPmax;          // padded proprio per step
   std::vector<std::string> task_ids;  // tasks present
   std::map<std::string, Bounds> act_bounds, prop_bounds;
@@ -292,7 +295,12 @@ Demos load_demos(const std::string& dir) {
       throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", meta_path.string(), o->dump()));
     d.oracle_goal = o->get<bool>();
   }
-  d.proprio_width = kPmax + (d.oracle_goal ? sim::kOracleGoalDim : 0);
+  if (const auto o = meta.find("oracle_object"); o != meta.end()) {
+    if (!o->is_boolean())
+      throw SimError(fmt::format("{}: oracle_object is {}, expected true or false", meta_path.string(), o->dump()));
+    d.oracle_object = o->get<bool>();
+  }
+  d.proprio_width = kPmax + (d.oracle_goal ? sim::kOracleGoalDim : 0) + (d.oracle_object ? sim::kOracleObjectDim : 0);
   if (const auto v = meta.find("second_view"); v != meta.end()) {
     if (!v->is_boolean())
       throw SimError(fmt::format("{}: second_view is {}, expected true or false", meta_path.string(), v->dump()));
@@ -311,7 +319,7 @@ Demos load_demos(const std::string& dir) {
   const int64_t S = d.image_size;
   for (auto& [id, info] : meta["tasks"].items()) {
     const auto& task = sim::find_task(id);
-    const int P = static_cast<int>(sim::proprio_names(task, d.oracle_goal).size());
+    const int P = static_cast<int>(sim::proprio_names(task, d.oracle_goal, d.oracle_object).size());
     for (auto& entry : fs::directory_iterator(fs::path(dir) / id)) {
       if (!entry.is_directory() || !fs::exists(entry.path() / "actions.npy")) continue;
       Ep e{id,
@@ -368,8 +376,8 @@ Demos load_demos(const std::string& dir) {
   }
   for (auto& [id, v] : raw_a) {
     d.act_bounds[id] = Bounds::of(v, sim::find_task(id).action_dim());
-    d.prop_bounds[id] = Bounds::of(raw_p[id],
-                                   static_cast<int>(sim::proprio_names(sim::find_task(id), d.oracle_goal).size()));
+    d.prop_bounds[id] = Bounds::of(
+        raw_p[id], static_cast<int>(sim::proprio_names(sim::find_task(id), d.oracle_goal, d.oracle_object).size()));
   }
   d.images = torch::empty({static_cast<int64_t>(steps), S, S, 3}, torch::kUInt8);
   if (d.second_view) d.images2 = torch::empty_like(d.images);
@@ -377,7 +385,7 @@ Demos load_demos(const std::string& dir) {
   for (auto& e : eps) {
     const auto& t = sim::find_task(e.task);
     const int T = static_cast<int>(e.steps), A = t.action_dim();
-    const int P = static_cast<int>(sim::proprio_names(t, d.oracle_goal).size());
+    const int P = static_cast<int>(sim::proprio_names(t, d.oracle_goal, d.oracle_object).size());
     auto img = e.img.as<uint8_t>("|u1");
     std::memcpy(d.images.data_ptr<uint8_t>() + at * S * S * 3, img.data(), img.size());
     if (d.second_view) {
@@ -464,14 +472,21 @@ class LearnedPolicy : public sim::Policy {
         throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", config_path, o->dump()));
       oracle_goal_ = o->get<bool>();
     }
+    if (const auto o = j.find("oracle_object"); o != j.end()) {
+      if (!o->is_boolean())
+        throw SimError(fmt::format("{}: oracle_object is {}, expected true or false", config_path, o->dump()));
+      oracle_object_ = o->get<bool>();
+    }
     if (const auto p = j.find("precision"); p != j.end()) {  // runs before it was recorded: fp32
       if (!p->is_string() || (*p != "bf16" && *p != "fp32"))
         throw SimError(fmt::format("{}: precision is {}, expected \"bf16\" or \"fp32\"", config_path, p->dump()));
       bf16_ = *p == "bf16";
     }
-    if (cfg_.proprio_width != kPmax + (oracle_goal_ ? sim::kOracleGoalDim : 0))
-      throw SimError(fmt::format("{}: model.proprio_width {} does not fit oracle_goal {}", config_path,
-                                 cfg_.proprio_width, oracle_goal_ ? "true" : "false"));
+    if (cfg_.proprio_width !=
+        kPmax + (oracle_goal_ ? sim::kOracleGoalDim : 0) + (oracle_object_ ? sim::kOracleObjectDim : 0))
+      throw SimError(fmt::format("{}: model.proprio_width {} does not fit oracle_goal {} and oracle_object {}",
+                                 config_path, cfg_.proprio_width, oracle_goal_ ? "true" : "false",
+                                 oracle_object_ ? "true" : "false"));
     try {
       for (auto& [id, b] : j.at("actions").items()) act_[id] = Bounds::from_json(b);
       for (auto& [id, b] : j.at("proprio").items()) prop_[id] = Bounds::from_json(b);
@@ -482,7 +497,7 @@ class LearnedPolicy : public sim::Policy {
     for (auto* m : {&act_, &prop_})
       for (auto& [id, b] : *m) {
         const auto& t = sim::find_task(id);
-        const size_t n = m == &act_ ? t.action_dim() : sim::proprio_names(t, oracle_goal_).size();
+        const size_t n = m == &act_ ? t.action_dim() : sim::proprio_names(t, oracle_goal_, oracle_object_).size();
         if (b.lo.size() != n || b.hi.size() != n || !prop_.count(id) || !act_.count(id))
           throw SimError(fmt::format("{}: {}.{}: expected q01 and q99 of {} values, in both actions and proprio",
                                      config_path, m == &act_ ? "actions" : "proprio", id, n));
@@ -516,6 +531,7 @@ class LearnedPolicy : public sim::Policy {
   int image_size() const override { return cfg_.image_size; }
   bool wants_second_view() const override { return cfg_.views == 2; }
   std::optional<bool> oracle_goal() const override { return oracle_goal_; }
+  bool oracle_object() const override { return oracle_object_; }
   int chunk() const override { return cfg_.chunk; }
   void set_execute(int steps) override {
     if (steps < 0 || steps > cfg_.chunk)
@@ -568,7 +584,7 @@ class LearnedPolicy : public sim::Policy {
  private:
   Config cfg_;
   std::string run_;
-  bool oracle_goal_ = false;
+  bool oracle_goal_ = false, oracle_object_ = false;
   bool bf16_ = false;  // the run's precision (config.json): act() under bf16 autocast
   int execute_ = 0;    // actions of each chunk executed before the next query (0: all of them)
   Net net_{nullptr};
@@ -715,6 +731,7 @@ TrainSummary train(const TrainOptions& o) {
   sum.samples = static_cast<int>(N);
   sum.episodes = d.episodes;
   sum.oracle_goal = d.oracle_goal;
+  sum.oracle_object = d.oracle_object;
   double window = 0;
   int first_step = 1;
   std::vector<std::string> loss_lines;  // loss.csv's rows up to the checkpoint, when resuming
@@ -849,6 +866,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"model", cfg.to_json()},
                          {"demos", o.demos},
                          {"oracle_goal", d.oracle_goal},
+                         {"oracle_object", d.oracle_object},
                          {"init", o.init.empty() ? "scratch" : o.init},
                          {"init_kind", kind == Init::Idm      ? "idm"
                                        : kind == Init::Policy ? "policy"

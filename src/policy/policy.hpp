@@ -91,6 +91,7 @@ struct TrainSummary {
   bool finished = true;  // false: stopped early (stop_after, should_stop) with a checkpoint at final_step
   int final_step = 0;
   bool oracle_goal = false;               // the demos' (and so the run's) proprio ends with the goal's position
+  bool oracle_object = false;             // and then with the moved object's
   double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps
 };
 

@@ -65,6 +65,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"image_size", options.image_size},   {"control_hz", 20},
                          {"oracle_goal", options.oracle_goal}, {"tasks", nlohmann::json::object()}};
   if (options.second_view) meta["second_view"] = true;
+  if (options.oracle_object) meta["oracle_object"] = true;
   if (fs::exists(meta_path)) {
     std::ifstream f(meta_path);
     nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
@@ -83,6 +84,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                                    flag));
     };
     same_setting("oracle_goal", options.oracle_goal, "the oracle goal in proprio", "--oracle-goal");
+    same_setting("oracle_object", options.oracle_object, "the oracle object in proprio", "--oracle-object");
     same_setting("second_view", options.second_view, "the second view", "--second-view");
     if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
   }
@@ -94,7 +96,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"camera", t.camera},
                          {"step_limit", t.step_limit},
                          {"action_names", t.action_names},
-                         {"proprio_names", proprio_names(t, options.oracle_goal)},
+                         {"proprio_names", proprio_names(t, options.oracle_goal, options.oracle_object)},
                          {"seed", options.seed},
                          {"episodes", options.episodes},
                          {"steps_after_success", options.steps_after_success}};
@@ -113,6 +115,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     auto env = make_env(id, options.scenes);
     env->set_steps_after_success(options.steps_after_success);
     env->set_oracle_goal(options.oracle_goal);
+    env->set_oracle_object(options.oracle_object);
     Renderer renderer(env->model(), S, S);
     const TaskInfo& t = env->task();
     fs::create_directories(fs::path(dir) / id);

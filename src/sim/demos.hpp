@@ -3,7 +3,7 @@
 //   DIR/dataset.json                        format, image size, control rate, per-task names
 //   DIR/TASK/episodes-I-of-N.jsonl          one line per episode written by shard I of N
 //   DIR/TASK/episode_KKKKKK/images.npy      uint8  [T, H, W, 3]  camera image before each action
-//   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]       P = 4, or 7 with the oracle goal
+//   DIR/TASK/episode_KKKKKK/proprio.npy     float32 [T, P]       P = 4, + 3 with the oracle goal, + 3 with the object
 //   DIR/TASK/episode_KKKKKK/actions.npy     float32 [T, A]       action taken after seeing step t
 //   DIR/TASK/episode_KKKKKK/episode.json    task, instruction, seed, steps, success
 #pragma once
@@ -28,6 +28,9 @@ struct DemoOptions {
   // Append the goal's world position to proprio (Env::set_oracle_goal; dataset.json "oracle_goal"). A folder holds
   // demos of one setting: adding to a folder written with the other is refused.
   bool oracle_goal = false;
+  // Append the moved object's world position after that (Env::set_oracle_object; dataset.json "oracle_object"), the
+  // same way.
+  bool oracle_object = false;
   // Also record the task's second camera (TaskInfo::second_camera) as images2.npy (dataset.json "second_view").
   // A folder holds demos of one setting.
   bool second_view = false;

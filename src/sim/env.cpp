@@ -51,9 +51,10 @@ int task_index(std::string_view id) {
 
 const TaskInfo& find_task(std::string_view id) { return tasks()[task_index(id)]; }
 
-std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal) {
+std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal, bool oracle_object) {
   std::vector<std::string> names = task.proprio_names;
   if (oracle_goal) names.insert(names.end(), {"goal_x", "goal_y", "goal_z"});
+  if (oracle_object) names.insert(names.end(), {"object_x", "object_y", "object_z"});
   return names;
 }
 
@@ -146,6 +147,8 @@ std::vector<float> Env::proprio() const {
   write_proprio(out);
   if (oracle_goal_)
     for (double v : goal_position()) out.push_back(static_cast<float>(v));
+  if (oracle_object_)
+    for (double v : object_position()) out.push_back(static_cast<float>(v));
   return out;
 }
 

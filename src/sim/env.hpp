@@ -48,9 +48,10 @@ struct TaskInfo {
 };
 
 // The names of the proprio values an Env gives: the task's proprio_names, then, with the oracle goal
-// (Env::set_oracle_goal), "goal_x", "goal_y", "goal_z".
-std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal);
-inline constexpr int kOracleGoalDim = 3;
+// (Env::set_oracle_goal), "goal_x", "goal_y", "goal_z", then, with the oracle object (Env::set_oracle_object),
+// "object_x", "object_y", "object_z".
+std::vector<std::string> proprio_names(const TaskInfo& task, bool oracle_goal, bool oracle_object = false);
+inline constexpr int kOracleGoalDim = 3, kOracleObjectDim = 3;
 
 // All tasks, in a fixed order (their index is the task's integer id).
 const std::vector<TaskInfo>& tasks();
@@ -114,11 +115,20 @@ class Env {
 
   // The task's proprio values, then, with the oracle goal, goal_position() (see proprio_names()).
   std::vector<float> proprio() const;
-  int proprio_dim() const { return task_->proprio_dim() + (oracle_goal_ ? kOracleGoalDim : 0); }
+  int proprio_dim() const {
+    return task_->proprio_dim() + (oracle_goal_ ? kOracleGoalDim : 0) + (oracle_object_ ? kOracleObjectDim : 0);
+  }
   // Appends the goal's world position to proprio(): privileged information a camera-only policy must infer, given
   // to check that the control path can use it at all (issue 26: the oracle must solve reach). Kept across reset().
   void set_oracle_goal(bool on) { oracle_goal_ = on; }
   bool oracle_goal() const { return oracle_goal_; }
+  // Appends object_position() after the goal (issue 26: with the goal and the block, does the control path
+  // solve push, pick_place and stack, that is, is what fails the camera or the rest?). Kept across reset().
+  void set_oracle_object(bool on) { oracle_object_ = on; }
+  bool oracle_object() const { return oracle_object_; }
+  // The world position of what the task moves: push's, pick_place's and stack's red block; the origin for tasks
+  // that move nothing but the agent (reach, nav).
+  virtual std::array<double, 3> object_position() const { return {0, 0, 0}; }
   // Where the task wants things to end up, in world coordinates: reach's marker, push's green disk, the point
   // over the bin's floor where pick_place's block rests, the top of stack's blue block, nav's red ball.
   virtual std::array<double, 3> goal_position() const = 0;
@@ -144,7 +154,7 @@ class Env {
   mjData* data_ = nullptr;
 
  private:
-  bool success_ = false, unstable_ = false, oracle_goal_ = false;
+  bool success_ = false, unstable_ = false, oracle_goal_ = false, oracle_object_ = false;
   int steps_ = 0, success_step_ = 0, after_success_ = 0;
   uint64_t seed_ = 0;
 };

@@ -142,6 +142,7 @@ class PushEnv : public ArmEnv {
   Vec3 block() const { return body_pos(block_); }
   Vec3 goal() const { return body_pos(goal_); }
   Vec3 goal_position() const override { return goal(); }
+  Vec3 object_position() const override { return block(); }
   std::unique_ptr<Expert> make_expert() const override;
 
  protected:
@@ -208,6 +209,7 @@ class PlaceEnv : public ArmEnv {
   virtual Vec3 destination() const = 0;  // where the block's centre should end up
   double release_height() const { return destination()[2] + 0.012; }
   Vec3 goal_position() const override { return destination(); }
+  Vec3 object_position() const override { return block(); }
   std::unique_ptr<Expert> make_expert() const override;
 
  protected:

@@ -153,6 +153,7 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
   for (const auto& id : ids) {
     auto env = make_env(id, options.scenes);
     env->set_oracle_goal(oracle);
+    env->set_oracle_object(policy.oracle_object());
     std::unique_ptr<Renderer> renderer;
     if (policy.wants_images())
       renderer = std::make_unique<Renderer>(env->model(), policy.image_size(), policy.image_size());

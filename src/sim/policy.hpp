@@ -41,6 +41,9 @@ class Policy {
   // Whether the proprio it reads ends with the goal's position (Env::set_oracle_goal): a trained run's setting;
   // nullopt for policies that do not care (the built-ins).
   virtual std::optional<bool> oracle_goal() const { return std::nullopt; }
+  // Whether it then reads the moved object's position (Env::set_oracle_object): a trained run's setting, which
+  // evaluation follows; false for the built-ins.
+  virtual bool oracle_object() const { return false; }
   // Actions one query yields (a learned policy's chunk); 1 for the built-ins.
   virtual int chunk() const { return 1; }
   // Execute only the first `steps` actions of each chunk, then query again (re-planning; 1 = closed loop at every

@@ -299,6 +299,33 @@ TEST_F(PolicyCli, DamagedDemoArraysAreRefusedNamingTheFile) {
 
 // Issue 26 item 1: the oracle goal (its position in proprio) travels demos -> run -> eval: dataset.json and the
 // run's config.json record it, eval follows the run, and every disagreement is one error line.
+TEST_F(PolicyCli, OracleObjectTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
+  // Issue 26: the block's position after the goal's, demos -> run -> eval, as the oracle goal travels.
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 4 --chunk 2 --threads 1";
+  const std::string odemos = (dir / "obj-demos").string(), orun = (dir / "obj-run").string();
+  auto r = run_owl("sim demos pick_place -n 1 --seed 0 --size 16 -q --oracle-goal --oracle-object -o " + odemos);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto meta = read_json(fs::path(odemos) / "dataset.json");
+  EXPECT_EQ(meta["oracle_object"], true);
+  EXPECT_EQ(meta["tasks"]["pick_place"]["proprio_names"].size(), 10u);
+  EXPECT_EQ(meta["tasks"]["pick_place"]["proprio_names"].back(), "object_z");
+  EXPECT_EQ(read_json(fs::path(demos) / "dataset.json").count("oracle_object"), 0u);
+  const d2e::data::npy::Array pro((fs::path(odemos) / "pick_place" / "episode_000000" / "proprio.npy").string());
+  EXPECT_EQ(pro.shape().at(1), 10);
+  EXPECT_TRUE(one_error_line(run_owl("sim demos pick_place -n 1 --size 16 -q --oracle-goal -o " + odemos),
+                             "holds demos with the oracle object in proprio, this run asks for them without it"));
+  r = run_owl("sim train " + odemos + " -o " + orun + " --steps 2" + small);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_NE(r.out.find("(oracle goal and object in proprio)"), std::string::npos) << r.out;
+  auto cfg = read_json(fs::path(orun) / "config.json");
+  EXPECT_EQ(cfg["oracle_object"], true);
+  EXPECT_EQ(cfg["model"]["proprio_width"], 10);
+  EXPECT_EQ(cfg["proprio"]["pick_place"]["q01"].size(), 10u);
+  // eval gives the run the proprio it was trained on (a 7-value proprio would be refused)
+  r = run_owl("sim eval --policy " + orun + " -t pick_place -k 1 -q");
+  EXPECT_EQ(r.rc, 0) << r.out;
+}
+
 TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
   const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 4 --chunk 2 --threads 1";
   const std::string odemos = (dir / "odemos").string(), orun = (dir / "orun").string(), run = (dir / "run").string();

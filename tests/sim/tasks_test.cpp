@@ -196,6 +196,44 @@ TEST_P(PerTask, OracleGoalAppendsTheGoalsPositionInTheMujocoState) {
   EXPECT_EQ(run(*plain), run(*oracle));
 }
 
+TEST_P(PerTask, OracleObjectAppendsTheMovedBlocksPositionAfterTheGoal) {
+  // Issue 26: with the goal and the moved block in proprio, a policy that still fails push, pick_place or stack
+  // fails for another reason than the camera. The block is the "block" body's position as MuJoCo has it, and it
+  // follows the block while the expert carries it; reach and nav move no object and give the origin.
+  const bool moves_block = GetParam() == "push" || GetParam() == "pick_place" || GetParam() == "stack";
+  auto env = sim::make_env(GetParam());
+  env->set_oracle_goal(true);
+  env->set_oracle_object(true);
+  EXPECT_TRUE(env->oracle_object());
+  const auto& t = env->task();
+  ASSERT_EQ(env->proprio_dim(), t.proprio_dim() + 6);
+  const auto names = sim::proprio_names(t, true, true);
+  ASSERT_EQ(names.size(), t.proprio_names.size() + 6);
+  EXPECT_EQ(std::vector<std::string>(names.end() - 6, names.end()),
+            (std::vector<std::string>{"goal_x", "goal_y", "goal_z", "object_x", "object_y", "object_z"}));
+  env->reset(5);
+  auto expert = env->make_expert();
+  std::set<float> object_xs;
+  double max_z = -1;
+  while (!env->done()) {
+    const auto q = env->proprio();
+    ASSERT_EQ(q.size(), static_cast<size_t>(env->proprio_dim()));
+    const size_t o = q.size() - 3;
+    if (moves_block) {
+      const double* x = env->data()->xpos + 3 * env->id(mjOBJ_BODY, "block");
+      for (int i = 0; i < 3; ++i) ASSERT_EQ(q[o + i], static_cast<float>(x[i])) << "step " << env->steps();
+    } else {
+      for (int i = 0; i < 3; ++i) ASSERT_EQ(q[o + i], 0.0f) << "step " << env->steps();
+    }
+    object_xs.insert(q[o]);
+    max_z = std::max(max_z, double(q[o + 2]));
+    env->step(expert->act(*env));
+  }
+  EXPECT_TRUE(env->success());
+  if (moves_block) EXPECT_GT(object_xs.size(), 5u) << "the block moves as the expert solves the task";
+  if (GetParam() == "pick_place" || GetParam() == "stack") EXPECT_GT(max_z, 0.05) << "the block was lifted";
+}
+
 TEST_P(PerTask, NoopAndRandomPoliciesFail) {
   for (const char* name : {"noop", "random"}) {
     auto policy = sim::make_builtin_policy(name);
