@@ -13,7 +13,8 @@
 #      baseline (fitted per game on that game's training episodes) and the no-op baseline, each scored by owl idm eval;
 #      the per-game tables go to OUT/eval/{model,motion,noop}.md and a one-line summary per game is printed;
 #      the first mode's labels also get --trace, and bench/idm/key_odds.py prints per game how well the model's
-#      odds find the gaps near a key event and the gaps where the player acted (AUC)
+#      odds find the gaps near a key event and the gaps where the player acted (AUC; per episode and per key in
+#      OUT/eval/key-odds-GAME.txt)
 # Environment: EPISODES (6), EP_SECONDS (60), EPOCHS (5), SEQ (1024), MICRO (1), ACCUM (1), TAU (100),
 # EVAL_EVERY (1000), LABEL_SECONDS (30), DELTAS ("greedy mean"), GAMES="freedoom minetest ..." (only these games of the corpora),
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
@@ -223,6 +224,7 @@ for game in "${test_games[@]}"; do
     ep=$(basename "${entry#* }" .mcap)
     pairs+=("$OUT/eval/gt/$game/$ep.mcap" "$OUT/eval/${models[0]}/$game/$ep.trace.txt")
   done
-  $PY "$root/bench/idm/key_odds.py" --owl "$OWL" --tau-ms "$TAU" "${pairs[@]}" | tail -2 | sed "s/^all:/type odds, $game:/"
+  $PY "$root/bench/idm/key_odds.py" --owl "$OWL" --tau-ms "$TAU" --by-key "${pairs[@]}" >"$OUT/eval/key-odds-$game.txt"
+  tail -2 "$OUT/eval/key-odds-$game.txt" | sed "s/^all:/type odds, $game:/"
 done
 echo "tables: $OUT/eval/{$(IFS=,; echo "${models[*]}"),motion,noop}.md; loss curve: $OUT/run/loss.svg"

@@ -11,8 +11,10 @@ chance, 1 is perfect).
 - Acts: a gap counts as acted when any ground-truth action's time + tau falls in it; its score is p(<KEYBOARD>) +
   p(<MOUSE>) at its first step, which greedy decoding compares with p(<SCREEN>) (acts when above 0.5). The line
   gives the share of acted and of idle gaps above a few thresholds: what a cut other than 0.5 would trade.
+- --by-key: the key AUC per key and per press / release (positives: the gaps near that kind of event; negatives:
+  the gaps near no key event), to see which keys the screen gives away (a jump) and which it hides.
 
-Usage: key_odds.py [--owl OWL] [--tau-ms 100] GT.mcap TRACE.txt [GT.mcap TRACE.txt ...]
+Usage: key_odds.py [--owl OWL] [--tau-ms 100] [--by-key] GT.mcap TRACE.txt [GT.mcap TRACE.txt ...]
 """
 import argparse
 import json
@@ -21,7 +23,7 @@ import sys
 
 
 def read_gt(owl, path):
-    """(key event times, all action times), in seconds after the first screen"""
+    """(key events as (time, "press_87"), all action times), times in seconds after the first screen"""
     out = subprocess.run([owl, "mcap", "cat", path, "--topics", "screen", "keyboard", "mouse/raw", "--json"],
                          check=True, capture_output=True, text=True).stdout
     t0, keys, acts = None, [], []
@@ -33,11 +35,11 @@ def read_gt(owl, path):
             continue
         acts.append(m["log_time"])
         if m["topic"] == "keyboard":
-            keys.append(m["log_time"])
+            keys.append((m["log_time"], f'{m["data"]["event_type"]}_{m["data"]["vk"]}'))
     if t0 is None:
         sys.exit(f"{path}: no screen messages")
     rel = lambda ts: [(k - t0) / 1e9 for k in ts if k >= t0]
-    return rel(keys), rel(acts)
+    return [((k - t0) / 1e9, name) for k, name in keys if k >= t0], rel(acts)
 
 
 def read_trace(path):
@@ -82,6 +84,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--owl", default="owl")
     ap.add_argument("--tau-ms", type=float, default=100)
+    ap.add_argument("--by-key", action="store_true", help="also the key AUC per key and press / release")
     ap.add_argument("pairs", nargs="+", help="GT.mcap TRACE.txt, repeated")
     a = ap.parse_args()
     if len(a.pairs) % 2:
@@ -90,15 +93,21 @@ def main():
     mean = lambda v: sum(v) / len(v) if v else float("nan")
     fmt = lambda r: "-" if r is None else f"{r:.3f}"
     kp, kn, ap_, an = [], [], [], []  # key gaps / others, acted gaps / idle ones
+    by_key = {}  # "press_87" -> scores of the gaps near such an event (--by-key)
     for gt, tr in zip(a.pairs[::2], a.pairs[1::2]):
         (keys, acts), (key_score, act_score) = read_gt(a.owl, gt), read_trace(tr)
         n = len(key_score)
         near_key, acted = [False] * n, [False] * n
-        for k in keys:
+        near_name = [set() for _ in range(n)]
+        for k, name in keys:
             g = int((k + tau) / 0.05)
             for d in (-1, 0, 1):
                 if 0 <= g + d < n:
                     near_key[g + d] = True
+                    near_name[g + d].add(name)
+        for i in range(n):
+            for name in near_name[i]:
+                by_key.setdefault(name, []).append(key_score[i])
         for t in acts:
             g = int((t + tau) / 0.05)
             if 0 <= g < n:
@@ -111,6 +120,10 @@ def main():
         an += [s for s, y in zip(act_score, acted) if not y]
         print(f"{tr}: {len(keys)} key events, {len(pos)} of {n} gaps near one; p(<KEYBOARD>) there "
               f"{mean(pos):.4f}, elsewhere {mean(neg):.4f}; key AUC {fmt(auc(pos, neg))}")
+    if a.by_key:
+        for name in sorted(by_key, key=lambda k: -len(by_key[k])):
+            print(f"key {name}: {len(by_key[name])} gaps near one, p(<KEYBOARD>) there {mean(by_key[name]):.4f}; "
+                  f"key AUC {fmt(auc(by_key[name], kn))}")
     print(f"all: {len(kp)} key gaps of {len(kp) + len(kn)}; key AUC {fmt(auc(kp, kn))}")
     cuts = ", ".join(f"{c}: {mean([s > c for s in ap_]):.2f} / {mean([s > c for s in an]):.2f}"
                      for c in (0.5, 0.6, 0.7, 0.8))
