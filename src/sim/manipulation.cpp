@@ -283,6 +283,11 @@ class StackEnv : public PlaceEnv {
 };
 
 // Above the block, down, close, lift, carry, lower, open, retreat. Starts over when the block is dropped.
+// Each phase ends on what proprio shows (issue 26): it lifts as soon as the fingers hold the block and retreats as
+// soon as they are open. With a fixed wait instead (6 steps, before 2026-12-24), the closed gripper sat still at
+// the block for 5 steps and then lifted from the same state, so a policy that reads the state learned the median,
+// "stay", and never lifted: with the block's and the goal's positions in proprio it solved push (80 %) but no
+// pick_place or stack (docs/results/vapt-oracle.md).
 struct PlaceExpert : Expert {
   enum Phase { kAbove, kDescend, kClose, kLift, kCarry, kLower, kOpen, kRetreat } phase = kAbove;
   int wait = 0;
@@ -306,8 +311,9 @@ struct PlaceExpert : Expert {
         return move_to(g, t, -1.0f, 0.7);
       }
       case kClose:
-        if (++wait >= 6) phase = kLift;
-        return move_to(g, g, 1.0f);
+        if (!(e.opening() < 0.045 || ++wait >= 12)) return move_to(g, g, 1.0f);
+        phase = kLift;
+        [[fallthrough]];
       case kLift: {
         Vec3 t = {g[0], g[1], carry_z};
         if (g[2] > carry_z - 0.01) phase = kCarry;
@@ -325,8 +331,9 @@ struct PlaceExpert : Expert {
         return move_to(g, t, 1.0f, 0.6);
       }
       case kOpen:
-        if (++wait >= 6) phase = kRetreat;
-        return move_to(g, g, -1.0f);
+        if (!(e.opening() > 0.07 || ++wait >= 12)) return move_to(g, g, -1.0f);
+        phase = kRetreat;
+        [[fallthrough]];
       case kRetreat: return move_to(g, {g[0], g[1], carry_z}, -1.0f, 0.5);
     }
     return move_to(g, g, -1.0f);

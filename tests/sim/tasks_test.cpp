@@ -234,6 +234,50 @@ TEST_P(PerTask, OracleObjectAppendsTheMovedBlocksPositionAfterTheGoal) {
   if (GetParam() == "pick_place" || GetParam() == "stack") EXPECT_GT(max_z, 0.05) << "the block was lifted";
 }
 
+TEST_P(PerTask, ExpertDoesNotWaitInAStateAndThenLeaveIt) {
+  // Issue 26: a policy learns the expert's action as a function of what it observes. The place expert used to
+  // hold still for 6 steps with the gripper closed on the block and then lift from the same state, so a policy
+  // given the whole state (the goal and the block in proprio) learned the median, "stay", and solved no pick_place
+  // or stack. Here: when the expert has taken one action 3 or more times in a row while the whole observed state
+  // (proprio with the goal and the object) stayed within 2 mm of where the run began, it does not then switch to
+  // another action from that same state. (A phase switch across a threshold while moving is fine.)
+  auto env = sim::make_env(GetParam());
+  env->set_oracle_goal(true);
+  env->set_oracle_object(true);
+  int waits = 0;
+  std::string first;
+  auto dist = [](const std::vector<float>& x, const std::vector<float>& y) {
+    float d = 0;
+    for (size_t i = 0; i < x.size(); ++i) d = std::max(d, std::abs(x[i] - y[i]));
+    return d;
+  };
+  for (uint64_t seed : {0, 1, 2, 3, 4, 5, 6, 7}) {
+    env->reset(seed);
+    auto expert = env->make_expert();
+    std::vector<float> start = env->proprio(), run_action = expert->act(*env);
+    int run = 1;
+    env->step(run_action);
+    while (!env->done()) {
+      const std::vector<float> q = env->proprio(), a = expert->act(*env);
+      const bool still = dist(q, start) < 0.002f;
+      if (still && dist(a, run_action) < 0.01f) {
+        ++run;
+      } else {
+        if (still && run >= 3 && dist(a, run_action) > 0.5f) {
+          ++waits;
+          if (first.empty())
+            first = "seed " + std::to_string(seed) + " step " + std::to_string(env->steps()) + ": " +
+                    std::to_string(run) + " steps of one action, then another from the same state";
+        }
+        start = q, run_action = a, run = 1;
+      }
+      env->step(a);
+    }
+    EXPECT_TRUE(env->success()) << "seed " << seed;
+  }
+  EXPECT_EQ(waits, 0) << first;
+}
+
 TEST_P(PerTask, NoopAndRandomPoliciesFail) {
   for (const char* name : {"noop", "random"}) {
     auto policy = sim::make_builtin_policy(name);
