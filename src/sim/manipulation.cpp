@@ -287,7 +287,8 @@ class StackEnv : public PlaceEnv {
 // soon as they are open. With a fixed wait instead (6 steps, before 2026-12-24), the closed gripper sat still at
 // the block for 5 steps and then lifted from the same state, so a policy that reads the state learned the median,
 // "stay", and never lifted: with the block's and the goal's positions in proprio it solved push (80 %) but no
-// pick_place or stack (docs/results/vapt-oracle.md).
+// pick_place or stack (docs/results/vapt-oracle.md). It lowers at full gain and opens within 6 mm of the release
+// height: at gain 0.6 and 4 mm it crept down in ever smaller steps, and such a policy held the block over the bin.
 struct PlaceExpert : Expert {
   enum Phase { kAbove, kDescend, kClose, kLift, kCarry, kLower, kOpen, kRetreat } phase = kAbove;
   int wait = 0;
@@ -327,8 +328,8 @@ struct PlaceExpert : Expert {
       }
       case kLower: {
         Vec3 t = {g[0] + d[0] - b[0], g[1] + d[1] - b[1], g[2] + (e.release_height() - b[2])};
-        if (b[2] < e.release_height() + 0.004) phase = kOpen, wait = 0;
-        return move_to(g, t, 1.0f, 0.6);
+        if (b[2] < e.release_height() + 0.006) phase = kOpen, wait = 0;
+        return move_to(g, t, 1.0f);
       }
       case kOpen:
         if (!(e.opening() > 0.07 || ++wait >= 12)) return move_to(g, g, -1.0f);
