@@ -288,7 +288,9 @@ class StackEnv : public PlaceEnv {
 // the block for 5 steps and then lifted from the same state, so a policy that reads the state learned the median,
 // "stay", and never lifted: with the block's and the goal's positions in proprio it solved push (80 %) but no
 // pick_place or stack (docs/results/vapt-oracle.md). It lowers at full gain and opens within 6 mm of the release
-// height: at gain 0.6 and 4 mm it crept down in ever smaller steps, and such a policy held the block over the bin.
+// height, and it descends to the block at full gain and closes within 8 mm of the grasp height: at gains 0.6 / 0.7
+// and 4 / 5 mm it crept down in ever smaller steps, and a policy hovering just outside the threshold held the block
+// over the bin, or never closed on it.
 struct PlaceExpert : Expert {
   enum Phase { kAbove, kDescend, kClose, kLift, kCarry, kLower, kOpen, kRetreat } phase = kAbove;
   int wait = 0;
@@ -308,8 +310,8 @@ struct PlaceExpert : Expert {
       case kDescend: {
         Vec3 t = {b[0], b[1], b[2] + 0.004};
         if (dist_xy(g, b) > 0.015) phase = kAbove;
-        if (std::abs(g[2] - t[2]) < 0.005) phase = kClose, wait = 0;
-        return move_to(g, t, -1.0f, 0.7);
+        if (std::abs(g[2] - t[2]) < 0.008) phase = kClose, wait = 0;
+        return move_to(g, t, -1.0f);
       }
       case kClose:
         if (!(e.opening() < 0.045 || ++wait >= 12)) return move_to(g, g, 1.0f);
