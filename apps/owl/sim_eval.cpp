@@ -42,7 +42,11 @@ static owl::Command eval_cmd{
       app.add_option("--videos", o->e.video_dir,
                      "write rollout videos (the policy camera, 20 fps) of the first --video-episodes episodes of each "
                      "task here: TASK-KKK-success|failure|unstable.mp4");
-      app.add_option("--video-episodes", o->e.video_episodes, "episodes per task with a video")->capture_default_str();
+      app.add_option("--video-episodes", o->e.video_episodes, "episodes per task with a video (and a trace)")
+          ->capture_default_str();
+      app.add_option("--traces", o->e.trace_dir,
+                     "write step traces of the first --video-episodes episodes of each task here: TASK-KKK.jsonl, a "
+                     "line per step (proprio, action, the goal's and the moved object's positions), then the outcome");
       app.add_option("--video-size", o->e.video_size, "video width and height (even)")->capture_default_str();
       app.add_option("--oracle-goal", o->oracle,
                      "the goal's world position at the end of proprio (owl sim demos --oracle-goal): policy (a run's "

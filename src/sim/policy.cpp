@@ -3,9 +3,11 @@
 #include "media/video_writer.hpp"
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 
 namespace d2e::sim {
 
@@ -167,9 +169,27 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
       std::filesystem::create_directories(options.video_dir);
       video_renderer = std::make_unique<Renderer>(env->model(), options.video_size, options.video_size);
     }
+    if (!options.trace_dir.empty()) std::filesystem::create_directories(options.trace_dir);
     for (int k = 0; k < options.episodes; ++k) {
       const uint64_t seed = episode_seed(options.seed, task_index(id), k);
       EpisodeResult e;
+      std::ofstream trace;
+      std::string trace_path;
+      if (!options.trace_dir.empty() && k < options.video_episodes) {
+        trace_path = (std::filesystem::path(options.trace_dir) / fmt::format("{}-{:03}.jsonl", id, k)).string();
+        trace.open(trace_path);
+        if (!trace) throw SimError(trace_path + ": cannot create");
+      }
+      auto trace_step = [&](const Observation& o, const std::vector<float>& a) {
+        if (!trace.is_open()) return;
+        trace << nlohmann::json{{"step", o.step},
+                                {"proprio", o.proprio},
+                                {"action", a},
+                                {"goal", env->goal_position()},
+                                {"object", env->object_position()}}
+                     .dump()
+              << "\n";
+      };
       if (video_renderer && k < options.video_episodes) {
         const int camera = env->id(mjOBJ_CAMERA, env->task().camera.c_str());
         const std::string tmp =
@@ -184,8 +204,10 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
           video_renderer->render_into(env->data(), camera, rgb.data());
           writer.write(rgb.data());
         };
-        e = run_episode(*env, policy, seed, renderer.get(),
-                        [&](const Observation&, const std::vector<float>&) { frame(); });
+        e = run_episode(*env, policy, seed, renderer.get(), [&](const Observation& o, const std::vector<float>& a) {
+          trace_step(o, a);
+          frame();
+        });
         frame();  // the state the episode ended in
         writer.finish();
         const std::string outcome = e.success ? "success" : e.unstable ? "unstable" : "failure";
@@ -193,8 +215,17 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options) {
                                 fmt::format("{}-{:03}-{}.mp4", id, k, outcome);
         std::filesystem::rename(tmp, final_path);
         e.video = final_path.string();
+      } else if (trace.is_open()) {
+        e = run_episode(*env, policy, seed, renderer.get(), trace_step);
       } else {
         e = run_episode(*env, policy, seed, renderer.get());
+      }
+      if (trace.is_open()) {
+        trace << nlohmann::json{{"seed", seed}, {"success", e.success}, {"unstable", e.unstable}, {"steps", e.steps}}
+                     .dump()
+              << "\n";
+        trace.close();
+        if (!trace) throw SimError(trace_path + ": write failed");
       }
       ++r.episodes;
       r.successes += e.success;

@@ -96,6 +96,11 @@ struct EvalOptions {
   // video_size x video_size, 20 fps H.264, as VIDEO_DIR/TASK-KKK-success.mp4 (or -failure, -unstable).
   std::string video_dir;
   int video_episodes = 2, video_size = 128;
+  // Step traces of the same first `video_episodes` episodes (trace_dir set, video_dir or not), as
+  // TRACE_DIR/TASK-KKK.jsonl: per step the proprio the policy read, the action it took, and the goal's and the
+  // moved object's world positions (Env::goal_position, Env::object_position), whatever the policy was shown; a
+  // last line holds the outcome.
+  std::string trace_dir;
   // Called after each episode (for progress and logs).
   std::function<void(const EpisodeResult&, int done, int total)> on_episode;
 };

@@ -126,6 +126,38 @@ TEST(SimCli, EvalReportsSuccessPerTaskAndRejectsBadUsage) {
   EXPECT_EQ(run_owl("sim demos reach --shard 3/2 -o /tmp/x").rc, 2);
 }
 
+// Issue 26: --traces writes what a policy read and did at every step of the first --video-episodes episodes,
+// with the block's true position, so that a failing rollout can be read (the place expert's waits were found so).
+TEST(SimCli, EvalTracesEachStepsProprioActionAndTheBlock) {
+  const auto dir = temp_dir("traces");
+  auto r = run_owl("sim eval --policy expert -t pick_place -k 2 -q --video-episodes 1 --traces " + dir.string());
+  ASSERT_EQ(r.rc, 0) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "pick_place-001.jsonl"));
+  std::ifstream f(dir / "pick_place-000.jsonl");
+  ASSERT_TRUE(f) << "no trace";
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(f, l);) lines.push_back(l);
+  ASSERT_GT(lines.size(), 20u);
+  EXPECT_NE(lines.back().find("\"success\":true"), std::string::npos) << lines.back();
+  const std::string steps = "\"steps\":" + std::to_string(lines.size() - 1);
+  EXPECT_NE(lines.back().find(steps), std::string::npos) << lines.back() << " (want " << steps << ")";
+  double max_z = 0;
+  for (size_t i = 0; i + 1 < lines.size(); ++i) {
+    const auto& l = lines[i];
+    ASSERT_NE(l.find("\"step\":" + std::to_string(i)), std::string::npos) << l;
+    ASSERT_NE(l.find("\"proprio\":["), std::string::npos) << l;
+    ASSERT_NE(l.find("\"action\":["), std::string::npos) << l;
+    ASSERT_NE(l.find("\"goal\":["), std::string::npos) << l;
+    const auto o = l.find("\"object\":[");
+    ASSERT_NE(o, std::string::npos) << l;
+    // object: [x, y, z]: the block is lifted on the way to the bin
+    const auto z = l.rfind(',', l.find(']', o));
+    max_z = std::max(max_z, std::stod(l.substr(z + 1)));
+  }
+  EXPECT_GT(max_z, 0.05);
+  fs::remove_all(dir);
+}
+
 // Issue 28 item 20: a seed is a uint64_t, which CLI11 filled from "-1" by wrapping it to 2^64 - 1 (exit 0);
 // now a negative seed, like a video size out of range, is bad usage (exit 2) naming the flag.
 TEST(SimCli, NegativeSeedsAndOutOfRangeVideoSizesAreBadUsage) {
