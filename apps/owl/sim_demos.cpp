@@ -47,6 +47,12 @@ static owl::Command demos_cmd{
       app.add_flag("--oracle-object", o->d.oracle_object,
                    "then append the moved block's world position (object_x, object_y, object_z; 0 for reach and "
                    "nav, which move no object) to proprio (dataset.json oracle_object; travels like --oracle-goal)");
+      app.add_option("--noise", o->d.action_noise,
+                     "action noise: execute the expert's action plus Gaussian noise of this standard deviation on the "
+                     "movement values (not the gripper) and record the expert's own action (DART-style: demos off "
+                     "the expert's path with its corrections; dataset.json action_noise)")
+          ->check(CLI::Range(0.0, 1.0))
+          ->capture_default_str();
       app.add_flag("--second-view", o->d.second_view,
                    "also record each task's second camera (the arm tasks' topdown, nav's overview) as images2.npy "
                    "(dataset.json second_view; owl sim train then gives the policy both views)");

@@ -10,10 +10,11 @@
 # next query, owl sim eval --execute: 0 = the whole chunk), WARMUP (200), BATCH (32), THREADS (2), SIZE (demo frames,
 # 64), ORACLE ("": camera only; goal: owl sim demos --oracle-goal; state: --oracle-goal --oracle-object, the goal
 # and the moved block in proprio, to see whether what fails is the camera). BACKBONE=state16 is a 16 px micro
-# vision (the frames barely matter with ORACLE=state) under a 128-wide LM of two layers, lr 1e-3.
+# vision (the frames barely matter with ORACLE=state) under a 128-wide LM of two layers, lr 1e-3. NOISE (0):
+# owl sim demos --noise, the executed actions' noise (the demos record the expert's own actions).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,13p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,15p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -25,6 +26,7 @@ BATCH="${BATCH:-32}"
 THREADS="${THREADS:-2}"
 SIZE="${SIZE:-64}"
 ORACLE="${ORACLE:-}"
+NOISE="${NOISE:-0}"
 case "$ORACLE" in
   "") oracle=() ;;
   goal) oracle=(--oracle-goal) ;;
@@ -66,10 +68,10 @@ EOF
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
-  "$SIZE px, oracle ${ORACLE:-none}"
+  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
-  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" -q -o demos
+  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" --noise "$NOISE" -q -o demos
   echo "demos: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f run/policy.pt ]; then

@@ -5,6 +5,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -66,6 +68,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                          {"oracle_goal", options.oracle_goal}, {"tasks", nlohmann::json::object()}};
   if (options.second_view) meta["second_view"] = true;
   if (options.oracle_object) meta["oracle_object"] = true;
+  if (options.action_noise > 0) meta["action_noise"] = options.action_noise;
   if (fs::exists(meta_path)) {
     std::ifstream f(meta_path);
     nlohmann::json old = nlohmann::json::parse(f, nullptr, false);
@@ -86,6 +89,11 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     same_setting("oracle_goal", options.oracle_goal, "the oracle goal in proprio", "--oracle-goal");
     same_setting("oracle_object", options.oracle_object, "the oracle object in proprio", "--oracle-object");
     same_setting("second_view", options.second_view, "the second view", "--second-view");
+    if (const double had = old.value("action_noise", 0.0); had != options.action_noise)
+      throw SimError(
+          fmt::format("{}: holds demos with action noise {}, this run asks for {} (--noise); use another "
+                      "output folder",
+                      meta_path.string(), had, options.action_noise));
     if (old.contains("tasks") && old["tasks"].is_object()) meta["tasks"] = old["tasks"];
   }
   for (const auto& id : ids) {
@@ -126,6 +134,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
       std::vector<uint8_t> images, images2;
       std::vector<float> proprio, actions;
       uint64_t seed = episode_seed(options.seed, task_index(id), k);
+      Rng noise(seed ^ 0xA5A5A5A55A5A5A5Aull);  // the episode's action noise
       EpisodeResult r = run_episode(
           *env, *policy, seed, &renderer,
           [&](const Observation& o, const std::vector<float>& a) {
@@ -134,7 +143,16 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
             proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
             actions.insert(actions.end(), a.begin(), a.end());
           },
-          options.second_view);
+          options.second_view,
+          [&](std::vector<float>& a) {
+            if (!(options.action_noise > 0)) return;
+            const size_t moves = t.family == "manipulation" ? 3 : a.size();  // the arm's gripper stays the expert's
+            for (size_t i = 0; i < moves && i < a.size(); ++i) {
+              const double u1 = std::max(noise.uniform(), 1e-300), u2 = noise.uniform();
+              const double g = std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+              a[i] = static_cast<float>(std::clamp(a[i] + options.action_noise * g, -1.0, 1.0));
+            }
+          });
       ++done;
       if (options.on_episode) options.on_episode(id, done, total, r.success);
       if (!r.success) ++sum.failed;

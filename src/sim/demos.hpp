@@ -34,6 +34,11 @@ struct DemoOptions {
   // Also record the task's second camera (TaskInfo::second_camera) as images2.npy (dataset.json "second_view").
   // A folder holds demos of one setting.
   bool second_view = false;
+  // Action noise (DART-style): the executed action is the expert's plus Gaussian noise of this standard deviation
+  // on every movement value (not the gripper), clipped to [-1, 1], while the demo records the expert's own action.
+  // The demos then hold states off the expert's path with the expert's correction from each, so a policy that
+  // drifts near a decision (close here, open there) has seen what to do. 0 = off; dataset.json "action_noise".
+  double action_noise = 0;
   std::string scenes;
   std::function<void(const std::string& task, int done, int total, bool success)> on_episode;
 };

@@ -96,7 +96,7 @@ std::pair<double, double> TaskResult::interval() const {
 
 EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
                           const std::function<void(const Observation&, const std::vector<float>&)>& on_step,
-                          bool second_view) {
+                          bool second_view, const std::function<void(std::vector<float>&)>& perturb) {
   env.reset(seed);
   policy.reset(env);
   Observation obs;
@@ -132,6 +132,7 @@ EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* ren
       throw SimError(fmt::format("policy {} returned {} action values for task {}, expected {}", policy.name(),
                                  action.size(), env.task().id, env.task().action_dim()));
     if (on_step) on_step(obs, action);
+    if (perturb) perturb(action);
     env.step(action);
   }
   return {env.task().id, seed, env.success(), env.unstable(), env.steps(), {}};

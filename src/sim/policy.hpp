@@ -110,9 +110,10 @@ std::vector<TaskResult> evaluate(Policy& policy, const EvalOptions& options);
 
 // One episode with the policy; `on_step` (if set) sees each observation and the action taken. With a renderer
 // every observation has the task's camera image, and with second_view (or when the policy wants one) also the
-// task's second camera's (Observation::image2), rendered by the same renderer.
+// task's second camera's (Observation::image2), rendered by the same renderer. `perturb` (if set) may change the
+// action after on_step saw it and before the environment executes it (demos with action noise).
 EpisodeResult run_episode(Env& env, Policy& policy, uint64_t seed, Renderer* renderer,
                           const std::function<void(const Observation&, const std::vector<float>&)>& on_step = {},
-                          bool second_view = false);
+                          bool second_view = false, const std::function<void(std::vector<float>&)>& perturb = {});
 
 }  // namespace d2e::sim

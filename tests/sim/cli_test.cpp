@@ -126,6 +126,43 @@ TEST(SimCli, EvalReportsSuccessPerTaskAndRejectsBadUsage) {
   EXPECT_EQ(run_owl("sim demos reach --shard 3/2 -o /tmp/x").rc, 2);
 }
 
+// Issue 26: --noise executes the expert's action plus noise and records the expert's own: the states leave the
+// clean path (so a policy sees the expert correct from off its path), the recorded actions stay the expert's
+// (the gripper exactly +-1), and every episode still succeeds.
+TEST(SimCli, DemosWithActionNoiseRecordTheExpertsActionOffItsPath) {
+  if (std::system("/usr/bin/python3 -c 'import numpy' 2>/dev/null") != 0) GTEST_SKIP() << "python3-numpy not installed";
+  auto dir = temp_dir("noise");
+  const std::string clean = (dir / "clean").string(), noisy = (dir / "noisy").string();
+  ASSERT_EQ(run_owl("sim demos pick_place -n 3 --seed 2 --size 16 -q -o " + clean).rc, 0);
+  auto r = run_owl("sim demos pick_place -n 3 --seed 2 --size 16 -q --noise 0.3 -o " + noisy);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim demos pick_place -n 1 --size 16 -q -o " + noisy);
+  EXPECT_EQ(r.rc, 1) << r.out;
+  EXPECT_NE(r.out.find("holds demos with action noise 0.3, this run asks for 0"), std::string::npos) << r.out;
+  auto script = (dir / "check.py").string();
+  std::ofstream(script) << R"(import json, os, sys
+import numpy as np
+clean, noisy = sys.argv[1], sys.argv[2]
+assert json.load(open(os.path.join(noisy, "dataset.json")))["action_noise"] == 0.3
+assert "action_noise" not in json.load(open(os.path.join(clean, "dataset.json")))
+moved = 0
+for k in range(3):
+    ep = "pick_place/episode_%06d" % k
+    pc, pn = (np.load(os.path.join(r, ep, "proprio.npy")) for r in (clean, noisy))
+    ac, an = (np.load(os.path.join(r, ep, "actions.npy")) for r in (clean, noisy))
+    assert np.array_equal(pc[0], pn[0]) and np.array_equal(ac[0], an[0])  # same start, same first expert action
+    n = min(len(pc), len(pn))
+    moved = max(moved, float(np.abs(pc[:n, :3] - pn[:n, :3]).max()))
+    assert set(np.unique(an[:, 3])) <= {-1.0, 1.0}, np.unique(an[:, 3])
+    assert np.all(np.abs(an) <= 1.0)
+assert moved > 0.005, moved  # the noisy states left the clean path (metres)
+print("ok", moved)
+)";
+  auto py = run_program("/usr/bin/python3 " + script + " " + clean + " " + noisy + " 2>&1");
+  EXPECT_EQ(py.rc, 0) << py.out;
+  fs::remove_all(dir);
+}
+
 // Issue 26: --traces writes what a policy read and did at every step of the first --video-episodes episodes,
 // with the block's true position, so that a failing rollout can be read (the place expert's waits were found so).
 TEST(SimCli, EvalTracesEachStepsProprioActionAndTheBlock) {
