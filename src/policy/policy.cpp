@@ -30,6 +30,19 @@ namespace {
 constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
 constexpr int kPmax = 4;  // widest proprio (without the oracle goal; with it, kPmax + sim::kOracleGoalDim)
 
+// The padded proprio width of demos / runs with the oracle goal and the oracle object in proprio.
+int proprio_width_with(bool oracle_goal, bool oracle_object) {
+  return kPmax + (oracle_goal ? sim::kOracleGoalDim : 0) + (oracle_object ? sim::kOracleObjectDim : 0);
+}
+
+// An optional boolean field of dataset.json / config.json (`path`): false when missing, SimError when not a bool.
+bool optional_flag(const nlohmann::json& j, const char* key, const std::string& path) {
+  const auto it = j.find(key);
+  if (it == j.end()) return false;
+  if (!it->is_boolean()) throw SimError(fmt::format("{}: {} is {}, expected true or false", path, key, it->dump()));
+  return it->get<bool>();
+}
+
 // ------------------------------------------------------------------ .npy reading
 // data::npy::Array checks the header against the file (version, dtype, shape x item size = the data's size);
 // here the dtype and the number of dimensions the demos layout has (sim/demos.hpp).
@@ -290,22 +303,10 @@ Demos load_demos(const std::string& dir) {
     throw SimError(fmt::format("{}: image_size is {}, expected an integer 8..1024 (owl sim demos --size)",
                                meta_path.string(), size_it == meta.end() ? "missing" : size_it->dump()));
   d.image_size = size_it->get<int>();
-  if (const auto o = meta.find("oracle_goal"); o != meta.end()) {
-    if (!o->is_boolean())
-      throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", meta_path.string(), o->dump()));
-    d.oracle_goal = o->get<bool>();
-  }
-  if (const auto o = meta.find("oracle_object"); o != meta.end()) {
-    if (!o->is_boolean())
-      throw SimError(fmt::format("{}: oracle_object is {}, expected true or false", meta_path.string(), o->dump()));
-    d.oracle_object = o->get<bool>();
-  }
-  d.proprio_width = kPmax + (d.oracle_goal ? sim::kOracleGoalDim : 0) + (d.oracle_object ? sim::kOracleObjectDim : 0);
-  if (const auto v = meta.find("second_view"); v != meta.end()) {
-    if (!v->is_boolean())
-      throw SimError(fmt::format("{}: second_view is {}, expected true or false", meta_path.string(), v->dump()));
-    d.second_view = v->get<bool>();
-  }
+  d.oracle_goal = optional_flag(meta, "oracle_goal", meta_path.string());
+  d.oracle_object = optional_flag(meta, "oracle_object", meta_path.string());
+  d.proprio_width = proprio_width_with(d.oracle_goal, d.oracle_object);
+  d.second_view = optional_flag(meta, "second_view", meta_path.string());
   if (!meta.contains("tasks") || !meta["tasks"].is_object())
     throw SimError(meta_path.string() + ": tasks is missing or not an object");
   struct Ep {
@@ -467,23 +468,14 @@ class LearnedPolicy : public sim::Policy {
     const std::string config_path = (dir / "config.json").string();
     cfg_ = run_model_config(dir, j);
     run_ = dir.string();
-    if (const auto o = j.find("oracle_goal"); o != j.end()) {
-      if (!o->is_boolean())
-        throw SimError(fmt::format("{}: oracle_goal is {}, expected true or false", config_path, o->dump()));
-      oracle_goal_ = o->get<bool>();
-    }
-    if (const auto o = j.find("oracle_object"); o != j.end()) {
-      if (!o->is_boolean())
-        throw SimError(fmt::format("{}: oracle_object is {}, expected true or false", config_path, o->dump()));
-      oracle_object_ = o->get<bool>();
-    }
+    oracle_goal_ = optional_flag(j, "oracle_goal", config_path);
+    oracle_object_ = optional_flag(j, "oracle_object", config_path);
     if (const auto p = j.find("precision"); p != j.end()) {  // runs before it was recorded: fp32
       if (!p->is_string() || (*p != "bf16" && *p != "fp32"))
         throw SimError(fmt::format("{}: precision is {}, expected \"bf16\" or \"fp32\"", config_path, p->dump()));
       bf16_ = *p == "bf16";
     }
-    if (cfg_.proprio_width !=
-        kPmax + (oracle_goal_ ? sim::kOracleGoalDim : 0) + (oracle_object_ ? sim::kOracleObjectDim : 0))
+    if (cfg_.proprio_width != proprio_width_with(oracle_goal_, oracle_object_))
       throw SimError(fmt::format("{}: model.proprio_width {} does not fit oracle_goal {} and oracle_object {}",
                                  config_path, cfg_.proprio_width, oracle_goal_ ? "true" : "false",
                                  oracle_object_ ? "true" : "false"));
