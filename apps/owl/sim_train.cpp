@@ -64,6 +64,10 @@ static owl::Command train_cmd{
                      "how training steps are drawn: task (a task uniformly, then one of its steps) or uniform (any "
                      "step; tasks with short episodes are then rare)")
           ->capture_default_str();
+      app.add_option("--event-weight", o->event_weight,
+                     "draw the steps at a gripper change (and their neighbours) N times as often (1..1000; 1: "
+                     "none): a pick expert closes in about one step per demo")
+          ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       app.add_option("--checkpoint-every", o->checkpoint_every,

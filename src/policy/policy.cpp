@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <numeric>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -599,6 +600,30 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
   return 0;  // not reached: present > 0
 }
 
+std::vector<bool> gripper_change_steps(const std::vector<float>& gripper, const std::vector<int>& episode_end) {
+  const size_t n = gripper.size();
+  std::vector<bool> change(n, false), flags(n, false);
+  for (size_t i = 1; i < n; ++i)
+    change[i] = episode_end[i] == episode_end[i - 1] && std::abs(gripper[i] - gripper[i - 1]) > 1.0f;
+  for (size_t i = 0; i < n; ++i) {
+    if (!change[i]) continue;
+    flags[i] = true;
+    if (i + 1 < n && episode_end[i + 1] == episode_end[i]) flags[i + 1] = true;
+  }
+  return flags;
+}
+
+std::vector<std::vector<int64_t>> weight_steps(std::vector<std::vector<int64_t>> by_task,
+                                               const std::vector<bool>& flags, int weight) {
+  for (auto& steps : by_task) {
+    const size_t n = steps.size();
+    for (size_t k = 0; k < n; ++k)
+      if (flags[static_cast<size_t>(steps[k])])
+        for (int w = 1; w < weight; ++w) steps.push_back(steps[k]);
+  }
+  return by_task;
+}
+
 int warmup_steps(const TrainOptions& o) { return o.warmup >= 0 ? o.warmup : std::min(200, o.steps / 10); }
 
 double learning_rate(const TrainOptions& o, int step) {
@@ -637,6 +662,8 @@ std::string check_train_options(const TrainOptions& o) {
   if (o.shift < 0 || o.shift > kMaxShift) return fmt::format("--shift {}: must be 0..{} pixels", o.shift, kMaxShift);
   if (o.schedule != "constant" && o.schedule != "cosine")
     return fmt::format("--schedule {}: must be constant or cosine", o.schedule);
+  if (o.event_weight < 1 || o.event_weight > kMaxEventWeight)
+    return fmt::format("--event-weight {}: must be 1 (none) .. {}", o.event_weight, kMaxEventWeight);
   if (o.warmup < -1 || o.warmup > o.steps)
     return fmt::format("--warmup {}: must be -1 (auto) or 0..--steps ({})", o.warmup, o.steps);
   return "";
@@ -703,22 +730,39 @@ TrainSummary train(const TrainOptions& o) {
   const fs::path out(o.out), ckpt = out / "checkpoint.pt", opt_path = out / "optimizer.pt",
                              state_path = out / "train_state.json";
   // What a resumed run must share with the one that wrote the checkpoint.
-  const nlohmann::json same = {{"demos", fs::weakly_canonical(o.demos).string()},
-                               {"model", cfg.to_json()},
-                               {"steps", o.steps},
-                               {"batch", o.batch},
-                               {"lr", o.lr},
-                               {"sampling", o.sampling},
-                               {"precision", precision},
-                               {"schedule", o.schedule},
-                               {"warmup", warmup_steps(o)},
-                               {"shift", o.shift},
-                               {"seed", o.seed},
-                               {"samples", d.images.size(0)}};
+  nlohmann::json same = {{"demos", fs::weakly_canonical(o.demos).string()},
+                         {"model", cfg.to_json()},
+                         {"steps", o.steps},
+                         {"batch", o.batch},
+                         {"lr", o.lr},
+                         {"sampling", o.sampling},
+                         {"precision", precision},
+                         {"schedule", o.schedule},
+                         {"warmup", warmup_steps(o)},
+                         {"shift", o.shift},
+                         {"seed", o.seed},
+                         {"samples", d.images.size(0)}};
+  if (o.event_weight != 1) same["event_weight"] = o.event_weight;  // absent: 1, so older checkpoints still resume
   const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
   for (int64_t i = 0; i < N; ++i) by_task[static_cast<size_t>(d.task[static_cast<size_t>(i)])].push_back(i);
+  std::string sampling = o.sampling;
+  if (o.event_weight > 1) {
+    std::vector<float> gripper(static_cast<size_t>(N), std::nanf(""));
+    for (int64_t i = 0; i < N; ++i) {
+      const auto& names = sim::tasks()[static_cast<size_t>(d.task[static_cast<size_t>(i)])].action_names;
+      const auto at = std::find(names.begin(), names.end(), "gripper");
+      if (at != names.end()) gripper[static_cast<size_t>(i)] = d.actions[i * kAmax + (at - names.begin())];
+    }
+    if (sampling == "uniform") {  // one list of all steps, drawn from uniformly
+      std::vector<int64_t> all(static_cast<size_t>(N));
+      std::iota(all.begin(), all.end(), 0);
+      by_task = {std::move(all)};
+      sampling = "task";
+    }
+    by_task = weight_steps(std::move(by_task), gripper_change_steps(gripper, d.episode_end), o.event_weight);
+  }
   TrainSummary sum;
   sum.samples = static_cast<int>(N);
   sum.episodes = d.episodes;
@@ -790,7 +834,7 @@ TrainSummary train(const TrainOptions& o) {
     std::vector<float> prop(o.batch * P), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
     std::vector<int64_t> task(o.batch);
     for (int b = 0; b < o.batch; ++b) {
-      int64_t i = sample_step(by_task, N, o.sampling, rng);
+      int64_t i = sample_step(by_task, N, sampling, rng);
       idx[b] = i;
       task[b] = d.task[i];
       std::copy_n(d.proprio.begin() + i * P, P, prop.begin() + b * P);
@@ -867,6 +911,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"steps", o.steps},
                          {"batch", o.batch},
                          {"sampling", o.sampling},
+                         {"event_weight", o.event_weight},
                          {"precision", precision},
                          {"lr", o.lr},
                          {"schedule", o.schedule},

@@ -136,13 +136,15 @@ TEST_F(PolicyCli, OverfitsFewDemosEvaluatesAndInitialisesFromAnotherRun) {
   EXPECT_EQ(cfg["shift"], 0);
   EXPECT_EQ(cfg["schedule"], "cosine");
   EXPECT_EQ(cfg["warmup"], 20);
+  EXPECT_EQ(cfg["event_weight"], 1);
   r = run_owl("sim train " + demos + " -o " + (dir / "aug").string() +
-              " --steps 3 --shift 2 --schedule constant --warmup 1" + small);
+              " --steps 3 --shift 2 --schedule constant --warmup 1 --event-weight 4" + small);
   ASSERT_EQ(r.rc, 0) << r.out;
   auto aug = read_json(dir / "aug" / "config.json");
   EXPECT_EQ(aug["shift"], 2);
   EXPECT_EQ(aug["schedule"], "constant");
   EXPECT_EQ(aug["warmup"], 1);
+  EXPECT_EQ(aug["event_weight"], 4);
 
   // The trained run's backbone starts a new run (its architecture taken from it; lower first loss than scratch).
   r = run_owl("sim train " + demos + " -o " + (dir / "init").string() + " --steps 25 --init " + run +
@@ -422,6 +424,9 @@ TEST_F(PolicyCli, StoppedRunResumesToTheUninterruptedResult) {
   r = run_owl("sim train " + demos + " -o " + parts + small + " --resume --seed 3");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("seed"), std::string::npos) << r.out;
+  r = run_owl("sim train " + demos + " -o " + parts + small + " --resume --event-weight 3");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("event_weight"), std::string::npos) << r.out;
   r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("resumed from step 25"), std::string::npos) << r.out;
@@ -490,7 +495,8 @@ TEST_F(PolicyCli, SecondViewTravelsFromTheDemosThroughTrainingToEvaluation) {
 TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
   const std::string cmd = "sim train /nonexistent/demos -o /nonexistent/run ";
   for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1", "--shift 65",
-                            "--schedule step", "--warmup 5 --steps 2", "--checkpoint-every -1", "--stop-after -1"}) {
+                            "--schedule step", "--warmup 5 --steps 2", "--checkpoint-every -1", "--stop-after -1",
+                            "--event-weight 0", "--event-weight 1001"}) {
     auto r = run_owl(cmd + flags);
     EXPECT_EQ(r.rc, 2) << flags << ": " << r.out;
     EXPECT_NE(r.out.find(std::string(flags).substr(0, std::string(flags).find(' '))), std::string::npos)

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <map>
 #include <vector>
 
@@ -38,4 +39,44 @@ TEST(PolicySampling, TaskBalancedByDefaultUniformOnRequest) {
   EXPECT_EQ(o.sampling, "task");
   o.sampling = "shuffle";
   EXPECT_NE(policy::check_train_options(o).find("--sampling"), std::string::npos);
+}
+
+// Issue 26: a pick expert closes the gripper in about one step per demo, so the policy never learned to close at
+// the grasp point; --event-weight W draws the step of each gripper change and the step after it W times as often.
+TEST(PolicySampling, GripperChangesAndTheStepAfterThemAreDrawnMoreOften) {
+  const float nan = std::nanf("");
+  // episode 0 (steps 0-5): open, open, close, close, open, open; episode 1 (6-8) starts closed after an open end
+  // (no change across episodes); episode 2 (9-10): no gripper (nav).
+  const std::vector<float> g = {-1, -1, 1, 1, -1, -1, 1, 1, 1, nan, nan};
+  const std::vector<int> end = {6, 6, 6, 6, 6, 6, 9, 9, 9, 11, 11};
+  const auto flags = policy::gripper_change_steps(g, end);
+  const std::vector<bool> want = {false, false, true, true, true, true, false, false, false, false, false};
+  EXPECT_EQ(flags, want);
+  // a change on an episode's last step flags no step of the next one
+  EXPECT_EQ(policy::gripper_change_steps({-1, 1, 1}, {2, 2, 3}), (std::vector<bool>{false, true, false}));
+  EXPECT_EQ(policy::gripper_change_steps({}, {}), std::vector<bool>{});
+
+  std::vector<std::vector<int64_t>> by_task = {{0, 1, 2, 3, 4, 5, 6, 7, 8}, {9, 10}};
+  const auto same = policy::weight_steps(by_task, flags, 1);
+  EXPECT_EQ(same, by_task);
+  const auto w = policy::weight_steps(by_task, flags, 10);
+  ASSERT_EQ(w.size(), 2u);
+  EXPECT_EQ(w[0].size(), 9u + 4 * 9);  // four flagged steps, each nine more times
+  EXPECT_EQ(w[1], by_task[1]);
+  std::mt19937_64 rng(3);
+  std::map<int64_t, int> count;
+  const int draws = 40000;
+  for (int k = 0; k < draws; ++k) ++count[policy::sample_step(w, 11, "task", rng)];
+  // task 0 gets half the draws: a flagged step 10/45 of them, another 1/45; task 1's steps a quarter each
+  EXPECT_NEAR(double(count[2]) / draws, 0.5 * 10 / 45, 0.01);
+  EXPECT_NEAR(double(count[0]) / draws, 0.5 * 1 / 45, 0.004);
+  EXPECT_NEAR(double(count[9]) / draws, 0.25, 0.01);
+
+  policy::TrainOptions o;
+  EXPECT_EQ(o.event_weight, 1);
+  EXPECT_EQ(policy::check_train_options(o), "");
+  for (int bad : {0, -2, policy::kMaxEventWeight + 1}) {
+    o.event_weight = bad;
+    EXPECT_NE(policy::check_train_options(o).find("--event-weight"), std::string::npos) << bad;
+  }
 }
