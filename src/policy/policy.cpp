@@ -287,6 +287,7 @@ struct Demos {
   torch::Tensor images, images2;                     // [N, S, S, 3] u8
   std::vector<float> proprio, actions;               // normalised, padded to proprio_width / kAmax per step
   std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
+  std::vector<int> phase;                            // per step: the expert's phase (phases.npy), -1 if unknown
   int episodes = 0;
 };
 
@@ -316,6 +317,7 @@ Demos load_demos(const std::string& dir) {
     data::npy::Array img, pro, act;
     int64_t steps = 0;
     std::optional<data::npy::Array> img2;
+    std::optional<data::npy::Array> phases;  // phases.npy: the expert's phase per step (older demos have none)
   };
   std::vector<Ep> eps;
   const int64_t S = d.image_size;
@@ -330,6 +332,7 @@ Demos load_demos(const std::string& dir) {
            read_npy(entry.path() / "proprio.npy", "<f4", 2),
            read_npy(entry.path() / "actions.npy", "<f4", 2),
            0,
+           std::nullopt,
            std::nullopt};
       // Every array has one row per step; images are S x S RGB, proprio and actions the task's widths.
       const auto &is = e.img.shape(), &ps = e.pro.shape(), &as = e.act.shape();
@@ -351,6 +354,10 @@ Demos load_demos(const std::string& dir) {
           throw SimError(fmt::format("{}: missing (dataset.json: second_view true)", (e.dir / "images2.npy").string()));
         e.img2.emplace(read_npy(e.dir / "images2.npy", "|u1", 4));
         if (e.img2->shape() != is) bad("images2.npy", e.img2->shape(), fmt::format("the shape of images.npy"));
+      }
+      if (fs::exists(e.dir / "phases.npy")) {
+        e.phases.emplace(read_npy(e.dir / "phases.npy", "<i4", 1));
+        if (e.phases->shape()[0] != e.steps) bad("phases.npy", e.phases->shape(), fmt::format("({})", e.steps));
       }
       for (auto* arr : {&e.pro, &e.act}) {
         auto v = arr->as<float>("<f4");
@@ -396,6 +403,11 @@ Demos load_demos(const std::string& dir) {
     }
     const float* a = e.act.as<float>("<f4").data();
     const float* p = e.pro.as<float>("<f4").data();
+    std::vector<int32_t> ph(static_cast<size_t>(T), -1);
+    if (e.phases) {
+      const auto v = e.phases->as<int32_t>("<i4");
+      ph.assign(v.begin(), v.end());
+    }
     for (int s = 0; s < T; ++s) {
       for (int i = 0; i < kAmax; ++i) d.actions.push_back(i < A ? d.act_bounds[e.task].norm(i, a[s * A + i]) : 0.0f);
       for (int i = 0; i < d.proprio_width; ++i)
@@ -403,6 +415,7 @@ Demos load_demos(const std::string& dir) {
       d.task.push_back(sim::task_index(e.task));
       d.episode_end.push_back(static_cast<int>(at + T));
       d.t_in_episode.push_back(s);
+      d.phase.push_back(ph[s]);
     }
     at += T;
   }
@@ -600,11 +613,14 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
   return 0;  // not reached: present > 0
 }
 
-std::vector<bool> gripper_change_steps(const std::vector<float>& gripper, const std::vector<int>& episode_end) {
+std::vector<bool> event_steps(const std::vector<float>& gripper, const std::vector<int>& phase,
+                              const std::vector<int>& episode_end) {
   const size_t n = gripper.size();
   std::vector<bool> change(n, false), flags(n, false);
   for (size_t i = 1; i < n; ++i)
-    change[i] = episode_end[i] == episode_end[i - 1] && std::abs(gripper[i] - gripper[i - 1]) > 1.0f;
+    change[i] = episode_end[i] == episode_end[i - 1] &&
+                (std::abs(gripper[i] - gripper[i - 1]) > 1.0f ||
+                 (phase[i] >= 0 && phase[i - 1] >= 0 && phase[i] != phase[i - 1]));
   for (size_t i = 0; i < n; ++i) {
     if (!change[i]) continue;
     flags[i] = true;
@@ -761,7 +777,7 @@ TrainSummary train(const TrainOptions& o) {
       by_task = {std::move(all)};
       sampling = "task";
     }
-    by_task = weight_steps(std::move(by_task), gripper_change_steps(gripper, d.episode_end), o.event_weight);
+    by_task = weight_steps(std::move(by_task), event_steps(gripper, d.phase, d.episode_end), o.event_weight);
   }
   TrainSummary sum;
   sum.samples = static_cast<int>(N);

@@ -48,11 +48,11 @@ struct TrainOptions {
   // step of it; "uniform" picks any step (a task with short episodes is then rare: reach was 355 of
   // 11 780 demo steps, 3 %, against nav's 45.6 %; issue 26).
   std::string sampling = "task";
-  // Steps at a gripper change (the step whose gripper command differs from the step before it in the same
-  // episode, and the step after it) are drawn `event_weight` times as often as the others (1: no weighting).
-  // Issue 26: a pick expert closes the gripper at the grasp point in about one step per demo, so under plain
-  // sampling the state "at the block, gripper open" was seen about 0.4 times in 15 000 x 32 draws; the policy
-  // learned the median there, "stay open", and hovered at the exact grasp point.
+  // Steps at a gripper change or a change of the expert's phase (the step whose gripper command or phase differs
+  // from the step before it in the same episode, and the step after it; event_steps) are drawn `event_weight` times as
+  // often as the others (1: no weighting). Issue 26: a pick expert closes the gripper at the grasp point in about one
+  // step per demo, so under plain sampling the state "at the block, gripper open" was seen about 0.4 times in 15 000 x
+  // 32 draws; the policy learned the median there, "stay open", and hovered at the exact grasp point.
   int event_weight = 1;
   // The forward passes: fp32, bf16 (autocast; weights, gradients and AdamW state stay fp32, the L1 loss is
   // taken in fp32) or auto (bf16 on CPUs that multiply bf16 natively, as owl idm train). The run keeps it in
@@ -92,12 +92,14 @@ void shift_image(const uint8_t* src, uint8_t* dst, int size, int dx, int dy);
 int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t steps, const std::string& sampling,
                     std::mt19937_64& rng);
 
-// TrainOptions::event_weight's steps: flags[i] is true when step i's gripper command differs from step i - 1's
-// (by more than half the normalised range) or step i - 1 is such a step, all within one episode. The step before
-// a change is not flagged: weighting it alike would keep the odds of "open" against "close" at the grasp point.
-// gripper[i] is step i's normalised gripper command, NaN for a task without a gripper; episode_end[i] is one
-// past the last step of step i's episode.
-std::vector<bool> gripper_change_steps(const std::vector<float>& gripper, const std::vector<int>& episode_end);
+// TrainOptions::event_weight's steps: flags[i] is true when, within one episode, step i's gripper command differs
+// from step i - 1's (by more than half the normalised range) or the expert's phase changes at step i (both known,
+// >= 0, and different), or step i - 1 is such a step. The step before a change is not flagged:
+// weighting it alike would keep the odds of "open" against "close" at the grasp point. gripper[i] is step i's
+// normalised gripper command, NaN for a task without a gripper; phase[i] the expert's phase (phases.npy), -1 when
+// unknown; episode_end[i] is one past the last step of step i's episode.
+std::vector<bool> event_steps(const std::vector<float>& gripper, const std::vector<int>& phase,
+                              const std::vector<int>& episode_end);
 
 // The draw lists of TrainOptions::event_weight: by_task with each flagged step repeated `weight` times in all.
 std::vector<std::vector<int64_t>> weight_steps(std::vector<std::vector<int64_t>> by_task,

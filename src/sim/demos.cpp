@@ -133,6 +133,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
     for (int k = options.shard; k < options.episodes; k += options.shards) {
       std::vector<uint8_t> images, images2;
       std::vector<float> proprio, actions;
+      std::vector<int32_t> phases;  // the expert's phase per step (-1: an expert without phases)
       uint64_t seed = episode_seed(options.seed, task_index(id), k);
       Rng noise(seed ^ 0xA5A5A5A55A5A5A5Aull);  // the episode's action noise
       EpisodeResult r = run_episode(
@@ -142,6 +143,7 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
             if (o.image2) images2.insert(images2.end(), o.image2->rgb.begin(), o.image2->rgb.end());
             proprio.insert(proprio.end(), o.proprio.begin(), o.proprio.end());
             actions.insert(actions.end(), a.begin(), a.end());
+            phases.push_back(policy->phase());
           },
           options.second_view,
           [&](std::vector<float>& a) {
@@ -168,6 +170,8 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
                 proprio.size() * sizeof(float));
       write_npy((ep / "actions.npy").string(), "<f4", {T, t.action_dim()}, actions.data(),
                 actions.size() * sizeof(float));
+      if (std::any_of(phases.begin(), phases.end(), [](int32_t p) { return p >= 0; }))
+        write_npy((ep / "phases.npy").string(), "<i4", {T}, phases.data(), phases.size() * sizeof(int32_t));
       nlohmann::json info = {
           {"task", id}, {"task_index", task_index(id)}, {"instruction", t.instruction}, {"episode", k}, {"seed", seed},
           {"steps", T}, {"success", r.success},         {"unstable", r.unstable},       {"path", rel}};

@@ -76,6 +76,10 @@ class Expert {
  public:
   virtual ~Expert() = default;
   virtual std::vector<float> act(const Env& env) = 0;
+  // The phase the last act() acted in (the place expert's above, descend, close, ...), or -1 for an expert
+  // without phases. owl sim demos records it per step (phases.npy), and owl sim train --event-weight draws the
+  // steps where it changes more often.
+  virtual int phase() const { return -1; }
 };
 
 struct StepResult {

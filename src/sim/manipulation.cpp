@@ -292,51 +292,73 @@ class StackEnv : public PlaceEnv {
 // and 4 / 5 mm it crept down in ever smaller steps, and a policy hovering just outside the threshold held the block
 // over the bin, or never closed on it.
 struct PlaceExpert : Expert {
-  enum Phase { kAbove, kDescend, kClose, kLift, kCarry, kLower, kOpen, kRetreat } phase = kAbove;
+  enum Phase { kAbove, kDescend, kClose, kLift, kCarry, kLower, kOpen, kRetreat } phase_ = kAbove;
   int wait = 0;
+  int phase() const override { return phase_; }
+  // The phase's exit conditions are checked before it acts, so the step that meets one already acts in the next
+  // phase. Before 2026-12-25 the step that met one still acted in the old phase: the first state within 8 mm of
+  // the grasp height was a "descend, open" step and the next a "close" one, and the first state over the bin a
+  // "carry" step; the policy given the whole state hovered there (docs/results/vapt-oracle.md).
+  void advance(const PlaceEnv& e) {
+    const Vec3 g = e.grip(), b = e.block(), d = e.destination();
+    const double carry_z = std::max(0.14, d[2] + 0.07);
+    const bool held = dist(g, b) < 0.03 && e.opening() < 0.045;
+    if ((phase_ == kLift || phase_ == kCarry || phase_ == kLower) && !held) phase_ = kAbove;
+    for (int k = 0; k < 8; ++k) {  // each phase at most once: the exits do not cycle within one state
+      const Phase was = phase_;
+      switch (phase_) {
+        case kAbove: {
+          const Vec3 t = above(e);
+          if (dist_xy(g, t) < 0.006 && std::abs(g[2] - t[2]) < 0.02) phase_ = kDescend;
+          break;
+        }
+        case kDescend:
+          if (dist_xy(g, b) > 0.015) phase_ = kAbove;
+          else if (std::abs(g[2] - (b[2] + 0.004)) < 0.008) phase_ = kClose, wait = 0;
+          break;
+        case kClose:
+          if (e.opening() < 0.045 || wait >= 12) phase_ = kLift;
+          break;
+        case kLift:
+          if (g[2] > carry_z - 0.01) phase_ = kCarry;
+          break;
+        case kCarry:
+          if (dist_xy(b, d) < 0.006) phase_ = kLower;
+          break;
+        case kLower:
+          if (b[2] < e.release_height() + 0.006) phase_ = kOpen, wait = 0;
+          break;
+        case kOpen:
+          if (e.opening() > 0.07 || wait >= 12) phase_ = kRetreat;
+          break;
+        case kRetreat: break;
+      }
+      if (phase_ == was || phase_ == kAbove) break;
+    }
+  }
+  static Vec3 above(const PlaceEnv& e) {
+    const Vec3 b = e.block();
+    return {b[0], b[1], std::max(b[2] + 0.07, 0.09)};
+  }
   std::vector<float> act(const Env& env) override {
     const auto& e = static_cast<const PlaceEnv&>(env);
-    Vec3 g = e.grip(), b = e.block(), d = e.destination();
+    advance(e);
+    const Vec3 g = e.grip(), b = e.block(), d = e.destination();
     const double carry_z = std::max(0.14, d[2] + 0.07);
-    bool held = dist(g, b) < 0.03 && e.opening() < 0.045;
-    if ((phase == kLift || phase == kCarry || phase == kLower) && !held) phase = kAbove;
-    switch (phase) {
+    switch (phase_) {
       case kAbove: {
-        Vec3 t = {b[0], b[1], std::max(b[2] + 0.07, 0.09)};
-        if (dist_xy(g, t) < 0.006 && std::abs(g[2] - t[2]) < 0.02) phase = kDescend;
+        Vec3 t = above(e);
         if (g[2] < t[2] - 0.02 && dist_xy(g, t) > 0.02) t = {g[0], g[1], t[2]};  // rise before travelling
         return move_to(g, t, -1.0f);
       }
-      case kDescend: {
-        Vec3 t = {b[0], b[1], b[2] + 0.004};
-        if (dist_xy(g, b) > 0.015) phase = kAbove;
-        if (std::abs(g[2] - t[2]) < 0.008) phase = kClose, wait = 0;
-        return move_to(g, t, -1.0f);
-      }
-      case kClose:
-        if (!(e.opening() < 0.045 || ++wait >= 12)) return move_to(g, g, 1.0f);
-        phase = kLift;
-        [[fallthrough]];
-      case kLift: {
-        Vec3 t = {g[0], g[1], carry_z};
-        if (g[2] > carry_z - 0.01) phase = kCarry;
-        return move_to(g, t, 1.0f);
-      }
-      case kCarry: {
-        // Steer the block (not the gripper) over the destination.
-        Vec3 t = {g[0] + d[0] - b[0], g[1] + d[1] - b[1], carry_z};
-        if (dist_xy(b, d) < 0.006) phase = kLower;
-        return move_to(g, t, 1.0f, 0.8);
-      }
-      case kLower: {
-        Vec3 t = {g[0] + d[0] - b[0], g[1] + d[1] - b[1], g[2] + (e.release_height() - b[2])};
-        if (b[2] < e.release_height() + 0.006) phase = kOpen, wait = 0;
-        return move_to(g, t, 1.0f);
-      }
-      case kOpen:
-        if (!(e.opening() > 0.07 || ++wait >= 12)) return move_to(g, g, -1.0f);
-        phase = kRetreat;
-        [[fallthrough]];
+      case kDescend: return move_to(g, {b[0], b[1], b[2] + 0.004}, -1.0f);
+      case kClose: ++wait; return move_to(g, g, 1.0f);
+      case kLift: return move_to(g, {g[0], g[1], carry_z}, 1.0f);
+      case kCarry:  // steer the block (not the gripper) over the destination
+        return move_to(g, {g[0] + d[0] - b[0], g[1] + d[1] - b[1], carry_z}, 1.0f, 0.8);
+      case kLower:
+        return move_to(g, {g[0] + d[0] - b[0], g[1] + d[1] - b[1], g[2] + (e.release_height() - b[2])}, 1.0f);
+      case kOpen: ++wait; return move_to(g, g, -1.0f);
       case kRetreat: return move_to(g, {g[0], g[1], carry_z}, -1.0f, 0.5);
     }
     return move_to(g, g, -1.0f);

@@ -19,6 +19,7 @@ class ExpertPolicy : public Policy {
   bool wants_images() const override { return false; }
   void reset(const Env& env) override { expert_ = env.make_expert(); }
   std::vector<float> act(const Observation& obs) override { return expert_->act(*obs.env); }
+  int phase() const override { return expert_ ? expert_->phase() : -1; }
 
  private:
   std::unique_ptr<Expert> expert_;

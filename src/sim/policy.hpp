@@ -51,6 +51,8 @@ class Policy {
   virtual void set_execute(int steps) { (void)steps; }
   virtual void reset(const Env& env) = 0;  // a new episode begins
   virtual std::vector<float> act(const Observation& obs) = 0;
+  // The scripted expert's phase after the last act() (Expert::phase); -1 for every other policy.
+  virtual int phase() const { return -1; }
 };
 
 // "expert" (the scripted expert), "random" (uniform actions, seeded per episode), "noop" (zeros; the

@@ -42,19 +42,27 @@ TEST(PolicySampling, TaskBalancedByDefaultUniformOnRequest) {
 }
 
 // Issue 26: a pick expert closes the gripper in about one step per demo, so the policy never learned to close at
-// the grasp point; --event-weight W draws the step of each gripper change and the step after it W times as often.
-TEST(PolicySampling, GripperChangesAndTheStepAfterThemAreDrawnMoreOften) {
+// the grasp point; --event-weight W draws the step of each gripper change or expert phase change, and the step
+// after it, W times as often.
+TEST(PolicySampling, GripperAndPhaseChangesAndTheStepAfterThemAreDrawnMoreOften) {
   const float nan = std::nanf("");
   // episode 0 (steps 0-5): open, open, close, close, open, open; episode 1 (6-8) starts closed after an open end
   // (no change across episodes); episode 2 (9-10): no gripper (nav).
   const std::vector<float> g = {-1, -1, 1, 1, -1, -1, 1, 1, 1, nan, nan};
   const std::vector<int> end = {6, 6, 6, 6, 6, 6, 9, 9, 9, 11, 11};
-  const auto flags = policy::gripper_change_steps(g, end);
+  const std::vector<int> none(g.size(), -1);
+  const auto flags = policy::event_steps(g, none, end);
   const std::vector<bool> want = {false, false, true, true, true, true, false, false, false, false, false};
   EXPECT_EQ(flags, want);
   // a change on an episode's last step flags no step of the next one
-  EXPECT_EQ(policy::gripper_change_steps({-1, 1, 1}, {2, 2, 3}), (std::vector<bool>{false, true, false}));
-  EXPECT_EQ(policy::gripper_change_steps({}, {}), std::vector<bool>{});
+  EXPECT_EQ(policy::event_steps({-1, 1, 1}, {-1, -1, -1}, {2, 2, 3}), (std::vector<bool>{false, true, false}));
+  EXPECT_EQ(policy::event_steps({}, {}, {}), std::vector<bool>{});
+  // the expert's phase: a change within an episode (steps 7, 8 of episode 1, steps 9, 10: nav with phases) flags
+  // it and the next step; a new episode's first phase, and -1 (no phase), flag nothing
+  const std::vector<int> phase = {0, 0, 0, 0, 0, 0, 3, 4, 4, 1, 2};
+  EXPECT_EQ(policy::event_steps(g, phase, end),
+            (std::vector<bool>{false, false, true, true, true, true, false, true, true, false, true}));
+  EXPECT_EQ(policy::event_steps({nan, nan, nan}, {-1, 2, -1}, {3, 3, 3}), (std::vector<bool>{false, false, false}));
 
   std::vector<std::vector<int64_t>> by_task = {{0, 1, 2, 3, 4, 5, 6, 7, 8}, {9, 10}};
   const auto same = policy::weight_steps(by_task, flags, 1);

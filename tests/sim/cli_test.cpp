@@ -80,6 +80,7 @@ for p in sorted(glob.glob(os.path.join(root, "*", "episodes-*.jsonl"))):
         assert np.all(np.abs(act) <= 1.0) and e["success"]
         assert img.std() > 1.0
         assert json.load(open(os.path.join(d, "episode.json")))["seed"] == e["seed"]
+        assert not os.path.exists(os.path.join(d, "phases.npy"))  # reach's and nav's experts have no phases
 assert sorted(eps["reach"]) == [0, 1, 2], eps
 assert eps["nav"] == [0], eps
 print("ok")
@@ -154,6 +155,11 @@ for k in range(3):
     n = min(len(pc), len(pn))
     moved = max(moved, float(np.abs(pc[:n, :3] - pn[:n, :3]).max()))
     assert set(np.unique(an[:, 3])) <= {-1.0, 1.0}, np.unique(an[:, 3])
+    # the expert's phase per step (phases.npy): above .. retreat, closing with the gripper command +1
+    ph = np.load(os.path.join(noisy, ep, "phases.npy"))
+    assert ph.dtype == np.int32 and ph.shape == (len(an),), (ph.dtype, ph.shape)
+    assert set(np.unique(ph)) == set(range(8)), np.unique(ph)
+    assert np.all(an[ph == 2, 3] == 1.0) and np.all(an[ph <= 1, 3] == -1.0)
     assert np.all(np.abs(an) <= 1.0)
 assert moved > 0.005, moved  # the noisy states left the clean path (metres)
 print("ok", moved)

@@ -4,6 +4,7 @@
 #include "sim/policy.hpp"
 #include "sim/render.hpp"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -230,8 +231,12 @@ TEST_P(PerTask, OracleObjectAppendsTheMovedBlocksPositionAfterTheGoal) {
     env->step(expert->act(*env));
   }
   EXPECT_TRUE(env->success());
-  if (moves_block) EXPECT_GT(object_xs.size(), 5u) << "the block moves as the expert solves the task";
-  if (GetParam() == "pick_place" || GetParam() == "stack") EXPECT_GT(max_z, 0.05) << "the block was lifted";
+  if (moves_block) {
+    EXPECT_GT(object_xs.size(), 5u) << "the block moves as the expert solves the task";
+  }
+  if (GetParam() == "pick_place" || GetParam() == "stack") {
+    EXPECT_GT(max_z, 0.05) << "the block was lifted";
+  }
 }
 
 TEST_P(PerTask, ExpertDoesNotWaitInAStateAndThenLeaveIt) {
@@ -276,6 +281,46 @@ TEST_P(PerTask, ExpertDoesNotWaitInAStateAndThenLeaveIt) {
     EXPECT_TRUE(env->success()) << "seed " << seed;
   }
   EXPECT_EQ(waits, 0) << first;
+}
+
+TEST_P(PerTask, ExpertsPhaseIsThePhaseItActedIn) {
+  // Issue 26: the step whose state meets a phase's exit condition acts in the next phase. The place expert used to
+  // act one more step in the old phase there: its first state within 8 mm of the grasp height was a "descend,
+  // open" step, and its first state over the bin a "carry" one, so a policy given the whole state hovered at both.
+  // Expert::phase() (recorded as phases.npy by owl sim demos) names the phase of the action just returned, checked
+  // here against what the action does: closing and opening hold the arm still with the gripper command of the
+  // phase, the approach keeps the gripper open, lowering starts down. Experts without phases say -1.
+  const bool place = GetParam() == "pick_place" || GetParam() == "stack";
+  auto env = sim::make_env(GetParam());
+  std::map<int, int> seen;
+  std::string bad;
+  for (uint64_t seed : {0, 1, 2, 3, 4, 5}) {
+    env->reset(seed);
+    auto expert = env->make_expert();
+    int last = -2;
+    while (!env->done()) {
+      const std::vector<float> a = expert->act(*env);
+      const int p = expert->phase();
+      ++seen[p];
+      const bool still = std::abs(a[0]) + std::abs(a[1]) + std::abs(a[2]) == 0;
+      const bool ok = !place                ? p == -1
+                      : p == 0 || p == 1    ? a[3] == -1.0f                 // above, descend: open
+                      : p == 2              ? a[3] == 1.0f && still         // close
+                      : p == 5 && last != 5 ? a[3] == 1.0f && a[2] < -0.3f  // the first lowering step
+                      : p == 6              ? a[3] == -1.0f && still        // open
+                                            : p >= 0 && p <= 7;
+      if (!ok && bad.empty())
+        bad = fmt::format("seed {} step {}: phase {} (previous {}) with action {:.2f} {:.2f} {:.2f} {:.2f}", seed,
+                          env->steps(), p, last, a[0], a[1], a[2], a[3]);
+      last = p;
+      env->step(a);
+    }
+    EXPECT_TRUE(env->success()) << "seed " << seed;
+  }
+  EXPECT_EQ(bad, "");
+  if (place) {
+    for (int p : {0, 1, 2, 3, 4, 5, 6, 7}) EXPECT_GT(seen[p], 0) << "phase " << p << " never seen";
+  }
 }
 
 TEST_P(PerTask, NoopAndRandomPoliciesFail) {
