@@ -65,8 +65,8 @@ static owl::Command train_cmd{
                      "step; tasks with short episodes are then rare)")
           ->capture_default_str();
       app.add_option("--event-weight", o->event_weight,
-                     "draw the steps at a gripper change (and their neighbours) N times as often (1..1000; 1: "
-                     "none): a pick expert closes in about one step per demo")
+                     "draw each step where the gripper command or the expert's phase (phases.npy) changes N times "
+                     "as often (1..1000; 1: none): a pick expert closes in about one step per demo")
           ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();

@@ -616,16 +616,11 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
 std::vector<bool> event_steps(const std::vector<float>& gripper, const std::vector<int>& phase,
                               const std::vector<int>& episode_end) {
   const size_t n = gripper.size();
-  std::vector<bool> change(n, false), flags(n, false);
+  std::vector<bool> flags(n, false);
   for (size_t i = 1; i < n; ++i)
-    change[i] = episode_end[i] == episode_end[i - 1] &&
-                (std::abs(gripper[i] - gripper[i - 1]) > 1.0f ||
-                 (phase[i] >= 0 && phase[i - 1] >= 0 && phase[i] != phase[i - 1]));
-  for (size_t i = 0; i < n; ++i) {
-    if (!change[i]) continue;
-    flags[i] = true;
-    if (i + 1 < n && episode_end[i + 1] == episode_end[i]) flags[i + 1] = true;
-  }
+    flags[i] = episode_end[i] == episode_end[i - 1] &&
+               (std::abs(gripper[i] - gripper[i - 1]) > 1.0f ||
+                (phase[i] >= 0 && phase[i - 1] >= 0 && phase[i] != phase[i - 1]));
   return flags;
 }
 

@@ -49,7 +49,7 @@ struct TrainOptions {
   // 11 780 demo steps, 3 %, against nav's 45.6 %; issue 26).
   std::string sampling = "task";
   // Steps at a gripper change or a change of the expert's phase (the step whose gripper command or phase differs
-  // from the step before it in the same episode, and the step after it; event_steps) are drawn `event_weight` times as
+  // from the step before it in the same episode; event_steps) are drawn `event_weight` times as
   // often as the others (1: no weighting). Issue 26: a pick expert closes the gripper at the grasp point in about one
   // step per demo, so under plain sampling the state "at the block, gripper open" was seen about 0.4 times in 15 000 x
   // 32 draws; the policy learned the median there, "stay open", and hovered at the exact grasp point.
@@ -94,10 +94,10 @@ int64_t sample_step(const std::vector<std::vector<int64_t>>& by_task, int64_t st
 
 // TrainOptions::event_weight's steps: flags[i] is true when, within one episode, step i's gripper command differs
 // from step i - 1's (by more than half the normalised range) or the expert's phase changes at step i (both known,
-// >= 0, and different), or step i - 1 is such a step. The step before a change is not flagged:
-// weighting it alike would keep the odds of "open" against "close" at the grasp point. gripper[i] is step i's
-// normalised gripper command, NaN for a task without a gripper; phase[i] the expert's phase (phases.npy), -1 when
-// unknown; episode_end[i] is one past the last step of step i's episode.
+// >= 0, and different). gripper[i] is step i's normalised gripper command, NaN for a task without a gripper;
+// phase[i] the expert's phase (phases.npy), -1 when unknown; episode_end[i] is one past the last step of step i's
+// episode. Only the step of the change: with the step after it flagged as well, 27 % of the pick and stack demo
+// steps were flagged, so at weight 10 they took 79 % of those tasks' draws.
 std::vector<bool> event_steps(const std::vector<float>& gripper, const std::vector<int>& phase,
                               const std::vector<int>& episode_end);
 

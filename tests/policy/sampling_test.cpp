@@ -42,9 +42,8 @@ TEST(PolicySampling, TaskBalancedByDefaultUniformOnRequest) {
 }
 
 // Issue 26: a pick expert closes the gripper in about one step per demo, so the policy never learned to close at
-// the grasp point; --event-weight W draws the step of each gripper change or expert phase change, and the step
-// after it, W times as often.
-TEST(PolicySampling, GripperAndPhaseChangesAndTheStepAfterThemAreDrawnMoreOften) {
+// the grasp point; --event-weight W draws the step of each gripper change or expert phase change W times as often.
+TEST(PolicySampling, GripperAndPhaseChangesAreDrawnMoreOften) {
   const float nan = std::nanf("");
   // episode 0 (steps 0-5): open, open, close, close, open, open; episode 1 (6-8) starts closed after an open end
   // (no change across episodes); episode 2 (9-10): no gripper (nav).
@@ -52,16 +51,17 @@ TEST(PolicySampling, GripperAndPhaseChangesAndTheStepAfterThemAreDrawnMoreOften)
   const std::vector<int> end = {6, 6, 6, 6, 6, 6, 9, 9, 9, 11, 11};
   const std::vector<int> none(g.size(), -1);
   const auto flags = policy::event_steps(g, none, end);
-  const std::vector<bool> want = {false, false, true, true, true, true, false, false, false, false, false};
+  const std::vector<bool> want = {false, false, true, false, true, false, false, false, false, false, false};
   EXPECT_EQ(flags, want);
   // a change on an episode's last step flags no step of the next one
   EXPECT_EQ(policy::event_steps({-1, 1, 1}, {-1, -1, -1}, {2, 2, 3}), (std::vector<bool>{false, true, false}));
+  EXPECT_EQ(policy::event_steps({-1, -1, 1}, {-1, -1, -1}, {2, 2, 3}), (std::vector<bool>{false, false, false}));
   EXPECT_EQ(policy::event_steps({}, {}, {}), std::vector<bool>{});
-  // the expert's phase: a change within an episode (steps 7, 8 of episode 1, steps 9, 10: nav with phases) flags
-  // it and the next step; a new episode's first phase, and -1 (no phase), flag nothing
+  // the expert's phase: a change within an episode (step 7 of episode 1, step 10 of episode 2) flags that step; a
+  // new episode's first phase, and -1 (no phase), flag nothing
   const std::vector<int> phase = {0, 0, 0, 0, 0, 0, 3, 4, 4, 1, 2};
   EXPECT_EQ(policy::event_steps(g, phase, end),
-            (std::vector<bool>{false, false, true, true, true, true, false, true, true, false, true}));
+            (std::vector<bool>{false, false, true, false, true, false, false, true, false, false, true}));
   EXPECT_EQ(policy::event_steps({nan, nan, nan}, {-1, 2, -1}, {3, 3, 3}), (std::vector<bool>{false, false, false}));
 
   std::vector<std::vector<int64_t>> by_task = {{0, 1, 2, 3, 4, 5, 6, 7, 8}, {9, 10}};
@@ -69,15 +69,15 @@ TEST(PolicySampling, GripperAndPhaseChangesAndTheStepAfterThemAreDrawnMoreOften)
   EXPECT_EQ(same, by_task);
   const auto w = policy::weight_steps(by_task, flags, 10);
   ASSERT_EQ(w.size(), 2u);
-  EXPECT_EQ(w[0].size(), 9u + 4 * 9);  // four flagged steps, each nine more times
+  EXPECT_EQ(w[0].size(), 9u + 2 * 9);  // two flagged steps, each nine more times
   EXPECT_EQ(w[1], by_task[1]);
   std::mt19937_64 rng(3);
   std::map<int64_t, int> count;
   const int draws = 40000;
   for (int k = 0; k < draws; ++k) ++count[policy::sample_step(w, 11, "task", rng)];
-  // task 0 gets half the draws: a flagged step 10/45 of them, another 1/45; task 1's steps a quarter each
-  EXPECT_NEAR(double(count[2]) / draws, 0.5 * 10 / 45, 0.01);
-  EXPECT_NEAR(double(count[0]) / draws, 0.5 * 1 / 45, 0.004);
+  // task 0 gets half the draws: a flagged step 10/27 of them, another 1/27; task 1's steps a quarter each
+  EXPECT_NEAR(double(count[2]) / draws, 0.5 * 10 / 27, 0.01);
+  EXPECT_NEAR(double(count[3]) / draws, 0.5 * 1 / 27, 0.005);
   EXPECT_NEAR(double(count[9]) / draws, 0.25, 0.01);
 
   policy::TrainOptions o;
