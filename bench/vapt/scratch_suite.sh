@@ -12,10 +12,11 @@
 # and the moved block in proprio, to see whether what fails is the camera). BACKBONE=state16 is a 16 px micro
 # vision (the frames barely matter with ORACLE=state) under a 128-wide LM of two layers, lr 1e-3. NOISE (0):
 # owl sim demos --noise, the executed actions' noise (the demos record the expert's own actions). EVENT (1):
-# owl sim train --event-weight, how much more often the steps at a gripper change are drawn.
+# owl sim train --event-weight, how much more often the steps at a gripper or expert-phase change are drawn. SEED (0):
+# owl sim train --seed (initialisation and sampling; the demos and evaluation episodes stay the same).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,15p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,16p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -29,6 +30,7 @@ SIZE="${SIZE:-64}"
 ORACLE="${ORACLE:-}"
 NOISE="${NOISE:-0}"
 EVENT="${EVENT:-1}"
+SEED="${SEED:-0}"
 case "$ORACLE" in
   "") oracle=() ;;
   goal) oracle=(--oracle-goal) ;;
@@ -70,7 +72,7 @@ EOF
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
-  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT"
+  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
   "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" --noise "$NOISE" -q -o demos
@@ -81,7 +83,7 @@ if [ ! -f run/policy.pt ]; then
   resume=()  # an interrupted training (Ctrl-C, SIGTERM, the end of a session) continues from its checkpoint
   [ ! -f run/train_state.json ] || resume=(--resume)
   "$OWL" sim train demos -o run --backbone "$spec" --steps "$STEPS" --batch "$BATCH" --lr "$LR" --chunk "$CHUNK" \
-    --schedule cosine --warmup "$WARMUP" --event-weight "$EVENT" --seed 0 --threads "$THREADS" "${resume[@]}" 2>>train.log | tail -1
+    --schedule cosine --warmup "$WARMUP" --event-weight "$EVENT" --seed "$SEED" --threads "$THREADS" "${resume[@]}" 2>>train.log | tail -1
   echo "train: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f eval.json ]; then
