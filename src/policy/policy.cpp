@@ -760,12 +760,15 @@ TrainSummary train(const TrainOptions& o) {
   for (int64_t i = 0; i < N; ++i) by_task[static_cast<size_t>(d.task[static_cast<size_t>(i)])].push_back(i);
   std::string sampling = o.sampling;
   if (o.event_weight > 1) {
-    std::vector<float> gripper(static_cast<size_t>(N), std::nanf(""));
-    for (int64_t i = 0; i < N; ++i) {
-      const auto& names = sim::tasks()[static_cast<size_t>(d.task[static_cast<size_t>(i)])].action_names;
-      const auto at = std::find(names.begin(), names.end(), "gripper");
-      if (at != names.end()) gripper[static_cast<size_t>(i)] = d.actions[i * kAmax + (at - names.begin())];
+    std::vector<int> gripper_dim;  // per task: the gripper's action index, -1 without one
+    for (const auto& t : sim::tasks()) {
+      const auto at = std::find(t.action_names.begin(), t.action_names.end(), "gripper");
+      gripper_dim.push_back(at == t.action_names.end() ? -1 : static_cast<int>(at - t.action_names.begin()));
     }
+    std::vector<float> gripper(static_cast<size_t>(N), std::nanf(""));
+    for (int64_t i = 0; i < N; ++i)
+      if (const int g = gripper_dim[static_cast<size_t>(d.task[static_cast<size_t>(i)])]; g >= 0)
+        gripper[static_cast<size_t>(i)] = d.actions[i * kAmax + g];
     if (sampling == "uniform") {  // one list of all steps, drawn from uniformly
       std::vector<int64_t> all(static_cast<size_t>(N));
       std::iota(all.begin(), all.end(), 0);

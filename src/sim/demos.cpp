@@ -149,11 +149,8 @@ DemoSummary write_demos(const std::string& dir, const DemoOptions& options) {
           [&](std::vector<float>& a) {
             if (!(options.action_noise > 0)) return;
             const size_t moves = t.family == "manipulation" ? 3 : a.size();  // the arm's gripper stays the expert's
-            for (size_t i = 0; i < moves && i < a.size(); ++i) {
-              const double u1 = std::max(noise.uniform(), 1e-300), u2 = noise.uniform();
-              const double g = std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
-              a[i] = static_cast<float>(std::clamp(a[i] + options.action_noise * g, -1.0, 1.0));
-            }
+            for (size_t i = 0; i < moves && i < a.size(); ++i)
+              a[i] = static_cast<float>(std::clamp(a[i] + options.action_noise * noise.normal(), -1.0, 1.0));
           });
       ++done;
       if (options.on_episode) options.on_episode(id, done, total, r.success);

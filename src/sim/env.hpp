@@ -15,7 +15,9 @@
 
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -176,6 +178,11 @@ class Rng {
   uint64_t next() { return mix(s_ += 0x9E3779B97F4A7C15ull); }
   double uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
   double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
+  // A standard normal draw (Box-Muller from two uniform draws).
+  double normal() {
+    const double u1 = std::max(uniform(), 1e-300), u2 = uniform();
+    return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+  }
 
  private:
   static uint64_t mix(uint64_t z) {

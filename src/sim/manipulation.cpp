@@ -301,7 +301,7 @@ struct PlaceExpert : Expert {
   // "carry" step; the policy given the whole state hovered there (docs/results/vapt-oracle.md).
   void advance(const PlaceEnv& e) {
     const Vec3 g = e.grip(), b = e.block(), d = e.destination();
-    const double carry_z = std::max(0.14, d[2] + 0.07);
+    const double carry_z = carry_height(e);
     const bool held = dist(g, b) < 0.03 && e.opening() < 0.045;
     if ((phase_ == kLift || phase_ == kCarry || phase_ == kLower) && !held) phase_ = kAbove;
     for (int k = 0; k < 8; ++k) {  // each phase at most once: the exits do not cycle within one state
@@ -336,6 +336,7 @@ struct PlaceExpert : Expert {
       if (phase_ == was || phase_ == kAbove) break;
     }
   }
+  static double carry_height(const PlaceEnv& e) { return std::max(0.14, e.destination()[2] + 0.07); }
   static Vec3 above(const PlaceEnv& e) {
     const Vec3 b = e.block();
     return {b[0], b[1], std::max(b[2] + 0.07, 0.09)};
@@ -344,7 +345,7 @@ struct PlaceExpert : Expert {
     const auto& e = static_cast<const PlaceEnv&>(env);
     advance(e);
     const Vec3 g = e.grip(), b = e.block(), d = e.destination();
-    const double carry_z = std::max(0.14, d[2] + 0.07);
+    const double carry_z = carry_height(e);
     switch (phase_) {
       case kAbove: {
         Vec3 t = above(e);
