@@ -14,13 +14,23 @@ Every step's outputs are cached under the run directory (OUT/done/*.json markers
 where it stopped; --report-only rewrites the report from what is done.
 
   bench/vapt/experiment.py [--config bench/vapt/experiment.json] [--idm-experiment DIR] [--plan] [--out DIR]
+  bench/vapt/experiment.py --config bench/vapt/experiment-suite.json --corpus GIDM_OUT --pl-corpus CORPUS
   bench/vapt/experiment.py --smoke --idm-experiment DIR --out /tmp/v --report /tmp/v/vapt.md
 
---idm-experiment names the run directory of bench/idm/experiment.py (default build/experiments/full): its generalist
-is the `vapt` backbone, its training games' FSL datasets are Stage B's data, and its unseen games' recorded videos
-are the unlabeled gameplay of Stage A. Python 3 standard library only.
+Where the pretrained IDM comes from, one of:
+  --idm-experiment DIR  the run directory of bench/idm/experiment.py (default build/experiments/full): its generalist
+                        is the `vapt` backbone, its training games' FSL datasets are Stage B's data, and its unseen
+                        games' recorded videos are the unlabeled gameplay of Stage A.
+  --corpus DIR          the output folder of bench/idm/gidm_corpus.sh: DIR/run is the `vapt` backbone (trained with
+                        the config's pretrain.config, which Stage A and B also use) and DIR/fsl-train is Stage B's
+                        data; --pl-corpus names an `owl corpus record` folder (games the IDM never saw) whose
+                        videos are Stage A's unlabeled gameplay.
+--only NAME[,NAME] fine-tunes and evaluates only those policy runs (e.g. scratch-s2), so that two invocations on the
+same OUT can share the cores; the shared steps (demos, pseudo-labels, Stage A/B) run under a lock, once.
+Python 3 standard library only.
 """
 import argparse
+import fcntl
 import glob
 import importlib.util
 import json
@@ -40,9 +50,16 @@ DEFAULTS = {
     "name": "full",
     "demos": {"episodes": 50, "size": 64, "seed": 0},
     "starts": ["scratch", "vapt", "vapt-pl"],
+    # corpus / pl_corpus / config: the --corpus mode (see the docstring); stage_*_epochs replace stage_*_steps when
+    # set; threads: owl idm train --threads (0: its default)
     "pretrain": {"model": None, "pl_seconds": 30, "pl_mode": "fast", "stage_a_steps": 100, "stage_b_steps": 100,
-                 "micro_batch": 2, "seed": 42},
-    "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0},
+                 "stage_a_epochs": None, "stage_b_epochs": None, "micro_batch": 2, "grad_accum": 1, "seed": 42,
+                 "corpus": None, "pl_corpus": None, "config": None, "threads": 0},
+    # backbone: scratch's architecture (owl sim train --backbone; a path relative to the repository, or a preset);
+    # the vapt starts take their IDM's, so the two must be the same network. schedule / warmup / event_weight:
+    # owl sim train's options (None: its defaults).
+    "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0, "backbone": None,
+                 "schedule": None, "warmup": None, "event_weight": None},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
     # measured on the 2-core VM (2026-12-16), the full run: owl sim train 1000 steps at batch 32 from gen-t100-s100 (0.72 s a
@@ -56,6 +73,14 @@ class Plan:
     def __init__(self, cfg, idm_exp):
         self.cfg = cfg
         self.idm_exp = idm_exp
+        self.corpus = cfg["pretrain"].get("corpus")
+        self.runs = {}  # policy run name -> (start, seed)
+        for s in cfg["starts"]:
+            for seed in cfg["finetune"]["seeds"]:
+                self.runs["%s-s%d" % (s, seed)] = (s, seed)
+        if self.corpus:
+            self.corpus_plan(cfg)
+            return
         ex_cfg = X.load_json(os.path.join(idm_exp, "config.json")) if idm_exp else None
         self.ex_cfg = ex_cfg
         pre = cfg["pretrain"]
@@ -67,6 +92,7 @@ class Plan:
         self.split = split
         tau = ex_cfg["main_tau"] if ex_cfg else 100
         self.tau = tau
+        self.fsl_args = (ex_cfg["data"]["image_tokens"], ex_cfg["data"]["seq_len"]) if ex_cfg else None
         self.fsl = []
         self.pl_videos = []
         if split:
@@ -77,10 +103,30 @@ class Plan:
                 for e in split["games"][g]["train"] + split["games"][g]["test"]:
                     if eps.get(e, {}).get("mkv") and eps[e]["mkv"] not in self.pl_videos:
                         self.pl_videos.append(eps[e]["mkv"])
-        self.runs = {}  # policy run name -> (start, seed)
-        for s in cfg["starts"]:
-            for seed in cfg["finetune"]["seeds"]:
-                self.runs["%s-s%d" % (s, seed)] = (s, seed)
+
+    def corpus_plan(self, cfg):
+        """--corpus: the IDM of bench/idm/gidm_corpus.sh's OUT/run, Stage B on OUT/fsl-train, Stage A on the videos
+        of --pl-corpus."""
+        pre = cfg["pretrain"]
+        c = os.path.abspath(self.corpus)
+        self.ex_cfg = None
+        self.model = pre["model"] or os.path.join(c, "run")
+        self.idm_run = self.model if os.path.isabs(self.model) else os.path.join(c, self.model)
+        self.fsl = [os.path.join(c, "fsl-train")]
+        meta = X.load_json(os.path.join(self.fsl[0], "meta.json"))
+        if not meta:
+            raise SystemExit("--corpus %s: no fsl-train/meta.json (run bench/idm/gidm_corpus.sh first)" % c)
+        self.tau = int(round(meta["config"]["tau_ns"] / 1e6))
+        self.fsl_args = (meta["config"]["image"]["length"], meta["seq_len"])
+        self.pl_videos = []
+        if pre.get("pl_corpus"):
+            pc = os.path.abspath(pre["pl_corpus"])
+            man = X.load_json(os.path.join(pc, "manifest.json"))
+            if not man:
+                raise SystemExit("--pl-corpus %s: no manifest.json (an owl corpus record folder)" % pc)
+            for e in man["episodes"]:
+                if e.get("status") == "ok" and e.get("files", {}).get("mkv"):
+                    self.pl_videos.append(os.path.join(pc, e["files"]["mkv"]))
 
     def estimate(self):
         e, c = self.cfg["estimate"], self.cfg
@@ -105,19 +151,71 @@ def start_init(out, plan, start):
     return os.path.join(out, "idm", "pl-b")
 
 
-def run_all(cfg, plan, R, out):
+def run_all(cfg, plan, R, out, only=None):
     d, ft, pre = cfg["demos"], cfg["finetune"], cfg["pretrain"]
+    os.makedirs(out, exist_ok=True)
+    lock = open(os.path.join(out, "shared.lock"), "w")
+    fcntl.flock(lock, fcntl.LOCK_EX)  # another invocation on OUT (--only) may be running the shared steps
+    selected = [st for n, (st, _) in plan.runs.items() if not only or n in only]
+    shared_steps(cfg, plan, R, out, [st for st in cfg["starts"] if st in selected])
+    fcntl.flock(lock, fcntl.LOCK_UN)
+    demos = os.path.join(out, "demos")
+    os.makedirs(os.path.join(out, "eval"), exist_ok=True)
+    for name, (start, seed) in plan.runs.items():
+        if only and name not in only:
+            continue
+        run = os.path.join(out, "policy", name)
+        args = ["sim", "train", demos, "-o", run, "--init", start_init(out, plan, start), "--steps", ft["steps"],
+                "--batch", ft["batch"], "--lr", ft["lr"], "--chunk", ft["chunk"], "--seed", seed]
+        if start == "scratch" and ft.get("backbone"):
+            b = ft["backbone"]
+            args += ["--backbone", b if b in ("tiny", "small") or os.path.isabs(b) else os.path.join(ROOT, b)]
+        for key, opt in (("schedule", "--schedule"), ("warmup", "--warmup"), ("event_weight", "--event-weight")):
+            if ft.get(key) is not None:
+                args += [opt, ft[key]]
+        if ft.get("threads"):
+            args += ["--threads", ft["threads"]]
+        if os.path.exists(os.path.join(run, "train_state.json")) and not os.path.exists(
+                os.path.join(run, "policy.pt")):
+            args += ["--resume"]  # an interrupted run continues from its last checkpoint
+        adopt(R, "train-" + name, args, os.path.join(run, "policy.pt"))
+        R.step("train-" + name, args, check_output=os.path.join(run, "policy.pt"))
+        ev_args = ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed", cfg["eval"]["seed"], "-q",
+                   "--json", os.path.join(out, "eval", name + ".json")]
+        adopt(R, "eval-" + name, ev_args, os.path.join(out, "eval", name + ".json"))
+        R.step("eval-" + name, ev_args, check_output=os.path.join(out, "eval", name + ".json"))
+        # Rollout videos for viewing (the policy camera): the first episode of each task, the same seeds as above.
+        R.step("videos-" + name, ["sim", "eval", "--policy", run, "-k", 1, "--seed", cfg["eval"]["seed"], "-q",
+                                  "--videos", os.path.join(out, "videos", name), "--video-episodes", 1])
+
+
+def adopt(R, key, args, output):
+    """A step whose output is already there without its marker (a run made by the same command elsewhere, e.g. by
+    bench/vapt/scratch_suite.sh, linked into OUT by hand) is marked done as reused instead of being rerun over it."""
+    if R.done(key) is None and os.path.exists(output):
+        with open(R.marker(key), "w") as f:
+            json.dump({"key": key, "cmd": "owl " + " ".join(str(a) for a in args), "rc": 0, "wall_s": 0,
+                       "reused": os.path.realpath(output), "finished": X.now_utc()}, f)
+
+
+def shared_steps(cfg, plan, R, out, starts):
+    """The demos, and the pretraining the runs of these starts need."""
+    d, pre = cfg["demos"], cfg["pretrain"]
     demos = os.path.join(out, "demos")
     R.step("demos", ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q",
                      "-o", demos], check_output=os.path.join(demos, "dataset.json"))
-    needs_idm = any(s != "scratch" for s in cfg["starts"])
+    needs_idm = any(s != "scratch" for s in starts)
     if needs_idm and not (plan.idm_run and os.path.exists(os.path.join(plan.idm_run, "config.json"))):
-        raise SystemExit("the vapt starts need a trained IDM: run bench/idm/experiment.py first or give "
-                         "--idm-experiment DIR (looked for %s)" % plan.idm_run)
-    if "vapt-pl" in cfg["starts"]:
+        raise SystemExit("the vapt starts need a trained IDM: run bench/idm/experiment.py (or, with --corpus, "
+                         "bench/idm/gidm_corpus.sh) first (looked for %s/config.json)" % plan.idm_run)
+    if needs_idm and not os.path.exists(os.path.join(plan.idm_run, "model.safetensors")):
+        raise SystemExit("%s has no model.safetensors: its training has not finished (rerun the script that trains "
+                         "it to resume it)" % plan.idm_run)
+    if "vapt-pl" in starts:
         if not plan.pl_videos or not plan.fsl:
-            raise SystemExit("vapt-pl needs the IDM experiment's unseen-game videos and training-game FSL datasets "
-                             "(%s/split.json)" % plan.idm_exp)
+            raise SystemExit("vapt-pl needs unlabeled gameplay videos and the IDM's FSL training data: %s" % (
+                "give --pl-corpus (an owl corpus record folder)" if plan.corpus else
+                "the IDM experiment's unseen games and training games (%s/split.json)" % plan.idm_exp))
         labels = os.path.join(out, "pl", "labels")
         R.step("pl-label", ["idm", "label"] + plan.pl_videos + ["--model", plan.idm_run, "-o", labels, "--mode",
                                                                  pre["pl_mode"], "--max-duration", pre["pl_seconds"],
@@ -126,33 +224,28 @@ def run_all(cfg, plan, R, out):
         # The pseudo-labels are what the IDM predicted: keep every interval (an IDM that predicts little input
         # would otherwise have all of it cut as inactive), screen at 20 Hz as the corpus.
         R.step("pl-events", ["data", "events", labels, "-o", ev, "--intervals", "all"])
-        ex_d = plan.ex_cfg["data"]
         fsl = os.path.join(out, "pl", "fsl")
-        R.step("pl-fsl", ["data", "fsl", ev, "-o", fsl, "--tau", plan.tau, "--image-tokens", ex_d["image_tokens"],
-                          "--seq-len", ex_d["seq_len"]])
+        R.step("pl-fsl", ["data", "fsl", ev, "-o", fsl, "--tau", plan.tau, "--image-tokens", plan.fsl_args[0],
+                          "--seq-len", plan.fsl_args[1]])
         common = ["--micro-batch", pre["micro_batch"], "--seed", pre["seed"], "--eval-every", 0, "--no-progress"]
-        R.step("pl-a", ["idm", "train", fsl, "-o", os.path.join(out, "idm", "pl-a"), "--preset",
-                        plan.ex_cfg["train"]["preset"], "--steps", pre["stage_a_steps"]] + common)
+        if pre.get("grad_accum", 1) > 1:
+            common += ["--grad-accum", pre["grad_accum"]]
+        if pre.get("threads"):
+            common += ["--threads", pre["threads"]]
+
+        def length(stage):  # --epochs N or --steps N
+            e = pre.get("stage_%s_epochs" % stage)
+            return ["--epochs", e] if e else ["--steps", pre["stage_%s_steps" % stage]]
+
+        if pre.get("config"):  # the vapt IDM's recipe (architecture and training options)
+            c = pre["config"] if os.path.isabs(pre["config"]) else os.path.join(ROOT, pre["config"])
+            arch_a, recipe_b = ["--config", c], ["--config", c]
+        else:
+            arch_a, recipe_b = ["--preset", plan.ex_cfg["train"]["preset"]], []
+        R.step("pl-a", ["idm", "train", fsl, "-o", os.path.join(out, "idm", "pl-a")] + arch_a + length("a") + common)
         R.step("pl-b", ["idm", "train"] + plan.fsl + ["-o", os.path.join(out, "idm", "pl-b"), "--init",
-                                                      os.path.join(out, "idm", "pl-a"), "--steps",
-                                                      pre["stage_b_steps"]] + common)
-    os.makedirs(os.path.join(out, "eval"), exist_ok=True)
-    for name, (start, seed) in plan.runs.items():
-        run = os.path.join(out, "policy", name)
-        args = ["sim", "train", demos, "-o", run, "--init", start_init(out, plan, start), "--steps", ft["steps"],
-                "--batch", ft["batch"], "--lr", ft["lr"], "--chunk", ft["chunk"], "--seed", seed]
-        if ft.get("threads"):
-            args += ["--threads", ft["threads"]]
-        if os.path.exists(os.path.join(run, "train_state.json")) and not os.path.exists(
-                os.path.join(run, "policy.pt")):
-            args += ["--resume"]  # an interrupted run continues from its last checkpoint
-        R.step("train-" + name, args, check_output=os.path.join(run, "policy.pt"))
-        R.step("eval-" + name, ["sim", "eval", "--policy", run, "-k", cfg["eval"]["episodes"], "--seed",
-                                cfg["eval"]["seed"], "-q", "--json", os.path.join(out, "eval", name + ".json")],
-               check_output=os.path.join(out, "eval", name + ".json"))
-        # Rollout videos for viewing (the policy camera): the first episode of each task, the same seeds as above.
-        R.step("videos-" + name, ["sim", "eval", "--policy", run, "-k", 1, "--seed", cfg["eval"]["seed"], "-q",
-                                  "--videos", os.path.join(out, "videos", name), "--video-episodes", 1])
+                                                      os.path.join(out, "idm", "pl-a")] + recipe_b + length("b") +
+               common)
 
 
 def pl_counts(out):
@@ -172,6 +265,11 @@ def wilson(k, n, z=1.96):
     c = (p + z * z / (2 * n)) / den
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
     return (max(0.0, c - h), min(1.0, c + h))
+
+
+def curve_block(cfg):
+    """Steps per point of the loss curves: 25, or more for long runs (about 300 points a curve)."""
+    return max(25, cfg["finetune"]["steps"] // 300 // 25 * 25)
 
 
 def loss_curve(run, k=25):
@@ -213,8 +311,8 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("Generated by `bench/vapt/experiment.py` — do not edit by hand; rerun it (cached steps are reused, "
              "`--report-only` rewrites this file from what is done).")
     L.append("")
-    L.append("The control-path check (issue 26: the reach marker's position in proprio must solve reach): "
-             "[vapt-oracle.md](vapt-oracle.md).")
+    L.append("The checks behind the policies (issue 26): [vapt-oracle.md](vapt-oracle.md) (with the task's state in "
+             "proprio one policy solves the suite) and [vapt-image.md](vapt-image.md) (what the camera path needed).")
     L.append("")
     L.append("| command | commit | started | finished | wall | load average start → end |")
     L.append("|---|---|---|---|---|---|")
@@ -228,17 +326,30 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("| machine | %s |" % X.machine())
     L.append("| demos | `owl sim demos --all -n %d --seed %d --size %d` (scripted experts, successful episodes) |"
              % (cfg["demos"]["episodes"], cfg["demos"]["seed"], cfg["demos"]["size"]))
-    L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d, seeds %s; the same for every start |"
-             % (ft["steps"], ft["batch"], ft["lr"], ft["chunk"], ft["seeds"]))
+    extra = "".join(", %s %s" % (k.replace("_", " "), ft[k]) for k in ("schedule", "warmup", "event_weight")
+                    if ft.get(k) is not None)
+    if ft.get("backbone"):
+        extra += "; scratch's backbone `%s` (the vapt starts take their IDM's: the same network)" % ft["backbone"]
+    L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d%s, seeds %s; the same for every "
+             "start |" % (ft["steps"], ft["batch"], ft["lr"], ft["chunk"], extra, ft["seeds"]))
     L.append("| evaluation | `owl sim eval -k %d --seed %d`: %d seeded episodes per task, the same for every start |"
              % (ev["episodes"], ev["seed"], ev["episodes"]))
-    L.append("| vapt backbone | `%s` (IDM experiment `%s`) |" % (plan.idm_run, plan.idm_exp))
+    p = cfg["pretrain"]
+    if plan.corpus:
+        L.append("| vapt backbone | `%s` (`bench/idm/gidm_corpus.sh %s` with `CONFIG=%s`; trained on `%s`) |"
+                 % (plan.idm_run, plan.corpus, p.get("config"), plan.fsl[0]))
+    else:
+        L.append("| vapt backbone | `%s` (IDM experiment `%s`) |" % (plan.idm_run, plan.idm_exp))
     if "vapt-pl" in cfg["starts"]:
-        p = cfg["pretrain"]
-        L.append("| vapt-pl | Stage A: %d videos of the IDM experiment's unseen games (first %g s each), labeled by "
-                 "the vapt IDM (`owl idm label --mode %s`), `owl idm train` %d steps from scratch; Stage B: %d steps "
-                 "on the corpus's training-game FSL from Stage A (`--init`) |"
-                 % (len(plan.pl_videos), p["pl_seconds"], p["pl_mode"], p["stage_a_steps"], p["stage_b_steps"]))
+        la = ("%d epochs" % p["stage_a_epochs"]) if p.get("stage_a_epochs") else ("%d steps" % p["stage_a_steps"])
+        lb = ("%d epochs" % p["stage_b_epochs"]) if p.get("stage_b_epochs") else ("%d steps" % p["stage_b_steps"])
+        src = ("of `%s` (games the vapt IDM never saw)" % p["pl_corpus"] if plan.corpus
+               else "of the IDM experiment's unseen games")
+        L.append("| vapt-pl | Stage A: %d videos %s (first %g s each), labeled by the vapt IDM (`owl idm label "
+                 "--mode %s`), `owl idm train` %s from scratch%s; Stage B: %s on the vapt IDM's FSL training data "
+                 "from Stage A (`--init`) |"
+                 % (len(plan.pl_videos), src, p["pl_seconds"], p["pl_mode"], la,
+                    " with the vapt IDM's recipe" if p.get("config") else "", lb))
         counts = pl_counts(out)
         if counts:
             L.append("| pseudo-labels | what the IDM predicted on those videos (`owl data events`): %s%s |" % (
@@ -298,19 +409,20 @@ def write_report(cfg, plan, R, out, report, meta):
                                                        100 * hi))
         L.append("")
     # loss curves
-    series = [(name, loss_curve(os.path.join(out, "policy", name))) for name in plan.runs]
+    blk = curve_block(cfg)
+    series = [(name, loss_curve(os.path.join(out, "policy", name), blk)) for name in plan.runs]
     series = [(n, s) for n, s in series if s]
     if series:
         rel = os.path.splitext(os.path.basename(report))[0]
         svg = os.path.join(os.path.dirname(report), rel, "finetune_loss.svg")
-        X.svg_lines(svg, "fine-tuning L1 loss (mean per 25 steps)", series, "step", "L1")
+        X.svg_lines(svg, "fine-tuning L1 loss (mean per %d steps)" % blk, series, "step", "L1")
         L.append("## Fine-tuning loss")
         L.append("")
         L.append("![fine-tuning loss](%s/finetune_loss.svg)" % rel)
         L.append("")
         mid = midpoint_loss(cfg, series)
-        L.append("| start | first 25 steps (mean) | last 25 steps (mean) | first step below %s |"
-                 % ("%.4f (halfway down scratch's curve)" % mid if mid is not None else "the midpoint"))
+        L.append("| start | first %d steps (mean) | last %d steps (mean) | first step below %s |"
+                 % (blk, blk, "%.4f (halfway down scratch's curve)" % mid if mid is not None else "the midpoint"))
         L.append("|---|---|---|---|")
         for n, s in series:
             L.append("| %s | %.4f | %.4f | %s |" % (n, s[0][1], s[-1][1], steps_below(s, mid)))
@@ -322,7 +434,8 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("|---|---|---|")
     for f in sorted(glob.glob(os.path.join(out, "done", "*.json"))):
         m = X.load_json(f)
-        L.append("| %s | %.0f s | `%s` |" % (m["key"], m["wall_s"], m["cmd"].replace(out, "OUT")))
+        wall = ("reused: `%s`" % m["reused"]) if m.get("reused") else "%.0f s" % m["wall_s"]
+        L.append("| %s | %s | `%s` |" % (m["key"], wall, m["cmd"].replace(out, "OUT")))
     L.append("")
     vids = sorted(glob.glob(os.path.join(out, "videos", "*", "*.mp4")))
     if vids:
@@ -397,8 +510,8 @@ def claim(cfg, plan, rows, series):
     return ("The paper reports that VAPT starts beat training from scratch on LIBERO and CANVAS (96.6 % and 83.3 %) "
             "and skip the baseline's early plateau. Here, at this machine's scale, over fine-tuning seed(s) " +
             ", ".join(str(x) for x in seeds) + ": " + " ".join(parts) +
-            " The backbone is a small IDM pretrained with this machine's CPU budget (see the IDM experiment) on "
-            "about an hour of scripted gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
+            " The backbone is a small IDM pretrained with this machine's CPU budget on minutes to an hour of "
+            "scripted gameplay, not InternVL3-1B on 335 h; read the comparison with that in mind.")
 
 
 def main():
@@ -407,6 +520,12 @@ def main():
     ap.add_argument("--smoke", action="store_true", help="bench/vapt/experiment-smoke.json (a few minutes)")
     ap.add_argument("--idm-experiment", default=None, help="bench/idm/experiment.py's run directory "
                     "(default build/experiments/full)")
+    ap.add_argument("--corpus", default=None, help="bench/idm/gidm_corpus.sh's output folder: its run is the vapt "
+                    "backbone and its fsl-train Stage B's data (instead of --idm-experiment)")
+    ap.add_argument("--pl-corpus", default=None, help="with --corpus: an owl corpus record folder whose videos "
+                    "are Stage A's unlabeled gameplay")
+    ap.add_argument("--only", default=None, help="NAME[,NAME]: fine-tune and evaluate only these policy runs "
+                    "(e.g. scratch-s2); the report covers every run that is done")
     ap.add_argument("--out", default=None, help="run directory (default build/experiments/vapt-NAME)")
     ap.add_argument("--build", default=os.path.join(ROOT, "build"))
     ap.add_argument("--report", default=None)
@@ -415,15 +534,27 @@ def main():
     a = ap.parse_args()
     cfg_path = os.path.join(HERE, "experiment-smoke.json") if a.smoke else a.config
     cfg = X.merge(DEFAULTS, X.load_json(cfg_path) or {})
+    if a.corpus:
+        cfg["pretrain"]["corpus"] = a.corpus
+    if a.pl_corpus:
+        cfg["pretrain"]["pl_corpus"] = a.pl_corpus
+    only = set(a.only.split(",")) if a.only else None
     out = os.path.abspath(a.out or os.path.join(a.build, "experiments", "vapt-" + cfg["name"]))
     report = os.path.abspath(a.report or os.path.join(ROOT, cfg["report"]))
     idm_exp = os.path.abspath(a.idm_experiment or os.path.join(a.build, "experiments", "full"))
-    if not os.path.exists(os.path.join(idm_exp, "split.json")):
+    plan0 = Plan(cfg, None) if cfg["pretrain"].get("corpus") else None
+    names = ["%s-s%d" % (st, sd) for st in cfg["starts"] for sd in cfg["finetune"]["seeds"]]
+    if only and not only <= set(names):
+        raise SystemExit("--only %s: no such run (the runs: %s)" % (",".join(sorted(only - set(names))),
+                                                                    ", ".join(names)))
+    if plan0:
+        idm_exp = None
+    elif not os.path.exists(os.path.join(idm_exp, "split.json")):
         print("note: %s has no split.json (run bench/idm/experiment.py first); only the scratch start can run"
               % idm_exp)
         if any(s != "scratch" for s in cfg["starts"]) and not a.plan:
             raise SystemExit("the vapt starts need the IDM experiment's outputs")
-    plan = Plan(cfg, idm_exp if os.path.exists(os.path.join(idm_exp, "split.json")) else None)
+    plan = plan0 or Plan(cfg, idm_exp if os.path.exists(os.path.join(idm_exp, "split.json")) else None)
     est = plan.estimate()
     print("plan (%s): %d policy runs (%s x seeds %s), %d x %d fine-tuning steps, %d eval episodes; vapt backbone %s; "
           "estimated %.0f min (demos %.0f, pretraining %.0f, fine-tuning %.0f, eval %.0f)"
@@ -440,7 +571,7 @@ def main():
     meta = X.load_json(meta_path) or {"invocations": []}
     t0, started, load0 = time.time(), X.now_utc(), X.loadavg()
     if not a.report_only:
-        run_all(cfg, plan, R, out)
+        run_all(cfg, plan, R, out, only)
         meta["invocations"].append({"cmd": "bench/vapt/experiment.py " + " ".join(sys.argv[1:]),
                                     "commit": X.git_commit(), "started": started, "finished": X.now_utc(),
                                     "wall_s": time.time() - t0, "load_start": load0, "load_end": X.loadavg()})

@@ -43,11 +43,7 @@ mkdir -p "$OUT"
 cd "$OUT"
 case "$BACKBONE" in
   micro64s)
-    cat >micro64s.json <<'EOF'
-{"preset": "tiny", "name": "micro64-stem",
- "vision": {"image_size": 64, "patch_size": 8, "hidden": 64, "layers": 1, "heads": 2, "mlp": 128, "conv_stem": 3},
- "lm": {"hidden": 64, "layers": 2, "heads": 2, "kv_heads": 1, "ffn": 128}}
-EOF
+    cp "$root/bench/vapt/micro64s.json" micro64s.json  # also bench/vapt/experiment-suite.json's scratch backbone
     spec=micro64s.json
     LR="${LR:-1e-3}"
     ;;

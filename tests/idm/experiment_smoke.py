@@ -3,7 +3,9 @@
 (2 games, 1 short episode each, a few training steps), then the checks that matter: the report has every section and
 table with numbers from real `owl idm eval` scores, the SVG plots parse, the split is written, and a second run
 reuses every cached step (resumable) and only rewrites the report. Then bench/vapt/experiment.py --smoke on that IDM
-experiment (issue 17's comparison at a few steps): its success table and loss plot.
+experiment (issue 17's comparison at a few steps): its success table and loss plot; and the same in its --corpus mode
+(issue 26: the IDM, its FSL data and the unlabeled videos named directly, the Stage A/B recipe from a config file,
+two invocations with --only sharing one run folder).
 
   experiment_smoke.py SOURCE_DIR BUILD_DIR
 """
@@ -82,6 +84,7 @@ def main():
     if reran:
         fail("the second run repeated cached steps: %s" % reran[:3])
     vapt(src, build, out)
+    vapt_corpus(src, build, out)
     print("ok")
 
 
@@ -110,6 +113,69 @@ def vapt(src, build, idm_out):
     ET.parse(os.path.join(out, "report", "vapt", "finetune_loss.svg"))
     if "## The paper's claim, here" not in text:
         fail("the report lacks the claim paragraph")
+
+
+def vapt_corpus(src, build, idm_out):
+    """experiment.py --corpus: a bench/idm/gidm_corpus.sh-shaped folder (run, fsl-train) made of the IDM experiment's
+    generalist and its freedoom FSL; supertux's recordings are the unlabeled videos. Two --only invocations."""
+    base = os.path.join(build, "test-output", "vapt_experiment_corpus")
+    shutil.rmtree(base, ignore_errors=True)
+    corpus = os.path.join(base, "gidm")
+    os.makedirs(corpus)
+    os.symlink(os.path.join(idm_out, "runs", "gen-t100-s3"), os.path.join(corpus, "run"))
+    os.symlink(os.path.join(idm_out, "data", "fsl", "freedoom-train-t100"), os.path.join(corpus, "fsl-train"))
+    pl = os.path.join(base, "unlabeled")
+    man = json.load(open(os.path.join(idm_out, "corpus", "manifest.json")))
+    man["episodes"] = [e for e in man["episodes"] if e.get("game") == "supertux"]
+    os.makedirs(pl)
+    for e in man["episodes"]:
+        d = os.path.dirname(e["files"]["mkv"])
+        os.symlink(os.path.join(idm_out, "corpus", d), os.path.join(pl, d))
+    json.dump(man, open(os.path.join(pl, "manifest.json"), "w"))
+    recipe = os.path.join(base, "idm-config.json")
+    json.dump({"preset": "tiny", "train": {"history_dropout": 1.0}}, open(recipe, "w"))
+    cfg = json.load(open(os.path.join(src, "bench", "vapt", "experiment-smoke.json")))
+    cfg["pretrain"].update({"config": recipe, "stage_a_epochs": 1, "grad_accum": 2})
+    cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny"})
+    cfg_path = os.path.join(base, "experiment.json")
+    json.dump(cfg, open(cfg_path, "w"))
+    out = os.path.join(base, "out")
+    report = os.path.join(base, "report", "vapt.md")
+    cmd = [sys.executable, os.path.join(src, "bench", "vapt", "experiment.py"), "--config", cfg_path, "--corpus",
+           corpus, "--pl-corpus", pl, "--out", out, "--build", build, "--report", report]
+    bad = subprocess.run(cmd + ["--only", "scratch-s9"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         universal_newlines=True)
+    if bad.returncode == 0 or "no such run" not in bad.stdout:
+        fail("--only with an unknown run: rc %d, %s" % (bad.returncode, bad.stdout[-500:]))
+    for only in ("scratch-s0", "vapt-s0,vapt-pl-s0"):
+        r = subprocess.run(cmd + ["--only", only], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           universal_newlines=True)
+        print(r.stdout[-3000:])
+        if r.returncode != 0:
+            fail("experiment.py --corpus --only %s exited %d" % (only, r.returncode))
+    text = open(report).read()
+    for start in ("scratch-s0", "vapt-s0", "vapt-pl-s0"):
+        if not re.search(r"^\| %s \| [0-9]+ \(" % re.escape(start), text, re.M):
+            fail("--corpus: the success table has no row for %s" % start)
+    if "## The paper's claim, here" not in text:
+        fail("--corpus: the report lacks the claim paragraph")
+    if not re.search(r"^\| vapt-pl \| Stage A: 1 videos of `%s`" % re.escape(pl), text, re.M):
+        fail("--corpus: the report does not name the unlabeled videos' folder")
+    vapt_cfg = json.load(open(os.path.join(out, "policy", "vapt-pl-s0", "config.json")))
+    if not vapt_cfg["init"].startswith(os.path.join(out, "idm", "pl-b")):
+        fail("--corpus: vapt-pl starts from %s" % vapt_cfg["init"])
+    a_cmd = json.load(open(os.path.join(out, "done", "pl-a.json")))["cmd"]
+    if recipe not in a_cmd or "--epochs 1" not in a_cmd or "--grad-accum 2" not in a_cmd:
+        fail("--corpus: Stage A did not use the recipe: %s" % a_cmd)
+    t_cmd = json.load(open(os.path.join(out, "done", "train-scratch-s0.json")))["cmd"]
+    for want in ("--backbone tiny", "--event-weight 3", "--schedule cosine", "--warmup 2"):
+        if want not in t_cmd:
+            fail("--corpus: scratch's training lacks %s: %s" % (want, t_cmd))
+    if "--backbone" in json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]:
+        fail("--corpus: the vapt start was given scratch's backbone instead of its IDM's")
+    b_cmd = json.load(open(os.path.join(out, "done", "pl-b.json")))["cmd"]
+    if recipe not in b_cmd or "--init " + os.path.join(out, "idm", "pl-a") not in b_cmd:
+        fail("--corpus: Stage B did not start from Stage A with the recipe: %s" % b_cmd)
 
 
 if __name__ == "__main__":
