@@ -202,8 +202,9 @@ def shared_steps(cfg, plan, R, out, starts):
     """The demos, and the pretraining the runs of these starts need."""
     d, pre = cfg["demos"], cfg["pretrain"]
     demos = os.path.join(out, "demos")
-    R.step("demos", ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q",
-                     "-o", demos], check_output=os.path.join(demos, "dataset.json"))
+    args = ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q", "-o", demos]
+    adopt(R, "demos", args, os.path.join(demos, "dataset.json"))
+    R.step("demos", args, check_output=os.path.join(demos, "dataset.json"))
     needs_idm = any(s != "scratch" for s in starts)
     if needs_idm and not (plan.idm_run and os.path.exists(os.path.join(plan.idm_run, "config.json"))):
         raise SystemExit("the vapt starts need a trained IDM: run bench/idm/experiment.py (or, with --corpus, "

@@ -173,6 +173,22 @@ def vapt_corpus(src, build, idm_out):
             fail("--corpus: scratch's training lacks %s: %s" % (want, t_cmd))
     if "--backbone" in json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]:
         fail("--corpus: the vapt start was given scratch's backbone instead of its IDM's")
+    # Outputs made elsewhere by the same commands (linked in by hand) are adopted, never rerun over.
+    out2 = os.path.join(base, "out2")
+    os.makedirs(os.path.join(out2, "policy"))
+    os.symlink(os.path.join(out, "demos"), os.path.join(out2, "demos"))
+    os.symlink(os.path.join(out, "policy", "scratch-s0"), os.path.join(out2, "policy", "scratch-s0"))
+    stamp = os.path.getmtime(os.path.join(out, "demos", "dataset.json"))
+    cmd2 = [c if c != out else out2 for c in cmd]
+    r = subprocess.run(cmd2 + ["--only", "scratch-s0", "--report", os.path.join(base, "report2", "vapt.md")],
+                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True)
+    if r.returncode != 0 or re.search(r"^\+ owl sim (demos|train) ", r.stdout, re.M):
+        fail("linked outputs were not adopted (rc %d):\n%s" % (r.returncode, r.stdout[-2000:]))
+    if os.path.getmtime(os.path.join(out, "demos", "dataset.json")) != stamp:
+        fail("the linked demos were written over")
+    if "reused: `%s`" % os.path.realpath(os.path.join(out, "policy", "scratch-s0", "policy.pt")) not in open(
+            os.path.join(base, "report2", "vapt.md")).read():
+        fail("the report does not say which run was reused")
     b_cmd = json.load(open(os.path.join(out, "done", "pl-b.json")))["cmd"]
     if recipe not in b_cmd or "--init " + os.path.join(out, "idm", "pl-a") not in b_cmd:
         fail("--corpus: Stage B did not start from Stage A with the recipe: %s" % b_cmd)
