@@ -138,7 +138,14 @@ class Plan:
         if "vapt-pl" in c["starts"]:
             p = c["pretrain"]
             pre = len(self.pl_videos) * p["pl_seconds"] / e["label_rtf"]
-            pre += (p["stage_a_steps"] + p["stage_b_steps"]) * p["micro_batch"] * e["idm_sequence_s"]
+            seqs = 0
+            for stage in ("a", "b"):
+                if p.get("stage_%s_epochs" % stage):  # about as many sequences as the IDM's own data per epoch
+                    meta = X.load_json(os.path.join(self.fsl[0], "meta.json")) if self.fsl else None
+                    seqs += p["stage_%s_epochs" % stage] * (meta or {}).get("num_sequences", 0)
+                else:
+                    seqs += p["stage_%s_steps" % stage] * p["micro_batch"] * p.get("grad_accum", 1)
+            pre += seqs * e["idm_sequence_s"]
         return {"demos_s": demos, "finetune_s": ft, "eval_s": ev, "pretrain_s": pre,
                 "total_s": demos + ft + ev + pre + 30}
 
