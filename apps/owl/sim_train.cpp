@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 
@@ -68,6 +69,11 @@ static owl::Command train_cmd{
                      "draw each step where the gripper command or the expert's phase (phases.npy) changes N times "
                      "as often (1..1000; 1: none): a pick expert closes in about one step per demo")
           ->capture_default_str();
+      app.add_option("--aux-oracle", o->aux_oracle,
+                     "auxiliary target (0..100; 0: off): demos made with --oracle-goal --oracle-object, whose goal "
+                     "and object positions are then not an input but what a head on the image tokens predicts (L1, "
+                     "this weight); the run reads the camera and the task's own proprio")
+          ->capture_default_str();
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       app.add_option("--checkpoint-every", o->checkpoint_every,
@@ -88,8 +94,9 @@ static owl::Command train_cmd{
       return owl::Run([o] {
         // Before any work or allocation (policy::train checks the same).
         if (auto bad = policy::check_train_options(*o); !bad.empty()) throw owl::UsageError(bad);
-        o->on_log = [total = o->steps](int step, double loss) {
-          fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
+        o->on_log = [total = o->steps](int step, double loss, double aux) {
+          if (std::isnan(aux)) fmt::print(stderr, "step {}/{}  L1 {:.4f}\n", step, total, loss);
+          else fmt::print(stderr, "step {}/{}  L1 {:.4f}  aux L1 {:.4f}\n", step, total, loss, aux);
         };
         static std::atomic<bool> interrupted{false};
         auto on_signal = [](int) { interrupted = true; };
@@ -103,13 +110,16 @@ static owl::Command train_cmd{
           return interrupted ? 130 : 0;
         }
         if (s.resumed_from > 0) fmt::print("{}: resumed from step {}\n", o->out, s.resumed_from);
-        fmt::print("{}: {} episodes, {} samples{}, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25)\n", o->out,
+        fmt::print("{}: {} episodes, {} samples{}, L1 {:.4f} (first 25 steps) -> {:.4f} (last 25){}\n", o->out,
                    s.episodes, s.samples,
                    s.oracle_object
                        ? (s.oracle_goal ? " (oracle goal and object in proprio)" : " (oracle object in proprio)")
                    : s.oracle_goal ? " (oracle goal in proprio)"
                                    : "",
-                   s.first_loss, s.final_loss);
+                   s.first_loss, s.final_loss,
+                   s.aux ? fmt::format("; aux L1 {:.4f} -> {:.4f} (the goal and the object from the image)",
+                                       s.first_aux, s.final_aux)
+                         : "");
         return 0;
       });
     }};

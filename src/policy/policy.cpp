@@ -29,6 +29,7 @@ using sim::SimError;
 namespace {
 
 constexpr int kAmax = 4;  // widest action (the arm's); narrower ones are zero-padded and masked
+constexpr int kAux = sim::kOracleGoalDim + sim::kOracleObjectDim;  // TrainOptions::aux_oracle's targets
 constexpr int kPmax = 4;  // widest proprio (without the oracle goal; with it, kPmax + sim::kOracleGoalDim)
 
 // The padded proprio width of demos / runs with the oracle goal and the oracle object in proprio.
@@ -90,11 +91,14 @@ struct Config {
   int chunk = 8, tasks = 0;
   int proprio_width = kPmax;  // the proprio MLP's input: kPmax, + 3 with the oracle goal (runs before it: 4)
   int views = 1;              // 2: also the task's second camera (demos --second-view; runs before it: 1)
-  nlohmann::json backbone;    // d2e::idm::ModelConfig (to_json) of the backbone
+  int aux = 0;  // TrainOptions::aux_oracle: the auxiliary head's outputs (the goal's and the object's positions)
+  nlohmann::json backbone;  // d2e::idm::ModelConfig (to_json) of the backbone
   idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
-    return {{"image_size", image_size},       {"chunk", chunk}, {"tasks", tasks},
-            {"proprio_width", proprio_width}, {"views", views}, {"backbone", backbone}};
+    nlohmann::json j = {{"image_size", image_size},       {"chunk", chunk}, {"tasks", tasks},
+                        {"proprio_width", proprio_width}, {"views", views}, {"backbone", backbone}};
+    if (aux > 0) j["aux"] = aux;  // absent: none, so the runs and checkpoints from before it read the same
+    return j;
   }
   static Config from_json(const nlohmann::json& j) {
     Config c;
@@ -104,6 +108,10 @@ struct Config {
     c.backbone = j.at("backbone");
     c.proprio_width = j.value("proprio_width", kPmax);
     c.views = j.value("views", 1);
+    c.aux = j.value("aux", 0);
+    if (c.aux != 0 && c.aux != sim::kOracleGoalDim + sim::kOracleObjectDim)
+      throw SimError(fmt::format("model: aux {}: expected 0 or {} (the goal's and the object's positions)", c.aux,
+                                 sim::kOracleGoalDim + sim::kOracleObjectDim));
     if (c.views != 1 && c.views != 2)
       throw SimError(fmt::format("model: views {}: expected 1 or 2 (with the second camera)", c.views));
     if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim &&
@@ -153,6 +161,8 @@ struct NetImpl : torch::nn::Module {
     head_in = register_module("head_in",
                               torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({kAmax * d})),
                                                     torch::nn::Linear(kAmax * d, d), torch::nn::ReLU()));
+    if (c.aux > 0)  // from every image token, so where on the image a token sits stays known
+      aux_head = register_module("aux_head", torch::nn::Linear(c.views * mc.image_tokens() * d, c.aux));
     res1 = register_module("res1", ResBlock(d));
     res2 = register_module("res2", ResBlock(d));
     head_out = register_module("head_out", torch::nn::Sequential(torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})),
@@ -171,9 +181,9 @@ struct NetImpl : torch::nn::Module {
   // pixels [B,S,S,3] u8 at the backbone's size (pixels2: the second camera's, with views 2), proprio
   // [B, proprio_width], task [B] i64 -> normalised chunk [B, K, 4] (fp32). bf16: the backbone runs under
   // bfloat16 autocast; the head stays fp32 (its LayerNorms take their weights' type, so autocast's bf16
-  // activations would not pass them).
+  // activations would not pass them). aux_out: with the auxiliary head, its prediction [B, aux] (fp32).
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& pixels2, const torch::Tensor& prop,
-                        const torch::Tensor& task, bool bf16 = false) {
+                        const torch::Tensor& task, bool bf16 = false, torch::Tensor* aux_out = nullptr) {
     const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
     torch::Tensor x;
     {
@@ -187,6 +197,7 @@ struct NetImpl : torch::nn::Module {
       } else {
         img = backbone->encode_frames(pixels);
       }
+      if (aux_out && aux_head) *aux_out = aux_head->forward(img.to(torch::kFloat).reshape({B, -1}));
       auto t = task_embed(task).unsqueeze(1);
       auto p = proprio->forward(prop).unsqueeze(1);
       auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
@@ -200,6 +211,7 @@ struct NetImpl : torch::nn::Module {
   idm::ModelConfig mc;
   idm::IdmModel backbone{nullptr};
   torch::nn::Embedding task_embed{nullptr};
+  torch::nn::Linear aux_head{nullptr};
   torch::nn::Sequential proprio{nullptr}, head_in{nullptr}, head_out{nullptr};
   torch::Tensor placeholders, view_embed;
   ResBlock res1{nullptr}, res2{nullptr};
@@ -288,10 +300,14 @@ struct Demos {
   std::vector<float> proprio, actions;               // normalised, padded to proprio_width / kAmax per step
   std::vector<int> task, episode_end, t_in_episode;  // per step: task index, global end index (exclusive)
   std::vector<int> phase;                            // per step: the expert's phase (phases.npy), -1 if unknown
+  int aux_width = 0;       // aux_oracle: the oracle columns split off proprio (goal, object), normalised
+  std::vector<float> aux;  // aux_width per step
   int episodes = 0;
 };
 
-Demos load_demos(const std::string& dir) {
+// aux_oracle: the demos' oracle goal and object become d.aux, and proprio keeps the task's own values (the run
+// then reads what a camera-only run reads).
+Demos load_demos(const std::string& dir, bool aux_oracle = false) {
   fs::path meta_path = fs::path(dir) / "dataset.json";
   std::ifstream mf(meta_path);
   if (!mf) throw SimError(meta_path.string() + ": not found (write demos with owl sim demos)");
@@ -309,6 +325,11 @@ Demos load_demos(const std::string& dir) {
   d.oracle_object = optional_flag(meta, "oracle_object", meta_path.string());
   d.proprio_width = proprio_width_with(d.oracle_goal, d.oracle_object);
   d.second_view = optional_flag(meta, "second_view", meta_path.string());
+  if (aux_oracle && !(d.oracle_goal && d.oracle_object))
+    throw SimError(
+        fmt::format("{}: --aux-oracle needs demos with the goal and the object in proprio (owl sim demos "
+                    "--oracle-goal --oracle-object); these have oracle_goal {}, oracle_object {}",
+                    meta_path.string(), d.oracle_goal, d.oracle_object));
   if (!meta.contains("tasks") || !meta["tasks"].is_object())
     throw SimError(meta_path.string() + ": tasks is missing or not an object");
   struct Ep {
@@ -408,10 +429,13 @@ Demos load_demos(const std::string& dir) {
       const auto v = e.phases->as<int32_t>("<i4");
       ph.assign(v.begin(), v.end());
     }
+    const int input_p = aux_oracle ? P - kAux : P;  // the proprio values that are an input
     for (int s = 0; s < T; ++s) {
       for (int i = 0; i < kAmax; ++i) d.actions.push_back(i < A ? d.act_bounds[e.task].norm(i, a[s * A + i]) : 0.0f);
-      for (int i = 0; i < d.proprio_width; ++i)
-        d.proprio.push_back(i < P ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
+      for (int i = 0; i < (aux_oracle ? kPmax : d.proprio_width); ++i)
+        d.proprio.push_back(i < input_p ? d.prop_bounds[e.task].norm(i, p[s * P + i]) : 0.0f);
+      if (aux_oracle)
+        for (int i = input_p; i < P; ++i) d.aux.push_back(d.prop_bounds[e.task].norm(i, p[s * P + i]));
       d.task.push_back(sim::task_index(e.task));
       d.episode_end.push_back(static_cast<int>(at + T));
       d.t_in_episode.push_back(s);
@@ -420,6 +444,16 @@ Demos load_demos(const std::string& dir) {
     at += T;
   }
   d.episodes = static_cast<int>(eps.size());
+  if (aux_oracle) {  // the run's inputs: the task's own proprio, and only its bounds go to config.json
+    d.aux_width = kAux;
+    d.oracle_goal = d.oracle_object = false;
+    d.proprio_width = kPmax;
+    for (auto& [id, b] : d.prop_bounds) {
+      const size_t own = sim::proprio_names(sim::find_task(id), false, false).size();
+      b.lo.resize(own);
+      b.hi.resize(own);
+    }
+  }
   return d;
 }
 
@@ -677,6 +711,8 @@ std::string check_train_options(const TrainOptions& o) {
     return fmt::format("--event-weight {}: must be 1 (none) .. {}", o.event_weight, kMaxEventWeight);
   if (o.warmup < -1 || o.warmup > o.steps)
     return fmt::format("--warmup {}: must be -1 (auto) or 0..--steps ({})", o.warmup, o.steps);
+  if (!(o.aux_oracle >= 0 && o.aux_oracle <= kMaxAuxOracle))
+    return fmt::format("--aux-oracle {}: must be 0 (off) .. {}", o.aux_oracle, kMaxAuxOracle);
   return "";
 }
 
@@ -686,7 +722,7 @@ TrainSummary train(const TrainOptions& o) {
   const std::string precision = idm::resolve_precision(o.precision, "cpu");
   const bool bf16 = precision == "bf16";
   torch::manual_seed(o.seed);
-  Demos d = load_demos(o.demos);
+  Demos d = load_demos(o.demos, o.aux_oracle > 0);
   // The backbone: --init's IDM architecture unless --backbone names one; a policy run's when starting from one.
   enum class Init { Scratch, Idm, Policy } kind = Init::Scratch;
   std::string policy_archive;
@@ -729,6 +765,7 @@ TrainSummary train(const TrainOptions& o) {
   cfg.tasks = static_cast<int>(sim::tasks().size());
   cfg.proprio_width = d.proprio_width;
   cfg.views = d.second_view ? 2 : 1;
+  cfg.aux = d.aux_width;
   cfg.backbone = mc.to_json();
   Net net(cfg);
   if (kind == Init::Idm) load_idm_backbone(net, *idm_run.model, o.init);
@@ -754,6 +791,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"seed", o.seed},
                          {"samples", d.images.size(0)}};
   if (o.event_weight != 1) same["event_weight"] = o.event_weight;  // absent: 1, so older checkpoints still resume
+  if (o.aux_oracle > 0) same["aux_oracle"] = o.aux_oracle;         // absent: 0
   const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
@@ -782,9 +820,10 @@ TrainSummary train(const TrainOptions& o) {
   sum.episodes = d.episodes;
   sum.oracle_goal = d.oracle_goal;
   sum.oracle_object = d.oracle_object;
-  double window = 0;
+  sum.aux = d.aux_width > 0;
+  double window = 0, aux_window = 0;
   int first_step = 1;
-  std::vector<std::string> loss_lines;  // loss.csv's rows up to the checkpoint, when resuming
+  std::vector<std::string> loss_lines, aux_lines;  // loss.csv's and aux.csv's rows up to the checkpoint, resuming
   if (o.resume) {
     for (const auto& f : {ckpt, opt_path, state_path})
       if (!fs::exists(f))
@@ -812,17 +851,28 @@ TrainSummary train(const TrainOptions& o) {
     first_step = st.at("step").get<int>() + 1;
     sum.resumed_from = first_step - 1;
     window = st.value("window", 0.0);
+    aux_window = st.value("aux_window", 0.0);
     sum.first_loss = st.value("first_loss", 0.0);
     sum.final_loss = st.value("final_loss", 0.0);
-    std::ifstream old(out / "loss.csv");
-    for (std::string line; std::getline(old, line);) {
-      const int step = std::atoi(line.c_str());
-      if (step >= 1 && step < first_step) loss_lines.push_back(line);
+    sum.first_aux = st.value("first_aux", 0.0);
+    sum.final_aux = st.value("final_aux", 0.0);
+    for (auto [file, lines] : {std::pair{"loss.csv", &loss_lines}, std::pair{"aux.csv", &aux_lines}}) {
+      std::ifstream old(out / file);
+      for (std::string line; std::getline(old, line);) {
+        const int step = std::atoi(line.c_str());
+        if (step >= 1 && step < first_step) lines->push_back(line);
+      }
     }
   }
   std::ofstream loss_csv(out / "loss.csv");
   loss_csv << "step,loss\n";
   for (const auto& line : loss_lines) loss_csv << line << "\n";
+  std::ofstream aux_csv;  // the auxiliary head's L1 (unweighted), per step
+  if (sum.aux) {
+    aux_csv.open(out / "aux.csv");
+    aux_csv << "step,aux_l1\n";
+    for (const auto& line : aux_lines) aux_csv << line << "\n";
+  }
   auto save_checkpoint = [&](int step) {
     torch::save(net, (out / "checkpoint.pt.tmp").string());
     torch::save(opt, (out / "optimizer.pt.tmp").string());
@@ -835,6 +885,12 @@ TrainSummary train(const TrainOptions& o) {
                          {"first_loss", sum.first_loss},
                          {"final_loss", sum.final_loss},
                          {"same", same}};
+    if (sum.aux) {
+      st["aux_window"] = aux_window;
+      st["first_aux"] = sum.first_aux;
+      st["final_aux"] = sum.final_aux;
+      aux_csv.flush();
+    }
     std::ofstream(out / "train_state.json.tmp") << st.dump(1) << "\n";
     loss_csv.flush();
     // A crash between the renames leaves a checkpoint older than the state: the state is renamed last.
@@ -846,12 +902,14 @@ TrainSummary train(const TrainOptions& o) {
   for (int step = first_step; step <= o.steps; ++step) {
     std::vector<int64_t> idx(o.batch);
     std::vector<float> prop(o.batch * P), target(o.batch * K * kAmax, 0.0f), mask(o.batch * K * kAmax, 0.0f);
+    std::vector<float> aux_target(static_cast<size_t>(o.batch) * d.aux_width);
     std::vector<int64_t> task(o.batch);
     for (int b = 0; b < o.batch; ++b) {
       int64_t i = sample_step(by_task, N, sampling, rng);
       idx[b] = i;
       task[b] = d.task[i];
       std::copy_n(d.proprio.begin() + i * P, P, prop.begin() + b * P);
+      std::copy_n(d.aux.begin() + i * d.aux_width, d.aux_width, aux_target.begin() + b * d.aux_width);
       const int A = sim::tasks()[d.task[i]].action_dim();
       for (int64_t k = 0; k < K && i + k < d.episode_end[i]; ++k)
         for (int a = 0; a < A; ++a) {
@@ -878,24 +936,40 @@ TrainSummary train(const TrainOptions& o) {
     }
     const double lr = learning_rate(o, step);
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
-    auto pred = net->forward(img, img2, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16);
+    torch::Tensor aux_pred;
+    auto pred = net->forward(img, img2, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16,
+                             sum.aux ? &aux_pred : nullptr);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((pred - tgt).abs() * m).sum() / m.sum().clamp_min(1);
+    torch::Tensor aux_loss;
+    if (sum.aux) aux_loss = (aux_pred - torch::from_blob(aux_target.data(), {o.batch, d.aux_width})).abs().mean();
     opt.zero_grad();
-    loss.backward();
+    (sum.aux ? loss + o.aux_oracle * aux_loss : loss).backward();
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
     opt.step();
     double l = loss.item<double>();
     loss_csv << step << "," << l << "\n";
     window += l;
+    if (sum.aux) {
+      const double la = aux_loss.item<double>();
+      aux_csv << step << "," << la << "\n";
+      aux_window += la;
+    }
     if (step % 25 == 0 || step == o.steps) {
       int n = step % 25 == 0 ? 25 : step % 25;
       double mean = window / n;
       window = 0;
       if (step <= 25) sum.first_loss = mean;
       sum.final_loss = mean;
-      if (o.on_log) o.on_log(step, mean);
+      double aux_mean = std::nan("");
+      if (sum.aux) {
+        aux_mean = aux_window / n;
+        if (step <= 25) sum.first_aux = aux_mean;
+        sum.final_aux = aux_mean;
+        aux_window = 0;
+      }
+      if (o.on_log) o.on_log(step, mean, aux_mean);
     }
     ++ran;
     const bool stop = step < o.steps &&
@@ -926,6 +1000,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"batch", o.batch},
                          {"sampling", o.sampling},
                          {"event_weight", o.event_weight},
+                         {"aux_oracle", o.aux_oracle},
                          {"precision", precision},
                          {"lr", o.lr},
                          {"schedule", o.schedule},

@@ -34,6 +34,7 @@ inline constexpr int kMaxChunk = 256;
 inline constexpr int kMaxThreads = 1024;
 inline constexpr int kMaxShift = 64;
 inline constexpr int kMaxEventWeight = 1000;
+inline constexpr double kMaxAuxOracle = 100;
 
 struct TrainOptions {
   std::string demos;  // folder written by owl sim demos
@@ -54,6 +55,12 @@ struct TrainOptions {
   // step per demo, so under plain sampling the state "at the block, gripper open" was seen about 0.4 times in 15 000 x
   // 32 draws; the policy learned the median there, "stay open", and hovered at the exact grasp point.
   int event_weight = 1;
+  // Auxiliary target (privileged information, issue 26): > 0 needs demos made with --oracle-goal --oracle-object;
+  // their goal and object positions are then not an input but what a linear head on the image tokens must predict
+  // (mean L1 on the normalised positions, times aux_oracle, added to the action loss). The run's inputs are the
+  // camera and the task's own proprio, as a camera-only run's; the head teaches the vision encoder where the
+  // marker, the block and the goal are. 0: off.
+  double aux_oracle = 0;
   // The forward passes: fp32, bf16 (autocast; weights, gradients and AdamW state stay fp32, the L1 loss is
   // taken in fp32) or auto (bf16 on CPUs that multiply bf16 natively, as owl idm train). The run keeps it in
   // config.json, and owl sim eval acts in the same precision. Default auto: bench/vapt/train_precision.sh
@@ -74,8 +81,9 @@ struct TrainOptions {
   int checkpoint_every = 1000;
   bool resume = false;
   int stop_after = 0;
-  std::function<bool()> should_stop;                  // polled after every step (e.g. SIGINT / SIGTERM seen)
-  std::function<void(int step, double loss)> on_log;  // every 25 steps
+  std::function<bool()> should_stop;  // polled after every step (e.g. SIGINT / SIGTERM seen)
+  // every 25 steps: the mean action L1 and, with aux_oracle, the auxiliary head's (else NaN)
+  std::function<void(int step, double loss, double aux)> on_log;
 };
 
 // Draws one training step index among `step_task.size()` steps (step_task[i] = the task of step i) as
@@ -112,13 +120,15 @@ struct TrainSummary {
   int final_step = 0;
   bool oracle_goal = false;               // the demos' (and so the run's) proprio ends with the goal's position
   bool oracle_object = false;             // and then with the moved object's
-  double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps
+  double first_loss = 0, final_loss = 0;  // mean over the first / last 25 steps (the action L1)
+  bool aux = false;                       // TrainOptions::aux_oracle > 0: the positions were a target, not an input
+  double first_aux = 0, final_aux = 0;    // its L1 (unweighted), mean over the first / last 25 steps
 };
 
 // What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
 // checkpoint_every >= 0, stop_after >= 0,
 // batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads, shift 0..kMaxShift, schedule
-// constant or cosine, warmup -1 (auto) or 0..steps.
+// constant or cosine, warmup -1 (auto) or 0..steps, aux_oracle 0..kMaxAuxOracle.
 std::string check_train_options(const TrainOptions& options);
 
 // Throws std::invalid_argument (check_train_options) before any work when an option is out of range.

@@ -328,6 +328,58 @@ TEST_F(PolicyCli, OracleObjectTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
   EXPECT_EQ(r.rc, 0) << r.out;
 }
 
+// Issue 26: --aux-oracle. The demos' goal and object positions become what a head on the image tokens predicts, not
+// an input: the run reads what a camera-only run reads (oracle flags off, the task's own 4 proprio values and
+// their bounds), eval needs no oracle, the head learns, and demos without the positions, a resume with another
+// weight and a resumed aux.csv are handled.
+TEST_F(PolicyCli, AuxOracleMakesThePositionsATargetAndTheRunReadsTheCameraOnly) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 8 --chunk 2 --threads 1 --lr 3e-3 --steps 50";
+  const std::string aux = small + " --aux-oracle 1";
+  const std::string odemos = (dir / "aux-demos").string(), run = (dir / "aux-run").string();
+  auto r = run_owl("sim demos pick_place -n 2 --seed 0 --size 16 -q --oracle-goal --oracle-object -o " + odemos);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim train " + odemos + " -o " + run + aux);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  double a0 = -1, a1 = -1;
+  const auto at = r.out.find("; aux L1 ");
+  ASSERT_NE(at, std::string::npos) << r.out;
+  std::sscanf(r.out.c_str() + at, "; aux L1 %lf -> %lf", &a0, &a1);
+  EXPECT_GT(a0, 0) << r.out;
+  EXPECT_LT(a1, 0.8 * a0) << r.out;  // the head learns where the block and the bin are
+  EXPECT_EQ(r.out.find("oracle goal"), std::string::npos) << r.out;
+  auto cfg = read_json(fs::path(run) / "config.json");
+  EXPECT_EQ(cfg["oracle_goal"], false);
+  EXPECT_EQ(cfg["oracle_object"], false);
+  EXPECT_EQ(cfg["aux_oracle"], 1.0);
+  EXPECT_EQ(cfg["model"]["proprio_width"], 4);
+  EXPECT_EQ(cfg["model"]["aux"], 6);
+  EXPECT_EQ(cfg["proprio"]["pick_place"]["q01"].size(), 4u);
+  std::ifstream csv(fs::path(run) / "aux.csv");
+  int lines = 0;
+  for (std::string line; std::getline(csv, line);) ++lines;
+  EXPECT_EQ(lines, 51);
+  // eval gives it the environment's plain proprio (an oracle run would be refused that)
+  r = run_owl("sim eval --policy " + run + " -t pick_place -k 1 -q");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  // demos without the positions
+  EXPECT_TRUE(one_error_line(run_owl("sim train " + demos + " -o " + (dir / "bad").string() + aux),
+                             "--aux-oracle needs demos with the goal and the object in proprio"));
+  // resuming: the weight must be the checkpoint's, and aux.csv continues as an uninterrupted run's
+  const std::string parts = (dir / "aux-parts").string();
+  ASSERT_EQ(run_owl("sim train " + odemos + " -o " + parts + aux + " --checkpoint-every 10 --stop-after 20").rc, 0);
+  r = run_owl("sim train " + odemos + " -o " + parts + small + " --resume --aux-oracle 2");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("aux_oracle"), std::string::npos) << r.out;
+  ASSERT_EQ(run_owl("sim train " + odemos + " -o " + parts + aux + " --resume").rc, 0);
+  auto text = [](const fs::path& p) {
+    std::ifstream f(p);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  EXPECT_EQ(text(fs::path(parts) / "aux.csv"), text(fs::path(run) / "aux.csv"));
+  EXPECT_EQ(text(fs::path(parts) / "loss.csv"), text(fs::path(run) / "loss.csv"));
+}
+
 TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
   const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 4 --chunk 2 --threads 1";
   const std::string odemos = (dir / "odemos").string(), orun = (dir / "orun").string(), run = (dir / "run").string();
@@ -496,7 +548,7 @@ TEST(PolicyCliFlags, OutOfRangeFlagsAreBadUsageBeforeAnyWork) {
   const std::string cmd = "sim train /nonexistent/demos -o /nonexistent/run ";
   for (const char* flags : {"--threads -3", "--lr -1", "--batch 1000000", "--chunk 1000000", "--seed -1", "--shift 65",
                             "--schedule step", "--warmup 5 --steps 2", "--checkpoint-every -1", "--stop-after -1",
-                            "--event-weight 0", "--event-weight 1001"}) {
+                            "--event-weight 0", "--event-weight 1001", "--aux-oracle -1", "--aux-oracle 101"}) {
     auto r = run_owl(cmd + flags);
     EXPECT_EQ(r.rc, 2) << flags << ": " << r.out;
     EXPECT_NE(r.out.find(std::string(flags).substr(0, std::string(flags).find(' '))), std::string::npos)
