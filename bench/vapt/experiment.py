@@ -245,9 +245,16 @@ def shared_steps(cfg, plan, R, out, starts):
             e = pre.get("stage_%s_epochs" % stage)
             return ["--epochs", e] if e else ["--steps", pre["stage_%s_steps" % stage]]
 
-        if pre.get("config"):  # the vapt IDM's recipe (architecture and training options)
+        if pre.get("config"):  # the vapt IDM's recipe: Stage A takes all of it, Stage B its training options
             c = pre["config"] if os.path.isabs(pre["config"]) else os.path.join(ROOT, pre["config"])
-            arch_a, recipe_b = ["--config", c], ["--config", c]
+            recipe = X.load_json(c)
+            if recipe is None:
+                raise SystemExit("pretrain.config %s: not a readable JSON file" % c)
+            b_recipe = os.path.join(out, "idm", "stage-b-config.json")  # --init brings the architecture
+            os.makedirs(os.path.dirname(b_recipe), exist_ok=True)
+            with open(b_recipe, "w") as f:
+                json.dump({k: v for k, v in recipe.items() if k not in ("preset", "model")}, f, indent=1)
+            arch_a, recipe_b = ["--config", c], ["--config", b_recipe]
         else:
             arch_a, recipe_b = ["--preset", plan.ex_cfg["train"]["preset"]], []
         R.step("pl-a", ["idm", "train", fsl, "-o", os.path.join(out, "idm", "pl-a")] + arch_a + length("a") + common)

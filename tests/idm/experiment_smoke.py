@@ -133,7 +133,7 @@ def vapt_corpus(src, build, idm_out):
         os.symlink(os.path.join(idm_out, "corpus", d), os.path.join(pl, d))
     json.dump(man, open(os.path.join(pl, "manifest.json"), "w"))
     recipe = os.path.join(base, "idm-config.json")
-    json.dump({"preset": "tiny", "train": {"history_dropout": 1.0}}, open(recipe, "w"))
+    json.dump({"preset": "tiny", "model": {"name": "tiny-smoke"}, "train": {"history_dropout": 1.0}}, open(recipe, "w"))
     cfg = json.load(open(os.path.join(src, "bench", "vapt", "experiment-smoke.json")))
     cfg["pretrain"].update({"config": recipe, "stage_a_epochs": 1, "grad_accum": 2})
     cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny"})
@@ -190,8 +190,11 @@ def vapt_corpus(src, build, idm_out):
             os.path.join(base, "report2", "vapt.md")).read():
         fail("the report does not say which run was reused")
     b_cmd = json.load(open(os.path.join(out, "done", "pl-b.json")))["cmd"]
-    if recipe not in b_cmd or "--init " + os.path.join(out, "idm", "pl-a") not in b_cmd:
+    b_recipe = os.path.join(out, "idm", "stage-b-config.json")
+    if b_recipe not in b_cmd or "--init " + os.path.join(out, "idm", "pl-a") not in b_cmd:
         fail("--corpus: Stage B did not start from Stage A with the recipe: %s" % b_cmd)
+    if json.load(open(b_recipe)) != {"train": {"history_dropout": 1.0}}:
+        fail("--corpus: Stage B's recipe is not the training options alone: %s" % open(b_recipe).read())
 
 
 if __name__ == "__main__":
