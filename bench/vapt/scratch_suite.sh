@@ -13,10 +13,12 @@
 # vision (the frames barely matter with ORACLE=state) under a 128-wide LM of two layers, lr 1e-3. NOISE (0):
 # owl sim demos --noise, the executed actions' noise (the demos record the expert's own actions). EVENT (1):
 # owl sim train --event-weight, how much more often the steps at a gripper or expert-phase change are drawn. SEED (0):
-# owl sim train --seed (initialisation and sampling; the demos and evaluation episodes stay the same).
+# owl sim train --seed (initialisation and sampling; the demos and evaluation episodes stay the same). AUX (0):
+# owl sim train --aux-oracle, the weight of a head that predicts the goal's and the object's positions from the image
+# tokens (the demos are then made with the oracle, which stays out of the policy's inputs; not with ORACLE).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,16p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,18p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -31,12 +33,19 @@ ORACLE="${ORACLE:-}"
 NOISE="${NOISE:-0}"
 EVENT="${EVENT:-1}"
 SEED="${SEED:-0}"
+AUX="${AUX:-0}"
 case "$ORACLE" in
   "") oracle=() ;;
   goal) oracle=(--oracle-goal) ;;
   state) oracle=(--oracle-goal --oracle-object) ;;
   *) echo "scratch_suite.sh: ORACLE=$ORACLE: expected goal, state or nothing" >&2; exit 2 ;;
 esac
+aux=()
+if [ "$AUX" != 0 ]; then
+  [ -z "$ORACLE" ] || { echo "scratch_suite.sh: AUX=$AUX with ORACLE=$ORACLE: the oracle is either an input or a target" >&2; exit 2; }
+  oracle=(--oracle-goal --oracle-object)  # in the demos, as the head's target
+  aux=(--aux-oracle "$AUX")
+fi
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "scratch_suite.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
 mkdir -p "$OUT"
@@ -68,7 +77,7 @@ EOF
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
-  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED"
+  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED, aux $AUX"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
   "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" --noise "$NOISE" -q -o demos
@@ -79,7 +88,7 @@ if [ ! -f run/policy.pt ]; then
   resume=()  # an interrupted training (Ctrl-C, SIGTERM, the end of a session) continues from its checkpoint
   [ ! -f run/train_state.json ] || resume=(--resume)
   "$OWL" sim train demos -o run --backbone "$spec" --steps "$STEPS" --batch "$BATCH" --lr "$LR" --chunk "$CHUNK" \
-    --schedule cosine --warmup "$WARMUP" --event-weight "$EVENT" --seed "$SEED" --threads "$THREADS" "${resume[@]}" 2>>train.log | tail -1
+    --schedule cosine --warmup "$WARMUP" --event-weight "$EVENT" --seed "$SEED" --threads "$THREADS" "${aux[@]}" "${resume[@]}" 2>>train.log | tail -1
   echo "train: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f eval.json ]; then
