@@ -328,6 +328,9 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("")
     L.append("The checks behind the policies (issue 26): [vapt-oracle.md](vapt-oracle.md) (with the task's state in "
              "proprio one policy solves the suite) and [vapt-image.md](vapt-image.md) (what the camera path needed).")
+    if cfg.get("note"):
+        L.append("")
+        L.append(cfg["note"])
     L.append("")
     L.append("| command | commit | started | finished | wall | load average start → end |")
     L.append("|---|---|---|---|---|---|")
