@@ -74,6 +74,9 @@ static owl::Command train_cmd{
                      "and object positions are then not an input but what a head on the image tokens predicts (L1, "
                      "this weight); the run reads the camera and the task's own proprio")
           ->capture_default_str();
+      app.add_flag("--motion", o->motion,
+                   "give a frame-pair backbone (the IDM presets) the previous step's frame too, as the IDM was "
+                   "pretrained ([frame, frame - previous]); without it the motion channels are zero");
       app.add_option("--seed", o->seed, "initialisation and sampling seed")->check(kSeedRange)->capture_default_str();
       app.add_option("--threads", o->threads, "CPU threads (0: libtorch default)")->capture_default_str();
       app.add_option("--checkpoint-every", o->checkpoint_every,

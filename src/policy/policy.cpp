@@ -92,12 +92,14 @@ struct Config {
   int proprio_width = kPmax;  // the proprio MLP's input: kPmax, + 3 with the oracle goal (runs before it: 4)
   int views = 1;              // 2: also the task's second camera (demos --second-view; runs before it: 1)
   int aux = 0;  // TrainOptions::aux_oracle: the auxiliary head's outputs (the goal's and the object's positions)
+  bool motion = false;      // TrainOptions::motion: the backbone also sees the previous frame
   nlohmann::json backbone;  // d2e::idm::ModelConfig (to_json) of the backbone
   idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
     nlohmann::json j = {{"image_size", image_size},       {"chunk", chunk}, {"tasks", tasks},
                         {"proprio_width", proprio_width}, {"views", views}, {"backbone", backbone}};
-    if (aux > 0) j["aux"] = aux;  // absent: none, so the runs and checkpoints from before it read the same
+    if (aux > 0) j["aux"] = aux;     // absent: none, so the runs and checkpoints from before it read the same
+    if (motion) j["motion"] = true;  // absent: false
     return j;
   }
   static Config from_json(const nlohmann::json& j) {
@@ -109,6 +111,7 @@ struct Config {
     c.proprio_width = j.value("proprio_width", kPmax);
     c.views = j.value("views", 1);
     c.aux = j.value("aux", 0);
+    c.motion = j.value("motion", false);
     if (c.aux != 0 && c.aux != sim::kOracleGoalDim + sim::kOracleObjectDim)
       throw SimError(fmt::format("model: aux {}: expected 0 or {} (the goal's and the object's positions)", c.aux,
                                  sim::kOracleGoalDim + sim::kOracleObjectDim));
@@ -182,8 +185,10 @@ struct NetImpl : torch::nn::Module {
   // [B, proprio_width], task [B] i64 -> normalised chunk [B, K, 4] (fp32). bf16: the backbone runs under
   // bfloat16 autocast; the head stays fp32 (its LayerNorms take their weights' type, so autocast's bf16
   // activations would not pass them). aux_out: with the auxiliary head, its prediction [B, aux] (fp32).
+  // prev / prev2: with Config::motion, the frames before pixels / pixels2 (the same frame at an episode's start).
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& pixels2, const torch::Tensor& prop,
-                        const torch::Tensor& task, bool bf16 = false, torch::Tensor* aux_out = nullptr) {
+                        const torch::Tensor& task, bool bf16 = false, torch::Tensor* aux_out = nullptr,
+                        const torch::Tensor& prev = {}, const torch::Tensor& prev2 = {}) {
     const int64_t B = pixels.size(0), d = mc.lm.hidden, KA = cfg.chunk * kAmax;
     torch::Tensor x;
     {
@@ -192,10 +197,11 @@ struct NetImpl : torch::nn::Module {
       if (cfg.views == 2) {
         if (!pixels2.defined() || pixels2.sizes() != pixels.sizes())
           throw SimError("the policy reads two camera views; the second is missing or of another size");
-        auto both = backbone->encode_frames(torch::cat({pixels, pixels2}, 0));
+        auto both = cfg.motion ? backbone->encode_frames(torch::cat({pixels, pixels2}, 0), torch::cat({prev, prev2}, 0))
+                               : backbone->encode_frames(torch::cat({pixels, pixels2}, 0));
         img = torch::cat({both.slice(0, 0, B) + view_embed[0], both.slice(0, B) + view_embed[1]}, 1);
       } else {
-        img = backbone->encode_frames(pixels);
+        img = cfg.motion ? backbone->encode_frames(pixels, prev) : backbone->encode_frames(pixels);
       }
       if (aux_out && aux_head) *aux_out = aux_head->forward(img.to(torch::kFloat).reshape({B, -1}));
       auto t = task_embed(task).unsqueeze(1);
@@ -581,15 +587,27 @@ class LearnedPolicy : public sim::Policy {
   }
   void reset(const sim::Env& env) override {
     queue_.clear();
+    last_ = last2_ = torch::Tensor();
     if (!act_.count(env.task().id)) throw SimError("the policy was not trained on task " + env.task().id);
   }
   std::vector<float> act(const sim::Observation& obs) override {
     const std::string& id = obs.task->id;
+    const int S = cfg_.image_size;
+    // The frame at the backbone's size (cloned: the observation's pixels live only during this call).
+    auto frame = [&](const sim::Image* im) {
+      return resize_u8(torch::from_blob(const_cast<uint8_t*>(im->rgb.data()), {1, S, S, 3}, torch::kUInt8),
+                       net_->mc.vision.image_size)
+          .clone();
+    };
+    torch::Tensor img, img2;
+    if (queue_.empty() || cfg_.motion) img = frame(obs.image);
+    if (cfg_.views == 2 && (queue_.empty() || cfg_.motion)) {
+      if (!obs.image2)
+        throw SimError(fmt::format("policy run {} reads the second camera too; the observation has none", run_));
+      img2 = frame(obs.image2);
+    }
     if (queue_.empty()) {
       torch::NoGradGuard ng;
-      const int S = cfg_.image_size;
-      auto img = resize_u8(torch::from_blob(const_cast<uint8_t*>(obs.image->rgb.data()), {1, S, S, 3}, torch::kUInt8),
-                           net_->mc.vision.image_size);
       const Bounds& pb = prop_[id];
       if (obs.proprio.size() != pb.lo.size())
         throw SimError(fmt::format(
@@ -600,14 +618,12 @@ class LearnedPolicy : public sim::Policy {
       for (size_t i = 0; i < pb.lo.size(); ++i) p[i] = pb.norm(static_cast<int>(i), obs.proprio[i]);
       auto prop = torch::from_blob(p.data(), {1, cfg_.proprio_width}, torch::kFloat32);
       auto task = torch::full({1}, obs.task_index, torch::kInt64);
-      torch::Tensor img2;
-      if (cfg_.views == 2) {
-        if (!obs.image2)
-          throw SimError(fmt::format("policy run {} reads the second camera too; the observation has none", run_));
-        img2 = resize_u8(torch::from_blob(const_cast<uint8_t*>(obs.image2->rgb.data()), {1, S, S, 3}, torch::kUInt8),
-                         net_->mc.vision.image_size);
+      torch::Tensor prev, prev2;  // motion: the previous step's frames (this one's at the episode's first step)
+      if (cfg_.motion) {
+        prev = last_.defined() ? last_ : img;
+        if (img2.defined()) prev2 = last2_.defined() ? last2_ : img2;
       }
-      auto out = net_->forward(img, img2, prop, task, bf16_).contiguous();
+      auto out = net_->forward(img, img2, prop, task, bf16_, nullptr, prev, prev2).contiguous();
       const float* o = out.data_ptr<float>();
       for (int k = 0; k < (execute_ > 0 ? execute_ : cfg_.chunk); ++k) {
         std::vector<float> a(obs.task->action_dim());
@@ -615,6 +631,10 @@ class LearnedPolicy : public sim::Policy {
         if (obs.task->family == "manipulation") a[3] = a[3] >= 0 ? 1.0f : -1.0f;
         queue_.push_back(std::move(a));
       }
+    }
+    if (cfg_.motion) {
+      last_ = img;
+      last2_ = img2;
     }
     auto a = std::move(queue_.front());
     queue_.pop_front();
@@ -630,6 +650,7 @@ class LearnedPolicy : public sim::Policy {
   Net net_{nullptr};
   std::map<std::string, Bounds> act_, prop_;
   std::deque<std::vector<float>> queue_;
+  torch::Tensor last_, last2_;  // Config::motion: the frames of the step before (undefined at an episode's start)
 };
 
 }  // namespace
@@ -766,6 +787,12 @@ TrainSummary train(const TrainOptions& o) {
   cfg.proprio_width = d.proprio_width;
   cfg.views = d.second_view ? 2 : 1;
   cfg.aux = d.aux_width;
+  cfg.motion = o.motion;
+  if (o.motion && !mc.vision.frame_pair)
+    throw SimError(
+        fmt::format("--motion: the backbone {} has no frame pair (model.vision.frame_pair false): it reads "
+                    "one frame",
+                    mc.name));
   cfg.backbone = mc.to_json();
   Net net(cfg);
   if (kind == Init::Idm) load_idm_backbone(net, *idm_run.model, o.init);
@@ -792,6 +819,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"samples", d.images.size(0)}};
   if (o.event_weight != 1) same["event_weight"] = o.event_weight;  // absent: 1, so older checkpoints still resume
   if (o.aux_oracle > 0) same["aux_oracle"] = o.aux_oracle;         // absent: 0
+  if (o.motion) same["motion"] = true;                             // absent: false
   const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
@@ -919,26 +947,38 @@ TrainSummary train(const TrainOptions& o) {
     }
     const auto rows = torch::tensor(idx);
     auto img = d.images.index_select(0, rows);
-    torch::Tensor img2;
+    torch::Tensor img2, prev, prev2;
     if (d.second_view) img2 = d.images2.index_select(0, rows);
-    if (o.shift > 0) {  // each view its own shift
-      for (auto* t : {&img, &img2}) {
+    if (o.motion) {  // the step before in the same episode, or the step itself at the first
+      std::vector<int64_t> before(idx);
+      for (auto& i : before)
+        if (d.t_in_episode[static_cast<size_t>(i)] > 0) --i;
+      const auto prow = torch::tensor(before);
+      prev = d.images.index_select(0, prow);
+      if (d.second_view) prev2 = d.images2.index_select(0, prow);
+    }
+    if (o.shift > 0) {  // each view its own shift; a previous frame moves with its frame
+      for (auto [t, p] : {std::pair{&img, &prev}, std::pair{&img2, &prev2}}) {
         if (!t->defined()) continue;
         const int S = static_cast<int>(t->size(1));
         auto shifted = torch::empty_like(*t);
+        torch::Tensor pshifted;
+        if (p->defined()) pshifted = torch::empty_like(*p);
         std::uniform_int_distribution<int> off(-o.shift, o.shift);
         for (int b = 0; b < o.batch; ++b) {
           const int dx = off(rng), dy = off(rng);
           shift_image((*t)[b].data_ptr<uint8_t>(), shifted[b].data_ptr<uint8_t>(), S, dx, dy);
+          if (p->defined()) shift_image((*p)[b].data_ptr<uint8_t>(), pshifted[b].data_ptr<uint8_t>(), S, dx, dy);
         }
         *t = shifted;
+        if (p->defined()) *p = pshifted;
       }
     }
     const double lr = learning_rate(o, step);
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     torch::Tensor aux_pred;
     auto pred = net->forward(img, img2, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16,
-                             sum.aux ? &aux_pred : nullptr);
+                             sum.aux ? &aux_pred : nullptr, prev, prev2);
     auto tgt = torch::from_blob(target.data(), {o.batch, K, kAmax});
     auto m = torch::from_blob(mask.data(), {o.batch, K, kAmax});
     auto loss = ((pred - tgt).abs() * m).sum() / m.sum().clamp_min(1);
@@ -1001,6 +1041,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"sampling", o.sampling},
                          {"event_weight", o.event_weight},
                          {"aux_oracle", o.aux_oracle},
+                         {"motion", o.motion},
                          {"precision", precision},
                          {"lr", o.lr},
                          {"schedule", o.schedule},

@@ -61,6 +61,11 @@ struct TrainOptions {
   // camera and the task's own proprio, as a camera-only run's; the head teaches the vision encoder where the
   // marker, the block and the goal are. 0: off.
   double aux_oracle = 0;
+  // The backbone's frame pair (a frame_pair IDM sees [frame, frame - previous frame]): true gives it the frame
+  // before each step in its episode (the step itself at an episode's first step: zero motion), as the IDM was
+  // pretrained; false (default) gives it no previous frame, so its motion channels are zero. Needs a backbone
+  // with frame_pair; a shifted image (shift) and its previous frame move together.
+  bool motion = false;
   // The forward passes: fp32, bf16 (autocast; weights, gradients and AdamW state stay fp32, the L1 loss is
   // taken in fp32) or auto (bf16 on CPUs that multiply bf16 natively, as owl idm train). The run keeps it in
   // config.json, and owl sim eval acts in the same precision. Default auto: bench/vapt/train_precision.sh

@@ -380,6 +380,46 @@ TEST_F(PolicyCli, AuxOracleMakesThePositionsATargetAndTheRunReadsTheCameraOnly) 
   EXPECT_EQ(text(fs::path(parts) / "loss.csv"), text(fs::path(run) / "loss.csv"));
 }
 
+// Issue 26: --motion gives a frame-pair backbone the previous step's frame, in training and in eval, as the IDM
+// was pretrained; without it the backbone's motion channels are zero (so the two runs' losses differ from the
+// first step on); a backbone without a frame pair is refused, and so is a resume that drops the flag.
+TEST_F(PolicyCli, MotionGivesTheBackboneThePreviousFrame) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 8 --chunk 2 --threads 1 --lr 1e-3 --steps 20 --shift 2";
+  const std::string still = (dir / "still").string(), moving = (dir / "moving").string();
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + still + small).rc, 0);
+  auto r = run_owl("sim train " + demos + " -o " + moving + small + " --motion");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  auto cfg = read_json(fs::path(moving) / "config.json");
+  EXPECT_EQ(cfg["motion"], true);
+  EXPECT_EQ(cfg["model"]["motion"], true);
+  EXPECT_EQ(read_json(fs::path(still) / "config.json")["model"].count("motion"), 0u);
+  auto text = [](const fs::path& p) {
+    std::ifstream f(p);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  EXPECT_NE(text(fs::path(still) / "loss.csv"), text(fs::path(moving) / "loss.csv"));
+  r = run_owl("sim eval --policy " + moving + " -t reach -k 1 -q --execute 1");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  // a single-frame backbone has no motion channels to fill
+  const fs::path single = dir / "single.json";
+  std::ofstream(single) << R"({"preset": "tiny", "name": "single", "vision": {"image_size": 16, "patch_size": 4,
+      "hidden": 32, "layers": 1, "heads": 2, "mlp": 64, "frame_pair": false},
+      "lm": {"hidden": 32, "layers": 1, "heads": 2, "kv_heads": 1, "ffn": 64}})";
+  EXPECT_TRUE(one_error_line(run_owl("sim train " + demos + " -o " + (dir / "bad").string() + " --backbone " +
+                                     single.string() + " --steps 2 --motion"),
+                             "--motion: the backbone single has no frame pair"));
+  // resuming takes the checkpoint's setting
+  const std::string parts = (dir / "parts").string();
+  ASSERT_EQ(
+      run_owl("sim train " + demos + " -o " + parts + small + " --motion --checkpoint-every 5 --stop-after 10").rc, 0);
+  r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("motion"), std::string::npos) << r.out;
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + parts + small + " --motion --resume").rc, 0);
+  EXPECT_EQ(text(fs::path(parts) / "loss.csv"), text(fs::path(moving) / "loss.csv"));
+}
+
 TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
   const std::string small = " --backbone " + write_backbone(dir, "micro", 32) + " --batch 4 --chunk 2 --threads 1";
   const std::string odemos = (dir / "odemos").string(), orun = (dir / "orun").string(), run = (dir / "run").string();
@@ -529,6 +569,13 @@ TEST_F(PolicyCli, SecondViewTravelsFromTheDemosThroughTrainingToEvaluation) {
   r = run_owl("sim eval --policy " + run + " -t reach -t nav -k 1 -q");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("nav"), std::string::npos) << r.out;
+  // both views with their previous frames (--motion), shifted, trained and evaluated step by step
+  const std::string two_motion = (dir / "two-motion").string();
+  r = run_owl("sim train " + two + " -o " + two_motion + " --backbone " + write_backbone(dir, "micro", 32) +
+              " --steps 10 --batch 8 --chunk 4 --threads 1 --lr 1e-3 --motion --shift 1");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim eval --policy " + two_motion + " -t reach -k 1 -q --execute 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
   // a one-view run keeps one view
   ASSERT_EQ(run_owl("sim train " + demos + " -o " + (dir / "one").string() + " --backbone " +
                     write_backbone(dir, "micro", 32) + " --steps 2 --batch 4 --chunk 4 --threads 1")
