@@ -57,9 +57,9 @@ DEFAULTS = {
                  "corpus": None, "pl_corpus": None, "config": None, "threads": 0},
     # backbone: scratch's architecture (owl sim train --backbone; a path relative to the repository, or a preset);
     # the vapt starts take their IDM's, so the two must be the same network. schedule / warmup / event_weight:
-    # owl sim train's options (None: its defaults).
+    # owl sim train's options (None: its defaults); aux_oracle needs demos.oracle. motion: --motion.
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0, "backbone": None,
-                 "schedule": None, "warmup": None, "event_weight": None},
+                 "schedule": None, "warmup": None, "event_weight": None, "aux_oracle": None, "motion": False},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
     # measured on the 2-core VM (2026-12-16), the full run: owl sim train 1000 steps at batch 32 from gen-t100-s100 (0.72 s a
@@ -177,9 +177,12 @@ def run_all(cfg, plan, R, out, only=None):
         if start == "scratch" and ft.get("backbone"):
             b = ft["backbone"]
             args += ["--backbone", b if b in ("tiny", "small") or os.path.isabs(b) else os.path.join(ROOT, b)]
-        for key, opt in (("schedule", "--schedule"), ("warmup", "--warmup"), ("event_weight", "--event-weight")):
+        for key, opt in (("schedule", "--schedule"), ("warmup", "--warmup"), ("event_weight", "--event-weight"),
+                         ("aux_oracle", "--aux-oracle")):
             if ft.get(key) is not None:
                 args += [opt, ft[key]]
+        if ft.get("motion"):
+            args += ["--motion"]
         if ft.get("threads"):
             args += ["--threads", ft["threads"]]
         if os.path.exists(os.path.join(run, "train_state.json")) and not os.path.exists(
@@ -210,6 +213,8 @@ def shared_steps(cfg, plan, R, out, starts):
     d, pre = cfg["demos"], cfg["pretrain"]
     demos = os.path.join(out, "demos")
     args = ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q", "-o", demos]
+    if d.get("oracle"):  # the goal and the object in the demos' proprio (for finetune.aux_oracle)
+        args += ["--oracle-goal", "--oracle-object"]
     adopt(R, "demos", args, os.path.join(demos, "dataset.json"))
     R.step("demos", args, check_output=os.path.join(demos, "dataset.json"))
     needs_idm = any(s != "scratch" for s in starts)
@@ -342,10 +347,13 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("| | |")
     L.append("|---|---|")
     L.append("| machine | %s |" % X.machine())
-    L.append("| demos | `owl sim demos --all -n %d --seed %d --size %d` (scripted experts, successful episodes) |"
-             % (cfg["demos"]["episodes"], cfg["demos"]["seed"], cfg["demos"]["size"]))
-    extra = "".join(", %s %s" % (k.replace("_", " "), ft[k]) for k in ("schedule", "warmup", "event_weight")
-                    if ft.get(k) is not None)
+    L.append("| demos | `owl sim demos --all -n %d --seed %d --size %d%s` (scripted experts, successful episodes) |"
+             % (cfg["demos"]["episodes"], cfg["demos"]["seed"], cfg["demos"]["size"],
+                " --oracle-goal --oracle-object" if cfg["demos"].get("oracle") else ""))
+    extra = "".join(", %s %s" % (k.replace("_", " "), ft[k]) for k in ("schedule", "warmup", "event_weight",
+                                                                         "aux_oracle") if ft.get(k) is not None)
+    if ft.get("motion"):
+        extra += ", `--motion`"
     if ft.get("backbone"):
         extra += "; scratch's backbone `%s` (the vapt starts take their IDM's: the same network)" % ft["backbone"]
     L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d%s, seeds %s; the same for every "

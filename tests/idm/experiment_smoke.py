@@ -136,7 +136,9 @@ def vapt_corpus(src, build, idm_out):
     json.dump({"preset": "tiny", "model": {"name": "tiny-smoke"}, "train": {"history_dropout": 1.0}}, open(recipe, "w"))
     cfg = json.load(open(os.path.join(src, "bench", "vapt", "experiment-smoke.json")))
     cfg["pretrain"].update({"config": recipe, "stage_a_epochs": 1, "grad_accum": 2})
-    cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny"})
+    cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny", "aux_oracle": 1,
+                            "motion": True})
+    cfg["demos"]["oracle"] = True
     cfg_path = os.path.join(base, "experiment.json")
     json.dump(cfg, open(cfg_path, "w"))
     out = os.path.join(base, "out")
@@ -161,14 +163,20 @@ def vapt_corpus(src, build, idm_out):
         fail("--corpus: the report lacks the claim paragraph")
     if not re.search(r"^\| vapt-pl \| Stage A: 1 videos of `%s`" % re.escape(pl), text, re.M):
         fail("--corpus: the report does not name the unlabeled videos' folder")
+    if "--oracle-goal --oracle-object" not in json.load(open(os.path.join(out, "done", "demos.json")))["cmd"]:
+        fail("--corpus: demos.oracle did not reach owl sim demos")
     vapt_cfg = json.load(open(os.path.join(out, "policy", "vapt-pl-s0", "config.json")))
+    if vapt_cfg["oracle_goal"] or vapt_cfg["aux_oracle"] != 1 or not vapt_cfg["motion"]:
+        fail("--corpus: the policy's config: oracle_goal %s, aux_oracle %s, motion %s"
+             % (vapt_cfg["oracle_goal"], vapt_cfg["aux_oracle"], vapt_cfg["motion"]))
     if not vapt_cfg["init"].startswith(os.path.join(out, "idm", "pl-b")):
         fail("--corpus: vapt-pl starts from %s" % vapt_cfg["init"])
     a_cmd = json.load(open(os.path.join(out, "done", "pl-a.json")))["cmd"]
     if recipe not in a_cmd or "--epochs 1" not in a_cmd or "--grad-accum 2" not in a_cmd:
         fail("--corpus: Stage A did not use the recipe: %s" % a_cmd)
     t_cmd = json.load(open(os.path.join(out, "done", "train-scratch-s0.json")))["cmd"]
-    for want in ("--backbone tiny", "--event-weight 3", "--schedule cosine", "--warmup 2"):
+    for want in ("--backbone tiny", "--event-weight 3", "--schedule cosine", "--warmup 2", "--aux-oracle 1",
+                 "--motion"):
         if want not in t_cmd:
             fail("--corpus: scratch's training lacks %s: %s" % (want, t_cmd))
     if "--backbone" in json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]:
