@@ -26,7 +26,8 @@ Where the pretrained IDM comes from, one of:
                         data; --pl-corpus names an `owl corpus record` folder (games the IDM never saw) whose
                         videos are Stage A's unlabeled gameplay.
 --only NAME[,NAME] fine-tunes and evaluates only those policy runs (e.g. scratch-s2), so that two invocations on the
-same OUT can share the cores; the shared steps (demos, pseudo-labels, Stage A/B) run under a lock, once.
+same OUT can share the cores; the shared steps (demos, pseudo-labels, Stage A/B) run under a lock, once, and a run
+another invocation holds is skipped (its lock file OUT/policy/NAME.lock).
 Python 3 standard library only.
 """
 import argparse
@@ -168,8 +169,16 @@ def run_all(cfg, plan, R, out, only=None):
     fcntl.flock(lock, fcntl.LOCK_UN)
     demos = os.path.join(out, "demos")
     os.makedirs(os.path.join(out, "eval"), exist_ok=True)
+    os.makedirs(os.path.join(out, "policy"), exist_ok=True)
     for name, (start, seed) in plan.runs.items():
         if only and name not in only:
+            continue
+        run_lock = open(os.path.join(out, "policy", name + ".lock"), "w")
+        try:  # another invocation on OUT may be training or evaluating this run: leave it to that one
+            fcntl.flock(run_lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            print("%s: another invocation is on it; skipped" % name, flush=True)
+            run_lock.close()
             continue
         run = os.path.join(out, "policy", name)
         args = ["sim", "train", demos, "-o", run, "--init", start_init(out, plan, start), "--steps", ft["steps"],
@@ -197,6 +206,7 @@ def run_all(cfg, plan, R, out, only=None):
         # Rollout videos for viewing (the policy camera): the first episode of each task, the same seeds as above.
         R.step("videos-" + name, ["sim", "eval", "--policy", run, "-k", 1, "--seed", cfg["eval"]["seed"], "-q",
                                   "--videos", os.path.join(out, "videos", name), "--video-episodes", 1])
+        run_lock.close()
 
 
 def adopt(R, key, args, output):

@@ -181,6 +181,14 @@ def vapt_corpus(src, build, idm_out):
             fail("--corpus: scratch's training lacks %s: %s" % (want, t_cmd))
     if "--backbone" in json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]:
         fail("--corpus: the vapt start was given scratch's backbone instead of its IDM's")
+    # A run another invocation holds (its lock) is left to that one.
+    import fcntl
+    with open(os.path.join(out, "policy", "vapt-s0.lock"), "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        r = subprocess.run(cmd + ["--only", "vapt-s0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           universal_newlines=True)
+    if r.returncode != 0 or "vapt-s0: another invocation is on it; skipped" not in r.stdout:
+        fail("a held run was not skipped (rc %d):\n%s" % (r.returncode, r.stdout[-1500:]))
     # Outputs made elsewhere by the same commands (linked in by hand) are adopted, never rerun over.
     out2 = os.path.join(base, "out2")
     os.makedirs(os.path.join(out2, "policy"))
