@@ -18,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <optional>
 #include <string>
@@ -41,6 +42,11 @@ std::pair<double, double> losses(const std::string& out) {
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream f(p);
   return nlohmann::json::parse(f);
+}
+
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p);
+  return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
 // A backbone much smaller than `tiny` (16 px frames, 4 image tokens, LM 32 x 1), so the suite stays fast.
@@ -372,12 +378,8 @@ TEST_F(PolicyCli, AuxOracleMakesThePositionsATargetAndTheRunReadsTheCameraOnly) 
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("aux_oracle"), std::string::npos) << r.out;
   ASSERT_EQ(run_owl("sim train " + odemos + " -o " + parts + aux + " --resume").rc, 0);
-  auto text = [](const fs::path& p) {
-    std::ifstream f(p);
-    return std::string(std::istreambuf_iterator<char>(f), {});
-  };
-  EXPECT_EQ(text(fs::path(parts) / "aux.csv"), text(fs::path(run) / "aux.csv"));
-  EXPECT_EQ(text(fs::path(parts) / "loss.csv"), text(fs::path(run) / "loss.csv"));
+  EXPECT_EQ(read_text(fs::path(parts) / "aux.csv"), read_text(fs::path(run) / "aux.csv"));
+  EXPECT_EQ(read_text(fs::path(parts) / "loss.csv"), read_text(fs::path(run) / "loss.csv"));
 }
 
 // Issue 26: --motion gives a frame-pair backbone the previous step's frame, in training and in eval, as the IDM
@@ -394,11 +396,7 @@ TEST_F(PolicyCli, MotionGivesTheBackboneThePreviousFrame) {
   EXPECT_EQ(cfg["motion"], true);
   EXPECT_EQ(cfg["model"]["motion"], true);
   EXPECT_EQ(read_json(fs::path(still) / "config.json")["model"].count("motion"), 0u);
-  auto text = [](const fs::path& p) {
-    std::ifstream f(p);
-    return std::string(std::istreambuf_iterator<char>(f), {});
-  };
-  EXPECT_NE(text(fs::path(still) / "loss.csv"), text(fs::path(moving) / "loss.csv"));
+  EXPECT_NE(read_text(fs::path(still) / "loss.csv"), read_text(fs::path(moving) / "loss.csv"));
   r = run_owl("sim eval --policy " + moving + " -t reach -k 1 -q --execute 1");
   EXPECT_EQ(r.rc, 0) << r.out;
   // a single-frame backbone has no motion channels to fill
@@ -417,7 +415,7 @@ TEST_F(PolicyCli, MotionGivesTheBackboneThePreviousFrame) {
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("motion"), std::string::npos) << r.out;
   ASSERT_EQ(run_owl("sim train " + demos + " -o " + parts + small + " --motion --resume").rc, 0);
-  EXPECT_EQ(text(fs::path(parts) / "loss.csv"), text(fs::path(moving) / "loss.csv"));
+  EXPECT_EQ(read_text(fs::path(parts) / "loss.csv"), read_text(fs::path(moving) / "loss.csv"));
 }
 
 TEST_F(PolicyCli, OracleGoalTravelsFromTheDemosToTheRunAndEvalFollowsIt) {
