@@ -308,8 +308,11 @@ def loss_curve(run, k=25):
         return []
     rows = []
     for line in open(p).read().splitlines()[1:]:
-        s, l = line.split(",")
-        rows.append((int(s), float(l)))
+        try:
+            s, l = line.split(",")
+            rows.append((int(s), float(l)))
+        except ValueError:  # a line being written
+            break
     out = []
     for i in range(0, len(rows), k):
         blk = rows[i:i + k]
@@ -446,7 +449,8 @@ def write_report(cfg, plan, R, out, report, meta):
         L.append("")
     # loss curves
     blk = curve_block(cfg)
-    series = [(name, loss_curve(os.path.join(out, "policy", name), blk)) for name in plan.runs]
+    series = [(name, loss_curve(os.path.join(out, "policy", name), blk)) for name in plan.runs
+              if os.path.exists(os.path.join(out, "policy", name, "policy.pt"))]  # finished runs only
     series = [(n, s) for n, s in series if s]
     if series:
         rel = os.path.splitext(os.path.basename(report))[0]
