@@ -352,9 +352,12 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("")
     L.append("| command | commit | started | finished | wall | load average start → end |")
     L.append("|---|---|---|---|---|---|")
-    for m in meta.get("invocations", []):
+    for m in sorted(meta.get("invocations", []), key=lambda m: m["started"]):
         L.append("| `%s` | %s | %s | %s | %.1f min | %s → %s |" % (m["cmd"], m["commit"], m["started"], m["finished"],
                                                                   m["wall_s"] / 60, m["load_start"], m["load_end"]))
+    for n in meta.get("notes", []):  # what the table cannot say (invocations that stopped; entries written by hand)
+        L.append("")
+        L.append(n)
     L.append("")
     ft, ev = cfg["finetune"], cfg["eval"]
     L.append("| | |")
@@ -608,15 +611,19 @@ def main():
     owl = os.path.join(a.build, "apps", "owl", "owl")
     R = X.Runner(out, owl)
     meta_path = os.path.join(out, "meta.json")
-    meta = X.load_json(meta_path) or {"invocations": []}
-    t0, started, load0 = time.time(), X.now_utc(), X.loadavg()
+    t0, started, load0, commit = time.time(), X.now_utc(), X.loadavg(), X.git_commit()  # the code that runs
     if not a.report_only:
         run_all(cfg, plan, R, out, only)
-        meta["invocations"].append({"cmd": "bench/vapt/experiment.py " + " ".join(sys.argv[1:]),
-                                    "commit": X.git_commit(), "started": started, "finished": X.now_utc(),
-                                    "wall_s": time.time() - t0, "load_start": load0, "load_end": X.loadavg()})
-        with open(meta_path, "w") as f:
-            json.dump(meta, f, indent=1)
+        with open(os.path.join(out, "shared.lock"), "w") as lock:  # other invocations append to meta.json too
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            meta = X.load_json(meta_path) or {"invocations": []}
+            meta["invocations"].append({"cmd": "bench/vapt/experiment.py " + " ".join(sys.argv[1:]),
+                                        "commit": commit, "started": started, "finished": X.now_utc(),
+                                        "wall_s": time.time() - t0, "load_start": load0, "load_end": X.loadavg()})
+            with open(meta_path + ".tmp", "w") as f:
+                json.dump(meta, f, indent=1)
+            os.replace(meta_path + ".tmp", meta_path)
+    meta = X.load_json(meta_path) or {"invocations": []}
     write_report(cfg, plan, R, out, report, meta)
     print("report: %s" % report)
 
