@@ -112,9 +112,9 @@ struct Config {
     c.views = j.value("views", 1);
     c.aux = j.value("aux", 0);
     c.motion = j.value("motion", false);
-    if (c.aux != 0 && c.aux != sim::kOracleGoalDim + sim::kOracleObjectDim)
-      throw SimError(fmt::format("model: aux {}: expected 0 or {} (the goal's and the object's positions)", c.aux,
-                                 sim::kOracleGoalDim + sim::kOracleObjectDim));
+    if (c.aux != 0 && c.aux != kAux)
+      throw SimError(
+          fmt::format("model: aux {}: expected 0 or {} (the goal's and the object's positions)", c.aux, kAux));
     if (c.views != 1 && c.views != 2)
       throw SimError(fmt::format("model: views {}: expected 1 or 2 (with the second camera)", c.views));
     if (c.proprio_width != kPmax && c.proprio_width != kPmax + sim::kOracleGoalDim &&
@@ -197,11 +197,11 @@ struct NetImpl : torch::nn::Module {
       if (cfg.views == 2) {
         if (!pixels2.defined() || pixels2.sizes() != pixels.sizes())
           throw SimError("the policy reads two camera views; the second is missing or of another size");
-        auto both = cfg.motion ? backbone->encode_frames(torch::cat({pixels, pixels2}, 0), torch::cat({prev, prev2}, 0))
-                               : backbone->encode_frames(torch::cat({pixels, pixels2}, 0));
+        auto both = backbone->encode_frames(torch::cat({pixels, pixels2}, 0),
+                                            prev.defined() ? torch::cat({prev, prev2}, 0) : torch::Tensor());
         img = torch::cat({both.slice(0, 0, B) + view_embed[0], both.slice(0, B) + view_embed[1]}, 1);
       } else {
-        img = cfg.motion ? backbone->encode_frames(pixels, prev) : backbone->encode_frames(pixels);
+        img = backbone->encode_frames(pixels, prev);  // no previous frame: zero motion channels
       }
       if (aux_out && aux_head) *aux_out = aux_head->forward(img.to(torch::kFloat).reshape({B, -1}));
       auto t = task_embed(task).unsqueeze(1);
@@ -593,11 +593,12 @@ class LearnedPolicy : public sim::Policy {
   std::vector<float> act(const sim::Observation& obs) override {
     const std::string& id = obs.task->id;
     const int S = cfg_.image_size;
-    // The frame at the backbone's size (cloned: the observation's pixels live only during this call).
+    // The frame at the backbone's size; with motion a copy, kept as the next step's previous frame (the
+    // observation's pixels live only during this call).
     auto frame = [&](const sim::Image* im) {
-      return resize_u8(torch::from_blob(const_cast<uint8_t*>(im->rgb.data()), {1, S, S, 3}, torch::kUInt8),
-                       net_->mc.vision.image_size)
-          .clone();
+      auto f = resize_u8(torch::from_blob(const_cast<uint8_t*>(im->rgb.data()), {1, S, S, 3}, torch::kUInt8),
+                         net_->mc.vision.image_size);
+      return cfg_.motion ? f.clone() : f;
     };
     torch::Tensor img, img2;
     if (queue_.empty() || cfg_.motion) img = frame(obs.image);
