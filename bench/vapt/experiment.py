@@ -70,15 +70,17 @@ DEFAULTS = {
 }
 
 
+def policy_runs(cfg):
+    """Policy run name ("START-sSEED") -> (start, seed), starts then seeds in the config's order."""
+    return {"%s-s%d" % (st, sd): (st, sd) for st in cfg["starts"] for sd in cfg["finetune"]["seeds"]}
+
+
 class Plan:
     def __init__(self, cfg, idm_exp):
         self.cfg = cfg
         self.idm_exp = idm_exp
         self.corpus = cfg["pretrain"].get("corpus")
-        self.runs = {}  # policy run name -> (start, seed)
-        for s in cfg["starts"]:
-            for seed in cfg["finetune"]["seeds"]:
-                self.runs["%s-s%d" % (s, seed)] = (s, seed)
+        self.runs = policy_runs(cfg)
         if self.corpus:
             self.corpus_plan(cfg)
             return
@@ -586,7 +588,7 @@ def main():
     report = os.path.abspath(a.report or os.path.join(ROOT, cfg["report"]))
     idm_exp = os.path.abspath(a.idm_experiment or os.path.join(a.build, "experiments", "full"))
     plan0 = Plan(cfg, None) if cfg["pretrain"].get("corpus") else None
-    names = ["%s-s%d" % (st, sd) for st in cfg["starts"] for sd in cfg["finetune"]["seeds"]]
+    names = list(policy_runs(cfg))
     if only and not only <= set(names):
         raise SystemExit("--only %s: no such run (the runs: %s)" % (",".join(sorted(only - set(names))),
                                                                     ", ".join(names)))
