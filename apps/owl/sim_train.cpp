@@ -48,6 +48,10 @@ static owl::Command train_cmd{
       app.add_option("--steps", o->steps, "optimizer steps")->capture_default_str();
       app.add_option("--batch", o->batch, "batch size (1..4096)")->capture_default_str();
       app.add_option("--lr", o->lr, "AdamW learning rate, in (0, 1]")->capture_default_str();
+      app.add_option("--backbone-lr", o->backbone_lr,
+                     "the backbone's (vision encoder, projector, LM) own AdamW rate under the same schedule, in "
+                     "(0, 1]; the heads keep --lr (0: --lr for everything)")
+          ->capture_default_str();
       app.add_option("--shift", o->shift,
                      "image augmentation: shift each training image by up to N pixels in x and y at the backbone's "
                      "input size (edges repeated; 0: none)")

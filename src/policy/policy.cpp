@@ -19,6 +19,7 @@
 #include <numeric>
 #include <optional>
 #include <random>
+#include <set>
 #include <sstream>
 
 namespace d2e::policy {
@@ -720,6 +721,8 @@ std::string check_train_options(const TrainOptions& o) {
     return fmt::format("--sampling {}: must be task or uniform", o.sampling);
   if (o.chunk < 1 || o.chunk > kMaxChunk) return fmt::format("--chunk {}: must be 1..{}", o.chunk, kMaxChunk);
   if (!(o.lr > 0 && o.lr <= 1)) return fmt::format("--lr {}: must be in (0, 1]", o.lr);
+  if (!(o.backbone_lr == 0 || (o.backbone_lr > 0 && o.backbone_lr <= 1)))
+    return fmt::format("--backbone-lr {}: must be 0 (--lr's) or in (0, 1]", o.backbone_lr);
   if (o.threads < 0 || o.threads > kMaxThreads)
     return fmt::format("--threads {}: must be 0 (libtorch's default) .. {}", o.threads, kMaxThreads);
   if (o.precision != "auto" && o.precision != "bf16" && o.precision != "fp32")
@@ -801,7 +804,22 @@ TrainSummary train(const TrainOptions& o) {
   idm_run = {};
   d.images = resize_u8(d.images, mc.vision.image_size);
   if (d.second_view) d.images2 = resize_u8(d.images2, mc.vision.image_size);
-  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
+  // One parameter group at --lr, or with --backbone-lr two: the backbone's, then everything else's.
+  std::vector<double> group_lr = {o.lr};
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  if (o.backbone_lr > 0) {
+    std::vector<torch::Tensor> backbone_params = net->backbone->parameters(), rest;
+    std::set<const void*> in_backbone;
+    for (const auto& t : backbone_params) in_backbone.insert(t.unsafeGetTensorImpl());
+    for (const auto& t : net->parameters())
+      if (!in_backbone.count(t.unsafeGetTensorImpl())) rest.push_back(t);
+    groups.emplace_back(backbone_params);
+    groups.emplace_back(rest);
+    group_lr = {o.backbone_lr, o.lr};
+  } else {
+    groups.emplace_back(net->parameters());
+  }
+  torch::optim::AdamW opt(groups, torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   fs::create_directories(o.out);
   const fs::path out(o.out), ckpt = out / "checkpoint.pt", opt_path = out / "optimizer.pt",
                              state_path = out / "train_state.json";
@@ -821,6 +839,7 @@ TrainSummary train(const TrainOptions& o) {
   if (o.event_weight != 1) same["event_weight"] = o.event_weight;  // absent: 1, so older checkpoints still resume
   if (o.aux_oracle > 0) same["aux_oracle"] = o.aux_oracle;         // absent: 0
   if (o.motion) same["motion"] = true;                             // absent: false
+  if (o.backbone_lr > 0) same["backbone_lr"] = o.backbone_lr;      // absent: --lr's
   const int64_t N = d.images.size(0), K = cfg.chunk, P = d.proprio_width;
   std::mt19937_64 rng(o.seed);
   std::vector<std::vector<int64_t>> by_task(sim::tasks().size());
@@ -864,12 +883,20 @@ TrainSummary train(const TrainOptions& o) {
     auto st = nlohmann::json::parse(sf, nullptr, false);
     if (st.is_discarded() || !st.is_object() || !st.contains("same") || !st.contains("step"))
       throw SimError(state_path.string() + ": not a d2e sim train state");
-    for (auto& [k, v] : same.items())
-      if (st["same"].value(k, nlohmann::json()) != v)
+    // Both ways: an option left at its default is absent from `same`, so a checkpoint trained with it set has a
+    // key this run lacks (with only this run's keys checked, resuming without --event-weight 3 went unnoticed).
+    std::set<std::string> keys;
+    for (auto& [k, v] : same.items()) keys.insert(k);
+    if (st["same"].is_object())
+      for (auto& [k, v] : st["same"].items()) keys.insert(k);
+    for (const auto& k : keys) {
+      const auto was = st["same"].value(k, nlohmann::json()), now = same.value(k, nlohmann::json());
+      if (was != now)
         throw SimError(
             fmt::format("{}: the checkpoint was trained with {} {}, this run has {} (resume with the "
                         "same demos and options)",
-                        o.out, k, st["same"].value(k, nlohmann::json()).dump(), v.dump()));
+                        o.out, k, was.is_null() ? "(default)" : was.dump(), now.is_null() ? "(default)" : now.dump()));
+    }
     try {
       torch::load(net, ckpt.string());
       torch::load(opt, opt_path.string());
@@ -975,8 +1002,10 @@ TrainSummary train(const TrainOptions& o) {
         if (p->defined()) *p = pshifted;
       }
     }
-    const double lr = learning_rate(o, step);
-    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+    const double lr = learning_rate(o, step);  // the schedule, applied to each group's own rate
+    for (size_t g = 0; g < opt.param_groups().size(); ++g)
+      static_cast<torch::optim::AdamWOptions&>(opt.param_groups()[g].options())
+          .lr(group_lr[g] == o.lr ? lr : group_lr[g] * (lr / o.lr));
     torch::Tensor aux_pred;
     auto pred = net->forward(img, img2, torch::from_blob(prop.data(), {o.batch, P}).clone(), torch::tensor(task), bf16,
                              sum.aux ? &aux_pred : nullptr, prev, prev2);
@@ -1045,6 +1074,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"motion", o.motion},
                          {"precision", precision},
                          {"lr", o.lr},
+                         {"backbone_lr", o.backbone_lr > 0 ? o.backbone_lr : o.lr},
                          {"schedule", o.schedule},
                          {"warmup", warmup_steps(o)},
                          {"shift", o.shift},

@@ -43,6 +43,11 @@ struct TrainOptions {
   std::string backbone;  // empty: --init's architecture (tiny from scratch); a preset or a model-config .json
   int steps = 2000, batch = 32, chunk = 8;
   double lr = 3e-4;
+  // The backbone's (vision encoder, projector and LM) own learning rate, under the same schedule; the heads, the
+  // task embedding and the proprio projection keep `lr`. 0 (default): `lr` for everything, one parameter group.
+  // The paper fine-tunes its pretrained backbones gently (LIBERO through LoRA; CANVAS at 2e-5 for the LM against
+  // 5e-5 for the projector and vision); issue 26: a VAPT start at the heads' rate may lose what it brought.
+  double backbone_lr = 0;
   uint64_t seed = 0;
   int threads = 0;  // 0: libtorch's default
   // How training steps are drawn: "task" (default) picks a task uniformly among those in the demos, then a
@@ -132,8 +137,8 @@ struct TrainSummary {
 
 // What is wrong with the options ("--batch 0: must be 1..4096"), or "" when they are in range: steps >= 1,
 // checkpoint_every >= 0, stop_after >= 0,
-// batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], threads 0..kMaxThreads, shift 0..kMaxShift, schedule
-// constant or cosine, warmup -1 (auto) or 0..steps, aux_oracle 0..kMaxAuxOracle.
+// batch 1..kMaxBatch, chunk 1..kMaxChunk, lr in (0, 1], backbone_lr 0 or in (0, 1], threads 0..kMaxThreads, shift
+// 0..kMaxShift, schedule constant or cosine, warmup -1 (auto) or 0..steps, aux_oracle 0..kMaxAuxOracle.
 std::string check_train_options(const TrainOptions& options);
 
 // Throws std::invalid_argument (check_train_options) before any work when an option is out of range.

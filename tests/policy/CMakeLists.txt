@@ -1,5 +1,9 @@
 if(TARGET owl AND TARGET d2e_policy)
-  d2e_add_test(NAME policy_cli_test SOURCES cli_test.cpp LIBS d2e_sim d2e_data d2e_policy LABELS policy sim)
+  # libtorch: the test reads policy.pt's tensors (torch::serialize::InputArchive)
+  d2e_add_test(NAME policy_cli_test SOURCES cli_test.cpp LIBS d2e_sim d2e_data d2e_policy ${TORCH_LIBRARIES}
+               LABELS policy sim)
+  set_source_files_properties(cli_test.cpp PROPERTIES
+    COMPILE_OPTIONS "-Wno-unused-parameter;-Wno-deprecated-declarations;-Wno-missing-field-initializers")
   add_dependencies(policy_cli_test owl)
 endif()
 if(TARGET d2e_policy)

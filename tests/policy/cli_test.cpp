@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <torch/torch.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -517,6 +518,12 @@ TEST_F(PolicyCli, StoppedRunResumesToTheUninterruptedResult) {
   r = run_owl("sim train " + demos + " -o " + parts + small + " --resume --event-weight 3");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("event_weight"), std::string::npos) << r.out;
+  // and the other way round: a checkpoint trained with an option set is not resumed with it left out
+  const std::string weighted = (dir / "weighted").string();
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + weighted + small + " --event-weight 3 --stop-after 5").rc, 0);
+  r = run_owl("sim train " + demos + " -o " + weighted + small + " --resume");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("event_weight 3, this run has (default)"), std::string::npos) << r.out;
   r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
   ASSERT_EQ(r.rc, 0) << r.out;
   EXPECT_NE(r.out.find("resumed from step 25"), std::string::npos) << r.out;
@@ -535,6 +542,77 @@ TEST_F(PolicyCli, StoppedRunResumesToTheUninterruptedResult) {
   r = run_owl("sim train " + demos + " -o " + parts + small + " --resume");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.out.find("no checkpoint to resume"), std::string::npos) << r.out;
+}
+
+// Every tensor of a torch::save'd module archive, by its dotted name ("backbone.lm.layers.0.q_proj.weight").
+void flatten(torch::serialize::InputArchive& ar, const std::string& prefix, std::map<std::string, torch::Tensor>& out) {
+  for (const auto& k : ar.keys()) {
+    torch::Tensor t;
+    if (ar.try_read(k, t) || ar.try_read(k, t, /*is_buffer=*/true)) {
+      out[prefix + k] = t;
+      continue;
+    }
+    torch::serialize::InputArchive sub;
+    if (ar.try_read(k, sub)) flatten(sub, prefix + k + ".", out);
+  }
+}
+
+std::map<std::string, torch::Tensor> policy_tensors(const fs::path& pt) {
+  torch::serialize::InputArchive ar;
+  ar.load_from(pt.string());
+  std::map<std::string, torch::Tensor> out;
+  flatten(ar, "", out);
+  return out;
+}
+
+// The largest change of any tensor from a to b, among those whose name starts with `backbone.` (in_backbone) or
+// not, and how many were compared.
+std::pair<double, int> max_change(const std::map<std::string, torch::Tensor>& a,
+                                  const std::map<std::string, torch::Tensor>& b, bool in_backbone) {
+  double m = 0;
+  int n = 0;
+  for (const auto& [k, t] : a) {
+    if ((k.rfind("backbone.", 0) == 0) != in_backbone || !b.count(k) || !t.is_floating_point()) continue;
+    m = std::max(m, (b.at(k) - t).abs().max().item<double>());
+    ++n;
+  }
+  return {m, n};
+}
+
+// Issue 26: --backbone-lr gives the backbone its own rate under the same schedule, the heads keep --lr. At a
+// rate of 1e-12 the backbone stays where --init put it while the heads learn; without it both move.
+TEST_F(PolicyCli, BackboneLrMovesTheBackboneAtItsOwnRate) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 8 --chunk 4 --threads 1 --lr 1e-3 --steps 20";
+  const fs::path base = dir / "base", slow = dir / "slow", same = dir / "same";
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + base.string() + small).rc, 0);
+  auto r = run_owl("sim train " + demos + " -o " + slow.string() + " --init " + base.string() + small +
+                   " --backbone-lr 1e-12");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  ASSERT_EQ(run_owl("sim train " + demos + " -o " + same.string() + " --init " + base.string() + small).rc, 0);
+  const auto b = policy_tensors(base / "policy.pt"), s = policy_tensors(slow / "policy.pt"),
+             u = policy_tensors(same / "policy.pt");
+  const auto [s_backbone, n_backbone] = max_change(b, s, true);
+  const auto [s_heads, n_heads] = max_change(b, s, false);
+  EXPECT_GT(n_backbone, 10);
+  EXPECT_GT(n_heads, 5);
+  EXPECT_LT(s_backbone, 1e-7);  // AdamW moves a weight by about its rate a step
+  EXPECT_GT(s_heads, 1e-3);
+  EXPECT_GT(max_change(b, u, true).first, 1e-3);  // one rate for all: the backbone learns too
+  EXPECT_EQ(read_json(slow / "config.json")["backbone_lr"], 1e-12);
+  EXPECT_EQ(read_json(same / "config.json")["backbone_lr"], 1e-3);
+  // Resuming with another backbone rate is refused, naming it; out of range is bad usage.
+  r = run_owl("sim train " + demos + " -o " + (dir / "part").string() + small +
+              " --backbone-lr 1e-4 --checkpoint-every 5 --stop-after 5");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim train " + demos + " -o " + (dir / "part").string() + small + " --resume");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.out.find("backbone_lr"), std::string::npos) << r.out;
+  r = run_owl("sim train " + demos + " -o " + (dir / "part").string() + small + " --backbone-lr 1e-4 --resume");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim train " + demos + " -o " + (dir / "bad").string() + small + " --backbone-lr 2");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  EXPECT_NE(r.out.find("--backbone-lr 2"), std::string::npos) << r.out;
 }
 
 // Issue 26 item 2: a second camera. owl sim demos --second-view records each task's second camera (the arm's
