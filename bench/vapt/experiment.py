@@ -58,9 +58,11 @@ DEFAULTS = {
                  "corpus": None, "pl_corpus": None, "config": None, "threads": 0},
     # backbone: scratch's architecture (owl sim train --backbone; a path relative to the repository, or a preset);
     # the vapt starts take their IDM's, so the two must be the same network. schedule / warmup / event_weight:
-    # owl sim train's options (None: its defaults); aux_oracle needs demos.oracle. motion: --motion.
+    # owl sim train's options (None: its defaults); aux_oracle needs demos.oracle. motion: --motion. backbone_lr:
+    # --backbone-lr, a number for every start or {"START": rate} for some (e.g. only the pretrained ones).
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0, "backbone": None,
-                 "schedule": None, "warmup": None, "event_weight": None, "aux_oracle": None, "motion": False},
+                 "schedule": None, "warmup": None, "event_weight": None, "aux_oracle": None, "motion": False,
+                 "backbone_lr": None},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
     # measured on the 2-core VM (2026-12-16), the full run: owl sim train 1000 steps at batch 32 from gen-t100-s100 (0.72 s a
@@ -153,6 +155,12 @@ class Plan:
                 "total_s": demos + ft + ev + pre + 30}
 
 
+def backbone_lr(ft, start):
+    """finetune.backbone_lr for this start: a number for every start, or a {start: rate} map; None: --lr's."""
+    b = ft.get("backbone_lr")
+    return b.get(start) if isinstance(b, dict) else b
+
+
 def start_init(out, plan, start):
     if start == "scratch":
         return "scratch"
@@ -194,6 +202,9 @@ def run_all(cfg, plan, R, out, only=None):
                 args += [opt, ft[key]]
         if ft.get("motion"):
             args += ["--motion"]
+        blr = backbone_lr(ft, start)
+        if blr is not None:
+            args += ["--backbone-lr", blr]
         if ft.get("threads"):
             args += ["--threads", ft["threads"]]
         if os.path.exists(os.path.join(run, "train_state.json")) and not os.path.exists(
@@ -372,10 +383,14 @@ def write_report(cfg, plan, R, out, report, meta):
                                                                          "aux_oracle") if ft.get(k) is not None)
     if ft.get("motion"):
         extra += ", `--motion`"
+    if ft.get("backbone_lr") is not None:
+        extra += ", backbone lr %s" % ", ".join("%s %g" % (st, backbone_lr(ft, st)) for st in cfg["starts"]
+                                               if backbone_lr(ft, st) is not None)
     if ft.get("backbone"):
         extra += "; scratch's backbone `%s` (the vapt starts take their IDM's: the same network)" % ft["backbone"]
-    L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d%s, seeds %s; the same for every "
-             "start |" % (ft["steps"], ft["batch"], ft["lr"], ft["chunk"], extra, ft["seeds"]))
+    same = "the same for every start" + (" but the backbone lr" if isinstance(ft.get("backbone_lr"), dict) else "")
+    L.append("| fine-tuning | `owl sim train` %d steps, batch %d, lr %g, chunk %d%s, seeds %s; %s |"
+             % (ft["steps"], ft["batch"], ft["lr"], ft["chunk"], extra, ft["seeds"], same))
     L.append("| evaluation | `owl sim eval -k %d --seed %d`: %d seeded episodes per task, the same for every start |"
              % (ev["episodes"], ev["seed"], ev["episodes"]))
     p = cfg["pretrain"]

@@ -137,7 +137,7 @@ def vapt_corpus(src, build, idm_out):
     cfg = json.load(open(os.path.join(src, "bench", "vapt", "experiment-smoke.json")))
     cfg["pretrain"].update({"config": recipe, "stage_a_epochs": 1, "grad_accum": 2})
     cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny", "aux_oracle": 1,
-                            "motion": True})
+                            "motion": True, "backbone_lr": {"vapt": 1e-5, "vapt-pl": 2e-5}})
     cfg["demos"]["oracle"] = True
     cfg_path = os.path.join(base, "experiment.json")
     json.dump(cfg, open(cfg_path, "w"))
@@ -179,8 +179,15 @@ def vapt_corpus(src, build, idm_out):
                  "--motion"):
         if want not in t_cmd:
             fail("--corpus: scratch's training lacks %s: %s" % (want, t_cmd))
-    if "--backbone" in json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]:
+    v_cmd = json.load(open(os.path.join(out, "done", "train-vapt-s0.json")))["cmd"]
+    if "--backbone " in v_cmd:
         fail("--corpus: the vapt start was given scratch's backbone instead of its IDM's")
+    # finetune.backbone_lr as a map: only the starts it names get --backbone-lr, each its own
+    if "--backbone-lr" in t_cmd or "--backbone-lr 1e-05" not in v_cmd or vapt_cfg["backbone_lr"] != 2e-5:
+        fail("--corpus: backbone_lr {vapt: 1e-5, vapt-pl: 2e-5} gave scratch %s, vapt %s, vapt-pl's config %s"
+             % (t_cmd, v_cmd, vapt_cfg["backbone_lr"]))
+    if "backbone lr vapt 1e-05, vapt-pl 2e-05" not in text or "the same for every start but the backbone lr" not in text:
+        fail("--corpus: the report does not state the per-start backbone lr")
     # A run another invocation holds (its lock) is left to that one.
     import fcntl
     with open(os.path.join(out, "policy", "vapt-s0.lock"), "w") as held:
