@@ -15,10 +15,12 @@
 # owl sim train --event-weight, how much more often the steps at a gripper or expert-phase change are drawn. SEED (0):
 # owl sim train --seed (initialisation and sampling; the demos and evaluation episodes stay the same). AUX (0):
 # owl sim train --aux-oracle, the weight of a head that predicts the goal's and the object's positions from the image
-# tokens (the demos are then made with the oracle, which stays out of the policy's inputs; not with ORACLE).
+# tokens (the demos are then made with the oracle, which stays out of the policy's inputs; not with ORACLE). VIEWS (1):
+# 2 records each task's second camera too (owl sim demos --second-view: the arm's topdown, nav's overview), which the
+# policy then reads beside the first.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
-[ $# -eq 1 ] || { sed -n 2,18p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[ $# -eq 1 ] || { sed -n 2,20p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 OUT="$1"
 BACKBONE="${BACKBONE:-micro64s}"
 EPISODES="${EPISODES:-1000}"
@@ -34,6 +36,12 @@ NOISE="${NOISE:-0}"
 EVENT="${EVENT:-1}"
 SEED="${SEED:-0}"
 AUX="${AUX:-0}"
+VIEWS="${VIEWS:-1}"
+case "$VIEWS" in
+  1) views=() ;;
+  2) views=(--second-view) ;;
+  *) echo "scratch_suite.sh: VIEWS=$VIEWS: expected 1 or 2" >&2; exit 2 ;;
+esac
 case "$ORACLE" in
   "") oracle=() ;;
   goal) oracle=(--oracle-goal) ;;
@@ -77,10 +85,10 @@ EOF
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
-  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED, aux $AUX"
+  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED, aux $AUX, views $VIEWS"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
-  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" --noise "$NOISE" -q -o demos
+  "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" "${views[@]}" --noise "$NOISE" -q -o demos
   echo "demos: $(($(date +%s) - t0)) s"
 fi
 if [ ! -f run/policy.pt ]; then
