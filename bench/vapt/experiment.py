@@ -49,6 +49,8 @@ _spec.loader.exec_module(X)
 
 DEFAULTS = {
     "name": "full",
+    # demos: owl sim demos; "oracle": true adds --oracle-goal --oracle-object (finetune.aux_oracle's targets),
+    # "second_view": true --second-view (each task's second camera, which the policies then read too)
     "demos": {"episodes": 50, "size": 64, "seed": 0},
     "starts": ["scratch", "vapt", "vapt-pl"],
     # corpus / pl_corpus / config: the --corpus mode (see the docstring); stage_*_epochs replace stage_*_steps when
@@ -238,6 +240,8 @@ def shared_steps(cfg, plan, R, out, starts):
     args = ["sim", "demos", "--all", "-n", d["episodes"], "--seed", d["seed"], "--size", d["size"], "-q", "-o", demos]
     if d.get("oracle"):  # the goal and the object in the demos' proprio (for finetune.aux_oracle)
         args += ["--oracle-goal", "--oracle-object"]
+    if d.get("second_view"):  # each task's second camera too (the arm's topdown, nav's overview), read beside the first
+        args += ["--second-view"]
     adopt(R, "demos", args, os.path.join(demos, "dataset.json"))
     R.step("demos", args, check_output=os.path.join(demos, "dataset.json"))
     needs_idm = any(s != "scratch" for s in starts)
@@ -378,7 +382,8 @@ def write_report(cfg, plan, R, out, report, meta):
     L.append("| machine | %s |" % X.machine())
     L.append("| demos | `owl sim demos --all -n %d --seed %d --size %d%s` (scripted experts, successful episodes) |"
              % (cfg["demos"]["episodes"], cfg["demos"]["seed"], cfg["demos"]["size"],
-                " --oracle-goal --oracle-object" if cfg["demos"].get("oracle") else ""))
+                (" --oracle-goal --oracle-object" if cfg["demos"].get("oracle") else "") +
+                (" --second-view" if cfg["demos"].get("second_view") else "")))
     extra = "".join(", %s %s" % (k.replace("_", " "), ft[k]) for k in ("schedule", "warmup", "event_weight",
                                                                          "aux_oracle") if ft.get(k) is not None)
     if ft.get("motion"):

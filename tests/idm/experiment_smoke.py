@@ -139,6 +139,7 @@ def vapt_corpus(src, build, idm_out):
     cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny", "aux_oracle": 1,
                             "motion": True, "backbone_lr": {"vapt": 1e-5, "vapt-pl": 2e-5}})
     cfg["demos"]["oracle"] = True
+    cfg["demos"]["second_view"] = True
     cfg_path = os.path.join(base, "experiment.json")
     json.dump(cfg, open(cfg_path, "w"))
     out = os.path.join(base, "out")
@@ -163,12 +164,13 @@ def vapt_corpus(src, build, idm_out):
         fail("--corpus: the report lacks the claim paragraph")
     if not re.search(r"^\| vapt-pl \| Stage A: 1 videos of `%s`" % re.escape(pl), text, re.M):
         fail("--corpus: the report does not name the unlabeled videos' folder")
-    if "--oracle-goal --oracle-object" not in json.load(open(os.path.join(out, "done", "demos.json")))["cmd"]:
-        fail("--corpus: demos.oracle did not reach owl sim demos")
+    demos_cmd = json.load(open(os.path.join(out, "done", "demos.json")))["cmd"]
+    if "--oracle-goal --oracle-object" not in demos_cmd or "--second-view" not in demos_cmd:
+        fail("--corpus: demos.oracle / demos.second_view did not reach owl sim demos: %s" % demos_cmd)
     vapt_cfg = json.load(open(os.path.join(out, "policy", "vapt-pl-s0", "config.json")))
-    if vapt_cfg["oracle_goal"] or vapt_cfg["aux_oracle"] != 1 or not vapt_cfg["motion"]:
-        fail("--corpus: the policy's config: oracle_goal %s, aux_oracle %s, motion %s"
-             % (vapt_cfg["oracle_goal"], vapt_cfg["aux_oracle"], vapt_cfg["motion"]))
+    if vapt_cfg["oracle_goal"] or vapt_cfg["aux_oracle"] != 1 or not vapt_cfg["motion"] or vapt_cfg["model"]["views"] != 2:
+        fail("--corpus: the policy's config: oracle_goal %s, aux_oracle %s, motion %s, views %s"
+             % (vapt_cfg["oracle_goal"], vapt_cfg["aux_oracle"], vapt_cfg["motion"], vapt_cfg["model"].get("views")))
     if not vapt_cfg["init"].startswith(os.path.join(out, "idm", "pl-b")):
         fail("--corpus: vapt-pl starts from %s" % vapt_cfg["init"])
     a_cmd = json.load(open(os.path.join(out, "done", "pl-a.json")))["cmd"]
