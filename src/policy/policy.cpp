@@ -808,11 +808,9 @@ TrainSummary train(const TrainOptions& o) {
   std::vector<double> group_lr = {o.lr};
   std::vector<torch::optim::OptimizerParamGroup> groups;
   if (o.backbone_lr > 0) {
-    std::vector<torch::Tensor> backbone_params = net->backbone->parameters(), rest;
-    std::set<const void*> in_backbone;
-    for (const auto& t : backbone_params) in_backbone.insert(t.unsafeGetTensorImpl());
-    for (const auto& t : net->parameters())
-      if (!in_backbone.count(t.unsafeGetTensorImpl())) rest.push_back(t);
+    std::vector<torch::Tensor> backbone_params, rest;
+    for (const auto& p : net->named_parameters())
+      (p.key().rfind("backbone.", 0) == 0 ? backbone_params : rest).push_back(p.value());
     groups.emplace_back(backbone_params);
     groups.emplace_back(rest);
     group_lr = {o.backbone_lr, o.lr};
