@@ -20,6 +20,8 @@
 # CONFIG=FILE (owl idm train --config; default bench/idm/configs/corpus-128.json: `tiny` at 128 px with 16 px
 # patches, the same 16 tokens a frame, and action_loss_weight 1; CONFIG=tiny is the 64 px preset itself;
 # docs/results/idm-corpus.md round 4),
+# INIT=RUN (owl idm train --init: start from that run's weights and training options, a fresh schedule; CONFIG is
+# then unused), LR (owl idm train --lr; default: the config's or the --init run's),
 # THREADS (owl idm train --threads; default: all cores), EVAL_ONLY=1 (skip training: score OUT/run as it is). A training run that stops short of its steps without
 # STOP_AFTER (interrupted) exits 3 instead of being scored.
 set -euo pipefail
@@ -113,7 +115,10 @@ if [ "${EVAL_ONLY:-0}" != 1 ]; then
     "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" --resume "${common[@]}" 2>&1 | grep -v "^warning" | tail -2 || true
   else
     CONFIG=${CONFIG:-$root/bench/idm/configs/corpus-128.json}
-    if [ "$CONFIG" = tiny ]; then model=(--preset tiny); else model=(--config "$CONFIG"); fi
+    if [ -n "${INIT:-}" ]; then model=(--init "$INIT")
+    elif [ "$CONFIG" = tiny ]; then model=(--preset tiny)
+    else model=(--config "$CONFIG"); fi
+    [ -n "${LR:-}" ] && model+=(--lr "$LR")
     say owl idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
       --grad-accum "$ACCUM" "${common[@]}"
     "$OWL" idm train "$OUT/fsl-train" -o "$OUT/run" "${model[@]}" --epochs "$EPOCHS" --micro-batch "$MICRO" \
