@@ -78,6 +78,9 @@ static owl::Command train_cmd{
                      "and object positions are then not an input but what a head on the image tokens predicts (L1, "
                      "this weight); the run reads the camera and the task's own proprio")
           ->capture_default_str();
+      app.add_flag("--aux-input", o->aux_input,
+                   "with --aux-oracle: the policy also reads the head's prediction (the positions it estimates from "
+                   "the image) beside proprio, as a state-oracle run reads the true ones; still camera-only");
       app.add_flag("--motion", o->motion,
                    "give a frame-pair backbone (the IDM presets) the previous step's frame too, as the IDM was "
                    "pretrained ([frame, frame - previous]); without it the motion channels are zero");

@@ -17,7 +17,8 @@
 # owl sim train --aux-oracle, the weight of a head that predicts the goal's and the object's positions from the image
 # tokens (the demos are then made with the oracle, which stays out of the policy's inputs; not with ORACLE). VIEWS (1):
 # 2 records each task's second camera too (owl sim demos --second-view: the arm's topdown, nav's overview), which the
-# policy then reads beside the first.
+# policy then reads beside the first. AUX_INPUT (0): 1 adds owl sim train --aux-input (with AUX: the policy also
+# reads the head's estimate of the positions beside proprio).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 [ $# -eq 1 ] || { sed -n 2,20p "$0" | sed 's/^# \{0,1\}//'; exit 2; }
@@ -54,6 +55,13 @@ if [ "$AUX" != 0 ]; then
   oracle=(--oracle-goal --oracle-object)  # in the demos, as the head's target
   aux=(--aux-oracle "$AUX")
 fi
+AUX_INPUT="${AUX_INPUT:-0}"
+if [ "$AUX_INPUT" = 1 ]; then
+  [ "$AUX" != 0 ] || { echo "scratch_suite.sh: AUX_INPUT=1 needs AUX (the head whose estimate the policy reads)" >&2; exit 2; }
+  aux+=(--aux-input)
+elif [ "$AUX_INPUT" != 0 ]; then
+  echo "scratch_suite.sh: AUX_INPUT=$AUX_INPUT: expected 0 or 1" >&2; exit 2
+fi
 OWL="$root/build/apps/owl/owl"
 [ -x "$OWL" ] || { echo "scratch_suite.sh: $OWL missing (run scripts/setup.sh)" >&2; exit 1; }
 mkdir -p "$OUT"
@@ -85,7 +93,7 @@ EOF
 esac
 echo "commit $(git -C "$root" rev-parse --short HEAD), $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)," \
   "$(date -u +%FT%TZ); backbone $BACKBONE, $EPISODES demos per task, $STEPS steps, lr $LR, chunk $CHUNK, execute $EXECUTE," \
-  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED, aux $AUX, views $VIEWS"
+  "$SIZE px, oracle ${ORACLE:-none}, noise $NOISE, event weight $EVENT, seed $SEED, aux $AUX, aux input $AUX_INPUT, views $VIEWS"
 if [ ! -f demos/dataset.json ]; then
   t0=$(date +%s)
   "$OWL" sim demos --all -n "$EPISODES" --seed 0 --size "$SIZE" "${oracle[@]}" "${views[@]}" --noise "$NOISE" -q -o demos

@@ -93,14 +93,16 @@ struct Config {
   int proprio_width = kPmax;  // the proprio MLP's input: kPmax, + 3 with the oracle goal (runs before it: 4)
   int views = 1;              // 2: also the task's second camera (demos --second-view; runs before it: 1)
   int aux = 0;  // TrainOptions::aux_oracle: the auxiliary head's outputs (the goal's and the object's positions)
+  bool aux_input = false;   // TrainOptions::aux_input: the proprio MLP also reads the auxiliary head's prediction
   bool motion = false;      // TrainOptions::motion: the backbone also sees the previous frame
   nlohmann::json backbone;  // d2e::idm::ModelConfig (to_json) of the backbone
   idm::ModelConfig model() const { return idm::ModelConfig::from_json(backbone); }
   nlohmann::json to_json() const {
     nlohmann::json j = {{"image_size", image_size},       {"chunk", chunk}, {"tasks", tasks},
                         {"proprio_width", proprio_width}, {"views", views}, {"backbone", backbone}};
-    if (aux > 0) j["aux"] = aux;     // absent: none, so the runs and checkpoints from before it read the same
-    if (motion) j["motion"] = true;  // absent: false
+    if (aux > 0) j["aux"] = aux;           // absent: none, so the runs and checkpoints from before it read the same
+    if (aux_input) j["aux_input"] = true;  // absent: false
+    if (motion) j["motion"] = true;        // absent: false
     return j;
   }
   static Config from_json(const nlohmann::json& j) {
@@ -113,6 +115,8 @@ struct Config {
     c.views = j.value("views", 1);
     c.aux = j.value("aux", 0);
     c.motion = j.value("motion", false);
+    c.aux_input = j.value("aux_input", false);
+    if (c.aux_input && c.aux == 0) throw SimError("model: aux_input true without the auxiliary head (aux 0)");
     if (c.aux != 0 && c.aux != kAux)
       throw SimError(
           fmt::format("model: aux {}: expected 0 or {} (the goal's and the object's positions)", c.aux, kAux));
@@ -157,8 +161,9 @@ struct NetImpl : torch::nn::Module {
     backbone = register_module("backbone", idm::IdmModel(mc));
     const int64_t d = mc.lm.hidden;
     task_embed = register_module("task_embed", torch::nn::Embedding(c.tasks, d));
-    proprio = register_module("proprio", torch::nn::Sequential(torch::nn::Linear(c.proprio_width, d), torch::nn::GELU(),
-                                                               torch::nn::Linear(d, d)));
+    proprio = register_module("proprio",
+                              torch::nn::Sequential(torch::nn::Linear(c.proprio_width + (c.aux_input ? c.aux : 0), d),
+                                                    torch::nn::GELU(), torch::nn::Linear(d, d)));
     placeholders = register_parameter("placeholders", torch::randn({c.chunk * kAmax, d}) * 0.02);
     // Which camera an image token came from (the vision encoder's position embeddings are the same for both).
     if (c.views == 2) view_embed = register_parameter("view_embed", torch::randn({2, d}) * 0.02);
@@ -185,7 +190,9 @@ struct NetImpl : torch::nn::Module {
   // pixels [B,S,S,3] u8 at the backbone's size (pixels2: the second camera's, with views 2), proprio
   // [B, proprio_width], task [B] i64 -> normalised chunk [B, K, 4] (fp32). bf16: the backbone runs under
   // bfloat16 autocast; the head stays fp32 (its LayerNorms take their weights' type, so autocast's bf16
-  // activations would not pass them). aux_out: with the auxiliary head, its prediction [B, aux] (fp32).
+  // activations would not pass them). aux_out: with the auxiliary head, its prediction [B, aux] (fp32). With
+  // Config::aux_input the proprio MLP reads that prediction after proprio, detached: the head learns from its
+  // target alone, and the action head learns to use its estimate.
   // prev / prev2: with Config::motion, the frames before pixels / pixels2 (the same frame at an episode's start).
   torch::Tensor forward(const torch::Tensor& pixels, const torch::Tensor& pixels2, const torch::Tensor& prop,
                         const torch::Tensor& task, bool bf16 = false, torch::Tensor* aux_out = nullptr,
@@ -204,9 +211,12 @@ struct NetImpl : torch::nn::Module {
       } else {
         img = backbone->encode_frames(pixels, prev);  // no previous frame: zero motion channels
       }
-      if (aux_out && aux_head) *aux_out = aux_head->forward(img.to(torch::kFloat).reshape({B, -1}));
+      torch::Tensor a;
+      if ((aux_out || cfg.aux_input) && aux_head)
+        a = aux_head->forward(img.to(torch::kFloat).reshape({B, -1})).to(torch::kFloat);
+      if (aux_out) *aux_out = a;
       auto t = task_embed(task).unsqueeze(1);
-      auto p = proprio->forward(prop).unsqueeze(1);
+      auto p = proprio->forward(cfg.aux_input ? torch::cat({prop, a.detach()}, 1) : prop).unsqueeze(1);
       auto ph = placeholders.unsqueeze(0).expand({B, -1, -1});
       x = backbone->decode_embeddings(torch::cat({img, t, p, ph}, 1), mask(pixels.device()));
     }
@@ -738,6 +748,8 @@ std::string check_train_options(const TrainOptions& o) {
     return fmt::format("--warmup {}: must be -1 (auto) or 0..--steps ({})", o.warmup, o.steps);
   if (!(o.aux_oracle >= 0 && o.aux_oracle <= kMaxAuxOracle))
     return fmt::format("--aux-oracle {}: must be 0 (off) .. {}", o.aux_oracle, kMaxAuxOracle);
+  if (o.aux_input && o.aux_oracle == 0)
+    return "--aux-input: needs --aux-oracle W (the head whose prediction the policy would read)";
   return "";
 }
 
@@ -791,6 +803,7 @@ TrainSummary train(const TrainOptions& o) {
   cfg.proprio_width = d.proprio_width;
   cfg.views = d.second_view ? 2 : 1;
   cfg.aux = d.aux_width;
+  cfg.aux_input = o.aux_input;
   cfg.motion = o.motion;
   if (o.motion && !mc.vision.frame_pair)
     throw SimError(
@@ -1069,6 +1082,7 @@ TrainSummary train(const TrainOptions& o) {
                          {"sampling", o.sampling},
                          {"event_weight", o.event_weight},
                          {"aux_oracle", o.aux_oracle},
+                         {"aux_input", o.aux_input},
                          {"motion", o.motion},
                          {"precision", precision},
                          {"lr", o.lr},

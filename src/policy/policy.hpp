@@ -66,6 +66,10 @@ struct TrainOptions {
   // camera and the task's own proprio, as a camera-only run's; the head teaches the vision encoder where the
   // marker, the block and the goal are. 0: off.
   double aux_oracle = 0;
+  // With aux_oracle: the policy also reads the head's prediction (the positions estimated from the image),
+  // beside proprio, as the state oracle reads the true ones; the head's output is detached there, so it learns
+  // from its target alone. Still camera-only at run time.
+  bool aux_input = false;
   // The backbone's frame pair (a frame_pair IDM sees [frame, frame - previous frame]): true gives it the frame
   // before each step in its episode (the step itself at an episode's first step: zero motion), as the IDM was
   // pretrained; false (default) gives it no previous frame, so its motion channels are zero. Needs a backbone

@@ -22,6 +22,7 @@
 #include <iterator>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -613,6 +614,89 @@ TEST_F(PolicyCli, BackboneLrMovesTheBackboneAtItsOwnRate) {
   r = run_owl("sim train " + demos + " -o " + (dir / "bad").string() + small + " --backbone-lr 2");
   EXPECT_EQ(r.rc, 2) << r.out;
   EXPECT_NE(r.out.find("--backbone-lr 2"), std::string::npos) << r.out;
+}
+
+// Copies a torch::save'd module archive (every submodule, parameterless ones included, so that torch::load still
+// reads it), each tensor through `edit` (its dotted name, the tensor).
+void copy_archive(torch::serialize::InputArchive& in, torch::serialize::OutputArchive& out, const std::string& prefix,
+                  const std::function<torch::Tensor(const std::string&, const torch::Tensor&)>& edit) {
+  for (const auto& k : in.keys()) {
+    torch::Tensor t;
+    if (in.try_read(k, t)) {
+      out.write(k, edit(prefix + k, t));
+    } else if (in.try_read(k, t, /*is_buffer=*/true)) {
+      out.write(k, edit(prefix + k, t), /*is_buffer=*/true);
+    } else {
+      torch::serialize::InputArchive sub;
+      if (!in.try_read(k, sub)) continue;
+      torch::serialize::OutputArchive osub;
+      copy_archive(sub, osub, prefix + k + ".", edit);
+      out.write(k, osub);
+    }
+  }
+}
+
+// The run's policy.pt with the auxiliary head's bias moved by `by`, saved in place.
+void shift_aux_head(const fs::path& run, float by) {
+  torch::serialize::InputArchive in;
+  in.load_from((run / "policy.pt").string());
+  bool found = false;
+  torch::serialize::OutputArchive out;
+  copy_archive(in, out, "", [&](const std::string& name, const torch::Tensor& t) {
+    if (name != "aux_head.bias") return t;
+    found = true;
+    return (t.detach() + by).set_requires_grad(t.requires_grad());
+  });
+  ASSERT_TRUE(found) << run;
+  out.save_to((run / "policy.pt").string());
+}
+
+// The actions of one traced evaluation episode, as text.
+std::string traced_actions(const std::string& run, const fs::path& traces) {
+  fs::remove_all(traces);
+  auto r = d2e_test::run_program(d2e_test::owl_program() + " sim eval --policy " + run +
+                                 " -t pick_place -k 1 -q --video-episodes 1 --traces " + traces.string() + " 2>&1");
+  EXPECT_EQ(r.rc, 0) << r.out;
+  std::ifstream f(traces / "pick_place-000.jsonl");
+  std::string actions;
+  for (std::string line; std::getline(f, line);) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("action")) actions += j["action"].dump() + "\n";
+  }
+  return actions;
+}
+
+// Issue 26: --aux-input gives the policy the auxiliary head's estimate of the positions beside proprio. So a run
+// with it acts differently when the head's output is moved (here by shifting its bias in the archive), and a run
+// without it does not; the run stays camera-only (owl sim eval gives it the plain proprio).
+TEST_F(PolicyCli, AuxInputFeedsTheHeadsEstimateToThePolicy) {
+  const std::string small = " --backbone " + write_backbone(dir, "micro", 32) +
+                            " --batch 8 --chunk 2 --threads 1 --lr 3e-3 --steps 30 --aux-oracle 1";
+  const std::string odemos = (dir / "ai-demos").string(), with = (dir / "ai-with").string(),
+                    without = (dir / "ai-without").string();
+  auto r = run_owl("sim demos pick_place -n 2 --seed 0 --size 16 -q --oracle-goal --oracle-object -o " + odemos);
+  ASSERT_EQ(r.rc, 0) << r.out;
+  r = run_owl("sim train " + odemos + " -o " + with + small + " --aux-input");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  ASSERT_EQ(run_owl("sim train " + odemos + " -o " + without + small).rc, 0);
+  const auto cfg = read_json(fs::path(with) / "config.json");
+  EXPECT_EQ(cfg["aux_input"], true);
+  EXPECT_EQ(cfg["model"]["aux_input"], true);
+  EXPECT_EQ(cfg["model"]["proprio_width"], 4);
+  EXPECT_EQ(read_json(fs::path(without) / "config.json")["model"].count("aux_input"), 0u);
+  EXPECT_EQ(policy_tensors(fs::path(with) / "policy.pt").at("proprio.0.weight").size(1), 4 + 6);
+  for (const auto& [run, reads] : {std::pair{with, true}, std::pair{without, false}}) {
+    const std::string before = traced_actions(run, dir / "ai-traces");
+    ASSERT_FALSE(before.empty()) << run;
+    shift_aux_head(run, 0.5f);
+    const std::string after = traced_actions(run, dir / "ai-traces");
+    if (reads) EXPECT_NE(before, after) << run << ": the policy does not read the head's estimate";
+    else EXPECT_EQ(before, after) << run << ": the head changed a policy that should not read it";
+  }
+  // it needs the head: bad usage
+  r = run_owl("sim train " + odemos + " -o " + (dir / "ai-bad").string() + " --steps 2 --aux-input");
+  EXPECT_EQ(r.rc, 2) << r.out;
+  EXPECT_NE(r.out.find("--aux-input: needs --aux-oracle"), std::string::npos) << r.out;
 }
 
 // Issue 26 item 2: a second camera. owl sim demos --second-view records each task's second camera (the arm's
