@@ -55,13 +55,9 @@ class TorchInferenceModel : public InferenceModel {
     return s;
   }
   void set_thread_budget(int threads) override {
-    if (threads <= 0) return;
-    at::set_num_threads(threads);  // OpenMP: the calling thread's parallel regions
-    // OpenBLAS keeps its own pool (one for the process): with several labeling threads, give it the
-    // same budget so that concurrent GEMMs do not oversubscribe the cores. Looked up at run time so
-    // that other BLAS builds need nothing.
-    using SetThreads = void (*)(int);
-    if (auto f = reinterpret_cast<SetThreads>(d2e::global_symbol("openblas_set_num_threads"))) f(threads);
+    // OpenMP: the calling thread's parallel regions; OpenBLAS keeps its own pool (one for the process): with
+    // several labeling threads it gets the same budget, so that concurrent GEMMs do not oversubscribe the cores.
+    set_cpu_threads(threads);
   }
   int thread_budget() const override { return at::get_num_threads(); }
 
@@ -169,7 +165,7 @@ std::unique_ptr<InferenceModel> inference_model_of(LoadedRun run, const std::str
 std::unique_ptr<InferenceModel> open_inference_model(const fs::path& run_or_checkpoint, const std::string& device,
                                                      int threads, const std::string& precision) {
   const bool bf16 = resolve_precision(precision, device) == "bf16";  // a bad value fails before the load
-  if (threads > 0) at::set_num_threads(threads);
+  set_cpu_threads(threads);
   auto run = load_run(run_or_checkpoint, device);
   return std::make_unique<TorchInferenceModel>(std::move(run), device, bf16);
 }

@@ -11,6 +11,7 @@
 #include "idm/safetensors.hpp"
 #include "idm/tokens.hpp"
 #include "util/same_file.hpp"
+#include "util/shared_library.hpp"
 
 #include <ATen/autocast_mode.h>
 #include <fmt/format.h>
@@ -62,6 +63,19 @@ bool cpu_has_native_bf16() {
   for (std::string line; std::getline(f, line);)
     if (line.rfind("flags", 0) == 0) return line.find(" amx_bf16") != std::string::npos;
   return false;
+}
+
+void set_cpu_threads(int threads) {
+  if (threads <= 0) return;
+  at::set_num_threads(threads);
+  using SetThreads = void (*)(int);  // looked up at run time, so that other BLAS builds need nothing
+  if (auto f = reinterpret_cast<SetThreads>(d2e::global_symbol("openblas_set_num_threads"))) f(threads);
+}
+
+int openblas_threads() {
+  using GetThreads = int (*)();
+  auto f = reinterpret_cast<GetThreads>(d2e::global_symbol("openblas_get_num_threads"));
+  return f ? f() : -1;
 }
 
 std::string resolve_precision(const std::string& precision, const std::string& device) {
@@ -1093,7 +1107,7 @@ int train(const TrainOptions& o) {
   const int threads = o.threads > 0
                           ? o.threads
                           : std::max(1, int(std::thread::hardware_concurrency()) / std::max(1, dist.local_world));
-  at::set_num_threads(threads);
+  set_cpu_threads(threads);
   try {
     at::set_num_interop_threads(1);
   } catch (...) {

@@ -84,4 +84,11 @@ std::string resolve_precision(const std::string& precision, const std::string& d
 // Whether this CPU multiplies bfloat16 natively (AVX512_BF16 or AMX-BF16).
 bool cpu_has_native_bf16();
 
+// CPU threads for torch: its intra-op (OpenMP) threads and OpenBLAS's own pool, which at::set_num_threads leaves at
+// the core count. A process told --threads 1 then uses one core: OpenBLAS's spinning second thread had made labeling
+// ~7x slower beside one other busy process on 2 cores (docs/performance.md). Without OpenBLAS, only torch's.
+void set_cpu_threads(int threads);
+// OpenBLAS's pool size, or -1 without OpenBLAS.
+int openblas_threads();
+
 }  // namespace d2e::idm

@@ -755,7 +755,7 @@ std::string check_train_options(const TrainOptions& o) {
 
 TrainSummary train(const TrainOptions& o) {
   if (auto bad = check_train_options(o); !bad.empty()) throw std::invalid_argument(bad);
-  if (o.threads > 0) torch::set_num_threads(o.threads);
+  idm::set_cpu_threads(o.threads);
   const std::string precision = idm::resolve_precision(o.precision, "cpu");
   const bool bf16 = precision == "bf16";
   torch::manual_seed(o.seed);

@@ -6,6 +6,7 @@
 #include "idm/inference_model.hpp"
 #include "idm/safetensors.hpp"
 #include "idm/tokens.hpp"
+#include "idm/train.hpp"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -834,4 +835,23 @@ TEST(IdmChecksums, RecordedOnReplaceAndVerified) {
   // ... and is replaced by the next write
   put("third version");
   EXPECT_TRUE(idm::verify_checksum(f));
+}
+
+// A process told --threads N uses N cores for torch: set_cpu_threads also sizes OpenBLAS's own pool, which
+// at::set_num_threads leaves at the core count (its spinning extra thread made `owl idm label --threads 1` ~7x
+// slower beside one other busy process on 2 cores). Opening a model for labeling with 1 thread does the same.
+TEST(IdmThreads, ThreadCountAlsoSizesOpenBlasPool) {
+  if (d2e::idm::openblas_threads() < 0) GTEST_SKIP() << "this libtorch's BLAS is not OpenBLAS";
+  d2e::idm::set_cpu_threads(2);
+  if (d2e::idm::openblas_threads() != 2) GTEST_SKIP() << "OpenBLAS here runs fewer than 2 threads";
+  d2e::idm::set_cpu_threads(1);
+  EXPECT_EQ(at::get_num_threads(), 1);
+  EXPECT_EQ(d2e::idm::openblas_threads(), 1);
+  d2e::idm::set_cpu_threads(2);
+  const std::filesystem::path shipped = std::filesystem::path(D2E_SOURCE_DIR) / "models" / "generalist-idm";
+  if (!std::filesystem::exists(shipped / "config.json")) GTEST_SKIP() << "no shipped model in " << shipped;
+  auto model = d2e::idm::open_inference_model(shipped, "cpu", 1, "fp32");
+  EXPECT_EQ(at::get_num_threads(), 1);
+  EXPECT_EQ(d2e::idm::openblas_threads(), 1) << "labeling with 1 thread left OpenBLAS's pool at 2";
+  d2e::idm::set_cpu_threads(2);
 }
