@@ -101,10 +101,14 @@ if [ -f "$MODEL/config.json" ]; then
   if [ -n "${D2E_MODEL:-}" ] || [ -z "$CARD_LINE" ] || grep -qi freedoom <<< "${CARD_LINE%%.*}"; then USE_MODEL=1; fi
 fi
 if [ "$USE_MODEL" = 1 ]; then
-  WHO="the Generalist-IDM in $MODEL"
+  MODEL_SHOWN=$MODEL
+  case $MODEL in "$PWD"/*) MODEL_SHOWN=${MODEL#"$PWD"/} ;; esac
+  WHO="the Generalist-IDM in $MODEL_SHOWN"
   [ -n "$CARD_LINE" ] && echo "== $CARD_LINE"
-  echo "== owl idm label $OUT.mkv --model $MODEL --mouse-deltas mean -o $LABELS"
-  "$OWL" idm label "$OUT.mkv" --model "$MODEL" --mouse-deltas mean -o "$LABELS" -q
+  # One thread: as fast as two on a quiet 2-core machine (1.23x against 1.30x real time on this clip), and ~6x faster
+  # than two beside another busy process (a test suite beside it; docs/idm-inference.md, "Threads on a busy machine").
+  echo "== owl idm label $OUT.mkv --model $MODEL --mouse-deltas mean --threads 1 -o $LABELS"
+  "$OWL" idm label "$OUT.mkv" --model "$MODEL" --mouse-deltas mean --threads 1 -o "$LABELS" -q
 else
   [ -f "$MOTION_PARAMS" ] || die "$MOTION_PARAMS is missing (it is part of the repository)"
   WHO="the motion baseline"
@@ -159,6 +163,18 @@ print(f"   mouse Pearson X {num(move['pearson_x'])}, Y {num(move['pearson_y'])} 
 print(f"   key accuracy {num(kb['key_accuracy'])} over {kb['sample_count']} bins with keys held "
       f"(n/a: no keys on either side)")
 PY
+if [ "$USE_MODEL" = 1 ] && [ -f "$MOTION_PARAMS" ]; then
+  # The no-learning reference on the same clip, so the model's figure can be read against something.
+  "$OWL" idm baseline motion "$OUT.mkv" --params "$MOTION_PARAMS" -o "$WORK/motion.mcap" -q >/dev/null 2>&1 &&
+    "$OWL" idm eval "$OUT.mcap" "$WORK/motion.mcap" --json "$WORK/motion.json" >/dev/null 2>&1 &&
+    python3 - "$WORK/motion.json" <<'PY' || echo "   (the motion baseline could not be scored on this clip)"
+import json, sys
+m = json.load(open(sys.argv[1]))["mouse_move"]
+num = lambda v: "n/a" if v is None else f"{v:.2f}"
+print(f"   for reference, the motion baseline (owl idm baseline motion) on the same clip: mouse Pearson X "
+      f"{num(m['pearson_x'])}, Y {num(m['pearson_y'])}")
+PY
+fi
 VIEW_ROOT=$DIR
 OWL_SHOWN=$OWL
 case $OWL in "$PWD"/*) OWL_SHOWN=${OWL#"$PWD"/} ;; esac
