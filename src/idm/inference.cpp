@@ -3,7 +3,6 @@
 #include "idm/inference_model.hpp"
 #include "idm/model.hpp"
 #include "idm/train.hpp"
-#include "util/shared_library.hpp"
 
 #include <fmt/format.h>
 
