@@ -86,7 +86,7 @@ bool cpu_has_native_bf16();
 
 // CPU threads for torch: its intra-op (OpenMP) threads and OpenBLAS's own pool, which at::set_num_threads leaves at
 // the core count. A process told --threads 1 then uses one core: OpenBLAS's spinning second thread had made labeling
-// ~7x slower beside one other busy process on 2 cores (docs/performance.md). Without OpenBLAS, only torch's.
+// ~7x slower beside one other busy process on 2 cores (docs/idm-inference.md). Without OpenBLAS, only torch's.
 void set_cpu_threads(int threads);
 // OpenBLAS's pool size, or -1 without OpenBLAS.
 int openblas_threads();
