@@ -60,11 +60,12 @@ DEFAULTS = {
                  "corpus": None, "pl_corpus": None, "config": None, "threads": 0},
     # backbone: scratch's architecture (owl sim train --backbone; a path relative to the repository, or a preset);
     # the vapt starts take their IDM's, so the two must be the same network. schedule / warmup / event_weight:
-    # owl sim train's options (None: its defaults); aux_oracle needs demos.oracle. motion: --motion. backbone_lr:
+    # owl sim train's options (None: its defaults); aux_oracle needs demos.oracle; aux_input: --aux-input (with
+    # aux_oracle: the policy reads the head's estimate too). motion: --motion. backbone_lr:
     # --backbone-lr, a number for every start or {"START": rate} for some (e.g. only the pretrained ones).
     "finetune": {"steps": 1000, "batch": 32, "lr": 3e-4, "chunk": 8, "seeds": [0], "threads": 0, "backbone": None,
-                 "schedule": None, "warmup": None, "event_weight": None, "aux_oracle": None, "motion": False,
-                 "backbone_lr": None},
+                 "schedule": None, "warmup": None, "event_weight": None, "aux_oracle": None, "aux_input": False,
+                 "motion": False, "backbone_lr": None},
     "eval": {"episodes": 50, "seed": 1000000},
     "report": "docs/results/vapt.md",
     # measured on the 2-core VM (2026-12-16), the full run: owl sim train 1000 steps at batch 32 from gen-t100-s100 (0.72 s a
@@ -202,6 +203,8 @@ def run_all(cfg, plan, R, out, only=None):
                          ("aux_oracle", "--aux-oracle")):
             if ft.get(key) is not None:
                 args += [opt, ft[key]]
+        if ft.get("aux_input"):
+            args += ["--aux-input"]
         if ft.get("motion"):
             args += ["--motion"]
         blr = backbone_lr(ft, start)
@@ -386,6 +389,8 @@ def write_report(cfg, plan, R, out, report, meta):
                 (" --second-view" if cfg["demos"].get("second_view") else "")))
     extra = "".join(", %s %s" % (k.replace("_", " "), ft[k]) for k in ("schedule", "warmup", "event_weight",
                                                                          "aux_oracle") if ft.get(k) is not None)
+    if ft.get("aux_input"):
+        extra += ", `--aux-input`"
     if ft.get("motion"):
         extra += ", `--motion`"
     if ft.get("backbone_lr") is not None:

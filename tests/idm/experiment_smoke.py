@@ -137,7 +137,7 @@ def vapt_corpus(src, build, idm_out):
     cfg = json.load(open(os.path.join(src, "bench", "vapt", "experiment-smoke.json")))
     cfg["pretrain"].update({"config": recipe, "stage_a_epochs": 1, "grad_accum": 2})
     cfg["finetune"].update({"event_weight": 3, "schedule": "cosine", "warmup": 2, "backbone": "tiny", "aux_oracle": 1,
-                            "motion": True, "backbone_lr": {"vapt": 1e-5, "vapt-pl": 2e-5}})
+                            "aux_input": True, "motion": True, "backbone_lr": {"vapt": 1e-5, "vapt-pl": 2e-5}})
     cfg["demos"]["oracle"] = True
     cfg["demos"]["second_view"] = True
     cfg_path = os.path.join(base, "experiment.json")
@@ -168,9 +168,11 @@ def vapt_corpus(src, build, idm_out):
     if "--oracle-goal --oracle-object" not in demos_cmd or "--second-view" not in demos_cmd:
         fail("--corpus: demos.oracle / demos.second_view did not reach owl sim demos: %s" % demos_cmd)
     vapt_cfg = json.load(open(os.path.join(out, "policy", "vapt-pl-s0", "config.json")))
-    if vapt_cfg["oracle_goal"] or vapt_cfg["aux_oracle"] != 1 or not vapt_cfg["motion"] or vapt_cfg["model"]["views"] != 2:
-        fail("--corpus: the policy's config: oracle_goal %s, aux_oracle %s, motion %s, views %s"
-             % (vapt_cfg["oracle_goal"], vapt_cfg["aux_oracle"], vapt_cfg["motion"], vapt_cfg["model"].get("views")))
+    if (vapt_cfg["oracle_goal"] or vapt_cfg["aux_oracle"] != 1 or not vapt_cfg.get("aux_input") or not vapt_cfg["motion"]
+            or vapt_cfg["model"]["views"] != 2):
+        fail("--corpus: the policy's config: oracle_goal %s, aux_oracle %s, aux_input %s, motion %s, views %s"
+             % (vapt_cfg["oracle_goal"], vapt_cfg["aux_oracle"], vapt_cfg.get("aux_input"), vapt_cfg["motion"],
+                vapt_cfg["model"].get("views")))
     if not vapt_cfg["init"].startswith(os.path.join(out, "idm", "pl-b")):
         fail("--corpus: vapt-pl starts from %s" % vapt_cfg["init"])
     a_cmd = json.load(open(os.path.join(out, "done", "pl-a.json")))["cmd"]
