@@ -30,6 +30,11 @@ if(TARGET d2e_idm)
         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_LIST_DIR}/experiment_smoke.py ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}
         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
       set_tests_properties(idm.experiment_smoke PROPERTIES LABELS "idm;slow;xvfb" TIMEOUT 1200)
+      # bench/idm/recipe_report.py (docs/results/idm-recipe.md) on two toy runs made from the pan scene: ~15 s.
+      add_test(NAME idm.recipe_report
+        COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_LIST_DIR}/recipe_report_test.py ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}
+        WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+      set_tests_properties(idm.recipe_report PROPERTIES LABELS "idm" TIMEOUT 300)
     endif()
   endif()
 endif()
