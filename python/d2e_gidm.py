@@ -61,7 +61,7 @@ def stem_channels(v, i):
     return max(8, v["hidden"] >> (v["conv_stem"] - i))
 
 
-def expected_shapes(v, lm, vocab, action_head):
+def expected_shapes(v, lm, vocab, action_head, key_head=False):
     """The parameters d2e's IdmModel has for this config (expected_parameter_shapes in src/idm/model.cpp)."""
     d, D, hd, g = v["hidden"], lm["hidden"], lm["hidden"] // lm["heads"], v["image_size"] // v["patch_size"]
     kv, c, P, r = lm["kv_heads"] * hd, 6 if v["frame_pair"] else 3, v["patch_size"], v["downsample"]
@@ -91,6 +91,8 @@ def expected_shapes(v, lm, vocab, action_head):
         s["lm.lm_head.weight"] = [vocab, D]
     if action_head:  # the training-only motion head: loaded, never used for logits
         s.update({"action_head.weight": [2, D], "action_head.bias": [2]})
+    if key_head:  # the training-only key head (512 outputs: press and release per virtual key), likewise
+        s.update({"key_head.weight": [512, D], "key_head.bias": [512]})
     return s
 
 
@@ -114,7 +116,8 @@ class GeneralistIDM:
         if image_token in self.vocab and self.vocab[image_token] != self.image_token_id:
             raise ValueError(f"vocab.json has {image_token} = {self.vocab[image_token]} but the config's "
                              f"image_token_id is {self.image_token_id}")
-        want = expected_shapes(self.v, self.lm, self.vocab_size, model_cfg.get("action_head", False))
+        want = expected_shapes(self.v, self.lm, self.vocab_size, model_cfg.get("action_head", False),
+                               model_cfg.get("key_head", False))
         for name, shape in want.items():
             if name not in weights:
                 raise ValueError(f"{source}: tensor {name} is missing")

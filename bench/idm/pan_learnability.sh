@@ -1,22 +1,24 @@
 #!/usr/bin/env bash
-# Issue 25 item 1, the learnability target: a `tiny` IDM (the preset's defaults: frame_pair, action_head)
+# Issue 25 item 1, the learnability target: a `tiny` IDM (the preset's defaults: frame_pair, action_head, key_head)
 # trained from scratch on synthetic pan recordings (owl data synth --kind pan: the picture moves exactly
 # with the mouse, each held key lights a block), then greedy labels of every held-out episode's video
 # (owl idm label, video only) scored against its recording (owl idm eval). Target: Pearson X and Y >= 0.95,
 # keyboard accuracy >= 0.9, within 15 minutes of training on this machine.
-#   bench/idm/pan_learnability.sh [OUT=build/pan-learnability] [STEPS=3000] [TAU_MS=50] [EPISODES=40]
+#   bench/idm/pan_learnability.sh [OUT=build/pan-learnability] [STEPS=4000] [TAU_MS=50] [EPISODES=40]
 #                                 [LABEL_SECONDS=20]
-# CONFIG=FILE trains with owl idm train --config FILE instead of --preset tiny (a recipe ablation).
+# CONFIG=FILE trains with owl idm train --config FILE instead of --preset tiny (a recipe ablation); THREADS=N
+# passes --threads N to training and labeling (two runs side by side).
 # Prints the data and training commands' summaries, the validation curve (loss, action-head Pearson, per-role
 # accuracy, the acts probe), each held-out episode's scores, and one line
 #   learnability: steps S, training T s, Pearson x X y Y, keyboard K, acts A / idle I (N episodes)
-# With CHECK=1 it exits 1 when a target it asserts is missed: Pearson X and Y >= 0.95 and training within 15 min
-# (the slow test idm.pan_learnability runs it that way); the keyboard target is printed, and asserted only with
-# CHECK_KEYS=1 (not reached yet: docs/results/idm-pan-probe.md, round 3).
+# With CHECK=1 it exits 1 when a target is missed: Pearson X and Y >= 0.95, keyboard accuracy >= 0.9 and training
+# (the whole owl idm train command, validations included) within 15 min; the slow test idm.pan_learnability runs it
+# that way. CHECK_KEYS=0 leaves the keyboard out (a model without the key head: docs/results/idm-pan-probe.md,
+# round 4).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 OUT="${1:-$root/build/pan-learnability}"
-STEPS="${2:-3000}"
+STEPS="${2:-4000}"
 TAU_MS="${3:-50}"
 EPISODES="${4:-40}"
 LABEL_SECONDS="${5:-20}"
@@ -39,13 +41,13 @@ for l in open('$OUT/ev/episodes.jsonl'):
     j = json.loads(l)
     if j.get('split') == 'test': print(j['path'][:-5])")
 ((${#test_eps[@]} >= 1)) || { echo "pan_learnability.sh: no held-out episode; raise EPISODES" >&2; exit 1; }
-every=$((STEPS / 10 > 0 ? STEPS / 10 : 1))
+every=$((STEPS / 5 > 0 ? STEPS / 5 : 1))
 t0=$(date +%s.%N)
 model=(--preset tiny)
 [ -n "${CONFIG:-}" ] && model=(--config "$CONFIG")
 "$OWL" idm train "$OUT/fsl-train" --val "$OUT/fsl-test" -o "$OUT/run" "${model[@]}" --steps "$STEPS" --micro-batch 4 \
   --checkpoint-every "$STEPS" --eval-every "$every" --val-sequences 96 \
-  --acts-probe "$OUT/pan/${test_eps[0]}.mcap" --acts-probe-seconds 10 --no-progress
+  --acts-probe "$OUT/pan/${test_eps[0]}.mcap" --acts-probe-seconds 10 --no-progress ${THREADS:+--threads "$THREADS"}
 t1=$(date +%s.%N)
 $PY - "$OUT/run/metrics.jsonl" <<'EOF'
 import json, sys
@@ -56,18 +58,20 @@ for line in open(sys.argv[1]):
         acc = " ".join(f"{k} {v:.2f}" for k, v in j["accuracy_by_role"].items() if v is not None)
         mp = j.get("motion_pearson") or [None, None]
         fmt = lambda x: "-" if x is None else f"{x:.3f}"
+        kh = f", key head {fmt(j.get('key_head_accuracy'))}" if "key_head_loss" in j else ""
         print(f"  step {j['step']}: loss {j['loss']:.3f}, image_gain {j.get('image_gain', 0):.3f}, head {fmt(mp[0])}/"
-              f"{fmt(mp[1])}; {acc}")
+              f"{fmt(mp[1])}{kh}; {acc}")
     elif j.get("split") == "acts_probe":
         f = lambda k: "-" if j.get(k) is None else f"{j[k]:.3f}"
         print(f"    acts probe: acted {f('acts_when_player_acted')} / idle {f('acts_when_player_idle')}, Pearson "
               f"{f('pearson_x')} {f('pearson_y')}, keys {f('keyboard_accuracy')}")
 EOF
 for ep in "${test_eps[@]}"; do
-  "$OWL" idm label "$OUT/pan/$ep.mkv" --model "$OUT/run" -o "$OUT/labels/$ep.mcap" --max-duration "$LABEL_SECONDS" -q
+  "$OWL" idm label "$OUT/pan/$ep.mkv" --model "$OUT/run" -o "$OUT/labels/$ep.mcap" --max-duration "$LABEL_SECONDS" -q \
+    ${THREADS:+--threads "$THREADS"}
   "$OWL" idm eval "$OUT/pan/$ep.mcap" "$OUT/labels/$ep.mcap" --json "$OUT/labels/$ep.json" > /dev/null
 done
-$PY - "$OUT/labels" "$STEPS" "$t0" "$t1" "${CHECK:-0}" "${CHECK_KEYS:-0}" "${test_eps[@]}" <<'EOF'
+$PY - "$OUT/labels" "$STEPS" "$t0" "$t1" "${CHECK:-0}" "${CHECK_KEYS:-1}" "${test_eps[@]}" <<'EOF'
 import json, math, sys
 d, steps, t0, t1, check, check_keys = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5], sys.argv[6]
 eps = sys.argv[7:]

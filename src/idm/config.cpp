@@ -141,7 +141,8 @@ json ModelConfig::to_json() const {
           {"vocab_size", vocab_size},
           {"pad_id", pad_id},
           {"image_token_id", image_token_id},
-          {"action_head", action_head}};
+          {"action_head", action_head},
+          {"key_head", key_head}};
 }
 
 ModelConfig ModelConfig::from_json(const json& j) {
@@ -183,6 +184,7 @@ ModelConfig ModelConfig::from_json(const json& j) {
   get_if(j, "model.", "pad_id", c.pad_id);
   get_if(j, "model.", "image_token_id", c.image_token_id);
   get_if(j, "model.", "action_head", c.action_head);
+  get_if(j, "model.", "key_head", c.key_head);
   c.validate();
   return c;
 }
@@ -200,12 +202,16 @@ ModelConfig ModelConfig::preset(const std::string& name) {
     c.vision.pixel_norm = "image_mean";
     c.lm = {.hidden = 256, .layers = 4, .heads = 4, .kv_heads = 2, .ffn = 704};
     c.action_head = true;
+    // the key head: keyboard accuracy on the pan scene 0.170 without it, 0.919-0.941 with it
+    // (docs/results/idm-pan-probe.md, round 4)
+    c.key_head = true;
   } else if (name == "small") {
     c.vision = {
         .image_size = 96, .patch_size = 8, .hidden = 256, .layers = 4, .heads = 4, .mlp = 1024, .frame_pair = true};
     c.vision.pixel_norm = "image_mean";
     c.lm = {.hidden = 512, .layers = 8, .heads = 8, .kv_heads = 2, .ffn = 1792};
     c.action_head = true;
+    c.key_head = true;
   } else if (name == "internvl3-1b") {
     // InternViT-300M-448px (14-px patches, 1024 x 24) + pixel shuffle 0.5 -> 256 tokens; Qwen2.5-0.5B LM.
     c.vision = {.image_size = 448, .patch_size = 14, .hidden = 1024, .layers = 24, .heads = 16, .mlp = 4096};
@@ -229,7 +235,7 @@ int64_t ModelConfig::parameter_count() const {
   int64_t kv = int64_t(lm.kv_heads) * lm.head_dim();
   int64_t layer = 2 * D + (D * D + D) + 2 * (D * kv + kv) + D * D + 3 * D * lm.ffn;
   int64_t lmp = int64_t(vocab_size) * D + lm.layers * layer + D + (lm.tie_embeddings ? 0 : int64_t(vocab_size) * D);
-  return vis + proj + lmp + (action_head ? 2 * D + 2 : 0);
+  return vis + proj + lmp + (action_head ? 2 * D + 2 : 0) + (key_head ? int64_t(kKeyHeadOutputs) * (D + 1) : 0);
 }
 
 double ModelConfig::lm_flops_per_token(int context) const {
@@ -271,7 +277,8 @@ json TrainConfig::to_json() const {
           {"action_loss_scale", action_loss_scale},
           {"action_loss_scale_by", action_loss_scale_by},
           {"history_dropout", history_dropout},
-          {"key_loss_weight", key_loss_weight}};
+          {"key_loss_weight", key_loss_weight},
+          {"key_head_weight", key_head_weight}};
 }
 
 TrainConfig TrainConfig::from_json(const json& j) {
@@ -306,6 +313,9 @@ TrainConfig TrainConfig::from_json(const json& j) {
   get_if(j, "train.", "key_loss_weight", t.key_loss_weight);
   if (!(t.key_loss_weight > 0 && std::isfinite(t.key_loss_weight)))
     bad_field("train.key_loss_weight", j.at("key_loss_weight"), "a number > 0 (1 = every target alike)");
+  get_if(j, "train.", "key_head_weight", t.key_head_weight);
+  if (!(t.key_head_weight >= 0 && std::isfinite(t.key_head_weight)))
+    bad_field("train.key_head_weight", j.at("key_head_weight"), "a number >= 0 (0 = off)");
   if (!(t.action_loss_scale >= 0 && std::isfinite(t.action_loss_scale)))
     bad_field("train.action_loss_scale", j.at("action_loss_scale"), "a number >= 0 (0 = the targets' RMS)");
   return t;

@@ -63,6 +63,9 @@ struct LmConfig {
   int head_dim() const { return hidden / heads; }
 };
 
+// The key head's outputs: virtual-key codes 0..255, press (2 vk) and release (2 vk + 1).
+inline constexpr int kKeyHeadOutputs = 512;
+
 struct ModelConfig {
   std::string name = "tiny";
   VisionConfig vision;
@@ -74,6 +77,12 @@ struct ModelConfig {
   // features the mouse delta the frame shows: the auxiliary action loss (TrainConfig::action_loss_weight,
   // docs/idm.md).
   bool action_head = false;
+  // A second training-only head beside it: from the same mean features, one logit per (virtual key, press or
+  // release) -- kKeyHeadOutputs -- for the key events the frame shows (frame_action_targets' key_events), a
+  // binary cross-entropy weighted by TrainConfig::key_head_weight. It makes the vision encode what keys change
+  // on the screen, as the motion head does for the mouse (docs/idm.md). A config.json without the field reads
+  // false.
+  bool key_head = false;
   int image_tokens() const { return vision.tokens_per_frame(); }
 
   // Throws std::invalid_argument naming the inconsistent field.
@@ -130,6 +139,9 @@ struct TrainConfig {
   // that rate in every gap and emitted no key (docs/results/idm-corpus.md, round 7). 1 = off; a config.json
   // without the field reads 1.
   double key_loss_weight = 1;
+  // The key head's loss weight (a model with key_head): its binary cross-entropy summed over the head's outputs,
+  // averaged over the frames with a target, times this. 0 = off.
+  double key_head_weight = 0.05;
   nlohmann::json to_json() const;
   static TrainConfig from_json(const nlohmann::json& j);
   static TrainConfig preset(const std::string& model_preset);

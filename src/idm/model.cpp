@@ -203,12 +203,18 @@ IdmModelImpl::IdmModelImpl(const ModelConfig& c) : cfg_(c) {
   projector = register_module("projector", Projector(c.vision, c.lm.hidden));
   lm = register_module("lm", LanguageModel(c.lm, c.vocab_size));
   if (c.action_head) action_head = register_module("action_head", torch::nn::Linear(c.lm.hidden, 2));
+  if (c.key_head) key_head = register_module("key_head", torch::nn::Linear(c.lm.hidden, kKeyHeadOutputs));
   init_weights();
 }
 
 torch::Tensor IdmModelImpl::predict_actions(const torch::Tensor& features) {
   if (!action_head) throw std::invalid_argument("this model has no action_head");
   return action_head(features.mean(1)) * kMotionScale;
+}
+
+torch::Tensor IdmModelImpl::predict_keys(const torch::Tensor& features) {
+  if (!key_head) throw std::invalid_argument("this model has no key_head");
+  return key_head(features.mean(1));
 }
 
 std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const ModelConfig& c) {
@@ -258,6 +264,7 @@ std::map<std::string, std::vector<int64_t>> expected_parameter_shapes(const Mode
   p["lm.norm.weight"] = {D};
   if (!c.lm.tie_embeddings) p["lm.lm_head.weight"] = {V, D};
   if (c.action_head) p["action_head.weight"] = {2, D}, p["action_head.bias"] = {2};
+  if (c.key_head) p["key_head.weight"] = {kKeyHeadOutputs, D}, p["key_head.bias"] = {kKeyHeadOutputs};
   return p;
 }
 
@@ -281,6 +288,9 @@ void IdmModelImpl::init_weights() {
     auto& w = vision->patch_embed->weight;
     w.normal_(0.0, std::sqrt(1.0 / double(w.size(1) * w.size(2) * w.size(3))));
   }
+  // The key head starts at a rare event's odds (p ~ 0.0025 for each of its 512 outputs): from 0 its summed
+  // cross-entropy would be 512 ln 2 per frame, and Adam moves a bias ~lr a step.
+  if (key_head) key_head->bias.fill_(-6.0);
 }
 
 torch::Tensor IdmModelImpl::previous_in_sequences(const torch::Tensor& pixels_u8, const std::vector<int64_t>& firsts) {

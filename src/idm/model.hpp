@@ -133,11 +133,15 @@ class IdmModelImpl : public torch::nn::Module {
   // With config().action_head: features [F, K, D] -> [F, 2]: the mouse delta the frame shows, in pixels (the
   // auxiliary action loss's head; inference does not use it).
   torch::Tensor predict_actions(const torch::Tensor& features);
+  // With config().key_head: features [F, K, D] -> logits [F, kKeyHeadOutputs] of the key events the frame shows
+  // (training only, as predict_actions).
+  torch::Tensor predict_keys(const torch::Tensor& features);
 
   Vision vision{nullptr};
   Projector projector{nullptr};
   LanguageModel lm{nullptr};
   torch::nn::Linear action_head{nullptr};  // null without config().action_head
+  torch::nn::Linear key_head{nullptr};     // null without config().key_head
 
  private:
   ModelConfig cfg_;

@@ -125,6 +125,7 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
     int64_t t;
     float dx, dy;
     int16_t vk;  // a keyboard event's key (-1: a mouse event)
+    bool release = false;
   };
   std::vector<Move> moves;
   int64_t last_u = -1, last_abs = 0;
@@ -163,7 +164,7 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
       const int32_t k = tokens[i + 5];
       if (k < 0 || size_t(k) >= ids.vk_of.size() || ids.vk_of[size_t(k)] < 0) continue;
       const int64_t rel = ((u - last_u + W / 2) % W + W) % W - W / 2;
-      moves.push_back({last_abs + rel, 0, 0, ids.vk_of[size_t(k)]});
+      moves.push_back({last_abs + rel, 0, 0, ids.vk_of[size_t(k)], i + 6 < L && tokens[i + 6] == ids.release});
     }
   }
   out.resize(screen_t.size());
@@ -181,6 +182,11 @@ std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, 
     fm.dx += m.dx;
     fm.dy += m.dy;
     if (m.vk >= 0 && std::find(fm.keys.begin(), fm.keys.end(), m.vk) == fm.keys.end()) fm.keys.push_back(m.vk);
+    if (m.vk >= 0 && m.vk < 256) {
+      const auto out_index = static_cast<int16_t>(2 * m.vk + (m.release ? 1 : 0));
+      if (std::find(fm.key_events.begin(), fm.key_events.end(), out_index) == fm.key_events.end())
+        fm.key_events.push_back(out_index);
+    }
   }
   return out;
 }

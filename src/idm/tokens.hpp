@@ -63,6 +63,8 @@ void classify_targets(std::span<const int32_t> tokens, std::span<const uint8_t> 
 struct FrameActions {
   float dx = 0, dy = 0;
   std::vector<int16_t> keys;
+  // the key events it shows as key-head outputs (2 vk for a press, 2 vk + 1 for a release; each once)
+  std::vector<int16_t> key_events;
   bool valid = false;
 };
 std::vector<FrameActions> frame_action_targets(std::span<const int32_t> tokens, const TokenIds& ids, int64_t tau_units);

@@ -555,7 +555,8 @@ struct HostBatch {
   std::vector<int64_t> firsts;  // per sequence, its first frame in pixels
   // per frame, the mouse delta it shows (frame_action_targets) [F, 2] and whether it has a target [F] bool
   torch::Tensor motion, action_valid;
-  int64_t action_frames = 0;                           // frames with a target
+  torch::Tensor key_events;   // per frame, the key events it shows as the key head's targets [F, kKeyHeadOutputs]
+  int64_t action_frames = 0;  // frames with a target
   std::vector<std::pair<uint32_t, uint32_t>> episode;  // per frame, its sequence's (dataset, episode)
   torch::Tensor scale;  // per frame, the action loss's unit [F] (undefined: train.action_loss_scale)
 };
@@ -584,6 +585,19 @@ std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::
     return {err.square().sum(), hb.action_frames};
   }
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
+}
+
+// The key head's loss of a batch: binary cross-entropy over its outputs, summed over the frames with a target;
+// with the frame count (undefined without a key head or such frames).
+std::pair<torch::Tensor, int64_t> key_head_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
+  if (!model.key_head || !hb.frames || hb.action_frames == 0) return {torch::Tensor(), 0};
+  auto valid = hb.action_valid.to(feats.device());
+  auto logits = model.predict_keys(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
+  auto target = hb.key_events.to(feats.device()).index({valid});
+  namespace Fn = torch::nn::functional;
+  return {Fn::binary_cross_entropy_with_logits(logits, target,
+                                               Fn::BinaryCrossEntropyWithLogitsFuncOptions().reduction(torch::kSum)),
+          hb.action_frames};
 }
 
 // The RMS of the head targets (both axes) of the training sets' first `limit` rows (0 = all): the unit of the
@@ -655,6 +669,7 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
   b.pixels = torch::empty({F, image_size, image_size, 3}, torch::kByte);
   b.motion = torch::zeros({F, 2}, torch::kFloat);
   b.action_valid = torch::zeros({F}, torch::kBool);
+  b.key_events = torch::zeros({F, kKeyHeadOutputs}, torch::kFloat);
   TargetInfo ti;
   int64_t f = 0;
   const size_t fb = size_t(image_size) * image_size * 3;
@@ -695,6 +710,8 @@ HostBatch make_batch(const std::vector<const data::FslDataset*>& dss, const std:
           b.motion[f + int64_t(j)][0] = fm[j].dx;
           b.motion[f + int64_t(j)][1] = fm[j].dy;
           b.action_valid[f + int64_t(j)] = true;
+          float* ke = b.key_events[f + int64_t(j)].data_ptr<float>();
+          for (auto o : fm[j].key_events) ke[o] = 1.0f;
           ++b.action_frames;
         }
     }
@@ -1260,6 +1277,9 @@ int train(const TrainOptions& o) {
     torch::NoGradGuard ng;
     std::vector<double> st(kStats, 0.0), st_moved(kStats, 0.0);
     std::vector<double> motion_pred[2], motion_true[2];  // the action head on frames with a target, per axis
+    // the key head on frames with a target: its loss, and the frames where it or the truth names a key event
+    // (all of whose outputs it gets right: logit > 0 exactly where the frame shows the event)
+    double key_head_loss_sum = 0, key_head_frames = 0, key_head_cases = 0, key_head_right = 0;
     // and per held-out (validation set, episode): true x, true y, predicted x, predicted y
     std::map<std::pair<size_t, uint32_t>, std::array<std::vector<double>, 4>> motion_by_episode;
     for (size_t vi = 0; vi < vals.size(); ++vi) {
@@ -1311,6 +1331,15 @@ int train(const TrainOptions& o) {
               ++i;
             }
           }
+          if (auto [kl, kf] = key_head_loss(*model, feats, hb); kl.defined()) {
+            key_head_loss_sum += kl.item<double>(), key_head_frames += double(kf);
+            auto valid = hb.action_valid.to(feats.device());
+            auto pred = (model->predict_keys(feats.to(torch::kFloat)).index({valid}) > 0).cpu();
+            auto truth = (hb.key_events.index({hb.action_valid}) > 0.5);
+            auto cases = pred.any(1).logical_or(truth.any(1));
+            auto right = (pred == truth).all(1).logical_and(cases);
+            key_head_cases += cases.sum().item<double>(), key_head_right += right.sum().item<double>();
+          }
         }
         add_loss(st, next_token_loss(lg.to(torch::kFloat), hb.tokens, hb.mask, hb.kind, hb.role));
         if (hb.frames) {
@@ -1356,6 +1385,10 @@ int train(const TrainOptions& o) {
         pe.push_back(count ? json(sum / count) : json());
       }
       j["motion_pearson_episodes"] = pe;
+    }
+    if (key_head_frames > 0) {
+      j["key_head_loss"] = key_head_loss_sum / key_head_frames;
+      j["key_head_accuracy"] = key_head_cases > 0 ? json(key_head_right / key_head_cases) : json();
     }
     if (st_moved[1] > 0) {
       json b = {{"loss", st_moved[0] / st_moved[1]}};
@@ -1419,7 +1452,8 @@ int train(const TrainOptions& o) {
     auto t0 = Clock::now();
     double wait = 0;
     std::vector<double> st(kStats, 0.0);
-    double motion_sum = 0, motion_n = 0;  // the auxiliary action loss on this rank
+    double motion_sum = 0, motion_n = 0;      // the auxiliary action loss on this rank
+    double key_head_sum = 0, key_head_n = 0;  // the key head's loss on this rank
     // global count of loss targets in this step's batch, so every micro-batch on every rank is
     // scaled identically (the sum over the global batch / its target count)
     double global_targets = 0;
@@ -1443,12 +1477,13 @@ int train(const TrainOptions& o) {
                                 tc.history_dropout, dropout_seed);
       if (episode_scale) hb.scale = frame_scales(srcs, hb);
       wait += std::chrono::duration<double>(Clock::now() - w0).count();
-      torch::Tensor lg, aux_motion;
-      int64_t aux_frames = 0;
+      torch::Tensor lg, aux_motion, aux_keys;
+      int64_t aux_frames = 0, key_frames = 0;
       {
         Autocast ac(bf16, device);
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
         if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb, tc);
+        if (tc.key_head_weight > 0) std::tie(aux_keys, key_frames) = key_head_loss(*model, feats, hb);
         try {
           lg = model->forward(hb.model_input().to(device), feats);
         } catch (const std::invalid_argument& e) {
@@ -1462,6 +1497,11 @@ int train(const TrainOptions& o) {
         objective = objective + aux_motion * (tc.action_loss_weight / double(aux_frames * tc.grad_accum * dist.world));
         motion_sum += aux_motion.item<double>();
         motion_n += double(aux_frames);
+      }
+      if (aux_keys.defined()) {
+        objective = objective + aux_keys * (tc.key_head_weight / double(key_frames * tc.grad_accum * dist.world));
+        key_head_sum += aux_keys.item<double>();
+        key_head_n += double(key_frames);
       }
       objective.backward();
       add_loss(st, l);
@@ -1531,6 +1571,7 @@ int train(const TrainOptions& o) {
                 {"epoch", double(step * G) / double(stream.epoch_len())}};
       j.update(splits_json(st));
       if (motion_n > 0) j["action_loss"] = motion_sum / motion_n;  // per frame with a target, this rank
+      if (key_head_n > 0) j["key_head_loss"] = key_head_sum / key_head_n;
       metrics << j.dump() << "\n" << std::flush;
       curve.train.emplace_back(step, loss);
       const bool last = step == total;

@@ -526,6 +526,8 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
         data::Event::keyboard(base + 180 * ms, 65, data::KeyAction::Press),
         data::Event::screen(base + 250 * ms, 0, 0),  // frame 4: the 215 ms event (placed after it)
         data::Event::mouse(base + 215 * ms, -100, 7),
+        data::Event::keyboard(base + 220 * ms, 65, data::KeyAction::Release),
+        data::Event::keyboard(base + 230 * ms, 87, data::KeyAction::Press),
         data::Event::screen(base + 300 * ms, 0, 0),  // frame 5: its events would come after the end
     };
     std::vector<int32_t> t;
@@ -558,7 +560,12 @@ TEST(IdmActionTargets, EachFrameGetsTheMouseEventsItShows) {
     EXPECT_EQ(xy(3), (std::pair<float, float>{5, 1})) << base;
     EXPECT_EQ(xy(4), (std::pair<float, float>{-100, 7})) << base;
     EXPECT_EQ(fm[3].keys, (std::vector<int16_t>{65})) << base;  // the 180 ms press
-    for (size_t f : {0, 1, 2, 4}) EXPECT_TRUE(fm[f].keys.empty()) << f;
+    for (size_t f : {0, 1, 2}) EXPECT_TRUE(fm[f].keys.empty()) << f;
+    EXPECT_EQ(fm[4].keys, (std::vector<int16_t>{65, 87})) << base;
+    // the key head's targets: 2 vk for a press, 2 vk + 1 for a release
+    EXPECT_EQ(fm[3].key_events, (std::vector<int16_t>{130})) << base;
+    EXPECT_EQ(fm[4].key_events, (std::vector<int16_t>{131, 174})) << base;
+    for (size_t f : {0, 1, 2}) EXPECT_TRUE(fm[f].key_events.empty()) << f;
   }
 }
 
@@ -714,6 +721,42 @@ TEST(IdmConfig, FieldsAreTypedAndRangeChecked) {
       idm::TrainConfig::from_json(idm::TrainConfig::from_json({{"key_loss_weight", 4}}).to_json()).key_loss_weight,
       4.0);
   EXPECT_THROW(idm::TrainConfig::from_json({{"key_loss_weight", 0}}), std::invalid_argument);
+  // the key head's weight: >= 0, through config.json
+  EXPECT_EQ(idm::TrainConfig::from_json(json::object()).key_head_weight, 0.05);
+  EXPECT_EQ(
+      idm::TrainConfig::from_json(idm::TrainConfig::from_json({{"key_head_weight", 0.5}}).to_json()).key_head_weight,
+      0.5);
+  EXPECT_THROW(idm::TrainConfig::from_json({{"key_head_weight", -1}}), std::invalid_argument);
+}
+
+// The training-only key head: 512 outputs (press and release per virtual key) on a frame's mean features, its
+// bias started at a rare event's odds, in the parameter count and the expected safetensors shapes; a config.json
+// without the field has none.
+TEST(IdmModel, KeyHead) {
+  Seq s = make_seq(4);
+  auto c = micro(s.vocab);
+  json old_run = c.to_json();
+  old_run.erase("key_head");
+  EXPECT_FALSE(idm::ModelConfig::from_json(old_run).key_head);
+  c.key_head = true;
+  EXPECT_TRUE(idm::ModelConfig::from_json(c.to_json()).key_head);
+  torch::manual_seed(3);
+  idm::IdmModel model(c);
+  int64_t n = 0;
+  for (const auto& p : model->parameters()) n += p.numel();
+  EXPECT_EQ(n, c.parameter_count());
+  auto shapes = idm::expected_parameter_shapes(c);
+  EXPECT_EQ(shapes.at("key_head.weight"), (std::vector<int64_t>{idm::kKeyHeadOutputs, c.lm.hidden}));
+  EXPECT_EQ(shapes.at("key_head.bias"), (std::vector<int64_t>{idm::kKeyHeadOutputs}));
+  EXPECT_EQ(model->key_head->bias.min().item<float>(), -6.0f);
+  EXPECT_EQ(model->key_head->bias.max().item<float>(), -6.0f);
+  const int S = c.vision.image_size;
+  auto f = model->encode_frames(torch::randint(0, 256, {3, S, S, 3}, torch::kByte));
+  EXPECT_EQ(model->predict_keys(f).sizes().vec(), (std::vector<int64_t>{3, idm::kKeyHeadOutputs}));
+  c.key_head = false;
+  idm::IdmModel plain(c);
+  EXPECT_FALSE(idm::expected_parameter_shapes(c).count("key_head.weight"));
+  EXPECT_THROW(plain->predict_keys(f), std::invalid_argument);
 }
 
 // Issue 28 item 23: a safetensors header's __metadata__ and entries are checked by type; a header alone reads.

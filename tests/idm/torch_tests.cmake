@@ -16,9 +16,11 @@ if(TARGET d2e_idm)
                  LIBS nlohmann_json::nlohmann_json LABELS idm)
     add_dependencies(idm_cli_reliability_test owl)
     # Issue 25's learnability target on the synthetic pan scene (bench/idm/pan_learnability.sh with CHECK=1:
-    # data, 3000 training steps, labels of the held-out episodes, Pearson >= 0.95 within 15 min): ~25 min, so slow.
+    # data, 4000 training steps, labels of the held-out episodes, Pearson >= 0.95 and keyboard accuracy >= 0.9
+    # within 15 min): ~20 min, so slow. One torch thread: on 2 cores a second one slowed the steps (0.29 s against
+    # ~0.2 s), the frame decoder needing the other core.
     add_test(NAME idm.pan_learnability
-      COMMAND ${CMAKE_COMMAND} -E env CHECK=1 OWL=$<TARGET_FILE:owl>
+      COMMAND ${CMAKE_COMMAND} -E env CHECK=1 THREADS=1 OWL=$<TARGET_FILE:owl>
               ${CMAKE_SOURCE_DIR}/bench/idm/pan_learnability.sh ${CMAKE_BINARY_DIR}/test-output/pan-learnability
       WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
     set_tests_properties(idm.pan_learnability PROPERTIES LABELS "idm;slow" TIMEOUT 3000)

@@ -268,6 +268,54 @@ TEST_F(IdmTrain, ActionLossIsTheSquaredErrorInTheTargetsRms) {
   EXPECT_EQ(json::parse(std::ifstream(fs::path(fixed) / "config.json"))["train"]["action_loss_scale"], 3.5);
 }
 
+// Issue 25: the key head (model.key_head) learns, from the frames, the key events they show: its loss is in every
+// training line and falls, validation reports it with the head's accuracy, and config.json records it.
+TEST_F(IdmTrain, KeyHeadLearnsTheKeyEventsItsFramesShow) {
+  data::FslDataset ds(fsl4());
+  const auto ids = idm::TokenIds::from_vocabulary(ds.vocabulary());
+  int64_t with_keys = 0;
+  for (size_t row = 0; row < ds.size(); ++row)
+    for (const auto& f : idm::frame_action_targets(ds.tokens(row), ids, 100000000 / data::kTimestampUnitNs))
+      with_keys += f.valid && !f.key_events.empty();
+  ASSERT_GT(with_keys, 0) << "the test recordings' frames show no key event";
+  fs::path c = root() / "key_head.json";
+  json j = json::parse(std::ifstream(micro_config()));
+  j["model"]["key_head"] = true;
+  j["train"]["key_head_weight"] = 0.5;
+  std::ofstream(c) << j.dump();
+  const std::string run = fresh("key_head");
+  auto r = owl("idm train " + fsl4() + " -o " + run + " --config " + c.string() + " --val " + fsl4() +
+               " --val-sequences 2 --eval-every 40 --threads 1 --no-progress --steps 40 --micro-batch 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  json cfg = json::parse(std::ifstream(fs::path(run) / "config.json"));
+  EXPECT_EQ(cfg["model"]["key_head"], true);
+  EXPECT_EQ(cfg["train"]["key_head_weight"], 0.5);
+  auto m = read_metrics(run);
+  ASSERT_EQ(m.size(), 40u);
+  // the key head's mean loss over the first and the last 10 steps (steps whose batch has frames with a target:
+  // those with the action head's loss as well)
+  double first = 0, last = 0, n_first = 0, n_last = 0;
+  for (size_t i = 0; i < m.size(); ++i) {
+    ASSERT_EQ(m[i].contains("key_head_loss"), m[i].contains("action_loss")) << "step " << i + 1;
+    if (!m[i].contains("key_head_loss")) continue;
+    if (i < 10) first += m[i]["key_head_loss"].get<double>(), ++n_first;
+    if (i >= 30) last += m[i]["key_head_loss"].get<double>(), ++n_last;
+  }
+  ASSERT_GT(n_first, 0);
+  ASSERT_GT(n_last, 0);
+  EXPECT_LT(last / n_last, 0.8 * first / n_first)
+      << "the key head's loss did not fall: first 10 steps " << first / n_first << ", last 10 " << last / n_last;
+  auto v = read_metrics(run, "val");
+  ASSERT_EQ(v.size(), 1u);
+  EXPECT_GT(v[0]["key_head_loss"].get<double>(), 0.0);
+  EXPECT_TRUE(v[0].contains("key_head_accuracy")) << v[0].dump();
+  // a model without the head has neither
+  const std::string plain = fresh("key_head_none");
+  r = owl(train_cmd(plain, "--steps 2 --micro-batch 2"));
+  ASSERT_EQ(r.rc, 0) << r.out;
+  for (const auto& x : read_metrics(plain)) EXPECT_FALSE(x.contains("key_head_loss"));
+}
+
 // Issue 25 (round 4): train.history_dropout changes what the model reads (mouse deltas become <pad>), not what
 // it is scored on: the same targets, another loss; the field is recorded and a resumed run drops the same.
 TEST_F(IdmTrain, HistoryDropoutChangesTheInputNotTheTargets) {
