@@ -309,11 +309,21 @@ TEST_F(IdmTrain, KeyHeadLearnsTheKeyEventsItsFramesShow) {
   ASSERT_EQ(v.size(), 1u);
   EXPECT_GT(v[0]["key_head_loss"].get<double>(), 0.0);
   EXPECT_TRUE(v[0].contains("key_head_accuracy")) << v[0].dump();
-  // a model without the head has neither
-  const std::string plain = fresh("key_head_none");
-  r = owl(train_cmd(plain, "--steps 2 --micro-batch 2"));
+  // the tiny preset (which the micro config starts from) has the head; a model without it logs no key head loss
+  const std::string preset = fresh("key_head_preset");
+  r = owl(train_cmd(preset, "--steps 1 --micro-batch 2"));
   ASSERT_EQ(r.rc, 0) << r.out;
-  for (const auto& x : read_metrics(plain)) EXPECT_FALSE(x.contains("key_head_loss"));
+  EXPECT_EQ(json::parse(std::ifstream(fs::path(preset) / "config.json"))["model"]["key_head"], true);
+  fs::path cn = root() / "key_head_none.json";
+  j["model"]["key_head"] = false;
+  std::ofstream(cn) << j.dump();
+  const std::string plain = fresh("key_head_none");
+  r = owl("idm train " + fsl4() + " -o " + plain + " --config " + cn.string() +
+          " --threads 1 --no-progress --steps 2 --micro-batch 2");
+  ASSERT_EQ(r.rc, 0) << r.out;
+  const auto pm = read_metrics(plain);
+  ASSERT_EQ(pm.size(), 2u);
+  for (const auto& x : pm) EXPECT_FALSE(x.contains("key_head_loss"));
 }
 
 // Issue 25 (round 4): train.history_dropout changes what the model reads (mouse deltas become <pad>), not what
