@@ -587,17 +587,21 @@ std::pair<torch::Tensor, int64_t> action_loss(IdmModelImpl& model, const torch::
   return {Fn::smooth_l1_loss(pred, motion, Fn::SmoothL1LossFuncOptions().reduction(torch::kSum)), hb.action_frames};
 }
 
-// The key head's loss of a batch: binary cross-entropy over its outputs, summed over the frames with a target;
-// with the frame count (undefined without a key head or such frames).
-std::pair<torch::Tensor, int64_t> key_head_loss(IdmModelImpl& model, const torch::Tensor& feats, const HostBatch& hb) {
-  if (!model.key_head || !hb.frames || hb.action_frames == 0) return {torch::Tensor(), 0};
+// The key head's logits [N, kKeyHeadOutputs] and targets on the batch's N frames with a target (fp32, on the
+// features' device), as head_predictions; undefined without a key head or such frames.
+std::pair<torch::Tensor, torch::Tensor> key_head_predictions(IdmModelImpl& model, const torch::Tensor& feats,
+                                                             const HostBatch& hb) {
+  if (!model.key_head || !hb.frames || hb.action_frames == 0) return {};
   auto valid = hb.action_valid.to(feats.device());
-  auto logits = model.predict_keys(feats.to(torch::kFloat)).to(torch::kFloat).index({valid});
-  auto target = hb.key_events.to(feats.device()).index({valid});
+  return {model.predict_keys(feats.to(torch::kFloat)).to(torch::kFloat).index({valid}),
+          hb.key_events.to(feats.device()).index({valid})};
+}
+
+// The key head's loss given its logits and targets: binary cross-entropy over its outputs, summed over the frames.
+torch::Tensor key_head_loss(const torch::Tensor& logits, const torch::Tensor& target) {
   namespace Fn = torch::nn::functional;
-  return {Fn::binary_cross_entropy_with_logits(logits, target,
-                                               Fn::BinaryCrossEntropyWithLogitsFuncOptions().reduction(torch::kSum)),
-          hb.action_frames};
+  return Fn::binary_cross_entropy_with_logits(logits, target,
+                                              Fn::BinaryCrossEntropyWithLogitsFuncOptions().reduction(torch::kSum));
 }
 
 // The RMS of the head targets (both axes) of the training sets' first `limit` rows (0 = all): the unit of the
@@ -1331,11 +1335,10 @@ int train(const TrainOptions& o) {
               ++i;
             }
           }
-          if (auto [kl, kf] = key_head_loss(*model, feats, hb); kl.defined()) {
-            key_head_loss_sum += kl.item<double>(), key_head_frames += double(kf);
-            auto valid = hb.action_valid.to(feats.device());
-            auto pred = (model->predict_keys(feats.to(torch::kFloat)).index({valid}) > 0).cpu();
-            auto truth = (hb.key_events.index({hb.action_valid}) > 0.5);
+          if (auto [logits, target] = key_head_predictions(*model, feats, hb); logits.defined()) {
+            key_head_loss_sum += key_head_loss(logits, target).item<double>();
+            key_head_frames += double(hb.action_frames);
+            auto pred = (logits > 0).cpu(), truth = (target > 0.5).cpu();
             auto cases = pred.any(1).logical_or(truth.any(1));
             auto right = (pred == truth).all(1).logical_and(cases);
             key_head_cases += cases.sum().item<double>(), key_head_right += right.sum().item<double>();
@@ -1483,7 +1486,9 @@ int train(const TrainOptions& o) {
         Autocast ac(bf16, device);
         torch::Tensor feats = encode_batch_frames(*model, hb.pixels, hb, device);
         if (tc.action_loss_weight > 0) std::tie(aux_motion, aux_frames) = action_loss(*model, feats, hb, tc);
-        if (tc.key_head_weight > 0) std::tie(aux_keys, key_frames) = key_head_loss(*model, feats, hb);
+        if (tc.key_head_weight > 0)
+          if (auto [logits, target] = key_head_predictions(*model, feats, hb); logits.defined())
+            aux_keys = key_head_loss(logits, target), key_frames = hb.action_frames;
         try {
           lg = model->forward(hb.model_input().to(device), feats);
         } catch (const std::invalid_argument& e) {
